@@ -1,0 +1,582 @@
+//! Typed, validated experiment configuration.
+//!
+//! A TOML file is first parsed into the `Raw*` structs, which mirror the file
+//! one to one and reject unknown fields, and then validated into [`Config`],
+//! whose fields are fixed-size and known to be physically meaningful. Nothing
+//! downstream ever sees an unvalidated number. Validation is written as
+//! positive containment checks (`v.is_finite() && v > 0.0`), so NaN fails.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// Number of joints of the paper's arm (section 4, Fig. 3).
+pub const JOINTS: usize = 2;
+
+/// Why a configuration could not be loaded. Every message names the file
+/// and, where there is one, the field and the offending value.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read config: {source}")]
+    Read {
+        /// File that was asked for.
+        path: PathBuf,
+        /// Underlying I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not TOML, or does not have the expected shape.
+    #[error("{path}: {message}")]
+    Parse {
+        /// File that was parsed.
+        path: PathBuf,
+        /// One-line description, with the line number where known.
+        message: String,
+    },
+    /// A field has a value that makes no physical sense.
+    #[error("{path}: {field}: {message}")]
+    Invalid {
+        /// File that was validated (`<inline>` for configs built in code).
+        path: PathBuf,
+        /// Dotted path of the field, e.g. `robot.masses_kg[1]`.
+        field: String,
+        /// What is wrong, with the value.
+        message: String,
+    },
+}
+
+/// `[robot]`: the plant of section 4. Masses are point masses at the link ends.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRobot {
+    /// m1, m2 in kg.
+    pub masses_kg: Vec<f64>,
+    /// l1, l2 in m.
+    pub lengths_m: Vec<f64>,
+    /// g in m/s².
+    pub gravity_mps2: f64,
+    /// Actuator limits |τ_j| ≤ τ_j,max in N·m.
+    pub torque_limits_nm: Vec<f64>,
+    /// Viscous friction coefficients of F(q̇), N·m·s/rad.
+    pub viscous_friction: Vec<f64>,
+    /// Coulomb friction of F(q̇), N·m.
+    pub coulomb_friction_nm: Vec<f64>,
+    /// Amplitudes of the disturbance T_d = [A1 cos q1, A2 cos q2], N·m.
+    pub disturbance_amplitude_nm: Vec<f64>,
+}
+
+/// `[initial]`: the state at t = 0.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawInitial {
+    /// q(0) in rad.
+    pub q_rad: Vec<f64>,
+    /// q̇(0) in rad/s.
+    pub dq_radps: Vec<f64>,
+}
+
+/// `[target]`: the set point q_d.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawTarget {
+    /// q_d in rad.
+    pub q_rad: Vec<f64>,
+}
+
+/// The controller's own model of G(q); defaults to the plant's parameters.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawGravityModel {
+    /// Modelled m1, m2 in kg.
+    pub masses_kg: Vec<f64>,
+    /// Modelled l1, l2 in m.
+    pub lengths_m: Vec<f64>,
+    /// Modelled g in m/s².
+    pub gravity_mps2: f64,
+}
+
+/// `[controller]`: which law and its gains.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum RawController {
+    /// NPD, eq. (6).
+    Npd {
+        /// a_p of eq. (3).
+        ap: Vec<f64>,
+        /// b_p of eq. (3).
+        bp: Vec<f64>,
+        /// a_d of eq. (4).
+        ad: Vec<f64>,
+        /// The constant of eq. (4)'s denominator; the paper uses 0.001.
+        #[serde(default = "default_epsilon")]
+        epsilon: f64,
+        /// Optional model of G(q) used for compensation.
+        #[serde(default)]
+        gravity_model: Option<RawGravityModel>,
+    },
+    /// Conventional PD, eqs. (9)-(10).
+    Pd {
+        /// k_p.
+        kp: Vec<f64>,
+        /// k_d.
+        kd: Vec<f64>,
+        /// Optional model of G(q) used for compensation.
+        #[serde(default)]
+        gravity_model: Option<RawGravityModel>,
+    },
+}
+
+fn default_epsilon() -> f64 {
+    0.001
+}
+
+fn default_substeps() -> u32 {
+    10
+}
+
+/// `[loop]`: timing of the control loop.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLoop {
+    /// Control rate in Hz (the paper's experiment: 1000).
+    pub rate_hz: f64,
+    /// Length of the run in s.
+    pub duration_s: f64,
+    /// RK4 substeps per control period.
+    #[serde(default = "default_substeps")]
+    pub integrator_substeps: u32,
+}
+
+/// The whole file as written.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawConfig {
+    /// `[robot]`.
+    pub robot: RawRobot,
+    /// `[initial]`.
+    pub initial: RawInitial,
+    /// `[target]`.
+    pub target: RawTarget,
+    /// `[controller]`.
+    pub controller: RawController,
+    /// `[loop]`.
+    #[serde(rename = "loop")]
+    pub loop_: RawLoop,
+}
+
+/// Validated parameters of a point-mass two-link arm (the part of the plant
+/// that M, C and G depend on).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ArmParams {
+    /// m1, m2 in kg, > 0.
+    pub masses_kg: [f64; JOINTS],
+    /// l1, l2 in m, > 0.
+    pub lengths_m: [f64; JOINTS],
+    /// g in m/s², ≥ 0.
+    pub gravity_mps2: f64,
+}
+
+/// Validated `[robot]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Robot {
+    /// Rigid-body parameters.
+    pub arm: ArmParams,
+    /// τ_max per joint, > 0.
+    pub torque_limits_nm: [f64; JOINTS],
+    /// Viscous friction, ≥ 0.
+    pub viscous_friction: [f64; JOINTS],
+    /// Coulomb friction, ≥ 0.
+    pub coulomb_friction_nm: [f64; JOINTS],
+    /// Disturbance amplitudes, finite (sign allowed).
+    pub disturbance_amplitude_nm: [f64; JOINTS],
+}
+
+/// Validated control law and gains.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum ControlLawConfig {
+    /// NPD, eq. (6).
+    Npd {
+        /// a_p ≥ 0.
+        ap: [f64; JOINTS],
+        /// b_p ≥ 0.
+        bp: [f64; JOINTS],
+        /// a_d ≥ 0.
+        ad: [f64; JOINTS],
+        /// ε > 0.
+        epsilon: f64,
+    },
+    /// PD, eqs. (9)-(10).
+    Pd {
+        /// k_p ≥ 0.
+        kp: [f64; JOINTS],
+        /// k_d ≥ 0.
+        kd: [f64; JOINTS],
+    },
+}
+
+impl ControlLawConfig {
+    /// `"npd"` or `"pd"`, as in the file.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ControlLawConfig::Npd { .. } => "npd",
+            ControlLawConfig::Pd { .. } => "pd",
+        }
+    }
+}
+
+/// Validated `[controller]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControllerConfig {
+    /// Law and gains.
+    pub law: ControlLawConfig,
+    /// The controller's model of the arm for G(q) compensation.
+    pub gravity_model: ArmParams,
+}
+
+/// Validated `[loop]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LoopConfig {
+    /// Control rate in Hz, > 0.
+    pub rate_hz: f64,
+    /// Run length in s, > 0.
+    pub duration_s: f64,
+    /// RK4 substeps per period, ≥ 1.
+    pub integrator_substeps: u32,
+}
+
+impl LoopConfig {
+    /// Control period in s.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+
+    /// Number of control steps in the run: one state sample and one torque
+    /// each, the first at t = 0.
+    pub fn steps(&self) -> u64 {
+        // Rounded, so that 2.0 s at 1000 Hz is 2000 steps despite binary fractions.
+        (self.duration_s * self.rate_hz).round().max(1.0) as u64
+    }
+
+    /// Simulated time of step `k`, computed from `k` rather than accumulated,
+    /// so every process agrees on it bit for bit.
+    pub fn time_of_step(&self, k: u64) -> f64 {
+        k as f64 / self.rate_hz
+    }
+}
+
+/// A validated experiment: the only form in which configs reach the core.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Config {
+    /// The plant.
+    pub robot: Robot,
+    /// q(0).
+    pub initial_q: [f64; JOINTS],
+    /// q̇(0).
+    pub initial_dq: [f64; JOINTS],
+    /// q_d.
+    pub target_q: [f64; JOINTS],
+    /// The controller.
+    pub controller: ControllerConfig,
+    /// Loop timing.
+    pub loop_: LoopConfig,
+}
+
+impl Config {
+    /// Reads, parses and validates a TOML file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Config::from_toml_str(&text, path)
+    }
+
+    /// Parses and validates TOML text; `path` is used in messages only.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Config, ConfigError> {
+        let raw = RawConfig::from_toml_str(text, path)?;
+        raw.validate(path)
+    }
+}
+
+impl RawConfig {
+    /// Parses TOML text without validating values.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<RawConfig, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_owned(),
+            message: one_line_toml_error(&e, text),
+        })
+    }
+
+    /// Checks every value and produces the typed [`Config`].
+    pub fn validate(&self, path: &Path) -> Result<Config, ConfigError> {
+        let v = Validator { path };
+        let r = &self.robot;
+        let arm = ArmParams {
+            masses_kg: v.array("robot.masses_kg", &r.masses_kg, Check::Positive)?,
+            lengths_m: v.array("robot.lengths_m", &r.lengths_m, Check::Positive)?,
+            gravity_mps2: v.scalar("robot.gravity_mps2", r.gravity_mps2, Check::NonNegative)?,
+        };
+        let robot = Robot {
+            arm,
+            torque_limits_nm: v.array(
+                "robot.torque_limits_nm",
+                &r.torque_limits_nm,
+                Check::Positive,
+            )?,
+            viscous_friction: v.array(
+                "robot.viscous_friction",
+                &r.viscous_friction,
+                Check::NonNegative,
+            )?,
+            coulomb_friction_nm: v.array(
+                "robot.coulomb_friction_nm",
+                &r.coulomb_friction_nm,
+                Check::NonNegative,
+            )?,
+            disturbance_amplitude_nm: v.array(
+                "robot.disturbance_amplitude_nm",
+                &r.disturbance_amplitude_nm,
+                Check::Finite,
+            )?,
+        };
+        let initial_q = v.array("initial.q_rad", &self.initial.q_rad, Check::Finite)?;
+        let initial_dq = v.array("initial.dq_radps", &self.initial.dq_radps, Check::Finite)?;
+        let target_q = v.array("target.q_rad", &self.target.q_rad, Check::Finite)?;
+
+        let (law, model) = match &self.controller {
+            RawController::Npd {
+                ap,
+                bp,
+                ad,
+                epsilon,
+                gravity_model,
+            } => (
+                ControlLawConfig::Npd {
+                    ap: v.array("controller.ap", ap, Check::NonNegative)?,
+                    bp: v.array("controller.bp", bp, Check::NonNegative)?,
+                    ad: v.array("controller.ad", ad, Check::NonNegative)?,
+                    epsilon: v.scalar("controller.epsilon", *epsilon, Check::Positive)?,
+                },
+                gravity_model,
+            ),
+            RawController::Pd {
+                kp,
+                kd,
+                gravity_model,
+            } => (
+                ControlLawConfig::Pd {
+                    kp: v.array("controller.kp", kp, Check::NonNegative)?,
+                    kd: v.array("controller.kd", kd, Check::NonNegative)?,
+                },
+                gravity_model,
+            ),
+        };
+        let gravity_model = match model {
+            None => arm,
+            Some(m) => ArmParams {
+                masses_kg: v.array(
+                    "controller.gravity_model.masses_kg",
+                    &m.masses_kg,
+                    Check::Positive,
+                )?,
+                lengths_m: v.array(
+                    "controller.gravity_model.lengths_m",
+                    &m.lengths_m,
+                    Check::Positive,
+                )?,
+                gravity_mps2: v.scalar(
+                    "controller.gravity_model.gravity_mps2",
+                    m.gravity_mps2,
+                    Check::NonNegative,
+                )?,
+            },
+        };
+
+        let l = &self.loop_;
+        let rate_hz = v.scalar("loop.rate_hz", l.rate_hz, Check::Positive)?;
+        let duration_s = v.scalar("loop.duration_s", l.duration_s, Check::Positive)?;
+        if l.integrator_substeps == 0 {
+            return Err(v.invalid("loop.integrator_substeps", "must be at least 1, got 0"));
+        }
+        if !(rate_hz <= 100_000.0) {
+            return Err(v.invalid(
+                "loop.rate_hz",
+                format!("{rate_hz} is above the supported 100000 Hz"),
+            ));
+        }
+        let steps = duration_s * rate_hz;
+        if !(steps >= 0.5 && steps <= 1e9) {
+            return Err(v.invalid(
+                "loop.duration_s",
+                format!(
+                    "{duration_s} s at {rate_hz} Hz gives {steps} steps; must be between 1 and 1e9"
+                ),
+            ));
+        }
+        Ok(Config {
+            robot,
+            initial_q,
+            initial_dq,
+            target_q,
+            controller: ControllerConfig { law, gravity_model },
+            loop_: LoopConfig {
+                rate_hz,
+                duration_s,
+                integrator_substeps: l.integrator_substeps,
+            },
+        })
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Check {
+    Finite,
+    NonNegative,
+    Positive,
+}
+
+impl Check {
+    fn holds(self, x: f64) -> bool {
+        match self {
+            Check::Finite => x.is_finite(),
+            Check::NonNegative => x.is_finite() && x >= 0.0,
+            Check::Positive => x.is_finite() && x > 0.0,
+        }
+    }
+
+    fn requirement(self) -> &'static str {
+        match self {
+            Check::Finite => "must be a finite number",
+            Check::NonNegative => "must be finite and non-negative",
+            Check::Positive => "must be finite and positive",
+        }
+    }
+}
+
+struct Validator<'a> {
+    path: &'a Path,
+}
+
+impl Validator<'_> {
+    fn invalid(&self, field: &str, message: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid {
+            path: self.path.to_owned(),
+            field: field.to_owned(),
+            message: message.into(),
+        }
+    }
+
+    fn scalar(&self, field: &str, x: f64, check: Check) -> Result<f64, ConfigError> {
+        if check.holds(x) {
+            Ok(x)
+        } else {
+            Err(self.invalid(field, format!("{}, got {x}", check.requirement())))
+        }
+    }
+
+    fn array(&self, field: &str, xs: &[f64], check: Check) -> Result<[f64; JOINTS], ConfigError> {
+        let out: [f64; JOINTS] = xs.try_into().map_err(|_| {
+            self.invalid(
+                field,
+                format!(
+                    "expected {JOINTS} values (one per joint), got {} ({xs:?})",
+                    xs.len()
+                ),
+            )
+        })?;
+        for (j, &x) in out.iter().enumerate() {
+            self.scalar(&format!("{field}[{j}]"), x, check)?;
+        }
+        Ok(out)
+    }
+}
+
+/// toml's own messages span several lines with a source snippet; a user's
+/// terminal wants one line with the line number.
+fn one_line_toml_error(e: &toml::de::Error, text: &str) -> String {
+    let msg = e.message().trim().replace('\n', " ");
+    match e.span() {
+        Some(span) => {
+            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+            format!("line {line}: {msg}")
+        }
+        None => msg,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PAPER_NPD: &str = include_str!("../../configs/paper-npd.toml");
+
+    fn load(text: &str) -> Result<Config, ConfigError> {
+        Config::from_toml_str(text, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn paper_config_loads_with_table_1_gains() {
+        let c = load(PAPER_NPD).unwrap();
+        assert_eq!(
+            c.controller.law,
+            ControlLawConfig::Npd {
+                ap: [90.0, 20.0],
+                bp: [560.0, 950.0],
+                ad: [14.0, 0.6],
+                epsilon: 0.001
+            }
+        );
+        assert_eq!(c.loop_.steps(), 2000);
+        assert_eq!(c.controller.gravity_model, c.robot.arm);
+    }
+
+    #[test]
+    fn negative_mass_names_field_and_value() {
+        let text = PAPER_NPD.replace("masses_kg = [10.0, 3.0]", "masses_kg = [10.0, -3.0]");
+        let e = load(&text).unwrap_err().to_string();
+        assert!(e.contains("robot.masses_kg[1]"), "{e}");
+        assert!(e.contains("-3"), "{e}");
+    }
+
+    #[test]
+    fn unknown_field_is_rejected() {
+        let text = PAPER_NPD.replace("[target]", "[target]\nspeed = 3");
+        let e = load(&text).unwrap_err().to_string();
+        assert!(e.contains("unknown field `speed`"), "{e}");
+        assert!(!e.contains('\n'), "one line: {e}");
+    }
+
+    #[test]
+    fn wrong_length_is_rejected() {
+        let text = PAPER_NPD.replace("q_rad = [1.0, 1.5]", "q_rad = [1.0, 1.5, 2.0]");
+        let e = load(&text).unwrap_err().to_string();
+        assert!(e.contains("target.q_rad") && e.contains("got 3"), "{e}");
+    }
+
+    #[test]
+    fn nan_rate_and_zero_rate_are_rejected() {
+        for bad in ["rate_hz = nan", "rate_hz = 0.0", "rate_hz = -5.0", "rate_hz = inf"] {
+            let text = PAPER_NPD.replace("rate_hz = 1000.0", bad);
+            let e = load(&text).unwrap_err().to_string();
+            assert!(e.contains("loop.rate_hz"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn unknown_controller_kind_is_rejected() {
+        let text = PAPER_NPD.replace("kind = \"npd\"", "kind = \"pid\"");
+        let e = load(&text).unwrap_err().to_string();
+        assert!(e.contains("pid"), "{e}");
+    }
+
+    #[test]
+    fn custom_gravity_model_is_used() {
+        let text = PAPER_NPD.replace(
+            "epsilon = 0.001",
+            "epsilon = 0.001\ngravity_model = { masses_kg = [11.0, 3.0], lengths_m = [1.1, 0.8], gravity_mps2 = 9.81 }",
+        );
+        let c = load(&text).unwrap();
+        assert_eq!(c.controller.gravity_model.masses_kg, [11.0, 3.0]);
+        assert_eq!(c.robot.arm.masses_kg, [10.0, 3.0]);
+    }
+}

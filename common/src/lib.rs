@@ -1,0 +1,10 @@
+//! What every npd-rt process shares: the typed, validated experiment
+//! configuration and the step-response metrics.
+//!
+//! This crate is pure: no IPC, no clock, no I/O beyond reading a config file.
+#![warn(missing_docs)]
+
+pub mod config;
+pub mod metrics;
+
+pub use config::{Config, ConfigError, JOINTS};

@@ -1,0 +1,10 @@
+//! NPD and PD control laws with gravity compensation.
+//!
+//! Pure functions and a small [`Controller`] struct: no IPC, no clock, no
+//! I/O, no allocation. The controller process feeds it each received state;
+//! `npd sim` feeds it the simulated one, so both compute the same bits.
+#![warn(missing_docs)]
+
+pub mod laws;
+
+pub use laws::{ControlLaw, ControlOutput, Controller, NpdGains, PdGains, npd_torque, pd_torque};
