@@ -1,1 +1,53 @@
-fn main() {}
+//! `npd`: simulate, run, record, replay and benchmark the paper's NPD and
+//! PD controllers.
+//!
+//! Exit status: 0 success; 1 failure at run time; 2 bad input (config or
+//! command line).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use npd_rt::commands;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "npd",
+    version,
+    about = "Nonlinear PD control of a two-link arm: simulate, run over iceoryx2, record, replay, benchmark"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the experiment of a config in one process and print its step metrics.
+    Sim(commands::sim::SimArgs),
+    /// Run the paper's two configs, compare with its reported figures, draw Figs. 4-7.
+    Reproduce(commands::reproduce::ReproduceArgs),
+}
+
+/// Exit status for bad input: a config or an argument the user must fix.
+const EXIT_BAD_INPUT: u8 = 2;
+/// Exit status for a failure at run time.
+const EXIT_FAILURE: u8 = 1;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Sim(a) => commands::sim::run(a),
+        Command::Reproduce(a) => commands::reproduce::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            if e.chain().any(|c| c.is::<npd_common::ConfigError>()) {
+                ExitCode::from(EXIT_BAD_INPUT)
+            } else {
+                ExitCode::from(EXIT_FAILURE)
+            }
+        }
+    }
+}

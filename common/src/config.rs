@@ -398,14 +398,14 @@ impl RawConfig {
         if l.integrator_substeps == 0 {
             return Err(v.invalid("loop.integrator_substeps", "must be at least 1, got 0"));
         }
-        if !(rate_hz <= 100_000.0) {
+        if rate_hz > 100_000.0 {
             return Err(v.invalid(
                 "loop.rate_hz",
                 format!("{rate_hz} is above the supported 100000 Hz"),
             ));
         }
         let steps = duration_s * rate_hz;
-        if !(steps >= 0.5 && steps <= 1e9) {
+        if !(0.5..=1e9).contains(&steps) {
             return Err(v.invalid(
                 "loop.duration_s",
                 format!(
@@ -492,15 +492,36 @@ impl Validator<'_> {
 }
 
 /// toml's own messages span several lines with a source snippet; a user's
-/// terminal wants one line with the line number.
+/// terminal wants one line with the line number and, where the span points
+/// into a `key = value` line, the dotted field name.
 fn one_line_toml_error(e: &toml::de::Error, text: &str) -> String {
     let msg = e.message().trim().replace('\n', " ");
-    match e.span() {
-        Some(span) => {
-            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
-            format!("line {line}: {msg}")
+    let Some(span) = e.span() else {
+        return msg;
+    };
+    let start = span.start.min(text.len());
+    let line_no = text[..start].matches('\n').count() + 1;
+    let line = text.lines().nth(line_no - 1).unwrap_or("");
+    let field = line
+        .split_once('=')
+        .map(|(k, _)| k.trim())
+        .filter(|k| !k.is_empty() && !k.starts_with('[') && !k.starts_with('#'));
+    match field {
+        Some(key) => {
+            let table = text
+                .lines()
+                .take(line_no)
+                .filter_map(|l| {
+                    let l = l.trim();
+                    l.strip_prefix('[')
+                        .and_then(|l| l.strip_suffix(']'))
+                        .map(str::trim)
+                })
+                .last();
+            let dotted = table.map_or_else(|| key.to_owned(), |t| format!("{t}.{key}"));
+            format!("line {line_no}: {dotted}: {msg}")
         }
-        None => msg,
+        None => format!("line {line_no}: {msg}"),
     }
 }
 
@@ -555,7 +576,12 @@ mod tests {
 
     #[test]
     fn nan_rate_and_zero_rate_are_rejected() {
-        for bad in ["rate_hz = nan", "rate_hz = 0.0", "rate_hz = -5.0", "rate_hz = inf"] {
+        for bad in [
+            "rate_hz = nan",
+            "rate_hz = 0.0",
+            "rate_hz = -5.0",
+            "rate_hz = inf",
+        ] {
             let text = PAPER_NPD.replace("rate_hz = 1000.0", bad);
             let e = load(&text).unwrap_err().to_string();
             assert!(e.contains("loop.rate_hz"), "{bad}: {e}");

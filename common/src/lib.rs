@@ -1,10 +1,12 @@
 //! What every npd-rt process shares: the typed, validated experiment
-//! configuration and the step-response metrics.
+//! configuration, the per-step record and the step-response metrics.
 //!
 //! This crate is pure: no IPC, no clock, no I/O beyond reading a config file.
 #![warn(missing_docs)]
 
 pub mod config;
 pub mod metrics;
+pub mod trajectory;
 
 pub use config::{Config, ConfigError, JOINTS};
+pub use trajectory::{StepRecord, Trajectory};

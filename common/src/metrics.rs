@@ -102,7 +102,9 @@ pub fn joint_metrics(s: JointSamples<'_>) -> JointMetrics {
 
 /// Earliest sample time from which every later |q_d − q| is within `band`.
 pub fn settling_time(t: &[f64], q: &[f64], target: f64, band: f64) -> Option<f64> {
-    let outside = |i: usize| !((target - q[i]).abs() <= band);
+    // Written so that a NaN sample counts as outside.
+    let inside = |i: usize| (target - q[i]).abs() <= band;
+    let outside = |i: usize| !inside(i);
     let n = t.len().min(q.len());
     if n == 0 || outside(n - 1) {
         return None;

@@ -54,7 +54,12 @@ pub fn npd_torque<const N: usize>(
     // eq. (4): k_d(e) = a_d / (ε + e²).
     let kd = gains.ad.zip_map(&e2, |ad, e2| ad / (gains.epsilon + e2));
     let tau_cmd = kp.component_mul(e) - kd.component_mul(dq) + gravity;
-    ControlOutput { tau_cmd, kp, kd, e: *e }
+    ControlOutput {
+        tau_cmd,
+        kp,
+        kd,
+        e: *e,
+    }
 }
 
 /// PD with gravity compensation, eqs. (9)-(10): τ_j = k_pj e_j − k_dj q̇_j + g_j(q).

@@ -60,7 +60,10 @@ impl Arm {
     /// vector; eq. (1) writes it as C(q, q̇) without the q̇ factor).
     pub fn coriolis(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> Vector2<f64> {
         let h = self.m2 * self.l1 * self.l2 * q[1].sin();
-        Vector2::new(-h * dq[1] * dq[1] - 2.0 * h * dq[0] * dq[1], h * dq[0] * dq[0])
+        Vector2::new(
+            -h * dq[1] * dq[1] - 2.0 * h * dq[0] * dq[1],
+            h * dq[0] * dq[0],
+        )
     }
 
     /// The Christoffel-symbol matrix C(q, q̇) with C(q, q̇) q̇ = [`Arm::coriolis`],

@@ -1,0 +1,12 @@
+//! npd-rt: the `npd` command line and the pieces it composes.
+//!
+//! The pure core lives in the member crates (`npd-common`, `npd-plant`,
+//! `npd-controller`); this crate runs experiments, writes plots and reports.
+#![warn(missing_docs)]
+// Joints are indexed by j as in the paper's equations.
+#![allow(clippy::needless_range_loop)]
+
+pub mod commands;
+pub mod plot;
+pub mod report;
+pub mod sim;

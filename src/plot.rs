@@ -1,0 +1,212 @@
+//! Line plots written as PNG and SVG side by side (plotters).
+//!
+//! Fonts are embedded (DejaVu Sans), so plots render the same on a machine
+//! with no fonts installed.
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use anyhow::{Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// One curve.
+#[derive(Debug, Clone)]
+pub struct Series {
+    /// Legend text.
+    pub label: String,
+    /// (x, y) points.
+    pub points: Vec<(f64, f64)>,
+    /// Line colour.
+    pub color: RGBColor,
+    /// Dashed (targets, limits) or solid (measurements).
+    pub dashed: bool,
+}
+
+/// A shaded horizontal band, e.g. the 2 % settling band around a target.
+#[derive(Debug, Clone)]
+pub struct Band {
+    /// Lower edge.
+    pub lo: f64,
+    /// Upper edge.
+    pub hi: f64,
+    /// Fill colour (drawn translucent).
+    pub color: RGBColor,
+}
+
+/// A figure with labelled axes.
+#[derive(Debug, Clone, Default)]
+pub struct Figure {
+    /// Caption.
+    pub title: String,
+    /// x-axis label with unit.
+    pub x_label: String,
+    /// y-axis label with unit.
+    pub y_label: String,
+    /// Curves.
+    pub series: Vec<Series>,
+    /// Shaded bands.
+    pub bands: Vec<Band>,
+    /// Draw the x axis on a log scale.
+    pub log_x: bool,
+}
+
+/// Colours for joint 1, joint 2, and further series.
+pub const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+fn register_fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The embedded font is valid; a failure here would only lose text.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
+    });
+}
+
+impl Figure {
+    /// Writes `DIR/STEM.png` and `DIR/STEM.svg`; returns both paths.
+    pub fn save(&self, dir: &Path, stem: &str) -> Result<[PathBuf; 2]> {
+        register_fonts();
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let png = dir.join(format!("{stem}.png"));
+        let svg = dir.join(format!("{stem}.svg"));
+        {
+            let root = BitMapBackend::new(&png, (1000, 600)).into_drawing_area();
+            self.draw(&root)
+                .with_context(|| format!("drawing {}", png.display()))?;
+            root.present()
+                .map_err(|e| anyhow::anyhow!("{e}"))
+                .with_context(|| format!("writing {}", png.display()))?;
+        }
+        {
+            let root = SVGBackend::new(&svg, (1000, 600)).into_drawing_area();
+            self.draw(&root)
+                .with_context(|| format!("drawing {}", svg.display()))?;
+            root.present()
+                .map_err(|e| anyhow::anyhow!("{e}"))
+                .with_context(|| format!("writing {}", svg.display()))?;
+        }
+        Ok([png, svg])
+    }
+
+    fn ranges(&self) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+        let finite = |v: f64| v.is_finite() && (!self.log_x || v > 0.0);
+        let xs = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.0))
+            .filter(|v| finite(*v));
+        let ys = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1))
+            .chain(self.bands.iter().flat_map(|b| [b.lo, b.hi]))
+            .filter(|v| v.is_finite());
+        let (x0, x1) = min_max(xs).unwrap_or((0.0, 1.0));
+        let (y0, y1) = min_max(ys).unwrap_or((0.0, 1.0));
+        let pad = ((y1 - y0) * 0.05).max(1e-9);
+        let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+        (x0..x1, (y0 - pad)..(y1 + pad))
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("{e:?}");
+        root.fill(&WHITE).map_err(err)?;
+        let (xr, yr) = self.ranges();
+        let mut builder = ChartBuilder::on(root);
+        builder
+            .caption(&self.title, ("sans-serif", 24))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70);
+        if self.log_x {
+            let mut chart = builder
+                .build_cartesian_2d(xr.log_scale(), yr.clone())
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc(&self.x_label)
+                .y_desc(&self.y_label)
+                .label_style(("sans-serif", 15))
+                .draw()
+                .map_err(err)?;
+            self.draw_series(&mut chart).map_err(err)?;
+        } else {
+            let mut chart = builder
+                .build_cartesian_2d(xr.clone(), yr.clone())
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc(&self.x_label)
+                .y_desc(&self.y_label)
+                .label_style(("sans-serif", 15))
+                .draw()
+                .map_err(err)?;
+            for b in &self.bands {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(xr.start, b.lo), (xr.end, b.hi)],
+                        b.color.mix(0.15).filled(),
+                    )))
+                    .map_err(err)?;
+            }
+            self.draw_series(&mut chart).map_err(err)?;
+        }
+        Ok(())
+    }
+
+    fn draw_series<'a, DB, X>(
+        &self,
+        chart: &mut ChartContext<'a, DB, Cartesian2d<X, plotters::coord::types::RangedCoordf64>>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+    where
+        DB: DrawingBackend + 'a,
+        X: Ranged<ValueType = f64>,
+    {
+        for s in &self.series {
+            let style = ShapeStyle::from(&s.color).stroke_width(2);
+            let pts = s
+                .points
+                .iter()
+                .copied()
+                .filter(|p| p.0.is_finite() && p.1.is_finite());
+            let anno = if s.dashed {
+                chart.draw_series(DashedLineSeries::new(pts, 8, 5, style))?
+            } else {
+                chart.draw_series(LineSeries::new(pts, style))?
+            };
+            let color = s.color;
+            anno.label(s.label.clone()).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+    }
+}
+
+fn min_max(it: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    it.fold(None, |acc, v| match acc {
+        None => Some((v, v)),
+        Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
+    })
+}

@@ -1,0 +1,244 @@
+//! Tables, JSON and figures of a run's step-response metrics.
+//!
+//! `npd sim`, `npd run` and `npd report` all print through here, so a log
+//! and a simulation of the same config read the same.
+
+use std::path::Path;
+
+use anyhow::Result;
+use npd_common::metrics::{JointMetrics, SETTLING_BAND};
+use npd_common::{JOINTS, Trajectory};
+use serde::Serialize;
+
+use crate::plot::{Band, Figure, PALETTE, Series};
+
+/// Metrics of one joint as printed by `--json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct JointReport {
+    /// 1-based joint number.
+    pub joint: usize,
+    /// The metrics.
+    #[serde(flatten)]
+    pub metrics: JointMetrics,
+}
+
+/// The JSON object of `npd sim --json` (and of `npd report --json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct MetricsReport {
+    /// Where the trajectory came from (config or log path).
+    pub source: String,
+    /// `"npd"` or `"pd"`.
+    pub controller: String,
+    /// Number of control steps scored.
+    pub steps: usize,
+    /// Per joint.
+    pub joints: Vec<JointReport>,
+}
+
+impl MetricsReport {
+    /// Scores a trajectory.
+    pub fn new(source: &str, controller: &str, traj: &Trajectory) -> MetricsReport {
+        MetricsReport {
+            source: source.to_owned(),
+            controller: controller.to_owned(),
+            steps: traj.steps.len(),
+            joints: traj
+                .metrics()
+                .into_iter()
+                .enumerate()
+                .map(|(j, metrics)| JointReport {
+                    joint: j + 1,
+                    metrics,
+                })
+                .collect(),
+        }
+    }
+
+    /// A fixed-width table, one row per joint.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "{} controller, {} steps ({})\n{:<6}{:>14}{:>15}{:>11}{:>19}{:>14}{:>18}{:>11}\n",
+            self.controller.to_uppercase(),
+            self.steps,
+            self.source,
+            "joint",
+            "settling [s]",
+            "overshoot [%]",
+            "rise [s]",
+            "final error [rad]",
+            "IAE [rad s]",
+            "max |tau| [N m]",
+            "saturated"
+        );
+        for j in &self.joints {
+            let m = &j.metrics;
+            s += &format!(
+                "{:<6}{:>14}{:>15.3}{:>11}{:>19.3e}{:>14.4}{:>18.1}{:>11}\n",
+                j.joint,
+                opt_s(m.settling_time_s),
+                m.overshoot_pct,
+                opt_s(m.rise_time_s),
+                m.final_error_rad,
+                m.iae,
+                m.max_abs_torque_cmd_nm,
+                m.saturated_steps
+            );
+        }
+        s
+    }
+}
+
+/// A time in s with ms resolution, or "not settled".
+pub fn opt_s(t: Option<f64>) -> String {
+    t.map_or_else(|| "not settled".to_owned(), |t| format!("{t:.3}"))
+}
+
+/// A labelled trajectory for figures that overlay several runs.
+pub struct Run<'a> {
+    /// Legend prefix, e.g. "NPD".
+    pub name: &'a str,
+    /// The steps.
+    pub traj: &'a Trajectory,
+}
+
+fn series_of(traj: &Trajectory, f: impl Fn(&npd_common::StepRecord) -> f64) -> Vec<(f64, f64)> {
+    traj.steps.iter().map(|s| (s.t, f(s))).collect()
+}
+
+/// Joint positions over time with targets and 2 % bands (the paper's Figs. 4 and 6).
+pub fn step_response_figure(title: &str, runs: &[Run<'_>]) -> Figure {
+    let mut fig = Figure {
+        title: title.to_owned(),
+        x_label: "time t [s]".into(),
+        y_label: "joint position q [rad]".into(),
+        ..Figure::default()
+    };
+    let mut color = 0;
+    for run in runs {
+        for j in 0..JOINTS {
+            fig.series.push(Series {
+                label: format!("{} q{}", run.name, j + 1),
+                points: series_of(run.traj, |s| s.q[j]),
+                color: PALETTE[color % PALETTE.len()],
+                dashed: false,
+            });
+            color += 1;
+        }
+    }
+    if let Some(first) = runs.first() {
+        let t_end = first.traj.steps.last().map_or(1.0, |s| s.t);
+        for j in 0..JOINTS {
+            let target = first.traj.target[j];
+            let q0 = first.traj.steps.first().map_or(0.0, |s| s.q[j]);
+            let band = SETTLING_BAND * (target - q0).abs();
+            fig.series.push(Series {
+                label: format!("target q_d{}", j + 1),
+                points: vec![(0.0, target), (t_end, target)],
+                color: RGBGray::BLACK,
+                dashed: true,
+            });
+            fig.bands.push(Band {
+                lo: target - band,
+                hi: target + band,
+                color: PALETTE[j],
+            });
+        }
+    }
+    fig
+}
+
+/// Position errors over time with the ±2 % bands (the paper's Figs. 5 and 7).
+pub fn error_figure(title: &str, runs: &[Run<'_>]) -> Figure {
+    let mut fig = Figure {
+        title: title.to_owned(),
+        x_label: "time t [s]".into(),
+        y_label: "position error e = q_d - q [rad]".into(),
+        ..Figure::default()
+    };
+    let mut color = 0;
+    for run in runs {
+        for j in 0..JOINTS {
+            fig.series.push(Series {
+                label: format!("{} e{}", run.name, j + 1),
+                points: series_of(run.traj, |s| s.e[j]),
+                color: PALETTE[color % PALETTE.len()],
+                dashed: false,
+            });
+            color += 1;
+        }
+    }
+    if let Some(first) = runs.first() {
+        for j in 0..JOINTS {
+            let q0 = first.traj.steps.first().map_or(0.0, |s| s.q[j]);
+            let band = SETTLING_BAND * (first.traj.target[j] - q0).abs();
+            fig.bands.push(Band {
+                lo: -band,
+                hi: band,
+                color: PALETTE[j],
+            });
+        }
+    }
+    fig
+}
+
+/// Commanded and applied torques with the actuator limits.
+pub fn torque_figure(title: &str, runs: &[Run<'_>]) -> Figure {
+    let mut fig = Figure {
+        title: title.to_owned(),
+        x_label: "time t [s]".into(),
+        y_label: "torque [N m]".into(),
+        ..Figure::default()
+    };
+    let mut color = 0;
+    for run in runs {
+        for j in 0..JOINTS {
+            let c = PALETTE[color % PALETTE.len()];
+            fig.series.push(Series {
+                label: format!("{} tau_cmd{}", run.name, j + 1),
+                points: series_of(run.traj, |s| s.tau_cmd[j]),
+                color: c,
+                dashed: true,
+            });
+            fig.series.push(Series {
+                label: format!("{} tau{} applied", run.name, j + 1),
+                points: series_of(run.traj, |s| s.tau[j]),
+                color: c,
+                dashed: false,
+            });
+            color += 1;
+        }
+    }
+    if let Some(first) = runs.first() {
+        let t_end = first.traj.steps.last().map_or(1.0, |s| s.t);
+        for j in 0..JOINTS {
+            let lim = first.traj.torque_limits[j];
+            fig.series.push(Series {
+                label: format!("limit joint {}", j + 1),
+                points: vec![(0.0, lim), (t_end, lim)],
+                color: RGBGray::BLACK,
+                dashed: true,
+            });
+        }
+    }
+    fig
+}
+
+/// Grey shades for reference lines.
+struct RGBGray;
+impl RGBGray {
+    const BLACK: plotters::style::RGBColor = plotters::style::RGBColor(60, 60, 60);
+}
+
+/// Writes the step-response, error and torque figures of one run into `dir`
+/// as `STEM-position`, `STEM-error`, `STEM-torque` (.png and .svg).
+pub fn write_run_figures(dir: &Path, stem: &str, run: Run<'_>) -> Result<()> {
+    let name = run.name.to_owned();
+    let runs = [run];
+    step_response_figure(&format!("Step response, {name} control"), &runs)
+        .save(dir, &format!("{stem}-position"))?;
+    error_figure(&format!("Position errors, {name} control"), &runs)
+        .save(dir, &format!("{stem}-error"))?;
+    torque_figure(&format!("Torques, {name} control"), &runs)
+        .save(dir, &format!("{stem}-torque"))?;
+    Ok(())
+}

@@ -1,0 +1,126 @@
+//! Bad configs and command lines: one line naming the problem, exit 2.
+
+mod common;
+
+use common::*;
+
+fn sim_with(text: &str) -> (i32, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write_config(dir.path(), "bad.toml", text);
+    let o = run(&["sim", p.to_str().unwrap()]);
+    (o.status.code().unwrap(), stderr(&o))
+}
+
+fn assert_bad(text: &str, needles: &[&str]) {
+    let (code, err) = sim_with(text);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(err.contains("bad.toml"), "names the file: {err}");
+    for n in needles {
+        assert!(err.contains(n), "expected {n:?} in {err}");
+    }
+    assert!(
+        !err.contains("panicked") && !err.contains("backtrace"),
+        "{err}"
+    );
+}
+
+#[test]
+fn missing_field() {
+    assert_bad(
+        &paper_npd_text().replace("gravity_mps2 = 9.8\n", ""),
+        &["gravity_mps2"],
+    );
+}
+
+#[test]
+fn unknown_field() {
+    assert_bad(
+        &paper_npd_text().replace("[loop]", "[loop]\nspeed = 2"),
+        &["speed"],
+    );
+}
+
+#[test]
+fn wrong_type() {
+    assert_bad(
+        &paper_npd_text().replace("duration_s = 2.0", "duration_s = \"long\""),
+        &["duration_s"],
+    );
+}
+
+#[test]
+fn wrong_array_length() {
+    assert_bad(
+        &paper_npd_text().replace("ap = [90.0, 20.0]", "ap = [90.0]"),
+        &["controller.ap", "expected 2 values"],
+    );
+}
+
+#[test]
+fn non_finite_and_negative_physical_values() {
+    assert_bad(
+        &paper_npd_text().replace("lengths_m = [1.1, 0.8]", "lengths_m = [1.1, -0.8]"),
+        &["robot.lengths_m[1]", "-0.8"],
+    );
+    assert_bad(
+        &paper_npd_text().replace("masses_kg = [10.0, 3.0]", "masses_kg = [nan, 3.0]"),
+        &["robot.masses_kg[0]", "NaN"],
+    );
+    assert_bad(
+        &paper_npd_text().replace(
+            "viscous_friction = [3.0, 2.0]",
+            "viscous_friction = [3.0, -inf]",
+        ),
+        &["robot.viscous_friction[1]"],
+    );
+}
+
+#[test]
+fn rate_zero_and_duration_zero() {
+    assert_bad(
+        &paper_npd_text().replace("rate_hz = 1000.0", "rate_hz = 0"),
+        &["loop.rate_hz", "0"],
+    );
+    assert_bad(
+        &paper_npd_text().replace("duration_s = 2.0", "duration_s = 0.0"),
+        &["loop.duration_s"],
+    );
+    assert_bad(
+        &paper_npd_text().replace("integrator_substeps = 10", "integrator_substeps = 0"),
+        &["loop.integrator_substeps"],
+    );
+}
+
+#[test]
+fn unknown_controller_kind() {
+    assert_bad(
+        &paper_npd_text().replace("kind = \"npd\"", "kind = \"lqr\""),
+        &["lqr"],
+    );
+}
+
+#[test]
+fn not_toml() {
+    assert_bad("this is = = not toml [", &["line 1"]);
+}
+
+#[test]
+fn file_that_does_not_exist() {
+    let o = run(&["sim", "/nonexistent/dir/x.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(
+        err.contains("/nonexistent/dir/x.toml") && err.contains("cannot read"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_command_lines_are_clap_errors_with_status_2() {
+    for args in [&["sim"][..], &["frobnicate"], &["sim", "a.toml", "--bogus"]] {
+        let o = run(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&o).contains("error:"), "{args:?}");
+    }
+}
