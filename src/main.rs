@@ -26,6 +26,14 @@ enum Command {
     Sim(commands::sim::SimArgs),
     /// Run the paper's two configs, compare with its reported figures, draw Figs. 4-7.
     Reproduce(commands::reproduce::ReproduceArgs),
+    /// Run the loop as three processes over iceoryx2 (plant, controller, recorder).
+    Run(commands::run::RunArgs),
+    /// The plant process of a loop (what `npd run` starts; also by hand).
+    Plant(npd_ipc::args::ProcessArgs),
+    /// The controller process of a loop.
+    Controller(npd_ipc::args::ProcessArgs),
+    /// The recorder process of a loop.
+    Recorder(npd_ipc::args::ProcessArgs),
 }
 
 /// Exit status for bad input: a config or an argument the user must fix.
@@ -38,12 +46,27 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Sim(a) => commands::sim::run(a),
         Command::Reproduce(a) => commands::reproduce::run(a),
+        Command::Run(a) => match commands::run::run(a) {
+            Ok(code) => return ExitCode::from(code),
+            Err(e) => Err(e),
+        },
+        Command::Plant(a) => {
+            return npd_ipc::exit_code("plant", npd_plant::process::run(a).map(|_| ()));
+        }
+        Command::Controller(a) => {
+            return npd_ipc::exit_code("controller", npd_controller::process::run(a).map(|_| ()));
+        }
+        Command::Recorder(a) => {
+            return npd_ipc::exit_code("recorder", npd_recorder::process::run(a).map(|_| ()));
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            if e.chain().any(|c| c.is::<npd_common::ConfigError>()) {
+            if e.chain()
+                .any(|c| c.is::<npd_common::ConfigError>() || c.is::<npd_ipc::args::ArgsError>())
+            {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {
                 ExitCode::from(EXIT_FAILURE)

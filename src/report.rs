@@ -57,7 +57,7 @@ impl MetricsReport {
     /// A fixed-width table, one row per joint.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "{} controller, {} steps ({})\n{:<6}{:>14}{:>15}{:>11}{:>19}{:>14}{:>18}{:>11}\n",
+            "{} controller, {} steps ({})\n{:<6}{:>14}{:>15}{:>13}{:>19}{:>14}{:>18}{:>11}\n",
             self.controller.to_uppercase(),
             self.steps,
             self.source,
@@ -73,7 +73,7 @@ impl MetricsReport {
         for j in &self.joints {
             let m = &j.metrics;
             s += &format!(
-                "{:<6}{:>14}{:>15.3}{:>11}{:>19.3e}{:>14.4}{:>18.1}{:>11}\n",
+                "{:<6}{:>14}{:>15.3}{:>13}{:>19.3e}{:>14.4}{:>18.1}{:>11}\n",
                 j.joint,
                 opt_s(m.settling_time_s),
                 m.overshoot_pct,

@@ -147,6 +147,113 @@ pub struct RawLoop {
     pub integrator_substeps: u32,
 }
 
+/// Mode of the three-process loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// The plant keeps the period with absolute deadlines; late torques are misses.
+    #[default]
+    Realtime,
+    /// No wall clock: the plant waits for every torque; deterministic.
+    Lockstep,
+}
+
+impl Mode {
+    /// As written in configs and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// How a loop process waits for its next message, as written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RawWake {
+    /// Block on an iceoryx2 event.
+    Event,
+    /// Spin on the subscriber.
+    Spin,
+    /// Spin for `spin_us`, then block on the event.
+    SpinThenBlock,
+}
+
+/// `[runtime]`: how the three-process loop runs (all optional).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRuntime {
+    /// `realtime` (default) or `lockstep`.
+    #[serde(default)]
+    pub mode: Mode,
+    /// Wake-up mechanism of plant and controller (default `spin-then-block`).
+    #[serde(default = "default_wake")]
+    pub wake: RawWake,
+    /// Spin budget of `spin-then-block`, µs (default 50).
+    #[serde(default = "default_spin_us")]
+    pub spin_us: u64,
+    /// The torque of step k must arrive by t_k + this fraction of the period (default 0.5).
+    #[serde(default = "default_deadline_fraction")]
+    pub torque_deadline_fraction: f64,
+    /// SCHED_FIFO priority of plant and controller where permitted; 0 = do not ask (default 80).
+    #[serde(default = "default_priority")]
+    pub fifo_priority: u8,
+    /// CPU to pin the plant's loop thread to (default 1; -1 = no pinning).
+    #[serde(default = "default_plant_cpu")]
+    pub plant_cpu: i64,
+    /// CPU to pin the controller's loop thread to (default 0; -1 = no pinning).
+    #[serde(default)]
+    pub controller_cpu: i64,
+    /// mlockall where permitted (default true).
+    #[serde(default = "default_true")]
+    pub lock_memory: bool,
+    /// A peer silent this long is taken as gone, ms (default 1000).
+    #[serde(default = "default_liveness_ms")]
+    pub liveness_timeout_ms: u64,
+    /// How long processes wait for each other at start, ms (default 10000).
+    #[serde(default = "default_startup_ms")]
+    pub startup_timeout_ms: u64,
+    /// The plant rejects a torque beyond this multiple of the actuator limit (default 100).
+    #[serde(default = "default_absurd_multiple")]
+    pub absurd_torque_multiple: f64,
+}
+
+fn default_wake() -> RawWake {
+    RawWake::SpinThenBlock
+}
+fn default_spin_us() -> u64 {
+    50
+}
+fn default_deadline_fraction() -> f64 {
+    0.5
+}
+fn default_priority() -> u8 {
+    80
+}
+fn default_plant_cpu() -> i64 {
+    1
+}
+fn default_true() -> bool {
+    true
+}
+fn default_liveness_ms() -> u64 {
+    1000
+}
+fn default_startup_ms() -> u64 {
+    10_000
+}
+fn default_absurd_multiple() -> f64 {
+    // The paper's NPD gains command 16x the joint-2 limit at t = 0.
+    100.0
+}
+
+impl Default for RawRuntime {
+    fn default() -> Self {
+        toml::from_str("").expect("every runtime field has a default")
+    }
+}
+
 /// The whole file as written.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -162,6 +269,9 @@ pub struct RawConfig {
     /// `[loop]`.
     #[serde(rename = "loop")]
     pub loop_: RawLoop,
+    /// `[runtime]`, optional.
+    #[serde(default)]
+    pub runtime: RawRuntime,
 }
 
 /// Validated parameters of a point-mass two-link arm (the part of the plant
@@ -264,6 +374,56 @@ impl LoopConfig {
     }
 }
 
+/// Validated wake-up mechanism.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WakeMechanism {
+    /// Block on an iceoryx2 event for every message.
+    Event,
+    /// Spin on the subscriber (one core busy).
+    Spin,
+    /// Spin for `spin_us` µs, then block on the event.
+    SpinThenBlock {
+        /// Spin budget, µs.
+        spin_us: u64,
+    },
+}
+
+impl WakeMechanism {
+    /// As written in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            WakeMechanism::Event => "event",
+            WakeMechanism::Spin => "spin",
+            WakeMechanism::SpinThenBlock { .. } => "spin-then-block",
+        }
+    }
+}
+
+/// Validated `[runtime]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RuntimeConfig {
+    /// Loop mode.
+    pub mode: Mode,
+    /// Wake-up mechanism.
+    pub wake: WakeMechanism,
+    /// Torque deadline as a fraction of the period, in (0, 1).
+    pub torque_deadline_fraction: f64,
+    /// SCHED_FIFO priority, `None` = stay SCHED_OTHER.
+    pub fifo_priority: Option<u8>,
+    /// CPU of the plant's loop thread.
+    pub plant_cpu: Option<usize>,
+    /// CPU of the controller's loop thread.
+    pub controller_cpu: Option<usize>,
+    /// mlockall.
+    pub lock_memory: bool,
+    /// Peer silence taken as gone, ms.
+    pub liveness_timeout_ms: u64,
+    /// Start-up wait, ms.
+    pub startup_timeout_ms: u64,
+    /// Torques beyond this multiple of the limit are rejected, > 1.
+    pub absurd_torque_multiple: f64,
+}
+
 /// A validated experiment: the only form in which configs reach the core.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Config {
@@ -279,6 +439,8 @@ pub struct Config {
     pub controller: ControllerConfig,
     /// Loop timing.
     pub loop_: LoopConfig,
+    /// How the three-process loop runs.
+    pub runtime: RuntimeConfig,
 }
 
 impl Config {
@@ -295,6 +457,22 @@ impl Config {
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Config, ConfigError> {
         let raw = RawConfig::from_toml_str(text, path)?;
         raw.validate(path)
+    }
+}
+
+impl Config {
+    /// This config with the run length overridden (from `--duration`).
+    pub fn with_duration(mut self, duration_s: f64, source: &str) -> Result<Config, ConfigError> {
+        let steps = duration_s * self.loop_.rate_hz;
+        if !(duration_s.is_finite() && duration_s > 0.0 && (0.5..=1e9).contains(&steps)) {
+            return Err(ConfigError::Invalid {
+                path: PathBuf::from(source),
+                field: "duration".into(),
+                message: format!("must be positive and give 1 to 1e9 steps, got {duration_s} s"),
+            });
+        }
+        self.loop_.duration_s = duration_s;
+        Ok(self)
     }
 }
 
@@ -413,7 +591,62 @@ impl RawConfig {
                 ),
             ));
         }
+        let rt = &self.runtime;
+        let fraction = rt.torque_deadline_fraction;
+        if !(fraction > 0.0 && fraction < 1.0) {
+            return Err(v.invalid(
+                "runtime.torque_deadline_fraction",
+                format!("must be between 0 and 1 (exclusive), got {fraction}"),
+            ));
+        }
+        if rt.fifo_priority > 99 {
+            return Err(v.invalid(
+                "runtime.fifo_priority",
+                format!("must be 0 (do not ask) or 1-99, got {}", rt.fifo_priority),
+            ));
+        }
+        let cpu = |field: &str, c: i64| -> Result<Option<usize>, ConfigError> {
+            match c {
+                -1 => Ok(None),
+                c if (0..1024).contains(&c) => Ok(Some(c as usize)),
+                c => Err(v.invalid(field, format!("must be a CPU number 0-1023 or -1, got {c}"))),
+            }
+        };
+        for (field, ms) in [
+            ("runtime.liveness_timeout_ms", rt.liveness_timeout_ms),
+            ("runtime.startup_timeout_ms", rt.startup_timeout_ms),
+        ] {
+            if ms == 0 {
+                return Err(v.invalid(field, "must be at least 1 ms, got 0"));
+            }
+        }
+        let absurd = rt.absurd_torque_multiple;
+        if !(absurd.is_finite() && absurd >= 1.0) {
+            return Err(v.invalid(
+                "runtime.absurd_torque_multiple",
+                format!("must be finite and at least 1, got {absurd}"),
+            ));
+        }
+        let runtime = RuntimeConfig {
+            absurd_torque_multiple: absurd,
+            mode: rt.mode,
+            wake: match rt.wake {
+                RawWake::Event => WakeMechanism::Event,
+                RawWake::Spin => WakeMechanism::Spin,
+                RawWake::SpinThenBlock => WakeMechanism::SpinThenBlock {
+                    spin_us: rt.spin_us,
+                },
+            },
+            torque_deadline_fraction: fraction,
+            fifo_priority: (rt.fifo_priority > 0).then_some(rt.fifo_priority),
+            plant_cpu: cpu("runtime.plant_cpu", rt.plant_cpu)?,
+            controller_cpu: cpu("runtime.controller_cpu", rt.controller_cpu)?,
+            lock_memory: rt.lock_memory,
+            liveness_timeout_ms: rt.liveness_timeout_ms,
+            startup_timeout_ms: rt.startup_timeout_ms,
+        };
         Ok(Config {
+            runtime,
             robot,
             initial_q,
             initial_dq,

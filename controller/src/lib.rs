@@ -3,8 +3,11 @@
 //! Pure functions and a small [`Controller`] struct: no IPC, no clock, no
 //! I/O, no allocation. The controller process feeds it each received state;
 //! `npd sim` feeds it the simulated one, so both compute the same bits.
+//! [`laws`] is the pure core; [`process`] is the thin shell that runs it as
+//! the controller process over iceoryx2.
 #![warn(missing_docs)]
 
 pub mod laws;
+pub mod process;
 
 pub use laws::{ControlLaw, ControlOutput, Controller, NpdGains, PdGains, npd_torque, pd_torque};

@@ -2,6 +2,7 @@
 //! and output. Errors go up as `anyhow` chains; `main` maps them to exit codes.
 
 pub mod reproduce;
+pub mod run;
 pub mod sim;
 
 use std::path::Path;

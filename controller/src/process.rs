@@ -1,0 +1,241 @@
+//! The controller process: waits for each state (event-driven or spinning,
+//! per the config), computes NPD or PD with [`crate::Controller::compute`],
+//! and publishes the torque with the seq of the state it answers. After
+//! start-up nothing in [`ControllerLoop::serve`] allocates.
+
+use std::cell::Cell;
+use std::path::Path;
+use std::time::{Duration, SystemTime};
+
+use anyhow::{Context, Result, bail};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use nalgebra::Vector2;
+use npd_common::Config;
+use npd_common::config::Mode;
+use npd_ipc::args::ProcessArgs;
+use npd_ipc::latency::{Latency, Percentiles};
+use npd_ipc::rt::{self, RealtimeRequest, mono_ns};
+use npd_ipc::services::{self, LOOP_QUEUE, LoopServices, RunId};
+use npd_ipc::wake::{NoMessage, Waiter, wake_peer};
+use npd_ipc::wire::*;
+use npd_ipc::{StopSignal, quiet_iceoryx};
+use serde::{Deserialize, Serialize};
+
+use crate::Controller;
+
+/// What the controller writes to `DIR/controller-summary.json` at exit.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ControllerSummary {
+    /// States answered.
+    pub answered: u64,
+    /// States skipped because a newer one was queued.
+    pub skipped: u64,
+    /// Why it stopped: `last_step`, `plant_stopped`, `plant_silent`, `signal`.
+    pub ended_by: String,
+    /// `npd` or `pd`.
+    pub law: String,
+    /// SCHED_FIFO granted.
+    pub fifo: bool,
+    /// Refusals of the real-time setup.
+    pub realtime_refusals: Vec<String>,
+    /// Peak RSS, bytes.
+    pub peak_rss_bytes: Option<u64>,
+    /// One-way state latency (plant publish → controller receive), ns.
+    pub state_latency: Percentiles,
+    /// Control-law compute time, ns.
+    pub compute: Percentiles,
+}
+
+/// The controller's ports, built once before the loop.
+pub struct ControllerLoop {
+    controller: Controller,
+    cfg: Config,
+    torque_pub: Publisher<ipc::Service, Torque, ()>,
+    state_sub: Subscriber<ipc::Service, JointState, ()>,
+    events_sub: Subscriber<ipc::Service, Event, ()>,
+    state_ready: Listener<ipc::Service>,
+    torque_ready: Notifier<ipc::Service>,
+    plant_stopped: Cell<bool>,
+    /// One-way state latency, ns.
+    pub state_latency: Latency,
+    /// Compute time, ns.
+    pub compute: Latency,
+    /// Counters.
+    pub summary: ControllerSummary,
+}
+
+/// Outcome of one [`ControllerLoop::serve`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Served {
+    /// Answered a state.
+    Answered,
+    /// Answered the run's last state.
+    AnsweredLast,
+    /// No state by the deadline.
+    TimedOut,
+    /// Stopped by a signal or by the plant's stop event.
+    Stopped,
+}
+
+impl ControllerLoop {
+    /// Opens every port of run `run` on `node`. Fails when another process
+    /// already publishes torques for this run.
+    pub fn new(node: &Node<ipc::Service>, run: &RunId, cfg: &Config) -> Result<ControllerLoop> {
+        let s = LoopServices::open(node, run)?;
+        let torque_pub = services::publisher(&s.torque, Duration::ZERO).with_context(|| {
+            format!("another controller already publishes torques for run {run}")
+        })?;
+        let state_sub = services::subscriber(&s.state, LOOP_QUEUE)?;
+        let events_sub = services::subscriber(&s.events, 256)?;
+        let state_ready = s
+            .state_ready
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("state_ready listener: {e:?}"))?;
+        let torque_ready = s
+            .torque_ready
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("torque_ready notifier: {e:?}"))?;
+        Ok(ControllerLoop {
+            controller: Controller::from_config(cfg),
+            cfg: *cfg,
+            torque_pub,
+            state_sub,
+            events_sub,
+            state_ready,
+            torque_ready,
+            plant_stopped: Cell::new(false),
+            state_latency: Latency::new("controller_state_latency"),
+            compute: Latency::new("controller_compute"),
+            summary: ControllerSummary {
+                law: cfg.controller.law.kind().into(),
+                ..ControllerSummary::default()
+            },
+        })
+    }
+
+    /// True once the plant announced the end of the run.
+    pub fn plant_stopped(&self) -> bool {
+        while let Ok(Some(e)) = self.events_sub.receive() {
+            if e.source == SOURCE_PLANT && e.kind == EventKind::Stop as u32 {
+                self.plant_stopped.set(true);
+            }
+        }
+        self.plant_stopped.get()
+    }
+
+    /// Waits for the next state until `deadline_ns` and answers the newest one.
+    pub fn serve(&mut self, deadline_ns: u64, stop: &dyn Fn() -> bool) -> Served {
+        let waiter = Waiter::new(&self.state_sub, &self.state_ready, self.cfg.runtime.wake);
+        let stop_or_plant = || stop() || self.plant_stopped();
+        let mut state = match waiter.wait_until(deadline_ns, &stop_or_plant) {
+            Ok(s) => s,
+            Err(NoMessage::TimedOut) => return Served::TimedOut,
+            Err(NoMessage::Stopped) => return Served::Stopped,
+        };
+        // Answer the freshest state; older ones are stale.
+        let mut skipped = 0;
+        while let Some(newer) = waiter.try_take() {
+            state = newer;
+            skipped += 1;
+        }
+        let received = mono_ns();
+        self.state_latency
+            .record(received.saturating_sub(state.publish_mono_ns));
+        let c0 = mono_ns();
+        let out = self
+            .controller
+            .compute(&Vector2::from(state.q), &Vector2::from(state.dq));
+        let compute_ns = mono_ns().saturating_sub(c0);
+        self.compute.record(compute_ns);
+        self.summary.skipped += skipped;
+        let _ = self.torque_pub.send_copy(Torque {
+            seq: state.seq,
+            tau_cmd: out.tau_cmd.into(),
+            kp: out.kp.into(),
+            kd: out.kd.into(),
+            e: out.e.into(),
+            state_received_mono_ns: received,
+            publish_mono_ns: mono_ns(),
+            compute_ns,
+            skipped_states: self.summary.skipped,
+        });
+        wake_peer(&self.torque_ready, self.cfg.runtime.wake);
+        self.summary.answered += 1;
+        if state.flags & STATE_LAST != 0 {
+            Served::AnsweredLast
+        } else {
+            Served::Answered
+        }
+    }
+}
+
+/// Runs the controller process until the run ends or the plant goes silent.
+pub fn run(args: &ProcessArgs) -> Result<ControllerSummary> {
+    let (cfg, run) = args.settings()?;
+    quiet_iceoryx();
+    let stop_signal = StopSignal::install().context("installing signal handlers")?;
+    let node = services::create_node(&run, "controller")?;
+    let mut lp = ControllerLoop::new(&node, &run, &cfg)?;
+    if cfg.runtime.mode == Mode::Realtime {
+        let grant = rt::setup_realtime(&RealtimeRequest {
+            fifo_priority: cfg.runtime.fifo_priority,
+            cpu: cfg.runtime.controller_cpu,
+            lock_memory: cfg.runtime.lock_memory,
+        });
+        for r in &grant.refusals {
+            eprintln!("controller: {r}");
+        }
+        lp.summary.fifo = grant.fifo;
+        lp.summary.realtime_refusals = grant.refusals;
+    }
+    let started = SystemTime::now();
+    let stop = || stop_signal.raised();
+    let mut first = true;
+    let ended_by = loop {
+        let wait_ms = if first {
+            cfg.runtime.startup_timeout_ms
+        } else {
+            cfg.runtime.liveness_timeout_ms
+        };
+        match lp.serve(mono_ns() + wait_ms * 1_000_000, &stop) {
+            Served::Answered => first = false,
+            Served::AnsweredLast => break "last_step",
+            Served::Stopped if stop() => break "signal",
+            Served::Stopped => break "plant_stopped",
+            Served::TimedOut if first => {
+                bail!("no state from the plant of run {run} within {wait_ms} ms")
+            }
+            Served::TimedOut => break "plant_silent",
+        }
+    };
+    if ended_by == "plant_silent" {
+        eprintln!(
+            "controller: no state for {} ms: the plant is gone; stopping",
+            cfg.runtime.liveness_timeout_ms
+        );
+    }
+    lp.summary.ended_by = ended_by.into();
+    lp.summary.peak_rss_bytes = rt::peak_rss_bytes();
+    lp.summary.state_latency = lp.state_latency.percentiles();
+    lp.summary.compute = lp.compute.percentiles();
+    write_outputs(&args.out, &lp, started)?;
+    Ok(lp.summary)
+}
+
+fn write_outputs(dir: &Path, lp: &ControllerLoop, started: SystemTime) -> Result<()> {
+    let lat = dir.join("latency");
+    let length = started.elapsed().unwrap_or_default();
+    for h in [&lp.state_latency, &lp.compute] {
+        h.write_files(&lat, started, length)
+            .with_context(|| format!("writing {} histograms to {}", h.name, lat.display()))?;
+    }
+    let path = dir.join("controller-summary.json");
+    std::fs::write(&path, serde_json::to_vec_pretty(&lp.summary)?)
+        .with_context(|| format!("writing {}", path.display()))
+}

@@ -1,0 +1,73 @@
+//! Command-line arguments shared by the plant, controller and recorder
+//! processes, so `npd run` and a user at three terminals start them alike.
+
+use std::path::PathBuf;
+
+use npd_common::Config;
+use npd_common::config::Mode;
+
+use crate::services::{RunId, ServiceError};
+
+/// Arguments of every loop process.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ProcessArgs {
+    /// Experiment config (TOML), the same file for all three processes.
+    pub config: PathBuf,
+    /// Run id: processes with the same id form one loop (`npd run` makes a fresh one).
+    #[arg(long, default_value = "manual")]
+    pub run_id: String,
+    /// Override `[runtime] mode`.
+    #[arg(long, value_parser = ["realtime", "lockstep"])]
+    pub mode: Option<String>,
+    /// Override `[loop] duration_s`, seconds.
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Directory for the log, histograms and summaries.
+    #[arg(long, value_name = "DIR", default_value = "out/manual")]
+    pub out: PathBuf,
+}
+
+/// Why the arguments could not be turned into settings.
+#[derive(Debug, thiserror::Error)]
+pub enum ArgsError {
+    /// Bad config file or override.
+    #[error(transparent)]
+    Config(#[from] npd_common::ConfigError),
+    /// Bad run id.
+    #[error(transparent)]
+    Run(#[from] ServiceError),
+}
+
+impl ProcessArgs {
+    /// The validated config with the command-line overrides applied.
+    pub fn settings(&self) -> Result<(Config, RunId), ArgsError> {
+        let mut cfg = Config::load(&self.config)?;
+        if let Some(d) = self.duration {
+            cfg = cfg.with_duration(d, "--duration")?;
+        }
+        match self.mode.as_deref() {
+            Some("lockstep") => cfg.runtime.mode = Mode::Lockstep,
+            Some("realtime") => cfg.runtime.mode = Mode::Realtime,
+            _ => {}
+        }
+        Ok((cfg, RunId::new(&self.run_id)?))
+    }
+
+    /// The arguments as a command line, for spawning a process.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = vec![
+            self.config.display().to_string(),
+            "--run-id".into(),
+            self.run_id.clone(),
+            "--out".into(),
+            self.out.display().to_string(),
+        ];
+        if let Some(m) = &self.mode {
+            v.extend(["--mode".into(), m.clone()]);
+        }
+        if let Some(d) = self.duration {
+            v.extend(["--duration".into(), format!("{d}")]);
+        }
+        v
+    }
+}

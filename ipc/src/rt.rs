@@ -1,0 +1,171 @@
+//! Clocks, absolute-deadline sleep and the real-time setup of a loop thread.
+//!
+//! `sleep_until` uses `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`, so a
+//! late wake-up never shifts later deadlines (iceoryx2's `Node::wait` is a
+//! relative sleep and its WaitSet interval is millisecond-grained).
+
+/// CLOCK_MONOTONIC in ns.
+pub fn mono_ns() -> u64 {
+    clock_ns(libc::CLOCK_MONOTONIC)
+}
+
+/// CLOCK_REALTIME in ns since the UNIX epoch.
+pub fn wall_ns() -> u64 {
+    clock_ns(libc::CLOCK_REALTIME)
+}
+
+fn clock_ns(clock: libc::clockid_t) -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: ts is a valid timespec; both clocks exist on every Linux.
+    unsafe { libc::clock_gettime(clock, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (absolute). Returns
+/// early only when a signal interrupts the sleep and `interrupted()` says so.
+pub fn sleep_until(deadline_ns: u64, interrupted: impl Fn() -> bool) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+        let r = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        if r != libc::EINTR || interrupted() {
+            return;
+        }
+    }
+}
+
+/// What to ask of the OS for a time-critical thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RealtimeRequest {
+    /// SCHED_FIFO priority 1-99; `None` keeps SCHED_OTHER.
+    pub fifo_priority: Option<u8>,
+    /// Pin the thread to this CPU.
+    pub cpu: Option<usize>,
+    /// mlockall(MCL_CURRENT | MCL_FUTURE).
+    pub lock_memory: bool,
+}
+
+/// What the OS granted; refusals are reported, never fatal.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RealtimeGrant {
+    /// SCHED_FIFO in force.
+    pub fifo: bool,
+    /// Pinned to the requested CPU.
+    pub pinned: bool,
+    /// Memory locked.
+    pub memory_locked: bool,
+    /// Timer slack set to 1 ns (SCHED_OTHER threads have 50 µs by default).
+    pub timer_slack_1ns: bool,
+    /// One line per refusal, for the process to print once.
+    pub refusals: Vec<String>,
+}
+
+/// Applies `req` to the calling thread.
+pub fn setup_realtime(req: &RealtimeRequest) -> RealtimeGrant {
+    // SAFETY: prctl with PR_SET_TIMERSLACK takes an unsigned long; always permitted.
+    let slack = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) } == 0;
+    let mut g = RealtimeGrant {
+        timer_slack_1ns: slack,
+        ..RealtimeGrant::default()
+    };
+    if req.lock_memory {
+        // SAFETY: plain syscall.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+            g.memory_locked = true;
+        } else {
+            g.refusals.push(format!(
+                "mlockall refused ({}); memory may be paged",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if let Some(cpu) = req.cpu {
+        match pin_to_cpu(cpu) {
+            Ok(()) => g.pinned = true,
+            Err(e) => g
+                .refusals
+                .push(format!("pinning to CPU {cpu} refused ({e})")),
+        }
+    }
+    if let Some(p) = req.fifo_priority {
+        use thread_priority::*;
+        let r = ThreadPriorityValue::try_from(p)
+            .map_err(|e| e.to_string())
+            .and_then(|v| {
+                set_thread_priority_and_policy(
+                    thread_native_id(),
+                    ThreadPriority::Crossplatform(v),
+                    ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+                )
+                .map_err(|e| format!("{e:?}"))
+            });
+        match r {
+            Ok(()) => g.fifo = true,
+            Err(e) => g.refusals.push(format!(
+                "SCHED_FIFO priority {p} refused ({e}); running with normal priority"
+            )),
+        }
+    }
+    g
+}
+
+/// Pins the calling thread to one CPU.
+pub fn pin_to_cpu(cpu: usize) -> std::io::Result<()> {
+    // SAFETY: cpu_set_t is plain data; CPU_SET bounds-checks against CPU_SETSIZE.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_ZERO(&mut set);
+        libc::CPU_SET(cpu, &mut set);
+        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// Peak resident set size of this process (VmHWM), bytes.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sleep_until_never_wakes_early() {
+        for _ in 0..20 {
+            let deadline = mono_ns() + 200_000;
+            sleep_until(deadline, || false);
+            assert!(mono_ns() >= deadline);
+        }
+    }
+
+    #[test]
+    fn refused_realtime_is_reported_not_fatal() {
+        // CPU 100000 does not exist, so pinning must be refused on any machine.
+        let g = setup_realtime(&RealtimeRequest {
+            fifo_priority: None,
+            cpu: Some(100_000),
+            lock_memory: false,
+        });
+        assert!(!g.pinned);
+        assert_eq!(g.refusals.len(), 1, "{:?}", g.refusals);
+    }
+}

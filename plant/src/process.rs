@@ -1,0 +1,454 @@
+//! The plant process: owns the simulated arm and the clock.
+//!
+//! Each period k it publishes x_k, wakes the controller, waits for τ_k until
+//! the deadline, applies it under a zero-order hold (the same
+//! [`crate::Plant::step`] as `npd sim`) and publishes a step report. After
+//! start-up nothing in [`PlantLoop::step`] allocates.
+
+use std::path::Path;
+use std::time::{Duration, SystemTime};
+
+use anyhow::{Context, Result, bail};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use nalgebra::Vector2;
+use npd_common::Config;
+use npd_common::config::Mode;
+use npd_ipc::args::ProcessArgs;
+use npd_ipc::latency::{Latency, Percentiles};
+use npd_ipc::rt::{self, RealtimeRequest, mono_ns, wall_ns};
+use npd_ipc::services::{self, LOOP_QUEUE, LoopServices, RunId};
+use npd_ipc::wake::{NoMessage, Waiter, wake_peer};
+use npd_ipc::wire::*;
+use npd_ipc::{StopSignal, quiet_iceoryx};
+use serde::{Deserialize, Serialize};
+
+use crate::Plant;
+
+/// What the plant writes to `DIR/plant-summary.json` at exit.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct PlantSummary {
+    /// Steps stepped.
+    pub steps_run: u64,
+    /// Steps the run was configured for.
+    pub steps_planned: u64,
+    /// Torques that missed their deadline.
+    pub deadline_misses: u64,
+    /// Torques rejected as non-finite, absurd or of the wrong seq.
+    pub torques_rejected: u64,
+    /// Messages the recorder's queue could not take.
+    pub recorder_drops: u64,
+    /// Signal that stopped the run early, if any.
+    pub interrupted_by: Option<i32>,
+    /// Step at which the state became non-finite, if it did.
+    pub non_finite_at: Option<u64>,
+    /// `realtime` or `lockstep`.
+    pub mode: String,
+    /// Wake-up mechanism.
+    pub wake: String,
+    /// SCHED_FIFO granted.
+    pub fifo: bool,
+    /// Refusals of the real-time setup.
+    pub realtime_refusals: Vec<String>,
+    /// Peak RSS, bytes.
+    pub peak_rss_bytes: Option<u64>,
+    /// Wall time of the loop, s.
+    pub loop_seconds: f64,
+    /// Wake-up lateness (actual − scheduled), ns.
+    pub wake_late: Percentiles,
+    /// State publication → torque reception, ns.
+    pub round_trip: Percentiles,
+    /// Physics step, ns.
+    pub physics: Percentiles,
+}
+
+/// The plant's ports and state, built once before the loop.
+pub struct PlantLoop {
+    plant: Plant,
+    cfg: Config,
+    state_pub: Publisher<ipc::Service, JointState, ()>,
+    step_pub: Publisher<ipc::Service, StepReport, ()>,
+    event_pub: Publisher<ipc::Service, Event, ()>,
+    torque_sub: Subscriber<ipc::Service, Torque, ()>,
+    state_ready: Notifier<ipc::Service>,
+    torque_ready: Listener<ipc::Service>,
+    services: LoopServices,
+    held: Torque,
+    held_valid: bool,
+    /// Histograms.
+    pub wake_late: Latency,
+    /// Histograms.
+    pub round_trip: Latency,
+    /// Histograms.
+    pub physics: Latency,
+    /// Counters.
+    pub summary: PlantSummary,
+}
+
+/// How a step ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepEnd {
+    /// Go on.
+    Continue,
+    /// A signal asked to stop before this step's state went out.
+    Stopped,
+    /// The state went non-finite.
+    NonFinite,
+}
+
+impl PlantLoop {
+    /// Opens every port of run `run` on `node`.
+    pub fn new(node: &Node<ipc::Service>, run: &RunId, cfg: &Config) -> Result<PlantLoop> {
+        let services = LoopServices::open(node, run)?;
+        let patience = match cfg.runtime.mode {
+            // In lockstep the plant may wait for a slow recorder; in real time never.
+            Mode::Lockstep => Duration::from_millis(cfg.runtime.liveness_timeout_ms),
+            Mode::Realtime => Duration::ZERO,
+        };
+        let state_pub = services::publisher(&services.state, patience)
+            .context("another plant already runs with this run id")?;
+        let step_pub = services::publisher(&services.step, patience)?;
+        let event_pub = services::publisher(&services.events, patience)?;
+        let torque_sub = services::subscriber(&services.torque, LOOP_QUEUE)?;
+        let state_ready = services
+            .state_ready
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("state_ready notifier: {e:?}"))?;
+        let torque_ready = services
+            .torque_ready
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("torque_ready listener: {e:?}"))?;
+        Ok(PlantLoop {
+            plant: Plant::from_config(cfg),
+            cfg: *cfg,
+            state_pub,
+            step_pub,
+            event_pub,
+            torque_sub,
+            state_ready,
+            torque_ready,
+            services,
+            held: Torque {
+                seq: u64::MAX,
+                ..Torque::default()
+            },
+            held_valid: false,
+            wake_late: Latency::new("plant_wake_late"),
+            round_trip: Latency::new("plant_round_trip"),
+            physics: Latency::new("plant_physics"),
+            summary: PlantSummary {
+                steps_planned: cfg.loop_.steps(),
+                mode: cfg.runtime.mode.name().into(),
+                wake: cfg.runtime.wake.name().into(),
+                ..PlantSummary::default()
+            },
+        })
+    }
+
+    /// True once the controller and the recorder are connected.
+    pub fn peers_connected(&self, need_recorder: bool) -> bool {
+        let subs = services::subscribers_of(&self.services.state);
+        let controller = services::publishers_of(&self.services.torque) >= 1;
+        let recorder = services::subscribers_of(&self.services.step) >= 1;
+        let wanted_state_subscribers = if need_recorder { 2 } else { 1 };
+        controller && subs >= wanted_state_subscribers && (recorder || !need_recorder)
+    }
+
+    /// Publishes an event (outside the hot path, or on rare paths only).
+    pub fn event(&self, kind: EventKind, seq: u64, a: i64, b: i64) {
+        let _ = self.event_pub.send_copy(Event {
+            kind: kind as u32,
+            source: SOURCE_PLANT,
+            seq,
+            wall_ns: wall_ns(),
+            a,
+            b,
+        });
+    }
+
+    fn expected_state_subscribers(&self) -> usize {
+        services::subscribers_of(&self.services.state)
+    }
+
+    /// Runs step k: publish x_k, wait for τ_k until `torque_deadline_ns`,
+    /// apply, step the physics, report. `scheduled_ns` is the step's planned
+    /// start (the wake-up lateness was measured by the caller).
+    pub fn step(
+        &mut self,
+        k: u64,
+        last: bool,
+        wake_late_ns: i64,
+        torque_deadline_ns: u64,
+        stop: &dyn Fn() -> bool,
+    ) -> StepEnd {
+        let q = self.plant.q();
+        let dq = self.plant.dq();
+        let publish_mono_ns = mono_ns();
+        let publish_wall_ns = wall_ns();
+        let mut flags = 0;
+        let subscribers = self.expected_state_subscribers();
+        let sent = self.state_pub.send_copy(JointState {
+            seq: k,
+            t: self.cfg.loop_.time_of_step(k),
+            q: q.into(),
+            dq: dq.into(),
+            publish_mono_ns,
+            publish_wall_ns,
+            flags: if last { STATE_LAST } else { 0 },
+            _pad: 0,
+        });
+        if sent.map_or(true, |n| n < subscribers) {
+            flags |= STEP_RECORDER_DROP;
+        }
+        wake_peer(&self.state_ready, self.cfg.runtime.wake);
+
+        // Wait for the answer to x_k; stale answers to earlier states are dropped.
+        let waiter = Waiter::new(&self.torque_sub, &self.torque_ready, self.cfg.runtime.wake);
+        let mut answer = None;
+        let mut stopped = false;
+        loop {
+            match waiter.wait_until(torque_deadline_ns, stop) {
+                Ok(t) if t.seq == k => {
+                    answer = Some((t, mono_ns()));
+                    break;
+                }
+                Ok(t) if t.seq < k => continue,
+                Ok(_) => {
+                    // A seq from the future is not an answer to anything we sent.
+                    self.summary.torques_rejected += 1;
+                    flags |= STEP_TORQUE_REJECTED;
+                    continue;
+                }
+                Err(NoMessage::TimedOut) => break,
+                Err(NoMessage::Stopped) => {
+                    stopped = true;
+                    break;
+                }
+            }
+        }
+
+        let mut round_trip_ns = 0;
+        match answer {
+            Some((t, received)) => {
+                round_trip_ns = received.saturating_sub(publish_mono_ns);
+                self.round_trip.record(round_trip_ns);
+                match self.check_torque(&t) {
+                    Ok(()) => {
+                        self.held = t;
+                        self.held_valid = true;
+                    }
+                    Err(reason) => {
+                        self.summary.torques_rejected += 1;
+                        flags |= STEP_TORQUE_REJECTED;
+                        self.event(EventKind::TorqueRejected, k, k as i64, reason);
+                    }
+                }
+            }
+            None => {
+                self.summary.deadline_misses += 1;
+                flags |= STEP_DEADLINE_MISS;
+                if !stopped {
+                    self.event(EventKind::DeadlineMiss, k, k as i64, 0);
+                }
+            }
+        }
+
+        let tau_cmd = if self.held_valid {
+            Vector2::from(self.held.tau_cmd)
+        } else {
+            Vector2::zeros()
+        };
+        let p0 = mono_ns();
+        let outcome = self.plant.step(&tau_cmd);
+        let physics_ns = mono_ns().saturating_sub(p0);
+        self.physics.record(physics_ns);
+        for (j, s) in outcome.saturated.iter().enumerate() {
+            if *s {
+                flags |= 1 << (STEP_SATURATED_SHIFT + j as u32);
+            }
+        }
+        if last {
+            flags |= STEP_LAST;
+        }
+        if flags & STEP_RECORDER_DROP != 0 {
+            self.summary.recorder_drops += 1;
+        }
+        self.summary.steps_run += 1;
+        let report = StepReport {
+            seq: k,
+            tau_cmd: tau_cmd.into(),
+            tau: outcome.tau_applied.into(),
+            command_seq: if self.held_valid {
+                self.held.seq
+            } else {
+                u64::MAX
+            },
+            wake_late_ns,
+            round_trip_ns,
+            physics_ns,
+            compute_ns: self.held.compute_ns,
+            state_latency_ns: self
+                .held
+                .state_received_mono_ns
+                .saturating_sub(publish_mono_ns),
+            misses_total: self.summary.deadline_misses,
+            step_wall_ns: publish_wall_ns,
+            flags,
+            _pad: 0,
+        };
+        if self.step_pub.send_copy(report).map_or(true, |n| n == 0) {
+            self.summary.recorder_drops += 1;
+        }
+        if !self.plant.state_is_finite() {
+            self.summary.non_finite_at = Some(k + 1);
+            self.event(EventKind::StateNonFinite, k + 1, (k + 1) as i64, 0);
+            return StepEnd::NonFinite;
+        }
+        if stopped {
+            return StepEnd::Stopped;
+        }
+        StepEnd::Continue
+    }
+
+    /// The plant trusts nothing it receives.
+    fn check_torque(&self, t: &Torque) -> Result<(), i64> {
+        let limits = self.plant.model().torque_limits;
+        for j in 0..JOINTS {
+            let x = t.tau_cmd[j];
+            if !x.is_finite() {
+                return Err(1);
+            }
+            if x.abs() > self.cfg.runtime.absurd_torque_multiple * limits[j] {
+                return Err(2);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Runs the plant process to the end of the run.
+pub fn run(args: &ProcessArgs) -> Result<PlantSummary> {
+    let (cfg, run) = args.settings()?;
+    quiet_iceoryx();
+    let stop_signal = StopSignal::install().context("installing signal handlers")?;
+    let node = services::create_node(&run, "plant")?;
+    let mut lp = PlantLoop::new(&node, &run, &cfg)?;
+
+    let startup = mono_ns() + cfg.runtime.startup_timeout_ms * 1_000_000;
+    while !lp.peers_connected(true) {
+        if stop_signal.raised() {
+            return Ok(lp.summary);
+        }
+        if mono_ns() > startup {
+            bail!(
+                "the controller and the recorder of run {run} did not connect within {} ms",
+                cfg.runtime.startup_timeout_ms
+            );
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+
+    let realtime = cfg.runtime.mode == Mode::Realtime;
+    if realtime {
+        let grant = rt::setup_realtime(&RealtimeRequest {
+            fifo_priority: cfg.runtime.fifo_priority,
+            cpu: cfg.runtime.plant_cpu,
+            lock_memory: cfg.runtime.lock_memory,
+        });
+        for r in &grant.refusals {
+            eprintln!("plant: {r}");
+        }
+        if !grant.refusals.is_empty() {
+            lp.event(EventKind::RealtimeRefused, 0, 1, 0);
+        }
+        lp.summary.fifo = grant.fifo;
+        lp.summary.realtime_refusals = grant.refusals;
+    }
+
+    let steps = cfg.loop_.steps();
+    lp.event(EventKind::Start, 0, steps as i64, i64::from(!realtime));
+    let rate = cfg.loop_.rate_hz;
+    let deadline_offset = (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64;
+    let liveness_ns = cfg.runtime.liveness_timeout_ms * 1_000_000;
+    // First period starts 2 ms from now, leaving the peers time to block.
+    let t0 = mono_ns() + 2_000_000;
+    let started = SystemTime::now();
+    let stop = || stop_signal.raised();
+    let mut controller_gone = false;
+
+    for k in 0..steps {
+        let (wake_late, torque_deadline) = if realtime {
+            let scheduled = t0 + (k as f64 * 1e9 / rate) as u64;
+            rt::sleep_until(scheduled, stop);
+            let late = mono_ns().saturating_sub(scheduled);
+            lp.wake_late.record(late);
+            (late as i64, scheduled + deadline_offset)
+        } else {
+            (0, mono_ns() + liveness_ns)
+        };
+        if stop() {
+            break;
+        }
+        let misses_before = lp.summary.deadline_misses;
+        match lp.step(k, k + 1 == steps, wake_late, torque_deadline, &stop) {
+            StepEnd::Continue => {}
+            StepEnd::Stopped | StepEnd::NonFinite => break,
+        }
+        if !realtime && lp.summary.deadline_misses > misses_before {
+            // Lockstep waited a whole liveness timeout: the controller is gone.
+            controller_gone = true;
+            break;
+        }
+    }
+    lp.summary.interrupted_by = stop_signal.signal();
+    if let Some(sig) = lp.summary.interrupted_by {
+        lp.event(
+            EventKind::Interrupted,
+            lp.summary.steps_run,
+            i64::from(sig),
+            0,
+        );
+    }
+    lp.summary.loop_seconds = (mono_ns().saturating_sub(t0)) as f64 / 1e9;
+    lp.summary.peak_rss_bytes = rt::peak_rss_bytes();
+    lp.summary.wake_late = lp.wake_late.percentiles();
+    lp.summary.round_trip = lp.round_trip.percentiles();
+    lp.summary.physics = lp.physics.percentiles();
+    write_outputs(&args.out, &lp, started)?;
+    lp.event(
+        EventKind::Stop,
+        lp.summary.steps_run,
+        lp.summary.steps_run as i64,
+        lp.summary.deadline_misses as i64,
+    );
+    if controller_gone {
+        bail!(
+            "lockstep: the controller did not answer step {} within {} ms",
+            lp.summary.steps_run.saturating_sub(1),
+            cfg.runtime.liveness_timeout_ms
+        );
+    }
+    if let Some(k) = lp.summary.non_finite_at {
+        bail!(
+            "the state became non-finite at step {k}: the closed loop is unstable with these gains at this rate"
+        );
+    }
+    Ok(lp.summary)
+}
+
+fn write_outputs(dir: &Path, lp: &PlantLoop, started: SystemTime) -> Result<()> {
+    let lat = dir.join("latency");
+    let length = Duration::from_secs_f64(lp.summary.loop_seconds.max(0.0));
+    for h in [&lp.wake_late, &lp.round_trip, &lp.physics] {
+        h.write_files(&lat, started, length)
+            .with_context(|| format!("writing {} histograms to {}", h.name, lat.display()))?;
+    }
+    let path = dir.join("plant-summary.json");
+    std::fs::write(&path, serde_json::to_vec_pretty(&lp.summary)?)
+        .with_context(|| format!("writing {}", path.display()))
+}

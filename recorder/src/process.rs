@@ -1,0 +1,400 @@
+//! The recorder process: subscribes to states, torques, step reports and
+//! events, and writes every step into the MCAP log.
+//!
+//! It checks sequence numbers and reports every gap as an `/events` record,
+//! on stderr and in its summary: a gap is an error, never a silent loss.
+//! Its queues hold [`RECORDER_QUEUE`] messages (4 s at 1 kHz); the log is
+//! flushed (a chunk ended) at least once a second, so a crash loses at most
+//! the last second.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+use anyhow::{Context, Result, bail};
+use npd_ipc::args::ProcessArgs;
+use npd_ipc::latency::{Latency, Percentiles};
+use npd_ipc::rt::{self, mono_ns, wall_ns};
+use npd_ipc::services::{self, LoopServices, RECORDER_QUEUE};
+use npd_ipc::wire::{
+    self, EventKind, STEP_DEADLINE_MISS, STEP_LAST, STEP_TORQUE_REJECTED, StepReport, Torque,
+};
+use npd_ipc::{StopSignal, quiet_iceoryx};
+use serde::{Deserialize, Serialize};
+
+use crate::log::{EventRecord, McapLog, StateRecord, TimingRecord, TorqueRecord};
+
+/// A run of missing sequence numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Gap {
+    /// Topic.
+    pub topic: &'static str,
+    /// First missing seq.
+    pub first: u64,
+    /// How many.
+    pub count: u64,
+}
+
+/// What the recorder writes to `DIR/recorder-summary.json` at exit.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct RecorderSummary {
+    /// The log.
+    pub path: PathBuf,
+    /// `/joint_state` messages written.
+    pub states: u64,
+    /// `/torque` messages written.
+    pub torques: u64,
+    /// `/timing` messages written.
+    pub timings: u64,
+    /// `/events` messages written.
+    pub events: u64,
+    /// Steps whose torque missed the deadline (from the step reports).
+    pub deadline_misses: u64,
+    /// Missing sequence numbers.
+    pub gaps: Vec<GapOwned>,
+    /// Why it stopped: `complete`, `plant_silent`, `signal`.
+    pub ended_by: String,
+    /// Attachments written (histograms).
+    pub attachments: Vec<String>,
+    /// Peak RSS, bytes.
+    pub peak_rss_bytes: Option<u64>,
+    /// Lag from state publication to its write into the log, ns.
+    pub lag: Percentiles,
+}
+
+/// [`Gap`] with an owned topic, for JSON.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GapOwned {
+    /// Topic.
+    pub topic: String,
+    /// First missing seq.
+    pub first: u64,
+    /// How many.
+    pub count: u64,
+}
+
+struct SeqCheck {
+    topic: &'static str,
+    next: u64,
+}
+
+impl SeqCheck {
+    fn see(&mut self, seq: u64) -> Option<Gap> {
+        let gap = (seq > self.next).then(|| Gap {
+            topic: self.topic,
+            first: self.next,
+            count: seq - self.next,
+        });
+        self.next = self.next.max(seq + 1);
+        gap
+    }
+}
+
+/// Runs the recorder process until the run ends.
+pub fn run(args: &ProcessArgs) -> Result<RecorderSummary> {
+    let (cfg, run) = args.settings()?;
+    quiet_iceoryx();
+    let stop_signal = StopSignal::install().context("installing signal handlers")?;
+    let node = services::create_node(&run, "recorder")?;
+    let s = LoopServices::open(&node, &run)?;
+    let state_sub = services::subscriber(&s.state, RECORDER_QUEUE)?;
+    let torque_sub = services::subscriber(&s.torque, RECORDER_QUEUE)?;
+    let step_sub = services::subscriber(&s.step, RECORDER_QUEUE)?;
+    let events_sub = services::subscriber(&s.events, RECORDER_QUEUE)?;
+
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating output directory {}", args.out.display()))?;
+    let path = args.out.join("run.mcap");
+    let mut log = McapLog::create(&path)?;
+    let config_text = std::fs::read_to_string(&args.config)
+        .with_context(|| format!("reading {}", args.config.display()))?;
+    log.metadata(BTreeMap::from([
+        ("config".into(), config_text),
+        ("config_path".into(), args.config.display().to_string()),
+        ("mode".into(), cfg.runtime.mode.name().into()),
+        ("wake".into(), cfg.runtime.wake.name().into()),
+        ("duration_s".into(), format!("{}", cfg.loop_.duration_s)),
+        ("rate_hz".into(), format!("{}", cfg.loop_.rate_hz)),
+        ("steps".into(), cfg.loop_.steps().to_string()),
+        ("controller".into(), cfg.controller.law.kind().into()),
+        ("run_id".into(), run.to_string()),
+        ("host".into(), hostname()),
+        ("program".into(), "npd-rt".into()),
+        ("version".into(), env!("CARGO_PKG_VERSION").into()),
+    ]))?;
+
+    let mut summary = RecorderSummary {
+        path: path.clone(),
+        ..RecorderSummary::default()
+    };
+    let mut lag = Latency::new("recorder_lag");
+    let mut state_seq = SeqCheck {
+        topic: crate::log::TOPIC_STATE,
+        next: 0,
+    };
+    let mut step_seq = SeqCheck {
+        topic: crate::log::TOPIC_TIMING,
+        next: 0,
+    };
+    let mut torques: BTreeMap<u64, Torque> = BTreeMap::new();
+    let mut pending: VecDeque<(StepReport, u64)> = VecDeque::new();
+    let started = SystemTime::now();
+    let start_mono = mono_ns();
+    let mut last_message = None::<u64>;
+    let mut last_flush = mono_ns();
+    let mut stop_seen = false;
+    let mut signal_at = None::<u64>;
+    let liveness = cfg.runtime.liveness_timeout_ms * 1_000_000;
+
+    let ended_by = loop {
+        let stop_was_seen = stop_seen;
+        let mut got = false;
+        while let Ok(Some(m)) = state_sub.receive() {
+            let m = *m.payload();
+            got = true;
+            if let Some(g) = state_seq.see(m.seq) {
+                report_gap(&mut log, &mut summary, g)?;
+            }
+            log.state(
+                m.publish_wall_ns,
+                &StateRecord {
+                    seq: m.seq,
+                    t: m.t,
+                    q: m.q,
+                    dq: m.dq,
+                },
+            )?;
+            summary.states += 1;
+            lag.record(mono_ns().saturating_sub(m.publish_mono_ns));
+        }
+        while let Ok(Some(m)) = torque_sub.receive() {
+            got = true;
+            torques.insert(m.seq, *m.payload());
+        }
+        while let Ok(Some(m)) = step_sub.receive() {
+            got = true;
+            pending.push_back((*m.payload(), mono_ns()));
+        }
+        // Write each step once its torque message is here (it always is,
+        // unless the controller never sent it: then after 50 ms without).
+        while let Some((r, seen)) = pending.front().copied() {
+            let applied = (r.command_seq != u64::MAX).then_some(r.command_seq);
+            let t = match applied {
+                Some(c) => {
+                    if !torques.contains_key(&c) {
+                        while let Ok(Some(m)) = torque_sub.receive() {
+                            torques.insert(m.seq, *m.payload());
+                        }
+                    }
+                    match torques.get(&c) {
+                        Some(t) => Some(*t),
+                        None if mono_ns() < seen + 50_000_000 => break,
+                        None => None,
+                    }
+                }
+                None => None,
+            };
+            pending.pop_front();
+            if let Some(g) = step_seq.see(r.seq) {
+                report_gap(&mut log, &mut summary, g)?;
+            }
+            log.torque(
+                r.step_wall_ns,
+                &TorqueRecord {
+                    seq: r.seq,
+                    tau_cmd: r.tau_cmd,
+                    tau: r.tau,
+                    kp: t.map(|t| t.kp),
+                    kd: t.map(|t| t.kd),
+                    e: t.map(|t| t.e),
+                    command_seq: applied,
+                },
+            )?;
+            let miss = r.flags & STEP_DEADLINE_MISS != 0;
+            log.timing(
+                r.step_wall_ns,
+                &TimingRecord {
+                    seq: r.seq,
+                    wake_late_ns: r.wake_late_ns,
+                    round_trip_ns: r.round_trip_ns,
+                    compute_ns: r.compute_ns,
+                    physics_ns: r.physics_ns,
+                    state_latency_ns: r.state_latency_ns,
+                    deadline_miss: miss,
+                    torque_rejected: r.flags & STEP_TORQUE_REJECTED != 0,
+                },
+            )?;
+            summary.torques += 1;
+            summary.timings += 1;
+            summary.deadline_misses += u64::from(miss);
+            if r.flags & STEP_LAST != 0 {
+                // The last step: nothing older can still come.
+                torques.clear();
+            }
+            if let Some(c) = applied {
+                // Keep a few older torques for steps that held one.
+                let keep = torques.split_off(&c.saturating_sub(64));
+                torques = keep;
+            }
+        }
+        while let Ok(Some(m)) = events_sub.receive() {
+            let e = *m.payload();
+            got = true;
+            if e.source == wire::SOURCE_PLANT && e.kind == EventKind::Stop as u32 {
+                stop_seen = true;
+            }
+            write_event(&mut log, &mut summary, &e)?;
+        }
+
+        let now = mono_ns();
+        if got {
+            last_message = Some(now);
+        }
+        if now - last_flush >= 1_000_000_000 {
+            log.flush()?;
+            last_flush = now;
+        }
+        // One full pass after the plant's stop event, so nothing published
+        // before it is left behind.
+        if stop_was_seen && pending.is_empty() {
+            break "complete";
+        }
+        if stop_signal.raised() {
+            let at = *signal_at.get_or_insert(now);
+            if now - at > 2_000_000_000 {
+                break "signal";
+            }
+        }
+        match last_message {
+            Some(t) if now - t > liveness => {
+                eprintln!(
+                    "recorder: nothing from the plant for {} ms: it is gone; finishing the log",
+                    cfg.runtime.liveness_timeout_ms
+                );
+                break "plant_silent";
+            }
+            None if now - start_mono > cfg.runtime.startup_timeout_ms * 1_000_000 => {
+                if stop_signal.raised() {
+                    break "signal";
+                }
+                log.finish()?;
+                bail!(
+                    "no message from the plant of run {run} within {} ms",
+                    cfg.runtime.startup_timeout_ms
+                );
+            }
+            _ => {}
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    // Unanswered steps still pending are written without their torque message.
+    summary.ended_by = ended_by.into();
+
+    // The plant and the controller write their histograms as they exit;
+    // attach what is there (waiting briefly for the controller's).
+    if ended_by == "complete" {
+        let deadline = mono_ns() + 2_000_000_000;
+        while !args.out.join("controller-summary.json").exists() && mono_ns() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    summary.lag = lag.percentiles();
+    let lat = args.out.join("latency");
+    lag.write_files(&lat, started, started.elapsed().unwrap_or_default())
+        .with_context(|| format!("writing recorder histograms to {}", lat.display()))?;
+    summary.attachments = attach_histograms(&mut log, &lat)?;
+    summary.peak_rss_bytes = rt::peak_rss_bytes();
+    log.finish()?;
+    let spath = args.out.join("recorder-summary.json");
+    std::fs::write(&spath, serde_json::to_vec_pretty(&summary)?)
+        .with_context(|| format!("writing {}", spath.display()))?;
+    if !summary.gaps.is_empty() {
+        bail!(
+            "the log misses messages: {}",
+            summary
+                .gaps
+                .iter()
+                .map(|g| format!("{} seq {}..{}", g.topic, g.first, g.first + g.count - 1))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    Ok(summary)
+}
+
+fn report_gap(log: &mut McapLog, summary: &mut RecorderSummary, g: Gap) -> Result<()> {
+    eprintln!(
+        "recorder: error: {} missed {} message(s) from seq {}",
+        g.topic, g.count, g.first
+    );
+    let e = wire::Event {
+        kind: EventKind::RecorderGap as u32,
+        source: wire::SOURCE_RECORDER,
+        seq: g.first,
+        wall_ns: wall_ns(),
+        a: g.first as i64,
+        b: g.count as i64,
+    };
+    write_event(log, summary, &e)?;
+    summary.gaps.push(GapOwned {
+        topic: g.topic.into(),
+        first: g.first,
+        count: g.count,
+    });
+    Ok(())
+}
+
+fn write_event(log: &mut McapLog, summary: &mut RecorderSummary, e: &wire::Event) -> Result<()> {
+    let kind = EventKind::from_code(e.kind).map_or("unknown", EventKind::name);
+    let source = match e.source {
+        wire::SOURCE_PLANT => "plant",
+        wire::SOURCE_CONTROLLER => "controller",
+        wire::SOURCE_RECORDER => "recorder",
+        _ => "unknown",
+    };
+    log.event(
+        e.wall_ns,
+        &EventRecord {
+            seq: e.seq,
+            kind: kind.into(),
+            source: source.into(),
+            message: e.message(),
+        },
+    )?;
+    summary.events += 1;
+    Ok(())
+}
+
+fn attach_histograms(log: &mut McapLog, dir: &Path) -> Result<Vec<String>> {
+    let mut names = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(names);
+    };
+    let mut files: Vec<PathBuf> = entries.flatten().map(|e| e.path()).collect();
+    files.sort();
+    for f in files {
+        let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if ext != "hgrm" && ext != "hlog" {
+            continue;
+        }
+        let data = std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?;
+        let name = format!(
+            "latency/{}",
+            f.file_name().unwrap_or_default().to_string_lossy()
+        );
+        log.attach(&name, "text/plain", &data, wall_ns())?;
+        names.push(name);
+    }
+    Ok(names)
+}
+
+fn hostname() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: buf is writable for its length; gethostname NUL-terminates or truncates.
+    let r = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
+    if r != 0 {
+        return "unknown".into();
+    }
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    String::from_utf8_lossy(&buf[..end]).into_owned()
+}

@@ -1,0 +1,338 @@
+//! `npd run CONFIG [--mode realtime|lockstep] [--duration S] [--out DIR] [--json]`:
+//! the three-process loop, launched from one config.
+//!
+//! Starts recorder, controller and plant as separate processes of this
+//! binary (`npd recorder|controller|plant`, the same code as the standalone
+//! `recorder`, `controller` and `plant` binaries), waits for them, removes
+//! the run's shared-memory files, and summarises from what was recorded.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use npd_controller::process::ControllerSummary;
+use npd_ipc::StopSignal;
+use npd_ipc::args::ProcessArgs;
+use npd_ipc::latency::{Percentiles, read_hlog};
+use npd_ipc::services::{self, RunId};
+use npd_plant::process::PlantSummary;
+use npd_recorder::process::RecorderSummary;
+use serde::Serialize;
+
+use crate::report::MetricsReport;
+
+/// Arguments of `npd run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Experiment config (TOML), e.g. configs/paper-npd.toml.
+    pub config: PathBuf,
+    /// Loop mode (default: `[runtime] mode` of the config, else realtime).
+    #[arg(long, value_parser = ["realtime", "lockstep"])]
+    pub mode: Option<String>,
+    /// Run length in seconds (default: `[loop] duration_s`).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Directory for run.mcap, histograms and summaries.
+    #[arg(long, value_name = "DIR", default_value = "out/run")]
+    pub out: PathBuf,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Exit status of a run stopped by SIGINT or SIGTERM.
+pub const EXIT_INTERRUPTED: u8 = 130;
+
+/// One latency line of the summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct LatencyLine {
+    /// Histogram name.
+    pub name: String,
+    /// Its percentiles, ns.
+    #[serde(flatten)]
+    pub p: Percentiles,
+}
+
+/// The summary `npd run` prints.
+#[derive(Debug, Serialize)]
+pub struct RunSummary {
+    /// The run id (iceoryx2 namespace).
+    pub run_id: String,
+    /// `realtime` or `lockstep`.
+    pub mode: String,
+    /// The log.
+    pub mcap: PathBuf,
+    /// Steps stepped by the plant.
+    pub steps_run: u64,
+    /// Steps planned.
+    pub steps_planned: u64,
+    /// Deadline misses.
+    pub deadline_misses: u64,
+    /// Torques rejected by the plant.
+    pub torques_rejected: u64,
+    /// Steps in the log (`/joint_state` messages).
+    pub recorded_steps: u64,
+    /// Missing seqs in the log.
+    pub recorder_gaps: u64,
+    /// Stopped by a signal.
+    pub interrupted: bool,
+    /// Lockstep steps per second (wall time of the plant's loop).
+    pub steps_per_second: f64,
+    /// Peak RSS per process, bytes.
+    pub peak_rss_bytes: std::collections::BTreeMap<String, u64>,
+    /// SCHED_FIFO granted (plant, controller).
+    pub fifo: [bool; 2],
+    /// Step metrics from the recorded trajectory.
+    pub metrics: MetricsReport,
+    /// Latency percentiles, ns.
+    pub latency: Vec<LatencyLine>,
+    /// Exit status of plant, controller, recorder.
+    pub process_status: [Option<i32>; 3],
+}
+
+fn spawn(role: &str, pargs: &ProcessArgs) -> Result<Child> {
+    let exe = std::env::current_exe().context("locating the npd binary")?;
+    Command::new(exe)
+        .arg(role)
+        .args(pargs.to_args())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .with_context(|| format!("starting the {role} process"))
+}
+
+fn signal_child(c: &Child, sig: i32) {
+    // SAFETY: plain kill(2) on our own child's pid.
+    unsafe { libc::kill(c.id() as libc::pid_t, sig) };
+}
+
+fn wait_with_timeout(c: &mut Child, timeout: Duration) -> Result<ExitStatus> {
+    let end = Instant::now() + timeout;
+    loop {
+        if let Some(s) = c.try_wait()? {
+            return Ok(s);
+        }
+        if Instant::now() > end {
+            let _ = c.kill();
+            return Ok(c.wait()?);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Runs `npd run`; returns the exit status to use.
+pub fn run(args: &RunArgs) -> Result<u8> {
+    let run_id = RunId::unique();
+    let pargs = ProcessArgs {
+        config: args.config.clone(),
+        run_id: run_id.to_string(),
+        mode: args.mode.clone(),
+        duration: args.duration,
+        out: args.out.clone(),
+    };
+    // Bad input is reported here, before any process starts.
+    let (cfg, _) = pargs.settings()?;
+    super::create_dir(&args.out)?;
+    for f in [
+        "run.mcap",
+        "plant-summary.json",
+        "controller-summary.json",
+        "recorder-summary.json",
+    ] {
+        let _ = std::fs::remove_file(args.out.join(f));
+    }
+    let cleaned = services::remove_stale_runs();
+    if !cleaned.is_empty() && !args.json {
+        eprintln!(
+            "npd run: removed the shared memory of {} crashed earlier run(s)",
+            cleaned.len()
+        );
+    }
+    let stop = StopSignal::install().context("installing signal handlers")?;
+
+    let mut recorder = spawn("recorder", &pargs)?;
+    let mut controller = spawn("controller", &pargs)?;
+    let mut plant = spawn("plant", &pargs)?;
+    let mut forwarded = false;
+    let plant_status = loop {
+        if let Some(s) = plant.try_wait()? {
+            break s;
+        }
+        if let Some(sig) = stop.signal()
+            && !forwarded
+        {
+            // The terminal's Ctrl-C reaches all three already; a signal sent
+            // to npd alone is passed on, the plant first so it ends the run.
+            signal_child(&plant, sig);
+            signal_child(&controller, sig);
+            signal_child(&recorder, sig);
+            forwarded = true;
+        }
+        let early = controller.try_wait()?.is_some_and(|s| !s.success())
+            || recorder.try_wait()?.is_some_and(|s| !s.success());
+        if early && !forwarded {
+            signal_child(&plant, libc::SIGINT);
+            forwarded = true;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let controller_status = wait_with_timeout(&mut controller, Duration::from_secs(5))?;
+    let recorder_status = wait_with_timeout(&mut recorder, Duration::from_secs(10))?;
+    services::remove_run_files(&run_id).context("removing the run's shared-memory files")?;
+
+    let summary = summarise(
+        args,
+        &cfg,
+        &run_id,
+        [plant_status, controller_status, recorder_status],
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        print!("{}", render(&summary));
+    }
+    let interrupted = stop.raised() || summary.interrupted;
+    let all_ok = plant_status.success() && controller_status.success() && recorder_status.success();
+    Ok(if interrupted {
+        EXIT_INTERRUPTED
+    } else if all_ok {
+        0
+    } else {
+        1
+    })
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
+    serde_json::from_slice(&std::fs::read(path).ok()?).ok()
+}
+
+fn summarise(
+    args: &RunArgs,
+    cfg: &npd_common::Config,
+    run_id: &RunId,
+    status: [ExitStatus; 3],
+) -> Result<RunSummary> {
+    let plant: PlantSummary = read_json(&args.out.join("plant-summary.json")).unwrap_or_default();
+    let controller: ControllerSummary =
+        read_json(&args.out.join("controller-summary.json")).unwrap_or_default();
+    let recorder: Option<RecorderSummary> = read_json(&args.out.join("recorder-summary.json"));
+    let mcap = args.out.join("run.mcap");
+    if !mcap.exists() {
+        bail!("the recorder wrote no log ({} is missing)", mcap.display());
+    }
+    let log = npd_recorder::log::read_log(&mcap)?;
+    let traj = log.trajectory(cfg);
+    let metrics = MetricsReport::new(
+        &mcap.display().to_string(),
+        cfg.controller.law.kind(),
+        &traj,
+    );
+    let mut latency = Vec::new();
+    for name in [
+        "plant_wake_late",
+        "plant_round_trip",
+        "controller_state_latency",
+        "controller_compute",
+        "plant_physics",
+        "recorder_lag",
+    ] {
+        let p = args.out.join("latency").join(format!("{name}.hlog"));
+        if let Ok(bytes) = std::fs::read(&p)
+            && let Ok(h) = read_hlog(&bytes)
+        {
+            latency.push(LatencyLine {
+                name: name.into(),
+                p: Percentiles::of(&h),
+            });
+        }
+    }
+    let mut rss = std::collections::BTreeMap::new();
+    if let Some(b) = plant.peak_rss_bytes {
+        rss.insert("plant".into(), b);
+    }
+    if let Some(b) = controller.peak_rss_bytes {
+        rss.insert("controller".into(), b);
+    }
+    if let Some(b) = recorder.as_ref().and_then(|r| r.peak_rss_bytes) {
+        rss.insert("recorder".into(), b);
+    }
+    Ok(RunSummary {
+        run_id: run_id.to_string(),
+        mode: cfg.runtime.mode.name().into(),
+        mcap,
+        steps_run: plant.steps_run,
+        steps_planned: cfg.loop_.steps(),
+        deadline_misses: plant.deadline_misses,
+        torques_rejected: plant.torques_rejected,
+        recorded_steps: log.states.len() as u64,
+        recorder_gaps: recorder
+            .as_ref()
+            .map_or(0, |r| r.gaps.iter().map(|g| g.count).sum()),
+        interrupted: plant.interrupted_by.is_some(),
+        steps_per_second: if plant.loop_seconds > 0.0 {
+            plant.steps_run as f64 / plant.loop_seconds
+        } else {
+            0.0
+        },
+        peak_rss_bytes: rss,
+        fifo: [plant.fifo, controller.fifo],
+        metrics,
+        latency,
+        process_status: status.map(|s| s.code()),
+    })
+}
+
+fn us(ns: u64) -> String {
+    format!("{:.1}", ns as f64 / 1000.0)
+}
+
+fn render(s: &RunSummary) -> String {
+    let mut o = format!(
+        "run {} ({} mode): {} of {} steps, {} deadline misses, {} torques rejected, {} steps recorded{}\n",
+        s.run_id,
+        s.mode,
+        s.steps_run,
+        s.steps_planned,
+        s.deadline_misses,
+        s.torques_rejected,
+        s.recorded_steps,
+        if s.recorder_gaps > 0 {
+            format!(", {} MISSING from the log", s.recorder_gaps)
+        } else {
+            String::new()
+        }
+    );
+    o += &format!(
+        "log: {}   {:.0} steps/s   SCHED_FIFO plant/controller: {}/{}   peak RSS: {}\n\n",
+        s.mcap.display(),
+        s.steps_per_second,
+        s.fifo[0],
+        s.fifo[1],
+        s.peak_rss_bytes
+            .iter()
+            .map(|(k, v)| format!("{k} {:.1} MB", *v as f64 / 1e6))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    o += &s.metrics.table();
+    o += &format!(
+        "\n{:<26}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}\n",
+        "latency [us]", "min", "p50", "p90", "p99", "p99.9", "max", "count"
+    );
+    for l in s.latency.iter().filter(|l| l.p.count > 0) {
+        o += &format!(
+            "{:<26}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}\n",
+            l.name,
+            us(l.p.min),
+            us(l.p.p50),
+            us(l.p.p90),
+            us(l.p.p99),
+            us(l.p.p999),
+            us(l.p.max),
+            l.p.count
+        );
+    }
+    o
+}
