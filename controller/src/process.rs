@@ -86,11 +86,8 @@ impl ControllerLoop {
     /// already publishes torques for this run.
     pub fn new(node: &Node<ipc::Service>, run: &RunId, cfg: &Config) -> Result<ControllerLoop> {
         let s = LoopServices::open(node, run)?;
-        let torque_pub = services::publisher(&s.torque, Duration::ZERO).with_context(|| {
-            format!("another controller already publishes torques for run {run}")
-        })?;
-        let state_sub = services::subscriber(&s.state, LOOP_QUEUE)?;
-        let events_sub = services::subscriber(&s.events, 256)?;
+        // Wake-ups first and the events subscriber last: the plant counts
+        // that subscriber to know the controller is ready.
         let state_ready = s
             .state_ready
             .listener_builder()
@@ -101,6 +98,11 @@ impl ControllerLoop {
             .notifier_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("torque_ready notifier: {e:?}"))?;
+        let torque_pub = services::publisher(&s.torque, Duration::ZERO).with_context(|| {
+            format!("another controller already publishes torques for run {run}")
+        })?;
+        let state_sub = services::subscriber(&s.state, LOOP_QUEUE)?;
+        let events_sub = services::subscriber(&s.events, 256)?;
         Ok(ControllerLoop {
             controller: Controller::from_config(cfg),
             cfg: *cfg,

@@ -150,13 +150,15 @@ impl PlantLoop {
         })
     }
 
-    /// True once the controller and the recorder are connected.
+    /// True once the controller and (if asked) the recorder are connected.
+    /// Both create their events subscriber last, so counting it means their
+    /// other ports exist too.
     pub fn peers_connected(&self, need_recorder: bool) -> bool {
-        let subs = services::subscribers_of(&self.services.state);
-        let controller = services::publishers_of(&self.services.torque) >= 1;
-        let recorder = services::subscribers_of(&self.services.step) >= 1;
-        let wanted_state_subscribers = if need_recorder { 2 } else { 1 };
-        controller && subs >= wanted_state_subscribers && (recorder || !need_recorder)
+        let peers = if need_recorder { 2 } else { 1 };
+        services::publishers_of(&self.services.torque) >= 1
+            && services::subscribers_of(&self.services.state) >= peers
+            && services::subscribers_of(&self.services.events) >= peers
+            && (!need_recorder || services::subscribers_of(&self.services.step) >= 1)
     }
 
     /// Publishes an event (outside the hot path, or on rare paths only).

@@ -43,3 +43,96 @@ pub fn write_config(dir: &Path, name: &str, text: &str) -> PathBuf {
 pub fn paper_npd_text() -> String {
     std::fs::read_to_string(config("paper-npd.toml")).unwrap()
 }
+
+/// A paper config with extra `[runtime]` settings, written into `dir`.
+pub fn config_with_runtime(dir: &Path, paper: &str, runtime: &str) -> PathBuf {
+    let text = std::fs::read_to_string(config(paper)).unwrap();
+    write_config(dir, paper, &format!("{text}\n[runtime]\n{runtime}\n"))
+}
+
+/// Runs `npd run CONFIG --out DIR --json EXTRA…` and returns (exit code, summary JSON).
+pub fn npd_run(config: &Path, out: &Path, extra: &[&str]) -> (i32, serde_json::Value, String) {
+    let mut args = vec![
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let o = run(&args);
+    let code = o.status.code().unwrap_or(-1);
+    let v = serde_json::from_str(&stdout(&o)).unwrap_or(serde_json::Value::Null);
+    (code, v, stderr(&o))
+}
+
+/// Asserts that a run left nothing behind: no shared-memory file with its
+/// prefix, no iceoryx2 root, no process with its id on the command line.
+pub fn assert_run_left_nothing(run_id: &str) {
+    let prefix = format!("npd_{run_id}_");
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix))
+        .collect();
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+    assert!(
+        !Path::new("/tmp/npd-rt").join(run_id).exists(),
+        "iceoryx2 root of {run_id} left behind"
+    );
+    assert!(
+        processes_with(run_id).is_empty(),
+        "stray processes of {run_id}"
+    );
+}
+
+/// Pids of live processes whose command line contains `needle`.
+pub fn processes_with(needle: &str) -> Vec<u32> {
+    let me = std::process::id();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
+        .filter(|&pid| pid != me)
+        .filter(|pid| {
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            // Zombies are reaped by their parent; they hold nothing.
+            let zombie = stat
+                .rsplit(')')
+                .next()
+                .is_some_and(|s| s.trim_start().starts_with('Z'));
+            !zombie && String::from_utf8_lossy(&cmd).contains(needle)
+        })
+        .collect()
+}
+
+/// The trajectory recorded in `DIR/run.mcap`, with the config it ran.
+pub fn recorded(
+    out: &Path,
+) -> (
+    npd_recorder::log::RunLog,
+    npd_common::Trajectory,
+    npd_common::Config,
+) {
+    let path = out.join("run.mcap");
+    let log = npd_recorder::log::read_log(&path).unwrap();
+    let cfg = log.config(&path).unwrap();
+    let traj = log.trajectory(&cfg);
+    (log, traj, cfg)
+}
+
+/// Asserts two trajectories are equal bit for bit in q, q̇, τ_cmd and τ.
+pub fn assert_bitwise_equal(a: &npd_common::Trajectory, b: &npd_common::Trajectory) {
+    assert_eq!(a.steps.len(), b.steps.len(), "number of steps");
+    for (x, y) in a.steps.iter().zip(&b.steps) {
+        let bits = |v: [f64; 2]| v.map(f64::to_bits);
+        assert_eq!(x.k, y.k);
+        assert_eq!(bits(x.q), bits(y.q), "q at step {}", x.k);
+        assert_eq!(bits(x.dq), bits(y.dq), "dq at step {}", x.k);
+        assert_eq!(bits(x.tau_cmd), bits(y.tau_cmd), "tau_cmd at step {}", x.k);
+        assert_eq!(bits(x.tau), bits(y.tau), "tau at step {}", x.k);
+        assert_eq!(x.t.to_bits(), y.t.to_bits(), "t at step {}", x.k);
+    }
+}

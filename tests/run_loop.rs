@@ -1,0 +1,304 @@
+//! `npd run` end to end: three real processes over iceoryx2.
+
+mod common;
+
+use std::path::Path;
+
+use common::*;
+use npd_common::Config;
+use npd_rt::sim::simulate;
+
+fn sim_of(cfg: &Config) -> npd_common::Trajectory {
+    simulate(cfg).unwrap()
+}
+
+#[test]
+fn lockstep_run_equals_npd_sim_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, v, err) = npd_run(
+        &config("paper-npd.toml"),
+        dir.path(),
+        &["--mode", "lockstep"],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(v["steps_run"], 2000);
+    assert_eq!(v["recorded_steps"], 2000);
+    assert_eq!(v["deadline_misses"], 0);
+    let (log, traj, cfg) = recorded(dir.path());
+    assert!(log.finished);
+    assert_eq!(log.metadata["mode"], "lockstep");
+    assert_bitwise_equal(&traj, &sim_of(&cfg));
+    // The summary's metrics are those of `npd sim` on the same config.
+    let sim = run(&["sim", config("paper-npd.toml").to_str().unwrap(), "--json"]);
+    let sim: serde_json::Value = serde_json::from_str(&stdout(&sim)).unwrap();
+    assert_eq!(v["metrics"]["joints"], sim["joints"]);
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
+}
+
+#[test]
+fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, v, err) = npd_run(&config("paper-pd.toml"), dir.path(), &["--duration", "0.5"]);
+    assert_eq!(code, 0, "{err}");
+    let steps = 500;
+    assert_eq!(v["steps_run"], steps);
+    let (log, traj, cfg) = recorded(dir.path());
+    assert_eq!(
+        cfg.loop_.steps(),
+        2000,
+        "the log holds the config file as written"
+    );
+    assert_eq!(log.metadata["duration_s"], "0.5");
+    for (topic, seqs) in [
+        (
+            "/joint_state",
+            log.states.iter().map(|m| m.seq).collect::<Vec<_>>(),
+        ),
+        ("/torque", log.torques.iter().map(|m| m.seq).collect()),
+        ("/timing", log.timings.iter().map(|m| m.seq).collect()),
+    ] {
+        assert_eq!(
+            seqs,
+            (0..steps).collect::<Vec<u64>>(),
+            "{topic}: every step, in order"
+        );
+    }
+    let misses = log.timings.iter().filter(|t| t.deadline_miss).count();
+    assert_eq!(v["deadline_misses"], misses as u64);
+    let events: Vec<&str> = log.events.iter().map(|e| e.kind.as_str()).collect();
+    assert!(
+        events.contains(&"start") && events.contains(&"stop"),
+        "{events:?}"
+    );
+    assert_eq!(
+        events.iter().filter(|k| **k == "deadline_miss").count(),
+        misses
+    );
+
+    // The plant integrated exactly the torques it reports (physics is
+    // deterministic), and every torque that arrived in time is the
+    // controller's law on the recorded state, bit for bit.
+    let controller = npd_controller::Controller::from_config(&cfg);
+    let mut plant = npd_plant::Plant::from_config(&cfg);
+    for (s, t) in traj.steps.iter().zip(&log.timings) {
+        assert_eq!(
+            s.q.map(f64::to_bits),
+            <[f64; 2]>::from(plant.q()).map(f64::to_bits),
+            "q at {}",
+            s.k
+        );
+        if !t.deadline_miss {
+            let tau = npd_rt::sim::torque_for_state(&controller, s.q, s.dq);
+            assert_eq!(
+                tau.map(f64::to_bits),
+                s.tau_cmd.map(f64::to_bits),
+                "controller at {}",
+                s.k
+            );
+        }
+        plant.step(&s.tau_cmd.into());
+    }
+    let mut short = cfg;
+    short.loop_.duration_s = 0.5;
+    if misses == 0 {
+        assert_bitwise_equal(&traj, &sim_of(&short));
+    }
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
+}
+
+#[test]
+fn realtime_without_deadline_misses_equals_sim() {
+    // 100 Hz with the torque due 9 ms into each 10 ms period: this machine's
+    // worst stalls stay below that, so the comparison is exact.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg_path = config_with_runtime(
+        dir.path(),
+        "paper-npd.toml",
+        "torque_deadline_fraction = 0.9",
+    );
+    let text = std::fs::read_to_string(&cfg_path)
+        .unwrap()
+        .replace("rate_hz = 1000.0", "rate_hz = 100.0")
+        .replace("integrator_substeps = 10", "integrator_substeps = 100");
+    std::fs::write(&cfg_path, text).unwrap();
+    let out = dir.path().join("out");
+    let (code, v, err) = npd_run(&cfg_path, &out, &["--duration", "0.6"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(v["deadline_misses"], 0, "a 9 ms deadline was missed: {v}");
+    let (_, traj, cfg) = recorded(&out);
+    let cfg = cfg.with_duration(0.6, "test").unwrap();
+    assert_bitwise_equal(&traj, &sim_of(&cfg));
+}
+
+#[test]
+fn two_runs_in_parallel_do_not_interfere() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let ta = {
+        let p = a.path().to_owned();
+        std::thread::spawn(move || npd_run(&config("paper-npd.toml"), &p, &["--mode", "lockstep"]))
+    };
+    let (cb, vb, eb) = npd_run(&config("paper-pd.toml"), b.path(), &["--mode", "lockstep"]);
+    let (ca, va, ea) = ta.join().unwrap();
+    assert_eq!((ca, cb), (0, 0), "{ea}\n{eb}");
+    assert_ne!(va["run_id"], vb["run_id"]);
+    for dir in [a.path(), b.path()] {
+        let (_, traj, cfg) = recorded(dir);
+        assert_bitwise_equal(&traj, &sim_of(&cfg));
+    }
+    assert_eq!(va["metrics"]["controller"], "npd");
+    assert_eq!(vb["metrics"]["controller"], "pd");
+}
+
+#[test]
+fn every_message_validates_against_its_schema_with_the_mcap_crates_own_reader() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = npd_run(
+        &config("paper-npd.toml"),
+        dir.path(),
+        &["--mode", "lockstep", "--duration", "0.2"],
+    );
+    assert_eq!(code, 0, "{err}");
+    let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a finished log has a summary");
+    let stats = summary.stats.expect("statistics");
+    assert_eq!(stats.message_count as usize, 3 * 200 + 2);
+    assert!(stats.chunk_count >= 1);
+    assert!(
+        stats.attachment_count >= 5,
+        "histograms attached: {}",
+        stats.attachment_count
+    );
+    let mut validators = std::collections::HashMap::new();
+    let mut per_topic = std::collections::BTreeMap::<String, usize>::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        assert_eq!(m.channel.message_encoding, "json");
+        let validator = validators.entry(schema.name.clone()).or_insert_with(|| {
+            let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+            jsonschema::validator_for(&s).unwrap()
+        });
+        let msg: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        assert!(
+            validator.is_valid(&msg),
+            "{} message does not validate: {msg}",
+            m.channel.topic
+        );
+        assert!(
+            m.log_time > 1_600_000_000_000_000_000,
+            "log time is wall-clock ns since the epoch"
+        );
+        *per_topic.entry(m.channel.topic.clone()).or_default() += 1;
+    }
+    assert_eq!(per_topic["/joint_state"], 200);
+    assert_eq!(per_topic["/torque"], 200);
+    assert_eq!(per_topic["/timing"], 200);
+    let meta = summary.metadata_indexes.first().expect("metadata record");
+    let meta = mcap::read::metadata(&bytes, meta).unwrap();
+    for key in ["config", "mode", "host", "version"] {
+        assert!(meta.metadata.contains_key(key), "metadata lacks {key}");
+    }
+}
+
+#[test]
+fn sigint_stops_all_three_and_leaves_a_finished_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let child = npd()
+        .args([
+            "run",
+            config("paper-pd.toml").to_str().unwrap(),
+            "--duration",
+            "30",
+            "--json",
+            "--out",
+        ])
+        .arg(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the loop runs (the plant writes states), then interrupt npd alone.
+    let started = std::time::Instant::now();
+    while !dir.path().join("run.mcap").exists() && started.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["interrupted"].as_bool().unwrap());
+    let steps = v["steps_run"].as_u64().unwrap();
+    assert!(steps > 100 && steps < 30_000, "{steps}");
+    let (log, _, _) = recorded(dir.path());
+    assert!(log.finished, "the MCAP was finished");
+    assert_eq!(
+        log.states.len() as u64,
+        steps,
+        "every step that ran is recorded"
+    );
+    assert!(log.events.iter().any(|e| e.kind == "interrupted"));
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
+}
+
+#[test]
+fn a_second_torque_publisher_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-npd.toml", "startup_timeout_ms = 4000");
+    let run_id = format!("test2pub{}", std::process::id());
+    let args = |out: &str| {
+        vec![
+            "controller".to_owned(),
+            cfg.display().to_string(),
+            "--run-id".into(),
+            run_id.clone(),
+            "--out".into(),
+            dir.path().join(out).display().to_string(),
+        ]
+    };
+    let mut first = npd()
+        .args(args("a"))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let second = npd().args(args("b")).output().unwrap();
+    let _ = first.kill();
+    let _ = first.wait();
+    assert_eq!(second.status.code(), Some(1));
+    let err = stderr(&second);
+    assert!(
+        err.contains("another controller already publishes torques"),
+        "{err}"
+    );
+    let id = npd_ipc::RunId::new(&run_id).unwrap();
+    npd_ipc::services::remove_run_files(&id).unwrap();
+    assert_run_left_nothing(&run_id);
+}
+
+#[test]
+fn bad_config_is_refused_before_any_process_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(
+        dir.path(),
+        "paper-npd.toml",
+        "torque_deadline_fraction = 1.5",
+    );
+    let (code, _, err) = npd_run(&cfg, &dir.path().join("out"), &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("runtime.torque_deadline_fraction"), "{err}");
+    assert!(!Path::new(&dir.path().join("out/run.mcap")).exists());
+}
