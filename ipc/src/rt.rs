@@ -124,6 +124,9 @@ pub fn setup_realtime(req: &RealtimeRequest) -> RealtimeGrant {
 
 /// Pins the calling thread to one CPU.
 pub fn pin_to_cpu(cpu: usize) -> std::io::Result<()> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(std::io::Error::from_raw_os_error(libc::EINVAL));
+    }
     // SAFETY: cpu_set_t is plain data; CPU_SET bounds-checks against CPU_SETSIZE.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
@@ -159,7 +162,7 @@ mod tests {
 
     #[test]
     fn refused_realtime_is_reported_not_fatal() {
-        // CPU 100000 does not exist, so pinning must be refused on any machine.
+        // CPUs 1000 and 100000 do not exist, so pinning must be refused.
         let g = setup_realtime(&RealtimeRequest {
             fifo_priority: None,
             cpu: Some(100_000),
@@ -167,5 +170,6 @@ mod tests {
         });
         assert!(!g.pinned);
         assert_eq!(g.refusals.len(), 1, "{:?}", g.refusals);
+        assert!(pin_to_cpu(1000).is_err());
     }
 }
