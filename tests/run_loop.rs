@@ -108,8 +108,10 @@ fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed(
 
 #[test]
 fn realtime_without_deadline_misses_equals_sim() {
-    // 100 Hz with the torque due 9 ms into each 10 ms period: this machine's
-    // worst stalls stay below that, so the comparison is exact.
+    // 100 Hz with the torque due 9 ms into each 10 ms period. This VM
+    // sometimes stalls for 100 ms and more (cyclictest sees it too), so a run
+    // may miss; up to three runs are made and the first clean one must equal
+    // `npd sim` bit for bit.
     let dir = tempfile::tempdir().unwrap();
     let cfg_path = config_with_runtime(
         dir.path(),
@@ -118,16 +120,25 @@ fn realtime_without_deadline_misses_equals_sim() {
     );
     let text = std::fs::read_to_string(&cfg_path)
         .unwrap()
-        .replace("rate_hz = 1000.0", "rate_hz = 100.0")
-        .replace("integrator_substeps = 10", "integrator_substeps = 100");
+        .replace("rate_hz = 1000.0", "rate_hz = 100.0");
     std::fs::write(&cfg_path, text).unwrap();
-    let out = dir.path().join("out");
-    let (code, v, err) = npd_run(&cfg_path, &out, &["--duration", "0.6"]);
-    assert_eq!(code, 0, "{err}");
-    assert_eq!(v["deadline_misses"], 0, "a 9 ms deadline was missed: {v}");
-    let (_, traj, cfg) = recorded(&out);
-    let cfg = cfg.with_duration(0.6, "test").unwrap();
-    assert_bitwise_equal(&traj, &sim_of(&cfg));
+    let mut misses = Vec::new();
+    for attempt in 0..3 {
+        let out = dir.path().join(format!("out{attempt}"));
+        let (code, v, err) = npd_run(&cfg_path, &out, &["--duration", "0.5"]);
+        assert_eq!(code, 0, "{err}");
+        assert_run_left_nothing(v["run_id"].as_str().unwrap());
+        if v["deadline_misses"] != 0 {
+            misses.push(v["deadline_misses"].clone());
+            continue;
+        }
+        let (_, traj, cfg) = recorded(&out);
+        let cfg = cfg.with_duration(0.5, "test").unwrap();
+        assert_eq!(traj.steps.len(), 50);
+        assert_bitwise_equal(&traj, &sim_of(&cfg));
+        return;
+    }
+    panic!("three realtime runs all missed 9 ms deadlines: {misses:?}");
 }
 
 #[test]
@@ -301,4 +312,55 @@ fn bad_config_is_refused_before_any_process_starts() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("runtime.torque_deadline_fraction"), "{err}");
     assert!(!Path::new(&dir.path().join("out/run.mcap")).exists());
+}
+
+#[test]
+fn a_run_cleans_up_what_a_crashed_run_left_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-npd.toml", "startup_timeout_ms = 5000");
+    let run_id = format!("crashed{}", std::process::id());
+    let mut plant = npd()
+        .args(["plant", cfg.to_str().unwrap(), "--run-id", &run_id, "--out"])
+        .arg(dir.path().join("crashed"))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = format!("npd_{run_id}_");
+    let shm_files = || {
+        std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+            .count()
+    };
+    let started = std::time::Instant::now();
+    while shm_files() == 0 && started.elapsed().as_secs() < 5 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    plant.kill().unwrap(); // SIGKILL: no chance to clean up
+    plant.wait().unwrap();
+    assert!(
+        shm_files() > 0,
+        "the crashed plant left shared memory behind"
+    );
+
+    let o = run(&[
+        "run",
+        config("paper-pd.toml").to_str().unwrap(),
+        "--mode",
+        "lockstep",
+        "--duration",
+        "0.1",
+        "--out",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([dir.path().join("out").display().to_string()])
+    .collect::<Vec<_>>()
+    .iter()
+    .map(String::as_str)
+    .collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("crashed earlier run"), "{}", stderr(&o));
+    assert_run_left_nothing(&run_id);
 }

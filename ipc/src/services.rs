@@ -162,6 +162,23 @@ pub fn remove_run_files(run: &RunId) -> std::io::Result<()> {
     }
 }
 
+/// True while some process on this machine was started with `--run-id RUN`
+/// (a run that is starting has processes before it has live nodes).
+pub fn run_has_processes(run: &RunId) -> bool {
+    let Ok(procs) = std::fs::read_dir("/proc") else {
+        return false;
+    };
+    let arg = format!("\0{run}\0");
+    procs.flatten().any(|e| {
+        e.file_name()
+            .to_string_lossy()
+            .bytes()
+            .all(|b| b.is_ascii_digit())
+            && std::fs::read(e.path().join("cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&arg))
+    })
+}
+
 /// Finds runs whose processes are all gone (crashed earlier runs) and removes
 /// their files. Returns the ids cleaned.
 pub fn remove_stale_runs() -> Vec<RunId> {
@@ -173,6 +190,9 @@ pub fn remove_stale_runs() -> Vec<RunId> {
         let Ok(run) = RunId::new(&entry.file_name().to_string_lossy()) else {
             continue;
         };
+        if run_has_processes(&run) {
+            continue;
+        }
         let _ = remove_stale_nodes(&run);
         if alive_nodes(&run).is_ok_and(|n| n == 0) && remove_run_files(&run).is_ok() {
             cleaned.push(run);

@@ -377,8 +377,9 @@ pub fn run(args: &ProcessArgs) -> Result<PlantSummary> {
     let rate = cfg.loop_.rate_hz;
     let deadline_offset = (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64;
     let liveness_ns = cfg.runtime.liveness_timeout_ms * 1_000_000;
-    // First period starts 2 ms from now, leaving the peers time to block.
-    let t0 = mono_ns() + 2_000_000;
+    // In real time the first period starts 2 ms from now, leaving the peers
+    // time to block.
+    let t0 = mono_ns() + if realtime { 2_000_000 } else { 0 };
     let started = SystemTime::now();
     let stop = || stop_signal.raised();
     let mut controller_gone = false;
