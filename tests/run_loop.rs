@@ -364,3 +364,42 @@ fn a_run_cleans_up_what_a_crashed_run_left_behind() {
     assert!(stderr(&o).contains("crashed earlier run"), "{}", stderr(&o));
     assert_run_left_nothing(&run_id);
 }
+
+#[test]
+fn the_three_processes_started_by_hand_form_a_loop_and_clean_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("byhand{}", std::process::id());
+    let cfg = config("paper-pd.toml");
+    let start = |role: &str| {
+        npd()
+            .args([
+                role,
+                cfg.to_str().unwrap(),
+                "--run-id",
+                &run_id,
+                "--mode",
+                "lockstep",
+                "--duration",
+                "0.3",
+                "--out",
+            ])
+            .arg(dir.path())
+            .spawn()
+            .unwrap()
+    };
+    // Any order works: the plant waits for its peers.
+    let mut plant = start("plant");
+    let mut controller = start("controller");
+    let mut recorder = start("recorder");
+    for (name, c) in [
+        ("plant", &mut plant),
+        ("controller", &mut controller),
+        ("recorder", &mut recorder),
+    ] {
+        assert!(c.wait().unwrap().success(), "{name} failed");
+    }
+    let (log, traj, cfg) = recorded(dir.path());
+    assert_eq!(log.states.len(), 300);
+    assert_bitwise_equal(&traj, &sim_of(&cfg.with_duration(0.3, "test").unwrap()));
+    assert_run_left_nothing(&run_id);
+}

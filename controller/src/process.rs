@@ -180,6 +180,13 @@ impl ControllerLoop {
 /// Runs the controller process until the run ends or the plant goes silent.
 pub fn run(args: &ProcessArgs) -> Result<ControllerSummary> {
     let (cfg, run) = args.settings()?;
+    let result = run_loop(args, &cfg, &run);
+    services::leave_run(&run);
+    result
+}
+
+fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<ControllerSummary> {
+    let (cfg, run) = (*cfg, run.clone());
     quiet_iceoryx();
     let stop_signal = StopSignal::install().context("installing signal handlers")?;
     let node = services::create_node(&run, "controller")?;

@@ -179,6 +179,14 @@ pub fn run_has_processes(run: &RunId) -> bool {
     })
 }
 
+/// Called by each process after dropping its node: the last one out removes
+/// the run's files, so a loop started by hand leaves nothing behind either.
+pub fn leave_run(run: &RunId) {
+    if alive_nodes(run).is_ok_and(|n| n == 0) {
+        let _ = remove_run_files(run);
+    }
+}
+
 /// Finds runs whose processes are all gone (crashed earlier runs) and removes
 /// their files. Returns the ids cleaned.
 pub fn remove_stale_runs() -> Vec<RunId> {

@@ -336,6 +336,13 @@ impl PlantLoop {
 /// Runs the plant process to the end of the run.
 pub fn run(args: &ProcessArgs) -> Result<PlantSummary> {
     let (cfg, run) = args.settings()?;
+    let result = run_loop(args, &cfg, &run);
+    services::leave_run(&run);
+    result
+}
+
+fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummary> {
+    let (cfg, run) = (*cfg, run.clone());
     quiet_iceoryx();
     let stop_signal = StopSignal::install().context("installing signal handlers")?;
     let node = services::create_node(&run, "plant")?;

@@ -12,10 +12,11 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
 use anyhow::{Context, Result, bail};
+use npd_common::Config;
 use npd_ipc::args::ProcessArgs;
 use npd_ipc::latency::{Latency, Percentiles};
 use npd_ipc::rt::{self, mono_ns, wall_ns};
-use npd_ipc::services::{self, LoopServices, RECORDER_QUEUE};
+use npd_ipc::services::{self, LoopServices, RECORDER_QUEUE, RunId};
 use npd_ipc::wire::{
     self, EventKind, STEP_DEADLINE_MISS, STEP_LAST, STEP_TORQUE_REJECTED, StepReport, Torque,
 };
@@ -93,6 +94,13 @@ impl SeqCheck {
 /// Runs the recorder process until the run ends.
 pub fn run(args: &ProcessArgs) -> Result<RecorderSummary> {
     let (cfg, run) = args.settings()?;
+    let result = run_loop(args, &cfg, &run);
+    services::leave_run(&run);
+    result
+}
+
+fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<RecorderSummary> {
+    let (cfg, run) = (*cfg, run.clone());
     quiet_iceoryx();
     let stop_signal = StopSignal::install().context("installing signal handlers")?;
     let node = services::create_node(&run, "recorder")?;
