@@ -28,6 +28,12 @@ enum Command {
     Reproduce(commands::reproduce::ReproduceArgs),
     /// Run the loop as three processes over iceoryx2 (plant, controller, recorder).
     Run(commands::run::RunArgs),
+    /// What is in a log: config, topics, steps, misses, gaps, latency.
+    Info(commands::info::InfoArgs),
+    /// Step metrics and plots from one or more logs (several overlay).
+    Report(commands::report::ReportArgs),
+    /// Republish a log over iceoryx2, or verify it by re-running controller or closed loop.
+    Replay(commands::replay::ReplayArgs),
     /// The plant process of a loop (what `npd run` starts; also by hand).
     Plant(npd_ipc::args::ProcessArgs),
     /// The controller process of a loop.
@@ -47,6 +53,12 @@ fn main() -> ExitCode {
         Command::Sim(a) => commands::sim::run(a),
         Command::Reproduce(a) => commands::reproduce::run(a),
         Command::Run(a) => match commands::run::run(a) {
+            Ok(code) => return ExitCode::from(code),
+            Err(e) => Err(e),
+        },
+        Command::Info(a) => commands::info::run(a),
+        Command::Report(a) => commands::report::run(a),
+        Command::Replay(a) => match commands::replay::run(a) {
             Ok(code) => return ExitCode::from(code),
             Err(e) => Err(e),
         },

@@ -47,8 +47,8 @@ pub struct Figure {
     pub series: Vec<Series>,
     /// Shaded bands.
     pub bands: Vec<Band>,
-    /// Draw the x axis on a log scale.
-    pub log_x: bool,
+    /// Draw both axes on log scales (percentile plots).
+    pub log_axes: bool,
 }
 
 /// Colours for joint 1, joint 2, and further series.
@@ -101,7 +101,7 @@ impl Figure {
     }
 
     fn ranges(&self) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
-        let finite = |v: f64| v.is_finite() && (!self.log_x || v > 0.0);
+        let finite = |v: f64| v.is_finite() && (!self.log_axes || v > 0.0);
         let xs = self
             .series
             .iter()
@@ -112,11 +112,14 @@ impl Figure {
             .iter()
             .flat_map(|s| s.points.iter().map(|p| p.1))
             .chain(self.bands.iter().flat_map(|b| [b.lo, b.hi]))
-            .filter(|v| v.is_finite());
-        let (x0, x1) = min_max(xs).unwrap_or((0.0, 1.0));
-        let (y0, y1) = min_max(ys).unwrap_or((0.0, 1.0));
-        let pad = ((y1 - y0) * 0.05).max(1e-9);
+            .filter(|v| finite(*v));
+        let (x0, x1) = min_max(xs).unwrap_or((1.0, 2.0));
+        let (y0, y1) = min_max(ys).unwrap_or((1.0, 2.0));
         let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+        if self.log_axes {
+            return (x0..x1, (y0 * 0.8)..(y1 * 1.25));
+        }
+        let pad = ((y1 - y0) * 0.05).max(1e-9);
         (x0..x1, (y0 - pad)..(y1 + pad))
     }
 
@@ -133,9 +136,9 @@ impl Figure {
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(70);
-        if self.log_x {
+        if self.log_axes {
             let mut chart = builder
-                .build_cartesian_2d(xr.log_scale(), yr.clone())
+                .build_cartesian_2d(xr.log_scale(), yr.log_scale())
                 .map_err(err)?;
             chart
                 .configure_mesh()
@@ -169,13 +172,14 @@ impl Figure {
         Ok(())
     }
 
-    fn draw_series<'a, DB, X>(
+    fn draw_series<'a, DB, X, Y>(
         &self,
-        chart: &mut ChartContext<'a, DB, Cartesian2d<X, plotters::coord::types::RangedCoordf64>>,
+        chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
     where
         DB: DrawingBackend + 'a,
         X: Ranged<ValueType = f64>,
+        Y: Ranged<ValueType = f64>,
     {
         for s in &self.series {
             let style = ShapeStyle::from(&s.color).stroke_width(2);

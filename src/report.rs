@@ -11,6 +11,64 @@ use npd_common::{JOINTS, Trajectory};
 use serde::Serialize;
 
 use crate::plot::{Band, Figure, PALETTE, Series};
+use npd_ipc::latency::{Percentiles, read_hlog};
+
+/// The latency histograms every run records, in display order.
+pub const LATENCY_NAMES: [&str; 6] = [
+    "plant_wake_late",
+    "plant_round_trip",
+    "controller_state_latency",
+    "controller_compute",
+    "plant_physics",
+    "recorder_lag",
+];
+
+/// One latency line of the summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct LatencyLine {
+    /// Histogram name.
+    pub name: String,
+    /// Its percentiles, ns.
+    #[serde(flatten)]
+    pub p: Percentiles,
+}
+
+impl LatencyLine {
+    /// From an HdrHistogram interval log (a file or an MCAP attachment).
+    pub fn from_hlog(name: &str, bytes: &[u8]) -> Option<LatencyLine> {
+        let h = read_hlog(bytes).ok()?;
+        Some(LatencyLine {
+            name: name.into(),
+            p: Percentiles::of(&h),
+        })
+    }
+}
+
+fn us(ns: u64) -> String {
+    format!("{:.1}", ns as f64 / 1000.0)
+}
+
+/// The latency table of `npd run` and `npd info`, µs; empty histograms are left out.
+pub fn latency_table(lines: &[LatencyLine]) -> String {
+    let mut o = format!(
+        "{:<26}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}\n",
+        "latency [us]", "min", "p50", "p90", "p99", "p99.9", "max", "count"
+    );
+    for l in lines.iter().filter(|l| l.p.count > 0) {
+        o += &format!(
+            "{:<26}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}\n",
+            l.name,
+            us(l.p.min),
+            us(l.p.p50),
+            us(l.p.p90),
+            us(l.p.p99),
+            us(l.p.p999),
+            us(l.p.max),
+            l.p.count
+        );
+    }
+    o
+}
 
 /// Metrics of one joint as printed by `--json`.
 #[derive(Debug, Clone, Serialize)]
@@ -241,4 +299,63 @@ pub fn write_run_figures(dir: &Path, stem: &str, run: Run<'_>) -> Result<()> {
     torque_figure(&format!("Torques, {name} control"), &runs)
         .save(dir, &format!("{stem}-torque"))?;
     Ok(())
+}
+
+/// The NPD gains in force over time: k_p(e) (eq. 3) or k_d(e) (eq. 4); constant for PD.
+pub fn gains_figure(title: &str, runs: &[Run<'_>], derivative: bool) -> Figure {
+    let (label, unit) = if derivative {
+        ("kd", "derivative gain k_d(e) [N m s/rad]")
+    } else {
+        ("kp", "proportional gain k_p(e) [N m/rad]")
+    };
+    let mut fig = Figure {
+        title: title.to_owned(),
+        x_label: "time t [s]".into(),
+        y_label: unit.into(),
+        ..Figure::default()
+    };
+    let mut color = 0;
+    for run in runs {
+        for j in 0..JOINTS {
+            fig.series.push(Series {
+                label: format!("{} {}{}", run.name, label, j + 1),
+                points: series_of(run.traj, |s| if derivative { s.kd[j] } else { s.kp[j] }),
+                color: PALETTE[color % PALETTE.len()],
+                dashed: false,
+            });
+            color += 1;
+        }
+    }
+    fig
+}
+
+/// Latency distributions as HdrHistogram plotters draw them: value against
+/// 1/(1 − percentile), both on log scales.
+pub fn latency_figure(title: &str, hists: &[(String, hdrhistogram::Histogram<u64>)]) -> Figure {
+    let mut fig = Figure {
+        title: title.to_owned(),
+        x_label: "percentile, as 1/(1-p): 10 = p90, 100 = p99, 1000 = p99.9".into(),
+        y_label: "latency [us]".into(),
+        log_axes: true,
+        ..Figure::default()
+    };
+    for (i, (label, h)) in hists.iter().enumerate() {
+        let points = h
+            .iter_quantiles(5)
+            .filter(|v| v.quantile_iterated_to() < 1.0)
+            .map(|v| {
+                (
+                    1.0 / (1.0 - v.quantile_iterated_to()),
+                    (v.value_iterated_to() as f64 / 1000.0).max(0.001),
+                )
+            })
+            .collect();
+        fig.series.push(Series {
+            label: label.clone(),
+            points,
+            color: PALETTE[i % PALETTE.len()],
+            dashed: false,
+        });
+    }
+    fig
 }

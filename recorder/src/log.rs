@@ -318,9 +318,48 @@ pub struct RunLog {
     /// False when the file had no end (a recorder that crashed): what was
     /// read is everything up to the last complete chunk.
     pub finished: bool,
+    /// Per topic: message count and first and last log time (ns).
+    pub topics: BTreeMap<String, TopicStats>,
+}
+
+/// Messages of one topic.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct TopicStats {
+    /// Number of messages.
+    pub count: u64,
+    /// First log time, ns since the epoch.
+    pub first_ns: u64,
+    /// Last log time, ns since the epoch.
+    pub last_ns: u64,
 }
 
 impl RunLog {
+    /// Fails unless the log has the topics every run writes.
+    pub fn require_loop_topics(&self, path: &Path) -> Result<(), LogError> {
+        for topic in [TOPIC_STATE, TOPIC_TORQUE] {
+            if !self.topics.contains_key(topic) {
+                return Err(LogError::Incomplete {
+                    path: path.to_owned(),
+                    message: format!("has no {topic} messages: not a log of npd run"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Seqs missing from `/joint_state` (first, count), given the planned steps.
+    pub fn state_gaps(&self) -> Vec<(u64, u64)> {
+        let mut gaps = Vec::new();
+        let mut next = 0;
+        for s in &self.states {
+            if s.seq > next {
+                gaps.push((next, s.seq - next));
+            }
+            next = next.max(s.seq + 1);
+        }
+        gaps
+    }
+
     /// The config the run used (from the metadata).
     pub fn config(&self, path: &Path) -> Result<Config, LogError> {
         let text = self
@@ -423,6 +462,12 @@ pub fn read_log_bytes(bytes: &[u8], path: &Path) -> Result<RunLog, LogError> {
             Err(_) if !finished => break,
             Err(e) => return Err(mc(e)),
         };
+        let st = log.topics.entry(m.channel.topic.clone()).or_default();
+        if st.count == 0 {
+            st.first_ns = m.log_time;
+        }
+        st.count += 1;
+        st.last_ns = st.last_ns.max(m.log_time);
         let schema_err = |e: serde_json::Error| LogError::Schema {
             path: path.to_owned(),
             topic: m.channel.topic.clone(),

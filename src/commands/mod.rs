@@ -1,6 +1,9 @@
 //! One module per `npd` subcommand: each turns validated arguments into work
 //! and output. Errors go up as `anyhow` chains; `main` maps them to exit codes.
 
+pub mod info;
+pub mod replay;
+pub mod report;
 pub mod reproduce;
 pub mod run;
 pub mod sim;
@@ -20,4 +23,31 @@ pub fn load_config(path: &Path) -> Result<Config> {
 pub fn create_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("cannot create output directory {}", dir.display()))
+}
+
+/// Reads a log of `npd run` and the config it ran, failing with one line
+/// when the file is not such a log.
+pub fn open_log(path: &Path) -> Result<(npd_recorder::log::RunLog, Config)> {
+    let log = npd_recorder::log::read_log(path)?;
+    log.require_loop_topics(path)?;
+    let cfg = log.config(path)?;
+    let cfg = match log
+        .metadata
+        .get("duration_s")
+        .and_then(|d| d.parse::<f64>().ok())
+    {
+        Some(d) => cfg.with_duration(d, &path.display().to_string())?,
+        None => cfg,
+    };
+    Ok((log, cfg))
+}
+
+/// "finished" or a sentence on how much of an unfinished log was recovered.
+pub fn recovery_note(log: &npd_recorder::log::RunLog) -> Option<String> {
+    (!log.finished).then(|| {
+        format!(
+            "the log is unfinished (its recorder stopped without closing it): recovered {} steps up to the last complete chunk",
+            log.states.len()
+        )
+    })
 }

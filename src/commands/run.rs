@@ -14,13 +14,12 @@ use anyhow::{Context, Result, bail};
 use npd_controller::process::ControllerSummary;
 use npd_ipc::StopSignal;
 use npd_ipc::args::ProcessArgs;
-use npd_ipc::latency::{Percentiles, read_hlog};
 use npd_ipc::services::{self, RunId};
 use npd_plant::process::PlantSummary;
 use npd_recorder::process::RecorderSummary;
 use serde::Serialize;
 
-use crate::report::MetricsReport;
+use crate::report::{LatencyLine, MetricsReport, latency_table};
 
 /// Arguments of `npd run`.
 #[derive(Debug, clap::Args)]
@@ -43,16 +42,6 @@ pub struct RunArgs {
 
 /// Exit status of a run stopped by SIGINT or SIGTERM.
 pub const EXIT_INTERRUPTED: u8 = 130;
-
-/// One latency line of the summary.
-#[derive(Debug, Clone, Serialize)]
-pub struct LatencyLine {
-    /// Histogram name.
-    pub name: String,
-    /// Its percentiles, ns.
-    #[serde(flatten)]
-    pub p: Percentiles,
-}
 
 /// The summary `npd run` prints.
 #[derive(Debug, Serialize)]
@@ -229,25 +218,14 @@ fn summarise(
         cfg.controller.law.kind(),
         &traj,
     );
-    let mut latency = Vec::new();
-    for name in [
-        "plant_wake_late",
-        "plant_round_trip",
-        "controller_state_latency",
-        "controller_compute",
-        "plant_physics",
-        "recorder_lag",
-    ] {
-        let p = args.out.join("latency").join(format!("{name}.hlog"));
-        if let Ok(bytes) = std::fs::read(&p)
-            && let Ok(h) = read_hlog(&bytes)
-        {
-            latency.push(LatencyLine {
-                name: name.into(),
-                p: Percentiles::of(&h),
-            });
-        }
-    }
+    let latency = crate::report::LATENCY_NAMES
+        .iter()
+        .filter_map(|name| {
+            let bytes =
+                std::fs::read(args.out.join("latency").join(format!("{name}.hlog"))).ok()?;
+            LatencyLine::from_hlog(name, &bytes)
+        })
+        .collect();
     let mut rss = std::collections::BTreeMap::new();
     if let Some(b) = plant.peak_rss_bytes {
         rss.insert("plant".into(), b);
@@ -284,10 +262,6 @@ fn summarise(
     })
 }
 
-fn us(ns: u64) -> String {
-    format!("{:.1}", ns as f64 / 1000.0)
-}
-
 fn render(s: &RunSummary) -> String {
     let mut o = format!(
         "run {} ({} mode): {} of {} steps, {} deadline misses, {} torques rejected, {} steps recorded{}\n",
@@ -317,22 +291,7 @@ fn render(s: &RunSummary) -> String {
             .join(", ")
     );
     o += &s.metrics.table();
-    o += &format!(
-        "\n{:<26}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}\n",
-        "latency [us]", "min", "p50", "p90", "p99", "p99.9", "max", "count"
-    );
-    for l in s.latency.iter().filter(|l| l.p.count > 0) {
-        o += &format!(
-            "{:<26}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}\n",
-            l.name,
-            us(l.p.min),
-            us(l.p.p50),
-            us(l.p.p90),
-            us(l.p.p99),
-            us(l.p.p999),
-            us(l.p.max),
-            l.p.count
-        );
-    }
+    o += "\n";
+    o += &latency_table(&s.latency);
     o
 }

@@ -1,0 +1,162 @@
+//! `npd info FILE.mcap [--json]`: what is in a log at a glance.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::Result;
+use serde::Serialize;
+
+use crate::report::{LATENCY_NAMES, LatencyLine, latency_table};
+
+/// Arguments of `npd info`.
+#[derive(Debug, clap::Args)]
+pub struct InfoArgs {
+    /// A log written by `npd run`.
+    pub log: PathBuf,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct TopicInfo {
+    count: u64,
+    rate_hz: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Info {
+    path: PathBuf,
+    finished: bool,
+    recovery: Option<String>,
+    metadata: BTreeMap<String, String>,
+    duration_s: f64,
+    topics: BTreeMap<String, TopicInfo>,
+    steps_planned: u64,
+    steps_recorded: usize,
+    missing: Vec<(u64, u64)>,
+    deadline_misses: usize,
+    torques_rejected: usize,
+    events: BTreeMap<String, usize>,
+    latency: Vec<LatencyLine>,
+}
+
+/// Runs `npd info`.
+pub fn run(args: &InfoArgs) -> Result<()> {
+    let (log, cfg) = super::open_log(&args.log)?;
+    let first = log.topics.values().map(|t| t.first_ns).min().unwrap_or(0);
+    let last = log.topics.values().map(|t| t.last_ns).max().unwrap_or(0);
+    let duration_s = last.saturating_sub(first) as f64 / 1e9;
+    let topics = log
+        .topics
+        .iter()
+        .map(|(k, t)| {
+            let span = t.last_ns.saturating_sub(t.first_ns) as f64 / 1e9;
+            let rate_hz = if span > 0.0 {
+                (t.count - 1) as f64 / span
+            } else {
+                0.0
+            };
+            (
+                k.clone(),
+                TopicInfo {
+                    count: t.count,
+                    rate_hz,
+                },
+            )
+        })
+        .collect();
+    let mut events = BTreeMap::new();
+    for e in &log.events {
+        *events.entry(e.kind.clone()).or_insert(0) += 1;
+    }
+    let latency = LATENCY_NAMES
+        .iter()
+        .filter_map(|n| {
+            LatencyLine::from_hlog(n, log.attachments.get(&format!("latency/{n}.hlog"))?)
+        })
+        .collect();
+    let mut metadata = log.metadata.clone();
+    metadata.remove("config");
+    let info = Info {
+        path: args.log.clone(),
+        finished: log.finished,
+        recovery: super::recovery_note(&log),
+        metadata,
+        duration_s,
+        topics,
+        steps_planned: cfg.loop_.steps(),
+        steps_recorded: log.states.len(),
+        missing: log.state_gaps(),
+        deadline_misses: log.timings.iter().filter(|t| t.deadline_miss).count(),
+        torques_rejected: log.timings.iter().filter(|t| t.torque_rejected).count(),
+        events,
+        latency,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&info)?);
+        return Ok(());
+    }
+    let m = |k: &str| info.metadata.get(k).map_or("?", String::as_str);
+    println!(
+        "log: {}{}",
+        info.path.display(),
+        if info.finished { "" } else { " (UNFINISHED)" }
+    );
+    if let Some(r) = &info.recovery {
+        println!("note: {r}");
+    }
+    println!(
+        "run {}: {} mode, {} controller, wake {}, host {}, npd-rt {}",
+        m("run_id"),
+        m("mode"),
+        m("controller"),
+        m("wake"),
+        m("host"),
+        m("version")
+    );
+    println!(
+        "config: {} ({} Hz, {} s planned = {} steps)",
+        m("config_path"),
+        m("rate_hz"),
+        m("duration_s"),
+        info.steps_planned
+    );
+    println!("duration: {:.3} s of log time", info.duration_s);
+    println!("{:<16}{:>10}{:>12}", "topic", "messages", "rate [Hz]");
+    for (k, t) in &info.topics {
+        println!("{:<16}{:>10}{:>12.1}", k, t.count, t.rate_hz);
+    }
+    let missing: u64 = info.missing.iter().map(|g| g.1).sum();
+    println!(
+        "steps: {} recorded, {} missing{}; deadline misses: {}; torques rejected: {}",
+        info.steps_recorded,
+        missing,
+        if missing > 0 {
+            format!(
+                " ({})",
+                info.missing
+                    .iter()
+                    .map(|(a, n)| format!("{a}..{}", a + n - 1))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        } else {
+            String::new()
+        },
+        info.deadline_misses,
+        info.torques_rejected
+    );
+    println!(
+        "events: {}",
+        info.events
+            .iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    if !info.latency.is_empty() {
+        print!("{}", latency_table(&info.latency));
+    }
+    Ok(())
+}

@@ -1,0 +1,379 @@
+//! `npd info`, `npd report` and `npd replay` on logs made by `npd run` in
+//! the tests themselves, and on broken files.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::*;
+use serde_json::Value;
+
+/// A lockstep log of a paper config (deterministic), in `dir`.
+fn make_log(dir: &Path, paper: &str, duration: &str) -> PathBuf {
+    let (code, _, err) = npd_run(
+        &config(paper),
+        dir,
+        &["--mode", "lockstep", "--duration", duration],
+    );
+    assert_eq!(code, 0, "{err}");
+    dir.join("run.mcap")
+}
+
+fn json(o: &std::process::Output) -> Value {
+    serde_json::from_str(&stdout(o)).unwrap_or_else(|e| panic!("{e}: {}", stdout(o)))
+}
+
+#[test]
+fn report_of_a_run_equals_sim_and_draws_the_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = make_log(dir.path(), "paper-npd.toml", "2.0");
+    let plots = dir.path().join("plots");
+    let o = run(&[
+        "report",
+        log.to_str().unwrap(),
+        "--json",
+        "--out",
+        plots.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sim = run(&["sim", config("paper-npd.toml").to_str().unwrap(), "--json"]);
+    assert_eq!(json(&o)["joints"], json(&sim)["joints"]);
+    for stem in [
+        "position", "error", "torque", "gain-kp", "gain-kd", "latency",
+    ] {
+        for ext in ["png", "svg"] {
+            assert!(plots.join(format!("{stem}.{ext}")).exists(), "{stem}.{ext}");
+        }
+    }
+}
+
+#[test]
+fn report_of_two_logs_overlays_them_and_prints_one_object_each() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let la = make_log(a.path(), "paper-npd.toml", "0.5");
+    let lb = make_log(b.path(), "paper-pd.toml", "0.5");
+    let plots = a.path().join("plots");
+    let o = run(&[
+        "report",
+        la.to_str().unwrap(),
+        lb.to_str().unwrap(),
+        "--json",
+        "--out",
+        plots.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<Value> = stdout(&o)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[0]["controller"], "npd");
+    assert_eq!(lines[1]["controller"], "pd");
+    let svg = std::fs::read_to_string(plots.join("position.svg")).unwrap();
+    assert!(
+        svg.contains("NPD (") && svg.contains("PD ("),
+        "both runs in the legend"
+    );
+}
+
+#[test]
+fn info_summarises_the_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = make_log(dir.path(), "paper-pd.toml", "0.5");
+    let o = run(&["info", log.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["finished"], true);
+    assert_eq!(v["steps_recorded"], 500);
+    assert_eq!(v["topics"]["/joint_state"]["count"], 500);
+    assert_eq!(v["topics"]["/torque"]["count"], 500);
+    assert_eq!(v["metadata"]["mode"], "lockstep");
+    assert_eq!(v["missing"].as_array().unwrap().len(), 0);
+    let names: Vec<&str> = v["latency"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["name"].as_str().unwrap())
+        .collect();
+    assert!(
+        names.contains(&"plant_round_trip") && names.contains(&"controller_compute"),
+        "{names:?}"
+    );
+    let text = run(&["info", log.to_str().unwrap()]);
+    assert!(stdout(&text).contains("/joint_state") && stdout(&text).contains("latency [us]"));
+}
+
+/// Copies a log, changing one `/torque` message's `tau_cmd[0]` by one ULP.
+fn alter_one_torque(src: &Path, dst: &Path, seq: u64) {
+    let bytes = std::fs::read(src).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut w =
+        mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(dst).unwrap())).unwrap();
+    let mut ids = std::collections::HashMap::new();
+    let mut channels: Vec<_> = summary.channels.values().cloned().collect();
+    channels.sort_by_key(|c| c.id);
+    for c in channels {
+        let s = c.schema.as_ref().unwrap();
+        let sid = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
+        ids.insert(
+            c.id,
+            w.add_channel(sid, &c.topic, &c.message_encoding, &c.metadata)
+                .unwrap(),
+        );
+    }
+    for mi in &summary.metadata_indexes {
+        w.write_metadata(&mcap::read::metadata(&bytes, mi).unwrap())
+            .unwrap();
+    }
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let mut data = m.data.to_vec();
+        if m.channel.topic == "/torque" {
+            let mut v: Value = serde_json::from_slice(&data).unwrap();
+            if v["seq"] == seq {
+                let x = v["tau_cmd"][0].as_f64().unwrap();
+                v["tau_cmd"][0] = serde_json::json!(f64::from_bits(x.to_bits() + 1));
+                data = serde_json::to_vec(&v).unwrap();
+            }
+        }
+        let header = mcap::records::MessageHeader {
+            channel_id: ids[&m.channel.id],
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &data).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn verify_passes_on_an_untouched_log_and_fails_on_one_altered_torque() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = make_log(dir.path(), "paper-npd.toml", "0.5");
+    let ok = run(&["replay", log.to_str().unwrap(), "--verify"]);
+    assert_eq!(ok.status.code(), Some(0), "{}{}", stdout(&ok), stderr(&ok));
+    assert!(
+        stdout(&ok).contains("all 500 recorded torques"),
+        "{}",
+        stdout(&ok)
+    );
+
+    let altered = dir.path().join("altered.mcap");
+    alter_one_torque(&log, &altered, 123);
+    let bad = run(&["replay", altered.to_str().unwrap(), "--verify", "--json"]);
+    assert_eq!(bad.status.code(), Some(1), "{}", stderr(&bad));
+    let v = json(&bad);
+    assert_eq!(v["agree"], false);
+    assert_eq!(v["first_difference"]["seq"], 123);
+}
+
+#[test]
+fn verify_with_another_controller_reports_the_difference() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = make_log(dir.path(), "paper-npd.toml", "0.3");
+    let same = run(&[
+        "replay",
+        log.to_str().unwrap(),
+        "--verify",
+        "--controller",
+        config("paper-npd.toml").to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(json(&same)["steps_differing"], 0);
+    let other = run(&[
+        "replay",
+        log.to_str().unwrap(),
+        "--verify",
+        "--controller",
+        config("paper-pd.toml").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(other.status.success());
+    let v = json(&other);
+    assert_eq!(v["steps"], 300);
+    assert_eq!(v["steps_differing"], 300);
+    assert!(v["max_abs_difference_nm"][1].as_f64().unwrap() > 100.0);
+}
+
+#[test]
+fn resim_reproduces_a_lockstep_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = make_log(dir.path(), "paper-pd.toml", "0.4");
+    let o = run(&["replay", log.to_str().unwrap(), "--resim", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
+    let v = json(&o);
+    assert_eq!(v["plant_reproduces_log"], true);
+    assert_eq!(v["closed_loop_identical"], true);
+    assert_eq!(v["steps"], 400);
+}
+
+#[test]
+fn publish_at_rate_zero_delivers_every_message_in_order() {
+    use npd_ipc::services::{self, LoopServices, RunId};
+    let dir = tempfile::tempdir().unwrap();
+    let log_path = make_log(dir.path(), "paper-npd.toml", "0.3");
+    let log = npd_recorder::log::read_log(&log_path).unwrap();
+
+    let run = RunId::new(&format!("replaytest{}", std::process::id())).unwrap();
+    let node = services::create_node(&run, "viewer").unwrap();
+    let s = LoopServices::open(&node, &run).unwrap();
+    let states = services::subscriber(&s.state, services::RECORDER_QUEUE).unwrap();
+    let torques = services::subscriber(&s.torque, services::RECORDER_QUEUE).unwrap();
+    let mut child = npd()
+        .args([
+            "replay",
+            log_path.to_str().unwrap(),
+            "--publish",
+            "--rate",
+            "0",
+            "--run-id",
+            run.as_str(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let (mut got_s, mut got_t) = (Vec::new(), Vec::new());
+    let started = std::time::Instant::now();
+    while (got_s.len() < 300 || got_t.len() < 300) && started.elapsed().as_secs() < 20 {
+        while let Ok(Some(m)) = states.receive() {
+            got_s.push(*m.payload());
+        }
+        while let Ok(Some(m)) = torques.receive() {
+            got_t.push(*m.payload());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    assert!(child.wait().unwrap().success());
+    assert_eq!(got_s.len(), 300);
+    assert_eq!(got_t.len(), 300);
+    for (i, (m, r)) in got_s.iter().zip(&log.states).enumerate() {
+        assert_eq!(m.seq, i as u64, "states in order");
+        assert_eq!(m.q.map(f64::to_bits), r.q.map(f64::to_bits));
+        assert_eq!(m.dq.map(f64::to_bits), r.dq.map(f64::to_bits));
+    }
+    for (m, r) in got_t.iter().zip(&log.torques) {
+        assert_eq!(m.seq, r.seq);
+        assert_eq!(m.tau_cmd.map(f64::to_bits), r.tau_cmd.map(f64::to_bits));
+    }
+    assert_eq!(got_s.last().unwrap().flags, npd_ipc::wire::STATE_LAST);
+    drop((states, torques, s, node));
+    services::leave_run(&run);
+    assert_run_left_nothing(run.as_str());
+}
+
+fn assert_one_line_error(args: &[&str], needle: &str) {
+    let o = run(args);
+    assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+    let err = stderr(&o);
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(err.contains(needle), "expected {needle:?} in {err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn a_file_that_is_not_mcap_is_a_one_line_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("notes.mcap");
+    std::fs::write(&p, "these are not the bytes you are looking for").unwrap();
+    for cmd in ["info", "report"] {
+        assert_one_line_error(
+            &[
+                cmd,
+                p.to_str().unwrap(),
+                "--out",
+                dir.path().to_str().unwrap(),
+            ][..if cmd == "info" { 2 } else { 4 }],
+            "not a readable MCAP log",
+        );
+    }
+    assert_one_line_error(
+        &["replay", p.to_str().unwrap(), "--verify"],
+        "not a readable MCAP log",
+    );
+    assert_one_line_error(&["info", "/nonexistent/run.mcap"], "/nonexistent/run.mcap");
+}
+
+#[test]
+fn a_truncated_log_is_read_up_to_its_last_complete_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = make_log(dir.path(), "paper-npd.toml", "2.0");
+    let bytes = std::fs::read(&log).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    let o = run(&["info", cut.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["finished"], false);
+    let n = v["steps_recorded"].as_u64().unwrap();
+    assert!(n > 0 && n < 2000, "recovered {n} of 2000 steps");
+    assert!(
+        v["recovery"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("recovered {n} steps"))
+    );
+    let r = run(&[
+        "report",
+        cut.to_str().unwrap(),
+        "--out",
+        dir.path().join("p").to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(stdout(&r).contains("unfinished"), "{}", stdout(&r));
+}
+
+#[test]
+fn a_corrupted_chunk_is_a_one_line_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = make_log(dir.path(), "paper-npd.toml", "1.0");
+    let mut bytes = std::fs::read(&log).unwrap();
+    // Flip bytes in the middle of the first chunk's compressed records.
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let chunk = &summary.chunk_indexes[0];
+    let mid = (chunk.chunk_start_offset + chunk.chunk_length / 2) as usize;
+    for b in &mut bytes[mid..mid + 16] {
+        *b ^= 0x5a;
+    }
+    let bad = dir.path().join("bad.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    assert_one_line_error(&["info", bad.to_str().unwrap()], "not a readable MCAP log");
+}
+
+fn write_mcap(path: &Path, topic: &str, payload: &[u8]) {
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(path).unwrap(),
+    ))
+    .unwrap();
+    let sid = w.add_schema("x", "jsonschema", b"{}").unwrap();
+    let ch = w
+        .add_channel(sid, topic, "json", &Default::default())
+        .unwrap();
+    let header = mcap::records::MessageHeader {
+        channel_id: ch,
+        sequence: 0,
+        log_time: 1,
+        publish_time: 1,
+    };
+    w.write_to_known_channel(&header, payload).unwrap();
+    w.finish().unwrap();
+}
+
+#[test]
+fn a_log_without_the_loop_topics_or_with_foreign_messages_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let other = dir.path().join("other.mcap");
+    write_mcap(&other, "/camera", b"{}");
+    assert_one_line_error(&["info", other.to_str().unwrap()], "not a log of npd run");
+    let wrong = dir.path().join("wrong.mcap");
+    write_mcap(
+        &wrong,
+        "/joint_state",
+        br#"{"seq": "zero", "angles": [1, 2]}"#,
+    );
+    assert_one_line_error(
+        &["info", wrong.to_str().unwrap()],
+        "does not match its schema",
+    );
+}
