@@ -124,3 +124,30 @@ fn bad_command_lines_are_clap_errors_with_status_2() {
         assert!(stderr(&o).contains("error:"), "{args:?}");
     }
 }
+
+#[test]
+fn bad_runtime_and_fault_sections() {
+    assert_bad(
+        &format!("{}\n[runtime]\nsafe_action = \"brake\"\n", paper_npd_text()),
+        &["runtime.safe_action", "brake"],
+    );
+    assert_bad(
+        &format!("{}\n[runtime]\nwatchdog_periods = 0\n", paper_npd_text()),
+        &["runtime.watchdog_periods"],
+    );
+    assert_bad(
+        &format!("{}\n[runtime]\nsafe_damping = [1.0]\n", paper_npd_text()),
+        &["runtime.safe_damping", "expected 2 values"],
+    );
+    assert_bad(
+        &format!("{}\n[runtime]\nmode = \"fast\"\n", paper_npd_text()),
+        &["runtime.mode", "fast"],
+    );
+    assert_bad(
+        &format!(
+            "{}\n[fault_injection]\ntorque = \"nan\"\n",
+            paper_npd_text()
+        ),
+        &["at_step"],
+    );
+}

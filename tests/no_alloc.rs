@@ -91,7 +91,7 @@ fn per_step_heap_use_is_only_iceoryx2s_loan_state() {
         if k == warmup {
             MEASURING.store(true, SeqCst);
         }
-        let end = plant.step(k, k + 1 == total, 0, mono_ns() + 5_000_000_000, &never);
+        let end = plant.step(k, k + 1 == total, 0, 5_000_000_000, &never);
         assert_eq!(end, StepEnd::Continue);
     }
     MEASURING.store(false, SeqCst);

@@ -38,11 +38,16 @@ fn lockstep_run_equals_npd_sim_bit_for_bit() {
 #[test]
 fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed() {
     let dir = tempfile::tempdir().unwrap();
-    let (code, v, err) = npd_run(&config("paper-pd.toml"), dir.path(), &["--duration", "0.5"]);
+    // The watchdog's safe action is the faults tests' subject; here it must
+    // not trip on a stall of the machine.
+    let cfg_path = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+    let out = dir.path().join("out");
+    let (code, v, err) = npd_run(&cfg_path, &out, &["--duration", "0.5"]);
     assert_eq!(code, 0, "{err}");
+    let dir = &out;
     let steps = 500;
     assert_eq!(v["steps_run"], steps);
-    let (log, traj, cfg) = recorded(dir.path());
+    let (log, traj, cfg) = recorded(dir);
     assert_eq!(
         cfg.loop_.steps(),
         2000,

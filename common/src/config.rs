@@ -217,6 +217,62 @@ pub struct RawRuntime {
     /// The plant rejects a torque beyond this multiple of the actuator limit (default 100).
     #[serde(default = "default_absurd_multiple")]
     pub absurd_torque_multiple: f64,
+    /// Consecutive missing torques after which the plant takes the controller as lost (default 3).
+    #[serde(default = "default_watchdog")]
+    pub watchdog_periods: u32,
+    /// What the plant applies without a good torque: `hold` (gravity compensation plus damping, default) or `zero`.
+    #[serde(default)]
+    pub safe_action: SafeActionKind,
+    /// Damping of the `hold` action per joint, N·m·s/rad (default [20, 5]).
+    #[serde(default = "default_safe_damping")]
+    pub safe_damping: Vec<f64>,
+}
+
+/// The plant's safe action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SafeActionKind {
+    /// τ = G(q) − D q̇ with the controller's gravity model: the arm holds still.
+    #[default]
+    Hold,
+    /// τ = 0.
+    Zero,
+}
+
+/// `[fault_injection]`: makes the controller send bad torques, for testing
+/// the plant's defences. Absent in normal configs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultInjection {
+    /// What to send: `nan`, `inf` or `absurd` (1e6 × the limit).
+    pub torque: InjectedTorque,
+    /// First step to corrupt.
+    pub at_step: u64,
+    /// How many consecutive steps.
+    #[serde(default = "default_one")]
+    pub steps: u64,
+}
+
+/// A bad torque to inject.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InjectedTorque {
+    /// NaN on joint 1.
+    Nan,
+    /// +∞ on joint 2.
+    Inf,
+    /// 1e6 × the limit on joint 1.
+    Absurd,
+}
+
+fn default_one() -> u64 {
+    1
+}
+fn default_watchdog() -> u32 {
+    3
+}
+fn default_safe_damping() -> Vec<f64> {
+    vec![20.0, 5.0]
 }
 
 fn default_wake() -> RawWake {
@@ -272,6 +328,9 @@ pub struct RawConfig {
     /// `[runtime]`, optional.
     #[serde(default)]
     pub runtime: RawRuntime,
+    /// `[fault_injection]`, for tests only.
+    #[serde(default)]
+    pub fault_injection: Option<FaultInjection>,
 }
 
 /// Validated parameters of a point-mass two-link arm (the part of the plant
@@ -422,6 +481,12 @@ pub struct RuntimeConfig {
     pub startup_timeout_ms: u64,
     /// Torques beyond this multiple of the limit are rejected, > 1.
     pub absurd_torque_multiple: f64,
+    /// Consecutive misses that mean "controller lost", ≥ 1.
+    pub watchdog_periods: u32,
+    /// The safe action.
+    pub safe_action: SafeActionKind,
+    /// Damping of `hold`, ≥ 0.
+    pub safe_damping: [f64; JOINTS],
 }
 
 /// A validated experiment: the only form in which configs reach the core.
@@ -441,6 +506,8 @@ pub struct Config {
     pub loop_: LoopConfig,
     /// How the three-process loop runs.
     pub runtime: RuntimeConfig,
+    /// Fault injection (tests only).
+    pub fault_injection: Option<FaultInjection>,
 }
 
 impl Config {
@@ -627,7 +694,13 @@ impl RawConfig {
                 format!("must be finite and at least 1, got {absurd}"),
             ));
         }
+        if rt.watchdog_periods == 0 {
+            return Err(v.invalid("runtime.watchdog_periods", "must be at least 1, got 0"));
+        }
         let runtime = RuntimeConfig {
+            watchdog_periods: rt.watchdog_periods,
+            safe_action: rt.safe_action,
+            safe_damping: v.array("runtime.safe_damping", &rt.safe_damping, Check::NonNegative)?,
             absurd_torque_multiple: absurd,
             mode: rt.mode,
             wake: match rt.wake {
@@ -646,6 +719,7 @@ impl RawConfig {
             startup_timeout_ms: rt.startup_timeout_ms,
         };
         Ok(Config {
+            fault_injection: self.fault_injection,
             runtime,
             robot,
             initial_q,

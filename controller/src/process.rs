@@ -15,7 +15,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use nalgebra::Vector2;
 use npd_common::Config;
-use npd_common::config::Mode;
+use npd_common::config::{InjectedTorque, Mode};
 use npd_ipc::args::ProcessArgs;
 use npd_ipc::latency::{Latency, Percentiles};
 use npd_ipc::rt::{self, RealtimeRequest, mono_ns};
@@ -155,10 +155,20 @@ impl ControllerLoop {
             .compute(&Vector2::from(state.q), &Vector2::from(state.dq));
         let compute_ns = mono_ns().saturating_sub(c0);
         self.compute.record(compute_ns);
+        let mut tau_cmd: [f64; JOINTS] = out.tau_cmd.into();
+        if let Some(f) = &self.cfg.fault_injection
+            && (f.at_step..f.at_step.saturating_add(f.steps)).contains(&state.seq)
+        {
+            match f.torque {
+                InjectedTorque::Nan => tau_cmd[0] = f64::NAN,
+                InjectedTorque::Inf => tau_cmd[1] = f64::INFINITY,
+                InjectedTorque::Absurd => tau_cmd[0] = 1e6 * self.cfg.robot.torque_limits_nm[0],
+            }
+        }
         self.summary.skipped += skipped;
         let _ = self.torque_pub.send_copy(Torque {
             seq: state.seq,
-            tau_cmd: out.tau_cmd.into(),
+            tau_cmd,
             kp: out.kp.into(),
             kd: out.kd.into(),
             e: out.e.into(),

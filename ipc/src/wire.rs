@@ -71,6 +71,8 @@ pub const STEP_LAST: u32 = 2;
 pub const STEP_TORQUE_REJECTED: u32 = 4;
 /// Flag: the recorder did not get every message of this step (its buffer was full).
 pub const STEP_RECORDER_DROP: u32 = 8;
+/// Flag: the plant applied its safe action (controller lost or torque rejected).
+pub const STEP_SAFE_ACTION: u32 = 16;
 /// Flag: joint j saturated, bit 8 + j.
 pub const STEP_SATURATED_SHIFT: u32 = 8;
 

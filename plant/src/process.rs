@@ -16,7 +16,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use nalgebra::Vector2;
 use npd_common::Config;
-use npd_common::config::Mode;
+use npd_common::config::{Mode, SafeActionKind};
 use npd_ipc::args::ProcessArgs;
 use npd_ipc::latency::{Latency, Percentiles};
 use npd_ipc::rt::{self, RealtimeRequest, mono_ns, wall_ns};
@@ -39,8 +39,14 @@ pub struct PlantSummary {
     pub deadline_misses: u64,
     /// Torques rejected as non-finite, absurd or of the wrong seq.
     pub torques_rejected: u64,
-    /// Messages the recorder's queue could not take.
+    /// Step reports no recorder took (it died, or its queue was full).
     pub recorder_drops: u64,
+    /// Steps at which the watchdog took the controller for lost.
+    pub controller_lost_at: Vec<u64>,
+    /// Steps at which closed-loop control resumed after that.
+    pub controller_resumed_at: Vec<u64>,
+    /// Steps that applied the safe action.
+    pub safe_action_steps: u64,
     /// Signal that stopped the run early, if any.
     pub interrupted_by: Option<i32>,
     /// Step at which the state became non-finite, if it did.
@@ -78,6 +84,9 @@ pub struct PlantLoop {
     services: LoopServices,
     held: Torque,
     held_valid: bool,
+    consecutive_misses: u32,
+    lost: bool,
+    gravity_model: crate::Arm,
     /// Histograms.
     pub wake_late: Latency,
     /// Histograms.
@@ -138,6 +147,9 @@ impl PlantLoop {
                 ..Torque::default()
             },
             held_valid: false,
+            consecutive_misses: 0,
+            lost: false,
+            gravity_model: crate::Arm::new(&cfg.controller.gravity_model),
             wake_late: Latency::new("plant_wake_late"),
             round_trip: Latency::new("plant_round_trip"),
             physics: Latency::new("plant_physics"),
@@ -173,19 +185,33 @@ impl PlantLoop {
         });
     }
 
-    fn expected_state_subscribers(&self) -> usize {
-        services::subscribers_of(&self.services.state)
+    /// True while the watchdog holds the controller for lost.
+    pub fn controller_lost(&self) -> bool {
+        self.lost
     }
 
-    /// Runs step k: publish x_k, wait for τ_k until `torque_deadline_ns`,
-    /// apply, step the physics, report. `scheduled_ns` is the step's planned
-    /// start (the wake-up lateness was measured by the caller).
+    /// The safe action of `[runtime] safe_action` for state (q, q̇).
+    fn safe_torque(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> Vector2<f64> {
+        match self.cfg.runtime.safe_action {
+            SafeActionKind::Hold => {
+                let damping = Vector2::from(self.cfg.runtime.safe_damping);
+                self.gravity_model.gravity(q) - damping.component_mul(dq)
+            }
+            SafeActionKind::Zero => Vector2::zeros(),
+        }
+    }
+
+    /// Runs step k: publish x_k, wait up to `torque_budget_ns` after the
+    /// publication for τ_k, apply, step the physics, report (the wake-up
+    /// lateness was measured by the caller). The budget runs from the
+    /// actual publication, so a plant that is late after a stall of the
+    /// machine does not blame the controller for it.
     pub fn step(
         &mut self,
         k: u64,
         last: bool,
         wake_late_ns: i64,
-        torque_deadline_ns: u64,
+        torque_budget_ns: u64,
         stop: &dyn Fn() -> bool,
     ) -> StepEnd {
         let q = self.plant.q();
@@ -193,8 +219,9 @@ impl PlantLoop {
         let publish_mono_ns = mono_ns();
         let publish_wall_ns = wall_ns();
         let mut flags = 0;
-        let subscribers = self.expected_state_subscribers();
-        let sent = self.state_pub.send_copy(JointState {
+        // Lost states are found by the recorder from the seqs; a dead
+        // controller's full queue must not count as a recorder drop.
+        let _ = self.state_pub.send_copy(JointState {
             seq: k,
             t: self.cfg.loop_.time_of_step(k),
             q: q.into(),
@@ -204,10 +231,8 @@ impl PlantLoop {
             flags: if last { STATE_LAST } else { 0 },
             _pad: 0,
         });
-        if sent.map_or(true, |n| n < subscribers) {
-            flags |= STEP_RECORDER_DROP;
-        }
         wake_peer(&self.state_ready, self.cfg.runtime.wake);
+        let torque_deadline_ns = publish_mono_ns.saturating_add(torque_budget_ns);
 
         // Wait for the answer to x_k; stale answers to earlier states are dropped.
         let waiter = Waiter::new(&self.torque_sub, &self.torque_ready, self.cfg.runtime.wake);
@@ -235,18 +260,35 @@ impl PlantLoop {
         }
 
         let mut round_trip_ns = 0;
+        let mut state_latency_ns = 0;
+        let mut compute_ns = 0;
+        let mut safe = false;
         match answer {
             Some((t, received)) => {
                 round_trip_ns = received.saturating_sub(publish_mono_ns);
                 self.round_trip.record(round_trip_ns);
+                // Timestamps are only believed when they fall inside the round trip.
+                if (publish_mono_ns..=received).contains(&t.state_received_mono_ns) {
+                    state_latency_ns = t.state_received_mono_ns - publish_mono_ns;
+                }
+                if t.compute_ns <= round_trip_ns {
+                    compute_ns = t.compute_ns;
+                }
                 match self.check_torque(&t) {
                     Ok(()) => {
                         self.held = t;
                         self.held_valid = true;
+                        self.consecutive_misses = 0;
+                        if self.lost {
+                            self.lost = false;
+                            self.summary.controller_resumed_at.push(k);
+                            self.event(EventKind::ControllerResumed, k, k as i64, 0);
+                        }
                     }
                     Err(reason) => {
                         self.summary.torques_rejected += 1;
                         flags |= STEP_TORQUE_REJECTED;
+                        safe = true;
                         self.event(EventKind::TorqueRejected, k, k as i64, reason);
                     }
                 }
@@ -254,16 +296,33 @@ impl PlantLoop {
             None => {
                 self.summary.deadline_misses += 1;
                 flags |= STEP_DEADLINE_MISS;
-                if !stopped {
+                self.consecutive_misses += 1;
+                if !self.lost && self.consecutive_misses >= self.cfg.runtime.watchdog_periods {
+                    self.lost = true;
+                    self.summary.controller_lost_at.push(k);
+                    self.event(
+                        EventKind::ControllerLost,
+                        k,
+                        k as i64,
+                        i64::from(self.consecutive_misses),
+                    );
+                } else if !self.lost && !stopped {
                     self.event(EventKind::DeadlineMiss, k, k as i64, 0);
                 }
             }
         }
+        safe |= self.lost;
 
-        let tau_cmd = if self.held_valid {
-            Vector2::from(self.held.tau_cmd)
+        // The last good torque is held through a miss; a rejected torque or a
+        // lost controller gets the safe action instead.
+        let (tau_cmd, command_seq) = if safe {
+            flags |= STEP_SAFE_ACTION;
+            self.summary.safe_action_steps += 1;
+            (self.safe_torque(&q, &dq), u64::MAX)
+        } else if self.held_valid {
+            (Vector2::from(self.held.tau_cmd), self.held.seq)
         } else {
-            Vector2::zeros()
+            (Vector2::zeros(), u64::MAX)
         };
         let p0 = mono_ns();
         let outcome = self.plant.step(&tau_cmd);
@@ -277,33 +336,24 @@ impl PlantLoop {
         if last {
             flags |= STEP_LAST;
         }
-        if flags & STEP_RECORDER_DROP != 0 {
-            self.summary.recorder_drops += 1;
-        }
         self.summary.steps_run += 1;
         let report = StepReport {
             seq: k,
             tau_cmd: tau_cmd.into(),
             tau: outcome.tau_applied.into(),
-            command_seq: if self.held_valid {
-                self.held.seq
-            } else {
-                u64::MAX
-            },
+            command_seq,
             wake_late_ns,
             round_trip_ns,
             physics_ns,
-            compute_ns: self.held.compute_ns,
-            state_latency_ns: self
-                .held
-                .state_received_mono_ns
-                .saturating_sub(publish_mono_ns),
+            compute_ns,
+            state_latency_ns,
             misses_total: self.summary.deadline_misses,
             step_wall_ns: publish_wall_ns,
             flags,
             _pad: 0,
         };
         if self.step_pub.send_copy(report).map_or(true, |n| n == 0) {
+            // The recorder is the step reports' subscriber: it is gone or full.
             self.summary.recorder_drops += 1;
         }
         if !self.plant.state_is_finite() {
@@ -389,30 +439,26 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
     let t0 = mono_ns() + if realtime { 2_000_000 } else { 0 };
     let started = SystemTime::now();
     let stop = || stop_signal.raised();
-    let mut controller_gone = false;
 
     for k in 0..steps {
-        let (wake_late, torque_deadline) = if realtime {
+        let (wake_late, torque_budget) = if realtime {
             let scheduled = t0 + (k as f64 * 1e9 / rate) as u64;
             rt::sleep_until(scheduled, stop);
             let late = mono_ns().saturating_sub(scheduled);
             lp.wake_late.record(late);
-            (late as i64, scheduled + deadline_offset)
+            (late as i64, deadline_offset)
+        } else if lp.controller_lost() {
+            // Lockstep without a controller: look for one, do not wait.
+            (0, 0)
         } else {
-            (0, mono_ns() + liveness_ns)
+            (0, liveness_ns)
         };
         if stop() {
             break;
         }
-        let misses_before = lp.summary.deadline_misses;
-        match lp.step(k, k + 1 == steps, wake_late, torque_deadline, &stop) {
+        match lp.step(k, k + 1 == steps, wake_late, torque_budget, &stop) {
             StepEnd::Continue => {}
             StepEnd::Stopped | StepEnd::NonFinite => break,
-        }
-        if !realtime && lp.summary.deadline_misses > misses_before {
-            // Lockstep waited a whole liveness timeout: the controller is gone.
-            controller_gone = true;
-            break;
         }
     }
     lp.summary.interrupted_by = stop_signal.signal();
@@ -436,13 +482,6 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
         lp.summary.steps_run as i64,
         lp.summary.deadline_misses as i64,
     );
-    if controller_gone {
-        bail!(
-            "lockstep: the controller did not answer step {} within {} ms",
-            lp.summary.steps_run.saturating_sub(1),
-            cfg.runtime.liveness_timeout_ms
-        );
-    }
     if let Some(k) = lp.summary.non_finite_at {
         bail!(
             "the state became non-finite at step {k}: the closed loop is unstable with these gains at this rate"

@@ -125,6 +125,9 @@ pub struct TimingRecord {
     pub deadline_miss: bool,
     /// The torque was rejected by the plant.
     pub torque_rejected: bool,
+    /// The plant applied its safe action (controller lost or torque rejected).
+    #[serde(default)]
+    pub safe_action: bool,
 }
 
 /// `/events`.
@@ -142,7 +145,7 @@ pub struct EventRecord {
 
 const STATE_SCHEMA: &str = r#"{"title":"npd.JointState","type":"object","properties":{"seq":{"type":"integer","minimum":0},"t":{"type":"number","description":"simulated time [s]"},"q":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint positions [rad]"},"dq":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint velocities [rad/s]"}},"required":["seq","t","q","dq"],"additionalProperties":false}"#;
 const TORQUE_SCHEMA: &str = r#"{"title":"npd.Torque","type":"object","properties":{"seq":{"type":"integer","minimum":0},"tau_cmd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"commanded torque before saturation [N m]"},"tau":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"applied torque [N m]"},"kp":{"type":["array","null"],"items":{"type":"number"}},"kd":{"type":["array","null"],"items":{"type":"number"}},"e":{"type":["array","null"],"items":{"type":"number"},"description":"position error [rad]"},"command_seq":{"type":["integer","null"]}},"required":["seq","tau_cmd","tau","kp","kd","e","command_seq"],"additionalProperties":false}"#;
-const TIMING_SCHEMA: &str = r#"{"title":"npd.Timing","type":"object","properties":{"seq":{"type":"integer","minimum":0},"wake_late_ns":{"type":"integer"},"round_trip_ns":{"type":"integer","minimum":0},"compute_ns":{"type":"integer","minimum":0},"physics_ns":{"type":"integer","minimum":0},"state_latency_ns":{"type":"integer","minimum":0},"deadline_miss":{"type":"boolean"},"torque_rejected":{"type":"boolean"}},"required":["seq","wake_late_ns","round_trip_ns","compute_ns","physics_ns","state_latency_ns","deadline_miss","torque_rejected"],"additionalProperties":false}"#;
+const TIMING_SCHEMA: &str = r#"{"title":"npd.Timing","type":"object","properties":{"seq":{"type":"integer","minimum":0},"wake_late_ns":{"type":"integer"},"round_trip_ns":{"type":"integer","minimum":0},"compute_ns":{"type":"integer","minimum":0},"physics_ns":{"type":"integer","minimum":0},"state_latency_ns":{"type":"integer","minimum":0},"deadline_miss":{"type":"boolean"},"torque_rejected":{"type":"boolean"},"safe_action":{"type":"boolean"}},"required":["seq","wake_late_ns","round_trip_ns","compute_ns","physics_ns","state_latency_ns","deadline_miss","torque_rejected","safe_action"],"additionalProperties":false}"#;
 const EVENT_SCHEMA: &str = r#"{"title":"npd.Event","type":"object","properties":{"seq":{"type":"integer","minimum":0},"kind":{"type":"string"},"source":{"type":"string"},"message":{"type":"string"}},"required":["seq","kind","source","message"],"additionalProperties":false}"#;
 
 /// The JSON schema of each topic, as written into the log.

@@ -230,6 +230,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<RecorderSum
                     state_latency_ns: r.state_latency_ns,
                     deadline_miss: miss,
                     torque_rejected: r.flags & STEP_TORQUE_REJECTED != 0,
+                    safe_action: r.flags & wire::STEP_SAFE_ACTION != 0,
                 },
             )?;
             summary.torques += 1;

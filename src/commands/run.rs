@@ -38,10 +38,25 @@ pub struct RunArgs {
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Restart the controller if it dies; the plant resumes closed-loop control.
+    #[arg(long)]
+    pub restart_controller: bool,
+    /// Use this run id (default: a fresh one), e.g. to attach `npd replay` or a viewer.
+    #[arg(long, value_name = "ID")]
+    pub run_id: Option<String>,
 }
 
 /// Exit status of a run stopped by SIGINT or SIGTERM.
 pub const EXIT_INTERRUPTED: u8 = 130;
+/// Exit status of a run in which the plant's watchdog engaged the safe action
+/// or the plant rejected torques.
+pub const EXIT_CONTROLLER_FAULT: u8 = 3;
+/// Exit status of a run whose log misses steps (the recorder died or lagged).
+pub const EXIT_RECORDING_INCOMPLETE: u8 = 4;
+/// Exit status of a run stopped because the state became non-finite.
+pub const EXIT_UNSTABLE: u8 = 5;
+/// How often `--restart-controller` restarts a dead controller.
+const MAX_RESTARTS: u32 = 10;
 
 /// The summary `npd run` prints.
 #[derive(Debug, Serialize)]
@@ -78,6 +93,20 @@ pub struct RunSummary {
     pub latency: Vec<LatencyLine>,
     /// Exit status of plant, controller, recorder.
     pub process_status: [Option<i32>; 3],
+    /// Steps at which the plant's watchdog took the controller for lost.
+    pub controller_lost_at: Vec<u64>,
+    /// Steps at which closed-loop control resumed.
+    pub controller_resumed_at: Vec<u64>,
+    /// Steps under the safe action.
+    pub safe_action_steps: u64,
+    /// Times the controller was restarted.
+    pub controller_restarts: u32,
+    /// Step at which the state became non-finite.
+    pub non_finite_at: Option<u64>,
+    /// Every step run is in the log.
+    pub recording_complete: bool,
+    /// Faults and what was done about them, in words.
+    pub faults: Vec<String>,
 }
 
 fn spawn(role: &str, pargs: &ProcessArgs) -> Result<Child> {
@@ -113,7 +142,10 @@ fn wait_with_timeout(c: &mut Child, timeout: Duration) -> Result<ExitStatus> {
 
 /// Runs `npd run`; returns the exit status to use.
 pub fn run(args: &RunArgs) -> Result<u8> {
-    let run_id = RunId::unique();
+    let run_id = match &args.run_id {
+        Some(id) => RunId::new(id).map_err(npd_ipc::args::ArgsError::from)?,
+        None => RunId::unique(),
+    };
     let pargs = ProcessArgs {
         config: args.config.clone(),
         run_id: run_id.to_string(),
@@ -145,6 +177,10 @@ pub fn run(args: &RunArgs) -> Result<u8> {
     let mut controller = spawn("controller", &pargs)?;
     let mut plant = spawn("plant", &pargs)?;
     let mut forwarded = false;
+    let mut notes = Vec::new();
+    let mut controller_exit = None;
+    let mut recorder_exit = None;
+    let mut restarts = 0u32;
     let plant_status = loop {
         if let Some(s) = plant.try_wait()? {
             break s;
@@ -159,38 +195,107 @@ pub fn run(args: &RunArgs) -> Result<u8> {
             signal_child(&recorder, sig);
             forwarded = true;
         }
-        let early = controller.try_wait()?.is_some_and(|s| !s.success())
-            || recorder.try_wait()?.is_some_and(|s| !s.success());
-        if early && !forwarded {
-            signal_child(&plant, libc::SIGINT);
-            forwarded = true;
+        // A dead controller or recorder does not stop the loop: the plant's
+        // watchdog keeps the arm safe, and the loop goes on unrecorded.
+        if controller_exit.is_none()
+            && let Some(s) = controller.try_wait()?
+        {
+            notes.push(format!("the controller {} during the run", describe(s)));
+            if args.restart_controller && !stop.raised() && restarts < MAX_RESTARTS {
+                controller = spawn("controller", &pargs)?;
+                restarts += 1;
+                notes.push(format!("the controller was restarted ({restarts})"));
+            } else {
+                controller_exit = Some(s);
+            }
+        }
+        if recorder_exit.is_none()
+            && let Some(s) = recorder.try_wait()?
+        {
+            if !s.success() {
+                notes.push(format!("recording stopped: the recorder {}", describe(s)));
+            }
+            recorder_exit = Some(s);
         }
         std::thread::sleep(Duration::from_millis(10));
     };
-    let controller_status = wait_with_timeout(&mut controller, Duration::from_secs(5))?;
-    let recorder_status = wait_with_timeout(&mut recorder, Duration::from_secs(10))?;
+    if !plant_status.success() {
+        notes.push(format!("the plant {}", describe(plant_status)));
+    }
+    let controller_status = match controller_exit {
+        Some(s) => s,
+        None => wait_with_timeout(&mut controller, Duration::from_secs(5))?,
+    };
+    let recorder_status = match recorder_exit {
+        Some(s) => s,
+        None => {
+            let s = wait_with_timeout(&mut recorder, Duration::from_secs(10))?;
+            if !s.success() {
+                notes.push(format!("the recorder {}", describe(s)));
+            }
+            s
+        }
+    };
     services::remove_run_files(&run_id).context("removing the run's shared-memory files")?;
 
-    let summary = summarise(
+    let mut summary = summarise(
         args,
         &cfg,
         &run_id,
         [plant_status, controller_status, recorder_status],
     )?;
+    summary.controller_restarts = restarts;
+    if let Some(k) = summary.controller_lost_at.first() {
+        notes.push(format!(
+            "the plant's watchdog took the controller for lost {} time(s) (first at step {k}), closed-loop control resumed {} time(s); the safe action ran for {} steps",
+            summary.controller_lost_at.len(),
+            summary.controller_resumed_at.len(),
+            summary.safe_action_steps
+        ));
+    }
+    if summary.torques_rejected > 0 {
+        notes.push(format!(
+            "{} torques rejected by the plant (non-finite or absurd)",
+            summary.torques_rejected
+        ));
+    }
+    if !summary.recording_complete {
+        notes.push(format!(
+            "the log holds {} of the {} steps run",
+            summary.recorded_steps, summary.steps_run
+        ));
+    }
+    summary.faults = notes;
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
         print!("{}", render(&summary));
     }
-    let interrupted = stop.raised() || summary.interrupted;
     let all_ok = plant_status.success() && controller_status.success() && recorder_status.success();
-    Ok(if interrupted {
+    Ok(if stop.raised() || summary.interrupted {
         EXIT_INTERRUPTED
+    } else if summary.non_finite_at.is_some() {
+        EXIT_UNSTABLE
+    } else if !summary.recording_complete || !recorder_status.success() {
+        EXIT_RECORDING_INCOMPLETE
+    } else if !summary.controller_lost_at.is_empty() || summary.torques_rejected > 0 {
+        EXIT_CONTROLLER_FAULT
     } else if all_ok {
         0
     } else {
         1
     })
+}
+
+/// How a child ended, in words.
+fn describe(s: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (s.code(), s.signal()) {
+        (Some(0), _) => "exited".into(),
+        (Some(c), _) => format!("failed with status {c}"),
+        (None, Some(sig)) => format!("was killed by signal {sig}"),
+        _ => "ended".into(),
+    }
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
@@ -259,6 +364,14 @@ fn summarise(
         metrics,
         latency,
         process_status: status.map(|s| s.code()),
+        controller_lost_at: plant.controller_lost_at.clone(),
+        controller_resumed_at: plant.controller_resumed_at.clone(),
+        safe_action_steps: plant.safe_action_steps,
+        controller_restarts: 0,
+        non_finite_at: plant.non_finite_at,
+        recording_complete: log.states.len() as u64 >= plant.steps_run
+            && recorder.as_ref().is_some_and(|r| r.gaps.is_empty()),
+        faults: Vec::new(),
     })
 }
 
@@ -290,6 +403,12 @@ fn render(s: &RunSummary) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    for f in &s.faults {
+        o += &format!("FAULT: {f}\n");
+    }
+    if !s.faults.is_empty() {
+        o += "\n";
+    }
     o += &s.metrics.table();
     o += "\n";
     o += &latency_table(&s.latency);

@@ -136,3 +136,57 @@ pub fn assert_bitwise_equal(a: &npd_common::Trajectory, b: &npd_common::Trajecto
         assert_eq!(x.t.to_bits(), y.t.to_bits(), "t at step {}", x.k);
     }
 }
+
+/// Pid of the `npd ROLE … --run-id RUN` process, once it runs.
+pub fn role_pid(role: &str, run_id: &str) -> Option<u32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: u32 = e.file_name().to_string_lossy().parse().ok()?;
+        let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+        let cmd = String::from_utf8_lossy(&cmd);
+        (cmd.contains(&format!("\0{role}\0")) && cmd.contains(&format!("\0{run_id}\0")))
+            .then_some(pid)
+    })
+}
+
+/// Starts `npd run CONFIG --run-id ID --out DIR --json EXTRA…` in the background.
+pub fn spawn_run(config: &Path, run_id: &str, out: &Path, extra: &[&str]) -> std::process::Child {
+    npd()
+        .args([
+            "run",
+            config.to_str().unwrap(),
+            "--run-id",
+            run_id,
+            "--json",
+            "--out",
+        ])
+        .arg(out)
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Waits until the loop of `run_id` has stepped for about `after` (its
+/// plant runs and the log exists), then sends `sig` to the process of `role`.
+pub fn kill_role_after(role: &str, run_id: &str, out: &Path, after: std::time::Duration, sig: i32) {
+    let start = std::time::Instant::now();
+    while !(out.join("run.mcap").exists() && role_pid("plant", run_id).is_some()) {
+        assert!(start.elapsed().as_secs() < 20, "the loop did not start");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    std::thread::sleep(after);
+    let pid = role_pid(role, run_id).unwrap_or_else(|| panic!("no {role} process"));
+    unsafe { libc::kill(pid as i32, sig) };
+}
+
+/// Waits for a background `npd run` and returns (exit code, summary, stderr).
+pub fn finish_run(child: std::process::Child) -> (i32, serde_json::Value, String) {
+    let o = child.wait_with_output().unwrap();
+    let v = serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null);
+    (
+        o.status.code().unwrap_or(-1),
+        v,
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}

@@ -1,0 +1,306 @@
+//! Faults injected into real processes: each leads to a defined, safe,
+//! logged outcome.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+
+const CONTROLLER_FAULT: i32 = 3;
+const RECORDING_INCOMPLETE: i32 = 4;
+const UNSTABLE: i32 = 5;
+const INTERRUPTED: i32 = 130;
+
+fn id(name: &str) -> String {
+    format!("{name}{}", std::process::id())
+}
+
+#[test]
+fn controller_killed_engages_the_safe_action_and_every_step_is_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = id("killctl");
+    let child = spawn_run(&config("paper-pd.toml"), &run_id, dir.path(), &[]);
+    kill_role_after(
+        "controller",
+        &run_id,
+        dir.path(),
+        Duration::from_millis(800),
+        libc::SIGKILL,
+    );
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
+    assert_eq!(v["steps_run"], 2000, "the plant kept stepping to the end");
+    assert_eq!(v["recorded_steps"], 2000);
+    assert!(
+        v["faults"].to_string().contains("killed by signal 9"),
+        "{}",
+        v["faults"]
+    );
+    let (log, traj, _) = recorded(dir.path());
+    assert!(log.finished);
+    let lost = log
+        .events
+        .iter()
+        .filter(|e| e.kind == "controller_lost")
+        .count();
+    assert!(lost >= 1);
+    // From the last loss on, the safe action runs every step: gravity
+    // compensation plus damping holds the arm (it only drifts under the
+    // unmodelled disturbance), and the state stays finite.
+    let last_lost = v["controller_lost_at"]
+        .as_array()
+        .unwrap()
+        .last()
+        .unwrap()
+        .clone();
+    let k0 = last_lost.as_u64().unwrap() as usize;
+    assert!(k0 > 300 && k0 < 1900, "lost at {k0}");
+    assert!(log.timings[k0..].iter().all(|t| t.safe_action));
+    for s in &traj.steps[k0..] {
+        assert!(s.q.iter().chain(&s.dq).all(|x| x.is_finite()));
+        assert!(
+            s.dq.iter().all(|w| w.abs() < 1.0),
+            "held still: dq = {:?} at {}",
+            s.dq,
+            s.k
+        );
+    }
+    assert_run_left_nothing(&run_id);
+}
+
+#[test]
+fn a_restarted_controller_resumes_closed_loop_control() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = id("restart");
+    let child = spawn_run(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &["--duration", "3", "--restart-controller"],
+    );
+    kill_role_after(
+        "controller",
+        &run_id,
+        dir.path(),
+        Duration::from_millis(800),
+        libc::SIGKILL,
+    );
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
+    assert!(v["controller_restarts"].as_u64().unwrap() >= 1);
+    let lost = v["controller_lost_at"]
+        .as_array()
+        .unwrap()
+        .last()
+        .unwrap()
+        .as_u64()
+        .unwrap();
+    let resumed: Vec<u64> = v["controller_resumed_at"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect();
+    assert!(
+        resumed.iter().any(|&r| r > lost),
+        "resumed after the loss at {lost}: {resumed:?}"
+    );
+    let (log, traj, _) = recorded(dir.path());
+    assert!(log.events.iter().any(|e| e.kind == "controller_resumed"));
+    // Closed-loop control brought the arm back to the target.
+    let last = traj.steps.last().unwrap();
+    assert!(
+        (last.q[0] - 1.0).abs() < 0.05 && (last.q[1] - 1.5).abs() < 0.05,
+        "{:?}",
+        last.q
+    );
+    assert_run_left_nothing(&run_id);
+}
+
+#[test]
+fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = id("killrec");
+    let child = spawn_run(&config("paper-pd.toml"), &run_id, dir.path(), &[]);
+    kill_role_after(
+        "recorder",
+        &run_id,
+        dir.path(),
+        Duration::from_millis(1300),
+        libc::SIGKILL,
+    );
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
+    assert_eq!(v["steps_run"], 2000, "the loop went on");
+    assert!(
+        v["faults"].to_string().contains("recording stopped"),
+        "{}",
+        v["faults"]
+    );
+    let plant: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("plant-summary.json")).unwrap())
+            .unwrap();
+    assert!(
+        plant["loop_seconds"].as_f64().unwrap() < 2.5,
+        "the plant was not held up: {plant}"
+    );
+    // The log was flushed once a second, so about the first second survives.
+    let o = run(&[
+        "info",
+        dir.path().join("run.mcap").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(info["finished"], false);
+    let n = info["steps_recorded"].as_u64().unwrap();
+    assert!(n >= 500 && n < 2000, "recovered {n} steps");
+    assert_run_left_nothing(&run_id);
+}
+
+#[test]
+fn plant_killed_controller_and_recorder_stop_within_a_second() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = id("killplant");
+    let child = spawn_run(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &["--duration", "20"],
+    );
+    kill_role_after(
+        "plant",
+        &run_id,
+        dir.path(),
+        Duration::from_millis(600),
+        libc::SIGKILL,
+    );
+    let killed = std::time::Instant::now();
+    let (code, v, err) = finish_run(child);
+    assert!(
+        killed.elapsed() < Duration::from_secs(4),
+        "took {:?}",
+        killed.elapsed()
+    );
+    assert_eq!(code, 1, "{err}\n{v}");
+    assert!(
+        v["faults"]
+            .to_string()
+            .contains("the plant was killed by signal 9"),
+        "{}",
+        v["faults"]
+    );
+    let ctl: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("controller-summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(ctl["ended_by"], "plant_silent");
+    let (log, _, _) = recorded(dir.path());
+    assert!(log.finished, "the recorder finished the log");
+    assert!(log.states.len() > 300);
+    assert_run_left_nothing(&run_id);
+}
+
+#[test]
+fn sigterm_to_npd_run_stops_all_three_with_a_finished_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = id("term");
+    let child = spawn_run(
+        &config("paper-npd.toml"),
+        &run_id,
+        dir.path(),
+        &["--duration", "30"],
+    );
+    let start = std::time::Instant::now();
+    while role_pid("plant", &run_id).is_none() || !dir.path().join("run.mcap").exists() {
+        assert!(start.elapsed().as_secs() < 20);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, INTERRUPTED, "{err}");
+    let (log, _, _) = recorded(dir.path());
+    assert!(log.finished);
+    assert_eq!(log.states.len() as u64, v["steps_run"].as_u64().unwrap());
+    assert_run_left_nothing(&run_id);
+}
+
+fn injected(
+    kind: &str,
+) -> (
+    i32,
+    serde_json::Value,
+    npd_recorder::log::RunLog,
+    tempfile::TempDir,
+) {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(config("paper-npd.toml")).unwrap()
+        + &format!("\n[fault_injection]\ntorque = \"{kind}\"\nat_step = 100\nsteps = 2\n");
+    let cfg = write_config(dir.path(), "inject.toml", &text);
+    let out = dir.path().join("out");
+    let (code, v, err) = npd_run(&cfg, &out, &["--mode", "lockstep", "--duration", "0.5"]);
+    assert!(v.is_object(), "{err}");
+    let (log, _, _) = recorded(&out);
+    (code, v, log, dir)
+}
+
+#[test]
+fn nan_inf_and_absurd_torques_are_rejected_and_never_integrated() {
+    for kind in ["nan", "inf", "absurd"] {
+        let (code, v, log, _dir) = injected(kind);
+        assert_eq!(code, CONTROLLER_FAULT, "{kind}: {v}");
+        assert_eq!(v["torques_rejected"], 2, "{kind}");
+        assert_eq!(v["recorded_steps"], 500);
+        for k in [100usize, 101] {
+            assert!(
+                log.timings[k].torque_rejected && log.timings[k].safe_action,
+                "{kind} step {k}"
+            );
+            assert!(
+                log.torques[k].tau_cmd.iter().all(|t| t.is_finite()),
+                "{kind}: applied the safe action"
+            );
+        }
+        assert!(
+            !log.timings[102].safe_action,
+            "{kind}: back to the controller at 102"
+        );
+        assert_eq!(
+            log.events
+                .iter()
+                .filter(|e| e.kind == "torque_rejected")
+                .count(),
+            2
+        );
+        assert!(
+            log.states
+                .iter()
+                .all(|s| s.q.iter().chain(&s.dq).all(|x| x.is_finite()))
+        );
+    }
+}
+
+#[test]
+fn a_state_that_goes_non_finite_stops_the_run_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(config("paper-pd.toml"))
+        .unwrap()
+        .replace("kp = [460.0, 115.0]", "kp = [1e12, 1e12]")
+        .replace("kd = [160.0, 28.0]", "kd = [1e12, 1e12]")
+        .replace(
+            "torque_limits_nm = [600.0, 200.0]",
+            "torque_limits_nm = [1e300, 1e300]",
+        );
+    let cfg = write_config(dir.path(), "unstable.toml", &text);
+    let out = dir.path().join("out");
+    let (code, v, err) = npd_run(&cfg, &out, &["--mode", "lockstep"]);
+    assert_eq!(code, UNSTABLE, "{err}\n{v}");
+    assert!(err.contains("non-finite"), "{err}");
+    let k = v["non_finite_at"].as_u64().unwrap();
+    assert!(k < 2000);
+    let (log, _, _) = recorded(&out);
+    assert!(log.finished, "the MCAP is finished");
+    assert!(log.events.iter().any(|e| e.kind == "state_non_finite"));
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
+}
