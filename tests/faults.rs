@@ -155,7 +155,7 @@ fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
     let info: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(info["finished"], false);
     let n = info["steps_recorded"].as_u64().unwrap();
-    assert!(n >= 500 && n < 2000, "recovered {n} steps");
+    assert!((500..2000).contains(&n), "recovered {n} steps");
     assert_run_left_nothing(&run_id);
 }
 
