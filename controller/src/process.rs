@@ -44,6 +44,8 @@ pub struct ControllerSummary {
     pub realtime_refusals: Vec<String>,
     /// Peak RSS, bytes.
     pub peak_rss_bytes: Option<u64>,
+    /// RSS when the loop started, bytes (peak minus this is the growth).
+    pub start_rss_bytes: Option<u64>,
     /// One-way state latency (plant publish → controller receive), ns.
     pub state_latency: Percentiles,
     /// Control-law compute time, ns.
@@ -213,6 +215,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<ControllerS
         lp.summary.fifo = grant.fifo;
         lp.summary.realtime_refusals = grant.refusals;
     }
+    lp.summary.start_rss_bytes = rt::rss_bytes();
     let started = SystemTime::now();
     let stop = || stop_signal.raised();
     let mut first = true;

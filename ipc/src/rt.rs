@@ -141,8 +141,17 @@ pub fn pin_to_cpu(cpu: usize) -> std::io::Result<()> {
 
 /// Peak resident set size of this process (VmHWM), bytes.
 pub fn peak_rss_bytes() -> Option<u64> {
+    status_kb("VmHWM:")
+}
+
+/// Current resident set size of this process (VmRSS), bytes.
+pub fn rss_bytes() -> Option<u64> {
+    status_kb("VmRSS:")
+}
+
+fn status_kb(key: &str) -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = status.lines().find(|l| l.starts_with(key))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
 }

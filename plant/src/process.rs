@@ -61,6 +61,8 @@ pub struct PlantSummary {
     pub realtime_refusals: Vec<String>,
     /// Peak RSS, bytes.
     pub peak_rss_bytes: Option<u64>,
+    /// RSS when the loop started, bytes (peak minus this is the growth).
+    pub start_rss_bytes: Option<u64>,
     /// Wall time of the loop, s.
     pub loop_seconds: f64,
     /// Wake-up lateness (actual − scheduled), ns.
@@ -429,6 +431,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
         lp.summary.realtime_refusals = grant.refusals;
     }
 
+    lp.summary.start_rss_bytes = rt::rss_bytes();
     let steps = cfg.loop_.steps();
     lp.event(EventKind::Start, 0, steps as i64, i64::from(!realtime));
     let rate = cfg.loop_.rate_hz;

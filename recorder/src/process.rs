@@ -59,6 +59,8 @@ pub struct RecorderSummary {
     pub attachments: Vec<String>,
     /// Peak RSS, bytes.
     pub peak_rss_bytes: Option<u64>,
+    /// RSS after the first second of recording, bytes.
+    pub start_rss_bytes: Option<u64>,
     /// Lag from state publication to its write into the log, ns.
     pub lag: Percentiles,
 }
@@ -262,6 +264,9 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<RecorderSum
         if now - last_flush >= 1_000_000_000 {
             log.flush()?;
             last_flush = now;
+            if summary.start_rss_bytes.is_none() {
+                summary.start_rss_bytes = rt::rss_bytes();
+            }
         }
         // One full pass after the plant's stop event, so nothing published
         // before it is left behind.

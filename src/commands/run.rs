@@ -85,6 +85,8 @@ pub struct RunSummary {
     pub steps_per_second: f64,
     /// Peak RSS per process, bytes.
     pub peak_rss_bytes: std::collections::BTreeMap<String, u64>,
+    /// Peak RSS minus the RSS at the loop's start, per process, bytes.
+    pub rss_growth_bytes: std::collections::BTreeMap<String, u64>,
     /// SCHED_FIFO granted (plant, controller).
     pub fifo: [bool; 2],
     /// Step metrics from the recorded trajectory.
@@ -331,6 +333,20 @@ fn summarise(
             LatencyLine::from_hlog(name, &bytes)
         })
         .collect();
+    let mut growth = std::collections::BTreeMap::new();
+    for (name, peak, start) in [
+        ("plant", plant.peak_rss_bytes, plant.start_rss_bytes),
+        ("controller", controller.peak_rss_bytes, controller.start_rss_bytes),
+        (
+            "recorder",
+            recorder.as_ref().and_then(|r| r.peak_rss_bytes),
+            recorder.as_ref().and_then(|r| r.start_rss_bytes),
+        ),
+    ] {
+        if let (Some(p), Some(s)) = (peak, start) {
+            growth.insert(name.to_string(), p.saturating_sub(s));
+        }
+    }
     let mut rss = std::collections::BTreeMap::new();
     if let Some(b) = plant.peak_rss_bytes {
         rss.insert("plant".into(), b);
@@ -360,6 +376,7 @@ fn summarise(
             0.0
         },
         peak_rss_bytes: rss,
+        rss_growth_bytes: growth,
         fifo: [plant.fifo, controller.fifo],
         metrics,
         latency,
