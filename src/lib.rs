@@ -10,3 +10,4 @@ pub mod commands;
 pub mod plot;
 pub mod report;
 pub mod sim;
+pub mod tune;

@@ -34,6 +34,13 @@ enum Command {
     Report(commands::report::ReportArgs),
     /// Republish a log over iceoryx2, or verify it by re-running controller or closed loop.
     Replay(commands::replay::ReplayArgs),
+    /// Tune NPD or PD gains under the paper's constraints; compare both fairly; test robustness.
+    Tune(commands::tune::TuneArgs),
+    /// Benchmark jitter and latency against this machine's own timer and IPC baselines.
+    Bench(commands::bench::BenchArgs),
+    /// The echo side of the IPC baseline of `npd bench` (internal).
+    #[command(hide = true)]
+    BenchPong(commands::bench::PongArgs),
     /// The plant process of a loop (what `npd run` starts; also by hand).
     Plant(npd_ipc::args::ProcessArgs),
     /// The controller process of a loop.
@@ -57,6 +64,9 @@ fn main() -> ExitCode {
             Err(e) => Err(e),
         },
         Command::Info(a) => commands::info::run(a),
+        Command::Bench(a) => commands::bench::run(a),
+        Command::Tune(a) => commands::tune::run(a),
+        Command::BenchPong(a) => commands::bench::pong(a),
         Command::Report(a) => commands::report::run(a),
         Command::Replay(a) => match commands::replay::run(a) {
             Ok(code) => return ExitCode::from(code),

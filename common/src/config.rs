@@ -528,6 +528,20 @@ impl Config {
 }
 
 impl Config {
+    /// This config with the loop rate overridden (from `--rate`).
+    pub fn with_rate(mut self, rate_hz: f64, source: &str) -> Result<Config, ConfigError> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 100_000.0) {
+            return Err(ConfigError::Invalid {
+                path: PathBuf::from(source),
+                field: "rate".into(),
+                message: format!("must be between 0 and 100000 Hz, got {rate_hz}"),
+            });
+        }
+        self.loop_.rate_hz = rate_hz;
+        let d = self.loop_.duration_s;
+        self.with_duration(d, source)
+    }
+
     /// This config with the run length overridden (from `--duration`).
     pub fn with_duration(mut self, duration_s: f64, source: &str) -> Result<Config, ConfigError> {
         let steps = duration_s * self.loop_.rate_hz;

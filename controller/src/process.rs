@@ -46,6 +46,8 @@ pub struct ControllerSummary {
     pub peak_rss_bytes: Option<u64>,
     /// RSS when the loop started, bytes (peak minus this is the growth).
     pub start_rss_bytes: Option<u64>,
+    /// CPU time the process used, s.
+    pub cpu_seconds: f64,
     /// One-way state latency (plant publish → controller receive), ns.
     pub state_latency: Percentiles,
     /// Control-law compute time, ns.
@@ -215,10 +217,12 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<ControllerS
         lp.summary.fifo = grant.fifo;
         lp.summary.realtime_refusals = grant.refusals;
     }
-    lp.summary.start_rss_bytes = rt::rss_bytes();
     let started = SystemTime::now();
     let stop = || stop_signal.raised();
     let mut first = true;
+    let warm_up = (cfg.loop_.rate_hz as u64)
+        .min(cfg.loop_.steps().saturating_sub(1))
+        .max(1);
     let ended_by = loop {
         let wait_ms = if first {
             cfg.runtime.startup_timeout_ms
@@ -226,7 +230,13 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<ControllerS
             cfg.runtime.liveness_timeout_ms
         };
         match lp.serve(mono_ns() + wait_ms * 1_000_000, &stop) {
-            Served::Answered => first = false,
+            Served::Answered => {
+                first = false;
+                if lp.summary.answered == warm_up {
+                    // Once, after a second of running: the RSS growth baseline.
+                    lp.summary.start_rss_bytes = rt::rss_bytes();
+                }
+            }
             Served::AnsweredLast => break "last_step",
             Served::Stopped if stop() => break "signal",
             Served::Stopped => break "plant_stopped",
@@ -244,6 +254,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<ControllerS
     }
     lp.summary.ended_by = ended_by.into();
     lp.summary.peak_rss_bytes = rt::peak_rss_bytes();
+    lp.summary.cpu_seconds = rt::cpu_seconds();
     lp.summary.state_latency = lp.state_latency.percentiles();
     lp.summary.compute = lp.compute.percentiles();
     write_outputs(&args.out, &lp, started)?;

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use npd_common::Config;
-use npd_common::config::Mode;
+use npd_common::config::{Mode, WakeMechanism};
 
 use crate::services::{RunId, ServiceError};
 
@@ -22,6 +22,12 @@ pub struct ProcessArgs {
     /// Override `[loop] duration_s`, seconds.
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
+    /// Override `[runtime] wake`.
+    #[arg(long, value_parser = ["event", "spin", "spin-then-block"])]
+    pub wake: Option<String>,
+    /// Override `[loop] rate_hz`.
+    #[arg(long, value_name = "HZ")]
+    pub rate: Option<f64>,
     /// Directory for the log, histograms and summaries.
     #[arg(long, value_name = "DIR", default_value = "out/manual")]
     pub out: PathBuf,
@@ -42,8 +48,23 @@ impl ProcessArgs {
     /// The validated config with the command-line overrides applied.
     pub fn settings(&self) -> Result<(Config, RunId), ArgsError> {
         let mut cfg = Config::load(&self.config)?;
+        if let Some(r) = self.rate {
+            cfg = cfg.with_rate(r, "--rate")?;
+        }
         if let Some(d) = self.duration {
             cfg = cfg.with_duration(d, "--duration")?;
+        }
+        match self.wake.as_deref() {
+            Some("event") => cfg.runtime.wake = WakeMechanism::Event,
+            Some("spin") => cfg.runtime.wake = WakeMechanism::Spin,
+            Some("spin-then-block") => {
+                let spin_us = match cfg.runtime.wake {
+                    WakeMechanism::SpinThenBlock { spin_us } => spin_us,
+                    _ => 50,
+                };
+                cfg.runtime.wake = WakeMechanism::SpinThenBlock { spin_us };
+            }
+            _ => {}
         }
         match self.mode.as_deref() {
             Some("lockstep") => cfg.runtime.mode = Mode::Lockstep,
@@ -67,6 +88,12 @@ impl ProcessArgs {
         }
         if let Some(d) = self.duration {
             v.extend(["--duration".into(), format!("{d}")]);
+        }
+        if let Some(w) = &self.wake {
+            v.extend(["--wake".into(), w.clone()]);
+        }
+        if let Some(r) = self.rate {
+            v.extend(["--rate".into(), format!("{r}")]);
         }
         v
     }

@@ -23,16 +23,16 @@ pub const MAX_NS: u64 = 60_000_000_000;
 #[derive(Debug, Clone)]
 pub struct Latency {
     /// File stem and label, e.g. `plant_wake_late`.
-    pub name: &'static str,
+    pub name: String,
     /// The distribution.
     pub hist: Histogram<u64>,
 }
 
 impl Latency {
     /// An empty histogram from 1 ns to 60 s with 3 significant digits.
-    pub fn new(name: &'static str) -> Latency {
+    pub fn new(name: impl Into<String>) -> Latency {
         Latency {
-            name,
+            name: name.into(),
             hist: Histogram::new_with_bounds(1, MAX_NS, 3).expect("constant bounds are valid"),
         }
     }
@@ -63,7 +63,7 @@ impl Latency {
         let mut f = std::io::BufWriter::new(std::fs::File::create(
             dir.join(format!("{}.hlog", self.name)),
         )?);
-        write_hlog(&self.hist, &mut f, self.name, start, length)?;
+        write_hlog(&self.hist, &mut f, &self.name, start, length)?;
         f.flush()
     }
 }

@@ -144,6 +144,26 @@ pub fn peak_rss_bytes() -> Option<u64> {
     status_kb("VmHWM:")
 }
 
+/// CPU time (user + system) this process has used, s.
+pub fn cpu_seconds() -> f64 {
+    rusage_seconds(libc::RUSAGE_SELF)
+}
+
+/// CPU time (user + system) the calling thread has used, s.
+pub fn thread_cpu_seconds() -> f64 {
+    rusage_seconds(libc::RUSAGE_THREAD)
+}
+
+fn rusage_seconds(who: libc::c_int) -> f64 {
+    // SAFETY: ru is plain data written by the kernel.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(who, &mut ru) } != 0 {
+        return 0.0;
+    }
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    tv(ru.ru_utime) + tv(ru.ru_stime)
+}
+
 /// Current resident set size of this process (VmRSS), bytes.
 pub fn rss_bytes() -> Option<u64> {
     status_kb("VmRSS:")

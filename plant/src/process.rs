@@ -63,6 +63,8 @@ pub struct PlantSummary {
     pub peak_rss_bytes: Option<u64>,
     /// RSS when the loop started, bytes (peak minus this is the growth).
     pub start_rss_bytes: Option<u64>,
+    /// CPU time the process used, s.
+    pub cpu_seconds: f64,
     /// Wall time of the loop, s.
     pub loop_seconds: f64,
     /// Wake-up lateness (actual − scheduled), ns.
@@ -431,7 +433,6 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
         lp.summary.realtime_refusals = grant.refusals;
     }
 
-    lp.summary.start_rss_bytes = rt::rss_bytes();
     let steps = cfg.loop_.steps();
     lp.event(EventKind::Start, 0, steps as i64, i64::from(!realtime));
     let rate = cfg.loop_.rate_hz;
@@ -440,6 +441,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
     // In real time the first period starts 2 ms from now, leaving the peers
     // time to block.
     let t0 = mono_ns() + if realtime { 2_000_000 } else { 0 };
+    let warm_up_steps = (rate as u64).min(steps.saturating_sub(1));
     let started = SystemTime::now();
     let stop = || stop_signal.raised();
 
@@ -463,6 +465,11 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
             StepEnd::Continue => {}
             StepEnd::Stopped | StepEnd::NonFinite => break,
         }
+        if k == warm_up_steps {
+            // One read of /proc after a second of running, once every
+            // segment is mapped: the baseline of the RSS growth.
+            lp.summary.start_rss_bytes = rt::rss_bytes();
+        }
     }
     lp.summary.interrupted_by = stop_signal.signal();
     if let Some(sig) = lp.summary.interrupted_by {
@@ -475,6 +482,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
     }
     lp.summary.loop_seconds = (mono_ns().saturating_sub(t0)) as f64 / 1e9;
     lp.summary.peak_rss_bytes = rt::peak_rss_bytes();
+    lp.summary.cpu_seconds = rt::cpu_seconds();
     lp.summary.wake_late = lp.wake_late.percentiles();
     lp.summary.round_trip = lp.round_trip.percentiles();
     lp.summary.physics = lp.physics.percentiles();

@@ -1,12 +1,14 @@
 //! One module per `npd` subcommand: each turns validated arguments into work
 //! and output. Errors go up as `anyhow` chains; `main` maps them to exit codes.
 
+pub mod bench;
 pub mod info;
 pub mod replay;
 pub mod report;
 pub mod reproduce;
 pub mod run;
 pub mod sim;
+pub mod tune;
 
 use std::path::Path;
 

@@ -44,6 +44,12 @@ pub struct RunArgs {
     /// Use this run id (default: a fresh one), e.g. to attach `npd replay` or a viewer.
     #[arg(long, value_name = "ID")]
     pub run_id: Option<String>,
+    /// Override `[runtime] wake`.
+    #[arg(long, value_parser = ["event", "spin", "spin-then-block"])]
+    pub wake: Option<String>,
+    /// Override `[loop] rate_hz`.
+    #[arg(long, value_name = "HZ")]
+    pub rate: Option<f64>,
 }
 
 /// Exit status of a run stopped by SIGINT or SIGTERM.
@@ -144,6 +150,18 @@ fn wait_with_timeout(c: &mut Child, timeout: Duration) -> Result<ExitStatus> {
 
 /// Runs `npd run`; returns the exit status to use.
 pub fn run(args: &RunArgs) -> Result<u8> {
+    let (summary, code) = launch(args)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        print!("{}", render(&summary));
+    }
+    Ok(code)
+}
+
+/// Runs the three processes of one loop and summarises it, printing
+/// nothing on stdout; returns the summary and the exit status.
+pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let run_id = match &args.run_id {
         Some(id) => RunId::new(id).map_err(npd_ipc::args::ArgsError::from)?,
         None => RunId::unique(),
@@ -153,6 +171,8 @@ pub fn run(args: &RunArgs) -> Result<u8> {
         run_id: run_id.to_string(),
         mode: args.mode.clone(),
         duration: args.duration,
+        wake: args.wake.clone(),
+        rate: args.rate,
         out: args.out.clone(),
     };
     // Bad input is reported here, before any process starts.
@@ -268,13 +288,8 @@ pub fn run(args: &RunArgs) -> Result<u8> {
         ));
     }
     summary.faults = notes;
-    if args.json {
-        println!("{}", serde_json::to_string(&summary)?);
-    } else {
-        print!("{}", render(&summary));
-    }
     let all_ok = plant_status.success() && controller_status.success() && recorder_status.success();
-    Ok(if stop.raised() || summary.interrupted {
+    let code = if stop.raised() || summary.interrupted {
         EXIT_INTERRUPTED
     } else if summary.non_finite_at.is_some() {
         EXIT_UNSTABLE
@@ -286,7 +301,8 @@ pub fn run(args: &RunArgs) -> Result<u8> {
         0
     } else {
         1
-    })
+    };
+    Ok((summary, code))
 }
 
 /// How a child ended, in words.
@@ -336,7 +352,11 @@ fn summarise(
     let mut growth = std::collections::BTreeMap::new();
     for (name, peak, start) in [
         ("plant", plant.peak_rss_bytes, plant.start_rss_bytes),
-        ("controller", controller.peak_rss_bytes, controller.start_rss_bytes),
+        (
+            "controller",
+            controller.peak_rss_bytes,
+            controller.start_rss_bytes,
+        ),
         (
             "recorder",
             recorder.as_ref().and_then(|r| r.peak_rss_bytes),

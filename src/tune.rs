@@ -1,0 +1,428 @@
+//! Constrained gain tuning on the offline simulator, and robustness of a
+//! controller over perturbed plants.
+//!
+//! The paper chose its gains for "the best time response without an
+//! overshoot and a minimal steady-state position error … without going into
+//! the saturation zone". [`tune`] searches each controller's gains for
+//! exactly that, with CMA-ES (BIPOP restarts, the `cmaes` crate) over
+//! log-scaled gains, candidates evaluated in parallel (rayon), reproducible
+//! from a seed. Pure computation: no I/O.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use cmaes::DVector;
+use cmaes::restart::{RestartOptions, RestartStrategy};
+use npd_common::config::ControlLawConfig;
+use npd_common::metrics::JointMetrics;
+use npd_common::{Config, JOINTS};
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+use crate::sim::simulate;
+
+/// Which controller to tune.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Law {
+    /// NPD, eq. (6): a_p, b_p, a_d per joint.
+    Npd,
+    /// PD, eqs. (9)-(10): k_p, k_d per joint.
+    Pd,
+}
+
+/// What "best" means among the feasible gains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Objective {
+    /// The largest settling time over the joints, final error as tie-breaker.
+    Settling,
+    /// Σ_j ∫ t |e_j| dt.
+    Itae,
+    /// Σ_j ∫ |e_j| dt.
+    Iae,
+}
+
+/// The hard constraints of the search.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Constraints {
+    /// Largest overshoot allowed on any joint, % of the step (default 0.5).
+    pub max_overshoot_pct: f64,
+}
+
+impl Default for Constraints {
+    fn default() -> Self {
+        Constraints {
+            max_overshoot_pct: 0.5,
+        }
+    }
+}
+
+/// Log10 ranges of the gains searched: (name, low, high) per parameter of a joint.
+const NPD_RANGES: [(&str, f64, f64); 3] = [("ap", 0.0, 4.0), ("bp", 0.0, 5.0), ("ad", -3.0, 3.0)];
+const PD_RANGES: [(&str, f64, f64); 2] = [("kp", 0.0, 5.0), ("kd", -1.0, 4.0)];
+
+impl Law {
+    fn ranges(self) -> &'static [(&'static str, f64, f64)] {
+        match self {
+            Law::Npd => &NPD_RANGES,
+            Law::Pd => &PD_RANGES,
+        }
+    }
+
+    /// Number of searched parameters.
+    pub fn dimensions(self) -> usize {
+        self.ranges().len() * JOINTS
+    }
+
+    /// Gains from a point of the unit cube (clamped into it).
+    pub fn gains(self, x: &[f64], epsilon: f64) -> ControlLawConfig {
+        let r = self.ranges();
+        let g = |p: usize, j: usize| {
+            let (_, lo, hi) = r[p];
+            let u = x[p * JOINTS + j].clamp(0.0, 1.0);
+            10f64.powf(lo + u * (hi - lo))
+        };
+        match self {
+            Law::Npd => ControlLawConfig::Npd {
+                ap: [g(0, 0), g(0, 1)],
+                bp: [g(1, 0), g(1, 1)],
+                ad: [g(2, 0), g(2, 1)],
+                epsilon,
+            },
+            Law::Pd => ControlLawConfig::Pd {
+                kp: [g(0, 0), g(0, 1)],
+                kd: [g(1, 0), g(1, 1)],
+            },
+        }
+    }
+
+    /// `"npd"` or `"pd"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Law::Npd => "npd",
+            Law::Pd => "pd",
+        }
+    }
+}
+
+/// A candidate's score.
+#[derive(Debug, Clone, Serialize)]
+pub struct Evaluation {
+    /// The gains.
+    pub gains: ControlLawConfig,
+    /// Per joint; empty when the simulation diverged.
+    pub joints: Vec<JointMetrics>,
+    /// Satisfies every constraint.
+    pub feasible: bool,
+    /// What is violated, in words.
+    pub violations: Vec<String>,
+    /// The objective (lower is better; constraint violations add a penalty).
+    pub cost: f64,
+}
+
+fn itae(cfg: &Config, traj: &npd_common::Trajectory) -> f64 {
+    traj.steps
+        .iter()
+        .map(|s| {
+            (0..JOINTS)
+                .map(|j| s.t * (cfg.target_q[j] - s.q[j]).abs())
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        * cfg.loop_.period_s()
+}
+
+/// Simulates `cfg` with `gains` and scores the run.
+pub fn evaluate(
+    cfg: &Config,
+    gains: ControlLawConfig,
+    objective: Objective,
+    c: &Constraints,
+) -> Evaluation {
+    let mut run = *cfg;
+    run.controller.law = gains;
+    let Ok(traj) = simulate(&run) else {
+        return Evaluation {
+            gains,
+            joints: Vec::new(),
+            feasible: false,
+            violations: vec!["the state became non-finite".into()],
+            cost: 1e9,
+        };
+    };
+    let m = traj.metrics();
+    let duration = cfg.loop_.duration_s;
+    let mut violations = Vec::new();
+    let mut penalty = 0.0;
+    for (j, jm) in m.iter().enumerate() {
+        if !(jm.overshoot_pct <= c.max_overshoot_pct) {
+            violations.push(format!(
+                "joint {} overshoots {:.2} %",
+                j + 1,
+                jm.overshoot_pct
+            ));
+            penalty += 1.0 + jm.overshoot_pct / 100.0;
+        }
+        if jm.saturated_steps > 0 {
+            violations.push(format!(
+                "joint {} saturates in {} steps",
+                j + 1,
+                jm.saturated_steps
+            ));
+            penalty += 1.0 + jm.saturated_steps as f64 / traj.steps.len() as f64;
+        }
+    }
+    let amp = |j: usize| (cfg.target_q[j] - cfg.initial_q[j]).abs().max(1e-9);
+    let base = match objective {
+        Objective::Settling => {
+            let worst = m
+                .iter()
+                .enumerate()
+                .map(|(j, jm)| {
+                    jm.settling_time_s
+                        .unwrap_or(duration + jm.final_error_rad.abs() / amp(j))
+                })
+                .fold(0.0, f64::max);
+            let tie: f64 = m
+                .iter()
+                .enumerate()
+                .map(|(j, jm)| jm.final_error_rad.abs() / amp(j))
+                .sum();
+            worst + 1e-3 * tie
+        }
+        Objective::Iae => m.iter().map(|jm| jm.iae).sum(),
+        Objective::Itae => itae(cfg, &traj),
+    };
+    Evaluation {
+        gains,
+        joints: m.to_vec(),
+        feasible: violations.is_empty(),
+        violations,
+        cost: base + 100.0 * penalty,
+    }
+}
+
+/// Settings of a search.
+#[derive(Debug, Clone, Copy)]
+pub struct TuneSettings {
+    /// Controller.
+    pub law: Law,
+    /// Objective.
+    pub objective: Objective,
+    /// Constraints.
+    pub constraints: Constraints,
+    /// Candidate evaluations in all.
+    pub budget: usize,
+    /// Seed of the search.
+    pub seed: u64,
+}
+
+/// Why no gains came out.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum TuneError {
+    /// The arm cannot even be held at the target within the torque limits.
+    #[error(
+        "no gains can meet the constraints: holding joint {joint} at the target takes {needed:.1} N m against gravity and disturbance, but its limit is {limit:.1} N m"
+    )]
+    CannotHold {
+        /// 1-based joint.
+        joint: usize,
+        /// Static torque needed.
+        needed: f64,
+        /// Its limit.
+        limit: f64,
+    },
+    /// The search found nothing feasible.
+    #[error(
+        "no feasible gains found in {evaluations} evaluations; the best candidate still violates: {violations}"
+    )]
+    Infeasible {
+        /// Evaluations spent.
+        evaluations: usize,
+        /// What the best candidate violates.
+        violations: String,
+    },
+}
+
+/// The outcome of a search.
+#[derive(Debug, Clone, Serialize)]
+pub struct Tuned {
+    /// The best gains found and their score.
+    pub best: Evaluation,
+    /// Candidates evaluated.
+    pub evaluations: u64,
+}
+
+/// Fails early when the torque limits cannot hold the arm at the target
+/// (then no gains can avoid saturation).
+pub fn check_holdable(cfg: &Config) -> Result<(), TuneError> {
+    let model = npd_plant::PlantModel::new(&cfg.robot);
+    let q = nalgebra::Vector2::from(cfg.target_q);
+    let needed = model.arm.gravity(&q) + model.disturbance(&q);
+    for j in 0..JOINTS {
+        let limit = cfg.robot.torque_limits_nm[j];
+        // Coulomb friction can help hold a joint at rest, so it is not added.
+        if needed[j].abs() > limit {
+            return Err(TuneError::CannotHold {
+                joint: j + 1,
+                needed: needed[j].abs(),
+                limit,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Searches `settings.law`'s gains for `cfg`. `progress` is called once per
+/// evaluated candidate (from several threads).
+pub fn tune(
+    cfg: &Config,
+    settings: &TuneSettings,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Tuned, TuneError> {
+    check_holdable(cfg)?;
+    let epsilon = match cfg.controller.law {
+        ControlLawConfig::Npd { epsilon, .. } => epsilon,
+        ControlLawConfig::Pd { .. } => 0.001,
+    };
+    let law = settings.law;
+    let evals = AtomicU64::new(0);
+    let objective = |x: &DVector<f64>| {
+        evals.fetch_add(1, Ordering::Relaxed);
+        progress();
+        let e = evaluate(
+            cfg,
+            law.gains(x.as_slice(), epsilon),
+            settings.objective,
+            &settings.constraints,
+        );
+        // Leaving the unit cube costs, so the search stays in range.
+        let outside: f64 = x.iter().map(|v| (v - v.clamp(0.0, 1.0)).abs()).sum();
+        e.cost + 10.0 * outside
+    };
+    let restarter = RestartOptions::new(
+        law.dimensions(),
+        0.0..=1.0,
+        RestartStrategy::BIPOP(Default::default()),
+    )
+    .max_function_evals(settings.budget)
+    .seed(settings.seed)
+    .build()
+    .expect("constant restart options are valid");
+    let results = restarter.run_parallel(|| &objective);
+    let best = results
+        .best
+        .map(|b| b.point)
+        .unwrap_or_else(|| DVector::from_element(law.dimensions(), 0.5));
+    let best = evaluate(
+        cfg,
+        law.gains(best.as_slice(), epsilon),
+        settings.objective,
+        &settings.constraints,
+    );
+    if !best.feasible {
+        return Err(TuneError::Infeasible {
+            evaluations: evals.load(Ordering::Relaxed) as usize,
+            violations: best.violations.join(", "),
+        });
+    }
+    Ok(Tuned {
+        best,
+        evaluations: evals.load(Ordering::Relaxed),
+    })
+}
+
+/// Distribution of a controller's metrics over perturbed plants.
+#[derive(Debug, Clone, Serialize)]
+pub struct Robustness {
+    /// ± this many % on masses, lengths and friction.
+    pub uncertainty_pct: f64,
+    /// Plants simulated.
+    pub samples: usize,
+    /// Per joint: median and worst settling time (`None` = not settled), s.
+    pub settling_median_s: [Option<f64>; JOINTS],
+    /// Worst settling time per joint.
+    pub settling_worst_s: [Option<f64>; JOINTS],
+    /// Plants on which a joint did not settle.
+    pub not_settled: [usize; JOINTS],
+    /// Median and worst overshoot, %.
+    pub overshoot_median_pct: [f64; JOINTS],
+    /// Worst overshoot.
+    pub overshoot_worst_pct: [f64; JOINTS],
+    /// Median and worst |final error|, rad.
+    pub final_error_median_rad: [f64; JOINTS],
+    /// Worst |final error|.
+    pub final_error_worst_rad: [f64; JOINTS],
+    /// Plants on which the state went non-finite.
+    pub diverged: usize,
+}
+
+/// `cfg`'s plant with masses, lengths and friction scaled by factors in
+/// [1 − p, 1 + p]; the controller keeps its own (nominal) model.
+pub fn perturbed(cfg: &Config, p: f64, rng: &mut impl Rng) -> Config {
+    let mut c = *cfg;
+    let mut f = |x: &mut f64| *x *= 1.0 + rng.gen_range(-p..=p);
+    for j in 0..JOINTS {
+        f(&mut c.robot.arm.masses_kg[j]);
+        f(&mut c.robot.arm.lengths_m[j]);
+        f(&mut c.robot.viscous_friction[j]);
+        f(&mut c.robot.coulomb_friction_nm[j]);
+    }
+    c
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v[v.len() / 2]
+    }
+}
+
+/// Evaluates `cfg`'s controller over `samples` perturbed plants (in parallel, seeded).
+pub fn robustness(cfg: &Config, uncertainty_pct: f64, samples: usize, seed: u64) -> Robustness {
+    use rayon::prelude::*;
+    let p = uncertainty_pct / 100.0;
+    let runs: Vec<Option<[JointMetrics; JOINTS]>> = (0..samples)
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed.wrapping_add(i as u64));
+            simulate(&perturbed(cfg, p, &mut rng))
+                .ok()
+                .map(|t| t.metrics())
+        })
+        .collect();
+    let ok: Vec<&[JointMetrics; JOINTS]> = runs.iter().flatten().collect();
+    let per = |f: &dyn Fn(&JointMetrics) -> f64| -> ([f64; JOINTS], [f64; JOINTS]) {
+        let med = std::array::from_fn(|j| median(ok.iter().map(|m| f(&m[j])).collect()));
+        let worst = std::array::from_fn(|j| ok.iter().map(|m| f(&m[j])).fold(f64::NAN, f64::max));
+        (med, worst)
+    };
+    let (om, ow) = per(&|m| m.overshoot_pct);
+    let (em, ew) = per(&|m| m.final_error_rad.abs());
+    let settle = |j: usize| -> (Option<f64>, Option<f64>, usize) {
+        let ns = ok.iter().filter(|m| m[j].settling_time_s.is_none()).count();
+        // Not settled counts as worse than any settling time.
+        let mut v: Vec<f64> = ok
+            .iter()
+            .map(|m| m[j].settling_time_s.unwrap_or(f64::INFINITY))
+            .collect();
+        v.sort_by(f64::total_cmp);
+        let fin = |x: f64| x.is_finite().then_some(x);
+        let med = v.get(v.len() / 2).copied().and_then(fin);
+        let worst = v.last().copied().and_then(fin);
+        (med, worst, ns)
+    };
+    let s: [(Option<f64>, Option<f64>, usize); JOINTS] = std::array::from_fn(settle);
+    Robustness {
+        uncertainty_pct,
+        samples,
+        settling_median_s: s.map(|x| x.0),
+        settling_worst_s: s.map(|x| x.1),
+        not_settled: s.map(|x| x.2),
+        overshoot_median_pct: om,
+        overshoot_worst_pct: ow,
+        final_error_median_rad: em,
+        final_error_worst_rad: ew,
+        diverged: runs.iter().filter(|r| r.is_none()).count(),
+    }
+}
