@@ -48,24 +48,39 @@ fn us(ns: u64) -> String {
     format!("{:.1}", ns as f64 / 1000.0)
 }
 
+/// Column titles of a percentile row (µs), with p99.99 when `fine`.
+pub fn percentile_header(first: &str, width: usize, fine: bool) -> String {
+    let mut o = format!(
+        "{first:<width$}{:>10}{:>10}{:>10}{:>10}{:>10}",
+        "min", "p50", "p90", "p99", "p99.9"
+    );
+    if fine {
+        o += &format!("{:>10}", "p99.99");
+    }
+    o + &format!("{:>10}{:>10}", "max", "count")
+}
+
+/// One percentile row in µs, matching [`percentile_header`].
+pub fn percentile_row(name: &str, width: usize, p: &Percentiles, fine: bool) -> String {
+    let mut o = format!(
+        "{name:<width$}{:>10}{:>10}{:>10}{:>10}{:>10}",
+        us(p.min),
+        us(p.p50),
+        us(p.p90),
+        us(p.p99),
+        us(p.p999)
+    );
+    if fine {
+        o += &format!("{:>10}", us(p.p9999));
+    }
+    o + &format!("{:>10}{:>10}", us(p.max), p.count)
+}
+
 /// The latency table of `npd run` and `npd info`, µs; empty histograms are left out.
 pub fn latency_table(lines: &[LatencyLine]) -> String {
-    let mut o = format!(
-        "{:<26}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}\n",
-        "latency [us]", "min", "p50", "p90", "p99", "p99.9", "max", "count"
-    );
+    let mut o = percentile_header("latency [us]", 26, false) + "\n";
     for l in lines.iter().filter(|l| l.p.count > 0) {
-        o += &format!(
-            "{:<26}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}\n",
-            l.name,
-            us(l.p.min),
-            us(l.p.p50),
-            us(l.p.p90),
-            us(l.p.p99),
-            us(l.p.p999),
-            us(l.p.max),
-            l.p.count
-        );
+        o += &(percentile_row(&l.name, 26, &l.p, false) + "\n");
     }
     o
 }

@@ -4,14 +4,13 @@
 //! The paper chose its gains for "the best time response without an
 //! overshoot and a minimal steady-state position error … without going into
 //! the saturation zone". [`tune`] searches each controller's gains for
-//! exactly that, with CMA-ES (BIPOP restarts, the `cmaes` crate) over
+//! exactly that, with CMA-ES (the `cmaes` crate; IPOP restarts that double the population) over
 //! log-scaled gains, candidates evaluated in parallel (rayon), reproducible
 //! from a seed. Pure computation: no I/O.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use cmaes::DVector;
-use cmaes::restart::{RestartOptions, RestartStrategy};
+use cmaes::{CMAESOptions, DVector};
 use npd_common::config::ControlLawConfig;
 use npd_common::metrics::JointMetrics;
 use npd_common::{Config, JOINTS};
@@ -153,7 +152,9 @@ pub fn evaluate(
     let mut violations = Vec::new();
     let mut penalty = 0.0;
     for (j, jm) in m.iter().enumerate() {
-        if !(jm.overshoot_pct <= c.max_overshoot_pct) {
+        // A NaN overshoot counts as a violation.
+        let within = jm.overshoot_pct <= c.max_overshoot_pct;
+        if !within {
             violations.push(format!(
                 "joint {} overshoots {:.2} %",
                 j + 1,
@@ -298,20 +299,37 @@ pub fn tune(
         let outside: f64 = x.iter().map(|v| (v - v.clamp(0.0, 1.0)).abs()).sum();
         e.cost + 10.0 * outside
     };
-    let restarter = RestartOptions::new(
-        law.dimensions(),
-        0.0..=1.0,
-        RestartStrategy::BIPOP(Default::default()),
-    )
-    .max_function_evals(settings.budget)
-    .seed(settings.seed)
-    .build()
-    .expect("constant restart options are valid");
-    let results = restarter.run_parallel(|| &objective);
-    let best = results
-        .best
+    // IPOP-CMA-ES: restart from a fresh random mean with twice the
+    // population until the budget is spent. Each run gets the remaining
+    // budget, so the total is exact and the result depends on the seed only
+    // (candidates of a generation are evaluated in parallel, in any order).
+    let mut rng = rand::rngs::StdRng::seed_from_u64(settings.seed);
+    let dims = law.dimensions();
+    let mut population = 4 + (3.0 * (dims as f64).ln()).floor() as usize;
+    let mut best: Option<cmaes::Individual> = None;
+    loop {
+        let spent = evals.load(Ordering::Relaxed) as usize;
+        if spent + population > settings.budget {
+            break;
+        }
+        let mean: Vec<f64> = (0..dims).map(|_| rng.gen_range(0.2..0.8)).collect();
+        let mut cma = CMAESOptions::new(mean, 0.25)
+            .population_size(population)
+            .max_function_evals(settings.budget - spent)
+            .seed(rng.r#gen())
+            .build(&objective)
+            .expect("the options are valid for any dimension");
+        let run = cma.run_parallel();
+        if let Some(b) = run.overall_best
+            && best.as_ref().is_none_or(|x| b.value < x.value)
+        {
+            best = Some(b);
+        }
+        population *= 2;
+    }
+    let best = best
         .map(|b| b.point)
-        .unwrap_or_else(|| DVector::from_element(law.dimensions(), 0.5));
+        .unwrap_or_else(|| DVector::from_element(dims, 0.5));
     let best = evaluate(
         cfg,
         law.gains(best.as_slice(), epsilon),

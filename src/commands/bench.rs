@@ -26,7 +26,7 @@ use npd_ipc::wire::{JointState, STATE_LAST, Torque};
 use serde::Serialize;
 
 use super::run::{RunArgs, RunSummary, launch};
-use crate::report::latency_figure;
+use crate::report::{latency_figure, percentile_header, percentile_row};
 
 /// Arguments of `npd bench`.
 #[derive(Debug, clap::Args)]
@@ -313,7 +313,7 @@ fn ipc_baseline(args: &BenchArgs, cfg: &Config, wake: &str, steps: u64) -> Resul
         let t0 = mono_ns() + 2_000_000;
         let never = || false;
         for k in 0..steps {
-            rt::sleep_until(t0 + (k as f64 * 1e9 / rate) as u64, &never);
+            rt::sleep_until(t0 + (k as f64 * 1e9 / rate) as u64, never);
             let sent = mono_ns();
             let _ = publisher.send_copy(JointState {
                 seq: k,
@@ -564,41 +564,21 @@ fn machine() -> String {
     format!("{n} x {cpu}, Linux {}", kernel.trim())
 }
 
-fn us(ns: u64) -> String {
-    format!("{:.1}", ns as f64 / 1000.0)
-}
-
 fn render(r: &BenchReport, out: &Path) -> String {
     let mut o = format!(
-        "npd bench on {}: {} Hz, {} s per measurement, load {}, SCHED_FIFO {}\n\n{:<40}{:>9}{:>9}{:>9}{:>9}{:>9}{:>10}{:>10}{:>8}{:>7}\n",
+        "npd bench on {}: {} Hz, {} s per measurement, load {}, SCHED_FIFO {}\n\n{}{:>7}\n",
         r.machine,
         r.rate_hz,
         r.duration_s,
         r.load,
         r.fifo,
-        "latency [us]",
-        "min",
-        "p50",
-        "p90",
-        "p99",
-        "p99.9",
-        "p99.99",
-        "max",
-        "count",
+        percentile_header("latency [us]", 40, true),
         "miss"
     );
     for m in &r.measurements {
         o += &format!(
-            "{:<40}{:>9}{:>9}{:>9}{:>9}{:>9}{:>10}{:>10}{:>8}{:>7}\n",
-            m.name,
-            us(m.p.min),
-            us(m.p.p50),
-            us(m.p.p90),
-            us(m.p.p99),
-            us(m.p.p999),
-            us(m.p.p9999),
-            us(m.p.max),
-            m.p.count,
+            "{}{:>7}\n",
+            percentile_row(&m.name, 40, &m.p, true),
             m.deadline_misses
         );
     }

@@ -29,7 +29,7 @@ pub struct TuneArgs {
     #[arg(long, default_value = "settling", value_parser = ["settling", "itae", "iae"])]
     pub objective: String,
     /// Candidate evaluations per controller.
-    #[arg(long, default_value_t = 3000, value_name = "N")]
+    #[arg(long, default_value_t = 10_000, value_name = "N")]
     pub budget: usize,
     /// Seed of the search (same seed, same gains).
     #[arg(long, default_value_t = 1)]
