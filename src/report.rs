@@ -14,8 +14,9 @@ use crate::plot::{Band, Figure, PALETTE, Series};
 use npd_ipc::latency::{Percentiles, read_hlog};
 
 /// The latency histograms every run records, in display order.
-pub const LATENCY_NAMES: [&str; 6] = [
+pub const LATENCY_NAMES: [&str; 7] = [
     "plant_wake_late",
+    "plant_start_late",
     "plant_round_trip",
     "controller_state_latency",
     "controller_compute",

@@ -36,8 +36,10 @@ fn bench_measures_baselines_loop_and_lockstep_and_writes_its_files() {
             .find(|x| x["name"] == n)
             .unwrap_or_else(|| panic!("no {n} in {m:?}"))
     };
-    // 0.3 s at 1 kHz: 300 periods in each baseline.
-    assert_eq!(by_name("timer_wake_late")["count"], 300);
+    // 0.3 s at 1 kHz: 300 periods; a period already past after a stall is
+    // backlog, not a wake-up, so at most 300 wake-ups.
+    let wakes = |n: &str| by_name(n)["count"].as_u64().unwrap();
+    assert!((1..=300).contains(&wakes("timer_wake_late")));
     for wake in ["event", "spin-then-block"] {
         let rtt = by_name(&format!("ipc_round_trip/{wake}"));
         let answered = rtt["count"].as_u64().unwrap();

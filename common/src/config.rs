@@ -208,6 +208,9 @@ pub struct RawRuntime {
     /// mlockall where permitted (default true).
     #[serde(default = "default_true")]
     pub lock_memory: bool,
+    /// Hold `/dev/cpu_dma_latency` at 0 where permitted, keeping CPUs out of deep idle (default true).
+    #[serde(default = "default_true")]
+    pub cpu_latency_zero: bool,
     /// A peer silent this long is taken as gone, ms (default 1000).
     #[serde(default = "default_liveness_ms")]
     pub liveness_timeout_ms: u64,
@@ -475,6 +478,8 @@ pub struct RuntimeConfig {
     pub controller_cpu: Option<usize>,
     /// mlockall.
     pub lock_memory: bool,
+    /// Hold `/dev/cpu_dma_latency` at 0.
+    pub cpu_latency_zero: bool,
     /// Peer silence taken as gone, ms.
     pub liveness_timeout_ms: u64,
     /// Start-up wait, ms.
@@ -729,6 +734,7 @@ impl RawConfig {
             plant_cpu: cpu("runtime.plant_cpu", rt.plant_cpu)?,
             controller_cpu: cpu("runtime.controller_cpu", rt.controller_cpu)?,
             lock_memory: rt.lock_memory,
+            cpu_latency_zero: rt.cpu_latency_zero,
             liveness_timeout_ms: rt.liveness_timeout_ms,
             startup_timeout_ms: rt.startup_timeout_ms,
         };

@@ -210,6 +210,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<ControllerS
             fifo_priority: cfg.runtime.fifo_priority,
             cpu: cfg.runtime.controller_cpu,
             lock_memory: cfg.runtime.lock_memory,
+            cpu_latency_zero: cfg.runtime.cpu_latency_zero,
         });
         for r in &grant.refusals {
             eprintln!("controller: {r}");

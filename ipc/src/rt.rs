@@ -56,6 +56,9 @@ pub struct RealtimeRequest {
     pub cpu: Option<usize>,
     /// mlockall(MCL_CURRENT | MCL_FUTURE).
     pub lock_memory: bool,
+    /// Ask the kernel to keep every CPU out of deep idle states while the
+    /// process lives (PM QoS, `/dev/cpu_dma_latency` = 0), as cyclictest does.
+    pub cpu_latency_zero: bool,
 }
 
 /// What the OS granted; refusals are reported, never fatal.
@@ -69,6 +72,8 @@ pub struct RealtimeGrant {
     pub memory_locked: bool,
     /// Timer slack set to 1 ns (SCHED_OTHER threads have 50 µs by default).
     pub timer_slack_1ns: bool,
+    /// `/dev/cpu_dma_latency` held at 0 µs.
+    pub cpu_latency_zero: bool,
     /// One line per refusal, for the process to print once.
     pub refusals: Vec<String>,
 }
@@ -90,6 +95,14 @@ pub fn setup_realtime(req: &RealtimeRequest) -> RealtimeGrant {
                 "mlockall refused ({}); memory may be paged",
                 std::io::Error::last_os_error()
             ));
+        }
+    }
+    if req.cpu_latency_zero {
+        match hold_cpu_latency_zero() {
+            Ok(()) => g.cpu_latency_zero = true,
+            Err(e) => g.refusals.push(format!(
+                "/dev/cpu_dma_latency refused ({e}); CPUs may enter deep idle states"
+            )),
         }
     }
     if let Some(cpu) = req.cpu {
@@ -120,6 +133,24 @@ pub fn setup_realtime(req: &RealtimeRequest) -> RealtimeGrant {
         }
     }
     g
+}
+
+/// Writes 0 to `/dev/cpu_dma_latency` and keeps the file open until the
+/// process exits: the kernel then keeps CPUs out of idle states whose exit
+/// latency exceeds 0 µs. Waking a CPU from a deep idle state costs tens of µs
+/// on a VM like this one; cyclictest does the same by default.
+pub fn hold_cpu_latency_zero() -> std::io::Result<()> {
+    use std::io::Write;
+    static HELD: std::sync::OnceLock<std::fs::File> = std::sync::OnceLock::new();
+    if HELD.get().is_some() {
+        return Ok(());
+    }
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")?;
+    f.write_all(&0i32.to_ne_bytes())?;
+    let _ = HELD.set(f);
+    Ok(())
 }
 
 /// Pins the calling thread to one CPU.
@@ -196,6 +227,7 @@ mod tests {
             fifo_priority: None,
             cpu: Some(100_000),
             lock_memory: false,
+            cpu_latency_zero: false,
         });
         assert!(!g.pinned);
         assert_eq!(g.refusals.len(), 1, "{:?}", g.refusals);

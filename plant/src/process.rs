@@ -67,8 +67,10 @@ pub struct PlantSummary {
     pub cpu_seconds: f64,
     /// Wall time of the loop, s.
     pub loop_seconds: f64,
-    /// Wake-up lateness (actual − scheduled), ns.
+    /// Wake-up lateness (actual − scheduled) of the steps the plant slept for, ns.
     pub wake_late: Percentiles,
+    /// Start lateness of every step, backlog after stalls included, ns.
+    pub start_late: Percentiles,
     /// State publication → torque reception, ns.
     pub round_trip: Percentiles,
     /// Physics step, ns.
@@ -93,6 +95,8 @@ pub struct PlantLoop {
     gravity_model: crate::Arm,
     /// Histograms.
     pub wake_late: Latency,
+    /// Histograms.
+    pub start_late: Latency,
     /// Histograms.
     pub round_trip: Latency,
     /// Histograms.
@@ -155,6 +159,7 @@ impl PlantLoop {
             lost: false,
             gravity_model: crate::Arm::new(&cfg.controller.gravity_model),
             wake_late: Latency::new("plant_wake_late"),
+            start_late: Latency::new("plant_start_late"),
             round_trip: Latency::new("plant_round_trip"),
             physics: Latency::new("plant_physics"),
             summary: PlantSummary {
@@ -422,6 +427,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
             fifo_priority: cfg.runtime.fifo_priority,
             cpu: cfg.runtime.plant_cpu,
             lock_memory: cfg.runtime.lock_memory,
+            cpu_latency_zero: cfg.runtime.cpu_latency_zero,
         });
         for r in &grant.refusals {
             eprintln!("plant: {r}");
@@ -448,9 +454,16 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
     for k in 0..steps {
         let (wake_late, torque_budget) = if realtime {
             let scheduled = t0 + (k as f64 * 1e9 / rate) as u64;
+            // A step whose time has already come is backlog after a stall,
+            // not a timer wake-up: it counts in the start lateness only
+            // (cyclictest likewise skips the periods it slept through).
+            let sleeps = mono_ns() < scheduled;
             rt::sleep_until(scheduled, stop);
             let late = mono_ns().saturating_sub(scheduled);
-            lp.wake_late.record(late);
+            if sleeps {
+                lp.wake_late.record(late);
+            }
+            lp.start_late.record(late);
             (late as i64, deadline_offset)
         } else if lp.controller_lost() {
             // Lockstep without a controller: look for one, do not wait.
@@ -484,6 +497,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
     lp.summary.peak_rss_bytes = rt::peak_rss_bytes();
     lp.summary.cpu_seconds = rt::cpu_seconds();
     lp.summary.wake_late = lp.wake_late.percentiles();
+    lp.summary.start_late = lp.start_late.percentiles();
     lp.summary.round_trip = lp.round_trip.percentiles();
     lp.summary.physics = lp.physics.percentiles();
     write_outputs(&args.out, &lp, started)?;
@@ -504,7 +518,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
 fn write_outputs(dir: &Path, lp: &PlantLoop, started: SystemTime) -> Result<()> {
     let lat = dir.join("latency");
     let length = Duration::from_secs_f64(lp.summary.loop_seconds.max(0.0));
-    for h in [&lp.wake_late, &lp.round_trip, &lp.physics] {
+    for h in [&lp.wake_late, &lp.start_late, &lp.round_trip, &lp.physics] {
         h.write_files(&lat, started, length)
             .with_context(|| format!("writing {} histograms to {}", h.name, lat.display()))?;
     }

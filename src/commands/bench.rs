@@ -125,6 +125,7 @@ fn realtime_request(cfg: &Config, cpu: Option<usize>) -> RealtimeRequest {
         fifo_priority: cfg.runtime.fifo_priority,
         cpu,
         lock_memory: cfg.runtime.lock_memory,
+        cpu_latency_zero: cfg.runtime.cpu_latency_zero,
     }
 }
 
@@ -171,8 +172,13 @@ fn timer_baseline(cfg: &Config, steps: u64) -> Result<(Latency, bool)> {
         let t0 = mono_ns() + 2_000_000;
         for k in 0..steps {
             let scheduled = t0 + (k as f64 * 1e9 / rate) as u64;
+            // As in the plant and in cyclictest: periods already past are
+            // backlog, not wake-ups.
+            let sleeps = mono_ns() < scheduled;
             rt::sleep_until(scheduled, || false);
-            late.record(mono_ns().saturating_sub(scheduled));
+            if sleeps {
+                late.record(mono_ns().saturating_sub(scheduled));
+            }
         }
         (late, grant.fifo)
     })
@@ -367,10 +373,17 @@ fn ipc_baseline(args: &BenchArgs, cfg: &Config, wake: &str, steps: u64) -> Resul
 }
 
 fn loop_run(args: &BenchArgs, wake: &str, mode: &str, out: &Path) -> Result<RunSummary> {
+    // Lockstep runs 20x the steps: it is fast, and a short run would be
+    // dominated by a single stall of the machine.
+    let duration = if mode == "lockstep" {
+        20.0 * args.duration
+    } else {
+        args.duration
+    };
     let (summary, code) = launch(&RunArgs {
         config: args.config.clone(),
         mode: Some(mode.into()),
-        duration: Some(args.duration),
+        duration: Some(duration),
         rate: args.rate,
         out: out.to_owned(),
         json: true,
