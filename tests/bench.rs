@@ -48,9 +48,14 @@ fn bench_measures_baselines_loop_and_lockstep_and_writes_its_files() {
             300,
             "{wake}"
         );
+        let loop_wakes = by_name(&format!("loop_plant_wake_late/{wake}"))["count"]
+            .as_u64()
+            .unwrap();
+        assert!((1..=300).contains(&loop_wakes), "{loop_wakes}");
         assert_eq!(
-            by_name(&format!("loop_plant_wake_late/{wake}"))["count"],
-            300
+            by_name(&format!("loop_plant_start_late/{wake}"))["count"],
+            300,
+            "every step starts"
         );
         for key in ["min", "p50", "p90", "p99", "p999", "p9999", "max"] {
             assert!(rtt.get(key).is_some(), "{key}");
@@ -74,11 +79,13 @@ fn bench_measures_baselines_loop_and_lockstep_and_writes_its_files() {
     ] {
         assert!(out.join(f).exists(), "{f}");
     }
-    let leftover: Vec<_> = std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with(&format!("npd_r{}x", std::process::id())))
-        .collect();
-    assert!(leftover.is_empty(), "{leftover:?}");
+    let ids = v["run_ids"].as_array().unwrap();
+    assert_eq!(
+        ids.len(),
+        3 * 2,
+        "IPC baseline, loop and lockstep per mechanism: {ids:?}"
+    );
+    for id in ids {
+        assert_run_left_nothing(id.as_str().unwrap());
+    }
 }

@@ -102,7 +102,12 @@ impl ControllerLoop {
             .notifier_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("torque_ready notifier: {e:?}"))?;
-        let torque_pub = services::publisher(&s.torque, Duration::ZERO).with_context(|| {
+        // In lockstep the recorder may lag; wait for it like the plant does.
+        let patience = match cfg.runtime.mode {
+            Mode::Lockstep => Duration::from_millis(cfg.runtime.liveness_timeout_ms),
+            Mode::Realtime => Duration::ZERO,
+        };
+        let torque_pub = services::publisher(&s.torque, patience).with_context(|| {
             format!("another controller already publishes torques for run {run}")
         })?;
         let state_sub = services::subscriber(&s.state, LOOP_QUEUE)?;
@@ -137,6 +142,11 @@ impl ControllerLoop {
 
     /// Waits for the next state until `deadline_ns` and answers the newest one.
     pub fn serve(&mut self, deadline_ns: u64, stop: &dyn Fn() -> bool) -> Served {
+        // Drain the events queue every step, so it never fills however the
+        // controller waits.
+        if self.plant_stopped() {
+            return Served::Stopped;
+        }
         let waiter = Waiter::new(&self.state_sub, &self.state_ready, self.cfg.runtime.wake);
         let stop_or_plant = || stop() || self.plant_stopped();
         let mut state = match waiter.wait_until(deadline_ns, &stop_or_plant) {

@@ -182,9 +182,25 @@ pub fn run_has_processes(run: &RunId) -> bool {
 /// Called by each process after dropping its node: the last one out removes
 /// the run's files, so a loop started by hand leaves nothing behind either.
 pub fn leave_run(run: &RunId) {
-    if alive_nodes(run).is_ok_and(|n| n == 0) {
+    // A peer that is still starting has a process but no node yet.
+    if alive_nodes(run).is_ok_and(|n| n == 0) && !run_has_processes_besides_me(run) {
         let _ = remove_run_files(run);
     }
+}
+
+fn run_has_processes_besides_me(run: &RunId) -> bool {
+    let me = std::process::id().to_string();
+    let Ok(procs) = std::fs::read_dir("/proc") else {
+        return false;
+    };
+    let arg = format!("\0{run}\0");
+    procs.flatten().any(|e| {
+        let name = e.file_name().to_string_lossy().into_owned();
+        name != me
+            && name.bytes().all(|b| b.is_ascii_digit())
+            && std::fs::read(e.path().join("cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&arg))
+    })
 }
 
 /// Finds runs whose processes are all gone (crashed earlier runs) and removes
@@ -210,9 +226,10 @@ pub fn remove_stale_runs() -> Vec<RunId> {
 }
 
 /// Depth of the subscriber queues the recorder reads: 4 s of messages at
-/// 1 kHz. If the recorder stalls longer, the plant's publish finds the queue
-/// full, counts the message as not recorded, flags the step and publishes a
-/// `RecorderGap` event; the recorder sees the seq gap and reports it.
+/// 1 kHz. If the recorder stalls longer, in real time the plant's publish
+/// finds the queue full and drops the message for it (counted in the plant's
+/// `recorder_drops`); the recorder sees the seq gap, reports it as a
+/// `recorder_gap` event and fails, and `npd run` exits 4.
 pub const RECORDER_QUEUE: usize = 4096;
 
 /// Queue depth of the controller's and plant's own subscribers: they take the

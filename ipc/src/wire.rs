@@ -69,8 +69,6 @@ pub const STEP_DEADLINE_MISS: u32 = 1;
 pub const STEP_LAST: u32 = 2;
 /// Flag: the received torque was rejected (non-finite, absurd or wrong seq).
 pub const STEP_TORQUE_REJECTED: u32 = 4;
-/// Flag: the recorder did not get every message of this step (its buffer was full).
-pub const STEP_RECORDER_DROP: u32 = 8;
 /// Flag: the plant applied its safe action (controller lost or torque rejected).
 pub const STEP_SAFE_ACTION: u32 = 16;
 /// Flag: joint j saturated, bit 8 + j.
@@ -226,8 +224,9 @@ impl Event {
             }
             Some(EventKind::Interrupted) => format!("interrupted by signal {}", self.a),
             Some(EventKind::RealtimeRefused) => format!(
-                "real-time scheduling refused by the OS (errno {}); running with normal priority",
-                self.a
+                "{} part(s) of the real-time setup refused by the OS (SCHED_FIFO {}); see the process's stderr",
+                self.a,
+                if self.b == 1 { "granted" } else { "refused" }
             ),
             Some(EventKind::StateNonFinite) => {
                 format!("state became non-finite at step {}; run stopped", self.a)

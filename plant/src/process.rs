@@ -125,8 +125,11 @@ impl PlantLoop {
             Mode::Lockstep => Duration::from_millis(cfg.runtime.liveness_timeout_ms),
             Mode::Realtime => Duration::ZERO,
         };
-        let state_pub = services::publisher(&services.state, patience)
-            .context("another plant already runs with this run id")?;
+        let state_pub = services::publisher(&services.state, patience).with_context(|| {
+            format!(
+                "creating the state publisher of run {run} (is another plant running with this id?)"
+            )
+        })?;
         let step_pub = services::publisher(&services.step, patience)?;
         let event_pub = services::publisher(&services.events, patience)?;
         let torque_sub = services::subscriber(&services.torque, LOOP_QUEUE)?;
@@ -180,6 +183,18 @@ impl PlantLoop {
             && services::subscribers_of(&self.services.state) >= peers
             && services::subscribers_of(&self.services.events) >= peers
             && (!need_recorder || services::subscribers_of(&self.services.step) >= 1)
+    }
+
+    /// What is still missing at start-up, in words.
+    pub fn missing_peers(&self) -> String {
+        let s = &self.services;
+        format!(
+            "{} torque publisher (controller), {} state subscribers, {} step subscribers (recorder), {} events subscribers; it needs 1, 2, 1 and 2",
+            services::publishers_of(&s.torque),
+            services::subscribers_of(&s.state),
+            services::subscribers_of(&s.step),
+            services::subscribers_of(&s.events)
+        )
     }
 
     /// Publishes an event (outside the hot path, or on rare paths only).
@@ -302,6 +317,8 @@ impl PlantLoop {
                     }
                 }
             }
+            // A signal ended the wait: not the controller's miss.
+            None if stopped => {}
             None => {
                 self.summary.deadline_misses += 1;
                 flags |= STEP_DEADLINE_MISS;
@@ -414,8 +431,9 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
         }
         if mono_ns() > startup {
             bail!(
-                "the controller and the recorder of run {run} did not connect within {} ms",
-                cfg.runtime.startup_timeout_ms
+                "within {} ms of start, run {run} had {}",
+                cfg.runtime.startup_timeout_ms,
+                lp.missing_peers()
             );
         }
         std::thread::sleep(Duration::from_millis(1));
@@ -433,7 +451,12 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
             eprintln!("plant: {r}");
         }
         if !grant.refusals.is_empty() {
-            lp.event(EventKind::RealtimeRefused, 0, 1, 0);
+            lp.event(
+                EventKind::RealtimeRefused,
+                0,
+                grant.refusals.len() as i64,
+                i64::from(grant.fifo),
+            );
         }
         lp.summary.fifo = grant.fifo;
         lp.summary.realtime_refusals = grant.refusals;
@@ -466,8 +489,9 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummar
             lp.start_late.record(late);
             (late as i64, deadline_offset)
         } else if lp.controller_lost() {
-            // Lockstep without a controller: look for one, do not wait.
-            (0, 0)
+            // Lockstep without a controller: give a restarted one a moment
+            // to answer, but do not wait a whole liveness timeout per step.
+            (0, 1_000_000)
         } else {
             (0, liveness_ns)
         };

@@ -153,6 +153,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<RecorderSum
     let mut last_message = None::<u64>;
     let mut last_flush = mono_ns();
     let mut stop_seen = false;
+    let mut steps_run = None::<u64>;
     let mut signal_at = None::<u64>;
     let liveness = cfg.runtime.liveness_timeout_ms * 1_000_000;
 
@@ -253,6 +254,7 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<RecorderSum
             got = true;
             if e.source == wire::SOURCE_PLANT && e.kind == EventKind::Stop as u32 {
                 stop_seen = true;
+                steps_run = Some(e.a.max(0) as u64);
             }
             write_event(&mut log, &mut summary, &e)?;
         }
@@ -301,8 +303,21 @@ fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<RecorderSum
         }
         std::thread::sleep(Duration::from_millis(1));
     };
-    // Unanswered steps still pending are written without their torque message.
     summary.ended_by = ended_by.into();
+    // Messages lost at the very end show no later seq: compare with the
+    // number of steps the plant says it ran.
+    if let Some(n) = steps_run {
+        for check in [&state_seq, &step_seq] {
+            if check.next < n {
+                let g = Gap {
+                    topic: check.topic,
+                    first: check.next,
+                    count: n - check.next,
+                };
+                report_gap(&mut log, &mut summary, g)?;
+            }
+        }
+    }
 
     // The plant and the controller write their histograms as they exit;
     // attach what is there (waiting briefly for the controller's).

@@ -105,6 +105,8 @@ pub struct BenchReport {
     pub measurements: Vec<Measurement>,
     /// Per mechanism.
     pub mechanisms: Vec<MechanismResult>,
+    /// The run ids (iceoryx2 namespaces) the measurements used.
+    pub run_ids: Vec<String>,
 }
 
 fn mechanism(name: &str, cfg: &Config) -> WakeMechanism {
@@ -254,6 +256,7 @@ pub fn pong(args: &PongArgs) -> Result<()> {
 }
 
 struct PingResult {
+    run_id: String,
     round_trip: Latency,
     one_way: Latency,
     misses: u64,
@@ -365,6 +368,7 @@ fn ipc_baseline(args: &BenchArgs, cfg: &Config, wake: &str, steps: u64) -> Resul
         .unwrap_or(0.0);
     let wall = steps as f64 / cfg.loop_.rate_hz;
     Ok(PingResult {
+        run_id: run.to_string(),
         round_trip: rtt,
         one_way,
         misses,
@@ -431,6 +435,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let mut mechanisms = Vec::new();
     let mut plot = Vec::new();
     let mut fifo = false;
+    let mut run_ids = Vec::new();
     let mut timer_p99 = 0;
 
     if realtime {
@@ -460,6 +465,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         if realtime {
             bar.set_message(format!("IPC baseline, {wake}"));
             let ping = ipc_baseline(args, &cfg, wake, steps)?;
+            run_ids.push(ping.run_id.clone());
             let mut rtt = ping.round_trip.clone();
             rtt.name = format!("ipc_round_trip-{wake}");
             let mut ow = ping.one_way.clone();
@@ -484,6 +490,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             bar.set_message(format!("full loop, {wake}"));
             let dir = args.out.join(format!("loop-{wake}"));
             let s = loop_run(args, wake, "realtime", &dir)?;
+            run_ids.push(s.run_id.clone());
             for l in &s.latency {
                 if l.p.count == 0 {
                     continue;
@@ -528,6 +535,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             bar.set_message(format!("lockstep, {wake}"));
             let dir = args.out.join(format!("lockstep-{wake}"));
             let s = loop_run(args, wake, "lockstep", &dir)?;
+            run_ids.push(s.run_id.clone());
             m.lockstep_steps_per_second = Some(s.steps_per_second);
             bar.inc(1);
         }
@@ -550,6 +558,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         fifo,
         measurements,
         mechanisms,
+        run_ids,
     };
     std::fs::write(
         args.out.join("bench.json"),

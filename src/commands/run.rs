@@ -186,6 +186,8 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     ] {
         let _ = std::fs::remove_file(args.out.join(f));
     }
+    // Histograms of an earlier run in the same directory must not pass for this run's.
+    let _ = std::fs::remove_dir_all(args.out.join("latency"));
     let cleaned = services::remove_stale_runs();
     if !cleaned.is_empty() && !args.json {
         eprintln!(
@@ -222,8 +224,16 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         if controller_exit.is_none()
             && let Some(s) = controller.try_wait()?
         {
-            notes.push(format!("the controller {} during the run", describe(s)));
-            if args.restart_controller && !stop.raised() && restarts < MAX_RESTARTS {
+            // Status 0 is the controller's normal end (it answered the last
+            // state, or the plant stopped): not a fault.
+            if !s.success() {
+                notes.push(format!("the controller {} during the run", describe(s)));
+                // Let iceoryx2 release the dead node's ports now, so that
+                // no publisher waits on its full queues.
+                let _ = services::remove_stale_nodes(&run_id);
+            }
+            if !s.success() && args.restart_controller && !stop.raised() && restarts < MAX_RESTARTS
+            {
                 controller = spawn("controller", &pargs)?;
                 restarts += 1;
                 notes.push(format!("the controller was restarted ({restarts})"));
@@ -236,6 +246,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         {
             if !s.success() {
                 notes.push(format!("recording stopped: the recorder {}", describe(s)));
+                let _ = services::remove_stale_nodes(&run_id);
             }
             recorder_exit = Some(s);
         }
@@ -258,7 +269,17 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             s
         }
     };
-    services::remove_run_files(&run_id).context("removing the run's shared-memory files")?;
+    let _ = services::remove_stale_nodes(&run_id);
+    match services::alive_nodes(&run_id) {
+        Ok(0) => {
+            services::remove_run_files(&run_id).context("removing the run's shared-memory files")?
+        }
+        // A viewer or a replay attached with --run-id is still there.
+        Ok(n) => notes.push(format!(
+            "{n} other process(es) still use run {run_id}; its shared memory is left to them"
+        )),
+        Err(e) => notes.push(format!("could not list the nodes of run {run_id}: {e}")),
+    }
 
     let mut summary = summarise(
         args,
@@ -291,6 +312,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let all_ok = plant_status.success() && controller_status.success() && recorder_status.success();
     let code = if stop.raised() || summary.interrupted {
         EXIT_INTERRUPTED
+    } else if !plant_status.success() && summary.non_finite_at.is_none() {
+        // The plant died or never started: nothing else is meaningful.
+        1
     } else if summary.non_finite_at.is_some() {
         EXIT_UNSTABLE
     } else if !summary.recording_complete || !recorder_status.success() {
@@ -407,6 +431,8 @@ fn summarise(
         controller_restarts: 0,
         non_finite_at: plant.non_finite_at,
         recording_complete: log.states.len() as u64 >= plant.steps_run
+            && log.timings.len() as u64 >= plant.steps_run
+            && plant.recorder_drops == 0
             && recorder.as_ref().is_some_and(|r| r.gaps.is_empty()),
         faults: Vec::new(),
     })
