@@ -136,29 +136,26 @@ impl Figure {
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(70);
+        // Linear and log axes are different coordinate types; the mesh is
+        // configured the same way for both.
+        macro_rules! chart_with_mesh {
+            ($x:expr, $y:expr) => {{
+                let mut chart = builder.build_cartesian_2d($x, $y).map_err(err)?;
+                chart
+                    .configure_mesh()
+                    .x_desc(&self.x_label)
+                    .y_desc(&self.y_label)
+                    .label_style(("sans-serif", 15))
+                    .draw()
+                    .map_err(err)?;
+                chart
+            }};
+        }
         if self.log_axes {
-            let mut chart = builder
-                .build_cartesian_2d(xr.log_scale(), yr.log_scale())
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc(&self.x_label)
-                .y_desc(&self.y_label)
-                .label_style(("sans-serif", 15))
-                .draw()
-                .map_err(err)?;
+            let mut chart = chart_with_mesh!(xr.log_scale(), yr.log_scale());
             self.draw_series(&mut chart).map_err(err)?;
         } else {
-            let mut chart = builder
-                .build_cartesian_2d(xr.clone(), yr.clone())
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc(&self.x_label)
-                .y_desc(&self.y_label)
-                .label_style(("sans-serif", 15))
-                .draw()
-                .map_err(err)?;
+            let mut chart = chart_with_mesh!(xr.clone(), yr.clone());
             for b in &self.bands {
                 chart
                     .draw_series(std::iter::once(Rectangle::new(
@@ -194,6 +191,9 @@ impl Figure {
                 chart.draw_series(LineSeries::new(pts, style))?
             };
             let color = s.color;
+            if s.label.is_empty() {
+                continue;
+            }
             anno.label(s.label.clone()).legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });

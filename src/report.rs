@@ -286,12 +286,17 @@ pub fn torque_figure(title: &str, runs: &[Run<'_>]) -> Figure {
         let t_end = first.traj.steps.last().map_or(1.0, |s| s.t);
         for j in 0..JOINTS {
             let lim = first.traj.torque_limits[j];
-            fig.series.push(Series {
-                label: format!("limit joint {}", j + 1),
-                points: vec![(0.0, lim), (t_end, lim)],
-                color: RGBGray::BLACK,
-                dashed: true,
-            });
+            for (sign, label) in [
+                (1.0, format!("limit joint {}", j + 1)),
+                (-1.0, String::new()),
+            ] {
+                fig.series.push(Series {
+                    label,
+                    points: vec![(0.0, sign * lim), (t_end, sign * lim)],
+                    color: RGBGray::BLACK,
+                    dashed: true,
+                });
+            }
         }
     }
     fig
