@@ -16,19 +16,26 @@ fn id(name: &str) -> String {
     format!("{name}{}", std::process::id())
 }
 
+/// Starts `npd run` of the PD paper config, SIGKILLs the `role` process
+/// `after` into the run, and returns the run's outcome.
+fn kill_mid_run(
+    name: &str,
+    role: &str,
+    after: Duration,
+    extra: &[&str],
+) -> (tempfile::TempDir, String, (i32, serde_json::Value, String)) {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = id(name);
+    let child = spawn_run(&config("paper-pd.toml"), &run_id, dir.path(), extra);
+    kill_role_after(role, &run_id, dir.path(), after, libc::SIGKILL);
+    let outcome = finish_run(child);
+    (dir, run_id, outcome)
+}
+
 #[test]
 fn controller_killed_engages_the_safe_action_and_every_step_is_recorded() {
-    let dir = tempfile::tempdir().unwrap();
-    let run_id = id("killctl");
-    let child = spawn_run(&config("paper-pd.toml"), &run_id, dir.path(), &[]);
-    kill_role_after(
-        "controller",
-        &run_id,
-        dir.path(),
-        Duration::from_millis(800),
-        libc::SIGKILL,
-    );
-    let (code, v, err) = finish_run(child);
+    let (dir, run_id, (code, v, err)) =
+        kill_mid_run("killctl", "controller", Duration::from_millis(800), &[]);
     assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
     assert_eq!(v["steps_run"], 2000, "the plant kept stepping to the end");
     assert_eq!(v["recorded_steps"], 2000);
@@ -120,17 +127,8 @@ fn a_restarted_controller_resumes_closed_loop_control() {
 
 #[test]
 fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
-    let dir = tempfile::tempdir().unwrap();
-    let run_id = id("killrec");
-    let child = spawn_run(&config("paper-pd.toml"), &run_id, dir.path(), &[]);
-    kill_role_after(
-        "recorder",
-        &run_id,
-        dir.path(),
-        Duration::from_millis(1300),
-        libc::SIGKILL,
-    );
-    let (code, v, err) = finish_run(child);
+    let (dir, run_id, (code, v, err)) =
+        kill_mid_run("killrec", "recorder", Duration::from_millis(1300), &[]);
     assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
     assert_eq!(v["steps_run"], 2000, "the loop went on");
     assert!(

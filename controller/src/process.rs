@@ -16,13 +16,13 @@ use iceoryx2::prelude::*;
 use nalgebra::Vector2;
 use npd_common::Config;
 use npd_common::config::{InjectedTorque, Mode};
+use npd_ipc::StopSignal;
 use npd_ipc::args::ProcessArgs;
 use npd_ipc::latency::{Latency, Percentiles};
 use npd_ipc::rt::{self, RealtimeRequest, mono_ns};
 use npd_ipc::services::{self, LOOP_QUEUE, LoopServices, RunId};
 use npd_ipc::wake::{NoMessage, Waiter, wake_peer};
 use npd_ipc::wire::*;
-use npd_ipc::{StopSignal, quiet_iceoryx};
 use serde::{Deserialize, Serialize};
 
 use crate::Controller;
@@ -203,18 +203,19 @@ impl ControllerLoop {
 
 /// Runs the controller process until the run ends or the plant goes silent.
 pub fn run(args: &ProcessArgs) -> Result<ControllerSummary> {
-    let (cfg, run) = args.settings()?;
-    let result = run_loop(args, &cfg, &run);
-    services::leave_run(&run);
-    result
+    npd_ipc::run_process(args, |cfg, run, stop_signal| {
+        run_loop(args, cfg, run, stop_signal)
+    })
 }
 
-fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<ControllerSummary> {
-    let (cfg, run) = (*cfg, run.clone());
-    quiet_iceoryx();
-    let stop_signal = StopSignal::install().context("installing signal handlers")?;
-    let node = services::create_node(&run, "controller")?;
-    let mut lp = ControllerLoop::new(&node, &run, &cfg)?;
+fn run_loop(
+    args: &ProcessArgs,
+    cfg: Config,
+    run: &RunId,
+    stop_signal: &StopSignal,
+) -> Result<ControllerSummary> {
+    let node = services::create_node(run, "controller")?;
+    let mut lp = ControllerLoop::new(&node, run, &cfg)?;
     if cfg.runtime.mode == Mode::Realtime {
         let grant = rt::setup_realtime(&RealtimeRequest {
             fifo_priority: cfg.runtime.fifo_priority,

@@ -88,3 +88,20 @@ impl StopSignal {
         }
     }
 }
+
+/// The frame every loop process runs in: validated settings, quiet
+/// iceoryx2 logging, the SIGINT/SIGTERM latch, then `body`, and afterwards
+/// (whatever `body` returned) the run's files removed if this process was
+/// the last one out.
+pub fn run_process<T>(
+    args: &args::ProcessArgs,
+    body: impl FnOnce(npd_common::Config, &RunId, &StopSignal) -> anyhow::Result<T>,
+) -> anyhow::Result<T> {
+    use anyhow::Context as _;
+    let (cfg, run) = args.settings()?;
+    quiet_iceoryx();
+    let stop = StopSignal::install().context("installing signal handlers")?;
+    let result = body(cfg, &run, &stop);
+    services::leave_run(&run);
+    result
+}

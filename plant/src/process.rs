@@ -17,13 +17,13 @@ use iceoryx2::prelude::*;
 use nalgebra::Vector2;
 use npd_common::Config;
 use npd_common::config::{Mode, SafeActionKind};
+use npd_ipc::StopSignal;
 use npd_ipc::args::ProcessArgs;
 use npd_ipc::latency::{Latency, Percentiles};
 use npd_ipc::rt::{self, RealtimeRequest, mono_ns, wall_ns};
 use npd_ipc::services::{self, LOOP_QUEUE, LoopServices, RunId};
 use npd_ipc::wake::{NoMessage, Waiter, wake_peer};
 use npd_ipc::wire::*;
-use npd_ipc::{StopSignal, quiet_iceoryx};
 use serde::{Deserialize, Serialize};
 
 use crate::Plant;
@@ -411,18 +411,19 @@ impl PlantLoop {
 
 /// Runs the plant process to the end of the run.
 pub fn run(args: &ProcessArgs) -> Result<PlantSummary> {
-    let (cfg, run) = args.settings()?;
-    let result = run_loop(args, &cfg, &run);
-    services::leave_run(&run);
-    result
+    npd_ipc::run_process(args, |cfg, run, stop_signal| {
+        run_loop(args, cfg, run, stop_signal)
+    })
 }
 
-fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<PlantSummary> {
-    let (cfg, run) = (*cfg, run.clone());
-    quiet_iceoryx();
-    let stop_signal = StopSignal::install().context("installing signal handlers")?;
-    let node = services::create_node(&run, "plant")?;
-    let mut lp = PlantLoop::new(&node, &run, &cfg)?;
+fn run_loop(
+    args: &ProcessArgs,
+    cfg: Config,
+    run: &RunId,
+    stop_signal: &StopSignal,
+) -> Result<PlantSummary> {
+    let node = services::create_node(run, "plant")?;
+    let mut lp = PlantLoop::new(&node, run, &cfg)?;
 
     let startup = mono_ns() + cfg.runtime.startup_timeout_ms * 1_000_000;
     while !lp.peers_connected(true) {

@@ -13,6 +13,7 @@ use std::time::{Duration, SystemTime};
 
 use anyhow::{Context, Result, bail};
 use npd_common::Config;
+use npd_ipc::StopSignal;
 use npd_ipc::args::ProcessArgs;
 use npd_ipc::latency::{Latency, Percentiles};
 use npd_ipc::rt::{self, mono_ns, wall_ns};
@@ -20,7 +21,6 @@ use npd_ipc::services::{self, LoopServices, RECORDER_QUEUE, RunId};
 use npd_ipc::wire::{
     self, EventKind, STEP_DEADLINE_MISS, STEP_LAST, STEP_TORQUE_REJECTED, StepReport, Torque,
 };
-use npd_ipc::{StopSignal, quiet_iceoryx};
 use serde::{Deserialize, Serialize};
 
 use crate::log::{EventRecord, McapLog, StateRecord, TimingRecord, TorqueRecord};
@@ -95,18 +95,19 @@ impl SeqCheck {
 
 /// Runs the recorder process until the run ends.
 pub fn run(args: &ProcessArgs) -> Result<RecorderSummary> {
-    let (cfg, run) = args.settings()?;
-    let result = run_loop(args, &cfg, &run);
-    services::leave_run(&run);
-    result
+    npd_ipc::run_process(args, |cfg, run, stop_signal| {
+        run_loop(args, cfg, run, stop_signal)
+    })
 }
 
-fn run_loop(args: &ProcessArgs, cfg: &Config, run: &RunId) -> Result<RecorderSummary> {
-    let (cfg, run) = (*cfg, run.clone());
-    quiet_iceoryx();
-    let stop_signal = StopSignal::install().context("installing signal handlers")?;
-    let node = services::create_node(&run, "recorder")?;
-    let s = LoopServices::open(&node, &run)?;
+fn run_loop(
+    args: &ProcessArgs,
+    cfg: Config,
+    run: &RunId,
+    stop_signal: &StopSignal,
+) -> Result<RecorderSummary> {
+    let node = services::create_node(run, "recorder")?;
+    let s = LoopServices::open(&node, run)?;
     let state_sub = services::subscriber(&s.state, RECORDER_QUEUE)?;
     let torque_sub = services::subscriber(&s.torque, RECORDER_QUEUE)?;
     let step_sub = services::subscriber(&s.step, RECORDER_QUEUE)?;
