@@ -324,7 +324,10 @@ fn a_run_cleans_up_what_a_crashed_run_left_behind() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config_with_runtime(dir.path(), "paper-npd.toml", "startup_timeout_ms = 5000");
     let run_id = format!("crashed{}", std::process::id());
+    // A runs root of its own: other tests' runs cannot clean this crash up first.
+    let root = dir.path().join("runs");
     let mut plant = npd()
+        .env("NPD_RUNS_ROOT", &root)
         .args(["plant", cfg.to_str().unwrap(), "--run-id", &run_id, "--out"])
         .arg(dir.path().join("crashed"))
         .stderr(std::process::Stdio::null())
@@ -349,24 +352,27 @@ fn a_run_cleans_up_what_a_crashed_run_left_behind() {
         "the crashed plant left shared memory behind"
     );
 
-    let o = run(&[
-        "run",
-        config("paper-pd.toml").to_str().unwrap(),
-        "--mode",
-        "lockstep",
-        "--duration",
-        "0.1",
-        "--out",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .chain([dir.path().join("out").display().to_string()])
-    .collect::<Vec<_>>()
-    .iter()
-    .map(String::as_str)
-    .collect::<Vec<_>>());
+    assert!(root.join(&run_id).exists());
+    let o = npd()
+        .env("NPD_RUNS_ROOT", &root)
+        .args([
+            "run",
+            config("paper-pd.toml").to_str().unwrap(),
+            "--mode",
+            "lockstep",
+            "--duration",
+            "0.1",
+            "--out",
+        ])
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("crashed earlier run"), "{}", stderr(&o));
+    assert!(
+        !root.join(&run_id).exists(),
+        "the crashed run's iceoryx2 root is gone"
+    );
     assert_run_left_nothing(&run_id);
 }
 

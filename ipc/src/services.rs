@@ -78,8 +78,15 @@ impl std::fmt::Display for RunId {
     }
 }
 
-/// Directory under which every run keeps its iceoryx2 root.
+/// Default directory under which every run keeps its iceoryx2 root.
 pub const RUNS_ROOT: &str = "/tmp/npd-rt";
+
+/// Directory of the runs' iceoryx2 roots: `NPD_RUNS_ROOT` if set, else
+/// [`RUNS_ROOT`]. Runs under different roots never clean up each other's
+/// files (tests use this to stay independent of runs in parallel).
+pub fn runs_root() -> std::path::PathBuf {
+    std::env::var_os("NPD_RUNS_ROOT").map_or_else(|| RUNS_ROOT.into(), Into::into)
+}
 
 /// The prefix of every shared-memory file of a run (in /dev/shm).
 pub fn shm_prefix(run: &RunId) -> String {
@@ -88,7 +95,7 @@ pub fn shm_prefix(run: &RunId) -> String {
 
 /// The iceoryx2 root directory of a run.
 pub fn root_dir(run: &RunId) -> std::path::PathBuf {
-    std::path::Path::new(RUNS_ROOT).join(run.as_str())
+    runs_root().join(run.as_str())
 }
 
 /// The iceoryx2 configuration of a run: its own file prefix and root.
@@ -207,7 +214,7 @@ fn run_has_processes_besides_me(run: &RunId) -> bool {
 /// their files. Returns the ids cleaned.
 pub fn remove_stale_runs() -> Vec<RunId> {
     let mut cleaned = Vec::new();
-    let Ok(dir) = std::fs::read_dir(RUNS_ROOT) else {
+    let Ok(dir) = std::fs::read_dir(runs_root()) else {
         return cleaned;
     };
     for entry in dir.flatten() {
