@@ -302,3 +302,162 @@ fn a_state_that_goes_non_finite_stops_the_run_cleanly() {
     assert!(log.events.iter().any(|e| e.kind == "state_non_finite"));
     assert_run_left_nothing(v["run_id"].as_str().unwrap());
 }
+
+/// G(q) of the paper's arm, eqs. (7)-(8), written out here from the masses
+/// and lengths of the controller's model (the safe action compensates with
+/// it), independently of the plant's code.
+fn paper_gravity(cfg: &npd_common::Config, q: [f64; 2]) -> [f64; 2] {
+    let arm = cfg.controller.gravity_model;
+    let [m1, m2] = arm.masses_kg;
+    let [l1, l2] = arm.lengths_m;
+    let g = arm.gravity_mps2;
+    let c12 = (q[0] + q[1]).cos();
+    [
+        m2 * l2 * g * c12 + (m1 + m2) * l1 * g * q[0].cos(),
+        m2 * l2 * g * c12,
+    ]
+}
+
+/// The `hold` safe action, τ = G(q) − D q̇, from the recorded state.
+fn hold_torque(cfg: &npd_common::Config, q: [f64; 2], dq: [f64; 2]) -> [f64; 2] {
+    let g = paper_gravity(cfg, q);
+    let d = cfg.runtime.safe_damping;
+    [g[0] - d[0] * dq[0], g[1] - d[1] * dq[1]]
+}
+
+fn bits(v: [f64; 2]) -> [u64; 2] {
+    v.map(f64::to_bits)
+}
+
+/// The longest run of consecutive steps that applied the safe action.
+fn longest_safe_run(log: &npd_recorder::log::RunLog) -> std::ops::Range<usize> {
+    let mut best = 0..0;
+    let mut start = None;
+    for (k, t) in log.timings.iter().enumerate() {
+        match (t.safe_action, start) {
+            (true, None) => start = Some(k),
+            (false, Some(s)) => {
+                if k - s > best.len() {
+                    best = s..k;
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start
+        && log.timings.len() - s > best.len()
+    {
+        best = s..log.timings.len();
+    }
+    best
+}
+
+#[test]
+fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_its_miss() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = id("hung");
+    let child = spawn_run(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &["--duration", "3"],
+    );
+    // The controller stops answering without dying (as in a deadlock) for
+    // 300 ms, then goes on.
+    kill_role_after(
+        "controller",
+        &run_id,
+        dir.path(),
+        Duration::from_millis(900),
+        libc::SIGSTOP,
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let pid = role_pid("controller", &run_id).expect("controller alive");
+    unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
+    assert_eq!(v["steps_run"], 3000, "{v}");
+    assert_eq!(v["recorded_steps"], 3000, "every step recorded: {v}");
+    let (log, traj, cfg) = recorded(dir.path());
+    assert!(log.finished);
+
+    let outage = longest_safe_run(&log);
+    // The plant kept its period through the outage: 300 ms of it are ~300
+    // steps (a plant that waited on its controller made one every ~8 ms),
+    // and the typical step started on time (the median ignores the VM's own
+    // stalls, which the plant catches up on).
+    assert!(outage.len() >= 250, "outage of {} steps", outage.len());
+    let mut late: Vec<i64> = log.timings[outage.clone()]
+        .iter()
+        .map(|t| t.wake_late_ns)
+        .collect();
+    late.sort_unstable();
+    let median = late[late.len() / 2];
+    eprintln!(
+        "outage {outage:?}: {} steps, start lateness median {median} ns, max {} ns",
+        outage.len(),
+        late[late.len() - 1]
+    );
+    assert!(
+        median < 2_000_000,
+        "median start lateness {median} ns during the outage"
+    );
+
+    // The watchdog: the W − 1 misses before the outage held the last good
+    // torque (of the step before the first miss), the W-th engaged it.
+    let w = cfg.runtime.watchdog_periods as usize;
+    let first_miss = outage.start + 1 - w;
+    let last_good = first_miss - 1;
+    assert!(!log.timings[last_good].deadline_miss);
+    let good = log.torques[last_good];
+    assert_eq!(good.command_seq, Some(last_good as u64));
+    for k in first_miss..outage.start {
+        assert!(
+            log.timings[k].deadline_miss && !log.timings[k].safe_action,
+            "step {k}"
+        );
+        assert_eq!(
+            bits(log.torques[k].tau_cmd),
+            bits(good.tau_cmd),
+            "held at {k}"
+        );
+        assert_eq!(log.torques[k].command_seq, Some(last_good as u64));
+    }
+    assert!(log.timings[outage.start].deadline_miss);
+    let lost: Vec<u64> = log
+        .events
+        .iter()
+        .filter(|e| e.kind == "controller_lost")
+        .map(|e| e.seq)
+        .collect();
+    assert!(
+        lost.contains(&(outage.start as u64)),
+        "lost at {lost:?}, outage {outage:?}"
+    );
+
+    // The safe action ran every period of the outage, τ = G(q) − D q̇ of the
+    // state of that step, bit for bit.
+    for k in outage.clone() {
+        let s = &traj.steps[k];
+        assert_eq!(
+            bits(s.tau_cmd),
+            bits(hold_torque(&cfg, s.q, s.dq)),
+            "safe action at step {k}"
+        );
+    }
+    // Closed-loop control resumed, and brought the arm to the target.
+    assert!(outage.end < 3000, "never resumed");
+    assert!(
+        log.events
+            .iter()
+            .any(|e| e.kind == "controller_resumed" && e.seq == outage.end as u64)
+    );
+    let last = traj.steps.last().unwrap();
+    assert!(
+        (last.q[0] - 1.0).abs() < 0.05 && (last.q[1] - 1.5).abs() < 0.05,
+        "{:?}",
+        last.q
+    );
+    assert_run_left_nothing(&run_id);
+}

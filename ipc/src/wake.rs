@@ -2,6 +2,14 @@
 //! event, spinning on the subscriber, or spinning for a bounded time and
 //! then blocking. The trade-off is CPU against latency; `npd bench`
 //! measures it.
+//!
+//! Blocking never uses iceoryx2's `Listener::timed_wait`: it sets the
+//! socket's `SO_RCVTIMEO`, which the kernel counts in scheduler ticks (4 ms
+//! at HZ = 250), so a 450 µs wait for a torque that never comes lasted 4-8 ms
+//! and a hung controller slowed the plant to one step every ~8 ms.
+//! [`block_on`] waits on the listener's file descriptor with `ppoll`, whose
+//! timeout is a high-resolution timer, then drains the notifications
+//! without blocking.
 
 use std::time::Duration;
 
@@ -80,10 +88,36 @@ impl<'a, T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Waiter<'a, T> {
                 return Err(NoMessage::Stopped);
             }
             // Block, but wake at least every 50 ms to look at `stop`.
-            let remaining = Duration::from_nanos((deadline_ns - now).min(50_000_000));
-            // Errors here (a signal) only end this wait early; the loop re-checks.
-            let _ = self.listener.timed_wait(|_| {}, remaining);
+            block_on(
+                self.listener,
+                Duration::from_nanos((deadline_ns - now).min(50_000_000)),
+            );
         }
+    }
+}
+
+/// Blocks until `listener` has a notification or `timeout` has passed (to
+/// the microsecond: `ppoll`'s timeout is a high-resolution timer), then
+/// takes every pending notification without blocking. A signal ends the
+/// wait early; callers re-check their condition and deadline.
+pub fn block_on(listener: &Listener<ipc::Service>, timeout: Duration) {
+    // SAFETY: the descriptor is the listener's own socket and stays open
+    // while `listener` is borrowed; we only poll it.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: one valid pollfd, a valid timeout, no signal mask.
+    let ready = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    if ready > 0 {
+        // Errors only mean nothing was pending after all.
+        let _ = listener.try_wait(|_| {});
     }
 }
 
