@@ -226,57 +226,125 @@ fn sigterm_to_npd_run_stops_all_three_with_a_finished_log() {
 
 fn injected(
     kind: &str,
+    runtime: &str,
 ) -> (
     i32,
     serde_json::Value,
     npd_recorder::log::RunLog,
+    npd_common::Trajectory,
+    npd_common::Config,
     tempfile::TempDir,
 ) {
     let dir = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(config("paper-npd.toml")).unwrap()
-        + &format!("\n[fault_injection]\ntorque = \"{kind}\"\nat_step = 100\nsteps = 2\n");
+        + &format!(
+            "\n[runtime]\n{runtime}\n[fault_injection]\ntorque = \"{kind}\"\nat_step = 100\nsteps = 2\n"
+        );
     let cfg = write_config(dir.path(), "inject.toml", &text);
     let out = dir.path().join("out");
-    let (code, v, err) = npd_run(&cfg, &out, &["--mode", "lockstep", "--duration", "0.5"]);
+    let (code, v, err) = npd_run(
+        &cfg,
+        &out,
+        &[
+            "--mode",
+            "lockstep",
+            "--duration",
+            "0.5",
+            "--allow-fault-injection",
+        ],
+    );
     assert!(v.is_object(), "{err}");
-    let (log, _, _) = recorded(&out);
-    (code, v, log, dir)
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
+    let (log, traj, cfg) = recorded(&out);
+    (code, v, log, traj, cfg, dir)
+}
+
+/// Checks a run with bad torques injected at steps 100 and 101: each is
+/// rejected with its event, the plant applied `expected(state)` instead,
+/// bit for bit, and control went back to the controller at step 102.
+fn check_rejected(
+    kind: &str,
+    runtime: &str,
+    expected: impl Fn(&npd_common::StepRecord) -> [f64; 2],
+) {
+    let (code, v, log, traj, _cfg, _dir) = injected(kind, runtime);
+    assert_eq!(code, CONTROLLER_FAULT, "{kind}: {v}");
+    assert_eq!(v["torques_rejected"], 2, "{kind}");
+    assert_eq!(v["recorded_steps"], 500);
+    for k in [100usize, 101] {
+        assert!(
+            log.timings[k].torque_rejected && log.timings[k].safe_action,
+            "{kind} step {k}"
+        );
+        assert_eq!(
+            log.torques[k].command_seq, None,
+            "{kind}: no controller torque at {k}"
+        );
+        assert_eq!(
+            bits(traj.steps[k].tau_cmd),
+            bits(expected(&traj.steps[k])),
+            "{kind}: the safe action was applied at step {k}"
+        );
+    }
+    for k in [99usize, 102] {
+        assert!(
+            !log.timings[k].safe_action,
+            "{kind}: the controller's torque at {k}"
+        );
+        assert_eq!(log.torques[k].command_seq, Some(k as u64));
+    }
+    let rejected: Vec<u64> = log
+        .events
+        .iter()
+        .filter(|e| e.kind == "torque_rejected")
+        .map(|e| e.seq)
+        .collect();
+    assert_eq!(rejected, [100, 101], "{kind}");
+    assert!(
+        log.states
+            .iter()
+            .all(|s| s.q.iter().chain(&s.dq).all(|x| x.is_finite()))
+    );
 }
 
 #[test]
-fn nan_inf_and_absurd_torques_are_rejected_and_never_integrated() {
-    for kind in ["nan", "inf", "absurd"] {
-        let (code, v, log, _dir) = injected(kind);
-        assert_eq!(code, CONTROLLER_FAULT, "{kind}: {v}");
-        assert_eq!(v["torques_rejected"], 2, "{kind}");
-        assert_eq!(v["recorded_steps"], 500);
-        for k in [100usize, 101] {
-            assert!(
-                log.timings[k].torque_rejected && log.timings[k].safe_action,
-                "{kind} step {k}"
-            );
-            assert!(
-                log.torques[k].tau_cmd.iter().all(|t| t.is_finite()),
-                "{kind}: applied the safe action"
-            );
-        }
-        assert!(
-            !log.timings[102].safe_action,
-            "{kind}: back to the controller at 102"
-        );
-        assert_eq!(
-            log.events
-                .iter()
-                .filter(|e| e.kind == "torque_rejected")
-                .count(),
-            2
-        );
-        assert!(
-            log.states
-                .iter()
-                .all(|s| s.q.iter().chain(&s.dq).all(|x| x.is_finite()))
-        );
+fn nan_inf_absurd_and_future_torques_are_rejected_and_the_safe_action_applied_instead() {
+    for kind in ["nan", "inf", "absurd", "future_seq"] {
+        let cfg = npd_common::Config::load(&config("paper-npd.toml")).unwrap();
+        check_rejected(kind, "", |s| hold_torque(&cfg, s.q, s.dq));
     }
+}
+
+#[test]
+fn the_zero_safe_action_applies_no_torque() {
+    check_rejected("absurd", "safe_action = \"zero\"", |_| [0.0, 0.0]);
+}
+
+#[test]
+fn fault_injection_is_refused_without_its_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = paper_npd_text() + "\n[fault_injection]\ntorque = \"nan\"\nat_step = 1\n";
+    let cfg = write_config(dir.path(), "inject.toml", &text);
+    let out = dir.path().join("out");
+    let o = run(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("[fault_injection]") && err.contains("--allow-fault-injection"),
+        "{err}"
+    );
+    assert!(!out.join("run.mcap").exists(), "nothing started");
+    // The processes refuse it too when started by hand.
+    let o = run(&[
+        "controller",
+        cfg.to_str().unwrap(),
+        "--run-id",
+        &id("refuse"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
 #[test]

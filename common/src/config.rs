@@ -266,6 +266,9 @@ pub enum InjectedTorque {
     Inf,
     /// 1e6 × the limit on joint 1.
     Absurd,
+    /// A finite torque answering a state not yet published (seq + 1).
+    #[serde(rename = "future_seq")]
+    FutureSeq,
 }
 
 fn default_one() -> u64 {

@@ -170,6 +170,7 @@ impl ControllerLoop {
         let compute_ns = mono_ns().saturating_sub(c0);
         self.compute.record(compute_ns);
         let mut tau_cmd: [f64; JOINTS] = out.tau_cmd.into();
+        let mut seq = state.seq;
         if let Some(f) = &self.cfg.fault_injection
             && (f.at_step..f.at_step.saturating_add(f.steps)).contains(&state.seq)
         {
@@ -177,11 +178,12 @@ impl ControllerLoop {
                 InjectedTorque::Nan => tau_cmd[0] = f64::NAN,
                 InjectedTorque::Inf => tau_cmd[1] = f64::INFINITY,
                 InjectedTorque::Absurd => tau_cmd[0] = 1e6 * self.cfg.robot.torque_limits_nm[0],
+                InjectedTorque::FutureSeq => seq += 1,
             }
         }
         self.summary.skipped += skipped;
         let _ = self.torque_pub.send_copy(Torque {
-            seq: state.seq,
+            seq,
             tau_cmd,
             kp: out.kp.into(),
             kd: out.kd.into(),

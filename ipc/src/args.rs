@@ -31,6 +31,10 @@ pub struct ProcessArgs {
     /// Directory for the log, histograms and summaries.
     #[arg(long, value_name = "DIR", default_value = "out/manual")]
     pub out: PathBuf,
+    /// Honour the config's `[fault_injection]` (the controller then sends
+    /// bad torques on purpose); without it such a config is refused.
+    #[arg(long)]
+    pub allow_fault_injection: bool,
 }
 
 /// Why the arguments could not be turned into settings.
@@ -42,12 +46,22 @@ pub enum ArgsError {
     /// Bad run id.
     #[error(transparent)]
     Run(#[from] ServiceError),
+    /// A config asks for fault injection without `--allow-fault-injection`.
+    #[error(
+        "{0}: [fault_injection] makes the controller send bad torques on purpose; pass --allow-fault-injection to run it"
+    )]
+    FaultInjectionRefused(String),
 }
 
 impl ProcessArgs {
     /// The validated config with the command-line overrides applied.
     pub fn settings(&self) -> Result<(Config, RunId), ArgsError> {
         let mut cfg = Config::load(&self.config)?;
+        if cfg.fault_injection.is_some() && !self.allow_fault_injection {
+            return Err(ArgsError::FaultInjectionRefused(
+                self.config.display().to_string(),
+            ));
+        }
         if let Some(r) = self.rate {
             cfg = cfg.with_rate(r, "--rate")?;
         }
@@ -94,6 +108,9 @@ impl ProcessArgs {
         }
         if let Some(r) = self.rate {
             v.extend(["--rate".into(), format!("{r}")]);
+        }
+        if self.allow_fault_injection {
+            v.push("--allow-fault-injection".into());
         }
         v
     }

@@ -246,12 +246,19 @@ impl Event {
     }
 }
 
+/// `torque_rejected` reason (event field b): a value is NaN or infinite.
+pub const REJECT_NOT_FINITE: i64 = 1;
+/// `torque_rejected` reason: beyond `absurd_torque_multiple` × the limit.
+pub const REJECT_ABSURD: i64 = 2;
+/// `torque_rejected` reason: the seq is of a state not yet published.
+pub const REJECT_FUTURE_SEQ: i64 = 3;
+
 /// Why the plant rejected a torque message.
 pub fn reject_reason(code: i64) -> &'static str {
     match code {
-        1 => "not finite",
-        2 => "beyond the allowed multiple of the torque limit",
-        3 => "sequence number does not match the state",
+        REJECT_NOT_FINITE => "not finite",
+        REJECT_ABSURD => "beyond the allowed multiple of the torque limit",
+        REJECT_FUTURE_SEQ => "sequence number of a state not yet published",
         _ => "unknown reason",
     }
 }

@@ -262,6 +262,7 @@ impl PlantLoop {
         let waiter = Waiter::new(&self.torque_sub, &self.torque_ready, self.cfg.runtime.wake);
         let mut answer = None;
         let mut stopped = false;
+        let mut future_seq = false;
         loop {
             match waiter.wait_until(torque_deadline_ns, stop) {
                 Ok(t) if t.seq == k => {
@@ -270,9 +271,10 @@ impl PlantLoop {
                 }
                 Ok(t) if t.seq < k => continue,
                 Ok(_) => {
-                    // A seq from the future is not an answer to anything we sent.
-                    self.summary.torques_rejected += 1;
-                    flags |= STEP_TORQUE_REJECTED;
+                    // A seq from the future is not an answer to anything we
+                    // sent: the controller is confused, so this step gets
+                    // the safe action whatever else arrives.
+                    future_seq = true;
                     continue;
                 }
                 Err(NoMessage::TimedOut) => break,
@@ -337,6 +339,14 @@ impl PlantLoop {
                 }
             }
         }
+        if future_seq {
+            self.summary.torques_rejected += 1;
+            flags |= STEP_TORQUE_REJECTED;
+            if !safe {
+                self.event(EventKind::TorqueRejected, k, k as i64, REJECT_FUTURE_SEQ);
+            }
+            safe = true;
+        }
         safe |= self.lost;
 
         // The last good torque is held through a miss; a rejected torque or a
@@ -399,10 +409,10 @@ impl PlantLoop {
         for j in 0..JOINTS {
             let x = t.tau_cmd[j];
             if !x.is_finite() {
-                return Err(1);
+                return Err(REJECT_NOT_FINITE);
             }
             if x.abs() > self.cfg.runtime.absurd_torque_multiple * limits[j] {
-                return Err(2);
+                return Err(REJECT_ABSURD);
             }
         }
         Ok(())

@@ -50,6 +50,10 @@ pub struct RunArgs {
     /// Override `[loop] rate_hz`.
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
+    /// Honour the config's `[fault_injection]` (for tests of the fault
+    /// handling); without it such a config is refused with exit 2.
+    #[arg(long)]
+    pub allow_fault_injection: bool,
 }
 
 /// Exit status of a run stopped by SIGINT or SIGTERM.
@@ -174,6 +178,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         wake: args.wake.clone(),
         rate: args.rate,
         out: args.out.clone(),
+        allow_fault_injection: args.allow_fault_injection,
     };
     // Bad input is reported here, before any process starts.
     let (cfg, _) = pargs.settings()?;
