@@ -112,12 +112,49 @@ pub fn iox_config(run: &RunId) -> Result<Config, ServiceError> {
 /// process handles SIGINT/SIGTERM itself).
 pub fn create_node(run: &RunId, name: &str) -> Result<Node<ipc::Service>, ServiceError> {
     let config = iox_config(run)?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&NodeName::new(name).map_err(iox("node name"))?)
         .config(&config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(iox(format!("creating node {name}")))
+        .map_err(iox(format!("creating node {name}")))?;
+    restrict_run_files(run);
+    Ok(node)
+}
+
+/// Makes every file of the run owner-only: its shared-memory files in
+/// /dev/shm and its iceoryx2 root (and the runs root above it). iceoryx2 0.10
+/// creates its global management segment (a node counter, `*.global_mgmt`)
+/// with mode 0666, with no setting to change it (`enable_global_access(true)`
+/// is fixed in its code), and its directories with 0750; everything else it
+/// creates is 0600 or 0400 already. Each process calls this after creating
+/// its node and after opening its services; files of another owner are left
+/// alone (chmod would fail on them anyway).
+pub fn restrict_run_files(run: &RunId) {
+    let prefix = shm_prefix(run);
+    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+        for entry in dir.flatten() {
+            if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                owner_only(&entry.path());
+            }
+        }
+    }
+    owner_only(&runs_root());
+    owner_only(&root_dir(run));
+}
+
+fn owner_only(path: &std::path::Path) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    if let Ok(meta) = std::fs::symlink_metadata(path)
+        && !meta.file_type().is_symlink()
+        && meta.uid() == me
+        && meta.mode() & 0o077 != 0
+    {
+        let mode = meta.mode() & 0o7700;
+        let _ = std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode));
+    }
 }
 
 /// Removes what dead nodes of a run left behind; returns how many were cleaned.
@@ -332,14 +369,16 @@ impl LoopServices {
     /// Opens (or creates) every service of `run` on `node`.
     pub fn open(node: &Node<ipc::Service>, run: &RunId) -> Result<LoopServices, ServiceError> {
         let n = ServiceNames::of(run)?;
-        Ok(LoopServices {
+        let services = LoopServices {
             state: topic(node, &n.state, 1)?,
             torque: topic(node, &n.torque, 1)?,
             step: topic(node, &n.step, 1)?,
             events: topic(node, &n.events, 4)?,
             state_ready: wakeup(node, &n.state_ready)?,
             torque_ready: wakeup(node, &n.torque_ready)?,
-        })
+        };
+        restrict_run_files(run);
+        Ok(services)
     }
 }
 
