@@ -267,9 +267,11 @@ fn check_rejected(
     runtime: &str,
     expected: impl Fn(&npd_common::StepRecord) -> [f64; 2],
 ) {
-    let (code, v, log, traj, _cfg, _dir) = injected(kind, runtime);
+    let (code, v, log, traj, _cfg, dir) = injected(kind, runtime);
+    let out_dir = dir.path().join("out");
     assert_eq!(code, CONTROLLER_FAULT, "{kind}: {v}");
     assert_eq!(v["torques_rejected"], 2, "{kind}");
+    assert_eq!(v["deadline_misses"], 0, "{kind}: a rejection is not a miss");
     assert_eq!(v["recorded_steps"], 500);
     for k in [100usize, 101] {
         assert!(
@@ -304,6 +306,29 @@ fn check_rejected(
         log.states
             .iter()
             .all(|s| s.q.iter().chain(&s.dq).all(|x| x.is_finite()))
+    );
+    // The log replays: the plant re-integrates it bit for bit, `npd sim`
+    // parts from it exactly where the safe action ran, and every torque that
+    // was the controller's is its law on the recorded state.
+    let mcap = out_dir.join("run.mcap");
+    let o = run(&["replay", mcap.to_str().unwrap(), "--resim", "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{kind}: {}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(r["plant_reproduces_log"], true, "{kind}: {r}");
+    assert_eq!(r["closed_loop_first_difference"], 100, "{kind}: {r}");
+    assert!(
+        r["closed_loop_first_difference_cause"]
+            .as_str()
+            .unwrap()
+            .contains("safe action")
+    );
+    let o = run(&["replay", mcap.to_str().unwrap(), "--verify", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{kind}: {}", stdout(&o));
+    let r: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(
+        (r["compared"].as_u64(), r["safe_action"].as_u64()),
+        (Some(498), Some(2)),
+        "{kind}"
     );
 }
 
@@ -514,6 +539,26 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
             "safe action at step {k}"
         );
     }
+    // `npd replay --verify` on a log with misses: a held torque is compared
+    // with the state it answered, and the safe action is nobody's torque.
+    let mcap = dir.path().join("run.mcap");
+    let o = run(&["replay", mcap.to_str().unwrap(), "--verify", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
+    let r: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let held = log
+        .torques
+        .iter()
+        .filter(|t| t.command_seq.is_some_and(|c| c != t.seq))
+        .count();
+    let safe = log
+        .torques
+        .iter()
+        .filter(|t| t.command_seq.is_none())
+        .count();
+    assert!(held >= w - 1 && safe >= outage.len());
+    assert_eq!(r["held"], held as u64);
+    assert_eq!(r["safe_action"], safe as u64);
+    assert_eq!(r["compared"], (3000 - safe) as u64);
     // Closed-loop control resumed, and brought the arm to the target.
     assert!(outage.end < 3000, "never resumed");
     assert!(

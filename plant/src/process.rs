@@ -272,10 +272,11 @@ impl PlantLoop {
                 Ok(t) if t.seq < k => continue,
                 Ok(_) => {
                     // A seq from the future is not an answer to anything we
-                    // sent: the controller is confused, so this step gets
-                    // the safe action whatever else arrives.
+                    // sent: the controller is confused. This step gets the
+                    // safe action at once (waiting on would only make a
+                    // lockstep controller wait for a state that never comes).
                     future_seq = true;
-                    continue;
+                    break;
                 }
                 Err(NoMessage::TimedOut) => break,
                 Err(NoMessage::Stopped) => {
@@ -319,8 +320,9 @@ impl PlantLoop {
                     }
                 }
             }
-            // A signal ended the wait: not the controller's miss.
-            None if stopped => {}
+            // A signal ended the wait: not the controller's miss. A
+            // future seq is a rejection, handled below, not a miss.
+            None if stopped || future_seq => {}
             None => {
                 self.summary.deadline_misses += 1;
                 flags |= STEP_DEADLINE_MISS;

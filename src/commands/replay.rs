@@ -90,6 +90,11 @@ fn state_map(log: &RunLog) -> std::collections::HashMap<u64, &npd_recorder::log:
 struct VerifyResult {
     log: PathBuf,
     compared: usize,
+    /// Steps that applied an older torque held through a deadline miss
+    /// (compared with the state that torque answered).
+    held: usize,
+    /// Steps under the plant's safe action: no controller torque to compare.
+    safe_action: usize,
     agree: bool,
     first_difference: Option<Difference>,
 }
@@ -105,11 +110,19 @@ fn verify(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
     let controller = Controller::from_config(cfg);
     let states = state_map(log);
     let mut compared = 0;
+    let mut held = 0;
+    let mut safe_action = 0;
     let mut first = None;
     for t in &log.torques {
         // The command applied in step k answers state `command_seq` (k itself
         // unless the torque of k missed its deadline and an older one was held).
-        let Some(c) = t.command_seq else { continue };
+        let Some(c) = t.command_seq else {
+            safe_action += 1;
+            continue;
+        };
+        if c != t.seq {
+            held += 1;
+        }
         let Some(s) = states.get(&c) else { continue };
         let out = controller.compute(&Vector2::from(s.q), &Vector2::from(s.dq));
         let recomputed: [f64; 2] = out.tau_cmd.into();
@@ -132,6 +145,8 @@ fn verify(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
     let r = VerifyResult {
         log: args.log.clone(),
         compared,
+        held,
+        safe_action,
         agree: first.is_none(),
         first_difference: first,
     };
@@ -140,9 +155,11 @@ fn verify(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
     } else {
         match &r.first_difference {
             None => println!(
-                "verified: all {} recorded torques equal the {} controller's, bit for bit",
+                "verified: all {} controller torques in the log equal the {} controller's, bit for bit ({} of them held through a deadline miss, compared with the state they answered; {} steps under the safe action had no controller torque)",
                 r.compared,
-                cfg.controller.law.kind().to_uppercase()
+                cfg.controller.law.kind().to_uppercase(),
+                r.held,
+                r.safe_action
             ),
             Some(d) => println!(
                 "MISMATCH at step {}: recorded tau_cmd = [{:e}, {:e}], the controller gives [{:e}, {:e}]",
@@ -230,7 +247,23 @@ struct ResimResult {
     plant_first_difference: Option<u64>,
     closed_loop_identical: bool,
     closed_loop_first_difference: Option<u64>,
+    /// What the log says of the first differing step.
+    closed_loop_first_difference_cause: Option<&'static str>,
     max_abs_q_difference_rad: f64,
+}
+
+/// Why step `k` of the log need not equal `npd sim`, from its timing record.
+fn difference_cause(log: &RunLog, k: u64) -> &'static str {
+    match log.timings.iter().find(|t| t.seq == k) {
+        Some(t) if t.safe_action => {
+            "applied the plant's safe action (a torque was rejected or the controller was lost)"
+        }
+        Some(t) if t.deadline_miss => "missed its deadline: the plant held an older torque",
+        Some(_) => {
+            "applied the controller's answer to its own state: the controller differs from npd sim's"
+        }
+        None => "has no timing record",
+    }
 }
 
 fn resim(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
@@ -269,6 +302,7 @@ fn resim(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
         plant_first_difference: plant_diff,
         closed_loop_identical: loop_diff.is_none(),
         closed_loop_first_difference: loop_diff,
+        closed_loop_first_difference_cause: loop_diff.map(|k| difference_cause(log, k)),
         max_abs_q_difference_rad: max_dq,
     };
     if args.json {
@@ -286,8 +320,10 @@ fn resim(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
                 println!("closed loop: npd sim of the recorded config equals the log bit for bit")
             }
             Some(k) => println!(
-                "closed loop: npd sim differs from the log from step {k} on (max |dq| {:.3e} rad); the log has {} deadline misses, in which the plant held an older torque",
-                r.max_abs_q_difference_rad, r.deadline_misses_in_log
+                "closed loop: npd sim differs from the log from step {k} on (max |q - q_sim| {:.3e} rad): step {k} {}; the log has {} deadline misses",
+                r.max_abs_q_difference_rad,
+                r.closed_loop_first_difference_cause.unwrap_or("differs"),
+                r.deadline_misses_in_log
             ),
         }
     }

@@ -303,7 +303,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     }
     if summary.torques_rejected > 0 {
         notes.push(format!(
-            "{} torques rejected by the plant (non-finite or absurd)",
+            "{} torques rejected by the plant (non-finite, absurd, or answering a state not yet published)",
             summary.torques_rejected
         ));
     }
