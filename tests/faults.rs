@@ -574,3 +574,62 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
     );
     assert_run_left_nothing(&run_id);
 }
+
+#[test]
+fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_status_4() {
+    // At 2 kHz the recorder's 4096-message queues hold 2 s; the recorder is
+    // stopped for 2.6 s, so the plant must drop messages for it (never wait).
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("rate_hz = 1000.0", "rate_hz = 2000.0");
+    std::fs::write(&cfg, text).unwrap();
+    let out = dir.path().join("out");
+    let run_id = id("gap");
+    let child = spawn_run(&cfg, &run_id, &out, &["--duration", "4"]);
+    kill_role_after(
+        "recorder",
+        &run_id,
+        &out,
+        Duration::from_millis(500),
+        libc::SIGSTOP,
+    );
+    std::thread::sleep(Duration::from_millis(2600));
+    let pid = role_pid("recorder", &run_id).expect("recorder alive");
+    unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
+    assert_eq!(v["steps_run"], 8000);
+    let plant: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("plant-summary.json")).unwrap()).unwrap();
+    let drops = plant["recorder_drops"].as_u64().unwrap();
+    assert!(drops > 0, "{plant}");
+    assert!(
+        plant["loop_seconds"].as_f64().unwrap() < 4.5,
+        "the plant was not held up: {plant}"
+    );
+    // The recorder lived on, saw the gap, and finished the log.
+    let (log, _, _) = recorded(&out);
+    assert!(log.finished, "the recorder finished the log");
+    let gaps: Vec<&npd_recorder::log::EventRecord> = log
+        .events
+        .iter()
+        .filter(|e| e.kind == "recorder_gap")
+        .collect();
+    assert!(!gaps.is_empty());
+    let recorded = log.states.len() as u64;
+    assert_eq!(v["recorded_steps"], recorded);
+    assert!(
+        recorded < 8000 && recorded >= 8000 - drops,
+        "{recorded} recorded, {drops} dropped"
+    );
+    // The seqs missing from the log are exactly the steps not recorded.
+    let seqs: std::collections::BTreeSet<u64> = log.states.iter().map(|s| s.seq).collect();
+    assert_eq!(seqs.len() as u64, recorded, "no seq twice");
+    assert_eq!(
+        (0..8000).filter(|k| !seqs.contains(k)).count() as u64,
+        8000 - recorded
+    );
+    assert_run_left_nothing(&run_id);
+}

@@ -10,12 +10,13 @@ use serde_json::Value;
 
 /// A lockstep log of a paper config (deterministic), in `dir`.
 fn make_log(dir: &Path, paper: &str, duration: &str) -> PathBuf {
-    let (code, _, err) = npd_run(
+    let (code, v, err) = npd_run(
         &config(paper),
         dir,
         &["--mode", "lockstep", "--duration", duration],
     );
     assert_eq!(code, 0, "{err}");
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
     dir.join("run.mcap")
 }
 

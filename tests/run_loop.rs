@@ -118,10 +118,13 @@ fn realtime_without_deadline_misses_equals_sim() {
     // may miss; up to three runs are made and the first clean one must equal
     // `npd sim` bit for bit.
     let dir = tempfile::tempdir().unwrap();
+    // A large watchdog: a stall of the VM on the controller's CPU must not
+    // turn a miss into a controller fault (exit 3); a run with a miss is
+    // simply made again.
     let cfg_path = config_with_runtime(
         dir.path(),
         "paper-npd.toml",
-        "torque_deadline_fraction = 0.9",
+        "torque_deadline_fraction = 0.9\nwatchdog_periods = 1000000",
     );
     let text = std::fs::read_to_string(&cfg_path)
         .unwrap()
@@ -164,17 +167,61 @@ fn two_runs_in_parallel_do_not_interfere() {
     }
     assert_eq!(va["metrics"]["controller"], "npd");
     assert_eq!(vb["metrics"]["controller"], "pd");
+    assert_run_left_nothing(va["run_id"].as_str().unwrap());
+    assert_run_left_nothing(vb["run_id"].as_str().unwrap());
+}
+
+#[test]
+fn every_wake_mechanism_runs_the_loop_end_to_end() {
+    for wake in ["event", "spin", "spin-then-block"] {
+        // Lockstep: the mechanism changes nothing in the trajectory.
+        let dir = tempfile::tempdir().unwrap();
+        let (code, v, err) = npd_run(
+            &config("paper-pd.toml"),
+            dir.path(),
+            &["--mode", "lockstep", "--duration", "0.5", "--wake", wake],
+        );
+        assert_eq!(code, 0, "{wake}: {err}");
+        let (log, traj, cfg) = recorded(dir.path());
+        assert_eq!(log.metadata["wake"], wake);
+        assert_bitwise_equal(&traj, &sim_of(&cfg.with_duration(0.5, "test").unwrap()));
+        assert_run_left_nothing(v["run_id"].as_str().unwrap());
+        // Real time: every step runs and is recorded.
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+        let out = dir.path().join("out");
+        let (code, v, err) = npd_run(&cfg, &out, &["--duration", "0.3", "--wake", wake]);
+        assert_eq!(code, 0, "{wake}: {err}");
+        assert_eq!(
+            (v["steps_run"].as_u64(), v["recorded_steps"].as_u64()),
+            (Some(300), Some(300)),
+            "{wake}"
+        );
+        let (log, _, _) = recorded(&out);
+        assert_eq!(log.metadata["wake"], wake);
+        let answered = log
+            .torques
+            .iter()
+            .filter(|t| t.command_seq == Some(t.seq))
+            .count();
+        assert!(
+            answered > 150,
+            "{wake}: the controller answered {answered} of 300 in time"
+        );
+        assert_run_left_nothing(v["run_id"].as_str().unwrap());
+    }
 }
 
 #[test]
 fn every_message_validates_against_its_schema_with_the_mcap_crates_own_reader() {
     let dir = tempfile::tempdir().unwrap();
-    let (code, _, err) = npd_run(
+    let (code, v, err) = npd_run(
         &config("paper-npd.toml"),
         dir.path(),
         &["--mode", "lockstep", "--duration", "0.2"],
     );
     assert_eq!(code, 0, "{err}");
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
     let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
     let summary = mcap::Summary::read(&bytes)
         .unwrap()
@@ -317,6 +364,25 @@ fn bad_config_is_refused_before_any_process_starts() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("runtime.torque_deadline_fraction"), "{err}");
     assert!(!Path::new(&dir.path().join("out/run.mcap")).exists());
+}
+
+#[test]
+fn a_peer_that_does_not_start_in_time_fails_the_run_with_status_1() {
+    // The plant gives its peers 1 ms: no process starts that fast.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "startup_timeout_ms = 1");
+    let (code, v, err) = npd_run(&cfg, &dir.path().join("out"), &["--mode", "lockstep"]);
+    assert_eq!(code, 1, "{err}\n{v}");
+    assert_eq!(v["steps_run"], 0, "{v}");
+    assert!(err.contains("within 1 ms of start"), "{err}");
+    assert!(
+        v["faults"]
+            .to_string()
+            .contains("the plant failed with status 1"),
+        "{}",
+        v["faults"]
+    );
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
 }
 
 #[test]
