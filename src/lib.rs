@@ -7,6 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod commands;
+pub mod machine;
 pub mod plot;
 pub mod report;
 pub mod sim;

@@ -476,6 +476,15 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
     assert!(log.finished);
 
     let outage = longest_safe_run(&log);
+    // Every miss has a cause; those of the outage are the controller's
+    // silence (no answer came), whatever the machine did meanwhile.
+    let causes = v["miss_causes"].as_object().unwrap();
+    let sum: u64 = causes.values().map(|n| n.as_u64().unwrap()).sum();
+    assert_eq!(sum, v["deadline_misses"].as_u64().unwrap(), "{causes:?}");
+    assert!(
+        causes["controller_silent"].as_u64().unwrap() >= outage.len() as u64,
+        "{causes:?}"
+    );
     // The plant kept its period through the outage: 300 ms of it are ~300
     // steps (a plant that waited on its controller made one every ~8 ms),
     // and the typical step started on time (the median ignores the VM's own

@@ -70,6 +70,17 @@ fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed(
     }
     let misses = log.timings.iter().filter(|t| t.deadline_miss).count();
     assert_eq!(v["deadline_misses"], misses as u64);
+    let causes: u64 = v["miss_causes"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        causes, misses as u64,
+        "one cause per miss: {}",
+        v["miss_causes"]
+    );
     let events: Vec<&str> = log.events.iter().map(|e| e.kind.as_str()).collect();
     assert!(
         events.contains(&"start") && events.contains(&"stop"),

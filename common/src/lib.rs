@@ -4,6 +4,7 @@
 //! This crate is pure: no IPC, no clock, no I/O beyond reading a config file.
 #![warn(missing_docs)]
 
+pub mod causes;
 pub mod config;
 pub mod metrics;
 pub mod trajectory;

@@ -16,6 +16,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use nalgebra::Vector2;
 use npd_common::Config;
+use npd_common::causes::{LateAnswer, MissRecord};
 use npd_common::config::{Mode, SafeActionKind};
 use npd_ipc::StopSignal;
 use npd_ipc::args::ProcessArgs;
@@ -75,7 +76,15 @@ pub struct PlantSummary {
     pub round_trip: Percentiles,
     /// Physics step, ns.
     pub physics: Percentiles,
+    /// Every deadline miss, with what a late answer said of it (for the
+    /// miss causes; at most [`MAX_MISS_RECORDS`]).
+    pub misses: Vec<MissRecord>,
+    /// Misses beyond [`MAX_MISS_RECORDS`], counted but not kept.
+    pub misses_not_kept: u64,
 }
+
+/// Misses the plant keeps records of (allocated before the loop).
+pub const MAX_MISS_RECORDS: usize = 20_000;
 
 /// The plant's ports and state, built once before the loop.
 pub struct PlantLoop {
@@ -166,6 +175,7 @@ impl PlantLoop {
             round_trip: Latency::new("plant_round_trip"),
             physics: Latency::new("plant_physics"),
             summary: PlantSummary {
+                misses: Vec::with_capacity((cfg.loop_.steps() as usize).min(MAX_MISS_RECORDS)),
                 steps_planned: cfg.loop_.steps(),
                 mode: cfg.runtime.mode.name().into(),
                 wake: cfg.runtime.wake.name().into(),
@@ -269,7 +279,12 @@ impl PlantLoop {
                     answer = Some((t, mono_ns()));
                     break;
                 }
-                Ok(t) if t.seq < k => continue,
+                Ok(t) if t.seq < k => {
+                    // An answer that missed its deadline: keep what its
+                    // timestamps say, for the miss's cause.
+                    late_answer(&mut self.summary.misses, &t, mono_ns());
+                    continue;
+                }
                 Ok(_) => {
                     // A seq from the future is not an answer to anything we
                     // sent: the controller is confused. This step gets the
@@ -325,6 +340,17 @@ impl PlantLoop {
             None if stopped || future_seq => {}
             None => {
                 self.summary.deadline_misses += 1;
+                let record = MissRecord {
+                    step: k,
+                    publish_mono_ns,
+                    plant_late_ns: wake_late_ns,
+                    answer: None,
+                };
+                if self.summary.misses.len() < self.summary.misses.capacity() {
+                    self.summary.misses.push(record);
+                } else {
+                    self.summary.misses_not_kept += 1;
+                }
                 flags |= STEP_DEADLINE_MISS;
                 self.consecutive_misses += 1;
                 if !self.lost && self.consecutive_misses >= self.cfg.runtime.watchdog_periods {
@@ -419,6 +445,25 @@ impl PlantLoop {
         }
         Ok(())
     }
+}
+
+/// Attaches a late answer to the record of the miss it answers (one of
+/// the last few: older answers are not looked for).
+fn late_answer(misses: &mut [MissRecord], t: &Torque, received: u64) {
+    let Some(m) = misses.iter_mut().rev().take(64).find(|m| m.step == t.seq) else {
+        return;
+    };
+    if m.answer.is_some() {
+        return;
+    }
+    let publish = m.publish_mono_ns;
+    m.answer = Some(LateAnswer {
+        state_latency_ns: (publish..=received)
+            .contains(&t.state_received_mono_ns)
+            .then(|| t.state_received_mono_ns - publish),
+        compute_ns: t.compute_ns,
+        round_trip_ns: received.saturating_sub(publish),
+    });
 }
 
 /// Runs the plant process to the end of the run.

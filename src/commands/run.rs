@@ -8,9 +8,12 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use npd_common::causes::{self, MachineSample, MissCause, MissRecord};
 use npd_controller::process::ControllerSummary;
 use npd_ipc::StopSignal;
 use npd_ipc::args::ProcessArgs;
@@ -83,6 +86,13 @@ pub struct RunSummary {
     pub steps_planned: u64,
     /// Deadline misses.
     pub deadline_misses: u64,
+    /// One cause per deadline miss (see `npd_common::causes`), counted by
+    /// name; the counts sum to `deadline_misses`.
+    pub miss_causes: std::collections::BTreeMap<String, u64>,
+    /// Watchdog trips none of whose misses was the controller's doing (the
+    /// machine's, the plant's, or a late wake-up): these do not make the run
+    /// a controller fault.
+    pub watchdog_trips_not_controllers: u64,
     /// Torques rejected by the plant.
     pub torques_rejected: u64,
     /// Steps in the log (`/joint_state` messages).
@@ -204,6 +214,12 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
 
     let mut recorder = spawn("recorder", &pargs)?;
     let mut controller = spawn("controller", &pargs)?;
+    let controller_pid = Arc::new(AtomicU32::new(controller.id()));
+    let sampler = crate::machine::Sampler::start(
+        cfg.runtime.plant_cpu,
+        cfg.runtime.controller_cpu,
+        controller_pid.clone(),
+    );
     let mut plant = spawn("plant", &pargs)?;
     let mut forwarded = false;
     let mut notes = Vec::new();
@@ -240,6 +256,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             if !s.success() && args.restart_controller && !stop.raised() && restarts < MAX_RESTARTS
             {
                 controller = spawn("controller", &pargs)?;
+                controller_pid.store(controller.id(), Ordering::Relaxed);
                 restarts += 1;
                 notes.push(format!("the controller was restarted ({restarts})"));
             } else {
@@ -257,6 +274,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         }
         std::thread::sleep(Duration::from_millis(10));
     };
+    let machine = sampler.finish();
     if !plant_status.success() {
         notes.push(format!("the plant {}", describe(plant_status)));
     }
@@ -291,6 +309,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         &cfg,
         &run_id,
         [plant_status, controller_status, recorder_status],
+        &machine,
     )?;
     summary.controller_restarts = restarts;
     if let Some(k) = summary.controller_lost_at.first() {
@@ -299,6 +318,14 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             summary.controller_lost_at.len(),
             summary.controller_resumed_at.len(),
             summary.safe_action_steps
+        ));
+    }
+    let controller_trips =
+        summary.controller_lost_at.len() as u64 - summary.watchdog_trips_not_controllers;
+    if summary.watchdog_trips_not_controllers > 0 && controller_trips == 0 {
+        notes.push(format!(
+            "no watchdog trip ({}) was the controller's doing (see the miss causes and DIR/misses.json): the safe action held the arm, and the run is not a controller fault",
+            summary.watchdog_trips_not_controllers
         ));
     }
     if summary.torques_rejected > 0 {
@@ -324,7 +351,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         EXIT_UNSTABLE
     } else if !summary.recording_complete || !recorder_status.success() {
         EXIT_RECORDING_INCOMPLETE
-    } else if !summary.controller_lost_at.is_empty() || summary.torques_rejected > 0 {
+    } else if controller_trips > 0 || summary.torques_rejected > 0 {
         EXIT_CONTROLLER_FAULT
     } else if all_ok {
         0
@@ -354,8 +381,31 @@ fn summarise(
     cfg: &npd_common::Config,
     run_id: &RunId,
     status: [ExitStatus; 3],
+    machine: &[MachineSample],
 ) -> Result<RunSummary> {
     let plant: PlantSummary = read_json(&args.out.join("plant-summary.json")).unwrap_or_default();
+    let timing = causes::Timing {
+        period_ns: (1e9 / cfg.loop_.rate_hz) as u64,
+        budget_ns: (cfg.runtime.torque_deadline_fraction * 1e9 / cfg.loop_.rate_hz) as u64,
+        steal_resolution_ns: 10_000_000,
+        last_step: plant.steps_run.saturating_sub(1),
+    };
+    let explained = causes::explain(&plant.misses, machine, timing);
+    let miss_cause: Vec<MissCause> = explained.iter().map(|e| e.cause).collect();
+    // Every miss with its cause and evidence, for a user who doubts a verdict.
+    let misses_json = args.out.join("misses.json");
+    std::fs::write(&misses_json, serde_json::to_vec_pretty(&explained)?)
+        .with_context(|| format!("writing {}", misses_json.display()))?;
+    let mut miss_causes = causes::count(&miss_cause);
+    if plant.misses_not_kept > 0 {
+        miss_causes.insert("not_recorded".into(), plant.misses_not_kept);
+    }
+    let watchdog_trips_not_controllers = machine_trips(
+        &plant.controller_lost_at,
+        &plant.misses,
+        &miss_cause,
+        cfg.runtime.watchdog_periods,
+    );
     let controller: ControllerSummary =
         read_json(&args.out.join("controller-summary.json")).unwrap_or_default();
     let recorder: Option<RecorderSummary> = read_json(&args.out.join("recorder-summary.json"));
@@ -413,6 +463,8 @@ fn summarise(
         steps_run: plant.steps_run,
         steps_planned: cfg.loop_.steps(),
         deadline_misses: plant.deadline_misses,
+        miss_causes,
+        watchdog_trips_not_controllers,
         torques_rejected: plant.torques_rejected,
         recorded_steps: log.states.len() as u64,
         recorder_gaps: recorder
@@ -443,6 +495,24 @@ fn summarise(
     })
 }
 
+/// Watchdog trips whose misses (the `watchdog_periods` consecutive ones
+/// that tripped it) are all causes other than the controller's.
+fn machine_trips(lost_at: &[u64], misses: &[MissRecord], cause: &[MissCause], w: u32) -> u64 {
+    lost_at
+        .iter()
+        .filter(|&&k| {
+            let first = k.saturating_sub(u64::from(w) - 1);
+            let trip: Vec<MissCause> = misses
+                .iter()
+                .zip(cause)
+                .filter(|(m, _)| (first..=k).contains(&m.step))
+                .map(|(_, c)| *c)
+                .collect();
+            trip.len() as u64 == k - first + 1 && trip.iter().all(|c| !c.is_controllers())
+        })
+        .count() as u64
+}
+
 fn render(s: &RunSummary) -> String {
     let mut o = format!(
         "run {} ({} mode): {} of {} steps, {} deadline misses, {} torques rejected, {} steps recorded{}\n",
@@ -471,6 +541,15 @@ fn render(s: &RunSummary) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    if s.deadline_misses > 0 {
+        let causes: Vec<String> = s
+            .miss_causes
+            .iter()
+            .filter(|(_, n)| **n > 0)
+            .map(|(c, n)| format!("{c} {n}"))
+            .collect();
+        o += &format!("deadline misses by cause: {}\n", causes.join(", "));
+    }
     for f in &s.faults {
         o += &format!("FAULT: {f}\n");
     }
@@ -481,4 +560,36 @@ fn render(s: &RunSummary) -> String {
     o += "\n";
     o += &latency_table(&s.latency);
     o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn misses(steps: std::ops::Range<u64>) -> Vec<MissRecord> {
+        steps
+            .map(|step| MissRecord {
+                step,
+                publish_mono_ns: step * 1_000_000,
+                plant_late_ns: 0,
+                answer: None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_trip_is_the_machines_only_when_none_of_its_misses_is_the_controllers() {
+        // Two trips with W = 3: at step 12 (misses 10-12) and at 22 (20-22).
+        let m: Vec<MissRecord> = misses(10..13).into_iter().chain(misses(20..23)).collect();
+        let machine = [MissCause::Machine, MissCause::Preempted, MissCause::StateLate];
+        let mut c: Vec<MissCause> = machine.iter().chain(&machine).copied().collect();
+        assert_eq!(machine_trips(&[12, 22], &m, &c, 3), 2);
+        // One silent miss in the second trip makes it the controller's.
+        c[4] = MissCause::ControllerSilent;
+        assert_eq!(machine_trips(&[12, 22], &m, &c, 3), 1);
+        // A miss before the W that tripped it does not count.
+        assert_eq!(machine_trips(&[12], &m, &c, 2), 1);
+        // A trip whose misses were not all kept is not exonerated.
+        assert_eq!(machine_trips(&[30], &m, &c, 3), 0);
+    }
 }

@@ -1,0 +1,547 @@
+//! A cause for every deadline miss: the machine, the plant, the delivery of
+//! the state, or the controller.
+//!
+//! The plant records each miss ([`MissRecord`]): when its state went out,
+//! how late the plant itself woke for that step, and, if the controller's
+//! answer came after all, what the answer's timestamps say
+//! ([`LateAnswer`]). The launcher samples, every few milliseconds, each
+//! CPU's hypervisor steal time and the processes' involuntary context
+//! switches ([`MachineSample`]). [`classify`] gives each miss one
+//! [`MissCause`], by the first rule that holds:
+//!
+//! 1. [`MissCause::Machine`]: the machine did not run us. Steal time on the
+//!    plant's or the controller's CPU rose around the miss by enough to
+//!    explain its episode (the consecutive misses it belongs to), or the
+//!    plant's own clock jumped (it woke late by at least the torque budget)
+//!    while the state also reached the controller late: both processes
+//!    stopped together.
+//! 2. [`MissCause::PlantLate`]: the plant itself woke late by at least the
+//!    budget (it was catching up on a backlog).
+//! 3. [`MissCause::Preempted`]: the controller was switched out
+//!    involuntarily around the miss, or waited, runnable, for a CPU for half
+//!    the episode (its scheduler run delay, which also grows while the
+//!    hypervisor does not run its CPU).
+//! 4. [`MissCause::StateLate`]: the answer shows the state reached the
+//!    controller after the budget: the wake-up or the IPC was late.
+//! 5. [`MissCause::ControllerCompute`]: the control law took at least half
+//!    the budget.
+//! 6. [`MissCause::ControllerLate`]: the controller had the state in time
+//!    and computed fast, but its answer still came late (it published late).
+//!
+//! Rules 4-6 read the late answer's timestamps, rule 7 applies when there is
+//! none. The episode's CPU time, run delay and involuntary switches come
+//! from /proc/PID/schedstat and /proc/PID/status of the controller's
+//! process.
+//! 7. With no answer to that state: [`MissCause::ControllerLate`] if the
+//!    controller ran for most of the episode (busy in its own code),
+//!    [`MissCause::StateLate`] if the episode was short (at most
+//!    [`SHORT_EPISODE_NS`]) and ended with the controller answering again
+//!    (it was woken late and answered the newest state), else
+//!    [`MissCause::ControllerSilent`] (dead, stopped or hung).
+//!
+//! A miss in an episode that another miss of the same episode shows to be
+//! the machine's is the machine's too: a controller that was not run skips
+//! the states that queued up meanwhile.
+//!
+//! Where it can be wrong: steal time is counted in ticks of 10 ms in
+//! /proc/stat, so a stall shorter than a tick may go unseen (the miss is then
+//! blamed on the controller), and a tick that happens to fall in an episode
+//! is credited to the machine only when it is long enough to explain it.
+//! Hypervisors that do not report steal leave only the "both clocks jumped"
+//! rule. The controller's answer to a state it skipped never comes, so such
+//! misses are classified by the rest of their episode. A controller that
+//! blocks in its own code (a lock, a synchronous write) for less than
+//! [`SHORT_EPISODE_NS`] and then answers looks like a late wake-up
+//! ([`MissCause::StateLate`]) from outside.
+//!
+//! Pure: no clock, no I/O; the process shells gather the inputs.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// One deadline miss, as the plant saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MissRecord {
+    /// Step k whose torque missed its deadline.
+    pub step: u64,
+    /// CLOCK_MONOTONIC of the state's publication, ns.
+    pub publish_mono_ns: u64,
+    /// How late the plant started step k, ns.
+    pub plant_late_ns: i64,
+    /// The controller's answer, if it came after the deadline.
+    pub answer: Option<LateAnswer>,
+}
+
+/// What a late answer's timestamps say.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LateAnswer {
+    /// State publication → controller reception, ns (`None`: the
+    /// controller's timestamp fell outside the round trip, not believed).
+    pub state_latency_ns: Option<u64>,
+    /// The control law's compute time, ns.
+    pub compute_ns: u64,
+    /// State publication → answer reception by the plant, ns.
+    pub round_trip_ns: u64,
+}
+
+/// One sample of what the machine did, taken by the launcher.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MachineSample {
+    /// CLOCK_MONOTONIC of the sample, ns.
+    pub mono_ns: u64,
+    /// Hypervisor steal time of the plant's CPU so far, ns (tick-grained).
+    pub plant_cpu_steal_ns: u64,
+    /// The same for the controller's CPU.
+    pub controller_cpu_steal_ns: u64,
+    /// Involuntary context switches of the controller process so far.
+    pub controller_involuntary_switches: u64,
+    /// CPU time of the controller's loop thread so far, ns.
+    pub controller_cpu_ns: u64,
+    /// Time the controller's loop thread waited, runnable, for a CPU so
+    /// far, ns (the scheduler's run delay).
+    pub controller_run_delay_ns: u64,
+}
+
+/// Why a deadline was missed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MissCause {
+    /// The machine did not run the loop (steal time, or both clocks jumped).
+    Machine,
+    /// The plant woke late (catching up after a stall of its own).
+    PlantLate,
+    /// Another task took the controller's CPU.
+    Preempted,
+    /// The state reached the controller late (wake-up or IPC).
+    StateLate,
+    /// The control law computed for too long.
+    ControllerCompute,
+    /// The controller published its answer late.
+    ControllerLate,
+    /// No answer came (dead, hung, or skipped).
+    ControllerSilent,
+}
+
+impl MissCause {
+    /// Every cause, in the order of the rules.
+    pub const ALL: [MissCause; 7] = [
+        MissCause::Machine,
+        MissCause::PlantLate,
+        MissCause::Preempted,
+        MissCause::StateLate,
+        MissCause::ControllerCompute,
+        MissCause::ControllerLate,
+        MissCause::ControllerSilent,
+    ];
+
+    /// The name used in summaries and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            MissCause::Machine => "machine",
+            MissCause::PlantLate => "plant_late",
+            MissCause::Preempted => "preempted",
+            MissCause::StateLate => "state_late",
+            MissCause::ControllerCompute => "controller_compute",
+            MissCause::ControllerLate => "controller_late",
+            MissCause::ControllerSilent => "controller_silent",
+        }
+    }
+
+    /// True for the causes that are the controller's own doing: these keep
+    /// a run's "controller fault" status.
+    pub fn is_controllers(self) -> bool {
+        matches!(
+            self,
+            MissCause::ControllerCompute | MissCause::ControllerLate | MissCause::ControllerSilent
+        )
+    }
+}
+
+/// What [`classify`] needs to know of the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Timing {
+    /// Control period, ns.
+    pub period_ns: u64,
+    /// Torque budget from the state's publication, ns.
+    pub budget_ns: u64,
+    /// Resolution of the steal counters, ns (10 ms for /proc/stat).
+    pub steal_resolution_ns: u64,
+    /// The last step the plant ran: an episode that ends before it ended
+    /// with the controller answering again.
+    pub last_step: u64,
+}
+
+/// Episodes of idle silence up to this long (or three periods, if longer)
+/// are taken for late wake-ups: no IPC wake-up takes longer, and a
+/// controller that is stopped or hung for longer is the controller's fault.
+pub const SHORT_EPISODE_NS: u64 = 10_000_000;
+
+/// How the sampled counters rose over a window.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Rise {
+    /// Time between the two samples around the window, ns (0: no samples).
+    pub span_ns: u64,
+    /// Steal on the plant's CPU, ns.
+    pub plant_steal_ns: u64,
+    /// Steal on the controller's CPU, ns.
+    pub controller_steal_ns: u64,
+    /// Involuntary switches of the controller.
+    pub switches: u64,
+    /// CPU time of the controller, ns.
+    pub cpu_ns: u64,
+    /// Run delay of the controller, ns.
+    pub run_delay_ns: u64,
+}
+
+/// Rises of the sampled counters over [from, to] (between the sample just
+/// before `from` and the one just after `to`, so nothing between two
+/// samples is missed).
+fn rise(samples: &[MachineSample], from: u64, to: u64) -> Rise {
+    let before = samples.iter().rev().find(|s| s.mono_ns <= from);
+    let after = samples.iter().find(|s| s.mono_ns >= to);
+    let (Some(a), Some(b)) = (before, after) else {
+        return Rise::default();
+    };
+    Rise {
+        span_ns: b.mono_ns - a.mono_ns,
+        plant_steal_ns: b.plant_cpu_steal_ns.saturating_sub(a.plant_cpu_steal_ns),
+        controller_steal_ns: b
+            .controller_cpu_steal_ns
+            .saturating_sub(a.controller_cpu_steal_ns),
+        switches: b
+            .controller_involuntary_switches
+            .saturating_sub(a.controller_involuntary_switches),
+        cpu_ns: b.controller_cpu_ns.saturating_sub(a.controller_cpu_ns),
+        run_delay_ns: b
+            .controller_run_delay_ns
+            .saturating_sub(a.controller_run_delay_ns),
+    }
+}
+
+/// What the samples say of a whole episode.
+#[derive(Debug, Clone, Copy)]
+struct Episode {
+    steal_explains: bool,
+    controller_busy: bool,
+    controller_waited: bool,
+    short_and_resumed: bool,
+    rise: Rise,
+}
+
+/// The episodes of `misses` (runs of consecutive steps), as index ranges,
+/// with the window each spans: from a period before its first state to a
+/// budget and a period after its last.
+fn episodes(misses: &[MissRecord], t: Timing) -> Vec<(std::ops::Range<usize>, u64, u64)> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < misses.len() {
+        let mut j = i + 1;
+        while j < misses.len() && misses[j].step == misses[j - 1].step + 1 {
+            j += 1;
+        }
+        let from = misses[i].publish_mono_ns.saturating_sub(t.period_ns);
+        let to = misses[j - 1].publish_mono_ns + t.budget_ns + t.period_ns;
+        out.push((i..j, from, to));
+        i = j;
+    }
+    out
+}
+
+fn episode(
+    samples: &[MachineSample],
+    misses: &[MissRecord],
+    from: u64,
+    to: u64,
+    t: Timing,
+) -> Episode {
+    let r = rise(samples, from, to);
+    // How long the controller failed to answer.
+    let d = misses.len() as u64 * t.period_ns;
+    Episode {
+        // Steal explains the episode when, within the counters'
+        // resolution, it lasted as long as the episode beyond one period.
+        steal_explains: [r.plant_steal_ns, r.controller_steal_ns]
+            .iter()
+            .any(|&s| s > 0 && s + t.steal_resolution_ns >= d.saturating_sub(t.period_ns)),
+        // It ran for half the samples' span around the episode (the span
+        // holds its normal CPU use too, so half the episode is not enough).
+        controller_busy: r.span_ns > 0 && 2 * r.cpu_ns >= r.span_ns,
+        // It waited, runnable, for a CPU for half the episode.
+        controller_waited: r.span_ns > 0 && 2 * r.run_delay_ns >= d,
+        short_and_resumed: d <= SHORT_EPISODE_NS.max(3 * t.period_ns)
+            && misses.last().is_some_and(|m| m.step < t.last_step),
+        rise: r,
+    }
+}
+
+/// One cause per miss, in the order of `misses` (see the module doc for the
+/// rules). `misses` must be in step order; `samples` in time order.
+pub fn classify(misses: &[MissRecord], samples: &[MachineSample], t: Timing) -> Vec<MissCause> {
+    explain(misses, samples, t)
+        .iter()
+        .map(|e| e.cause)
+        .collect()
+}
+
+fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> MissCause {
+    let plant_jumped = m.plant_late_ns >= t.budget_ns as i64;
+    let state_late = m
+        .answer
+        .is_some_and(|a| a.state_latency_ns.is_some_and(|l| l >= t.budget_ns));
+    if e.steal_explains || (plant_jumped && state_late) {
+        return MissCause::Machine;
+    }
+    if plant_jumped {
+        return MissCause::PlantLate;
+    }
+    let r = rise(
+        samples,
+        m.publish_mono_ns.saturating_sub(t.period_ns),
+        m.publish_mono_ns + t.budget_ns,
+    );
+    if r.switches > 0 || e.controller_waited {
+        return MissCause::Preempted;
+    }
+    match m.answer {
+        // Running but not answering is the controller's own doing.
+        None if e.controller_busy => MissCause::ControllerLate,
+        // Idle, briefly, then answering again: it was woken late and
+        // answered the newest state, skipping this one.
+        None if e.short_and_resumed => MissCause::StateLate,
+        None => MissCause::ControllerSilent,
+        Some(_) if state_late => MissCause::StateLate,
+        Some(a) if 2 * a.compute_ns >= t.budget_ns => MissCause::ControllerCompute,
+        Some(_) => MissCause::ControllerLate,
+    }
+}
+
+/// One miss with its cause and the evidence behind it, for `DIR/misses.json`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Explained {
+    /// The miss.
+    #[serde(flatten)]
+    pub miss: MissRecord,
+    /// Its cause.
+    pub cause: MissCause,
+    /// The counters' rises over its episode's window.
+    pub episode: Rise,
+}
+
+/// Each miss with its cause and its episode's counters, in the order of
+/// `misses`.
+pub fn explain(misses: &[MissRecord], samples: &[MachineSample], t: Timing) -> Vec<Explained> {
+    let mut out = Vec::with_capacity(misses.len());
+    for (range, from, to) in episodes(misses, t) {
+        let e = episode(samples, &misses[range.clone()], from, to, t);
+        let first = out.len();
+        for m in &misses[range] {
+            out.push(Explained {
+                miss: *m,
+                cause: one(m, samples, t, &e),
+                episode: e.rise,
+            });
+        }
+        // A controller that was not run skips the states that queued up
+        // meanwhile: its silence in a machine episode is the machine's.
+        if out[first..].iter().any(|x| x.cause == MissCause::Machine) {
+            for x in &mut out[first..] {
+                if x.cause == MissCause::ControllerSilent {
+                    x.cause = MissCause::Machine;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Counts per cause name, every cause present (zero where none).
+pub fn count(causes: &[MissCause]) -> BTreeMap<String, u64> {
+    let mut m: BTreeMap<String, u64> = MissCause::ALL
+        .iter()
+        .map(|c| (c.name().to_owned(), 0))
+        .collect();
+    for c in causes {
+        *m.get_mut(c.name()).expect("every cause is in ALL") += 1;
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+    const T: Timing = Timing {
+        period_ns: MS,
+        budget_ns: MS / 2,
+        steal_resolution_ns: 10 * MS,
+        last_step: 10_000,
+    };
+
+    fn miss(step: u64, answer: Option<LateAnswer>) -> MissRecord {
+        MissRecord {
+            step,
+            publish_mono_ns: 1_000 * MS + step * MS,
+            plant_late_ns: 20_000,
+            answer,
+        }
+    }
+
+    fn quiet_samples() -> Vec<MachineSample> {
+        (0..3000)
+            .map(|i| MachineSample {
+                mono_ns: i * MS,
+                plant_cpu_steal_ns: 0,
+                controller_cpu_steal_ns: 0,
+                controller_involuntary_switches: 7,
+                controller_cpu_ns: i * MS / 100,
+                controller_run_delay_ns: 0,
+            })
+            .collect()
+    }
+
+    fn answer(state_latency_ns: u64, compute_ns: u64) -> Option<LateAnswer> {
+        Some(LateAnswer {
+            state_latency_ns: Some(state_latency_ns),
+            compute_ns,
+            round_trip_ns: MS,
+        })
+    }
+
+    #[test]
+    fn a_hung_controller_is_silent_even_when_a_steal_tick_falls_in_its_outage() {
+        // 300 consecutive misses, no answer; one 10 ms tick of steal in the
+        // middle cannot explain 300 ms.
+        let misses: Vec<_> = (100..400).map(|k| miss(k, None)).collect();
+        let mut samples = quiet_samples();
+        for s in &mut samples[1250..] {
+            s.controller_cpu_steal_ns = 10 * MS;
+        }
+        let causes = classify(&misses, &samples, T);
+        assert!(
+            causes.iter().all(|c| *c == MissCause::ControllerSilent),
+            "{causes:?}"
+        );
+        assert!(causes.iter().all(|c| c.is_controllers()));
+    }
+
+    #[test]
+    fn steal_that_covers_an_episode_makes_every_miss_of_it_the_machines() {
+        // 3 misses in a row (steps 500-502); 20 ms of steal on the
+        // controller's CPU in that window; only the last state was answered.
+        let misses = vec![
+            miss(500, None),
+            miss(501, None),
+            miss(502, answer(3 * MS, 2_000)),
+        ];
+        let mut samples = quiet_samples();
+        for s in &mut samples[1501..] {
+            s.controller_cpu_steal_ns = 20 * MS;
+        }
+        let causes = classify(&misses, &samples, T);
+        assert_eq!(causes, vec![MissCause::Machine; 3]);
+        // Without the steal, a short idle episode that the controller ends
+        // by answering is a late wake-up ...
+        let causes = classify(&misses, &quiet_samples(), T);
+        assert_eq!(causes, vec![MissCause::StateLate; 3]);
+        // ... but one it never ends (the run ended first) is its silence.
+        let end = Timing {
+            last_step: 502,
+            ..T
+        };
+        let causes = classify(&misses, &quiet_samples(), end);
+        assert_eq!(
+            causes,
+            vec![
+                MissCause::ControllerSilent,
+                MissCause::ControllerSilent,
+                MissCause::StateLate
+            ]
+        );
+    }
+
+    #[test]
+    fn both_clocks_jumping_is_the_machine_and_the_plant_alone_is_plant_late() {
+        let mut m = miss(10, answer(5 * MS, 2_000));
+        m.plant_late_ns = 40 * MS as i64;
+        assert_eq!(
+            classify(&[m], &quiet_samples(), T),
+            vec![MissCause::Machine]
+        );
+        m.answer = answer(100_000, 2_000);
+        assert_eq!(
+            classify(&[m], &quiet_samples(), T),
+            vec![MissCause::PlantLate]
+        );
+    }
+
+    #[test]
+    fn the_answers_timestamps_tell_state_compute_and_publication_apart() {
+        let misses = [
+            miss(10, answer(600_000, 2_000)),
+            miss(20, answer(50_000, 300_000)),
+            miss(30, answer(50_000, 2_000)),
+        ];
+        assert_eq!(
+            classify(&misses, &quiet_samples(), T),
+            vec![
+                MissCause::StateLate,
+                MissCause::ControllerCompute,
+                MissCause::ControllerLate
+            ]
+        );
+    }
+
+    #[test]
+    fn an_involuntary_switch_of_the_controller_is_preemption() {
+        let mut samples = quiet_samples();
+        for s in &mut samples[1011..] {
+            s.controller_involuntary_switches = 8;
+        }
+        assert_eq!(
+            classify(&[miss(10, None)], &samples, T),
+            vec![MissCause::Preempted]
+        );
+        // A switch long after the miss is not its cause.
+        assert_eq!(
+            classify(&[miss(500, None)], &samples, T),
+            vec![MissCause::StateLate]
+        );
+    }
+
+    #[test]
+    fn waiting_runnable_for_a_cpu_is_preemption() {
+        let mut samples = quiet_samples();
+        for (i, s) in samples.iter_mut().enumerate() {
+            s.controller_run_delay_ns = i as u64 * MS * 9 / 10;
+        }
+        assert_eq!(
+            classify(&[miss(500, None)], &samples, T),
+            vec![MissCause::Preempted]
+        );
+    }
+
+    #[test]
+    fn a_controller_that_runs_without_answering_is_late_not_silent() {
+        let mut samples = quiet_samples();
+        for (i, s) in samples.iter_mut().enumerate() {
+            s.controller_cpu_ns = i as u64 * MS;
+        }
+        let misses: Vec<_> = (100..110).map(|k| miss(k, None)).collect();
+        let causes = classify(&misses, &samples, T);
+        assert!(
+            causes.iter().all(|c| *c == MissCause::ControllerLate),
+            "{causes:?}"
+        );
+    }
+
+    #[test]
+    fn counts_name_every_cause_and_sum_to_the_misses() {
+        let c = count(&[MissCause::Machine, MissCause::Machine, MissCause::StateLate]);
+        assert_eq!(c.len(), MissCause::ALL.len());
+        assert_eq!(c["machine"], 2);
+        assert_eq!(c["state_late"], 1);
+        assert_eq!(c.values().sum::<u64>(), 3);
+    }
+}
