@@ -1,8 +1,8 @@
 //! Eqs. (3)-(6) (NPD) and (9)-(10) (PD) for n joints.
 
 use nalgebra::{SVector, Vector2};
+use npd_common::Arm;
 use npd_common::config::{ControlLawConfig, ControllerConfig, JOINTS};
-use npd_plant::Arm;
 
 /// Gains of the NPD law, per joint.
 #[derive(Debug, Clone, Copy, PartialEq)]

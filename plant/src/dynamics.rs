@@ -9,8 +9,12 @@
 //!
 //! so a positive T_d opposes a positive actuator torque.
 
-use nalgebra::{Matrix2, Vector2};
-use npd_common::config::{ArmParams, Robot};
+use nalgebra::Vector2;
+use npd_common::config::Robot;
+
+/// The rigid-body model lives in npd-common so the controller side can use
+/// it without linking the simulator; re-exported here for existing code.
+pub use npd_common::arm::Arm;
 
 /// sign(x) with sign(0) = 0, as friction needs (`f64::signum(0.0)` is 1).
 pub fn sign(x: f64) -> f64 {
@@ -20,82 +24,6 @@ pub fn sign(x: f64) -> f64 {
         -1.0
     } else {
         0.0
-    }
-}
-
-/// Rigid-body model of the point-mass two-link arm of section 4: link masses
-/// concentrated at the link ends, angles measured from the horizontal.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Arm {
-    m1: f64,
-    m2: f64,
-    l1: f64,
-    l2: f64,
-    g: f64,
-}
-
-impl Arm {
-    /// From validated parameters.
-    pub fn new(p: &ArmParams) -> Arm {
-        Arm {
-            m1: p.masses_kg[0],
-            m2: p.masses_kg[1],
-            l1: p.lengths_m[0],
-            l2: p.lengths_m[1],
-            g: p.gravity_mps2,
-        }
-    }
-
-    /// Inertia matrix M(q) of section 4.
-    pub fn mass_matrix(&self, q: &Vector2<f64>) -> Matrix2<f64> {
-        let Arm { m1, m2, l1, l2, .. } = *self;
-        let c2 = q[1].cos();
-        let m11 = m1 * l1 * l1 + m2 * (l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * c2);
-        let m12 = m2 * l2 * l2 + m2 * l1 * l2 * c2;
-        let m22 = m2 * l2 * l2;
-        Matrix2::new(m11, m12, m12, m22)
-    }
-
-    /// Coriolis and centrifugal torques C(q, q̇) as printed in section 4 (a
-    /// vector; eq. (1) writes it as C(q, q̇) without the q̇ factor).
-    pub fn coriolis(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> Vector2<f64> {
-        let h = self.m2 * self.l1 * self.l2 * q[1].sin();
-        Vector2::new(
-            -h * dq[1] * dq[1] - 2.0 * h * dq[0] * dq[1],
-            h * dq[0] * dq[0],
-        )
-    }
-
-    /// The Christoffel-symbol matrix C(q, q̇) with C(q, q̇) q̇ = [`Arm::coriolis`],
-    /// for which eq. (2) (skew symmetry of ½Ṁ − C) holds.
-    pub fn coriolis_matrix(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> Matrix2<f64> {
-        let h = self.m2 * self.l1 * self.l2 * q[1].sin();
-        Matrix2::new(-h * dq[1], -h * (dq[0] + dq[1]), h * dq[0], 0.0)
-    }
-
-    /// Gravity torques G(q) of section 4; with the paper's parameters
-    /// 23.52 cos(q1+q2) + 140.14 cos q1 and 23.52 cos(q1+q2), eqs. (7)-(8).
-    pub fn gravity(&self, q: &Vector2<f64>) -> Vector2<f64> {
-        let Arm { m1, m2, l1, l2, g } = *self;
-        let c1 = q[0].cos();
-        let c12 = (q[0] + q[1]).cos();
-        Vector2::new(
-            m2 * l2 * g * c12 + (m1 + m2) * l1 * g * c1,
-            m2 * l2 * g * c12,
-        )
-    }
-
-    /// Potential energy U(q), whose gradient is G(q).
-    pub fn potential_energy(&self, q: &Vector2<f64>) -> f64 {
-        let Arm { m1, m2, l1, l2, g } = *self;
-        let y1 = l1 * q[0].sin();
-        let y2 = y1 + l2 * (q[0] + q[1]).sin();
-        m1 * g * y1 + m2 * g * y2
-    }
-
-    /// Kinetic energy ½ q̇ᵀ M(q) q̇.
-    pub fn kinetic_energy(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> f64 {
-        0.5 * dq.dot(&(self.mass_matrix(q) * dq))
     }
 }
 
@@ -281,7 +209,7 @@ impl Plant {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
-    use proptest::prelude::*;
+    use npd_common::config::ArmParams;
 
     fn paper_arm() -> Arm {
         Arm::new(&ArmParams {
@@ -299,17 +227,6 @@ mod tests {
             disturbance: Vector2::zeros(),
             torque_limits: Vector2::new(600.0, 200.0),
         }
-    }
-
-    #[test]
-    fn gravity_matches_eqs_7_and_8() {
-        // 23.52 = m2 l2 g, 140.14 = (m1 + m2) l1 g with the paper's parameters.
-        let arm = paper_arm();
-        let q = Vector2::new(0.3, -0.7);
-        let g = arm.gravity(&q);
-        let c12 = (q[0] + q[1]).cos();
-        assert_relative_eq!(g[0], 23.52 * c12 + 140.14 * q[0].cos(), epsilon = 1e-9);
-        assert_relative_eq!(g[1], 23.52 * c12, epsilon = 1e-9);
     }
 
     #[test]
@@ -386,48 +303,5 @@ mod tests {
             p.step(&Vector2::zeros());
         }
         assert!(energy(&p) < e0 - 1.0);
-    }
-
-    proptest! {
-        #[test]
-        fn mass_matrix_is_symmetric_positive_definite(q1 in -3.2f64..3.2, q2 in -3.2f64..3.2) {
-            let m = paper_arm().mass_matrix(&Vector2::new(q1, q2));
-            prop_assert_eq!(m[(0, 1)], m[(1, 0)]);
-            prop_assert!(m[(0, 0)] > 0.0);
-            prop_assert!(m.determinant() > 0.0);
-            prop_assert!(m.cholesky().is_some());
-        }
-
-        #[test]
-        fn gravity_is_gradient_of_potential(q1 in -3.2f64..3.2, q2 in -3.2f64..3.2) {
-            let arm = paper_arm();
-            let q = Vector2::new(q1, q2);
-            let h = 1e-6;
-            for j in 0..2 {
-                let mut qp = q; qp[j] += h;
-                let mut qm = q; qm[j] -= h;
-                let fd = (arm.potential_energy(&qp) - arm.potential_energy(&qm)) / (2.0 * h);
-                prop_assert!((fd - arm.gravity(&q)[j]).abs() < 1e-5, "joint {} fd {} G {}", j, fd, arm.gravity(&q)[j]);
-            }
-        }
-
-        #[test]
-        fn half_mdot_minus_c_is_skew_symmetric(
-            q1 in -3.2f64..3.2, q2 in -3.2f64..3.2, v1 in -5.0f64..5.0, v2 in -5.0f64..5.0
-        ) {
-            let arm = paper_arm();
-            let q = Vector2::new(q1, q2);
-            let dq = Vector2::new(v1, v2);
-            // Ṁ by central differences along q̇.
-            let h = 1e-6;
-            let mdot = (arm.mass_matrix(&(q + dq * h)) - arm.mass_matrix(&(q - dq * h))) / (2.0 * h);
-            let c = arm.coriolis_matrix(&q, &dq);
-            let n = mdot * 0.5 - c;
-            prop_assert!((n + n.transpose()).abs().max() < 1e-5);
-            // eq. (2): q̇ᵀ(½Ṁ − C)q̇ = 0.
-            prop_assert!(dq.dot(&(n * dq)).abs() < 1e-4);
-            // And the matrix form reproduces the printed vector C(q, q̇).
-            prop_assert!((c * dq - arm.coriolis(&q, &dq)).abs().max() < 1e-9);
-        }
     }
 }
