@@ -90,8 +90,8 @@ impl ControllerLoop {
     /// already publishes torques for this run.
     pub fn new(node: &Node<ipc::Service>, run: &RunId, cfg: &Config) -> Result<ControllerLoop> {
         let s = LoopServices::open(node, run)?;
-        // Wake-ups first and the events subscriber last: the plant counts
-        // that subscriber to know the controller is ready.
+        // Wake-ups first: the plant starts once it counts the torque
+        // publisher and the state subscriber (docs/protocol.md).
         let state_ready = s
             .state_ready
             .listener_builder()

@@ -387,3 +387,16 @@ pub fn publishers_of<T: std::fmt::Debug + ZeroCopySend + 'static>(topic: &Topic<
     use iceoryx2::service::port_factory::PortFactory;
     topic.dynamic_config().number_of_publishers()
 }
+
+/// Nodes that have a subscriber on a topic (one entry per subscriber).
+pub fn subscriber_nodes_of<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    topic: &Topic<T>,
+) -> Vec<iceoryx2::identifiers::UniqueNodeId> {
+    use iceoryx2::service::port_factory::PortFactory;
+    let mut nodes = Vec::new();
+    topic.dynamic_config().list_subscribers(|d| {
+        nodes.push(d.node_id);
+        CallbackProgression::Continue
+    });
+    nodes
+}

@@ -7,6 +7,11 @@
 
 use iceoryx2::prelude::*;
 
+/// Version of the loop protocol these types and the services implement
+/// (docs/protocol.md). A breaking change gets a new version and new payload
+/// type names; the recorder writes it into every log's metadata.
+pub const PROTOCOL_VERSION: u32 = 1;
+
 /// Joints on the wire (the paper's arm).
 pub const JOINTS: usize = npd_common::JOINTS;
 

@@ -105,6 +105,51 @@ pub struct PlantLoop {
     pub summary: PlantSummary,
 }
 
+/// The ports of the plant's peers, counted once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct PeerCounts {
+    torque_publishers: usize,
+    state_subscribers: usize,
+    step_subscribers: usize,
+    /// The step reports' subscriber also subscribes to `/events`.
+    recorder_events: bool,
+}
+
+impl PeerCounts {
+    fn satisfied(&self, need_recorder: bool) -> bool {
+        let states = 1 + usize::from(need_recorder);
+        self.torque_publishers >= 1
+            && self.state_subscribers >= states
+            && (!need_recorder || (self.step_subscribers >= 1 && self.recorder_events))
+    }
+
+    fn missing(&self, need_recorder: bool) -> String {
+        let mut o = format!(
+            "{} torque publisher(s) (the controller's; 1 needed), {} state subscriber(s) ({} needed: the controller{})",
+            self.torque_publishers,
+            self.state_subscribers,
+            1 + usize::from(need_recorder),
+            if need_recorder {
+                " and the recorder"
+            } else {
+                ""
+            }
+        );
+        if need_recorder {
+            o += &format!(
+                ", {} step-report subscriber(s) (the recorder's; 1 needed){}",
+                self.step_subscribers,
+                if self.step_subscribers >= 1 && !self.recorder_events {
+                    ", and the recorder has not yet subscribed to /events"
+                } else {
+                    ""
+                }
+            );
+        }
+        o
+    }
+}
+
 /// How a step ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StepEnd {
@@ -175,26 +220,33 @@ impl PlantLoop {
     }
 
     /// True once the controller and (if asked) the recorder are connected.
-    /// Both create their events subscriber last, so counting it means their
-    /// other ports exist too.
+    ///
+    /// Protocol v1 (docs/protocol.md) asks of a controller only a torque
+    /// publisher and a state subscriber; its wake-up ports are not counted
+    /// (a controller that polls needs none) and `/events` is optional. The
+    /// recorder counts as connected once one node subscribes to both the
+    /// step reports and `/events` (it opens `/events` last), so the run's
+    /// start event is logged.
     pub fn peers_connected(&self, need_recorder: bool) -> bool {
-        let peers = if need_recorder { 2 } else { 1 };
-        services::publishers_of(&self.services.torque) >= 1
-            && services::subscribers_of(&self.services.state) >= peers
-            && services::subscribers_of(&self.services.events) >= peers
-            && (!need_recorder || services::subscribers_of(&self.services.step) >= 1)
+        self.peers().satisfied(need_recorder)
     }
 
-    /// What is still missing at start-up, in words.
-    pub fn missing_peers(&self) -> String {
+    /// What is still missing at start-up, in words, from the same counts
+    /// that [`PlantLoop::peers_connected`] judges.
+    pub fn missing_peers(&self, need_recorder: bool) -> String {
+        self.peers().missing(need_recorder)
+    }
+
+    fn peers(&self) -> PeerCounts {
         let s = &self.services;
-        format!(
-            "{} torque publisher (controller), {} state subscribers, {} step subscribers (recorder), {} events subscribers; it needs 1, 2, 1 and 2",
-            services::publishers_of(&s.torque),
-            services::subscribers_of(&s.state),
-            services::subscribers_of(&s.step),
-            services::subscribers_of(&s.events)
-        )
+        let step_nodes = services::subscriber_nodes_of(&s.step);
+        let event_nodes = services::subscriber_nodes_of(&s.events);
+        PeerCounts {
+            torque_publishers: services::publishers_of(&s.torque),
+            state_subscribers: services::subscribers_of(&s.state),
+            step_subscribers: step_nodes.len(),
+            recorder_events: step_nodes.iter().any(|n| event_nodes.contains(n)),
+        }
     }
 
     /// Publishes an event (outside the hot path, or on rare paths only).
@@ -434,7 +486,7 @@ fn run_loop(
             bail!(
                 "within {} ms of start, run {run} had {}",
                 cfg.runtime.startup_timeout_ms,
-                lp.missing_peers()
+                lp.missing_peers(true)
             );
         }
         std::thread::sleep(Duration::from_millis(1));

@@ -132,6 +132,10 @@ fn run_loop(
         ("host".into(), hostname()),
         ("program".into(), "npd-rt".into()),
         ("version".into(), env!("CARGO_PKG_VERSION").into()),
+        (
+            "protocol_version".into(),
+            wire::PROTOCOL_VERSION.to_string(),
+        ),
     ]))?;
 
     let mut summary = RecorderSummary {

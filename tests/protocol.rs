@@ -1,0 +1,374 @@
+//! docs/protocol.md is a contract: its payload tables give the real
+//! `#[repr(C)]` offsets and sizes, its type and service names are the ones
+//! the processes use, and a controller that has only the four ports the page
+//! asks for (state subscriber, torque publisher, `state_ready` listener,
+//! `torque_ready` notifier) runs a whole loop with the real plant and
+//! recorder. The controller side does not link the simulator.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::mem::{offset_of, size_of};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use npd_ipc::RunId;
+use npd_ipc::services::{self, ServiceNames};
+use npd_ipc::wire::{Event, JointState, PROTOCOL_VERSION, STATE_LAST, StepReport, Torque};
+
+/// (field, offset, size) of every field, in declaration order.
+type Layout = Vec<(&'static str, usize, usize)>;
+
+macro_rules! layout {
+    ($t:ty { $($f:ident),* $(,)? }) => {{
+        let v: $t = Default::default();
+        vec![$((stringify!($f), offset_of!($t, $f), std::mem::size_of_val(&v.$f))),*]
+    }};
+}
+
+fn real_layouts() -> BTreeMap<&'static str, (usize, Layout)> {
+    // SAFETY: type_name only returns the name given in #[type_name].
+    let name = |f: unsafe fn() -> &'static str| unsafe { f() };
+    BTreeMap::from([
+        (
+            name(<JointState as ZeroCopySend>::type_name),
+            (
+                size_of::<JointState>(),
+                layout!(JointState {
+                    seq,
+                    t,
+                    q,
+                    dq,
+                    publish_mono_ns,
+                    publish_wall_ns,
+                    flags,
+                    _pad
+                }),
+            ),
+        ),
+        (
+            name(<Torque as ZeroCopySend>::type_name),
+            (
+                size_of::<Torque>(),
+                layout!(Torque {
+                    seq,
+                    tau_cmd,
+                    kp,
+                    kd,
+                    e,
+                    state_received_mono_ns,
+                    publish_mono_ns,
+                    compute_ns,
+                    skipped_states
+                }),
+            ),
+        ),
+        (
+            name(<StepReport as ZeroCopySend>::type_name),
+            (
+                size_of::<StepReport>(),
+                layout!(StepReport {
+                    seq,
+                    tau_cmd,
+                    tau,
+                    command_seq,
+                    wake_late_ns,
+                    round_trip_ns,
+                    physics_ns,
+                    compute_ns,
+                    state_latency_ns,
+                    misses_total,
+                    step_wall_ns,
+                    flags,
+                    _pad
+                }),
+            ),
+        ),
+        (
+            name(<Event as ZeroCopySend>::type_name),
+            (
+                size_of::<Event>(),
+                layout!(Event {
+                    kind,
+                    source,
+                    seq,
+                    wall_ns,
+                    a,
+                    b
+                }),
+            ),
+        ),
+    ])
+}
+
+fn protocol_md() -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/protocol.md")).unwrap()
+}
+
+/// Every `### \`TYPE\` (N bytes)` section and the (field, offset, size) rows
+/// of its table, as the document states them.
+fn documented_layouts(md: &str) -> BTreeMap<String, (usize, Layout)> {
+    let mut out = BTreeMap::new();
+    let mut current: Option<String> = None;
+    for line in md.lines() {
+        if let Some(h) = line.strip_prefix("### `") {
+            let (name, rest) = h.split_once('`').unwrap();
+            let bytes: usize = rest
+                .trim()
+                .trim_start_matches('(')
+                .split_whitespace()
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap_or_else(|_| panic!("no size in heading {line:?}"));
+            out.insert(name.to_owned(), (bytes, Vec::new()));
+            current = Some(name.to_owned());
+        } else if line.starts_with("## ") {
+            current = None;
+        } else if let Some(name) = &current
+            && line.starts_with('|')
+        {
+            let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+            let (Ok(offset), Ok(size)) = (cells[1].parse::<usize>(), cells[2].parse::<usize>())
+            else {
+                continue; // header and separator rows
+            };
+            let field: &'static str = cells[3].trim_matches('`').to_owned().leak();
+            out.get_mut(name).unwrap().1.push((field, offset, size));
+        }
+    }
+    out
+}
+
+#[test]
+fn documented_payload_layouts_are_the_real_ones() {
+    let doc = documented_layouts(&protocol_md());
+    let real = real_layouts();
+    let doc_names: Vec<&str> = doc.keys().map(String::as_str).collect();
+    let real_names: Vec<&str> = real.keys().copied().collect();
+    assert_eq!(doc_names, real_names, "payload type names");
+    for (name, (size, fields)) in &real {
+        let (doc_size, doc_fields) = &doc[*name];
+        assert_eq!(doc_size, size, "size of {name}");
+        assert_eq!(doc_fields, fields, "fields of {name} (field, offset, size)");
+        // Sizes add up to the whole: no field left out, no hidden padding.
+        assert_eq!(fields.iter().map(|f| f.2).sum::<usize>(), *size, "{name}");
+    }
+}
+
+#[test]
+fn documented_names_and_version_are_the_real_ones() {
+    let md = protocol_md();
+    assert!(
+        md.contains(&format!("protocol version **{PROTOCOL_VERSION}**")),
+        "docs/protocol.md states another protocol version than {PROTOCOL_VERSION}"
+    );
+    let run = RunId::new("RUN").unwrap();
+    let n = ServiceNames::of(&run).unwrap();
+    for s in [
+        &n.state,
+        &n.torque,
+        &n.step,
+        &n.events,
+        &n.state_ready,
+        &n.torque_ready,
+    ] {
+        let documented = format!("`{}`", s.as_str().replace("RUN", "<run>"));
+        assert!(
+            md.contains(&documented),
+            "{documented} not in docs/protocol.md"
+        );
+    }
+    assert!(md.contains(&format!(
+        "`{}`",
+        services::shm_prefix(&run).replace("RUN", "<run>")
+    )));
+    assert!(md.contains(&format!("`{}`", services::RUNS_ROOT)));
+    assert!(md.contains(&format!(
+        "| subscriber max buffer size | {} |",
+        services::RECORDER_QUEUE
+    )));
+}
+
+#[test]
+fn the_controller_side_does_not_link_the_simulator() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let tree = |package: &str| {
+        let o = std::process::Command::new(&cargo)
+            .args([
+                "tree",
+                "--offline",
+                "-e",
+                "normal",
+                "--prefix",
+                "none",
+                "-p",
+                package,
+            ])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let controller = tree("npd-controller");
+    // The walk is real: it finds the crates the controller does use.
+    assert!(controller.contains("npd-common v") && controller.contains("iceoryx2 v"));
+    assert!(!controller.contains("npd-plant v"), "{controller}");
+    assert!(tree("npd-plant").contains("npd-common v"));
+}
+
+/// Opens a service that the plant or recorder creates, retrying until it exists.
+fn open_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+) -> iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()> {
+    let end = Instant::now() + Duration::from_secs(20);
+    loop {
+        match node.service_builder(name).publish_subscribe::<T>().open() {
+            Ok(s) => return s,
+            Err(e) if Instant::now() > end => panic!("opening {name}: {e:?}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+}
+
+fn open_event(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+) -> iceoryx2::service::port_factory::event::PortFactory<ipc::Service> {
+    let end = Instant::now() + Duration::from_secs(20);
+    loop {
+        match node.service_builder(name).event().open() {
+            Ok(s) => return s,
+            Err(e) if Instant::now() > end => panic!("opening {name}: {e:?}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+}
+
+fn spawn_role(role: &str, config: &Path, run: &str, out: &Path) -> std::process::Child {
+    common::npd()
+        .args([role, config.to_str().unwrap(), "--run-id", run, "--out"])
+        .arg(out)
+        .args(["--mode", "lockstep", "--duration", "0.3"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn a_controller_with_only_the_four_documented_ports_runs_the_loop() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("proto4p{}", std::process::id());
+    let run = RunId::new(&run_id).unwrap();
+    let cfg = common::config("paper-pd.toml");
+    let mut recorder = spawn_role("recorder", &cfg, &run_id, dir.path());
+    let mut plant = spawn_role("plant", &cfg, &run_id, dir.path());
+
+    // The controller of the page: four ports, no /events, zero torque.
+    let answered = {
+        let node = services::create_node(&run, "four-port-controller").unwrap();
+        let n = ServiceNames::of(&run).unwrap();
+        let states = open_topic::<JointState>(&node, &n.state)
+            .subscriber_builder()
+            .buffer_size(8)
+            .create()
+            .unwrap();
+        let torques = open_topic::<Torque>(&node, &n.torque)
+            .publisher_builder()
+            .create()
+            .unwrap();
+        let state_ready = open_event(&node, &n.state_ready)
+            .listener_builder()
+            .create()
+            .unwrap();
+        let torque_ready = open_event(&node, &n.torque_ready)
+            .notifier_builder()
+            .create()
+            .unwrap();
+        let mut answered = 0u64;
+        let end = Instant::now() + Duration::from_secs(30);
+        'run: while Instant::now() < end {
+            let _ = state_ready.timed_wait(|_| {}, Duration::from_millis(20));
+            while let Some(s) = states.receive().unwrap() {
+                torques
+                    .send_copy(Torque {
+                        seq: s.seq,
+                        ..Torque::default()
+                    })
+                    .unwrap();
+                torque_ready.notify().unwrap();
+                answered += 1;
+                if s.flags & STATE_LAST != 0 {
+                    break 'run;
+                }
+            }
+        }
+        answered
+    };
+    let p = plant.wait().unwrap();
+    let r = recorder.wait().unwrap();
+    services::leave_run(&run);
+    let mut err = String::new();
+    use std::io::Read;
+    plant
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(p.success(), "plant: {p:?}: {err}");
+    assert!(r.success(), "recorder: {r:?}");
+    assert_eq!(answered, 300, "every state answered");
+    let (log, traj, _) = common::recorded(dir.path());
+    assert_eq!(traj.steps.len(), 300);
+    assert_eq!(
+        log.metadata["protocol_version"],
+        PROTOCOL_VERSION.to_string()
+    );
+    common::assert_run_left_nothing(&run_id);
+}
+
+#[test]
+fn the_plant_says_truly_which_peers_are_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("protomiss{}", std::process::id());
+    let run = RunId::new(&run_id).unwrap();
+    let cfg = common::config_with_runtime(dir.path(), "paper-pd.toml", "startup_timeout_ms = 1500");
+    let mut plant = spawn_role("plant", &cfg, &run_id, dir.path());
+    let status = {
+        // A controller's two ports, no recorder.
+        let node = services::create_node(&run, "half-a-loop").unwrap();
+        let n = ServiceNames::of(&run).unwrap();
+        let _states = open_topic::<JointState>(&node, &n.state)
+            .subscriber_builder()
+            .create()
+            .unwrap();
+        let _torques = open_topic::<Torque>(&node, &n.torque)
+            .publisher_builder()
+            .create()
+            .unwrap();
+        plant.wait().unwrap()
+    };
+    services::leave_run(&run);
+    let mut err = String::new();
+    use std::io::Read;
+    plant
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert_eq!(status.code(), Some(1), "{err}");
+    for said in [
+        "1 torque publisher(s) (the controller's; 1 needed)",
+        "1 state subscriber(s) (2 needed: the controller and the recorder)",
+        "0 step-report subscriber(s) (the recorder's; 1 needed)",
+    ] {
+        assert!(err.contains(said), "{said:?} not in {err:?}");
+    }
+    assert_eq!(err.lines().count(), 1, "one line: {err:?}");
+    common::assert_run_left_nothing(&run_id);
+}
