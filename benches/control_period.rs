@@ -24,7 +24,7 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(1));
     for name in ["paper-npd.toml", "paper-pd.toml"] {
         let cfg = config(name);
-        let controller = Controller::from_config(&cfg);
+        let controller = Controller::from_config(&cfg).unwrap();
         let start = Plant::from_config(&cfg);
         g.bench_function(name.trim_end_matches(".toml"), |b| {
             let mut plant = start.clone();
@@ -42,7 +42,7 @@ fn bench(c: &mut Criterion) {
         });
     }
     let cfg = config("paper-npd.toml");
-    let controller = Controller::from_config(&cfg);
+    let controller = Controller::from_config(&cfg).unwrap();
     g.bench_function("npd_law_only", |b| {
         b.iter(|| {
             controller.compute(

@@ -21,6 +21,11 @@ pub enum SimError {
         /// Its simulated time.
         t_s: f64,
     },
+    /// `[controller] kind = "external"`: no built-in law to simulate.
+    #[error(
+        "[controller] kind = \"external\" names a program of yours, not a built-in law: only `npd run` can run it"
+    )]
+    External,
 }
 
 /// One step of the closed loop: the controller answers state x_k, the plant
@@ -44,7 +49,8 @@ pub fn closed_loop_step(controller: &Controller, plant: &mut Plant, k: u64, t: f
 
 /// Runs the configured experiment and returns every step.
 pub fn simulate(cfg: &Config) -> Result<Trajectory, SimError> {
-    simulate_with(cfg, Controller::from_config(cfg), Plant::from_config(cfg))
+    let controller = Controller::from_config(cfg).map_err(|_| SimError::External)?;
+    simulate_with(cfg, controller, Plant::from_config(cfg))
 }
 
 /// Runs `controller` against `plant` for the steps of `cfg.loop_`.

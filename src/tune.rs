@@ -282,7 +282,7 @@ pub fn tune(
     check_holdable(cfg)?;
     let epsilon = match cfg.controller.law {
         ControlLawConfig::Npd { epsilon, .. } => epsilon,
-        ControlLawConfig::Pd { .. } => 0.001,
+        ControlLawConfig::Pd { .. } | ControlLawConfig::External => 0.001,
     };
     let law = settings.law;
     let evals = AtomicU64::new(0);

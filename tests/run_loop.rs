@@ -83,7 +83,7 @@ fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed(
     // The plant integrated exactly the torques it reports (physics is
     // deterministic), and every torque that arrived in time is the
     // controller's law on the recorded state, bit for bit.
-    let controller = npd_controller::Controller::from_config(&cfg);
+    let controller = npd_controller::Controller::from_config(&cfg).unwrap();
     let mut plant = npd_plant::Plant::from_config(&cfg);
     for (s, t) in traj.steps.iter().zip(&log.timings) {
         assert_eq!(

@@ -124,6 +124,16 @@ pub enum RawController {
         #[serde(default)]
         gravity_model: Option<RawGravityModel>,
     },
+    /// A controller program of the user's, speaking protocol v1
+    /// (docs/protocol.md); `npd run` starts it.
+    External {
+        /// Program and arguments, e.g. `["python3", "python/examples/pd_gravity.py"]`;
+        /// a relative program path is taken from the working directory.
+        command: Vec<String>,
+        /// Model of G(q) for the plant's `hold` safe action; defaults to the plant's.
+        #[serde(default)]
+        gravity_model: Option<RawGravityModel>,
+    },
 }
 
 fn default_epsilon() -> f64 {
@@ -384,16 +394,40 @@ pub enum ControlLawConfig {
         /// k_d ≥ 0.
         kd: [f64; JOINTS],
     },
+    /// A program of the user's (`[controller] kind = "external"`); its
+    /// command line is in [`external_command`], since this type is `Copy`.
+    External,
 }
 
 impl ControlLawConfig {
-    /// `"npd"` or `"pd"`, as in the file.
+    /// `"npd"`, `"pd"` or `"external"`, as in the file.
     pub fn kind(&self) -> &'static str {
         match self {
             ControlLawConfig::Npd { .. } => "npd",
             ControlLawConfig::Pd { .. } => "pd",
+            ControlLawConfig::External => "external",
         }
     }
+
+    /// True for `kind = "external"`: no built-in law to run.
+    pub fn is_external(&self) -> bool {
+        matches!(self, ControlLawConfig::External)
+    }
+}
+
+/// The validated `command` of `[controller] kind = "external"` in the file
+/// at `path`, or `None` for a built-in law.
+pub fn external_command(path: &Path) -> Result<Option<Vec<String>>, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    let raw = RawConfig::from_toml_str(&text, path)?;
+    raw.validate(path)?;
+    Ok(match raw.controller {
+        RawController::External { command, .. } => Some(command),
+        _ => None,
+    })
 }
 
 /// Validated `[controller]`.
@@ -634,6 +668,21 @@ impl RawConfig {
                 },
                 gravity_model,
             ),
+            RawController::External {
+                command,
+                gravity_model,
+            } => {
+                if command.first().is_none_or(|p| p.trim().is_empty()) {
+                    return Err(ConfigError::Invalid {
+                        path: path.to_owned(),
+                        field: "controller.command".into(),
+                        message: format!(
+                            "must name a program and its arguments, e.g. [\"python3\", \"controller.py\"], got {command:?}"
+                        ),
+                    });
+                }
+                (ControlLawConfig::External, gravity_model)
+            }
         };
         let gravity_model = match model {
             None => arm,

@@ -2,6 +2,7 @@
 
 use nalgebra::{SVector, Vector2};
 use npd_common::Arm;
+use npd_common::ConfigError;
 use npd_common::config::{ControlLawConfig, ControllerConfig, JOINTS};
 
 /// Gains of the NPD law, per joint.
@@ -78,35 +79,43 @@ pub fn pd_torque<const N: usize>(
     }
 }
 
-/// Which law a controller runs.
+/// Which built-in law a controller runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ControlLaw {
+pub enum BuiltinLaw {
     /// Eq. (6).
     Npd(NpdGains<JOINTS>),
     /// Eqs. (9)-(10).
     Pd(PdGains<JOINTS>),
 }
 
-impl ControlLaw {
-    /// From validated config gains.
-    pub fn from_config(c: &ControlLawConfig) -> ControlLaw {
-        match *c {
+impl BuiltinLaw {
+    /// From validated config gains; fails for `kind = "external"`, which
+    /// names a program, not a built-in law.
+    pub fn from_config(c: &ControlLawConfig) -> Result<BuiltinLaw, ConfigError> {
+        Ok(match *c {
             ControlLawConfig::Npd {
                 ap,
                 bp,
                 ad,
                 epsilon,
-            } => ControlLaw::Npd(NpdGains {
+            } => BuiltinLaw::Npd(NpdGains {
                 ap: ap.into(),
                 bp: bp.into(),
                 ad: ad.into(),
                 epsilon,
             }),
-            ControlLawConfig::Pd { kp, kd } => ControlLaw::Pd(PdGains {
+            ControlLawConfig::Pd { kp, kd } => BuiltinLaw::Pd(PdGains {
                 kp: kp.into(),
                 kd: kd.into(),
             }),
-        }
+            ControlLawConfig::External => {
+                return Err(ConfigError::Invalid {
+                    path: "config".into(),
+                    field: "controller.kind".into(),
+                    message: "\"external\" names a program of yours, not a built-in law: only `npd run` can run it".into(),
+                });
+            }
+        })
     }
 }
 
@@ -114,33 +123,36 @@ impl ControlLaw {
 /// controller's own model of G(q).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Controller {
-    law: ControlLaw,
+    law: BuiltinLaw,
     target: Vector2<f64>,
     model: Arm,
 }
 
 impl Controller {
     /// A controller driving the arm to `target`.
-    pub fn new(law: ControlLaw, target: Vector2<f64>, model: Arm) -> Controller {
+    pub fn new(law: BuiltinLaw, target: Vector2<f64>, model: Arm) -> Controller {
         Controller { law, target, model }
     }
 
-    /// From a validated experiment config.
-    pub fn from_config(c: &npd_common::Config) -> Controller {
+    /// From a validated experiment config (not `kind = "external"`).
+    pub fn from_config(c: &npd_common::Config) -> Result<Controller, ConfigError> {
         Controller::from_parts(&c.controller, c.target_q)
     }
 
-    /// From a validated `[controller]` and a target.
-    pub fn from_parts(c: &ControllerConfig, target: [f64; JOINTS]) -> Controller {
-        Controller::new(
-            ControlLaw::from_config(&c.law),
+    /// From a validated `[controller]` and a target (not `kind = "external"`).
+    pub fn from_parts(
+        c: &ControllerConfig,
+        target: [f64; JOINTS],
+    ) -> Result<Controller, ConfigError> {
+        Ok(Controller::new(
+            BuiltinLaw::from_config(&c.law)?,
             target.into(),
             Arm::new(&c.gravity_model),
-        )
+        ))
     }
 
     /// The law in use.
-    pub fn law(&self) -> &ControlLaw {
+    pub fn law(&self) -> &BuiltinLaw {
         &self.law
     }
 
@@ -154,8 +166,8 @@ impl Controller {
         let e = self.target - q;
         let g = self.model.gravity(q);
         match &self.law {
-            ControlLaw::Npd(gains) => npd_torque(gains, &e, dq, &g),
-            ControlLaw::Pd(gains) => pd_torque(gains, &e, dq, &g),
+            BuiltinLaw::Npd(gains) => npd_torque(gains, &e, dq, &g),
+            BuiltinLaw::Pd(gains) => pd_torque(gains, &e, dq, &g),
         }
     }
 }
@@ -178,7 +190,7 @@ mod tests {
     #[test]
     fn npd_matches_hand_computation_eq_7_8() {
         // Table 1 gains, state q = (0.5, 1.0), q̇ = (0.2, -0.4), q_d = (1, 1.5).
-        let law = ControlLaw::Npd(NpdGains {
+        let law = BuiltinLaw::Npd(NpdGains {
             ap: Vector2::new(90.0, 20.0),
             bp: Vector2::new(560.0, 950.0),
             ad: Vector2::new(14.0, 0.6),
@@ -202,7 +214,7 @@ mod tests {
 
     #[test]
     fn pd_matches_hand_computation_eq_9_10() {
-        let law = ControlLaw::Pd(PdGains {
+        let law = BuiltinLaw::Pd(PdGains {
             kp: Vector2::new(460.0, 115.0),
             kd: Vector2::new(160.0, 28.0),
         });

@@ -10,4 +10,4 @@
 pub mod laws;
 pub mod process;
 
-pub use laws::{ControlLaw, ControlOutput, Controller, NpdGains, PdGains, npd_torque, pd_torque};
+pub use laws::{BuiltinLaw, ControlOutput, Controller, NpdGains, PdGains, npd_torque, pd_torque};

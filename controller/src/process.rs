@@ -113,7 +113,7 @@ impl ControllerLoop {
         let state_sub = services::subscriber(&s.state, LOOP_QUEUE)?;
         let events_sub = services::subscriber(&s.events, 256)?;
         Ok(ControllerLoop {
-            controller: Controller::from_config(cfg),
+            controller: Controller::from_config(cfg)?,
             cfg: *cfg,
             torque_pub,
             state_sub,

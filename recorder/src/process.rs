@@ -100,6 +100,10 @@ pub fn run(args: &ProcessArgs) -> Result<RecorderSummary> {
     })
 }
 
+/// Set by `npd run` to the command line of an external controller; the
+/// recorder writes it into the metadata as `controller_command`.
+pub const CONTROLLER_COMMAND_ENV: &str = "NPD_CONTROLLER_COMMAND";
+
 fn run_loop(
     args: &ProcessArgs,
     cfg: Config,
@@ -119,7 +123,7 @@ fn run_loop(
     let mut log = McapLog::create(&path)?;
     let config_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("reading {}", args.config.display()))?;
-    log.metadata(BTreeMap::from([
+    let mut metadata = BTreeMap::from([
         ("config".into(), config_text),
         ("config_path".into(), args.config.display().to_string()),
         ("mode".into(), cfg.runtime.mode.name().into()),
@@ -136,7 +140,11 @@ fn run_loop(
             "protocol_version".into(),
             wire::PROTOCOL_VERSION.to_string(),
         ),
-    ]))?;
+    ]);
+    if let Ok(cmd) = std::env::var(CONTROLLER_COMMAND_ENV) {
+        metadata.insert("controller_command".into(), cmd);
+    }
+    log.metadata(metadata)?;
 
     let mut summary = RecorderSummary {
         path: path.clone(),

@@ -55,6 +55,10 @@ pub struct BenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Measure this controller program (protocol v1) in the full loop and
+    /// lockstep runs instead of npd's own, beside the same baselines.
+    #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
+    pub controller_cmd: Option<String>,
 }
 
 /// One measured distribution.
@@ -107,6 +111,9 @@ pub struct BenchReport {
     pub mechanisms: Vec<MechanismResult>,
     /// The run ids (iceoryx2 namespaces) the measurements used.
     pub run_ids: Vec<String>,
+    /// The controller in the loop runs: `npd`'s own law, or the command line
+    /// of an external one.
+    pub controller: String,
 }
 
 fn mechanism(name: &str, cfg: &Config) -> WakeMechanism {
@@ -394,6 +401,7 @@ fn loop_run(args: &BenchArgs, wake: &str, mode: &str, out: &Path) -> Result<RunS
         restart_controller: false,
         run_id: None,
         wake: Some(wake.into()),
+        controller_cmd: args.controller_cmd.clone(),
     })?;
     if summary.steps_run == 0 || code == 1 || code == 2 {
         bail!("the {mode} loop with {wake} wake-ups failed (status {code})");
@@ -413,6 +421,15 @@ fn ratio(a: u64, b: u64) -> Option<f64> {
 /// Runs `npd bench`.
 pub fn run(args: &BenchArgs) -> Result<()> {
     let mut cfg = super::load_config(&args.config)?;
+    if let Some(line) = &args.controller_cmd {
+        // Bad input before the baselines run, not after.
+        let cmd = super::run::split_command(line)?;
+        super::run::find_program(&cmd[0]).map_err(|message| npd_common::ConfigError::Invalid {
+            path: "--controller-cmd".into(),
+            field: "program".into(),
+            message,
+        })?;
+    }
     if let Some(r) = args.rate {
         cfg = cfg.with_rate(r, "--rate")?;
     }
@@ -559,6 +576,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         measurements,
         mechanisms,
         run_ids,
+        controller: match &args.controller_cmd {
+            Some(c) => format!("external: {c}"),
+            None => format!("npd's own ({})", cfg.controller.law.kind()),
+        },
     };
     std::fs::write(
         args.out.join("bench.json"),
@@ -588,12 +609,13 @@ fn machine() -> String {
 
 fn render(r: &BenchReport, out: &Path) -> String {
     let mut o = format!(
-        "npd bench on {}: {} Hz, {} s per measurement, load {}, SCHED_FIFO {}\n\n{}{:>7}\n",
+        "npd bench on {}: {} Hz, {} s per measurement, load {}, SCHED_FIFO {}\ncontroller in the loop runs: {}\n\n{}{:>7}\n",
         r.machine,
         r.rate_hz,
         r.duration_s,
         r.load,
         r.fifo,
+        r.controller,
         percentile_header("latency [us]", 40, true),
         "miss"
     );

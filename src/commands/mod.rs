@@ -21,6 +21,22 @@ pub fn load_config(path: &Path) -> Result<Config> {
     Ok(Config::load(path)?)
 }
 
+/// Fails with exit status 2 for `[controller] kind = "external"`, for the
+/// commands that run the built-in laws in-process.
+pub fn require_builtin_law(cfg: &Config, path: &Path, command: &str) -> Result<()> {
+    if cfg.controller.law.is_external() {
+        return Err(npd_common::ConfigError::Invalid {
+            path: path.to_owned(),
+            field: "controller.kind".into(),
+            message: format!(
+                "\"external\" names a program of yours, which {command} cannot run (only `npd run` starts it)"
+            ),
+        }
+        .into());
+    }
+    Ok(())
+}
+
 /// Creates `dir` (and parents), naming it on failure.
 pub fn create_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir)

@@ -101,8 +101,21 @@ struct Difference {
     recomputed: [f64; 2],
 }
 
+/// The command line of the external controller that produced the log, if
+/// one did (`npd run --controller-cmd` or `kind = "external"`).
+fn external_controller(log: &RunLog) -> Option<&str> {
+    log.metadata.get("controller_command").map(String::as_str)
+}
+
 fn verify(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
-    let controller = Controller::from_config(cfg);
+    if let Some(cmd) = external_controller(log) {
+        eprintln!(
+            "npd replay --verify: {}: this run's controller was an external program ({cmd}); npd cannot re-run it. Compare a built-in law with --verify --controller CONFIG, or the plant with --resim",
+            args.log.display()
+        );
+        return Ok(2);
+    }
+    let controller = Controller::from_config(cfg)?;
     let states = state_map(log);
     let mut compared = 0;
     let mut first = None;
@@ -166,7 +179,8 @@ struct ControllerComparison {
 
 fn compare_controller(args: &ReplayArgs, log: &RunLog, other: &std::path::Path) -> Result<u8> {
     let ocfg = super::load_config(other)?;
-    let controller = Controller::from_config(&ocfg);
+    super::require_builtin_law(&ocfg, other, "npd replay --verify --controller")?;
+    let controller = Controller::from_config(&ocfg)?;
     let states = state_map(log);
     let mut r = ControllerComparison {
         log: args.log.clone(),
@@ -231,11 +245,23 @@ struct ResimResult {
     closed_loop_identical: bool,
     closed_loop_first_difference: Option<u64>,
     max_abs_q_difference_rad: f64,
+    /// Why the closed loop was not compared (an external controller ran).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    closed_loop_not_compared: Option<String>,
 }
 
 fn resim(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
     let recorded = log.trajectory(cfg);
-    let sim = simulate(cfg).context("re-simulating the recorded config")?;
+    // An external controller cannot be re-run: only the plant is checked.
+    let external = external_controller(log)
+        .map(|c| format!("the controller was an external program ({c}), which npd cannot re-run"));
+    let sim = match external {
+        Some(_) => npd_common::Trajectory {
+            steps: Vec::new(),
+            ..recorded.clone()
+        },
+        None => simulate(cfg).context("re-simulating the recorded config")?,
+    };
     let misses = log.timings.iter().filter(|t| t.deadline_miss).count();
     // Open loop: the plant fed the recorded commands must give the recorded states.
     let mut plant = Plant::from_config(cfg);
@@ -258,18 +284,20 @@ fn resim(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
             max_dq = max_dq.max((a.q[j] - b.q[j]).abs());
         }
     }
-    if recorded.steps.len() != sim.steps.len() && loop_diff.is_none() {
+    if recorded.steps.len() != sim.steps.len() && loop_diff.is_none() && external.is_none() {
         loop_diff = Some(recorded.steps.len().min(sim.steps.len()) as u64);
     }
+    let loop_compared = external.is_none();
     let r = ResimResult {
         log: args.log.clone(),
         steps: recorded.steps.len(),
         deadline_misses_in_log: misses,
         plant_reproduces_log: plant_diff.is_none(),
         plant_first_difference: plant_diff,
-        closed_loop_identical: loop_diff.is_none(),
+        closed_loop_identical: loop_diff.is_none() && external.is_none(),
         closed_loop_first_difference: loop_diff,
         max_abs_q_difference_rad: max_dq,
+        closed_loop_not_compared: external,
     };
     if args.json {
         println!("{}", serde_json::to_string(&r)?);
@@ -282,6 +310,10 @@ fn resim(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
             Some(k) => println!("plant: the re-integrated state differs from the log at step {k}"),
         }
         match r.closed_loop_first_difference {
+            None if r.closed_loop_not_compared.is_some() => println!(
+                "closed loop: not compared: {}",
+                r.closed_loop_not_compared.as_deref().unwrap_or_default()
+            ),
             None => {
                 println!("closed loop: npd sim of the recorded config equals the log bit for bit")
             }
@@ -291,11 +323,13 @@ fn resim(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
             ),
         }
     }
-    Ok(if r.plant_reproduces_log && r.closed_loop_identical {
-        0
-    } else {
-        1
-    })
+    Ok(
+        if r.plant_reproduces_log && (r.closed_loop_identical || !loop_compared) {
+            0
+        } else {
+            1
+        },
+    )
 }
 
 fn publish(args: &ReplayArgs, log: &RunLog) -> Result<u8> {

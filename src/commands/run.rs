@@ -50,6 +50,12 @@ pub struct RunArgs {
     /// Override `[loop] rate_hz`.
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
+    /// Run this program as the controller instead of npd's own (protocol v1,
+    /// docs/protocol.md), e.g. "python3 python/examples/pd_gravity.py".
+    /// Overrides `[controller] command`. A program that cannot be found or
+    /// started: exit status 2, before any process starts.
+    #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
+    pub controller_cmd: Option<String>,
 }
 
 /// Exit status of a run stopped by SIGINT or SIGTERM.
@@ -115,6 +121,9 @@ pub struct RunSummary {
     pub recording_complete: bool,
     /// Faults and what was done about them, in words.
     pub faults: Vec<String>,
+    /// The external controller's command line, when one ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller_command: Option<Vec<String>>,
 }
 
 fn spawn(role: &str, pargs: &ProcessArgs) -> Result<Child> {
@@ -127,6 +136,147 @@ fn spawn(role: &str, pargs: &ProcessArgs) -> Result<Child> {
         .stderr(Stdio::inherit())
         .spawn()
         .with_context(|| format!("starting the {role} process"))
+}
+
+/// A controller program of the user's and what it is told about the run.
+#[derive(Debug, Clone)]
+pub struct ExternalController {
+    /// Program and arguments.
+    pub command: Vec<String>,
+    env: Vec<(&'static str, String)>,
+    log: PathBuf,
+}
+
+impl ExternalController {
+    /// From `--controller-cmd` or `[controller] command`, or `None` for
+    /// npd's own controller. Checks that the program exists and may run: if
+    /// not, a [`npd_common::ConfigError`] (exit status 2) naming the source.
+    pub fn from_args(
+        args: &RunArgs,
+        cfg: &npd_common::Config,
+        run_id: &RunId,
+    ) -> Result<Option<ExternalController>> {
+        let (command, source, field) = match &args.controller_cmd {
+            Some(line) => (
+                Some(split_command(line)?),
+                PathBuf::from("--controller-cmd"),
+                "program",
+            ),
+            None => (
+                npd_common::config::external_command(&args.config)?,
+                args.config.clone(),
+                "controller.command",
+            ),
+        };
+        let Some(command) = command else {
+            return Ok(None);
+        };
+        find_program(&command[0]).map_err(|message| npd_common::ConfigError::Invalid {
+            path: source,
+            field: field.into(),
+            message,
+        })?;
+        let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_owned());
+        let config = std::fs::canonicalize(&args.config).unwrap_or_else(|_| abs(&args.config));
+        let env = vec![
+            ("NPD_RUN_ID", run_id.to_string()),
+            (
+                "NPD_RUNS_ROOT",
+                abs(&services::runs_root()).display().to_string(),
+            ),
+            ("NPD_CONFIG", config.display().to_string()),
+            ("NPD_OUT", abs(&args.out).display().to_string()),
+            ("NPD_MODE", cfg.runtime.mode.name().into()),
+            ("NPD_RATE_HZ", format!("{}", cfg.loop_.rate_hz)),
+            ("NPD_DURATION_S", format!("{}", cfg.loop_.duration_s)),
+            ("NPD_WAKE", cfg.runtime.wake.name().into()),
+            (
+                "NPD_PROTOCOL_VERSION",
+                npd_ipc::wire::PROTOCOL_VERSION.to_string(),
+            ),
+        ];
+        Ok(Some(ExternalController {
+            command,
+            env,
+            log: args.out.join("controller.log"),
+        }))
+    }
+
+    /// Starts the program; its stdout and stderr go, line by line, to this
+    /// terminal's stderr prefixed `[controller]` and to `DIR/controller.log`.
+    fn spawn(&self, outputs: &mut Vec<std::thread::JoinHandle<()>>) -> Result<Child> {
+        use std::io::{BufRead, Write};
+        let mut child = Command::new(&self.command[0])
+            .args(&self.command[1..])
+            .envs(self.env.iter().map(|(k, v)| (k, v)))
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| npd_common::ConfigError::Invalid {
+                path: "controller command".into(),
+                field: self.command[0].clone(),
+                message: format!("cannot start it: {e}"),
+            })?;
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.log)
+            .with_context(|| format!("opening {}", self.log.display()))?;
+        let log = std::sync::Arc::new(std::sync::Mutex::new(log));
+        let pipes: [Box<dyn std::io::Read + Send>; 2] = [
+            Box::new(child.stdout.take().expect("piped")),
+            Box::new(child.stderr.take().expect("piped")),
+        ];
+        for pipe in pipes {
+            let log = log.clone();
+            outputs.push(std::thread::spawn(move || {
+                for line in std::io::BufReader::new(pipe).lines() {
+                    let Ok(line) = line else { break };
+                    eprintln!("[controller] {line}");
+                    if let Ok(mut f) = log.lock() {
+                        let _ = writeln!(f, "{line}");
+                    }
+                }
+            }));
+        }
+        Ok(child)
+    }
+}
+
+/// Splits `--controller-cmd "PROGRAM ARGS..."` as a POSIX shell would
+/// (quotes, backslashes), without running a shell.
+pub fn split_command(line: &str) -> Result<Vec<String>, npd_common::ConfigError> {
+    shlex::split(line)
+        .filter(|w| !w.is_empty())
+        .ok_or_else(|| npd_common::ConfigError::Invalid {
+            path: "--controller-cmd".into(),
+            field: "command line".into(),
+            message: format!("{line:?} is empty or has an unclosed quote"),
+        })
+}
+
+/// The program `name` would run: a path, or a name found on PATH.
+pub fn find_program(name: &str) -> Result<PathBuf, String> {
+    use std::os::unix::fs::PermissionsExt;
+    let runnable = |p: &Path| {
+        p.metadata()
+            .is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+    };
+    if name.contains('/') {
+        let p = Path::new(name);
+        return match p.metadata() {
+            Err(e) => Err(format!("{name}: {e}")),
+            Ok(_) if !runnable(p) => Err(format!("{name} is not an executable file")),
+            Ok(_) => Ok(p.to_owned()),
+        };
+    }
+    std::env::var_os("PATH")
+        .iter()
+        .flat_map(std::env::split_paths)
+        .map(|d| d.join(name))
+        .find(|p| runnable(p))
+        .ok_or_else(|| format!("program {name:?} not found on PATH"))
 }
 
 fn signal_child(c: &Child, sig: i32) {
@@ -178,11 +328,14 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     // Bad input is reported here, before any process starts.
     let (cfg, _) = pargs.settings()?;
     super::create_dir(&args.out)?;
+    let external = ExternalController::from_args(args, &cfg, &run_id)?;
+    let mut outputs = Vec::new();
     for f in [
         "run.mcap",
         "plant-summary.json",
         "controller-summary.json",
         "recorder-summary.json",
+        "controller.log",
     ] {
         let _ = std::fs::remove_file(args.out.join(f));
     }
@@ -197,8 +350,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     }
     let stop = StopSignal::install().context("installing signal handlers")?;
 
-    let mut recorder = spawn("recorder", &pargs)?;
-    let mut controller = spawn("controller", &pargs)?;
+    // An external controller first: if it cannot start, nothing else has.
+    let mut controller = spawn_controller(external.as_ref(), &pargs, &mut outputs)?;
+    let mut recorder = spawn_recorder(external.as_ref(), &pargs)?;
     let mut plant = spawn("plant", &pargs)?;
     let mut forwarded = false;
     let mut notes = Vec::new();
@@ -234,7 +388,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             }
             if !s.success() && args.restart_controller && !stop.raised() && restarts < MAX_RESTARTS
             {
-                controller = spawn("controller", &pargs)?;
+                controller = spawn_controller(external.as_ref(), &pargs, &mut outputs)?;
                 restarts += 1;
                 notes.push(format!("the controller was restarted ({restarts})"));
             } else {
@@ -281,6 +435,19 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         Err(e) => notes.push(format!("could not list the nodes of run {run_id}: {e}")),
     }
 
+    for o in outputs {
+        // The pipes close when the controller (and any child of it) exits.
+        let _ = o.join();
+    }
+    if let Some(e) = &external
+        && !controller_status.success()
+    {
+        notes.push(format!(
+            "the external controller {} (its output is in {})",
+            describe(controller_status),
+            e.log.display()
+        ));
+    }
     let mut summary = summarise(
         args,
         &cfg,
@@ -288,6 +455,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         [plant_status, controller_status, recorder_status],
     )?;
     summary.controller_restarts = restarts;
+    summary.controller_command = external.map(|e| e.command);
     if let Some(k) = summary.controller_lost_at.first() {
         notes.push(format!(
             "the plant's watchdog took the controller for lost {} time(s) (first at step {k}), closed-loop control resumed {} time(s); the safe action ran for {} steps",
@@ -435,7 +603,38 @@ fn summarise(
             && plant.recorder_drops == 0
             && recorder.as_ref().is_some_and(|r| r.gaps.is_empty()),
         faults: Vec::new(),
+        controller_command: None,
     })
+}
+
+/// npd's own controller, or the user's program.
+fn spawn_controller(
+    external: Option<&ExternalController>,
+    pargs: &ProcessArgs,
+    outputs: &mut Vec<std::thread::JoinHandle<()>>,
+) -> Result<Child> {
+    match external {
+        Some(e) => e.spawn(outputs),
+        None => spawn("controller", pargs),
+    }
+}
+
+/// The recorder, told which external controller ran (for the log's metadata).
+fn spawn_recorder(external: Option<&ExternalController>, pargs: &ProcessArgs) -> Result<Child> {
+    let exe = std::env::current_exe().context("locating the npd binary")?;
+    let mut c = Command::new(exe);
+    c.arg("recorder")
+        .args(pargs.to_args())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit());
+    if let Some(e) = external {
+        c.env(
+            npd_recorder::process::CONTROLLER_COMMAND_ENV,
+            e.command.join(" "),
+        );
+    }
+    c.spawn().context("starting the recorder process")
 }
 
 fn render(s: &RunSummary) -> String {
@@ -466,6 +665,17 @@ fn render(s: &RunSummary) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    if let (Some(cmd), Some(status)) = (&s.controller_command, s.process_status[1]) {
+        o += &format!(
+            "external controller `{}`: exit status {status}\n",
+            cmd.join(" ")
+        );
+    } else if let Some(cmd) = &s.controller_command {
+        o += &format!(
+            "external controller `{}`: killed by a signal\n",
+            cmd.join(" ")
+        );
+    }
     for f in &s.faults {
         o += &format!("FAULT: {f}\n");
     }

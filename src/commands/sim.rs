@@ -24,6 +24,7 @@ pub struct SimArgs {
 /// Runs `npd sim`.
 pub fn run(args: &SimArgs) -> Result<()> {
     let cfg = super::load_config(&args.config)?;
+    super::require_builtin_law(&cfg, &args.config, "npd sim")?;
     let traj = simulate(&cfg).with_context(|| format!("simulating {}", args.config.display()))?;
     let kind = cfg.controller.law.kind();
     let report = MetricsReport::new(&args.config.display().to_string(), kind, &traj);

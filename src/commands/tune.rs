@@ -94,6 +94,7 @@ fn gains_text(g: &ControlLawConfig) -> String {
             format!("ap={} bp={} ad={}", f(*ap), f(*bp), f(*ad))
         }
         ControlLawConfig::Pd { kp, kd } => format!("kp={} kd={}", f(*kp), f(*kd)),
+        ControlLawConfig::External => "external".into(),
     }
 }
 
@@ -109,9 +110,9 @@ fn write_tuned(args: &TuneArgs, law: Law, gains: &ControlLawConfig) -> Result<Pa
         .with_context(|| format!("reading {}", args.config.display()))?;
     let mut raw = RawConfig::from_toml_str(&text, &args.config)?;
     let model = match &raw.controller {
-        RawController::Npd { gravity_model, .. } | RawController::Pd { gravity_model, .. } => {
-            gravity_model.clone()
-        }
+        RawController::Npd { gravity_model, .. }
+        | RawController::Pd { gravity_model, .. }
+        | RawController::External { gravity_model, .. } => gravity_model.clone(),
     };
     raw.controller = match *gains {
         ControlLawConfig::Npd {
@@ -131,6 +132,7 @@ fn write_tuned(args: &TuneArgs, law: Law, gains: &ControlLawConfig) -> Result<Pa
             kd: kd.to_vec(),
             gravity_model: model,
         },
+        ControlLawConfig::External => anyhow::bail!("npd tune tunes the built-in laws only"),
     };
     let body = toml::to_string(&raw).context("writing the tuned config")?;
     let path = args.out.join(format!("tuned-{}.toml", law.name()));
@@ -149,6 +151,7 @@ fn write_tuned(args: &TuneArgs, law: Law, gains: &ControlLawConfig) -> Result<Pa
 /// Runs `npd tune`.
 pub fn run(args: &TuneArgs) -> Result<()> {
     let cfg = super::load_config(&args.config)?;
+    super::require_builtin_law(&cfg, &args.config, "npd tune")?;
     if !(args.max_overshoot.is_finite() && args.max_overshoot >= 0.0) {
         anyhow::bail!(
             "--max-overshoot must be a non-negative number, got {}",

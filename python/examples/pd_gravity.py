@@ -1,0 +1,54 @@
+#!/usr/bin/env python3
+"""The paper's PD with gravity compensation, eqs. (9)-(10), as an external
+controller of an npd-rt loop:
+
+    tau_j = k_pj e_j - k_dj dq_j + g_j(q),   e = q_d - q
+
+Gains, target and gravity model come from the run's config (NPD_CONFIG):
+`[controller] kp, kd` when it is a PD config, else `--kp/--kd`, else the
+paper's Table 1 PD gains. Run it with
+
+    npd run configs/paper-pd.toml --controller-cmd "python3 python/examples/pd_gravity.py"
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from npd_rt import Loop, gravity  # noqa: E402
+
+TABLE_1_PD = {"kp": [460.0, 115.0], "kd": [160.0, 28.0]}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--kp", type=float, nargs=2, help="k_p per joint")
+    ap.add_argument("--kd", type=float, nargs=2, help="k_d per joint")
+    args = ap.parse_args()
+
+    loop = Loop.from_env()
+    cfg = loop.config
+    ctl = cfg.get("controller", {})
+    own = ctl if ctl.get("kind") == "pd" else TABLE_1_PD
+    kp = args.kp or own["kp"]
+    kd = args.kd or own["kd"]
+    target = cfg["target"]["q_rad"]
+    model = ctl.get("gravity_model") or cfg["robot"]
+    masses, lengths, g = model["masses_kg"], model["lengths_m"], model["gravity_mps2"]
+    print(f"pd_gravity: run {loop.run_id}, {loop.mode}, kp={kp} kd={kd} target={target}")
+
+    with loop:
+        for s in loop.states():
+            q, dq = s.q, s.dq
+            e = (target[0] - q[0], target[1] - q[1])
+            gq = gravity(q, masses, lengths, g)
+            # Same order of operations as pd_torque in controller/src/laws.rs.
+            tau = tuple(kp[j] * e[j] - kd[j] * dq[j] + gq[j] for j in range(2))
+            loop.send(tau, kp=kp, kd=kd, e=e)
+    print(f"pd_gravity: answered {loop.answered} states, skipped {loop.skipped}, ended by {loop.ended_by}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,30 @@
+"""npd_rt: write a controller for an npd-rt loop in Python.
+
+A small layer over the iceoryx2 Python bindings (PyPI `iceoryx2`, the same
+0.10 as the Rust side) that speaks protocol v1 (docs/protocol.md):
+
+    from npd_rt import Loop
+
+    with Loop.from_env() as loop:
+        for state in loop.states():
+            loop.send(tau_cmd=(0.0, 0.0))
+
+Run it with `npd run CONFIG --controller-cmd "python3 my_controller.py"`.
+"""
+
+from .arm import gravity
+from .loop import Loop, LoopError
+from .wire import JOINTS, PROTOCOL_VERSION, STATE_LAST, Event, JointState, StepReport, Torque
+
+__all__ = [
+    "Event",
+    "JOINTS",
+    "JointState",
+    "Loop",
+    "LoopError",
+    "PROTOCOL_VERSION",
+    "STATE_LAST",
+    "StepReport",
+    "Torque",
+    "gravity",
+]

@@ -1,0 +1,218 @@
+"""Joining an npd-rt loop as its controller (protocol v1, docs/protocol.md).
+
+    from npd_rt import Loop
+
+    with Loop.from_env() as loop:
+        for state in loop.states():
+            loop.send(tau_cmd=my_law(state.q, state.dq))
+
+`Loop.from_env()` reads the run's coordinates that `npd run --controller-cmd`
+puts in the environment. `states()` blocks on the `state_ready` event (no
+core is burnt while waiting), yields the newest state, and ends after the
+run's last state, when the plant stays silent for `liveness_timeout_ms`, or
+on SIGINT/SIGTERM.
+"""
+
+import ctypes
+import os
+import signal
+import time
+import tomllib
+
+import iceoryx2 as iox
+
+from .wire import PROTOCOL_VERSION, STATE_LAST, JointState, Torque
+
+
+class LoopError(RuntimeError):
+    """The loop could not be joined (bad environment, services never appeared)."""
+
+
+class Loop:
+    """The four ports of a controller: state subscriber, torque publisher,
+    `state_ready` listener, `torque_ready` notifier."""
+
+    def __init__(
+        self,
+        run_id,
+        runs_root="/tmp/npd-rt",
+        config=None,
+        mode="realtime",
+        startup_timeout_s=10.0,
+        liveness_timeout_s=1.0,
+        node_name="controller",
+    ):
+        self.run_id = run_id
+        self.config = config or {}
+        self.mode = mode
+        self.startup_timeout_s = startup_timeout_s
+        self.liveness_timeout_s = liveness_timeout_s
+        self.answered = 0
+        self.skipped = 0
+        self.ended_by = None
+        self._state = None
+        self._received_ns = 0
+        self._stop = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+
+        iox.set_log_level(iox.LogLevel.Error)
+        cfg = iox.config.default()
+        cfg.global_cfg.prefix = iox.FileName.new(f"npd_{run_id}_")
+        cfg.global_cfg.root_path = iox.Path.new(f"{runs_root.rstrip('/')}/{run_id}/")
+        self._node = (
+            iox.NodeBuilder.new()
+            .name(iox.NodeName.new(node_name))
+            .config(cfg)
+            .signal_handling_mode(iox.SignalHandlingMode.Disabled)
+            .create(iox.ServiceType.Ipc)
+        )
+        deadline = time.monotonic() + startup_timeout_s
+
+        def name(s):
+            return iox.ServiceName.new(f"npd/{run_id}/{s}")
+
+        def pubsub(s, t):
+            return self._open(
+                lambda: self._node.service_builder(name(s)).publish_subscribe(t).open(),
+                s,
+                deadline,
+            )
+
+        def event(s):
+            return self._open(
+                lambda: self._node.service_builder(name(s)).event().open(), s, deadline
+            )
+
+        # Listener before the subscriber: no wake-up can be lost between them.
+        self._listener = event("state_ready").listener_builder().create()
+        self._notifier = event("torque_ready").notifier_builder().create()
+        self._sub = pubsub("state", JointState).subscriber_builder().buffer_size(8).create()
+        # In real time a full queue must never stall the controller; in
+        # lockstep every torque must reach the recorder.
+        strategy = (
+            iox.BackpressureStrategy.RetryUntilDelivered
+            if mode == "lockstep"
+            else iox.BackpressureStrategy.DiscardData
+        )
+        self._pub = (
+            pubsub("torque", Torque).publisher_builder().backpressure_strategy(strategy).create()
+        )
+
+    @staticmethod
+    def from_env(node_name="controller"):
+        """The loop of the run that `npd run` started this program for."""
+        env = os.environ
+        if "NPD_RUN_ID" not in env:
+            raise LoopError(
+                "NPD_RUN_ID is not set: start this controller with "
+                "`npd run CONFIG --controller-cmd \"...\"`"
+            )
+        version = int(env.get("NPD_PROTOCOL_VERSION", PROTOCOL_VERSION))
+        if version != PROTOCOL_VERSION:
+            raise LoopError(f"npd speaks protocol {version}; npd_rt speaks {PROTOCOL_VERSION}")
+        config = {}
+        if env.get("NPD_CONFIG"):
+            with open(env["NPD_CONFIG"], "rb") as f:
+                config = tomllib.load(f)
+        runtime = config.get("runtime", {})
+        return Loop(
+            env["NPD_RUN_ID"],
+            runs_root=env.get("NPD_RUNS_ROOT", "/tmp/npd-rt"),
+            config=config,
+            mode=env.get("NPD_MODE", "realtime"),
+            startup_timeout_s=runtime.get("startup_timeout_ms", 10000) / 1000.0,
+            liveness_timeout_s=runtime.get("liveness_timeout_ms", 1000) / 1000.0,
+            node_name=node_name,
+        )
+
+    def _open(self, open_fn, what, deadline):
+        # The plant and the recorder create the services; wait for them.
+        while True:
+            try:
+                return open_fn()
+            except Exception as e:  # iceoryx2 raises its own error types
+                if self._stop or time.monotonic() > deadline:
+                    raise LoopError(f"service npd/{self.run_id}/{what} did not appear: {e}")
+                time.sleep(0.005)
+
+    def _on_signal(self, signum, frame):
+        self._stop = True
+
+    def _take_newest(self):
+        newest = None
+        while True:
+            sample = self._sub.receive()
+            if sample is None:
+                break
+            if newest is not None:
+                self.skipped += 1
+            # Copy out of shared memory, then release the sample.
+            newest = JointState.from_buffer_copy(sample.payload().contents)
+            sample.delete()
+        return newest
+
+    def states(self):
+        """Yields each state to answer (the newest one queued); blocks on
+        `state_ready` in between. Answer each with `send` before the next."""
+        first = True
+        while not self._stop:
+            timeout = self.startup_timeout_s if first else self.liveness_timeout_s
+            deadline = time.monotonic() + timeout
+            state = self._take_newest()
+            while state is None and not self._stop:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.ended_by = "plant_silent"
+                    return
+                # Wake at least every 50 ms to look at the signal flag.
+                self._listener.timed_wait(iox.Duration.from_millis(int(min(left, 0.05) * 1000) + 1))
+                state = self._take_newest()
+            if state is None:
+                break
+            first = False
+            self._received_ns = time.monotonic_ns()
+            self._state = state
+            yield state
+            if state.flags & STATE_LAST:
+                self.ended_by = "last_step"
+                return
+        self.ended_by = "signal"
+
+    def send(self, tau_cmd, kp=(0.0, 0.0), kd=(0.0, 0.0), e=(0.0, 0.0)):
+        """Publishes the answer to the state last yielded and wakes the plant."""
+        s = self._state
+        if s is None:
+            raise LoopError("send() before any state was received")
+        now = time.monotonic_ns()
+        t = Torque(
+            seq=s.seq,
+            state_received_mono_ns=self._received_ns,
+            publish_mono_ns=now,
+            compute_ns=now - self._received_ns,
+            skipped_states=self.skipped,
+        )
+        t.tau_cmd[0], t.tau_cmd[1] = tau_cmd
+        t.kp[0], t.kp[1] = kp
+        t.kd[0], t.kd[1] = kd
+        t.e[0], t.e[1] = e
+        self._pub.send_copy(t)
+        self._notifier.notify()
+        self.answered += 1
+
+    def close(self):
+        """Releases the ports and the node (their shared memory)."""
+        for port in ("_pub", "_sub", "_notifier", "_listener"):
+            p = getattr(self, port, None)
+            if p is not None:
+                p.delete()
+                setattr(self, port, None)
+        # The node goes with its last reference.
+        self._node = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
