@@ -8,99 +8,14 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::mem::{offset_of, size_of};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use common::wire::{Layout, real_layouts};
 use iceoryx2::prelude::*;
 use npd_ipc::RunId;
 use npd_ipc::services::{self, ServiceNames};
-use npd_ipc::wire::{Event, JointState, PROTOCOL_VERSION, STATE_LAST, StepReport, Torque};
-
-/// (field, offset, size) of every field, in declaration order.
-type Layout = Vec<(&'static str, usize, usize)>;
-
-macro_rules! layout {
-    ($t:ty { $($f:ident),* $(,)? }) => {{
-        let v: $t = Default::default();
-        vec![$((stringify!($f), offset_of!($t, $f), std::mem::size_of_val(&v.$f))),*]
-    }};
-}
-
-fn real_layouts() -> BTreeMap<&'static str, (usize, Layout)> {
-    // SAFETY: type_name only returns the name given in #[type_name].
-    let name = |f: unsafe fn() -> &'static str| unsafe { f() };
-    BTreeMap::from([
-        (
-            name(<JointState as ZeroCopySend>::type_name),
-            (
-                size_of::<JointState>(),
-                layout!(JointState {
-                    seq,
-                    t,
-                    q,
-                    dq,
-                    publish_mono_ns,
-                    publish_wall_ns,
-                    flags,
-                    _pad
-                }),
-            ),
-        ),
-        (
-            name(<Torque as ZeroCopySend>::type_name),
-            (
-                size_of::<Torque>(),
-                layout!(Torque {
-                    seq,
-                    tau_cmd,
-                    kp,
-                    kd,
-                    e,
-                    state_received_mono_ns,
-                    publish_mono_ns,
-                    compute_ns,
-                    skipped_states
-                }),
-            ),
-        ),
-        (
-            name(<StepReport as ZeroCopySend>::type_name),
-            (
-                size_of::<StepReport>(),
-                layout!(StepReport {
-                    seq,
-                    tau_cmd,
-                    tau,
-                    command_seq,
-                    wake_late_ns,
-                    round_trip_ns,
-                    physics_ns,
-                    compute_ns,
-                    state_latency_ns,
-                    misses_total,
-                    step_wall_ns,
-                    flags,
-                    _pad
-                }),
-            ),
-        ),
-        (
-            name(<Event as ZeroCopySend>::type_name),
-            (
-                size_of::<Event>(),
-                layout!(Event {
-                    kind,
-                    source,
-                    seq,
-                    wall_ns,
-                    a,
-                    b
-                }),
-            ),
-        ),
-    ])
-}
+use npd_ipc::wire::{JointState, PROTOCOL_VERSION, STATE_LAST, Torque};
 
 fn protocol_md() -> String {
     std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/protocol.md")).unwrap()

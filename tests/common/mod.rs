@@ -5,6 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+pub mod wire;
+
 /// The `npd` binary under test.
 pub fn npd() -> Command {
     Command::new(env!("CARGO_BIN_EXE_npd"))
@@ -189,4 +191,58 @@ pub fn finish_run(child: std::process::Child) -> (i32, serde_json::Value, String
         v,
         String::from_utf8_lossy(&o.stderr).into_owned(),
     )
+}
+
+/// Pids of live processes started for run `run_id` by `npd run
+/// --controller-cmd` (external controllers have the id in their environment,
+/// not on their command line).
+pub fn processes_with_run_env(run_id: &str) -> Vec<u32> {
+    let needle = format!("NPD_RUN_ID={run_id}");
+    let me = std::process::id();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
+        .filter(|&pid| pid != me)
+        .filter(|pid| {
+            let env = std::fs::read(format!("/proc/{pid}/environ")).unwrap_or_default();
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            let zombie = stat
+                .rsplit(')')
+                .next()
+                .is_some_and(|s| s.trim_start().starts_with('Z'));
+            !zombie && env.split(|b| *b == 0).any(|v| v == needle.as_bytes())
+        })
+        .collect()
+}
+
+/// The repository's Python environment (python/setup-venv.sh makes it under
+/// target/ on first use, with python/requirements.txt): its `bin` directory.
+pub fn python_venv_bin() -> PathBuf {
+    static BIN: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BIN.get_or_init(|| {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let o = Command::new("bash")
+            .arg(root.join("python/setup-venv.sh"))
+            .output()
+            .expect("bash runs");
+        assert!(
+            o.status.success(),
+            "python/setup-venv.sh failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let python = PathBuf::from(String::from_utf8(o.stdout).unwrap().trim());
+        python.parent().unwrap().to_owned()
+    })
+    .clone()
+}
+
+/// PATH with the Python environment first, so `python3` in a
+/// `--controller-cmd` finds iceoryx2.
+pub fn path_with_venv() -> std::ffi::OsString {
+    let mut dirs = vec![python_venv_bin()];
+    dirs.extend(std::env::split_paths(
+        &std::env::var_os("PATH").unwrap_or_default(),
+    ));
+    std::env::join_paths(dirs).unwrap()
 }

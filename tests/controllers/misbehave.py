@@ -1,0 +1,38 @@
+#!/usr/bin/env python3
+"""A controller for the fault tests of tests/external_controller.rs.
+
+    misbehave.py MODE [N]
+
+prints its NPD_* environment as one JSON line, then holds the arm against
+gravity (tau = G(q)) and, from state N on, misbehaves: `die` exits 7,
+`nan` sends NaN torques, `hang` stops answering but stays alive, `well`
+never misbehaves.
+"""
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "python"))
+
+from npd_rt import Loop, gravity  # noqa: E402
+
+mode = sys.argv[1]
+n = int(sys.argv[2]) if len(sys.argv) > 2 else 0
+print("env " + json.dumps({k: v for k, v in os.environ.items() if k.startswith("NPD_")}), flush=True)
+with Loop.from_env() as loop:
+    robot = loop.config["robot"]
+    for s in loop.states():
+        if s.seq >= n and mode == "die":
+            print(f"dying at state {s.seq}", flush=True)
+            sys.exit(7)
+        if s.seq >= n and mode == "hang":
+            print(f"hanging at state {s.seq}", flush=True)
+            time.sleep(3600)
+        tau = gravity(s.q, robot["masses_kg"], robot["lengths_m"], robot["gravity_mps2"])
+        if s.seq >= n and mode == "nan":
+            tau = (float("nan"), tau[1])
+        loop.send(tau)
+print(f"answered {loop.answered}, ended by {loop.ended_by}", flush=True)

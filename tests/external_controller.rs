@@ -1,0 +1,416 @@
+//! A controller of the user's in the loop: `npd run --controller-cmd` and
+//! `[controller] kind = "external"`, with the Python package python/npd_rt.
+//! The Python environment comes from python/setup-venv.sh (made under
+//! target/ on first use), so a fresh clone needs nothing by hand.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::*;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `npd ARGS` with the Python environment's `python3` first on PATH.
+fn npd_py() -> Command {
+    let mut c = npd();
+    c.env("PATH", path_with_venv()).current_dir(root());
+    c
+}
+
+/// `npd run CONFIG --run-id ID --out DIR --json EXTRA…` → (code, summary, stderr).
+fn run_external(
+    config: &Path,
+    run_id: &str,
+    out: &Path,
+    extra: &[&str],
+) -> (i32, serde_json::Value, String) {
+    let o = npd_py()
+        .args([
+            "run",
+            config.to_str().unwrap(),
+            "--run-id",
+            run_id,
+            "--json",
+            "--out",
+        ])
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap();
+    let v = serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null);
+    (o.status.code().unwrap_or(-1), v, stderr(&o))
+}
+
+/// Nothing of the run is left: files, npd processes, the external controller.
+fn assert_nothing_left(run_id: &str) {
+    assert_run_left_nothing(run_id);
+    assert!(
+        processes_with_run_env(run_id).is_empty(),
+        "the external controller of {run_id} is still running"
+    );
+}
+
+fn misbehave(mode: &str, n: u64) -> String {
+    format!(
+        "python3 {} {mode} {n}",
+        root().join("tests/controllers/misbehave.py").display()
+    )
+}
+
+#[test]
+fn python_wire_types_have_the_rust_layouts() {
+    let python = python_venv_bin().join("python3");
+    let o = Command::new(python)
+        .args(["-m", "npd_rt.wire"])
+        .current_dir(root().join("python"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let py: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let real = common::wire::real_layouts();
+    assert_eq!(py.as_object().unwrap().len(), real.len(), "{py}");
+    for (name, (size, fields)) in &real {
+        let p = &py[*name];
+        assert_eq!(p[0].as_u64(), Some(*size as u64), "size of {name}: {p}");
+        let pf: Vec<(String, u64, u64)> = p[1]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| {
+                (
+                    f[0].as_str().unwrap().to_owned(),
+                    f[1].as_u64().unwrap(),
+                    f[2].as_u64().unwrap(),
+                )
+            })
+            .collect();
+        let rf: Vec<(String, u64, u64)> = fields
+            .iter()
+            .map(|(n, o, s)| (n.to_string(), *o as u64, *s as u64))
+            .collect();
+        assert_eq!(pf, rf, "fields of {name} in python/npd_rt/wire.py");
+    }
+}
+
+#[test]
+fn python_pd_in_lockstep_reproduces_npd_sim_and_the_log_knows_it_was_external() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let run_id = format!("extls{}", std::process::id());
+    let cfg_path = config("paper-pd.toml");
+    let (code, v, err) = run_external(
+        &cfg_path,
+        &run_id,
+        &out,
+        &[
+            "--mode",
+            "lockstep",
+            "--controller-cmd",
+            "python3 python/examples/pd_gravity.py",
+        ],
+    );
+    assert_eq!(code, 0, "{err}\n{v}");
+    assert_eq!(v["process_status"][1], 0, "controller's exit status: {v}");
+    assert_eq!(
+        v["controller_command"],
+        serde_json::json!(["python3", "python/examples/pd_gravity.py"])
+    );
+    assert!(err.contains("[controller] pd_gravity: run "), "{err}");
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(log.contains("answered 2000 states"), "{log}");
+    assert_nothing_left(&run_id);
+
+    // Independent reference: the in-process simulation of the same config
+    // with the Rust PD law.
+    let (rlog, traj, cfg) = recorded(&out);
+    let sim = npd_rt::sim::simulate(&cfg).unwrap();
+    assert_eq!(traj.steps.len(), 2000);
+    assert_eq!(sim.steps.len(), 2000);
+    let mut worst = 0.0_f64;
+    for (a, b) in traj.steps.iter().zip(&sim.steps) {
+        assert_eq!(a.k, b.k);
+        for j in 0..2 {
+            let d = (a.q[j] - b.q[j]).abs().max((a.dq[j] - b.dq[j]).abs());
+            assert!(d <= 1e-9, "step {} joint {j}: |Δ| = {d:e}", a.k);
+            worst = worst.max(d);
+        }
+    }
+    // The arm did move to the target, so agreement is not trivial.
+    let last = traj.steps.last().unwrap();
+    assert!((last.q[0] - 1.0).abs() < 0.05 && (last.q[1] - 1.5).abs() < 0.05);
+    eprintln!("largest |Δq|, |Δq̇| against npd sim: {worst:e}");
+    assert_eq!(
+        rlog.metadata["controller_command"],
+        "python3 python/examples/pd_gravity.py"
+    );
+
+    // --verify cannot re-run a program of the user's, and says so.
+    let mcap = out.join("run.mcap");
+    let o = run(&["replay", mcap.to_str().unwrap(), "--verify"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(
+            "external program (python3 python/examples/pd_gravity.py); npd cannot re-run it"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    // --resim still checks the plant against the recorded commands.
+    let o = run(&["replay", mcap.to_str().unwrap(), "--resim", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["plant_reproduces_log"], true);
+    assert!(
+        r["closed_loop_not_compared"]
+            .as_str()
+            .unwrap()
+            .contains("external program")
+    );
+}
+
+#[test]
+fn python_realtime_run_at_1_khz_records_every_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extrt{}", std::process::id());
+    let (code, v, err) = run_external(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &[
+            "--mode",
+            "realtime",
+            "--controller-cmd",
+            "python3 python/examples/pd_gravity.py",
+        ],
+    );
+    // A stall of the VM may cost deadline misses (even a watchdog trip,
+    // exit 3); it must not cost a step of the log.
+    assert!(code == 0 || code == 3, "exit {code}: {err}\n{v}");
+    assert_eq!(v["steps_run"], 2000, "{v}");
+    assert_eq!(v["recorded_steps"], 2000, "{v}");
+    assert_eq!(v["recording_complete"], true, "{v}");
+    assert_eq!(v["process_status"][1], 0, "{v}");
+    // Every step was answered in time or counted as a miss: nothing else.
+    let rtt = v["latency"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|l| l["name"] == "plant_round_trip")
+        .unwrap_or_else(|| panic!("no round trip histogram: {v}"));
+    let answered = rtt["count"].as_u64().unwrap();
+    let misses = v["deadline_misses"].as_u64().unwrap();
+    assert!(answered > 0, "{v}");
+    assert_eq!(answered + misses, 2000, "{v}");
+    assert_nothing_left(&run_id);
+}
+
+#[test]
+fn a_program_that_cannot_start_is_one_line_and_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    for (n, cmd, says) in [
+        (
+            0,
+            "no-such-controller-npd --fast",
+            "\"no-such-controller-npd\" not found on PATH",
+        ),
+        (1, "./python", "./python is not an executable file"),
+        (
+            2,
+            "./nowhere/ctl",
+            "./nowhere/ctl: No such file or directory",
+        ),
+        (3, "python3 'unclosed", "unclosed quote"),
+    ] {
+        let run_id = format!("extbad{n}x{}", std::process::id());
+        let (code, _, err) = run_external(
+            &config("paper-pd.toml"),
+            &run_id,
+            dir.path(),
+            &["--controller-cmd", cmd],
+        );
+        assert_eq!(code, 2, "{cmd}: {err}");
+        assert!(err.contains(says), "{cmd}: {err:?}");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{cmd}: one line: {err:?}"
+        );
+        assert!(!dir.path().join("run.mcap").exists(), "{cmd}: nothing ran");
+        assert_nothing_left(&run_id);
+    }
+    // The same from the config.
+    let text = paper_pd_with_controller("kind = \"external\"\ncommand = []\n");
+    let cfg = write_config(dir.path(), "empty.toml", &text);
+    let (code, _, err) = run_external(&cfg, "extbadcfg", dir.path(), &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("controller.command: must name a program"),
+        "{err}"
+    );
+    // Commands that run a built-in law in-process refuse an external one.
+    let cfg = write_config(
+        dir.path(),
+        "ext.toml",
+        &paper_pd_with_controller("kind = \"external\"\ncommand = [\"python3\", \"x.py\"]\n"),
+    );
+    let o = run(&["sim", cfg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("which npd sim cannot run"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// paper-pd.toml with its `[controller]` table replaced by `body`.
+fn paper_pd_with_controller(body: &str) -> String {
+    let text = std::fs::read_to_string(config("paper-pd.toml")).unwrap();
+    let start = text.find("[controller]").unwrap();
+    let end = text.find("[loop]").unwrap();
+    format!("{}[controller]\n{body}\n{}", &text[..start], &text[end..])
+}
+
+#[test]
+fn kind_external_runs_its_command_with_the_runs_coordinates() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extenv{}", std::process::id());
+    let script = root().join("tests/controllers/misbehave.py");
+    write_config(
+        dir.path(),
+        "ext.toml",
+        &paper_pd_with_controller(&format!(
+            "kind = \"external\"\ncommand = [\"python3\", \"{}\", \"well\"]\n",
+            script.display()
+        )),
+    );
+    // Relative config and output paths: the program gets absolute ones.
+    let o = npd_py()
+        .current_dir(dir.path())
+        .args([
+            "run", "ext.toml", "--run-id", &run_id, "--out", "out", "--json",
+        ])
+        .args(["--mode", "lockstep", "--duration", "0.2", "--rate", "500"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let log = std::fs::read_to_string(dir.path().join("out/controller.log")).unwrap();
+    let env_line = log.lines().find_map(|l| l.strip_prefix("env ")).unwrap();
+    let env: serde_json::Value = serde_json::from_str(env_line).unwrap();
+    let here = std::fs::canonicalize(dir.path()).unwrap();
+    assert_eq!(env["NPD_RUN_ID"], run_id.as_str());
+    assert_eq!(env["NPD_CONFIG"], here.join("ext.toml").to_str().unwrap());
+    assert_eq!(
+        PathBuf::from(env["NPD_OUT"].as_str().unwrap()),
+        std::path::absolute(dir.path().join("out")).unwrap()
+    );
+    assert_eq!(env["NPD_MODE"], "lockstep");
+    assert_eq!(env["NPD_RATE_HZ"], "500");
+    assert_eq!(env["NPD_RUNS_ROOT"], "/tmp/npd-rt");
+    assert_eq!(env["NPD_PROTOCOL_VERSION"], "1");
+    assert!(log.contains("answered 100, ended by last_step"), "{log}");
+    assert!(
+        stderr(&o).contains("[controller] answered 100"),
+        "{}",
+        stderr(&o)
+    );
+    assert_nothing_left(&run_id);
+}
+
+#[test]
+fn an_external_controller_that_dies_is_a_controller_fault() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extdie{}", std::process::id());
+    let (code, v, err) = run_external(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &[
+            "--duration",
+            "0.5",
+            "--controller-cmd",
+            &misbehave("die", 100),
+        ],
+    );
+    assert_eq!(code, 3, "{err}\n{v}");
+    assert_eq!(v["process_status"][1], 7, "{v}");
+    assert!(
+        !v["controller_lost_at"].as_array().unwrap().is_empty(),
+        "{v}"
+    );
+    assert_eq!(v["recorded_steps"], 500, "{v}");
+    let faults = v["faults"].to_string();
+    assert!(
+        faults.contains("the external controller failed with status 7"),
+        "{faults}"
+    );
+    assert_nothing_left(&run_id);
+}
+
+#[test]
+fn an_external_controller_that_sends_nan_gets_its_torques_rejected() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extnan{}", std::process::id());
+    let (code, v, err) = run_external(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &[
+            "--mode",
+            "lockstep",
+            "--duration",
+            "0.3",
+            "--controller-cmd",
+            &misbehave("nan", 100),
+        ],
+    );
+    assert_eq!(code, 3, "{err}\n{v}");
+    assert_eq!(v["torques_rejected"], 200, "{v}");
+    assert_eq!(v["safe_action_steps"], 200, "{v}");
+    assert_eq!(v["process_status"][1], 0, "{v}");
+    assert_nothing_left(&run_id);
+}
+
+#[test]
+fn an_external_controller_that_hangs_is_lost_then_killed() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("exthang{}", std::process::id());
+    let (code, v, err) = run_external(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &[
+            "--duration",
+            "0.5",
+            "--controller-cmd",
+            &misbehave("hang", 100),
+        ],
+    );
+    assert_eq!(code, 3, "{err}\n{v}");
+    assert!(
+        !v["controller_lost_at"].as_array().unwrap().is_empty(),
+        "{v}"
+    );
+    assert_eq!(v["recorded_steps"], 500, "{v}");
+    // It never exits by itself: npd run kills it after the run.
+    assert!(v["process_status"][1].is_null(), "killed by a signal: {v}");
+    assert_nothing_left(&run_id);
+}
+
+#[test]
+fn an_external_controller_that_never_connects_stops_the_plant_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extnever{}", std::process::id());
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "startup_timeout_ms = 3000");
+    let (code, _, err) = run_external(&cfg, &run_id, dir.path(), &["--controller-cmd", "sleep 30"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("plant: error: within 3000 ms of start")
+            && err.contains("had 0 torque publisher(s) (the controller's; 1 needed)"),
+        "{err}"
+    );
+    assert_nothing_left(&run_id);
+}
