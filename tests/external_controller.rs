@@ -414,3 +414,85 @@ fn an_external_controller_that_never_connects_stops_the_plant_with_one_line() {
     );
     assert_nothing_left(&run_id);
 }
+
+/// Builds examples/pid_gravity.rs (a no-op when it is up to date).
+fn pid_example() -> PathBuf {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let o = Command::new(cargo)
+        .args(["build", "--offline", "--example", "pid_gravity"])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Examples sit beside the test binaries' deps/ directory.
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().unwrap().parent().unwrap();
+    dir.join("examples/pid_gravity")
+}
+
+#[test]
+fn rust_pid_example_in_lockstep_matches_an_independent_simulation() {
+    let exe = pid_example();
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extpid{}", std::process::id());
+    let (code, v, err) = run_external(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &[
+            "--mode",
+            "lockstep",
+            "--controller-cmd",
+            exe.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{err}\n{v}");
+    assert_nothing_left(&run_id);
+    // The generic controller process wrote its summary and histograms.
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("controller-summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["law"], "pid_gravity");
+    assert_eq!(summary["answered"], 2000);
+    assert_eq!(summary["ended_by"], "last_step");
+    assert!(dir.path().join("latency/controller_compute.hlog").exists());
+
+    // Reference: the plant stepped in-process under a PID written here
+    // from its definition (K_i = [300, 60], integral separation at 0.05 rad).
+    let (_, traj, cfg) = recorded(dir.path());
+    let mut plant = npd_plant::Plant::from_config(&cfg);
+    let arm = npd_common::Arm::new(&cfg.controller.gravity_model);
+    let (kp, kd, ki) = ([460.0, 115.0], [160.0, 28.0], [300.0, 60.0]);
+    let target = [1.0, 1.5];
+    let mut integral = [0.0_f64; 2];
+    assert_eq!(traj.steps.len(), 2000);
+    let mut integrated = 0;
+    for s in &traj.steps {
+        let (q, dq) = (plant.q(), plant.dq());
+        for j in 0..2 {
+            assert!((s.q[j] - q[j]).abs() <= 1e-9, "q{j} at step {}", s.k);
+            assert!((s.dq[j] - dq[j]).abs() <= 1e-9, "dq{j} at step {}", s.k);
+        }
+        let g = arm.gravity(&q);
+        let mut tau = nalgebra::Vector2::zeros();
+        for j in 0..2 {
+            let e = target[j] - q[j];
+            if e.abs() < 0.05 {
+                integral[j] += e * 0.001;
+                integrated += 1;
+            }
+            tau[j] = kp[j] * e + ki[j] * integral[j] - kd[j] * dq[j] + g[j];
+            assert!(
+                (s.tau_cmd[j] - tau[j]).abs() <= 1e-6,
+                "tau{j} at step {}",
+                s.k
+            );
+        }
+        plant.step(&tau);
+    }
+    // The integral term did act (the comparison would not see it otherwise).
+    assert!(
+        integrated > 1000 && integral[0].abs() > 1e-5,
+        "{integral:?}"
+    );
+}

@@ -1,4 +1,5 @@
-//! NPD and PD control laws with gravity compensation.
+//! NPD and PD control laws with gravity compensation, the [`control::ControlLaw`]
+//! trait for a law of your own, and the controller process around either.
 //!
 //! Pure functions and a small [`Controller`] struct: no IPC, no clock, no
 //! I/O, no allocation. The controller process feeds it each received state;
@@ -7,6 +8,7 @@
 //! the controller process over iceoryx2.
 #![warn(missing_docs)]
 
+pub mod control;
 pub mod laws;
 pub mod process;
 

@@ -1,7 +1,8 @@
 //! The controller process: waits for each state (event-driven or spinning,
-//! per the config), computes NPD or PD with [`crate::Controller::compute`],
-//! and publishes the torque with the seq of the state it answers. After
-//! start-up nothing in [`ControllerLoop::serve`] allocates.
+//! per the config), computes its [`ControlLaw`] (npd's NPD or PD, or a
+//! user's law, see [`crate::control`]), and publishes the torque with the
+//! seq of the state it answers. After start-up nothing in
+//! [`ControllerLoop::serve`] allocates (if the law does not).
 
 use std::cell::Cell;
 use std::path::Path;
@@ -26,6 +27,7 @@ use npd_ipc::wire::*;
 use serde::{Deserialize, Serialize};
 
 use crate::Controller;
+use crate::control::ControlLaw;
 
 /// What the controller writes to `DIR/controller-summary.json` at exit.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -36,7 +38,7 @@ pub struct ControllerSummary {
     pub skipped: u64,
     /// Why it stopped: `last_step`, `plant_stopped`, `plant_silent`, `signal`.
     pub ended_by: String,
-    /// `npd` or `pd`.
+    /// `npd`, `pd`, or the name of a user's law.
     pub law: String,
     /// SCHED_FIFO granted.
     pub fifo: bool,
@@ -55,8 +57,8 @@ pub struct ControllerSummary {
 }
 
 /// The controller's ports, built once before the loop.
-pub struct ControllerLoop {
-    controller: Controller,
+pub struct ControllerLoop<L: ControlLaw = Controller> {
+    law: L,
     cfg: Config,
     torque_pub: Publisher<ipc::Service, Torque, ()>,
     state_sub: Subscriber<ipc::Service, JointState, ()>,
@@ -85,10 +87,23 @@ pub enum Served {
     Stopped,
 }
 
-impl ControllerLoop {
-    /// Opens every port of run `run` on `node`. Fails when another process
-    /// already publishes torques for this run.
+impl ControllerLoop<Controller> {
+    /// The built-in law of `cfg` on every port of run `run` on `node`.
+    /// Fails when another process already publishes torques for this run.
     pub fn new(node: &Node<ipc::Service>, run: &RunId, cfg: &Config) -> Result<ControllerLoop> {
+        ControllerLoop::with_law(node, run, cfg, Controller::from_config(cfg)?)
+    }
+}
+
+impl<L: ControlLaw> ControllerLoop<L> {
+    /// `law` on every port of run `run` on `node`. Fails when another
+    /// process already publishes torques for this run.
+    pub fn with_law(
+        node: &Node<ipc::Service>,
+        run: &RunId,
+        cfg: &Config,
+        law: L,
+    ) -> Result<ControllerLoop<L>> {
         let s = LoopServices::open(node, run)?;
         // Wake-ups first: the plant starts once it counts the torque
         // publisher and the state subscriber (docs/protocol.md).
@@ -112,8 +127,9 @@ impl ControllerLoop {
         })?;
         let state_sub = services::subscriber(&s.state, LOOP_QUEUE)?;
         let events_sub = services::subscriber(&s.events, 256)?;
+        let name = law.name().to_owned();
         Ok(ControllerLoop {
-            controller: Controller::from_config(cfg)?,
+            law,
             cfg: *cfg,
             torque_pub,
             state_sub,
@@ -124,7 +140,7 @@ impl ControllerLoop {
             state_latency: Latency::new("controller_state_latency"),
             compute: Latency::new("controller_compute"),
             summary: ControllerSummary {
-                law: cfg.controller.law.kind().into(),
+                law: name,
                 ..ControllerSummary::default()
             },
         })
@@ -165,8 +181,8 @@ impl ControllerLoop {
             .record(received.saturating_sub(state.publish_mono_ns));
         let c0 = mono_ns();
         let out = self
-            .controller
-            .compute(&Vector2::from(state.q), &Vector2::from(state.dq));
+            .law
+            .compute(state.t, &Vector2::from(state.q), &Vector2::from(state.dq));
         let compute_ns = mono_ns().saturating_sub(c0);
         self.compute.record(compute_ns);
         let mut tau_cmd: [f64; JOINTS] = out.tau_cmd.into();
@@ -201,21 +217,33 @@ impl ControllerLoop {
     }
 }
 
-/// Runs the controller process until the run ends or the plant goes silent.
+/// Runs the controller process with the config's built-in law until the run
+/// ends or the plant goes silent.
 pub fn run(args: &ProcessArgs) -> Result<ControllerSummary> {
+    run_with(args, |cfg| Ok(Controller::from_config(cfg)?))
+}
+
+/// Runs the controller process with the law `make` builds from the run's
+/// config, until the run ends or the plant goes silent.
+pub fn run_with<L: ControlLaw>(
+    args: &ProcessArgs,
+    make: impl FnOnce(&Config) -> Result<L>,
+) -> Result<ControllerSummary> {
     npd_ipc::run_process(args, |cfg, run, stop_signal| {
-        run_loop(args, cfg, run, stop_signal)
+        let law = make(&cfg)?;
+        run_loop(args, cfg, run, stop_signal, law)
     })
 }
 
-fn run_loop(
+fn run_loop<L: ControlLaw>(
     args: &ProcessArgs,
     cfg: Config,
     run: &RunId,
     stop_signal: &StopSignal,
+    law: L,
 ) -> Result<ControllerSummary> {
     let node = services::create_node(run, "controller")?;
-    let mut lp = ControllerLoop::new(&node, run, &cfg)?;
+    let mut lp = ControllerLoop::with_law(&node, run, &cfg, law)?;
     if cfg.runtime.mode == Mode::Realtime {
         let grant = rt::setup_realtime(&RealtimeRequest {
             fifo_priority: cfg.runtime.fifo_priority,
@@ -273,7 +301,11 @@ fn run_loop(
     Ok(lp.summary)
 }
 
-fn write_outputs(dir: &Path, lp: &ControllerLoop, started: SystemTime) -> Result<()> {
+fn write_outputs<L: ControlLaw>(
+    dir: &Path,
+    lp: &ControllerLoop<L>,
+    started: SystemTime,
+) -> Result<()> {
     let lat = dir.join("latency");
     let length = started.elapsed().unwrap_or_default();
     for h in [&lp.state_latency, &lp.compute] {
