@@ -12,7 +12,7 @@ use npd_common::Config;
 use npd_ipc::services::{self, LoopServices, RunId};
 use npd_ipc::wire::JointState;
 use npd_plant::Plant;
-use npd_recorder::log::{McapLog, StateRecord, TimingRecord, TorqueRecord};
+use npd_recorder::log::{McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
 
 fn config() -> Config {
     Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper-npd.toml")).unwrap()
@@ -69,7 +69,7 @@ fn ipc(c: &mut Criterion) {
 
 fn mcap_write(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
-    let mut log = McapLog::create(&dir.path().join("bench.mcap")).unwrap();
+    let mut log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
     let mut g = c.benchmark_group("mcap");
     g.throughput(Throughput::Elements(1));
     g.bench_function("write_one_step_3_messages", |b| {
@@ -91,6 +91,7 @@ fn mcap_write(c: &mut Criterion) {
                 t,
                 &TorqueRecord {
                     seq,
+                    t: seq as f64 * 1e-3,
                     tau_cmd: [123.456, -7.89],
                     tau: [123.456, -7.89],
                     kp: Some([90.5, 20.25]),
@@ -104,6 +105,7 @@ fn mcap_write(c: &mut Criterion) {
                 t,
                 &TimingRecord {
                     seq,
+                    t: seq as f64 * 1e-3,
                     wake_late_ns: 54_000,
                     round_trip_ns: 120_000,
                     compute_ns: 700,

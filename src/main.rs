@@ -32,6 +32,8 @@ enum Command {
     Info(commands::info::InfoArgs),
     /// Step metrics and plots from one or more logs (several overlay).
     Report(commands::report::ReportArgs),
+    /// Rebuild a finished, indexed log from one whose recorder died.
+    Recover(commands::recover::RecoverArgs),
     /// Republish a log over iceoryx2, or verify it by re-running controller or closed loop.
     Replay(commands::replay::ReplayArgs),
     /// Tune NPD or PD gains under the paper's constraints; compare both fairly; test robustness.
@@ -64,6 +66,10 @@ fn main() -> ExitCode {
             Err(e) => Err(e),
         },
         Command::Info(a) => commands::info::run(a),
+        Command::Recover(a) => match commands::recover::run(a) {
+            Ok(code) => return ExitCode::from(code),
+            Err(e) => Err(e),
+        },
         Command::Bench(a) => commands::bench::run(a),
         Command::Tune(a) => commands::tune::run(a),
         Command::BenchPong(a) => commands::bench::pong(a),

@@ -2,8 +2,11 @@
 //!
 //! [`log`] owns the log format (topics, JSON records and schemas, writer and
 //! reader); [`process`] is the recorder process that subscribes to the loop
-//! and writes the log.
+//! and writes the log; [`recover`] rebuilds a finished log from one whose
+//! recorder died.
 #![warn(missing_docs)]
 
 pub mod log;
 pub mod process;
+pub mod recover;
+mod scan;

@@ -32,6 +32,8 @@ pub const TOPIC_TIMING: &str = "/timing";
 pub const TOPIC_EVENTS: &str = "/events";
 /// Name of the metadata record.
 pub const METADATA_NAME: &str = "npd-run";
+/// Name of the metadata record that `npd recover` adds to a log it rebuilt.
+pub const RECOVERY_METADATA_NAME: &str = "npd-recovery";
 
 /// Errors of writing or reading a log, with the file and what went wrong.
 #[derive(Debug, thiserror::Error)]
@@ -49,6 +51,21 @@ pub enum LogError {
     Mcap {
         /// The log.
         path: PathBuf,
+        /// mcap's error.
+        source: mcap::McapError,
+    },
+    /// An unfinished log (no end) is damaged before its torn end: reading
+    /// it as "recovered up to here" would hide the damage.
+    #[error(
+        "{path}: not a readable MCAP log: chunk {chunk}: {source} (an unfinished log, damaged after {steps} steps; `npd recover` keeps its readable chunks)"
+    )]
+    CorruptUnfinished {
+        /// The log.
+        path: PathBuf,
+        /// Number of the damaged chunk, from 1 (0: before the first).
+        chunk: u64,
+        /// `/joint_state` messages read before the damage.
+        steps: usize,
         /// mcap's error.
         source: mcap::McapError,
     },
@@ -87,22 +104,31 @@ pub struct StateRecord {
     pub dq: [f64; JOINTS],
 }
 
-/// `/torque`.
+/// `/torque`. The fields that only a controller message gives are left out
+/// (not `null`) in steps that applied none: viewers take one JSON type per field.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TorqueRecord {
     /// Step k.
     pub seq: u64,
+    /// Simulated time of step k, s.
+    #[serde(default)]
+    pub t: f64,
     /// Command applied in step k, before saturation, N·m.
     pub tau_cmd: [f64; JOINTS],
     /// Torque applied after saturation, N·m.
     pub tau: [f64; JOINTS],
-    /// Proportional gain in force (`null` when no controller message applied).
+    /// Proportional gain in force, k_p(e) of eq. (3) (absent when no
+    /// controller message was applied).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kp: Option<[f64; JOINTS]>,
-    /// Derivative gain in force.
+    /// Derivative gain in force, k_d(e) of eq. (4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kd: Option<[f64; JOINTS]>,
     /// Position error, rad.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub e: Option<[f64; JOINTS]>,
-    /// Seq of the controller message applied (`null`: none yet).
+    /// Seq of the controller message applied (absent: none yet, or the safe action).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub command_seq: Option<u64>,
 }
 
@@ -111,6 +137,9 @@ pub struct TorqueRecord {
 pub struct TimingRecord {
     /// Step k.
     pub seq: u64,
+    /// Simulated time of step k, s.
+    #[serde(default)]
+    pub t: f64,
     /// Plant wake-up lateness, ns.
     pub wake_late_ns: i64,
     /// State → torque round trip seen by the plant, ns.
@@ -135,6 +164,9 @@ pub struct TimingRecord {
 pub struct EventRecord {
     /// Step the event belongs to.
     pub seq: u64,
+    /// Simulated time of that step, s.
+    #[serde(default)]
+    pub t: f64,
     /// Machine-readable kind (`start`, `stop`, `deadline_miss`, …).
     pub kind: String,
     /// `plant`, `controller` or `recorder`.
@@ -143,10 +175,13 @@ pub struct EventRecord {
     pub message: String,
 }
 
-const STATE_SCHEMA: &str = r#"{"title":"npd.JointState","type":"object","properties":{"seq":{"type":"integer","minimum":0},"t":{"type":"number","description":"simulated time [s]"},"q":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint positions [rad]"},"dq":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint velocities [rad/s]"}},"required":["seq","t","q","dq"],"additionalProperties":false}"#;
-const TORQUE_SCHEMA: &str = r#"{"title":"npd.Torque","type":"object","properties":{"seq":{"type":"integer","minimum":0},"tau_cmd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"commanded torque before saturation [N m]"},"tau":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"applied torque [N m]"},"kp":{"type":["array","null"],"items":{"type":"number"}},"kd":{"type":["array","null"],"items":{"type":"number"}},"e":{"type":["array","null"],"items":{"type":"number"},"description":"position error [rad]"},"command_seq":{"type":["integer","null"]}},"required":["seq","tau_cmd","tau","kp","kd","e","command_seq"],"additionalProperties":false}"#;
-const TIMING_SCHEMA: &str = r#"{"title":"npd.Timing","type":"object","properties":{"seq":{"type":"integer","minimum":0},"wake_late_ns":{"type":"integer"},"round_trip_ns":{"type":"integer","minimum":0},"compute_ns":{"type":"integer","minimum":0},"physics_ns":{"type":"integer","minimum":0},"state_latency_ns":{"type":"integer","minimum":0},"deadline_miss":{"type":"boolean"},"torque_rejected":{"type":"boolean"},"safe_action":{"type":"boolean"}},"required":["seq","wake_late_ns","round_trip_ns","compute_ns","physics_ns","state_latency_ns","deadline_miss","torque_rejected","safe_action"],"additionalProperties":false}"#;
-const EVENT_SCHEMA: &str = r#"{"title":"npd.Event","type":"object","properties":{"seq":{"type":"integer","minimum":0},"kind":{"type":"string"},"source":{"type":"string"},"message":{"type":"string"}},"required":["seq","kind","source","message"],"additionalProperties":false}"#;
+// One JSON type per field, no `null`, no `oneOf`, no `$ref`: the JSON-schema
+// parser of Foxglove and Lichtblick accepts nothing else. A field that can be
+// absent is left out of `required`.
+const STATE_SCHEMA: &str = r#"{"title":"npd.JointState","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"q":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint positions [rad]"},"dq":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint velocities [rad/s]"}},"required":["seq","t","q","dq"],"additionalProperties":false}"#;
+const TORQUE_SCHEMA: &str = r#"{"title":"npd.Torque","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"tau_cmd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"commanded torque before saturation [N m]"},"tau":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"applied torque [N m]"},"kp":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"proportional gain in force, eq. (3); absent without a controller message"},"kd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"derivative gain in force, eq. (4)"},"e":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"position error [rad]"},"command_seq":{"type":"integer","minimum":0,"description":"seq of the controller message applied"}},"required":["seq","t","tau_cmd","tau"],"additionalProperties":false}"#;
+const TIMING_SCHEMA: &str = r#"{"title":"npd.Timing","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"wake_late_ns":{"type":"integer"},"round_trip_ns":{"type":"integer","minimum":0},"compute_ns":{"type":"integer","minimum":0},"physics_ns":{"type":"integer","minimum":0},"state_latency_ns":{"type":"integer","minimum":0},"deadline_miss":{"type":"boolean"},"torque_rejected":{"type":"boolean"},"safe_action":{"type":"boolean"}},"required":["seq","t","wake_late_ns","round_trip_ns","compute_ns","physics_ns","state_latency_ns","deadline_miss","torque_rejected","safe_action"],"additionalProperties":false}"#;
+const EVENT_SCHEMA: &str = r#"{"title":"npd.Event","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step the event belongs to"},"t":{"type":"number","description":"simulated time [s]"},"kind":{"type":"string"},"source":{"type":"string"},"message":{"type":"string"}},"required":["seq","t","kind","source","message"],"additionalProperties":false}"#;
 
 /// The JSON schema of each topic, as written into the log.
 pub const SCHEMAS: [(&str, &str, &str); 4] = [
@@ -156,50 +191,98 @@ pub const SCHEMAS: [(&str, &str, &str); 4] = [
     (TOPIC_EVENTS, "npd.Event", EVENT_SCHEMA),
 ];
 
+/// Where a log places its messages in time (the MCAP log time).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Timeline {
+    /// Log time = the wall-clock time of the step (realtime runs: simulated
+    /// and real time advance together).
+    WallClock,
+    /// Log time = the run's start plus the step's simulated time (lockstep
+    /// runs, which step far faster than real time): a viewer plays 2 s of
+    /// motion in 2 s. The wall-clock time stays in the publish time.
+    Simulated,
+}
+
+impl Timeline {
+    /// The timeline of a run mode: simulated time in lockstep.
+    pub fn for_mode(mode: npd_common::config::Mode) -> Timeline {
+        match mode {
+            npd_common::config::Mode::Lockstep => Timeline::Simulated,
+            npd_common::config::Mode::Realtime => Timeline::WallClock,
+        }
+    }
+
+    /// Its name in the metadata (`log_time`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Timeline::WallClock => "wall-clock",
+            Timeline::Simulated => "simulated",
+        }
+    }
+}
+
 /// Writes a run's log. Call [`McapLog::finish`]: dropping the writer would
 /// swallow errors.
+///
+/// Schemas and channels are registered with the first message, so that
+/// every chunk holds messages (a chunk of schemas alone would be indexed
+/// at time 0, and viewers would start the timeline in 1970).
 pub struct McapLog {
     path: PathBuf,
     writer: Writer<BufWriter<File>>,
-    channels: [u16; 4],
+    channels: Option<[u16; 4]>,
+    timeline: Timeline,
+    /// Wall-clock ns of simulated time 0 (set by the first message).
+    origin_ns: Option<u64>,
     sequence: u32,
+    unflushed: bool,
     buf: Vec<u8>,
 }
 
+/// Bytes of uncompressed records after which a chunk is ended (besides the
+/// timed flush of the recorder).
+pub const CHUNK_BYTES: u64 = 256 * 1024;
+
+/// The write options of every log this crate writes (also of recovered ones).
+pub(crate) fn write_options(chunk_bytes: u64) -> WriteOptions {
+    WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .chunk_size(Some(chunk_bytes))
+        // Compress in the recorder's thread; no zstd worker threads.
+        .compression_threads(0)
+        .profile("npd-rt")
+}
+
 impl McapLog {
-    /// Creates `path` (chunked, zstd) with the four topics registered.
-    pub fn create(path: &Path) -> Result<McapLog, LogError> {
-        let io = |source| LogError::Io {
+    /// Creates `path` (chunked, zstd, [`CHUNK_BYTES`] chunks).
+    pub fn create(path: &Path, timeline: Timeline) -> Result<McapLog, LogError> {
+        McapLog::create_with_chunk_size(path, timeline, CHUNK_BYTES)
+    }
+
+    /// [`McapLog::create`] with chunks of `chunk_bytes` (uncompressed).
+    pub fn create_with_chunk_size(
+        path: &Path,
+        timeline: Timeline,
+        chunk_bytes: u64,
+    ) -> Result<McapLog, LogError> {
+        let file = File::create(path).map_err(|source| LogError::Io {
             path: path.to_owned(),
             source,
-        };
-        let mc = |source| LogError::Mcap {
-            path: path.to_owned(),
-            source,
-        };
-        let file = File::create(path).map_err(io)?;
-        let mut writer = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
-            .chunk_size(Some(256 * 1024))
-            // Compress in the recorder's thread; no zstd worker threads.
-            .compression_threads(0)
-            .profile("npd-rt")
+        })?;
+        let writer = write_options(chunk_bytes)
             .create(BufWriter::new(file))
-            .map_err(mc)?;
-        let mut channels = [0u16; 4];
-        for (i, (topic, name, schema)) in SCHEMAS.iter().enumerate() {
-            let sid = writer
-                .add_schema(name, "jsonschema", schema.as_bytes())
-                .map_err(mc)?;
-            channels[i] = writer
-                .add_channel(sid, topic, "json", &BTreeMap::new())
-                .map_err(mc)?;
-        }
+            .map_err(|source| LogError::Mcap {
+                path: path.to_owned(),
+                source,
+            })?;
         Ok(McapLog {
             path: path.to_owned(),
             writer,
-            channels,
+            channels: None,
+            timeline,
+            origin_ns: None,
             sequence: 0,
+            unflushed: false,
             buf: Vec::with_capacity(512),
         })
     }
@@ -209,50 +292,98 @@ impl McapLog {
         move |source| LogError::Mcap { path, source }
     }
 
+    fn channels(&mut self) -> Result<[u16; 4], LogError> {
+        if let Some(c) = self.channels {
+            return Ok(c);
+        }
+        let mut channels = [0u16; 4];
+        for (i, (topic, name, schema)) in SCHEMAS.iter().enumerate() {
+            let e = self.mc();
+            let sid = self
+                .writer
+                .add_schema(name, "jsonschema", schema.as_bytes())
+                .map_err(e)?;
+            let e = self.mc();
+            channels[i] = self
+                .writer
+                .add_channel(sid, topic, "json", &BTreeMap::new())
+                .map_err(e)?;
+        }
+        self.channels = Some(channels);
+        Ok(channels)
+    }
+
+    /// The log time of a message of simulated time `t` made at `wall_ns`.
+    fn log_time(&mut self, wall_ns: u64, t: f64) -> u64 {
+        match self.timeline {
+            Timeline::WallClock => wall_ns,
+            Timeline::Simulated => {
+                let sim_ns = if t.is_finite() && t > 0.0 {
+                    (t * 1e9).round() as u64
+                } else {
+                    0
+                };
+                let origin = *self
+                    .origin_ns
+                    .get_or_insert_with(|| wall_ns.saturating_sub(sim_ns));
+                origin + sim_ns
+            }
+        }
+    }
+
     fn write<T: Serialize>(
         &mut self,
         channel: usize,
-        log_time_ns: u64,
+        wall_ns: u64,
+        t: f64,
         msg: &T,
     ) -> Result<(), LogError> {
+        let channels = self.channels()?;
         self.buf.clear();
         serde_json::to_writer(&mut self.buf, msg).expect("records serialise");
         self.sequence = self.sequence.wrapping_add(1);
         let header = MessageHeader {
-            channel_id: self.channels[channel],
+            channel_id: channels[channel],
             sequence: self.sequence,
-            log_time: log_time_ns,
-            publish_time: log_time_ns,
+            log_time: self.log_time(wall_ns, t),
+            publish_time: wall_ns,
         };
+        self.unflushed = true;
         let path = self.path.clone();
         self.writer
             .write_to_known_channel(&header, &self.buf)
             .map_err(|source| LogError::Mcap { path, source })
     }
 
-    /// Writes a `/joint_state` message at wall time `log_time_ns`.
-    pub fn state(&mut self, log_time_ns: u64, r: &StateRecord) -> Result<(), LogError> {
-        self.write(0, log_time_ns, r)
+    /// Writes a `/joint_state` message published at wall time `wall_ns`
+    /// (the publish time; the log time follows the [`Timeline`]).
+    pub fn state(&mut self, wall_ns: u64, r: &StateRecord) -> Result<(), LogError> {
+        self.write(0, wall_ns, r.t, r)
     }
 
     /// Writes a `/torque` message.
-    pub fn torque(&mut self, log_time_ns: u64, r: &TorqueRecord) -> Result<(), LogError> {
-        self.write(1, log_time_ns, r)
+    pub fn torque(&mut self, wall_ns: u64, r: &TorqueRecord) -> Result<(), LogError> {
+        self.write(1, wall_ns, r.t, r)
     }
 
     /// Writes a `/timing` message.
-    pub fn timing(&mut self, log_time_ns: u64, r: &TimingRecord) -> Result<(), LogError> {
-        self.write(2, log_time_ns, r)
+    pub fn timing(&mut self, wall_ns: u64, r: &TimingRecord) -> Result<(), LogError> {
+        self.write(2, wall_ns, r.t, r)
     }
 
     /// Writes an `/events` message.
-    pub fn event(&mut self, log_time_ns: u64, r: &EventRecord) -> Result<(), LogError> {
-        self.write(3, log_time_ns, r)
+    pub fn event(&mut self, wall_ns: u64, r: &EventRecord) -> Result<(), LogError> {
+        self.write(3, wall_ns, r.t, r)
     }
 
     /// Ends the current chunk and pushes it to the file, so that a crash
-    /// loses at most what came after.
+    /// loses at most what came after. Does nothing when no message came
+    /// since the last flush (no chunk without messages).
     pub fn flush(&mut self) -> Result<(), LogError> {
+        if !self.unflushed {
+            return Ok(());
+        }
+        self.unflushed = false;
         let e = self.mc();
         let r = self.writer.flush();
         r.map_err(e)
@@ -318,9 +449,13 @@ pub struct RunLog {
     pub attachments: BTreeMap<String, Vec<u8>>,
     /// Log time of each `/joint_state` message, ns since the epoch.
     pub state_log_times: Vec<u64>,
-    /// False when the file had no end (a recorder that crashed): what was
-    /// read is everything up to the last complete chunk.
+    /// True when the recorder closed the log itself. False for a file
+    /// without its end (a recorder that crashed: what was read is everything
+    /// up to the last complete chunk), and for a log that `npd recover`
+    /// rebuilt from such a file (see [`RunLog::recovery`]).
     pub finished: bool,
+    /// The `npd-recovery` metadata of a log rebuilt by `npd recover`.
+    pub recovery: Option<BTreeMap<String, String>>,
     /// Per topic: message count and first and last log time (ns).
     pub topics: BTreeMap<String, TopicStats>,
 }
@@ -421,78 +556,59 @@ pub fn read_log(path: &Path) -> Result<RunLog, LogError> {
 }
 
 /// [`read_log`] on bytes in memory; `path` is for messages.
+///
+/// One pass over the file's records; each chunk is decompressed and checked
+/// against its CRC whole before any of its messages is used, so a damaged
+/// chunk or attachment is an error (also in an unfinished file), never a
+/// silent end: only a torn last record ends an unfinished file quietly.
 pub fn read_log_bytes(bytes: &[u8], path: &Path) -> Result<RunLog, LogError> {
-    use mcap::read::{LinearReader, Options};
-    use mcap::records::Record;
+    use crate::scan::{Item, Walk};
     let mc = |source| LogError::Mcap {
         path: path.to_owned(),
         source,
     };
     if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
-        return Err(LogError::Mcap {
-            path: path.to_owned(),
-            source: mcap::McapError::BadMagic,
-        });
+        return Err(mc(mcap::McapError::BadMagic));
     }
-    let finished = bytes.len() >= 16 && &bytes[bytes.len() - 8..] == mcap::MAGIC;
-    let options = if finished {
-        Options::ValidateChunkCrcs.into()
-    } else {
-        Options::IgnoreEndMagic | Options::ValidateChunkCrcs
-    };
+    let complete = crate::recover::is_finished(bytes);
     let mut log = RunLog {
-        finished,
+        finished: complete,
         ..RunLog::default()
     };
-    // Metadata and attachments are top-level records.
-    for rec in LinearReader::new_with_options(bytes, options).map_err(mc)? {
-        match rec {
-            Ok(Record::Metadata(m)) if m.name == METADATA_NAME => log.metadata = m.metadata,
-            Ok(Record::Attachment { header, data, .. }) => {
-                log.attachments
-                    .insert(header.name.clone(), data.into_owned());
+    let damaged = |steps: usize, chunk: u64, e: mcap::McapError| -> LogError {
+        if complete {
+            mc(e)
+        } else {
+            LogError::CorruptUnfinished {
+                path: path.to_owned(),
+                chunk,
+                steps,
+                source: e,
             }
-            Ok(_) => {}
-            // A torn record at the end of an unfinished file is expected.
-            Err(_) if !finished => break,
-            Err(e) => return Err(mc(e)),
         }
-    }
-    let stream = mcap::MessageStream::new_with_options(bytes, options).map_err(mc)?;
-    for (index, m) in stream.enumerate() {
-        let m = match m {
-            Ok(m) => m,
-            Err(_) if !finished => break,
-            Err(e) => return Err(mc(e)),
-        };
-        let st = log.topics.entry(m.channel.topic.clone()).or_default();
-        if st.count == 0 {
-            st.first_ns = m.log_time;
-        }
-        st.count += 1;
-        st.last_ns = st.last_ns.max(m.log_time);
-        let schema_err = |e: serde_json::Error| LogError::Schema {
-            path: path.to_owned(),
-            topic: m.channel.topic.clone(),
-            index,
-            message: e.to_string(),
-        };
-        match m.channel.topic.as_str() {
-            TOPIC_STATE => {
-                log.states
-                    .push(serde_json::from_slice(&m.data).map_err(schema_err)?);
-                log.state_log_times.push(m.log_time);
+    };
+    let mut sink = MessageSink {
+        path,
+        topics: std::collections::HashMap::new(),
+        index: 0,
+    };
+    let mut chunk = 0;
+    for item in Walk::new(bytes) {
+        match item {
+            Item::Chunk {
+                number, records, ..
+            } => {
+                chunk = number;
+                let records = records.map_err(|e| damaged(log.states.len(), chunk, e))?;
+                for r in records {
+                    sink.record(&mut log, r)?;
+                }
             }
-            TOPIC_TORQUE => log
-                .torques
-                .push(serde_json::from_slice(&m.data).map_err(schema_err)?),
-            TOPIC_TIMING => log
-                .timings
-                .push(serde_json::from_slice(&m.data).map_err(schema_err)?),
-            TOPIC_EVENTS => log
-                .events
-                .push(serde_json::from_slice(&m.data).map_err(schema_err)?),
-            _ => {}
+            Item::Record(r) => sink.record(&mut log, r)?,
+            Item::Bad(e) => return Err(damaged(log.states.len(), chunk, e)),
+            // Only an unfinished file may end inside a record.
+            Item::TornEnd if !complete => break,
+            Item::TornEnd => return Err(mc(mcap::McapError::UnexpectedEof)),
         }
     }
     if log.states.is_empty() && log.metadata.is_empty() {
@@ -504,6 +620,73 @@ pub fn read_log_bytes(bytes: &[u8], path: &Path) -> Result<RunLog, LogError> {
     Ok(log)
 }
 
+/// Turns the records of a log into a [`RunLog`].
+struct MessageSink<'p> {
+    path: &'p Path,
+    topics: std::collections::HashMap<u16, String>,
+    index: usize,
+}
+
+impl MessageSink<'_> {
+    fn record(&mut self, log: &mut RunLog, r: mcap::records::Record<'_>) -> Result<(), LogError> {
+        use mcap::records::Record;
+        match r {
+            Record::Channel(c) => {
+                self.topics.insert(c.id, c.topic);
+            }
+            Record::Metadata(m) if m.name == METADATA_NAME => log.metadata = m.metadata,
+            Record::Metadata(m) if m.name == RECOVERY_METADATA_NAME => {
+                log.recovery = Some(m.metadata);
+                log.finished = false;
+            }
+            Record::Attachment { header, data, .. } => {
+                log.attachments.insert(header.name, data.into_owned());
+            }
+            Record::Message { header, data } => {
+                let index = self.index;
+                self.index += 1;
+                let Some(topic) = self.topics.get(&header.channel_id) else {
+                    return Err(LogError::Mcap {
+                        path: self.path.to_owned(),
+                        source: mcap::McapError::UnknownChannel(index as u32, header.channel_id),
+                    });
+                };
+                let st = log.topics.entry(topic.clone()).or_default();
+                if st.count == 0 {
+                    st.first_ns = header.log_time;
+                }
+                st.count += 1;
+                st.last_ns = st.last_ns.max(header.log_time);
+                let schema_err = |e: serde_json::Error| LogError::Schema {
+                    path: self.path.to_owned(),
+                    topic: topic.clone(),
+                    index,
+                    message: e.to_string(),
+                };
+                match topic.as_str() {
+                    TOPIC_STATE => {
+                        log.states
+                            .push(serde_json::from_slice(&data).map_err(schema_err)?);
+                        log.state_log_times.push(header.log_time);
+                    }
+                    TOPIC_TORQUE => log
+                        .torques
+                        .push(serde_json::from_slice(&data).map_err(schema_err)?),
+                    TOPIC_TIMING => log
+                        .timings
+                        .push(serde_json::from_slice(&data).map_err(schema_err)?),
+                    TOPIC_EVENTS => log
+                        .events
+                        .push(serde_json::from_slice(&data).map_err(schema_err)?),
+                    _ => {}
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -512,7 +695,7 @@ mod tests {
     fn write_then_read_round_trips_exactly() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.mcap");
-        let mut log = McapLog::create(&path).unwrap();
+        let mut log = McapLog::create(&path, Timeline::WallClock).unwrap();
         let s = StateRecord {
             seq: 0,
             t: 0.0,
@@ -522,6 +705,7 @@ mod tests {
         log.state(1, &s).unwrap();
         let t = TorqueRecord {
             seq: 0,
+            t: 0.0,
             tau_cmd: [600.000000001, -3.0],
             tau: [600.0, -3.0],
             kp: Some([1.0, 2.0]),
@@ -547,5 +731,118 @@ mod tests {
     fn not_mcap_is_a_clear_error() {
         let e = read_log_bytes(b"hello, world, not mcap", Path::new("x.mcap")).unwrap_err();
         assert!(e.to_string().contains("not a readable MCAP log"), "{e}");
+    }
+
+    fn state(seq: u64) -> StateRecord {
+        StateRecord {
+            seq,
+            t: seq as f64 * 1e-3,
+            q: [seq as f64 * 0.25, -1.0],
+            dq: [0.5, seq as f64],
+        }
+    }
+
+    /// A finished log of `n` states in chunks of `every`, as bytes.
+    fn finished_log(n: u64, every: u64) -> Vec<u8> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("u.mcap");
+        let mut log = McapLog::create(&path, Timeline::Simulated).unwrap();
+        log.metadata(BTreeMap::from([("mode".to_owned(), "lockstep".to_owned())]))
+            .unwrap();
+        for k in 0..n {
+            log.state(1_700_000_000_000_000_000 + k, &state(k)).unwrap();
+            if (k + 1) % every == 0 {
+                log.flush().unwrap();
+            }
+        }
+        log.finish().unwrap();
+        std::fs::read(&path).unwrap()
+    }
+
+    /// What a killed recorder leaves: the complete chunks of a log (up to
+    /// the end of chunk `chunks`) and the placeholder header of the chunk it
+    /// was writing (length all ones).
+    fn unfinished_log(bytes: &[u8], chunks: usize) -> Vec<u8> {
+        let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+        // The message indexes of a chunk follow it; the next chunk starts after them.
+        let end = summary.chunk_indexes[chunks].chunk_start_offset as usize;
+        let mut out = bytes[..end].to_vec();
+        out.push(0x06);
+        out.extend_from_slice(&[0xff; 8]);
+        out.extend_from_slice(&[0u8; 20]);
+        out
+    }
+
+    #[test]
+    fn a_file_cut_anywhere_reads_as_unfinished_up_to_its_last_complete_chunk() {
+        let bytes = finished_log(1000, 100);
+        let torn = unfinished_log(&bytes, 9);
+        let log = read_log_bytes(&torn, Path::new("u.mcap")).unwrap();
+        assert!(!log.finished);
+        assert_eq!(log.states, (0..900).map(state).collect::<Vec<_>>());
+        let mut last = 0;
+        let mut cuts = 0;
+        for cut in (8..bytes.len() - 8).step_by(61) {
+            let log = match read_log_bytes(&bytes[..cut], Path::new("u.mcap")) {
+                Ok(log) => log,
+                Err(LogError::Incomplete { .. }) => continue, // no chunk yet
+                Err(e) => panic!("cut at {cut}: {e}"),
+            };
+            cuts += 1;
+            assert!(!log.finished);
+            let n = log.states.len();
+            assert!(n >= last, "cut at {cut}: {n} < {last}");
+            assert_eq!(n % 100, 0, "whole chunks only: {n} at {cut}");
+            assert_eq!(log.states, (0..n as u64).map(state).collect::<Vec<_>>());
+            last = n;
+        }
+        assert!(cuts > 50);
+        assert_eq!(last, 1000);
+    }
+
+    #[test]
+    fn a_damaged_chunk_of_an_unfinished_file_is_reported_not_read_as_recovered() {
+        let mut bytes = finished_log(1000, 100);
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let c = &summary.chunk_indexes[4];
+        let mid = (c.chunk_start_offset + c.chunk_length / 2) as usize;
+        for b in &mut bytes[mid..mid + 8] {
+            *b ^= 0x5a;
+        }
+        let torn = unfinished_log(&bytes, 9);
+        let e = read_log_bytes(&torn, Path::new("u.mcap")).unwrap_err();
+        assert!(
+            matches!(e, LogError::CorruptUnfinished { steps: 400, .. }),
+            "{e}"
+        );
+        assert!(e.to_string().contains("npd recover"), "{e}");
+    }
+
+    #[test]
+    fn no_chunk_without_messages_and_simulated_log_times() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.mcap");
+        let mut log = McapLog::create(&path, Timeline::Simulated).unwrap();
+        log.metadata(BTreeMap::new()).unwrap();
+        log.flush().unwrap(); // nothing written yet: no chunk
+        let wall0 = 1_700_000_000_123_000_000;
+        for k in 0..10 {
+            // Lockstep: 10 steps of 1 ms within 10 µs of wall time.
+            log.state(wall0 + k * 1_000, &state(k)).unwrap();
+        }
+        log.flush().unwrap();
+        log.flush().unwrap(); // nothing new: no chunk
+        log.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert_eq!(summary.chunk_indexes.len(), 1);
+        let c = &summary.chunk_indexes[0];
+        assert_eq!(c.message_start_time, wall0);
+        assert_eq!(c.message_end_time, wall0 + 9_000_000);
+        for (k, m) in mcap::MessageStream::new(&bytes).unwrap().enumerate() {
+            let m = m.unwrap();
+            assert_eq!(m.log_time, wall0 + k as u64 * 1_000_000);
+            assert_eq!(m.publish_time, wall0 + k as u64 * 1_000);
+        }
     }
 }

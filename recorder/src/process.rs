@@ -23,7 +23,22 @@ use npd_ipc::wire::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::log::{EventRecord, McapLog, StateRecord, TimingRecord, TorqueRecord};
+use crate::log::{EventRecord, McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
+
+/// Environment variable that sets the chunk size of the log in bytes
+/// (default [`crate::log::CHUNK_BYTES`]). Large values leave the timed flush
+/// alone to end chunks, which the tests use to see that it does.
+pub const CHUNK_BYTES_ENV: &str = "NPD_LOG_CHUNK_BYTES";
+
+fn chunk_bytes() -> Result<u64> {
+    match std::env::var(CHUNK_BYTES_ENV) {
+        Err(_) => Ok(crate::log::CHUNK_BYTES),
+        Ok(v) => match v.parse::<u64>() {
+            Ok(n) if n >= 1024 => Ok(n),
+            _ => bail!("{CHUNK_BYTES_ENV}={v:?}: expected a number of bytes >= 1024"),
+        },
+    }
+}
 
 /// A run of missing sequence numbers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -116,13 +131,15 @@ fn run_loop(
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating output directory {}", args.out.display()))?;
     let path = args.out.join("run.mcap");
-    let mut log = McapLog::create(&path)?;
+    let timeline = Timeline::for_mode(cfg.runtime.mode);
+    let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?;
     let config_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("reading {}", args.config.display()))?;
     log.metadata(BTreeMap::from([
         ("config".into(), config_text),
         ("config_path".into(), args.config.display().to_string()),
         ("mode".into(), cfg.runtime.mode.name().into()),
+        ("log_time".into(), timeline.name().into()),
         ("wake".into(), cfg.runtime.wake.name().into()),
         ("duration_s".into(), format!("{}", cfg.loop_.duration_s)),
         ("rate_hz".into(), format!("{}", cfg.loop_.rate_hz)),
@@ -165,7 +182,7 @@ fn run_loop(
             let m = *m.payload();
             got = true;
             if let Some(g) = state_seq.see(m.seq) {
-                report_gap(&mut log, &mut summary, g)?;
+                report_gap(&mut log, &mut summary, &cfg, g)?;
             }
             log.state(
                 m.publish_wall_ns,
@@ -208,12 +225,13 @@ fn run_loop(
             };
             pending.pop_front();
             if let Some(g) = step_seq.see(r.seq) {
-                report_gap(&mut log, &mut summary, g)?;
+                report_gap(&mut log, &mut summary, &cfg, g)?;
             }
             log.torque(
                 r.step_wall_ns,
                 &TorqueRecord {
                     seq: r.seq,
+                    t: cfg.loop_.time_of_step(r.seq),
                     tau_cmd: r.tau_cmd,
                     tau: r.tau,
                     kp: t.map(|t| t.kp),
@@ -227,6 +245,7 @@ fn run_loop(
                 r.step_wall_ns,
                 &TimingRecord {
                     seq: r.seq,
+                    t: cfg.loop_.time_of_step(r.seq),
                     wake_late_ns: r.wake_late_ns,
                     round_trip_ns: r.round_trip_ns,
                     compute_ns: r.compute_ns,
@@ -257,7 +276,7 @@ fn run_loop(
                 stop_seen = true;
                 steps_run = Some(e.a.max(0) as u64);
             }
-            write_event(&mut log, &mut summary, &e)?;
+            write_event(&mut log, &mut summary, &cfg, &e)?;
         }
 
         let now = mono_ns();
@@ -315,7 +334,7 @@ fn run_loop(
                     first: check.next,
                     count: n - check.next,
                 };
-                report_gap(&mut log, &mut summary, g)?;
+                report_gap(&mut log, &mut summary, &cfg, g)?;
             }
         }
     }
@@ -352,7 +371,12 @@ fn run_loop(
     Ok(summary)
 }
 
-fn report_gap(log: &mut McapLog, summary: &mut RecorderSummary, g: Gap) -> Result<()> {
+fn report_gap(
+    log: &mut McapLog,
+    summary: &mut RecorderSummary,
+    cfg: &Config,
+    g: Gap,
+) -> Result<()> {
     eprintln!(
         "recorder: error: {} missed {} message(s) from seq {}",
         g.topic, g.count, g.first
@@ -365,7 +389,7 @@ fn report_gap(log: &mut McapLog, summary: &mut RecorderSummary, g: Gap) -> Resul
         a: g.first as i64,
         b: g.count as i64,
     };
-    write_event(log, summary, &e)?;
+    write_event(log, summary, cfg, &e)?;
     summary.gaps.push(GapOwned {
         topic: g.topic.into(),
         first: g.first,
@@ -374,7 +398,12 @@ fn report_gap(log: &mut McapLog, summary: &mut RecorderSummary, g: Gap) -> Resul
     Ok(())
 }
 
-fn write_event(log: &mut McapLog, summary: &mut RecorderSummary, e: &wire::Event) -> Result<()> {
+fn write_event(
+    log: &mut McapLog,
+    summary: &mut RecorderSummary,
+    cfg: &Config,
+    e: &wire::Event,
+) -> Result<()> {
     let kind = EventKind::from_code(e.kind).map_or("unknown", EventKind::name);
     let source = match e.source {
         wire::SOURCE_PLANT => "plant",
@@ -386,6 +415,7 @@ fn write_event(log: &mut McapLog, summary: &mut RecorderSummary, e: &wire::Event
         e.wall_ns,
         &EventRecord {
             seq: e.seq,
+            t: cfg.loop_.time_of_step(e.seq),
             kind: kind.into(),
             source: source.into(),
             message: e.message(),

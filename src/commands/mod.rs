@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod info;
+pub mod recover;
 pub mod replay;
 pub mod report;
 pub mod reproduce;
@@ -46,6 +47,21 @@ pub fn open_log(path: &Path) -> Result<(npd_recorder::log::RunLog, Config)> {
 
 /// "finished" or a sentence on how much of an unfinished log was recovered.
 pub fn recovery_note(log: &npd_recorder::log::RunLog) -> Option<String> {
+    if let Some(r) = &log.recovery {
+        let get = |k: &str| r.get(k).map_or("?", String::as_str);
+        let skipped = get("skipped");
+        return Some(format!(
+            "rebuilt by npd recover from {} (its recorder stopped without closing it): {} steps in {} complete chunks{}",
+            get("source"),
+            log.states.len(),
+            get("chunks"),
+            if skipped.is_empty() {
+                String::new()
+            } else {
+                format!("; DAMAGED parts skipped: {skipped}")
+            }
+        ));
+    }
     (!log.finished).then(|| {
         format!(
             "the log is unfinished (its recorder stopped without closing it): recovered {} steps up to the last complete chunk",

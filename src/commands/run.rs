@@ -183,6 +183,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         "plant-summary.json",
         "controller-summary.json",
         "recorder-summary.json",
+        super::recover::UNFINISHED_NAME,
     ] {
         let _ = std::fs::remove_file(args.out.join(f));
     }
@@ -280,6 +281,8 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         )),
         Err(e) => notes.push(format!("could not list the nodes of run {run_id}: {e}")),
     }
+    // A recorder that died left a log without its end: rebuild it.
+    notes.extend(super::recover::after_recorder_died(&args.out));
 
     let mut summary = summarise(
         args,

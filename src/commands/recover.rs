@@ -1,0 +1,136 @@
+//! `npd recover FILE.mcap [-o OUT] [--json]`: rebuild a finished, indexed log
+//! from one whose recorder died (the file viewers refuse), like `mcap recover`.
+//!
+//! Exit status: 0 when every complete chunk was read; 1 when damage was
+//! found (the readable rest is still written, and each damaged part named)
+//! or the file is not MCAP; 2 when OUT is FILE itself.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use npd_recorder::recover::{Recovery, is_finished, recover};
+
+/// Arguments of `npd recover`.
+#[derive(Debug, clap::Args)]
+pub struct RecoverArgs {
+    /// An unfinished log (its recorder was killed).
+    pub log: PathBuf,
+    /// Where to write the rebuilt log (default: FILE with `.recovered.mcap`).
+    #[arg(short, long, value_name = "OUT")]
+    pub output: Option<PathBuf>,
+    /// Print what was done as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `run.mcap` → `run.recovered.mcap`.
+pub fn default_output(log: &Path) -> PathBuf {
+    let stem = log.file_stem().unwrap_or_default().to_string_lossy();
+    log.with_file_name(format!("{stem}.recovered.mcap"))
+}
+
+/// Runs `npd recover`; returns the exit status.
+pub fn run(args: &RecoverArgs) -> Result<u8> {
+    let out = args
+        .output
+        .clone()
+        .unwrap_or_else(|| default_output(&args.log));
+    if same_file(&args.log, &out) {
+        eprintln!(
+            "error: -o {} is the input itself: give another file (the input is kept as evidence)",
+            out.display()
+        );
+        return Ok(2);
+    }
+    let head =
+        std::fs::read(&args.log).map_err(|e| anyhow::anyhow!("{}: {e}", args.log.display()))?;
+    if head.len() >= 8 && &head[..8] == mcap::MAGIC && is_finished(&head) {
+        if args.json {
+            println!(
+                "{}",
+                serde_json::json!({"input": args.log, "finished": true})
+            );
+        } else {
+            println!(
+                "{} is a finished log: nothing to recover",
+                args.log.display()
+            );
+        }
+        return Ok(0);
+    }
+    drop(head);
+    let r = recover(&args.log, &out)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        print!("{}", render(&r));
+    }
+    Ok(if r.skipped.is_empty() { 0 } else { 1 })
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// What was done, in words.
+pub fn render(r: &Recovery) -> String {
+    let mut o = format!(
+        "recovered {} steps ({} messages in {} complete chunks, {} attachments) from {} into {}\n",
+        r.states,
+        r.messages,
+        r.chunks,
+        r.attachments,
+        r.input.display(),
+        r.output.display()
+    );
+    if r.torn_end {
+        o += "the file ended inside the chunk its recorder was writing: what that chunk held is lost\n";
+    }
+    for s in &r.skipped {
+        o += &format!("DAMAGED, skipped: {s}\n");
+    }
+    o
+}
+
+/// The file `npd run` keeps, as the recorder left it, when it rebuilt
+/// `run.mcap` (in the run's directory).
+pub const UNFINISHED_NAME: &str = "run.unfinished.mcap";
+
+/// After a run: when `DIR/run.mcap` has no end (its recorder died), moves it
+/// to `DIR/run.unfinished.mcap` and rebuilds `DIR/run.mcap` from it, so the
+/// log the run leaves opens in a viewer. Returns what was done, in words.
+pub fn after_recorder_died(dir: &Path) -> Option<String> {
+    let log = dir.join("run.mcap");
+    let bytes = std::fs::read(&log).ok()?;
+    if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC || is_finished(&bytes) {
+        return None;
+    }
+    drop(bytes);
+    let kept = dir.join(UNFINISHED_NAME);
+    if let Err(e) = std::fs::rename(&log, &kept) {
+        return Some(format!(
+            "the log is unfinished and could not be moved aside for recovery: {e}"
+        ));
+    }
+    Some(match recover(&kept, &log) {
+        Ok(r) => format!(
+            "the log had no end: {} was rebuilt from its {} complete chunks ({} steps){}; the file as the recorder left it is {}",
+            log.display(),
+            r.chunks,
+            r.states,
+            if r.skipped.is_empty() {
+                String::new()
+            } else {
+                format!(", DAMAGED parts skipped: {}", r.skipped.join("; "))
+            },
+            kept.display()
+        ),
+        Err(e) => {
+            let _ = std::fs::rename(&kept, &log);
+            format!("the log is unfinished and could not be rebuilt: {e}")
+        }
+    })
+}

@@ -1,0 +1,297 @@
+//! Logs read the way Foxglove and Lichtblick read them: the timeline from the
+//! summary's chunk indexes, each channel's JSON schema through the rules of
+//! the viewers' JSON-schema parser, and every message against its schema.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use common::*;
+use serde_json::Value;
+
+/// The rules of the JSON-schema parser of Foxglove and Lichtblick
+/// (`parseJsonSchema` of their mcap-support package), written out here
+/// independently: the root and every nested object has `"type": "object"`;
+/// a field is one of boolean, string (optionally base64), number, integer,
+/// object or array, or an enum written as `oneOf` of numeric `const`s; array
+/// items are boolean, string, number, integer or object. Anything else (a
+/// list of types, `null`, a field without `type` such as a `$ref`, a `oneOf`
+/// of other things) makes the viewer drop the topic.
+fn viewer_accepts(schema: &Value, at: &str) -> Result<(), String> {
+    if schema.get("type") != Some(&Value::from("object")) {
+        return Err(format!(
+            "{at}: expected \"type\": \"object\", got {:?}",
+            schema.get("type")
+        ));
+    }
+    let Some(props) = schema.get("properties").and_then(Value::as_object) else {
+        return Err(format!("{at}: an object without properties"));
+    };
+    for (name, field) in props {
+        let at = format!("{at}.{name}");
+        if let Some(alts) = field.get("oneOf") {
+            let ok = alts.as_array().is_some_and(|a| {
+                a.iter()
+                    .all(|x| x.get("const").is_some_and(Value::is_number))
+            });
+            if !ok {
+                return Err(format!("{at}: oneOf alternatives must have number values"));
+            }
+            continue;
+        }
+        match field.get("type").and_then(Value::as_str) {
+            Some("boolean" | "number" | "integer") => {}
+            Some("string") => match field.get("contentEncoding") {
+                None => {}
+                Some(e) if e == "base64" => {}
+                Some(e) => return Err(format!("{at}: unsupported contentEncoding {e}")),
+            },
+            Some("object") => viewer_accepts(field, &at)?,
+            Some("array") => {
+                let items = field.get("items").cloned().unwrap_or(Value::Null);
+                match items.get("type").and_then(Value::as_str) {
+                    Some("boolean" | "number" | "integer") => {}
+                    Some("string") if items.get("contentEncoding").is_none() => {}
+                    Some("object") => viewer_accepts(&items, &format!("{at}[]"))?,
+                    _ => {
+                        return Err(format!(
+                            "{at}: unsupported type {:?} for array item",
+                            items.get("type")
+                        ));
+                    }
+                }
+            }
+            _ => return Err(format!("{at}: unsupported type {:?}", field.get("type"))),
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn the_viewer_rules_refuse_what_the_viewers_refuse() {
+    let ok = serde_json::json!({"type": "object", "properties": {
+        "a": {"type": "number"}, "b": {"type": "array", "items": {"type": "integer"}},
+        "c": {"type": "object", "properties": {"d": {"type": "string"}}},
+        "e": {"oneOf": [{"title": "X", "const": 0}, {"title": "Y", "const": 1}]}}});
+    viewer_accepts(&ok, "ok").unwrap();
+    for bad in [
+        serde_json::json!({"type": "object", "properties": {"kp": {"type": ["array", "null"], "items": {"type": "number"}}}}),
+        serde_json::json!({"type": "object", "properties": {"n": {"type": ["integer", "null"]}}}),
+        serde_json::json!({"type": "object", "properties": {"n": {"type": "null"}}}),
+        serde_json::json!({"type": "object", "properties": {"p": {"$ref": "other.json#/Pose"}}}),
+        serde_json::json!({"type": "object", "properties": {"p": {"oneOf": [{"type": "string"}, {"type": "number"}]}}}),
+        serde_json::json!({"type": "object", "properties": {"a": {"type": "array", "items": {"type": "array"}}}}),
+    ] {
+        assert!(viewer_accepts(&bad, "bad").is_err(), "{bad}");
+    }
+}
+
+/// Every value in a message is of one JSON type: no `null` anywhere.
+fn assert_no_null(v: &Value, at: &str) {
+    match v {
+        Value::Null => panic!("null at {at}"),
+        Value::Array(a) => a.iter().for_each(|x| assert_no_null(x, at)),
+        Value::Object(o) => o
+            .iter()
+            .for_each(|(k, x)| assert_no_null(x, &format!("{at}.{k}"))),
+        _ => {}
+    }
+}
+
+struct Msg {
+    topic: String,
+    log_time: u64,
+    publish_time: u64,
+    body: Value,
+}
+
+/// Reads a finished log as a viewer does: the summary first, then each
+/// chunk through its index; checks what the indexes claim against the
+/// messages. Returns the messages in log-time order per chunk.
+fn read_like_a_viewer(path: &Path) -> (Vec<Msg>, BTreeMap<String, String>) {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a finished log has a summary");
+    assert!(!summary.chunk_indexes.is_empty());
+    let stats = summary.stats.as_ref().expect("statistics");
+    let mut validators = BTreeMap::new();
+    for ch in summary.channels.values() {
+        let schema = ch.schema.as_ref().expect("every channel has a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        assert_eq!(ch.message_encoding, "json");
+        let s: Value = serde_json::from_slice(&schema.data).unwrap();
+        viewer_accepts(&s, &schema.name)
+            .unwrap_or_else(|e| panic!("the viewers would drop {}: {e}", ch.topic));
+        validators.insert(ch.id, jsonschema::validator_for(&s).unwrap());
+    }
+    let mut msgs = Vec::new();
+    let (mut first, mut last) = (u64::MAX, 0);
+    for idx in &summary.chunk_indexes {
+        let mut n = 0;
+        let (mut lo, mut hi) = (u64::MAX, 0);
+        for m in summary.stream_chunk(&bytes, idx).unwrap() {
+            let m = m.unwrap();
+            n += 1;
+            lo = lo.min(m.log_time);
+            hi = hi.max(m.log_time);
+            let body: Value = serde_json::from_slice(&m.data).unwrap();
+            let v = &validators[&m.channel.id];
+            assert!(
+                v.is_valid(&body),
+                "{} does not validate: {body}",
+                m.channel.topic
+            );
+            assert_no_null(&body, &m.channel.topic);
+            msgs.push(Msg {
+                topic: m.channel.topic.clone(),
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+                body,
+            });
+        }
+        assert!(n > 0, "a chunk without messages: {idx:?}");
+        assert_eq!(
+            (idx.message_start_time, idx.message_end_time),
+            (lo, hi),
+            "the chunk index claims other times than its messages have"
+        );
+        first = first.min(lo);
+        last = last.max(hi);
+    }
+    assert_eq!(
+        (stats.message_start_time, stats.message_end_time),
+        (first, last)
+    );
+    assert_eq!(stats.message_count as usize, msgs.len());
+    // The viewers refuse a timeline from 1970 to now ("too far apart").
+    assert!(
+        first > 1_600_000_000_000_000_000,
+        "timeline starts at {first}"
+    );
+    assert!(
+        last - first < 60_000_000_000,
+        "timeline spans {} s",
+        (last - first) / 1_000_000_000
+    );
+    let meta = summary.metadata_indexes.first().expect("metadata record");
+    let meta = mcap::read::metadata(&bytes, meta).unwrap().metadata;
+    (msgs, meta)
+}
+
+/// Every npd message carries its step and simulated time.
+fn assert_seq_and_t(msgs: &[Msg], steps: u64) {
+    let mut per_topic = BTreeMap::<&str, u64>::new();
+    for m in msgs {
+        let seq = m.body["seq"].as_u64();
+        let t = m.body["t"].as_f64();
+        assert!(seq.is_some() && t.is_some(), "{}: {}", m.topic, m.body);
+        if m.topic != "/events" {
+            let seq = seq.unwrap();
+            assert!(seq < steps);
+            assert_eq!(t.unwrap(), seq as f64 / 1000.0, "{}: {}", m.topic, m.body);
+        }
+        *per_topic.entry(&m.topic).or_default() += 1;
+    }
+    for topic in ["/joint_state", "/torque", "/timing"] {
+        assert_eq!(per_topic[topic], steps, "{topic}");
+    }
+}
+
+#[test]
+fn a_lockstep_log_plays_back_in_simulated_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, v, err) = npd_run(
+        &config("paper-npd.toml"),
+        dir.path(),
+        &["--mode", "lockstep", "--duration", "0.5"],
+    );
+    assert_eq!(code, 0, "{err}");
+    let (msgs, meta) = read_like_a_viewer(&dir.path().join("run.mcap"));
+    assert_seq_and_t(&msgs, 500);
+    let states: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/joint_state").collect();
+    let t0 = states[0].log_time;
+    for m in msgs.iter().filter(|m| m.topic != "/events") {
+        let t = m.body["t"].as_f64().unwrap();
+        assert_eq!(m.log_time, t0 + (t * 1e9).round() as u64, "{}", m.body);
+    }
+    // The wall-clock time is kept: the run took far less than its 0.5 s.
+    let wall = states.last().unwrap().publish_time - states[0].publish_time;
+    let log = states.last().unwrap().log_time - t0;
+    assert_eq!(log, 499_000_000);
+    assert!(wall < log, "wall {wall} ns, log {log} ns");
+    // Steps without a controller message leave the gain fields out, not null.
+    assert!(
+        msgs.iter()
+            .any(|m| m.topic == "/torque" && m.body.get("kp").is_some())
+    );
+    assert_eq!(meta["log_time"], "simulated");
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
+}
+
+#[test]
+fn a_realtime_log_is_on_the_wall_clock_and_reads_like_a_viewer() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+    let out = dir.path().join("out");
+    let (code, v, err) = npd_run(&cfg, &out, &["--duration", "0.5"]);
+    assert_eq!(code, 0, "{err}");
+    let (msgs, meta) = read_like_a_viewer(&out.join("run.mcap"));
+    assert_eq!(meta["log_time"], "wall-clock");
+    assert_seq_and_t(&msgs, 500);
+    for m in &msgs {
+        assert_eq!(m.log_time, m.publish_time, "{}", m.body);
+    }
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
+}
+
+#[test]
+fn a_step_without_a_controller_message_leaves_its_fields_out_not_null() {
+    use npd_recorder::log::{McapLog, Timeline, TorqueRecord};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("safe.mcap");
+    let mut log = McapLog::create(&path, Timeline::Simulated).unwrap();
+    log.metadata(BTreeMap::from([("mode".to_owned(), "lockstep".to_owned())]))
+        .unwrap();
+    // Step 0 under the safe action (no controller message), step 1 closed loop.
+    let safe = TorqueRecord {
+        seq: 0,
+        t: 0.0,
+        tau_cmd: [1.0, 2.0],
+        tau: [1.0, 2.0],
+        kp: None,
+        kd: None,
+        e: None,
+        command_seq: None,
+    };
+    let closed = TorqueRecord {
+        seq: 1,
+        t: 0.001,
+        kp: Some([90.0, 20.0]),
+        kd: Some([14000.0, 600.0]),
+        e: Some([0.1, 0.2]),
+        command_seq: Some(1),
+        ..safe
+    };
+    log.torque(1_700_000_000_000_000_000, &safe).unwrap();
+    log.torque(1_700_000_000_000_000_100, &closed).unwrap();
+    log.finish().unwrap();
+    let (msgs, _) = read_like_a_viewer(&path);
+    let keys = |m: &Msg| {
+        m.body
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(keys(&msgs[0]), ["seq", "t", "tau", "tau_cmd"]);
+    assert_eq!(
+        keys(&msgs[1]),
+        ["command_seq", "e", "kd", "kp", "seq", "t", "tau", "tau_cmd"]
+    );
+    // And the library reads both back as they were.
+    let back = npd_recorder::log::read_log(&path).unwrap();
+    assert_eq!(back.torques, vec![safe, closed]);
+}
