@@ -377,3 +377,54 @@ fn a_log_without_the_loop_topics_or_with_foreign_messages_is_refused() {
         "does not match its schema",
     );
 }
+
+#[test]
+fn a_bad_attachment_crc_is_a_one_line_error_and_recover_skips_that_attachment() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = make_log(dir.path(), "paper-pd.toml", "0.3");
+    let mut bytes = std::fs::read(&log).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let a = summary
+        .attachment_indexes
+        .iter()
+        .find(|a| a.name.ends_with(".hlog"))
+        .expect("histograms are attached");
+    // The last bytes of an attachment record are its data, then its CRC.
+    let at = (a.offset + a.length) as usize - 4 - 2;
+    bytes[at] ^= 0x01;
+    let bad = dir.path().join("bad-attachment.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    assert_one_line_error(&["info", bad.to_str().unwrap()], "Attachment CRC failed");
+    // Without its end (a torn file), recover keeps everything but that attachment.
+    let summary_start = summary.chunk_indexes.last().unwrap().chunk_start_offset as usize;
+    assert!(summary_start < at, "the attachments follow the last chunk");
+    let end = bytes.len() - 8 - 30;
+    let torn = dir.path().join("torn.mcap");
+    std::fs::write(&torn, &bytes[..end]).unwrap();
+    let out = dir.path().join("fixed.mcap");
+    let o = run(&[
+        "recover",
+        torn.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let r = json(&o);
+    let skipped = r["skipped"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1, "{r}");
+    assert!(
+        skipped[0]
+            .as_str()
+            .unwrap()
+            .contains("Attachment CRC failed"),
+        "{r}"
+    );
+    let fixed = npd_recorder::log::read_log(&out).unwrap();
+    assert!(!fixed.attachments.contains_key(&a.name));
+    assert_eq!(
+        fixed.attachments.len() as u64,
+        r["attachments"].as_u64().unwrap()
+    );
+    assert_eq!(fixed.states.len(), 300);
+}
