@@ -194,8 +194,19 @@ impl Figure {
             if s.label.is_empty() {
                 continue;
             }
+            // The legend's sample is dashed for a dashed line, so that the
+            // reader can tell commanded (dashed) from applied (solid).
+            let dashed = s.dashed;
             anno.label(s.label.clone()).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                let style = color.stroke_width(2);
+                let dash = |a: i32, b: i32| PathElement::new(vec![(a, 0), (b, 0)], style);
+                // One element type for both; a solid sample's extra dashes are empty.
+                let [a, b, c] = if dashed {
+                    [(0, 6), (9, 15), (18, 24)]
+                } else {
+                    [(0, 24), (24, 24), (24, 24)]
+                };
+                EmptyElement::at((x, y)) + dash(a.0, a.1) + dash(b.0, b.1) + dash(c.0, c.1)
             });
         }
         chart
@@ -213,4 +224,65 @@ fn min_max(it: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
         None => Some((v, v)),
         Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Horizontal segments of `color` in an SVG: (x0, x1, y).
+    fn horizontal_segments(svg: &str, color: &str) -> Vec<(i32, i32, i32)> {
+        svg.split("<polyline")
+            .skip(1)
+            .filter(|p| p.contains(&format!("stroke=\"{color}\"")))
+            .filter_map(|p| {
+                let pts = p.split("points=\"").nth(1)?.split('"').next()?;
+                let xy: Vec<(i32, i32)> = pts
+                    .split_whitespace()
+                    .filter_map(|q| {
+                        let (x, y) = q.split_once(',')?;
+                        Some((x.parse().ok()?, y.parse().ok()?))
+                    })
+                    .collect();
+                (xy.len() == 2 && xy[0].1 == xy[1].1 && xy[1].0 > xy[0].0)
+                    .then(|| (xy[0].0, xy[1].0, xy[0].1))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_legend_shows_dashed_lines_dashed_and_solid_lines_solid() {
+        // Vertical data lines, so that every horizontal segment is the legend's.
+        let vertical = vec![(1.0, 0.0), (1.0, 1.0)];
+        let fig = Figure {
+            title: "legend".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            series: vec![
+                Series {
+                    label: "commanded".into(),
+                    points: vertical.clone(),
+                    color: RGBColor(1, 2, 3),
+                    dashed: true,
+                },
+                Series {
+                    label: "applied".into(),
+                    points: vec![(2.0, 0.0), (2.0, 1.0)],
+                    color: RGBColor(4, 5, 6),
+                    dashed: false,
+                },
+            ],
+            ..Figure::default()
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let [_, svg] = fig.save(dir.path(), "legend").unwrap();
+        let svg = std::fs::read_to_string(svg).unwrap();
+        let dashed = horizontal_segments(&svg, "#010203");
+        let solid = horizontal_segments(&svg, "#040506");
+        assert_eq!(solid.len(), 1, "{solid:?}");
+        assert!(dashed.len() >= 2, "{dashed:?}");
+        // On one row, with gaps between the dashes.
+        assert!(dashed.iter().all(|d| d.2 == dashed[0].2));
+        assert!(dashed.windows(2).all(|w| w[1].0 > w[0].1), "{dashed:?}");
+    }
 }

@@ -268,7 +268,7 @@ pub fn torque_figure(title: &str, runs: &[Run<'_>]) -> Figure {
         for j in 0..JOINTS {
             let c = PALETTE[color % PALETTE.len()];
             fig.series.push(Series {
-                label: format!("{} tau_cmd{}", run.name, j + 1),
+                label: format!("{} tau_cmd{} commanded", run.name, j + 1),
                 points: series_of(run.traj, |s| s.tau_cmd[j]),
                 color: c,
                 dashed: true,
