@@ -68,11 +68,27 @@ fn ipc(c: &mut Criterion) {
 }
 
 fn mcap_write(c: &mut Criterion) {
+    mcap_write_with(c, false);
+    mcap_write_with(c, true);
+}
+
+/// One step into the log: without or with the 3D arm (`/tf` every step,
+/// `/arm` every 100).
+fn mcap_write_with(c: &mut Criterion, arm: bool) {
     let dir = tempfile::tempdir().unwrap();
     let mut log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
+    if arm {
+        let cfg = Config::load(std::path::Path::new("configs/paper-npd.toml")).unwrap();
+        log = log.with_arm(npd_recorder::log::ArmView::of(&cfg));
+    }
     let mut g = c.benchmark_group("mcap");
     g.throughput(Throughput::Elements(1));
-    g.bench_function("write_one_step_3_messages", |b| {
+    let name = if arm {
+        "write_one_step_3_messages_and_3d_arm"
+    } else {
+        "write_one_step_3_messages"
+    };
+    g.bench_function(name, |b| {
         let mut seq = 0u64;
         b.iter(|| {
             seq += 1;

@@ -180,10 +180,12 @@ fn read_like_a_viewer(path: &Path) -> (Vec<Msg>, BTreeMap<String, String>) {
     (msgs, meta)
 }
 
-/// Every npd message carries its step and simulated time.
+/// Every message of the loop's topics carries its step and simulated time
+/// (the Foxglove topics carry Foxglove's timestamps instead).
 fn assert_seq_and_t(msgs: &[Msg], steps: u64) {
     let mut per_topic = BTreeMap::<&str, u64>::new();
-    for m in msgs {
+    let npd = ["/joint_state", "/torque", "/timing", "/events"];
+    for m in msgs.iter().filter(|m| npd.contains(&m.topic.as_str())) {
         let seq = m.body["seq"].as_u64();
         let t = m.body["t"].as_f64();
         assert!(seq.is_some() && t.is_some(), "{}: {}", m.topic, m.body);
@@ -212,7 +214,10 @@ fn a_lockstep_log_plays_back_in_simulated_time() {
     assert_seq_and_t(&msgs, 500);
     let states: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/joint_state").collect();
     let t0 = states[0].log_time;
-    for m in msgs.iter().filter(|m| m.topic != "/events") {
+    for m in msgs
+        .iter()
+        .filter(|m| m.body.get("t").is_some() && m.topic != "/events")
+    {
         let t = m.body["t"].as_f64().unwrap();
         assert_eq!(m.log_time, t0 + (t * 1e9).round() as u64, "{}", m.body);
     }
@@ -294,4 +299,203 @@ fn a_step_without_a_controller_message_leaves_its_fields_out_not_null() {
     // And the library reads both back as they were.
     let back = npd_recorder::log::read_log(&path).unwrap();
     assert_eq!(back.torques, vec![safe, closed]);
+}
+
+/// q ∘ v for a unit quaternion (x, y, z, w), written out independently of
+/// the code under test.
+fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+    let [x, y, z, w] = q;
+    // v' = v + 2w (u × v) + 2 u × (u × v), u = (x, y, z).
+    let u = [x, y, z];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    let c = cross(u, v);
+    let cc = cross(u, c);
+    [
+        v[0] + 2.0 * w * c[0] + 2.0 * cc[0],
+        v[1] + 2.0 * w * c[1] + 2.0 * cc[1],
+        v[2] + 2.0 * w * c[2] + 2.0 * cc[2],
+    ]
+}
+
+fn mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    let [ax, ay, az, aw] = a;
+    let [bx, by, bz, bw] = b;
+    [
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ]
+}
+
+/// The position of `frame` in `world`, composing the transforms of one
+/// `foxglove.FrameTransforms` message.
+fn position_in_world(tf: &Value, frame: &str) -> [f64; 3] {
+    let list = tf["transforms"].as_array().unwrap();
+    let mut chain = Vec::new();
+    let mut f = frame.to_owned();
+    while f != "world" {
+        let t = list
+            .iter()
+            .find(|t| t["child_frame_id"] == f.as_str())
+            .unwrap_or_else(|| panic!("no transform to {f}"));
+        chain.push(t);
+        f = t["parent_frame_id"].as_str().unwrap().to_owned();
+    }
+    let (mut p, mut r) = ([0.0; 3], [0.0, 0.0, 0.0, 1.0]);
+    for t in chain.iter().rev() {
+        let tr = &t["translation"];
+        let ro = &t["rotation"];
+        let d = rotate(
+            r,
+            [
+                tr["x"].as_f64().unwrap(),
+                tr["y"].as_f64().unwrap(),
+                tr["z"].as_f64().unwrap(),
+            ],
+        );
+        p = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
+        r = mul(r, ["x", "y", "z", "w"].map(|k| ro[k].as_f64().unwrap()));
+    }
+    p
+}
+
+/// Forward kinematics of the planar arm, q from the horizontal, in the
+/// viewer's z-up world (the arm's plane is x–z).
+fn tip(l: [f64; 2], q: [f64; 2]) -> [f64; 3] {
+    [
+        l[0] * q[0].cos() + l[1] * (q[0] + q[1]).cos(),
+        0.0,
+        l[0] * q[0].sin() + l[1] * (q[0] + q[1]).sin(),
+    ]
+}
+
+fn stamp_ns(v: &Value) -> u64 {
+    v["sec"].as_u64().unwrap() * 1_000_000_000 + v["nsec"].as_u64().unwrap()
+}
+
+#[test]
+fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, v, err) = npd_run(
+        &config("paper-npd.toml"),
+        dir.path(),
+        &["--mode", "lockstep", "--duration", "0.5"],
+    );
+    assert_eq!(code, 0, "{err}");
+    // Every message, the Foxglove ones included, validated against the
+    // schema in the log (Foxglove's own) and the viewers' parser rules.
+    let (msgs, _) = read_like_a_viewer(&dir.path().join("run.mcap"));
+    let cfg = npd_common::Config::load(&config("paper-npd.toml")).unwrap();
+    let l = cfg.robot.arm.lengths_m;
+    let states: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/joint_state").collect();
+    let tfs: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/tf").collect();
+    assert_eq!(tfs.len(), states.len());
+    let mut far = 0.0f64;
+    for (s, t) in states.iter().zip(&tfs) {
+        assert_eq!(t.log_time, s.log_time);
+        let q = [0, 1].map(|j| s.body["q"][j].as_f64().unwrap());
+        let want = tip(l, q);
+        let got = position_in_world(&t.body, "tip");
+        for k in 0..3 {
+            assert!(
+                (got[k] - want[k]).abs() < 1e-12,
+                "tip {got:?} vs {want:?} at q {q:?}"
+            );
+        }
+        far = far.max((got[0] - tip(l, [0.0, 0.0])[0]).abs());
+        let target = position_in_world(&t.body, "target_tip");
+        let want = tip(l, cfg.target_q);
+        assert!((0..3).all(|k| (target[k] - want[k]).abs() < 1e-12));
+        for tr in t.body["transforms"].as_array().unwrap() {
+            assert_eq!(stamp_ns(&tr["timestamp"]), t.log_time);
+        }
+    }
+    assert!(far > 0.1, "the arm moved ({far} m)");
+    // The scene ten times a second, locked to the link frames.
+    let scenes: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/arm").collect();
+    assert_eq!(scenes.len(), 5);
+    let frames: Vec<&str> = scenes[0].body["entities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            assert_eq!(e["frame_locked"], true);
+            assert_eq!(e["spheres"].as_array().unwrap().len(), 1);
+            assert_eq!(e["cylinders"].as_array().unwrap().len(), 1);
+            e["frame_id"].as_str().unwrap()
+        })
+        .collect();
+    assert_eq!(frames, ["link1", "link2", "target_link1", "target_link2"]);
+    // Every /events record is also a /log line at the same time.
+    let events: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/events").collect();
+    let logs: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/log").collect();
+    assert_eq!(events.len(), logs.len());
+    assert!(!events.is_empty());
+    for (e, g) in events.iter().zip(&logs) {
+        assert_eq!(e.log_time, g.log_time);
+        assert_eq!(stamp_ns(&g.body["timestamp"]), g.log_time);
+        assert!(
+            g.body["message"]
+                .as_str()
+                .unwrap()
+                .starts_with(e.body["kind"].as_str().unwrap())
+        );
+        assert_eq!(g.body["name"], e.body["source"]);
+    }
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
+}
+
+#[test]
+fn log_levels_a_miss_warns_a_lost_controller_is_an_error() {
+    use npd_recorder::log::{ArmView, EventRecord, McapLog, Timeline};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("events.mcap");
+    let cfg = npd_common::Config::load(&config("paper-pd.toml")).unwrap();
+    let mut log = McapLog::create(&path, Timeline::WallClock)
+        .unwrap()
+        .with_arm(ArmView::of(&cfg));
+    log.metadata(BTreeMap::new()).unwrap();
+    // Foxglove's levels: 2 info, 3 warning, 4 error, 5 fatal.
+    let kinds = [
+        ("start", 2),
+        ("deadline_miss", 3),
+        ("torque_rejected", 3),
+        ("controller_lost", 4),
+        ("recorder_gap", 4),
+        ("controller_resumed", 2),
+        ("state_non_finite", 5),
+        ("stop", 2),
+    ];
+    for (i, (kind, _)) in kinds.iter().enumerate() {
+        let e = EventRecord {
+            seq: i as u64,
+            t: i as f64 * 1e-3,
+            kind: (*kind).into(),
+            source: "plant".into(),
+            message: "x".into(),
+        };
+        log.event(1_700_000_000_000_000_000 + i as u64, &e).unwrap();
+    }
+    log.finish().unwrap();
+    let (msgs, _) = read_like_a_viewer(&path);
+    let levels: Vec<(String, u64)> = msgs
+        .iter()
+        .filter(|m| m.topic == "/log")
+        .map(|m| {
+            let text = m.body["message"].as_str().unwrap();
+            (
+                text.split(' ').next().unwrap().to_owned(),
+                m.body["level"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    let want: Vec<(String, u64)> = kinds.iter().map(|(k, l)| ((*k).to_owned(), *l)).collect();
+    assert_eq!(levels, want);
 }

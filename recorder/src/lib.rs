@@ -1,11 +1,12 @@
 //! MCAP logging of every control step.
 //!
 //! [`log`] owns the log format (topics, JSON records and schemas, writer and
-//! reader); [`process`] is the recorder process that subscribes to the loop
+//! reader), with [`foxglove`] its 3D view and log lines; [`process`] is the recorder process that subscribes to the loop
 //! and writes the log; [`recover`] rebuilds a finished log from one whose
 //! recorder died.
 #![warn(missing_docs)]
 
+pub mod foxglove;
 pub mod log;
 pub mod process;
 pub mod recover;

@@ -22,6 +22,8 @@ use mcap::{Attachment, Compression, WriteOptions, Writer};
 use npd_common::{Config, JOINTS, StepRecord, Trajectory};
 use serde::{Deserialize, Serialize};
 
+use crate::foxglove;
+
 /// Topic of the joint states.
 pub const TOPIC_STATE: &str = "/joint_state";
 /// Topic of the torques.
@@ -183,13 +185,56 @@ const TORQUE_SCHEMA: &str = r#"{"title":"npd.Torque","type":"object","properties
 const TIMING_SCHEMA: &str = r#"{"title":"npd.Timing","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"wake_late_ns":{"type":"integer"},"round_trip_ns":{"type":"integer","minimum":0},"compute_ns":{"type":"integer","minimum":0},"physics_ns":{"type":"integer","minimum":0},"state_latency_ns":{"type":"integer","minimum":0},"deadline_miss":{"type":"boolean"},"torque_rejected":{"type":"boolean"},"safe_action":{"type":"boolean"}},"required":["seq","t","wake_late_ns","round_trip_ns","compute_ns","physics_ns","state_latency_ns","deadline_miss","torque_rejected","safe_action"],"additionalProperties":false}"#;
 const EVENT_SCHEMA: &str = r#"{"title":"npd.Event","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step the event belongs to"},"t":{"type":"number","description":"simulated time [s]"},"kind":{"type":"string"},"source":{"type":"string"},"message":{"type":"string"}},"required":["seq","t","kind","source","message"],"additionalProperties":false}"#;
 
-/// The JSON schema of each topic, as written into the log.
-pub const SCHEMAS: [(&str, &str, &str); 4] = [
+/// The JSON schema of each topic, as written into the log: the loop's
+/// records, then the Foxglove view of them ([`crate::foxglove`]).
+pub const SCHEMAS: [(&str, &str, &str); 7] = [
     (TOPIC_STATE, "npd.JointState", STATE_SCHEMA),
     (TOPIC_TORQUE, "npd.Torque", TORQUE_SCHEMA),
     (TOPIC_TIMING, "npd.Timing", TIMING_SCHEMA),
     (TOPIC_EVENTS, "npd.Event", EVENT_SCHEMA),
+    (
+        foxglove::TOPIC_TF,
+        "foxglove.FrameTransforms",
+        foxglove::FRAME_TRANSFORMS_SCHEMA,
+    ),
+    (
+        foxglove::TOPIC_ARM,
+        "foxglove.SceneUpdate",
+        foxglove::SCENE_UPDATE_SCHEMA,
+    ),
+    (foxglove::TOPIC_LOG, "foxglove.Log", foxglove::LOG_SCHEMA),
 ];
+const CH_STATE: usize = 0;
+const CH_TORQUE: usize = 1;
+const CH_TIMING: usize = 2;
+const CH_EVENTS: usize = 3;
+const CH_TF: usize = 4;
+const CH_ARM: usize = 5;
+const CH_LOG: usize = 6;
+
+/// The arm as the log draws it, and how often its scene is written.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmView {
+    /// Links, masses, target.
+    pub geometry: foxglove::ArmGeometry,
+    /// `/arm` (the scene, which moves with `/tf`) every this many steps;
+    /// `/tf` is written every step.
+    pub scene_every: u64,
+}
+
+impl ArmView {
+    /// The arm of a config, its scene written ten times a second.
+    pub fn of(cfg: &Config) -> ArmView {
+        ArmView {
+            geometry: foxglove::ArmGeometry {
+                lengths_m: cfg.robot.arm.lengths_m,
+                masses_kg: cfg.robot.arm.masses_kg,
+                target_q: cfg.target_q,
+            },
+            scene_every: ((0.1 * cfg.loop_.rate_hz).round() as u64).max(1),
+        }
+    }
+}
 
 /// Where a log places its messages in time (the MCAP log time).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -230,8 +275,9 @@ impl Timeline {
 pub struct McapLog {
     path: PathBuf,
     writer: Writer<BufWriter<File>>,
-    channels: Option<[u16; 4]>,
+    channels: Option<[u16; SCHEMAS.len()]>,
     timeline: Timeline,
+    arm: Option<ArmView>,
     /// Wall-clock ns of simulated time 0 (set by the first message).
     origin_ns: Option<u64>,
     sequence: u32,
@@ -280,6 +326,7 @@ impl McapLog {
             writer,
             channels: None,
             timeline,
+            arm: None,
             origin_ns: None,
             sequence: 0,
             unflushed: false,
@@ -292,11 +339,18 @@ impl McapLog {
         move |source| LogError::Mcap { path, source }
     }
 
-    fn channels(&mut self) -> Result<[u16; 4], LogError> {
+    /// Also writes the arm in 3D: `/tf` with every state, `/arm` every
+    /// [`ArmView::scene_every`] steps, and every event as a `/log` line.
+    pub fn with_arm(mut self, arm: ArmView) -> McapLog {
+        self.arm = Some(arm);
+        self
+    }
+
+    fn channels(&mut self) -> Result<[u16; SCHEMAS.len()], LogError> {
         if let Some(c) = self.channels {
             return Ok(c);
         }
-        let mut channels = [0u16; 4];
+        let mut channels = [0u16; SCHEMAS.len()];
         for (i, (topic, name, schema)) in SCHEMAS.iter().enumerate() {
             let e = self.mc();
             let sid = self
@@ -331,11 +385,24 @@ impl McapLog {
         }
     }
 
+    /// Writes `msg` on `channel`; returns its log time.
     fn write<T: Serialize>(
         &mut self,
         channel: usize,
         wall_ns: u64,
         t: f64,
+        msg: &T,
+    ) -> Result<u64, LogError> {
+        let log_time = self.log_time(wall_ns, t);
+        self.write_at(channel, log_time, wall_ns, msg)?;
+        Ok(log_time)
+    }
+
+    fn write_at<T: Serialize>(
+        &mut self,
+        channel: usize,
+        log_time: u64,
+        wall_ns: u64,
         msg: &T,
     ) -> Result<(), LogError> {
         let channels = self.channels()?;
@@ -345,7 +412,7 @@ impl McapLog {
         let header = MessageHeader {
             channel_id: channels[channel],
             sequence: self.sequence,
-            log_time: self.log_time(wall_ns, t),
+            log_time,
             publish_time: wall_ns,
         };
         self.unflushed = true;
@@ -357,23 +424,40 @@ impl McapLog {
 
     /// Writes a `/joint_state` message published at wall time `wall_ns`
     /// (the publish time; the log time follows the [`Timeline`]).
+    /// With [`McapLog::with_arm`], also `/tf` (and `/arm` every
+    /// [`ArmView::scene_every`] steps) at the same log time.
     pub fn state(&mut self, wall_ns: u64, r: &StateRecord) -> Result<(), LogError> {
-        self.write(0, wall_ns, r.t, r)
+        let log_time = self.write(CH_STATE, wall_ns, r.t, r)?;
+        if let Some(arm) = self.arm {
+            if r.seq.is_multiple_of(arm.scene_every) {
+                let scene = arm.geometry.scene(log_time);
+                self.write_at(CH_ARM, log_time, wall_ns, &scene)?;
+            }
+            let tf = arm.geometry.transforms(log_time, r.q);
+            self.write_at(CH_TF, log_time, wall_ns, &tf)?;
+        }
+        Ok(())
     }
 
     /// Writes a `/torque` message.
     pub fn torque(&mut self, wall_ns: u64, r: &TorqueRecord) -> Result<(), LogError> {
-        self.write(1, wall_ns, r.t, r)
+        self.write(CH_TORQUE, wall_ns, r.t, r).map(drop)
     }
 
     /// Writes a `/timing` message.
     pub fn timing(&mut self, wall_ns: u64, r: &TimingRecord) -> Result<(), LogError> {
-        self.write(2, wall_ns, r.t, r)
+        self.write(CH_TIMING, wall_ns, r.t, r).map(drop)
     }
 
-    /// Writes an `/events` message.
+    /// Writes an `/events` message (and, with [`McapLog::with_arm`], the
+    /// same as a `/log` line).
     pub fn event(&mut self, wall_ns: u64, r: &EventRecord) -> Result<(), LogError> {
-        self.write(3, wall_ns, r.t, r)
+        let log_time = self.write(CH_EVENTS, wall_ns, r.t, r)?;
+        if self.arm.is_some() {
+            let line = foxglove::log_line(log_time, r);
+            self.write_at(CH_LOG, log_time, wall_ns, &line)?;
+        }
+        Ok(())
     }
 
     /// Ends the current chunk and pushes it to the file, so that a crash

@@ -23,7 +23,9 @@ use npd_ipc::wire::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::log::{EventRecord, McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
+use crate::log::{
+    ArmView, EventRecord, McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord,
+};
 
 /// Environment variable that sets the chunk size of the log in bytes
 /// (default [`crate::log::CHUNK_BYTES`]). Large values leave the timed flush
@@ -132,7 +134,8 @@ fn run_loop(
         .with_context(|| format!("creating output directory {}", args.out.display()))?;
     let path = args.out.join("run.mcap");
     let timeline = Timeline::for_mode(cfg.runtime.mode);
-    let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?;
+    let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?
+        .with_arm(ArmView::of(&cfg));
     let config_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("reading {}", args.config.display()))?;
     log.metadata(BTreeMap::from([
