@@ -100,6 +100,7 @@ fn mcap_write_with(c: &mut Criterion, arm: bool) {
                     t: seq as f64 * 1e-3,
                     q: [0.123456789, 1.23456789],
                     dq: [-0.5, 0.25],
+                    q_target: [1.0, 1.5],
                 },
             )
             .unwrap();
@@ -110,6 +111,7 @@ fn mcap_write_with(c: &mut Criterion, arm: bool) {
                     t: seq as f64 * 1e-3,
                     tau_cmd: [123.456, -7.89],
                     tau: [123.456, -7.89],
+                    tau_max: [600.0, 200.0],
                     kp: Some([90.5, 20.25]),
                     kd: Some([14000.0, 600.0]),
                     e: Some([0.001, -0.002]),

@@ -265,6 +265,7 @@ fn a_step_without_a_controller_message_leaves_its_fields_out_not_null() {
         t: 0.0,
         tau_cmd: [1.0, 2.0],
         tau: [1.0, 2.0],
+        tau_max: [600.0, 200.0],
         kp: None,
         kd: None,
         e: None,
@@ -291,10 +292,20 @@ fn a_step_without_a_controller_message_leaves_its_fields_out_not_null() {
             .cloned()
             .collect::<Vec<_>>()
     };
-    assert_eq!(keys(&msgs[0]), ["seq", "t", "tau", "tau_cmd"]);
+    assert_eq!(keys(&msgs[0]), ["seq", "t", "tau", "tau_cmd", "tau_max"]);
     assert_eq!(
         keys(&msgs[1]),
-        ["command_seq", "e", "kd", "kp", "seq", "t", "tau", "tau_cmd"]
+        [
+            "command_seq",
+            "e",
+            "kd",
+            "kp",
+            "seq",
+            "t",
+            "tau",
+            "tau_cmd",
+            "tau_max"
+        ]
     );
     // And the library reads both back as they were.
     let back = npd_recorder::log::read_log(&path).unwrap();
@@ -498,4 +509,68 @@ fn log_levels_a_miss_warns_a_lost_controller_is_an_error() {
         .collect();
     let want: Vec<(String, u64)> = kinds.iter().map(|(k, l)| ((*k).to_owned(), *l)).collect();
     assert_eq!(levels, want);
+}
+
+/// Every panel of docs/foxglove-layout.json shows a topic the log has, and
+/// every plotted path names a field of that topic's schema.
+#[test]
+fn the_shipped_layout_shows_topics_and_fields_the_log_has() {
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/foxglove-layout.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let schemas: BTreeMap<&str, Value> = npd_recorder::log::SCHEMAS
+        .iter()
+        .map(|(topic, _, s)| (*topic, serde_json::from_str(s).unwrap()))
+        .collect();
+    let panels = layout["configById"].as_object().unwrap();
+    let mut plotted = 0;
+    for (id, panel) in panels {
+        for p in panel["paths"].as_array().into_iter().flatten() {
+            let path = p["value"].as_str().unwrap();
+            let (topic, field) = path[1..].split_once('.').unwrap();
+            let topic = format!("/{topic}");
+            let field = field.split('[').next().unwrap();
+            let schema = schemas
+                .get(topic.as_str())
+                .unwrap_or_else(|| panic!("{id}: no topic {topic}"));
+            assert!(
+                schema["properties"].get(field).is_some(),
+                "{id}: {topic} has no {field}"
+            );
+            plotted += 1;
+        }
+        if let Some(t) = panel.get("topicToRender") {
+            assert!(schemas.contains_key(t.as_str().unwrap()), "{id}: {t}");
+        }
+        for t in panel
+            .get("topics")
+            .and_then(Value::as_object)
+            .into_iter()
+            .flatten()
+        {
+            assert!(schemas.contains_key(t.0.as_str()), "{id}: {}", t.0);
+        }
+    }
+    assert!(plotted >= 15, "{plotted} paths");
+    // Every panel is placed in the layout tree, and nothing else is.
+    fn leaves(v: &Value, out: &mut Vec<String>) {
+        match v {
+            Value::String(s) => out.push(s.clone()),
+            Value::Object(o) => {
+                leaves(&o["first"], out);
+                leaves(&o["second"], out);
+            }
+            _ => panic!("{v}"),
+        }
+    }
+    let mut placed = Vec::new();
+    leaves(&layout["layout"], &mut placed);
+    placed.sort();
+    let mut ids: Vec<String> = panels.keys().cloned().collect();
+    ids.sort();
+    assert_eq!(placed, ids);
 }

@@ -104,6 +104,9 @@ pub struct StateRecord {
     pub q: [f64; JOINTS],
     /// q̇, rad/s.
     pub dq: [f64; JOINTS],
+    /// The target q_d, rad (constant; here so that a viewer plots q against it).
+    #[serde(default)]
+    pub q_target: [f64; JOINTS],
 }
 
 /// `/torque`. The fields that only a controller message gives are left out
@@ -119,6 +122,9 @@ pub struct TorqueRecord {
     pub tau_cmd: [f64; JOINTS],
     /// Torque applied after saturation, N·m.
     pub tau: [f64; JOINTS],
+    /// The saturation limit τ_max (applied torques lie in ±τ_max), N·m.
+    #[serde(default)]
+    pub tau_max: [f64; JOINTS],
     /// Proportional gain in force, k_p(e) of eq. (3) (absent when no
     /// controller message was applied).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -180,8 +186,8 @@ pub struct EventRecord {
 // One JSON type per field, no `null`, no `oneOf`, no `$ref`: the JSON-schema
 // parser of Foxglove and Lichtblick accepts nothing else. A field that can be
 // absent is left out of `required`.
-const STATE_SCHEMA: &str = r#"{"title":"npd.JointState","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"q":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint positions [rad]"},"dq":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint velocities [rad/s]"}},"required":["seq","t","q","dq"],"additionalProperties":false}"#;
-const TORQUE_SCHEMA: &str = r#"{"title":"npd.Torque","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"tau_cmd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"commanded torque before saturation [N m]"},"tau":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"applied torque [N m]"},"kp":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"proportional gain in force, eq. (3); absent without a controller message"},"kd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"derivative gain in force, eq. (4)"},"e":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"position error [rad]"},"command_seq":{"type":"integer","minimum":0,"description":"seq of the controller message applied"}},"required":["seq","t","tau_cmd","tau"],"additionalProperties":false}"#;
+const STATE_SCHEMA: &str = r#"{"title":"npd.JointState","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"q":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint positions [rad]"},"dq":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint velocities [rad/s]"},"q_target":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"target joint positions q_d [rad]"}},"required":["seq","t","q","dq","q_target"],"additionalProperties":false}"#;
+const TORQUE_SCHEMA: &str = r#"{"title":"npd.Torque","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"tau_cmd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"commanded torque before saturation [N m]"},"tau":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"applied torque [N m]"},"tau_max":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"saturation limit: applied torques lie in [-tau_max, tau_max] [N m]"},"kp":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"proportional gain in force, eq. (3); absent without a controller message"},"kd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"derivative gain in force, eq. (4)"},"e":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"position error [rad]"},"command_seq":{"type":"integer","minimum":0,"description":"seq of the controller message applied"}},"required":["seq","t","tau_cmd","tau","tau_max"],"additionalProperties":false}"#;
 const TIMING_SCHEMA: &str = r#"{"title":"npd.Timing","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"wake_late_ns":{"type":"integer"},"round_trip_ns":{"type":"integer","minimum":0},"compute_ns":{"type":"integer","minimum":0},"physics_ns":{"type":"integer","minimum":0},"state_latency_ns":{"type":"integer","minimum":0},"deadline_miss":{"type":"boolean"},"torque_rejected":{"type":"boolean"},"safe_action":{"type":"boolean"}},"required":["seq","t","wake_late_ns","round_trip_ns","compute_ns","physics_ns","state_latency_ns","deadline_miss","torque_rejected","safe_action"],"additionalProperties":false}"#;
 const EVENT_SCHEMA: &str = r#"{"title":"npd.Event","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step the event belongs to"},"t":{"type":"number","description":"simulated time [s]"},"kind":{"type":"string"},"source":{"type":"string"},"message":{"type":"string"}},"required":["seq","t","kind","source","message"],"additionalProperties":false}"#;
 
@@ -785,6 +791,7 @@ mod tests {
             t: 0.0,
             q: [0.1 + 0.2, std::f64::consts::PI],
             dq: [1e-300, -0.0],
+            q_target: [1.0, 1.5],
         };
         log.state(1, &s).unwrap();
         let t = TorqueRecord {
@@ -792,6 +799,7 @@ mod tests {
             t: 0.0,
             tau_cmd: [600.000000001, -3.0],
             tau: [600.0, -3.0],
+            tau_max: [600.0, 200.0],
             kp: Some([1.0, 2.0]),
             kd: None,
             e: Some([0.7, 0.8]),
@@ -823,6 +831,7 @@ mod tests {
             t: seq as f64 * 1e-3,
             q: [seq as f64 * 0.25, -1.0],
             dq: [0.5, seq as f64],
+            q_target: [1.0, 1.5],
         }
     }
 

@@ -194,6 +194,7 @@ fn run_loop(
                     t: m.t,
                     q: m.q,
                     dq: m.dq,
+                    q_target: cfg.target_q,
                 },
             )?;
             summary.states += 1;
@@ -237,6 +238,7 @@ fn run_loop(
                     t: cfg.loop_.time_of_step(r.seq),
                     tau_cmd: r.tau_cmd,
                     tau: r.tau,
+                    tau_max: cfg.robot.torque_limits_nm,
                     kp: t.map(|t| t.kp),
                     kd: t.map(|t| t.kd),
                     e: t.map(|t| t.e),
