@@ -12,7 +12,7 @@ use npd_common::Config;
 use npd_ipc::services::{self, LoopServices, RunId};
 use npd_ipc::wire::JointState;
 use npd_plant::Plant;
-use npd_recorder::log::{McapLog, StateRecord, TimingRecord, TorqueRecord};
+use npd_recorder::log::{McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
 
 fn config() -> Config {
     Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper-npd.toml")).unwrap()
@@ -68,11 +68,27 @@ fn ipc(c: &mut Criterion) {
 }
 
 fn mcap_write(c: &mut Criterion) {
+    mcap_write_with(c, false);
+    mcap_write_with(c, true);
+}
+
+/// One step into the log: without or with the 3D arm (`/tf` every step,
+/// `/arm` every 100).
+fn mcap_write_with(c: &mut Criterion, arm: bool) {
     let dir = tempfile::tempdir().unwrap();
-    let mut log = McapLog::create(&dir.path().join("bench.mcap")).unwrap();
+    let mut log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
+    if arm {
+        let cfg = Config::load(std::path::Path::new("configs/paper-npd.toml")).unwrap();
+        log = log.with_arm(npd_recorder::log::ArmView::of(&cfg));
+    }
     let mut g = c.benchmark_group("mcap");
     g.throughput(Throughput::Elements(1));
-    g.bench_function("write_one_step_3_messages", |b| {
+    let name = if arm {
+        "write_one_step_3_messages_and_3d_arm"
+    } else {
+        "write_one_step_3_messages"
+    };
+    g.bench_function(name, |b| {
         let mut seq = 0u64;
         b.iter(|| {
             seq += 1;
@@ -84,6 +100,7 @@ fn mcap_write(c: &mut Criterion) {
                     t: seq as f64 * 1e-3,
                     q: [0.123456789, 1.23456789],
                     dq: [-0.5, 0.25],
+                    q_target: [1.0, 1.5],
                 },
             )
             .unwrap();
@@ -91,8 +108,10 @@ fn mcap_write(c: &mut Criterion) {
                 t,
                 &TorqueRecord {
                     seq,
+                    t: seq as f64 * 1e-3,
                     tau_cmd: [123.456, -7.89],
                     tau: [123.456, -7.89],
+                    tau_max: [600.0, 200.0],
                     kp: Some([90.5, 20.25]),
                     kd: Some([14000.0, 600.0]),
                     e: Some([0.001, -0.002]),
@@ -104,6 +123,7 @@ fn mcap_write(c: &mut Criterion) {
                 t,
                 &TimingRecord {
                     seq,
+                    t: seq as f64 * 1e-3,
                     wake_late_ns: 54_000,
                     round_trip_ns: 120_000,
                     compute_ns: 700,

@@ -354,6 +354,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         "controller-summary.json",
         "recorder-summary.json",
         "controller.log",
+        super::recover::UNFINISHED_NAME,
     ] {
         let _ = std::fs::remove_file(args.out.join(f));
     }
@@ -460,6 +461,8 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         )),
         Err(e) => notes.push(format!("could not list the nodes of run {run_id}: {e}")),
     }
+    // A recorder that died left a log without its end: rebuild it.
+    notes.extend(super::recover::after_recorder_died(&args.out));
 
     for o in outputs {
         // The pipes close when the controller (and any child of it) exits.
