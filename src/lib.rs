@@ -6,6 +6,7 @@
 // Joints are indexed by j as in the paper's equations.
 #![allow(clippy::needless_range_loop)]
 
+pub mod batch;
 pub mod commands;
 pub mod plot;
 pub mod report;

@@ -17,7 +17,8 @@ use npd_common::{Config, JOINTS};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
-use crate::sim::simulate;
+use crate::batch::{Fast, LANES, Outcome, simulate_chunk, simulate_lanes, simulate_lanes_with};
+use crate::sim::{SimError, simulate};
 
 /// Which controller to tune.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -113,20 +114,10 @@ pub struct Evaluation {
     pub feasible: bool,
     /// What is violated, in words.
     pub violations: Vec<String>,
-    /// The objective (lower is better; constraint violations add a penalty).
+    /// The objective (lower is better; constraint violations add 100 × the penalty).
     pub cost: f64,
-}
-
-fn itae(cfg: &Config, traj: &npd_common::Trajectory) -> f64 {
-    traj.steps
-        .iter()
-        .map(|s| {
-            (0..JOINTS)
-                .map(|j| s.t * (cfg.target_q[j] - s.q[j]).abs())
-                .sum::<f64>()
-        })
-        .sum::<f64>()
-        * cfg.loop_.period_s()
+    /// Sum over the violated constraints of 1 + how far each is violated.
+    pub penalty: f64,
 }
 
 /// Simulates `cfg` with `gains` and scores the run.
@@ -138,17 +129,32 @@ pub fn evaluate(
 ) -> Evaluation {
     let mut run = *cfg;
     run.controller.law = gains;
-    let Ok(traj) = simulate(&run) else {
+    let [outcome] = simulate_lanes(&[run]);
+    score(cfg, gains, outcome, objective, c)
+}
+
+/// Scores one simulated run of `cfg` with `gains` (metrics from
+/// [`crate::batch`], the same as `npd sim`'s).
+pub fn score(
+    cfg: &Config,
+    gains: ControlLawConfig,
+    outcome: Result<Outcome, SimError>,
+    objective: Objective,
+    c: &Constraints,
+) -> Evaluation {
+    let Ok(outcome) = outcome else {
         return Evaluation {
             gains,
             joints: Vec::new(),
             feasible: false,
             violations: vec!["the state became non-finite".into()],
             cost: 1e9,
+            penalty: 1e7,
         };
     };
-    let m = traj.metrics();
+    let m = &outcome.joints;
     let duration = cfg.loop_.duration_s;
+    let steps = cfg.loop_.steps() as f64;
     let mut violations = Vec::new();
     let mut penalty = 0.0;
     for (j, jm) in m.iter().enumerate() {
@@ -168,7 +174,7 @@ pub fn evaluate(
                 j + 1,
                 jm.saturated_steps
             ));
-            penalty += 1.0 + jm.saturated_steps as f64 / traj.steps.len() as f64;
+            penalty += 1.0 + jm.saturated_steps as f64 / steps;
         }
     }
     let amp = |j: usize| (cfg.target_q[j] - cfg.initial_q[j]).abs().max(1e-9);
@@ -190,7 +196,7 @@ pub fn evaluate(
             worst + 1e-3 * tie
         }
         Objective::Iae => m.iter().map(|jm| jm.iae).sum(),
-        Objective::Itae => itae(cfg, &traj),
+        Objective::Itae => outcome.itae,
     };
     Evaluation {
         gains,
@@ -198,7 +204,105 @@ pub fn evaluate(
         feasible: violations.is_empty(),
         violations,
         cost: base + 100.0 * penalty,
+        penalty,
     }
+}
+
+/// How a candidate's scores over several plants (or tasks) become one cost.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub enum Aggregate {
+    /// The largest objective over the set (worst case).
+    Worst,
+    /// This quantile (0-1) of the objective over the set.
+    Quantile(f64),
+}
+
+/// A candidate scored over a set of plants or tasks.
+#[derive(Debug, Clone, Serialize)]
+pub struct SetEvaluation {
+    /// The gains.
+    pub gains: ControlLawConfig,
+    /// Aggregated objective plus the penalties (lower is better).
+    pub cost: f64,
+    /// Every member of the set meets every constraint.
+    pub feasible: bool,
+    /// Members violating a constraint.
+    pub violating: usize,
+    /// What the first violating member violates, with its index.
+    pub violations: Vec<String>,
+}
+
+/// Scores `gains` on every config of `set` (simulated batched) and
+/// aggregates: the chosen aggregate of the per-member objectives, plus 100 ×
+/// (the largest plus the mean penalty), so that a violation on any member
+/// makes the candidate worse than every feasible one.
+pub fn evaluate_set(
+    set: &[Config],
+    gains: ControlLawConfig,
+    objective: Objective,
+    c: &Constraints,
+    aggregate: Aggregate,
+) -> SetEvaluation {
+    let runs: Vec<Config> = set
+        .iter()
+        .map(|cfg| {
+            let mut r = *cfg;
+            r.controller.law = gains;
+            r
+        })
+        .collect();
+    let outcomes = simulate_chunks(&runs);
+    let evals: Vec<Evaluation> = set
+        .iter()
+        .zip(outcomes)
+        .map(|(cfg, o)| score(cfg, gains, o, objective, c))
+        .collect();
+    let mut base: Vec<f64> = evals.iter().map(|e| e.cost - 100.0 * e.penalty).collect();
+    base.sort_by(f64::total_cmp);
+    let agg = match aggregate {
+        Aggregate::Worst => base.last().copied().unwrap_or(f64::NAN),
+        Aggregate::Quantile(q) => quantile_sorted(&base, q),
+    };
+    let max_pen = evals.iter().map(|e| e.penalty).fold(0.0, f64::max);
+    let mean_pen = evals.iter().map(|e| e.penalty).sum::<f64>() / evals.len().max(1) as f64;
+    let violating = evals.iter().filter(|e| !e.feasible).count();
+    let violations = evals
+        .iter()
+        .enumerate()
+        .find(|(_, e)| !e.feasible)
+        .map(|(i, e)| vec![format!("member {i}: {}", e.violations.join(", "))])
+        .unwrap_or_default();
+    SetEvaluation {
+        gains,
+        cost: agg + 100.0 * (max_pen + mean_pen),
+        feasible: violating == 0,
+        violating,
+        violations,
+    }
+}
+
+/// Simulates the configs in batches of [`LANES`] on the calling thread (the
+/// tuner already evaluates candidates in parallel), with the fast
+/// trigonometry; reported figures are recomputed exactly.
+fn simulate_chunks(cfgs: &[Config]) -> Vec<Result<Outcome, SimError>> {
+    if let [one] = cfgs {
+        return simulate_lanes_with::<Fast, 1>(&[*one]).to_vec();
+    }
+    cfgs.chunks(LANES)
+        .flat_map(simulate_chunk::<Fast>)
+        .collect()
+}
+
+/// The q-quantile (0-1) of sorted values, by linear interpolation between
+/// order statistics (type 7 of Hyndman and Fan, numpy's default).
+pub fn quantile_sorted(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let h = (v.len() - 1) as f64 * q.clamp(0.0, 1.0);
+    let lo = h.floor() as usize;
+    let hi = h.ceil() as usize;
+    v[lo] + (h - lo as f64) * (v[hi] - v[lo])
 }
 
 /// Settings of a search.
@@ -246,8 +350,10 @@ pub enum TuneError {
 /// The outcome of a search.
 #[derive(Debug, Clone, Serialize)]
 pub struct Tuned {
-    /// The best gains found and their score.
+    /// The best gains found and their score on the nominal config.
     pub best: Evaluation,
+    /// Their score on the set they were tuned on.
+    pub on_set: SetEvaluation,
     /// Candidates evaluated.
     pub evaluations: u64,
 }
@@ -279,7 +385,31 @@ pub fn tune(
     settings: &TuneSettings,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Tuned, TuneError> {
+    tune_on(
+        cfg,
+        std::slice::from_ref(cfg),
+        Aggregate::Worst,
+        settings,
+        progress,
+    )
+}
+
+/// Searches `settings.law`'s gains that do best on the whole `set` (plants
+/// or tasks; each member must be holdable), the members' objectives combined
+/// by `aggregate` and the constraints required on every member
+/// ([`evaluate_set`]). `cfg` gives ε and is the config `Tuned::best` is
+/// scored on.
+pub fn tune_on(
+    cfg: &Config,
+    set: &[Config],
+    aggregate: Aggregate,
+    settings: &TuneSettings,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Tuned, TuneError> {
     check_holdable(cfg)?;
+    for member in set {
+        check_holdable(member)?;
+    }
     let epsilon = match cfg.controller.law {
         ControlLawConfig::Npd { epsilon, .. } => epsilon,
         ControlLawConfig::Pd { .. } => 0.001,
@@ -289,11 +419,12 @@ pub fn tune(
     let objective = |x: &DVector<f64>| {
         evals.fetch_add(1, Ordering::Relaxed);
         progress();
-        let e = evaluate(
-            cfg,
+        let e = evaluate_set(
+            set,
             law.gains(x.as_slice(), epsilon),
             settings.objective,
             &settings.constraints,
+            aggregate,
         );
         // Leaving the unit cube costs, so the search stays in range.
         let outside: f64 = x.iter().map(|v| (v - v.clamp(0.0, 1.0)).abs()).sum();
@@ -330,20 +461,33 @@ pub fn tune(
     let best = best
         .map(|b| b.point)
         .unwrap_or_else(|| DVector::from_element(dims, 0.5));
-    let best = evaluate(
-        cfg,
-        law.gains(best.as_slice(), epsilon),
+    let gains = law.gains(best.as_slice(), epsilon);
+    let on_set = evaluate_set(
+        set,
+        gains,
         settings.objective,
         &settings.constraints,
+        aggregate,
     );
-    if !best.feasible {
+    let best = evaluate(cfg, gains, settings.objective, &settings.constraints);
+    if !on_set.feasible {
         return Err(TuneError::Infeasible {
             evaluations: evals.load(Ordering::Relaxed) as usize,
-            violations: best.violations.join(", "),
+            violations: if set.len() > 1 {
+                format!(
+                    "{} of the {} plants or tasks, {}",
+                    on_set.violating,
+                    set.len(),
+                    on_set.violations.join(", ")
+                )
+            } else {
+                best.violations.join(", ")
+            },
         });
     }
     Ok(Tuned {
         best,
+        on_set,
         evaluations: evals.load(Ordering::Relaxed),
     })
 }
@@ -351,7 +495,7 @@ pub fn tune(
 /// Distribution of a controller's metrics over perturbed plants.
 #[derive(Debug, Clone, Serialize)]
 pub struct Robustness {
-    /// ± this many % on masses, lengths and friction.
+    /// ± this many % on masses, lengths, friction and disturbance.
     pub uncertainty_pct: f64,
     /// Plants simulated.
     pub samples: usize,
@@ -371,10 +515,23 @@ pub struct Robustness {
     pub final_error_worst_rad: [f64; JOINTS],
     /// Plants on which the state went non-finite.
     pub diverged: usize,
+    /// Plants on which some joint did not settle within the run.
+    pub unsettled_plants: usize,
+    /// Plants violating a constraint: overshoot beyond the tolerance on a
+    /// joint, a saturated step, or a non-finite state.
+    pub violating_plants: usize,
+    /// Median over the plants of the settling time of both joints (the
+    /// later one); `None` when the median plant does not settle.
+    pub settling_both_median_s: Option<f64>,
+    /// 90th percentile (nearest rank) of the same over the plants.
+    pub settling_both_p90_s: Option<f64>,
+    /// Largest over the plants (`None` when one does not settle).
+    pub settling_both_worst_s: Option<f64>,
 }
 
-/// `cfg`'s plant with masses, lengths and friction scaled by factors in
-/// [1 − p, 1 + p]; the controller keeps its own (nominal) model.
+/// `cfg`'s plant with masses, lengths, friction and disturbance amplitudes
+/// scaled by independent uniform factors in [1 − p, 1 + p]; the controller
+/// keeps its own (nominal) model of G(q).
 pub fn perturbed(cfg: &Config, p: f64, rng: &mut impl Rng) -> Config {
     let mut c = *cfg;
     let mut f = |x: &mut f64| *x *= 1.0 + rng.gen_range(-p..=p);
@@ -383,8 +540,21 @@ pub fn perturbed(cfg: &Config, p: f64, rng: &mut impl Rng) -> Config {
         f(&mut c.robot.arm.lengths_m[j]);
         f(&mut c.robot.viscous_friction[j]);
         f(&mut c.robot.coulomb_friction_nm[j]);
+        f(&mut c.robot.disturbance_amplitude_nm[j]);
     }
     c
+}
+
+/// The `samples` perturbed plants of [`robustness`] with this seed: plant i
+/// is [`perturbed`] with an RNG seeded `seed + i`.
+pub fn sample_plants(cfg: &Config, uncertainty_pct: f64, samples: usize, seed: u64) -> Vec<Config> {
+    let p = uncertainty_pct / 100.0;
+    (0..samples)
+        .map(|i| {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed.wrapping_add(i as u64));
+            perturbed(cfg, p, &mut rng)
+        })
+        .collect()
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -396,19 +566,24 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Evaluates `cfg`'s controller over `samples` perturbed plants (in parallel, seeded).
-pub fn robustness(cfg: &Config, uncertainty_pct: f64, samples: usize, seed: u64) -> Robustness {
+/// Evaluates `cfg`'s controller over `samples` perturbed plants (in
+/// parallel, seeded; the plants of [`sample_plants`]); overshoot beyond
+/// `max_overshoot_pct` counts as a violation.
+pub fn robustness(
+    cfg: &Config,
+    uncertainty_pct: f64,
+    samples: usize,
+    seed: u64,
+    max_overshoot_pct: f64,
+) -> Robustness {
     use rayon::prelude::*;
-    let p = uncertainty_pct / 100.0;
-    let runs: Vec<Option<[JointMetrics; JOINTS]>> = (0..samples)
-        .into_par_iter()
-        .map(|i| {
-            let mut rng = rand::rngs::StdRng::seed_from_u64(seed.wrapping_add(i as u64));
-            simulate(&perturbed(cfg, p, &mut rng))
-                .ok()
-                .map(|t| t.metrics())
-        })
-        .collect();
+    // The scalar simulator of `npd sim`, independent of the batched path the
+    // tuner optimises with.
+    let runs: Vec<Option<[JointMetrics; JOINTS]>> =
+        sample_plants(cfg, uncertainty_pct, samples, seed)
+            .into_par_iter()
+            .map(|c| simulate(&c).ok().map(|t| t.metrics()))
+            .collect();
     let ok: Vec<&[JointMetrics; JOINTS]> = runs.iter().flatten().collect();
     let per = |f: &dyn Fn(&JointMetrics) -> f64| -> ([f64; JOINTS], [f64; JOINTS]) {
         let med = std::array::from_fn(|j| median(ok.iter().map(|m| f(&m[j])).collect()));
@@ -431,7 +606,37 @@ pub fn robustness(cfg: &Config, uncertainty_pct: f64, samples: usize, seed: u64)
         (med, worst, ns)
     };
     let s: [(Option<f64>, Option<f64>, usize); JOINTS] = std::array::from_fn(settle);
+    let mut both: Vec<f64> = ok
+        .iter()
+        .map(|m| {
+            m.iter()
+                .map(|j| j.settling_time_s.unwrap_or(f64::INFINITY))
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    both.sort_by(f64::total_cmp);
+    let rank = |q: f64| -> Option<f64> {
+        // Nearest rank: the smallest value with at least q of the plants at or below it.
+        let i = ((q * both.len() as f64).ceil() as usize).clamp(1, both.len().max(1)) - 1;
+        both.get(i).copied().filter(|x| x.is_finite())
+    };
+    let violating = runs
+        .iter()
+        .filter(|r| match r {
+            None => true,
+            Some(m) => m.iter().any(|j| {
+                // A NaN overshoot counts as a violation.
+                let within = j.overshoot_pct <= max_overshoot_pct;
+                !within || j.saturated_steps > 0
+            }),
+        })
+        .count();
     Robustness {
+        unsettled_plants: both.iter().filter(|x| !x.is_finite()).count(),
+        violating_plants: violating,
+        settling_both_median_s: rank(0.5),
+        settling_both_p90_s: rank(0.9),
+        settling_both_worst_s: rank(1.0),
         uncertainty_pct,
         samples,
         settling_median_s: s.map(|x| x.0),

@@ -1,7 +1,10 @@
 //! `npd tune CONFIG [--controller npd|pd] [--objective settling|itae|iae]
 //! [--budget N] [--seed S] [--out DIR] [--json] [--compare]
-//! [--uncertainty P --samples N]`: each controller's best gains under the
-//! paper's own constraints, so that NPD and PD are compared fairly.
+//! [--uncertainty P --samples N] [--robust [--quantile Q] [--test-samples N]
+//! [--test-seed S]]`: each controller's best gains under the paper's own
+//! constraints, so that NPD and PD are compared fairly; with `--robust`, the
+//! gains that do best on the worst (or a high quantile) of N perturbed
+//! plants, with figures in sample and on a fresh set of plants.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -14,7 +17,8 @@ use serde::Serialize;
 use crate::report::{Run, opt_s, step_response_figure};
 use crate::sim::simulate;
 use crate::tune::{
-    Constraints, Evaluation, Law, Objective, Robustness, TuneSettings, evaluate, robustness, tune,
+    Aggregate, Constraints, Evaluation, Law, Objective, Robustness, TuneSettings, evaluate,
+    robustness, sample_plants, tune, tune_on,
 };
 
 /// Arguments of `npd tune`.
@@ -28,9 +32,10 @@ pub struct TuneArgs {
     /// What to minimise among the feasible gains.
     #[arg(long, default_value = "settling", value_parser = ["settling", "itae", "iae"])]
     pub objective: String,
-    /// Candidate evaluations per controller.
-    #[arg(long, default_value_t = 10_000, value_name = "N")]
-    pub budget: usize,
+    /// Candidate evaluations per controller (default 10000; with --robust,
+    /// 1500 per search, each candidate simulated on every sampled plant).
+    #[arg(long, value_name = "N")]
+    pub budget: Option<usize>,
     /// Seed of the search (same seed, same gains).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -40,12 +45,24 @@ pub struct TuneArgs {
     /// Tune both controllers and print the verdict.
     #[arg(long)]
     pub compare: bool,
-    /// Evaluate over random plants with masses, lengths and friction off by up to ±P %.
+    /// Evaluate over random plants with masses, lengths, friction and disturbance off by up to ±P % (default 10 with --robust).
     #[arg(long, value_name = "P")]
     pub uncertainty: Option<f64>,
-    /// Plants for --uncertainty.
+    /// Plants for --uncertainty (default 200); with --robust, the plants tuned on (default 16).
+    #[arg(long, value_name = "N")]
+    pub samples: Option<usize>,
+    /// Also tune for the worst case (or --quantile) over --samples perturbed plants, the constraints required on each.
+    #[arg(long)]
+    pub robust: bool,
+    /// With --robust: minimise this quantile (0.5-1) of the objective over the plants instead of the worst case.
+    #[arg(long, value_name = "Q")]
+    pub quantile: Option<f64>,
+    /// With --robust: fresh plants for the out-of-sample figures.
     #[arg(long, default_value_t = 200, value_name = "N")]
-    pub samples: usize,
+    pub test_samples: usize,
+    /// With --robust: seed of the out-of-sample plants (default: --seed + 1000000).
+    #[arg(long, value_name = "S")]
+    pub test_seed: Option<u64>,
     /// Directory for tuned-*.toml and plots.
     #[arg(long, default_value = "out/tune", value_name = "DIR")]
     pub out: PathBuf,
@@ -69,9 +86,36 @@ const TABLE_1_PD: ControlLawConfig = ControlLawConfig::Pd {
 #[derive(Debug, Serialize)]
 struct Row {
     controller: &'static str,
+    /// "config" or "Table 1", "tuned" (nominal plant), "robust".
     gains_from: &'static str,
+    /// On the nominal plant.
     evaluation: Evaluation,
+    /// Over the perturbed plants of --uncertainty; with --robust, the plants tuned on (in sample).
     robustness: Option<Robustness>,
+    /// With --robust: over the fresh plants of --test-seed (out of sample).
+    out_of_sample: Option<Robustness>,
+}
+
+/// The robust search as run.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct RobustInfo {
+    uncertainty_pct: f64,
+    samples: usize,
+    seed: u64,
+    aggregate: Aggregate,
+    test_samples: usize,
+    test_seed: u64,
+    budget: usize,
+}
+
+/// A bad command-line value: a [`npd_common::ConfigError`], so `main` exits 2.
+fn bad_arg(flag: &str, message: String) -> anyhow::Error {
+    npd_common::ConfigError::Invalid {
+        path: PathBuf::from("command line"),
+        field: flag.to_owned(),
+        message,
+    }
+    .into()
 }
 
 #[derive(Debug, Serialize)]
@@ -81,6 +125,7 @@ struct TuneReport {
     budget: usize,
     seed: u64,
     max_overshoot_pct: f64,
+    robust: Option<RobustInfo>,
     rows: Vec<Row>,
     tuned_configs: Vec<PathBuf>,
     candidates_per_second: f64,
@@ -104,7 +149,13 @@ fn sig(x: f64) -> String {
         .to_owned()
 }
 
-fn write_tuned(args: &TuneArgs, law: Law, gains: &ControlLawConfig) -> Result<PathBuf> {
+fn write_tuned(
+    args: &TuneArgs,
+    file: &str,
+    how: &str,
+    budget: usize,
+    gains: &ControlLawConfig,
+) -> Result<PathBuf> {
     let text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("reading {}", args.config.display()))?;
     let mut raw = RawConfig::from_toml_str(&text, &args.config)?;
@@ -133,13 +184,12 @@ fn write_tuned(args: &TuneArgs, law: Law, gains: &ControlLawConfig) -> Result<Pa
         },
     };
     let body = toml::to_string(&raw).context("writing the tuned config")?;
-    let path = args.out.join(format!("tuned-{}.toml", law.name()));
+    let path = args.out.join(file);
     let header = format!(
-        "# Gains tuned by `npd tune` from {} (objective {}, seed {}, budget {}, overshoot <= {} %, no saturation).\n\n",
+        "# Gains tuned by `npd tune` from {} ({how}objective {}, seed {}, budget {budget}, overshoot <= {} %, no saturation).\n\n",
         args.config.display(),
         args.objective,
         args.seed,
-        args.budget,
         args.max_overshoot
     );
     std::fs::write(&path, header + &body).with_context(|| format!("writing {}", path.display()))?;
@@ -150,16 +200,49 @@ fn write_tuned(args: &TuneArgs, law: Law, gains: &ControlLawConfig) -> Result<Pa
 pub fn run(args: &TuneArgs) -> Result<()> {
     let cfg = super::load_config(&args.config)?;
     if !(args.max_overshoot.is_finite() && args.max_overshoot >= 0.0) {
-        anyhow::bail!(
-            "--max-overshoot must be a non-negative number, got {}",
-            args.max_overshoot
-        );
+        return Err(bad_arg(
+            "--max-overshoot",
+            format!("must be a non-negative number, got {}", args.max_overshoot),
+        ));
     }
     if let Some(p) = args.uncertainty
         && !(p.is_finite() && (0.0..100.0).contains(&p))
     {
-        anyhow::bail!("--uncertainty must be between 0 and 100 %, got {p}");
+        return Err(bad_arg(
+            "--uncertainty",
+            format!("must be between 0 and 100 %, got {p}"),
+        ));
     }
+    if let Some(q) = args.quantile
+        && !(q.is_finite() && (0.5..=1.0).contains(&q))
+    {
+        return Err(bad_arg(
+            "--quantile",
+            format!("must be between 0.5 and 1, got {q}"),
+        ));
+    }
+    if args.quantile.is_some() && !args.robust {
+        return Err(bad_arg("--quantile", "needs --robust".into()));
+    }
+    for (flag, n) in [
+        ("--budget", args.budget.unwrap_or(1)),
+        ("--samples", args.samples.unwrap_or(1)),
+        ("--test-samples", args.test_samples),
+    ] {
+        if n == 0 {
+            return Err(bad_arg(flag, "must be at least 1, got 0".into()));
+        }
+    }
+    let budget = args.budget.unwrap_or(10_000);
+    let robust = args.robust.then(|| RobustInfo {
+        uncertainty_pct: args.uncertainty.unwrap_or(10.0),
+        samples: args.samples.unwrap_or(16),
+        seed: args.seed,
+        aggregate: args.quantile.map_or(Aggregate::Worst, Aggregate::Quantile),
+        test_samples: args.test_samples,
+        test_seed: args.test_seed.unwrap_or(args.seed.wrapping_add(1_000_000)),
+        budget: args.budget.unwrap_or(1_500),
+    });
     let objective = match args.objective.as_str() {
         "itae" => Objective::Itae,
         "iae" => Objective::Iae,
@@ -188,6 +271,45 @@ pub fn run(args: &TuneArgs) -> Result<()> {
     let mut tuned_trajs = Vec::new();
     let started = Instant::now();
     let mut evaluations = 0u64;
+    let with_law = |g: ControlLawConfig| -> Config {
+        let mut c = cfg;
+        c.controller.law = g;
+        c
+    };
+    // In sample: the plants tuned on (or those of --uncertainty); out of
+    // sample: fresh ones. Both through the scalar simulator of `npd sim`.
+    let rob = |g: ControlLawConfig| -> (Option<Robustness>, Option<Robustness>) {
+        match robust {
+            Some(r) => (
+                Some(robustness(
+                    &with_law(g),
+                    r.uncertainty_pct,
+                    r.samples,
+                    r.seed,
+                    args.max_overshoot,
+                )),
+                Some(robustness(
+                    &with_law(g),
+                    r.uncertainty_pct,
+                    r.test_samples,
+                    r.test_seed,
+                    args.max_overshoot,
+                )),
+            ),
+            None => (
+                args.uncertainty.map(|p| {
+                    robustness(
+                        &with_law(g),
+                        p,
+                        args.samples.unwrap_or(200),
+                        args.seed,
+                        args.max_overshoot,
+                    )
+                }),
+                None,
+            ),
+        }
+    };
     for &law in &laws {
         let reference = if law == own {
             cfg.controller.law
@@ -196,54 +318,91 @@ pub fn run(args: &TuneArgs) -> Result<()> {
         } else {
             TABLE_1_PD
         };
-        let bar = indicatif::ProgressBar::new(args.budget as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(&format!(
-                "tuning {} {{bar:40}} {{pos}}/{{len}} candidates {{per_sec}} {{eta}}",
-                law.name().to_uppercase()
-            ))
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        let progress = || bar.inc(1);
         let settings = TuneSettings {
             law,
             objective,
             constraints,
-            budget: args.budget,
+            budget,
             seed: args.seed,
         };
-        let tuned = tune(&cfg, &settings, &progress);
-        bar.finish_and_clear();
-        let tuned = tuned?;
+        let tuned = with_bar(
+            &format!("tuning {}", law.name().to_uppercase()),
+            budget,
+            |p| tune(&cfg, &settings, p),
+        )?;
         evaluations += tuned.evaluations;
         let from = if law == own { "config" } else { "Table 1" };
-        let reference_eval = evaluate(&cfg, reference, objective, &constraints);
-        let with_law = |g: ControlLawConfig| -> Config {
-            let mut c = cfg;
-            c.controller.law = g;
-            c
+        let push = |rows: &mut Vec<Row>, from: &'static str, evaluation: Evaluation| {
+            let (robustness, out_of_sample) = rob(evaluation.gains);
+            rows.push(Row {
+                controller: law.name(),
+                gains_from: from,
+                evaluation,
+                robustness,
+                out_of_sample,
+            });
         };
-        let rob = |g| {
-            args.uncertainty
-                .map(|p| robustness(&with_law(g), p, args.samples, args.seed))
-        };
-        rows.push(Row {
-            controller: law.name(),
-            gains_from: from,
-            robustness: rob(reference),
-            evaluation: reference_eval,
-        });
-        rows.push(Row {
-            controller: law.name(),
-            gains_from: "tuned",
-            robustness: rob(tuned.best.gains),
-            evaluation: tuned.best.clone(),
-        });
-        tuned_configs.push(write_tuned(args, law, &tuned.best.gains)?);
-        tuned_trajs.push((law, simulate(&with_law(tuned.best.gains))?));
+        push(
+            &mut rows,
+            from,
+            evaluate(&cfg, reference, objective, &constraints),
+        );
+        push(&mut rows, "tuned", tuned.best.clone());
+        let mut chosen = tuned.best.gains;
+        if let Some(r) = robust {
+            let plants = sample_plants(&cfg, r.uncertainty_pct, r.samples, r.seed);
+            let settings = TuneSettings {
+                budget: r.budget,
+                ..settings
+            };
+            let label = format!(
+                "robust {} ({} plants)",
+                law.name().to_uppercase(),
+                r.samples
+            );
+            let rt = with_bar(&label, r.budget, |p| {
+                tune_on(&cfg, &plants, r.aggregate, &settings, p)
+            })?;
+            evaluations += rt.evaluations * r.samples as u64;
+            push(&mut rows, "robust", rt.best.clone());
+            tuned_configs.push(write_tuned(
+                args,
+                &format!("tuned-{}-nominal.toml", law.name()),
+                "nominal plant, ",
+                budget,
+                &tuned.best.gains,
+            )?);
+            let how = format!(
+                "robust: {} over {} plants ±{} %, plant seeds {}.., ",
+                match r.aggregate {
+                    Aggregate::Worst => "worst case".to_owned(),
+                    Aggregate::Quantile(q) => format!("quantile {q}"),
+                },
+                r.samples,
+                r.uncertainty_pct,
+                r.seed
+            );
+            tuned_configs.push(write_tuned(
+                args,
+                &format!("tuned-{}.toml", law.name()),
+                &how,
+                r.budget,
+                &rt.best.gains,
+            )?);
+            chosen = rt.best.gains;
+        } else {
+            tuned_configs.push(write_tuned(
+                args,
+                &format!("tuned-{}.toml", law.name()),
+                "",
+                budget,
+                &tuned.best.gains,
+            )?);
+        }
+        tuned_trajs.push((law, simulate(&with_law(chosen))?));
     }
     let elapsed = started.elapsed().as_secs_f64();
-    let verdict = args.compare.then(|| verdict(&rows));
+    let verdict = args.compare.then(|| verdict(&rows, robust.is_some()));
     if tuned_trajs.len() > 1 {
         let names: Vec<String> = tuned_trajs
             .iter()
@@ -260,9 +419,10 @@ pub fn run(args: &TuneArgs) -> Result<()> {
     let report = TuneReport {
         config: args.config.clone(),
         objective: args.objective.clone(),
-        budget: args.budget,
+        budget,
         seed: args.seed,
         max_overshoot_pct: args.max_overshoot,
+        robust,
         rows,
         tuned_configs,
         candidates_per_second: evaluations as f64 / elapsed.max(1e-9),
@@ -276,6 +436,21 @@ pub fn run(args: &TuneArgs) -> Result<()> {
     Ok(())
 }
 
+/// Runs `f` with a progress bar of `len` candidates on stderr.
+fn with_bar<T>(label: &str, len: usize, f: impl FnOnce(&(dyn Fn() + Sync)) -> T) -> T {
+    let bar = indicatif::ProgressBar::new(len as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{label} {{bar:40}} {{pos}}/{{len}} candidates {{per_sec}} {{eta}}"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let progress = || bar.inc(1);
+    let out = f(&progress);
+    bar.finish_and_clear();
+    out
+}
+
 fn worst_settling(e: &Evaluation) -> Option<f64> {
     e.joints
         .iter()
@@ -283,7 +458,10 @@ fn worst_settling(e: &Evaluation) -> Option<f64> {
         .try_fold(0.0_f64, |acc, s| s.map(|s| acc.max(s)))
 }
 
-fn verdict(rows: &[Row]) -> String {
+fn verdict(rows: &[Row], robust: bool) -> String {
+    if robust {
+        return robust_verdict(rows);
+    }
     let tuned = |c: &str| {
         rows.iter()
             .find(|r| r.controller == c && r.gains_from == "tuned")
@@ -305,6 +483,66 @@ fn verdict(rows: &[Row]) -> String {
         }
         _ => "one of the tuned controllers does not settle within the run".into(),
     }
+}
+
+fn robust_verdict(rows: &[Row]) -> String {
+    let out = |c: &str| {
+        rows.iter()
+            .find(|r| r.controller == c && r.gains_from == "robust")
+            .and_then(|r| r.out_of_sample.as_ref())
+    };
+    let (Some(n), Some(p)) = (out("npd"), out("pd")) else {
+        return "no robust rows".into();
+    };
+    let one = |name: &str, b: &Robustness| {
+        format!(
+            "{name} settles both joints by {} s on 90 % of them (median {} s) and violates a constraint on {}",
+            opt_s(b.settling_both_p90_s),
+            opt_s(b.settling_both_median_s),
+            b.violating_plants
+        )
+    };
+    let cmp = match (n.settling_both_p90_s, p.settling_both_p90_s) {
+        (Some(a), Some(b)) if a <= b => format!(
+            ": NPD is faster by {:.0} % at the 90th percentile",
+            100.0 * (b - a) / b
+        ),
+        (Some(a), Some(b)) => format!(
+            ": PD is faster by {:.0} % at the 90th percentile",
+            100.0 * (a - b) / a
+        ),
+        _ => String::new(),
+    };
+    format!(
+        "robust-tuned, on {} fresh plants (±{} %, out of sample): {}; {}{cmp}",
+        n.samples,
+        n.uncertainty_pct,
+        one("NPD", n),
+        one("PD", p)
+    )
+}
+
+fn robustness_line(name: &str, from: &str, b: &Robustness) -> String {
+    format!(
+        "{:<5}{:<9} ±{}% x {}: both joints settled median {} / p90 {} / worst {} s; unsettled plants {}, violating {}; per joint: settling median {} / worst {} s, not settled {:?}; overshoot worst {:.2} / {:.2} %; |final error| worst {:.1e} / {:.1e} rad; diverged {}\n",
+        name,
+        from,
+        b.uncertainty_pct,
+        b.samples,
+        opt_s(b.settling_both_median_s),
+        opt_s(b.settling_both_p90_s),
+        opt_s(b.settling_both_worst_s),
+        b.unsettled_plants,
+        b.violating_plants,
+        b.settling_median_s.map(opt_s).join(", "),
+        b.settling_worst_s.map(opt_s).join(", "),
+        b.not_settled,
+        b.overshoot_worst_pct[0],
+        b.overshoot_worst_pct[1],
+        b.final_error_worst_rad[0],
+        b.final_error_worst_rad[1],
+        b.diverged
+    )
 }
 
 fn render(r: &TuneReport, out: &Path) -> String {
@@ -349,24 +587,29 @@ fn render(r: &TuneReport, out: &Path) -> String {
         );
     }
     if r.rows.iter().any(|x| x.robustness.is_some()) {
-        o += "\nrobustness over perturbed plants (controller keeps its nominal model):\n";
+        o += &match r.robust {
+            Some(x) => format!(
+                "\nin sample: the {} plants tuned on (seeds {}..), controller keeps its nominal model:\n",
+                x.samples, x.seed
+            ),
+            None => {
+                "\nrobustness over perturbed plants (controller keeps its nominal model):\n".into()
+            }
+        };
         for row in &r.rows {
             if let Some(b) = &row.robustness {
-                o += &format!(
-                    "{:<5}{:<9} ±{}% x {}: settling median {} / worst {} s, not settled {:?}; overshoot worst {:.2} / {:.2} %; |final error| worst {:.1e} / {:.1e} rad; diverged {}\n",
-                    row.controller.to_uppercase(),
-                    row.gains_from,
-                    b.uncertainty_pct,
-                    b.samples,
-                    b.settling_median_s.map(opt_s).join(", "),
-                    b.settling_worst_s.map(opt_s).join(", "),
-                    b.not_settled,
-                    b.overshoot_worst_pct[0],
-                    b.overshoot_worst_pct[1],
-                    b.final_error_worst_rad[0],
-                    b.final_error_worst_rad[1],
-                    b.diverged
-                );
+                o += &robustness_line(&row.controller.to_uppercase(), row.gains_from, b);
+            }
+        }
+    }
+    if let Some(x) = r.robust {
+        o += &format!(
+            "\nout of sample: {} fresh plants (seeds {}..):\n",
+            x.test_samples, x.test_seed
+        );
+        for row in &r.rows {
+            if let Some(b) = &row.out_of_sample {
+                o += &robustness_line(&row.controller.to_uppercase(), row.gains_from, b);
             }
         }
     }
