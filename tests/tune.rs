@@ -128,3 +128,153 @@ fn compare_tunes_both_and_gives_a_verdict_with_robustness() {
         assert!(out.join(f).exists(), "{f}");
     }
 }
+
+/// The in-sample statistics of a robust row, recomputed from the written
+/// config through the scalar simulator of `npd sim` on the sampled plants.
+fn resimulate(tuned: &Path, p: f64, samples: usize, seed: u64) -> (usize, usize, Vec<f64>) {
+    let cfg = npd_common::Config::load(tuned).unwrap();
+    let plants = npd_rt::tune::sample_plants(&cfg, p, samples, seed);
+    let (mut violating, mut unsettled, mut both) = (0, 0, Vec::new());
+    for (i, plant) in plants.iter().enumerate() {
+        // Each plant is a perturbation of the nominal one within ±p %.
+        for (a, b) in [
+            (plant.robot.arm.masses_kg, cfg.robot.arm.masses_kg),
+            (plant.robot.arm.lengths_m, cfg.robot.arm.lengths_m),
+            (plant.robot.viscous_friction, cfg.robot.viscous_friction),
+            (
+                plant.robot.disturbance_amplitude_nm,
+                cfg.robot.disturbance_amplitude_nm,
+            ),
+        ] {
+            for j in 0..2 {
+                assert!((a[j] / b[j] - 1.0).abs() <= p / 100.0 + 1e-12, "plant {i}");
+                assert_ne!(a[j], b[j], "plant {i} is perturbed");
+            }
+        }
+        assert_eq!(
+            plant.controller, cfg.controller,
+            "the controller keeps its model"
+        );
+        let m = npd_rt::sim::simulate(plant).unwrap().metrics();
+        if m.iter()
+            .any(|j| j.overshoot_pct > 0.5 || j.saturated_steps > 0)
+        {
+            violating += 1;
+        }
+        let t = m
+            .iter()
+            .map(|j| j.settling_time_s.unwrap_or(f64::INFINITY))
+            .fold(0.0, f64::max);
+        unsettled += usize::from(t.is_infinite());
+        both.push(t);
+    }
+    both.sort_by(f64::total_cmp);
+    (violating, unsettled, both)
+}
+
+#[test]
+fn robust_gains_meet_the_constraints_on_every_sampled_plant_and_the_figures_re_simulate() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short(dir.path(), "paper-pd.toml", &[]);
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let args = [
+        "--robust",
+        "--uncertainty",
+        "8",
+        "--samples",
+        "4",
+        "--test-samples",
+        "6",
+        "--budget",
+        "150",
+        "--seed",
+        "3",
+    ];
+    let oa = tune(&cfg, &a, &args);
+    assert!(oa.status.success(), "{}", stderr(&oa));
+    let v: Value = serde_json::from_str(&stdout(&oa)).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    let gains_from: Vec<&str> = rows
+        .iter()
+        .map(|r| r["gains_from"].as_str().unwrap())
+        .collect();
+    assert_eq!(gains_from, ["config", "tuned", "robust"]);
+    let robust = &rows[2];
+    assert_eq!(v["robust"]["test_seed"], 1_000_003);
+
+    // The written config holds the robust gains; `npd sim` on it gives the
+    // row's nominal figures.
+    let tuned = a.join("tuned-pd.toml");
+    let sim = run(&["sim", tuned.to_str().unwrap(), "--json"]);
+    assert!(sim.status.success(), "{}", stderr(&sim));
+    let s: Value = serde_json::from_str(&stdout(&sim)).unwrap();
+    for j in 0..2 {
+        for key in [
+            "settling_time_s",
+            "overshoot_pct",
+            "final_error_rad",
+            "saturated_steps",
+        ] {
+            assert_eq!(
+                robust["evaluation"]["joints"][j][key], s["joints"][j][key],
+                "joint {j} {key}"
+            );
+        }
+    }
+
+    // In sample: feasible on every plant tuned on, and the reported
+    // statistics are what the scalar simulator gives on those plants.
+    let (violating, unsettled, both) = resimulate(&tuned, 8.0, 4, 3);
+    assert_eq!(violating, 0, "the constraints hold on every sampled plant");
+    let r = &robust["robustness"];
+    assert_eq!(r["samples"], 4);
+    assert_eq!(r["violating_plants"], violating);
+    assert_eq!(r["unsettled_plants"], unsettled);
+    let worst = both.last().copied().filter(|t| t.is_finite());
+    assert_eq!(r["settling_both_worst_s"].as_f64(), worst);
+    // Nearest-rank median of 4 values: the 2nd.
+    assert_eq!(
+        r["settling_both_median_s"].as_f64(),
+        Some(both[1]).filter(|t| t.is_finite())
+    );
+
+    // Out of sample: a fresh set (seed 3 + 1e6), re-simulated the same way.
+    let (violating, unsettled, both) = resimulate(&tuned, 8.0, 6, 1_000_003);
+    let o = &robust["out_of_sample"];
+    assert_eq!(o["samples"], 6);
+    assert_eq!(o["violating_plants"], violating);
+    assert_eq!(o["unsettled_plants"], unsettled);
+    assert_eq!(
+        o["settling_both_worst_s"].as_f64(),
+        both.last().copied().filter(|t| t.is_finite())
+    );
+    assert!(a.join("tuned-pd-nominal.toml").exists());
+
+    // The same seed gives the same gains and figures.
+    let ob = tune(&cfg, &b, &args);
+    assert!(ob.status.success(), "{}", stderr(&ob));
+    assert_eq!(
+        std::fs::read_to_string(&tuned).unwrap(),
+        std::fs::read_to_string(b.join("tuned-pd.toml")).unwrap()
+    );
+    let w: Value = serde_json::from_str(&stdout(&ob)).unwrap();
+    assert_eq!(v["rows"], w["rows"]);
+}
+
+#[test]
+fn bad_robust_arguments_exit_2_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short(dir.path(), "paper-pd.toml", &[]);
+    for (args, needle) in [
+        (vec!["--robust", "--quantile", "1.5"], "--quantile"),
+        (vec!["--quantile", "0.9"], "needs --robust"),
+        (vec!["--robust", "--samples", "0"], "--samples"),
+        (vec!["--robust", "--uncertainty", "nan"], "--uncertainty"),
+    ] {
+        let o = tune(&cfg, &dir.path().join("out"), &args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    }
+}

@@ -547,7 +547,7 @@ fn robustness_line(name: &str, from: &str, b: &Robustness) -> String {
 
 fn render(r: &TuneReport, out: &Path) -> String {
     let mut o = format!(
-        "npd tune: objective {}, overshoot <= {} %, no saturation; {:.0} candidates/s\n\n",
+        "npd tune: objective {}, overshoot <= {} %, no saturation; {:.0} simulations/s\n\n",
         r.objective, r.max_overshoot_pct, r.candidates_per_second
     );
     o += &format!(
