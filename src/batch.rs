@@ -76,6 +76,9 @@ impl<const N: usize> Params<N> {
         let gains = |c: &Config, j: usize| match c.controller.law {
             ControlLawConfig::Npd { ap, bp, ad, .. } => (ap[j], bp[j], ad[j]),
             ControlLawConfig::Pd { kp, kd } => (kp[j], 0.0, kd[j]),
+            // The callers (npd tune, npd campaign) refuse external
+            // controllers; here one would be gravity compensation alone.
+            ControlLawConfig::External => (0.0, 0.0, 0.0),
         };
         Params {
             m1l1l1: lane(&|c| arm(c).masses_kg[0] * arm(c).lengths_m[0] * arm(c).lengths_m[0]),
@@ -109,11 +112,11 @@ impl<const N: usize> Params<N> {
             d: joint(&|c, j| gains(c, j).2),
             c: lane(&|c| match c.controller.law {
                 ControlLawConfig::Npd { .. } => 1.0,
-                ControlLawConfig::Pd { .. } => 0.0,
+                ControlLawConfig::Pd { .. } | ControlLawConfig::External => 0.0,
             }),
             eps: lane(&|c| match c.controller.law {
                 ControlLawConfig::Npd { epsilon, .. } => epsilon,
-                ControlLawConfig::Pd { .. } => 1.0,
+                ControlLawConfig::Pd { .. } | ControlLawConfig::External => 1.0,
             }),
             target: joint(&|c, j| c.target_q[j]),
         }
