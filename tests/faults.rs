@@ -642,3 +642,35 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     );
     assert_run_left_nothing(&run_id);
 }
+
+#[test]
+fn in_lockstep_a_dead_controller_is_lost_at_its_first_silence_not_one_timeout_per_step() {
+    let (dir, run_id, (code, v, err)) = kill_mid_run(
+        "killlock",
+        "controller",
+        Duration::from_millis(300),
+        &["--mode", "lockstep", "--duration", "5"],
+    );
+    assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
+    assert_eq!(v["steps_run"], 5_000, "{v}");
+    assert_eq!(v["recorded_steps"], 5_000, "{v}");
+    let (log, _, _) = recorded(dir.path());
+    let first_miss = log
+        .timings
+        .iter()
+        .position(|t| t.deadline_miss)
+        .expect("a miss");
+    assert_eq!(v["controller_lost_at"][0], first_miss as u64, "{v}");
+    // Every step after it is a miss of the 1 ms lockstep budget, not of a
+    // whole liveness timeout (1 s): thousands of those would take hours.
+    let misses = v["deadline_misses"].as_u64().unwrap();
+    assert!(misses > 500, "killed early enough: {misses} misses");
+    let plant: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("plant-summary.json")).unwrap())
+            .unwrap();
+    assert!(
+        plant["loop_seconds"].as_f64().unwrap() < 0.1 * misses as f64,
+        "{plant}"
+    );
+    assert_run_left_nothing(&run_id);
+}

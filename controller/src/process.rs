@@ -285,12 +285,15 @@ fn run_loop<L: ControlLaw>(
             Served::TimedOut if first => {
                 bail!("no state from the plant of run {run} within {wait_ms} ms")
             }
+            // Silent but alive: slow (waiting on a slow recorder in
+            // lockstep) or stopped, not gone.
+            Served::TimedOut if services::node_alive(run, "plant") => {}
             Served::TimedOut => break "plant_silent",
         }
     };
     if ended_by == "plant_silent" {
         eprintln!(
-            "controller: no state for {} ms: the plant is gone; stopping",
+            "controller: no state for {} ms and the plant's node is gone; stopping",
             cfg.runtime.liveness_timeout_ms
         );
     }

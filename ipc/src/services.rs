@@ -174,6 +174,30 @@ pub fn remove_stale_nodes(run: &RunId) -> Result<u64, ServiceError> {
     Ok(cleaned)
 }
 
+/// True while a node named `name` of the run is alive. A peer that falls
+/// silent but whose node lives is slow or stopped, not gone (in lockstep
+/// the plant may wait up to the liveness timeout on each publish for a slow
+/// recorder, so silence alone does not tell).
+pub fn node_alive(run: &RunId, name: &str) -> bool {
+    let Ok(config) = iox_config(run) else {
+        return false;
+    };
+    let mut alive = false;
+    let _ = Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Alive(view) = state
+            && view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+        {
+            alive = true;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
 /// Number of live nodes of a run.
 pub fn alive_nodes(run: &RunId) -> Result<usize, ServiceError> {
     let config = iox_config(run)?;

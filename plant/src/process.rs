@@ -405,7 +405,14 @@ impl PlantLoop {
                 }
                 flags |= STEP_DEADLINE_MISS;
                 self.consecutive_misses += 1;
-                if !self.lost && self.consecutive_misses >= self.cfg.runtime.watchdog_periods {
+                // In lockstep a miss is a whole liveness timeout of silence,
+                // not a late period: the controller is lost at once (else a
+                // dead one would cost a liveness timeout per step).
+                let lost_after = match self.cfg.runtime.mode {
+                    Mode::Lockstep => 1,
+                    Mode::Realtime => self.cfg.runtime.watchdog_periods,
+                };
+                if !self.lost && self.consecutive_misses >= lost_after {
                     self.lost = true;
                     self.summary.controller_lost_at.push(k);
                     self.event(

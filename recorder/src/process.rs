@@ -319,9 +319,14 @@ fn run_loop(
             }
         }
         match last_message {
+            // Silent but alive is slow or stopped, not gone: look again
+            // after another liveness timeout.
+            Some(t) if now - t > liveness && services::node_alive(run, "plant") => {
+                last_message = Some(now);
+            }
             Some(t) if now - t > liveness => {
                 eprintln!(
-                    "recorder: nothing from the plant for {} ms: it is gone; finishing the log",
+                    "recorder: nothing from the plant for {} ms and its node is gone; finishing the log",
                     cfg.runtime.liveness_timeout_ms
                 );
                 break "plant_silent";
