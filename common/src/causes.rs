@@ -18,7 +18,8 @@
 //! 2. [`MissCause::PlantLate`]: the plant itself woke late by at least the
 //!    budget (it was catching up on a backlog).
 //! 3. [`MissCause::Preempted`]: the controller was switched out
-//!    involuntarily around the miss, or waited, runnable, for a CPU for half
+//!    involuntarily around the miss of a short episode that it ended by
+//!    answering again, or waited, runnable, for a CPU for half
 //!    the episode (its scheduler run delay, which also grows while the
 //!    hypervisor does not run its CPU).
 //! 4. [`MissCause::StateLate`]: the answer shows the state reached the
@@ -300,7 +301,10 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
         m.publish_mono_ns.saturating_sub(t.period_ns),
         m.publish_mono_ns + t.budget_ns,
     );
-    if r.switches > 0 || e.controller_waited {
+    // Waiting for a CPU through half the episode explains it; a switch
+    // explains only a short episode the controller ended by answering (a
+    // preemption does not silence a controller for long, or for good).
+    if e.controller_waited || (r.switches > 0 && e.short_and_resumed) {
         return MissCause::Preempted;
     }
     match m.answer {
@@ -502,6 +506,12 @@ mod tests {
         assert_eq!(
             classify(&[miss(10, None)], &samples, T),
             vec![MissCause::Preempted]
+        );
+        // A switch does not explain a controller that never answers again.
+        let end = Timing { last_step: 10, ..T };
+        assert_eq!(
+            classify(&[miss(10, None)], &samples, end),
+            vec![MissCause::ControllerSilent]
         );
         // A switch long after the miss is not its cause.
         assert_eq!(
