@@ -156,7 +156,7 @@ fn verify_passes_on_an_untouched_log_and_fails_on_one_altered_torque() {
     let ok = run(&["replay", log.to_str().unwrap(), "--verify"]);
     assert_eq!(ok.status.code(), Some(0), "{}{}", stdout(&ok), stderr(&ok));
     assert!(
-        stdout(&ok).contains("all 500 recorded torques"),
+        stdout(&ok).contains("all 500 controller torques"),
         "{}",
         stdout(&ok)
     );

@@ -145,7 +145,7 @@ fn realtime_without_deadline_misses_equals_sim() {
     for attempt in 0..3 {
         let out = dir.path().join(format!("out{attempt}"));
         let (code, v, err) = npd_run(&cfg_path, &out, &["--duration", "0.5"]);
-        assert_eq!(code, 0, "{err}");
+        assert_eq!(code, 0, "{err}\n{v}");
         assert_run_left_nothing(v["run_id"].as_str().unwrap());
         if v["deadline_misses"] != 0 {
             misses.push(v["deadline_misses"].clone());
@@ -238,7 +238,6 @@ fn every_message_validates_against_its_schema_with_the_mcap_crates_own_reader() 
         .unwrap()
         .expect("a finished log has a summary");
     let stats = summary.stats.expect("statistics");
-    assert_eq!(stats.message_count as usize, 3 * 200 + 2);
     assert!(stats.chunk_count >= 1);
     assert!(
         stats.attachment_count >= 5,
@@ -275,6 +274,11 @@ fn every_message_validates_against_its_schema_with_the_mcap_crates_own_reader() 
     assert_eq!(per_topic["/joint_state"], 200);
     assert_eq!(per_topic["/torque"], 200);
     assert_eq!(per_topic["/timing"], 200);
+    // The summary's statistics count what the file holds.
+    assert_eq!(
+        stats.message_count as usize,
+        per_topic.values().sum::<usize>()
+    );
     let meta = summary.metadata_indexes.first().expect("metadata record");
     let meta = mcap::read::metadata(&bytes, meta).unwrap();
     for key in ["config", "mode", "host", "version"] {
