@@ -25,7 +25,9 @@ if [ "$condition" = load ]; then
         (apt-get update -qq && apt-get install -y -qq stress-ng) >/dev/null \
             || { echo "soak.sh: could not install stress-ng" >&2; exit 1; }
     fi
-    stress-ng --cpu "$(nproc)" --timeout "$((seconds + 30))s" --quiet &
+    # STRESS_NICE=19 gives the load to idle time only (other work on the
+    # machine goes first); the loop runs SCHED_FIFO above both.
+    nice -n "${STRESS_NICE:-0}" stress-ng --cpu "$(nproc)" --timeout "$((seconds + 30))s" --quiet &
     load_pid=$!
     trap 'kill "$load_pid" 2>/dev/null || true' EXIT
 fi

@@ -674,3 +674,44 @@ fn in_lockstep_a_dead_controller_is_lost_at_its_first_silence_not_one_timeout_pe
     );
     assert_run_left_nothing(&run_id);
 }
+
+#[test]
+fn in_lockstep_a_hung_controller_holds_the_plant_up_one_timeout_then_not_at_all() {
+    // The controller stops answering (SIGSTOP) for 2.5 s, its queues fill,
+    // and the plant must not wait on them: after one liveness timeout it
+    // steps on with the safe action, 1 ms per step, and resumes after.
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = id("hunglock");
+    let child = spawn_run(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &["--mode", "lockstep", "--duration", "5"],
+    );
+    kill_role_after(
+        "controller",
+        &run_id,
+        dir.path(),
+        Duration::from_millis(200),
+        libc::SIGSTOP,
+    );
+    std::thread::sleep(Duration::from_millis(2500));
+    let pid = role_pid("controller", &run_id).expect("controller alive");
+    unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
+    assert_eq!(v["recorded_steps"], v["steps_run"], "{v}");
+    let (log, _, _) = recorded(dir.path());
+    let outage = longest_safe_run(&log);
+    eprintln!("lockstep outage {outage:?}");
+    // 1.5 s of the stop after the first timeout, at 1 ms a step: ~1000
+    // steps (a plant that waited a timeout per publish made two or three).
+    assert!(outage.len() > 300, "outage of {} steps", outage.len());
+    assert!(
+        log.events
+            .iter()
+            .any(|e| e.kind == "controller_resumed" && e.seq >= outage.end as u64),
+        "resumed after the outage {outage:?}"
+    );
+    assert_run_left_nothing(&run_id);
+}

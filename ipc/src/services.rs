@@ -427,6 +427,69 @@ pub fn publisher<T: std::fmt::Debug + ZeroCopySend + 'static>(
         .map_err(iox("creating publisher"))
 }
 
+/// The subscriber ports that a publisher of the plant may wait for (in
+/// lockstep): the recorder's, learnt once its node is up. Anyone else's full
+/// queue (a hung controller's) drops the message at once.
+pub type WaitFor = std::sync::Arc<std::sync::OnceLock<Vec<u128>>>;
+
+/// Like [`publisher`], but waits (up to `patience`) only for the subscriber
+/// ports in `wait_for`; until it is set, and for every other port, a full
+/// queue drops the message at once.
+pub fn publisher_waiting_for<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    topic: &Topic<T>,
+    patience: Duration,
+    wait_for: WaitFor,
+) -> Result<iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>, ServiceError> {
+    topic
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+        .set_backpressure_handler(move |info: &BackpressureInfo| {
+            let waits = wait_for
+                .get()
+                .is_some_and(|ports| ports.contains(&info.receiver_port_id));
+            if waits && info.elapsed_time < patience {
+                BackpressureAction::Retry
+            } else {
+                BackpressureAction::DiscardData
+            }
+        })
+        .create()
+        .map_err(iox("creating publisher"))
+}
+
+/// The subscriber port ids, on `topic`, of the live nodes of the run named
+/// `name`.
+pub fn subscriber_ports_of_node<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    run: &RunId,
+    topic: &Topic<T>,
+    name: &str,
+) -> Vec<u128> {
+    use iceoryx2::service::port_factory::PortFactory;
+    let Ok(config) = iox_config(run) else {
+        return Vec::new();
+    };
+    let mut nodes = Vec::new();
+    let _ = Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Alive(view) = state
+            && view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+        {
+            nodes.push(*view.id());
+        }
+        CallbackProgression::Continue
+    });
+    let mut ports = Vec::new();
+    topic.dynamic_config().list_subscribers(|d| {
+        if nodes.contains(&d.node_id) {
+            ports.push(d.subscriber_id.value());
+        }
+        CallbackProgression::Continue
+    });
+    ports
+}
+
 /// Creates a subscriber with a queue of `depth` messages.
 pub fn subscriber<T: std::fmt::Debug + ZeroCopySend + 'static>(
     topic: &Topic<T>,

@@ -97,6 +97,9 @@ pub struct PlantLoop {
     state_ready: Notifier<ipc::Service>,
     torque_ready: Listener<ipc::Service>,
     services: LoopServices,
+    /// The recorder's subscriber ports: the only ones a lockstep plant
+    /// waits for when their queue is full.
+    recorder_ports: services::WaitFor,
     held: Torque,
     held_valid: bool,
     consecutive_misses: u32,
@@ -179,13 +182,21 @@ impl PlantLoop {
             Mode::Lockstep => Duration::from_millis(cfg.runtime.liveness_timeout_ms),
             Mode::Realtime => Duration::ZERO,
         };
-        let state_pub = services::publisher(&services.state, patience).with_context(|| {
+        let recorder_ports = services::WaitFor::default();
+        let state_pub = services::publisher_waiting_for(
+            &services.state,
+            patience,
+            recorder_ports.clone(),
+        )
+        .with_context(|| {
             format!(
                 "creating the state publisher of run {run} (is another plant running with this id?)"
             )
         })?;
-        let step_pub = services::publisher(&services.step, patience)?;
-        let event_pub = services::publisher(&services.events, patience)?;
+        let step_pub =
+            services::publisher_waiting_for(&services.step, patience, recorder_ports.clone())?;
+        let event_pub =
+            services::publisher_waiting_for(&services.events, patience, recorder_ports.clone())?;
         let torque_sub = services::subscriber(&services.torque, LOOP_QUEUE)?;
         let state_ready = services
             .state_ready
@@ -207,6 +218,7 @@ impl PlantLoop {
             state_ready,
             torque_ready,
             services,
+            recorder_ports,
             held: Torque {
                 seq: u64::MAX,
                 ..Torque::default()
@@ -239,6 +251,19 @@ impl PlantLoop {
     /// start event is logged.
     pub fn peers_connected(&self, need_recorder: bool) -> bool {
         self.peers().satisfied(need_recorder)
+    }
+
+    /// Learns the recorder's subscriber ports (call once its peers are
+    /// connected): in lockstep the plant waits for a slow recorder, but for
+    /// no one else (a hung controller's full queue must not hold it up).
+    pub fn learn_recorder_ports(&self, run: &RunId) {
+        let s = &self.services;
+        let mut ports = services::subscriber_ports_of_node(run, &s.state, "recorder");
+        ports.extend(services::subscriber_ports_of_node(run, &s.step, "recorder"));
+        ports.extend(services::subscriber_ports_of_node(
+            run, &s.events, "recorder",
+        ));
+        let _ = self.recorder_ports.set(ports);
     }
 
     /// What is still missing at start-up, in words, from the same counts
@@ -555,6 +580,7 @@ fn run_loop(
         }
         std::thread::sleep(Duration::from_millis(1));
     }
+    lp.learn_recorder_ports(run);
 
     let realtime = cfg.runtime.mode == Mode::Realtime;
     if realtime {
