@@ -754,9 +754,16 @@ impl RawConfig {
             ("runtime.liveness_timeout_ms", rt.liveness_timeout_ms),
             ("runtime.startup_timeout_ms", rt.startup_timeout_ms),
         ] {
-            if ms == 0 {
-                return Err(v.invalid(field, "must be at least 1 ms, got 0"));
+            // An hour at most: the processes count in ns.
+            if !(1..=3_600_000).contains(&ms) {
+                return Err(v.invalid(field, format!("must be 1 to 3600000 ms, got {ms}")));
             }
+        }
+        if rt.spin_us > 1_000_000 {
+            return Err(v.invalid(
+                "runtime.spin_us",
+                format!("must be at most 1000000 µs, got {}", rt.spin_us),
+            ));
         }
         let absurd = rt.absurd_torque_multiple;
         if !(absurd.is_finite() && absurd >= 1.0) {

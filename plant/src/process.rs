@@ -83,6 +83,9 @@ pub struct PlantSummary {
     pub misses_not_kept: u64,
 }
 
+/// Watchdog trips and resumptions the plant keeps the steps of.
+pub const MAX_TRIP_RECORDS: usize = 4096;
+
 /// Misses the plant keeps records of (allocated before the loop).
 pub const MAX_MISS_RECORDS: usize = 20_000;
 
@@ -233,6 +236,9 @@ impl PlantLoop {
             physics: Latency::new("plant_physics"),
             summary: PlantSummary {
                 misses: Vec::with_capacity((cfg.loop_.steps() as usize).min(MAX_MISS_RECORDS)),
+                // Allocated here, so that the step never allocates.
+                controller_lost_at: Vec::with_capacity(MAX_TRIP_RECORDS),
+                controller_resumed_at: Vec::with_capacity(MAX_TRIP_RECORDS),
                 steps_planned: cfg.loop_.steps(),
                 mode: cfg.runtime.mode.name().into(),
                 wake: cfg.runtime.wake.name().into(),
@@ -400,7 +406,9 @@ impl PlantLoop {
                         self.consecutive_misses = 0;
                         if self.lost {
                             self.lost = false;
-                            self.summary.controller_resumed_at.push(k);
+                            if self.summary.controller_resumed_at.len() < MAX_TRIP_RECORDS {
+                                self.summary.controller_resumed_at.push(k);
+                            }
                             self.event(EventKind::ControllerResumed, k, k as i64, 0);
                         }
                     }
@@ -439,7 +447,9 @@ impl PlantLoop {
                 };
                 if !self.lost && self.consecutive_misses >= lost_after {
                     self.lost = true;
-                    self.summary.controller_lost_at.push(k);
+                    if self.summary.controller_lost_at.len() < MAX_TRIP_RECORDS {
+                        self.summary.controller_lost_at.push(k);
+                    }
                     self.event(
                         EventKind::ControllerLost,
                         k,

@@ -564,7 +564,20 @@ fn summarise(
         steal_resolution_ns: 10_000_000,
         last_step: plant.steps_run.saturating_sub(1),
     };
-    let explained = causes::explain(&plant.misses, machine, timing);
+    let mut explained = causes::explain(&plant.misses, machine, timing);
+    let lockstep = cfg.runtime.mode == npd_common::config::Mode::Lockstep;
+    if lockstep {
+        // In lockstep a miss is a whole liveness timeout of silence: no stall
+        // of the machine or late wake-up explains that, so it is the
+        // controller's.
+        for e in &mut explained {
+            e.cause = if e.miss.answer.is_some() {
+                MissCause::ControllerLate
+            } else {
+                MissCause::ControllerSilent
+            };
+        }
+    }
     let miss_cause: Vec<MissCause> = explained.iter().map(|e| e.cause).collect();
     // Every miss with its cause and evidence, for a user who doubts a verdict.
     let misses_json = args.out.join("misses.json");
@@ -578,7 +591,11 @@ fn summarise(
         &plant.controller_lost_at,
         &plant.misses,
         &miss_cause,
-        cfg.runtime.watchdog_periods,
+        if lockstep {
+            1
+        } else {
+            cfg.runtime.watchdog_periods
+        },
     );
     let controller: ControllerSummary =
         read_json(&args.out.join("controller-summary.json")).unwrap_or_default();
