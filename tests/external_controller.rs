@@ -496,3 +496,63 @@ fn rust_pid_example_in_lockstep_matches_an_independent_simulation() {
         "{integral:?}"
     );
 }
+
+#[test]
+fn bench_measures_an_external_controller_beside_the_baselines() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    let o = npd_py()
+        .args([
+            "bench",
+            "--config",
+            "configs/paper-pd.toml",
+            "--duration",
+            "0.3",
+        ])
+        .args(["--wake", "event", "--json", "--out"])
+        .arg(&out)
+        .args(["--controller-cmd", "python3 python/examples/pd_gravity.py"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        v["controller"],
+        "external: python3 python/examples/pd_gravity.py"
+    );
+    let m = v["measurements"].as_array().unwrap();
+    let by_name = |n: &str| {
+        m.iter()
+            .find(|x| x["name"] == n)
+            .unwrap_or_else(|| panic!("no {n} in {m:?}"))
+    };
+    // The baselines and the loop with the user's controller, side by side.
+    assert!(by_name("timer_wake_late")["count"].as_u64().unwrap() > 0);
+    assert!(by_name("ipc_round_trip/event")["count"].as_u64().unwrap() > 0);
+    let rtt = by_name("loop_plant_round_trip/event");
+    assert_eq!(
+        rtt["count"].as_u64().unwrap() + rtt["deadline_misses"].as_u64().unwrap(),
+        300,
+        "{rtt}"
+    );
+    // Its own log says which controller ran.
+    let log = npd_recorder::log::read_log(&out.join("loop-event/run.mcap")).unwrap();
+    assert_eq!(
+        log.metadata["controller_command"],
+        "python3 python/examples/pd_gravity.py"
+    );
+    assert!(out.join("loop-event/controller.log").exists());
+    let lockstep = v["mechanisms"][0]["lockstep_steps_per_second"]
+        .as_f64()
+        .unwrap();
+    assert!(lockstep > 0.0, "{v}");
+    // A program that is not there is bad input before any measurement.
+    let o = npd_py()
+        .args(["bench", "--duration", "0.3", "--out"])
+        .arg(&out)
+        .args(["--controller-cmd", "no-such-controller-npd"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
+}
