@@ -38,6 +38,7 @@ class Loop:
         runs_root="/tmp/npd-rt",
         config=None,
         mode="realtime",
+        wake="event",
         startup_timeout_s=10.0,
         liveness_timeout_s=1.0,
         node_name="controller",
@@ -45,6 +46,8 @@ class Loop:
         self.run_id = run_id
         self.config = config or {}
         self.mode = mode
+        # With `wake = "spin"` the plant does not notify: poll instead of blocking.
+        self.spin = wake == "spin"
         self.startup_timeout_s = startup_timeout_s
         self.liveness_timeout_s = liveness_timeout_s
         self.answered = 0
@@ -121,6 +124,7 @@ class Loop:
             runs_root=env.get("NPD_RUNS_ROOT", "/tmp/npd-rt"),
             config=config,
             mode=env.get("NPD_MODE", "realtime"),
+            wake=env.get("NPD_WAKE", "event"),
             startup_timeout_s=runtime.get("startup_timeout_ms", 10000) / 1000.0,
             liveness_timeout_s=runtime.get("liveness_timeout_ms", 1000) / 1000.0,
             node_name=node_name,
@@ -165,8 +169,10 @@ class Loop:
                 if left <= 0:
                     self.ended_by = "plant_silent"
                     return
-                # Wake at least every 50 ms to look at the signal flag.
-                self._listener.timed_wait(iox.Duration.from_millis(int(min(left, 0.05) * 1000) + 1))
+                if not self.spin:
+                    # Wake at least every 50 ms to look at the signal flag.
+                    ms = int(min(left, 0.05) * 1000) + 1
+                    self._listener.timed_wait(iox.Duration.from_millis(ms))
                 state = self._take_newest()
             if state is None:
                 break
