@@ -194,6 +194,8 @@ impl ExternalController {
                 "NPD_PROTOCOL_VERSION",
                 npd_ipc::wire::PROTOCOL_VERSION.to_string(),
             ),
+            // Python's prints reach the terminal as they happen, not at exit.
+            ("PYTHONUNBUFFERED", "1".into()),
         ];
         Ok(Some(ExternalController {
             command,
@@ -435,9 +437,11 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         Err(e) => notes.push(format!("could not list the nodes of run {run_id}: {e}")),
     }
 
-    for o in outputs {
-        // The pipes close when the controller (and any child of it) exits.
-        let _ = o.join();
+    // The pipes close when the controller and any child of it exit; a child
+    // that keeps them open must not keep npd waiting.
+    let end = Instant::now() + Duration::from_secs(2);
+    while outputs.iter().any(|o| !o.is_finished()) && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(5));
     }
     if let Some(e) = &external
         && !controller_status.success()
