@@ -556,3 +556,34 @@ fn bench_measures_an_external_controller_beside_the_baselines() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
 }
+
+#[test]
+fn a_dead_external_controller_is_restarted_and_control_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extrestart{}", std::process::id());
+    let (code, v, err) = run_external(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &[
+            "--duration",
+            "1",
+            "--restart-controller",
+            "--controller-cmd",
+            &misbehave("die-once", 100),
+        ],
+    );
+    assert_eq!(code, 3, "{err}\n{v}");
+    assert_eq!(v["controller_restarts"], 1, "{v}");
+    assert!(
+        !v["controller_resumed_at"].as_array().unwrap().is_empty(),
+        "{v}"
+    );
+    // The restarted program ended the run normally.
+    assert_eq!(v["process_status"][1], 0, "{v}");
+    assert_eq!(v["recorded_steps"], 1000, "{v}");
+    let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
+    assert!(log.contains("dying once at state 100"), "{log}");
+    assert!(log.contains("ended by last_step"), "{log}");
+    assert_nothing_left(&run_id);
+}

@@ -5,8 +5,9 @@
 
 prints its NPD_* environment as one JSON line, then holds the arm against
 gravity (tau = G(q)) and, from state N on, misbehaves: `die` exits 7,
-`nan` sends NaN torques, `hang` stops answering but stays alive, `well`
-never misbehaves.
+`nan` sends NaN torques, `hang` stops answering but stays alive,
+`die-once` exits 7 unless NPD_OUT/died-once exists (which it leaves
+behind), `well` never misbehaves.
 """
 
 import json
@@ -27,6 +28,11 @@ with Loop.from_env() as loop:
     for s in loop.states():
         if s.seq >= n and mode == "die":
             print(f"dying at state {s.seq}", flush=True)
+            sys.exit(7)
+        marker = Path(os.environ["NPD_OUT"]) / "died-once"
+        if s.seq >= n and mode == "die-once" and not marker.exists():
+            marker.touch()
+            print(f"dying once at state {s.seq}", flush=True)
             sys.exit(7)
         if s.seq >= n and mode == "hang":
             print(f"hanging at state {s.seq}", flush=True)
