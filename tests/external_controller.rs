@@ -147,6 +147,7 @@ fn python_pd_in_lockstep_reproduces_npd_sim_and_the_log_knows_it_was_external() 
         rlog.metadata["controller_command"],
         "python3 python/examples/pd_gravity.py"
     );
+    assert_eq!(rlog.metadata["controller"], "external");
 
     // --verify cannot re-run a program of the user's, and says so.
     let mcap = out.join("run.mcap");

@@ -101,7 +101,8 @@ pub fn run(args: &ProcessArgs) -> Result<RecorderSummary> {
 }
 
 /// Set by `npd run` to the command line of an external controller; the
-/// recorder writes it into the metadata as `controller_command`.
+/// recorder writes it into the metadata as `controller_command` (and
+/// `controller = "external"`).
 pub const CONTROLLER_COMMAND_ENV: &str = "NPD_CONTROLLER_COMMAND";
 
 fn run_loop(
@@ -143,6 +144,7 @@ fn run_loop(
     ]);
     if let Ok(cmd) = std::env::var(CONTROLLER_COMMAND_ENV) {
         metadata.insert("controller_command".into(), cmd);
+        metadata.insert("controller".into(), "external".into());
     }
     log.metadata(metadata)?;
 
