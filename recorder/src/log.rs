@@ -777,6 +777,105 @@ impl MessageSink<'_> {
     }
 }
 
+/// Follows a log while its recorder writes it: each [`LogTail::poll`] reads
+/// the chunks completed since the last one (the recorder completes one at
+/// least once a second), from where the last poll stopped. For a live view
+/// of a run that touches nothing of the loop (`npd run`'s progress line).
+#[derive(Debug)]
+pub struct LogTail {
+    path: PathBuf,
+    offset: u64,
+    topics: std::collections::HashMap<u16, String>,
+}
+
+/// What [`LogTail::poll`] found.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TailUpdate {
+    /// The new `/timing` records, in file order.
+    pub timings: Vec<TimingRecord>,
+    /// The highest `/joint_state` seq among the new messages.
+    pub last_state_seq: Option<u64>,
+}
+
+impl LogTail {
+    /// Follows `path` (which may not exist yet).
+    pub fn new(path: &Path) -> LogTail {
+        LogTail {
+            path: path.to_owned(),
+            offset: 0,
+            topics: std::collections::HashMap::new(),
+        }
+    }
+
+    /// Reads what was completed since the last poll. A chunk still being
+    /// written (or torn, or damaged) ends the poll; the next poll starts there.
+    pub fn poll(&mut self) -> Result<TailUpdate, LogError> {
+        use mcap::records::Record;
+        use std::io::{Read, Seek, SeekFrom};
+        let io = |source| LogError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        let mut update = TailUpdate::default();
+        let mut file = match File::open(&self.path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(update),
+            Err(e) => return Err(io(e)),
+        };
+        let mut bytes = Vec::new();
+        file.seek(SeekFrom::Start(self.offset)).map_err(io)?;
+        file.read_to_end(&mut bytes).map_err(io)?;
+        let start = if self.offset == 0 {
+            if bytes.len() < 8 {
+                return Ok(update);
+            }
+            mcap::MAGIC.len()
+        } else {
+            0
+        };
+        let mut walk = crate::scan::Walk::at(&bytes, start);
+        let mut consumed = start;
+        loop {
+            let records = match walk.next() {
+                Some(crate::scan::Item::Chunk {
+                    records: Ok(records),
+                    ..
+                }) => records,
+                Some(crate::scan::Item::Record(r)) => vec![r.into_owned()],
+                Some(crate::scan::Item::Bad(_)) => Vec::new(),
+                _ => break,
+            };
+            consumed = walk.offset();
+            for r in records {
+                match r {
+                    Record::Channel(c) => {
+                        self.topics.insert(c.id, c.topic);
+                    }
+                    Record::Message { header, data } => {
+                        match self.topics.get(&header.channel_id).map(String::as_str) {
+                            Some(TOPIC_TIMING) => {
+                                if let Ok(t) = serde_json::from_slice(&data) {
+                                    update.timings.push(t);
+                                }
+                            }
+                            Some(TOPIC_STATE) => {
+                                if let Ok(s) = serde_json::from_slice::<StateRecord>(&data) {
+                                    update.last_state_seq =
+                                        Some(update.last_state_seq.map_or(s.seq, |m| m.max(s.seq)));
+                                }
+                            }
+                            _ => {}
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        self.offset += consumed as u64;
+        Ok(update)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -937,5 +1036,43 @@ mod tests {
             assert_eq!(m.log_time, wall0 + k as u64 * 1_000_000);
             assert_eq!(m.publish_time, wall0 + k as u64 * 1_000);
         }
+    }
+
+    #[test]
+    fn a_tail_reads_each_completed_chunk_once_while_the_file_grows() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("g.mcap");
+        let mut tail = LogTail::new(&path);
+        assert_eq!(tail.poll().unwrap(), TailUpdate::default(), "no file yet");
+        let mut log = McapLog::create(&path, Timeline::WallClock).unwrap();
+        let timing = |seq| TimingRecord {
+            seq,
+            t: seq as f64 * 1e-3,
+            wake_late_ns: seq as i64,
+            round_trip_ns: 2 * seq,
+            compute_ns: 0,
+            physics_ns: 0,
+            state_latency_ns: 0,
+            deadline_miss: seq % 7 == 0,
+            torque_rejected: false,
+            safe_action: false,
+        };
+        let mut seen = Vec::new();
+        for round in 0..5u64 {
+            for k in round * 10..round * 10 + 10 {
+                log.state(k, &state(k)).unwrap();
+                log.timing(k, &timing(k)).unwrap();
+            }
+            // Not yet flushed: the open chunk is not read.
+            let before = tail.poll().unwrap();
+            assert!(before.timings.is_empty(), "round {round}: {before:?}");
+            log.flush().unwrap();
+            let u = tail.poll().unwrap();
+            assert_eq!(u.last_state_seq, Some(round * 10 + 9));
+            seen.extend(u.timings);
+        }
+        log.finish().unwrap();
+        assert!(tail.poll().unwrap().timings.is_empty(), "nothing twice");
+        assert_eq!(seen, (0..50).map(timing).collect::<Vec<_>>());
     }
 }

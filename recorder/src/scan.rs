@@ -50,13 +50,24 @@ pub(crate) struct Walk<'a> {
 }
 
 impl<'a> Walk<'a> {
+    /// From the first record of a file (after its magic).
     pub(crate) fn new(bytes: &'a [u8]) -> Walk<'a> {
+        Walk::at(bytes, mcap::MAGIC.len())
+    }
+
+    /// From a record that starts at `offset` of `bytes`.
+    pub(crate) fn at(bytes: &'a [u8], offset: usize) -> Walk<'a> {
         Walk {
             bytes,
-            offset: mcap::MAGIC.len(),
+            offset,
             chunks: 0,
             done: false,
         }
+    }
+
+    /// Where the next record starts: after the last one handed out.
+    pub(crate) fn offset(&self) -> usize {
+        self.offset
     }
 }
 

@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod info;
+pub mod progress;
 pub mod recover;
 pub mod replay;
 pub mod report;

@@ -206,7 +206,14 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let mut controller_exit = None;
     let mut recorder_exit = None;
     let mut restarts = 0u32;
+    let mut live = super::progress::LiveProgress::new(
+        super::progress::wanted(args.json),
+        &args.out.join("run.mcap"),
+        cfg.loop_.steps(),
+        cfg.loop_.rate_hz,
+    );
     let plant_status = loop {
+        live.tick();
         if let Some(s) = plant.try_wait()? {
             break s;
         }
@@ -253,6 +260,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         }
         std::thread::sleep(Duration::from_millis(10));
     };
+    live.finish();
     if !plant_status.success() {
         notes.push(format!("the plant {}", describe(plant_status)));
     }
