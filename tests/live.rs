@@ -112,3 +112,109 @@ fn nothing_of_it_in_a_pipe_or_with_json() {
     assert_eq!(v["steps_run"], 1500);
     assert_run_left_nothing(&run_id);
 }
+
+/// A free TCP port on the loopback (bound, then released for the server).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn a_websocket_viewer_receives_the_joint_states_live_with_increasing_seq() {
+    use std::time::{Duration, Instant};
+    use tungstenite::Message;
+    use tungstenite::client::IntoClientRequest;
+
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = quiet_config(dir.path());
+    let run_id = format!("livews{}", std::process::id());
+    let addr = format!("127.0.0.1:{}", free_port());
+    let mut child = spawn_run(
+        &cfg,
+        &run_id,
+        dir.path(),
+        &["--duration", "4", "--live", &addr],
+    );
+    // Connect as Foxglove and Lichtblick do: the foxglove.sdk.v1 subprotocol
+    // (the Foxglove WebSocket protocol under its current name).
+    let started = Instant::now();
+    let mut ws = loop {
+        let mut req = format!("ws://{addr}").into_client_request().unwrap();
+        req.headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        match tungstenite::connect(req) {
+            Ok((ws, _)) => break ws,
+            Err(e) => {
+                if started.elapsed() > Duration::from_secs(15)
+                    || child.try_wait().unwrap().is_some()
+                {
+                    let _ = child.kill();
+                    let (code, _, err) = finish_run(child);
+                    let tcp = std::net::TcpStream::connect(&addr).map(|_| ());
+                    panic!("no live view on {addr}: {e} (tcp: {tcp:?}); npd run: {code}, {err}");
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+    };
+    if let tungstenite::stream::MaybeTlsStream::Plain(s) = ws.get_mut() {
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    }
+    // The server advertises the log's topics with their schemas.
+    let mut ids = std::collections::BTreeMap::new();
+    while !(ids.contains_key("/joint_state") && ids.contains_key("/tf")) {
+        if let Message::Text(t) = ws.read().unwrap() {
+            let v: serde_json::Value = serde_json::from_str(&t).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    assert_eq!(c["encoding"], "json");
+                    assert_eq!(c["schemaEncoding"], "jsonschema");
+                    ids.insert(
+                        c["topic"].as_str().unwrap().to_owned(),
+                        c["id"].as_u64().unwrap(),
+                    );
+                }
+            }
+        }
+    }
+    let sub = serde_json::json!({"op": "subscribe", "subscriptions": [
+        {"id": 1, "channelId": ids["/joint_state"]}, {"id": 2, "channelId": ids["/tf"]}]});
+    ws.send(Message::Text(sub.to_string().into())).unwrap();
+    let (mut seqs, mut tfs, mut last_time) = (Vec::new(), 0, 0u64);
+    while seqs.len() < 300 {
+        let Message::Binary(b) = ws.read().unwrap() else {
+            continue;
+        };
+        // Message data: opcode 1, subscription id (u32), log time (u64), payload.
+        assert_eq!(b[0], 1);
+        let sub_id = u32::from_le_bytes(b[1..5].try_into().unwrap());
+        let time = u64::from_le_bytes(b[5..13].try_into().unwrap());
+        let v: serde_json::Value = serde_json::from_slice(&b[13..]).unwrap();
+        match sub_id {
+            1 => {
+                assert!(time >= last_time, "log times go forward");
+                last_time = time;
+                assert_eq!(v["q"].as_array().unwrap().len(), 2);
+                seqs.push(v["seq"].as_u64().unwrap());
+            }
+            2 => {
+                assert_eq!(v["transforms"].as_array().unwrap().len(), 6);
+                tfs += 1;
+            }
+            other => panic!("subscription {other}"),
+        }
+    }
+    assert!(
+        seqs.windows(2).all(|w| w[1] > w[0]),
+        "increasing seq: {seqs:?}"
+    );
+    assert!(tfs > 0, "the 3D arm's transforms arrive too");
+    drop(ws);
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, 0, "{err}\n{v}");
+    assert!(err.contains(&format!("live view on ws://{addr}")), "{err}");
+    assert_run_left_nothing(&run_id);
+}

@@ -284,6 +284,7 @@ pub struct McapLog {
     channels: Option<[u16; SCHEMAS.len()]>,
     timeline: Timeline,
     arm: Option<ArmView>,
+    live: Option<crate::live::LiveServer>,
     /// Wall-clock ns of simulated time 0 (set by the first message).
     origin_ns: Option<u64>,
     sequence: u32,
@@ -333,6 +334,7 @@ impl McapLog {
             channels: None,
             timeline,
             arm: None,
+            live: None,
             origin_ns: None,
             sequence: 0,
             unflushed: false,
@@ -349,6 +351,12 @@ impl McapLog {
     /// [`ArmView::scene_every`] steps, and every event as a `/log` line.
     pub fn with_arm(mut self, arm: ArmView) -> McapLog {
         self.arm = Some(arm);
+        self
+    }
+
+    /// Also sends every message, as written, to the viewers of `live`.
+    pub fn with_live(mut self, live: crate::live::LiveServer) -> McapLog {
+        self.live = Some(live);
         self
     }
 
@@ -422,6 +430,9 @@ impl McapLog {
             publish_time: wall_ns,
         };
         self.unflushed = true;
+        if let Some(live) = &self.live {
+            live.log(channel, log_time, &self.buf);
+        }
         let path = self.path.clone();
         self.writer
             .write_to_known_channel(&header, &self.buf)

@@ -136,6 +136,11 @@ fn run_loop(
     let timeline = Timeline::for_mode(cfg.runtime.mode);
     let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?
         .with_arm(ArmView::of(&cfg));
+    if let Ok(addr) = std::env::var(crate::live::LIVE_ENV) {
+        let live = crate::live::LiveServer::start(&addr)?;
+        eprintln!("recorder: live view on ws://{addr} (Foxglove or Lichtblick: Open connection)");
+        log = log.with_live(live);
+    }
     let config_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("reading {}", args.config.display()))?;
     log.metadata(BTreeMap::from([

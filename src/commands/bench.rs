@@ -394,6 +394,7 @@ fn loop_run(args: &BenchArgs, wake: &str, mode: &str, out: &Path) -> Result<RunS
         restart_controller: false,
         run_id: None,
         wake: Some(wake.into()),
+        live: None,
     })?;
     if summary.steps_run == 0 || code == 1 || code == 2 {
         bail!("the {mode} loop with {wake} wake-ups failed (status {code})");

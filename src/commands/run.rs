@@ -50,6 +50,32 @@ pub struct RunArgs {
     /// Override `[loop] rate_hz`.
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
+    /// Serve the log's topics (the arm in 3D, plots, events) over the Foxglove WebSocket
+    /// protocol while the loop runs, from the recorder process [default ADDR: 127.0.0.1:8765].
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = npd_recorder::live::DEFAULT_ADDR, value_parser = parse_live_addr)]
+    pub live: Option<String>,
+}
+
+fn parse_live_addr(s: &str) -> Result<String, String> {
+    s.parse::<std::net::SocketAddr>()
+        .map(|_| s.to_owned())
+        .map_err(|e| format!("expected HOST:PORT such as 127.0.0.1:8765 ({e})"))
+}
+
+/// The recorder, told where to serve the live view (`--live`).
+fn spawn_recorder(pargs: &ProcessArgs, live: Option<&str>) -> Result<Child> {
+    let exe = std::env::current_exe().context("locating the npd binary")?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("recorder")
+        .args(pargs.to_args())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit());
+    if let Some(addr) = live {
+        cmd.env(npd_recorder::live::LIVE_ENV, addr);
+    }
+    cmd.spawn().context("starting the recorder process")
 }
 
 /// Exit status of a run stopped by SIGINT or SIGTERM.
@@ -198,7 +224,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     }
     let stop = StopSignal::install().context("installing signal handlers")?;
 
-    let mut recorder = spawn("recorder", &pargs)?;
+    let mut recorder = spawn_recorder(&pargs, args.live.as_deref())?;
     let mut controller = spawn("controller", &pargs)?;
     let mut plant = spawn("plant", &pargs)?;
     let mut forwarded = false;
