@@ -218,3 +218,23 @@ fn a_websocket_viewer_receives_the_joint_states_live_with_increasing_seq() {
     assert!(err.contains(&format!("live view on ws://{addr}")), "{err}");
     assert_run_left_nothing(&run_id);
 }
+
+#[test]
+fn a_bad_live_address_is_refused_before_anything_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = npd()
+        .args([
+            "run",
+            config("paper-pd.toml").to_str().unwrap(),
+            "--live",
+            "localhost",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("expected HOST:PORT"), "{}", stderr(&o));
+    assert!(!out.join("run.mcap").exists());
+}
