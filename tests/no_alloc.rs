@@ -60,9 +60,12 @@ fn per_step_heap_use_is_only_iceoryx2s_loan_state() {
     let warmup = 200u64;
     let measured = 2000u64;
     let ready = Arc::new(Barrier::new(2));
+    // The controller keeps its ports until the plant has stopped counting:
+    // dropping them allocates (iceoryx2's clean-up), and is not a step.
+    let done = Arc::new(Barrier::new(2));
 
     let controller = {
-        let (run, ready) = (run.clone(), ready.clone());
+        let (run, ready, done) = (run.clone(), ready.clone(), done.clone());
         std::thread::spawn(move || {
             let node = services::create_node(&run, "controller").unwrap();
             let mut lp = ControllerLoop::new(&node, &run, &cfg).unwrap();
@@ -72,7 +75,10 @@ fn per_step_heap_use_is_only_iceoryx2s_loan_state() {
             loop {
                 match lp.serve(mono_ns() + 5_000_000_000, &never) {
                     Served::Answered => answered += 1,
-                    Served::AnsweredLast => return answered + 1,
+                    Served::AnsweredLast => {
+                        done.wait();
+                        return answered + 1;
+                    }
                     other => panic!("controller: {other:?}"),
                 }
             }
@@ -95,6 +101,7 @@ fn per_step_heap_use_is_only_iceoryx2s_loan_state() {
         assert_eq!(end, StepEnd::Continue);
     }
     MEASURING.store(false, SeqCst);
+    done.wait();
     assert_eq!(controller.join().unwrap(), total);
     assert_eq!(plant.summary.deadline_misses, 0);
     assert_eq!(plant.summary.steps_run, total);
@@ -104,6 +111,7 @@ fn per_step_heap_use_is_only_iceoryx2s_loan_state() {
     drop(plant);
     drop(node);
     services::remove_run_files(&run).unwrap();
+    common::assert_run_left_nothing(run.as_str());
     // Per step: the plant publishes a state and a step report, the
     // controller a torque; nothing else may allocate.
     let publishes = 3 * measured;
