@@ -180,7 +180,6 @@ fn every_message_validates_against_its_schema_with_the_mcap_crates_own_reader() 
         .unwrap()
         .expect("a finished log has a summary");
     let stats = summary.stats.expect("statistics");
-    assert_eq!(stats.message_count as usize, 3 * 200 + 2);
     assert!(stats.chunk_count >= 1);
     assert!(
         stats.attachment_count >= 5,
@@ -217,6 +216,11 @@ fn every_message_validates_against_its_schema_with_the_mcap_crates_own_reader() 
     assert_eq!(per_topic["/joint_state"], 200);
     assert_eq!(per_topic["/torque"], 200);
     assert_eq!(per_topic["/timing"], 200);
+    // The summary's statistics count what the file holds.
+    assert_eq!(
+        stats.message_count as usize,
+        per_topic.values().sum::<usize>()
+    );
     let meta = summary.metadata_indexes.first().expect("metadata record");
     let meta = mcap::read::metadata(&bytes, meta).unwrap();
     for key in ["config", "mode", "host", "version"] {

@@ -204,12 +204,20 @@ fn assert_seq_and_t(msgs: &[Msg], steps: u64) {
 #[test]
 fn a_lockstep_log_plays_back_in_simulated_time() {
     let dir = tempfile::tempdir().unwrap();
+    let wall = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64
+    };
+    let before = wall();
     let (code, v, err) = npd_run(
         &config("paper-npd.toml"),
         dir.path(),
         &["--mode", "lockstep", "--duration", "0.5"],
     );
     assert_eq!(code, 0, "{err}");
+    let after = wall();
     let (msgs, meta) = read_like_a_viewer(&dir.path().join("run.mcap"));
     assert_seq_and_t(&msgs, 500);
     let states: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/joint_state").collect();
@@ -221,11 +229,18 @@ fn a_lockstep_log_plays_back_in_simulated_time() {
         let t = m.body["t"].as_f64().unwrap();
         assert_eq!(m.log_time, t0 + (t * 1e9).round() as u64, "{}", m.body);
     }
-    // The wall-clock time is kept: the run took far less than its 0.5 s.
-    let wall = states.last().unwrap().publish_time - states[0].publish_time;
-    let log = states.last().unwrap().log_time - t0;
-    assert_eq!(log, 499_000_000);
-    assert!(wall < log, "wall {wall} ns, log {log} ns");
+    assert_eq!(states.last().unwrap().log_time - t0, 499_000_000);
+    // The wall-clock time is kept in the publish time: within the run, and
+    // (to the ns) not the simulated log time.
+    let differ = msgs.iter().filter(|m| m.publish_time != m.log_time).count();
+    assert!(differ > msgs.len() / 2, "{differ} of {}", msgs.len());
+    for m in &msgs {
+        assert!(
+            (before..=after).contains(&m.publish_time),
+            "publish time {} outside the run's wall clock {before}..{after}",
+            m.publish_time
+        );
+    }
     // Steps without a controller message leave the gain fields out, not null.
     assert!(
         msgs.iter()
