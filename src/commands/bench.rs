@@ -403,6 +403,7 @@ fn loop_run(args: &BenchArgs, wake: &str, mode: &str, out: &Path) -> Result<RunS
         wake: Some(wake.into()),
         allow_fault_injection: false,
         controller_cmd: args.controller_cmd.clone(),
+        live: None,
     })?;
     if summary.steps_run == 0 || code == 1 || code == 2 {
         bail!("the {mode} loop with {wake} wake-ups failed (status {code})");

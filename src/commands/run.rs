@@ -63,6 +63,17 @@ pub struct RunArgs {
     /// started: exit status 2, before any process starts.
     #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
     pub controller_cmd: Option<String>,
+    /// Serve the log's topics (the arm in 3D, plots, events) over the Foxglove WebSocket
+    /// protocol while the loop runs, from the recorder process [default ADDR: 127.0.0.1:8765].
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = npd_recorder::live::DEFAULT_ADDR, value_parser = parse_live_addr)]
+    pub live: Option<String>,
+}
+
+fn parse_live_addr(s: &str) -> Result<String, String> {
+    s.parse::<std::net::SocketAddr>()
+        .map(|_| s.to_owned())
+        .map_err(|e| format!("expected HOST:PORT such as 127.0.0.1:8765 ({e})"))
 }
 
 /// Exit status of a run stopped by SIGINT or SIGTERM.
@@ -373,7 +384,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
 
     // An external controller first: if it cannot start, nothing else has.
     let mut controller = spawn_controller(external.as_ref(), &pargs, &mut outputs)?;
-    let mut recorder = spawn_recorder(external.as_ref(), &pargs)?;
+    let mut recorder = spawn_recorder(external.as_ref(), &pargs, args.live.as_deref())?;
     let controller_pid = Arc::new(AtomicU32::new(controller.id()));
     let sampler = crate::machine::Sampler::start(
         cfg.runtime.plant_cpu,
@@ -386,7 +397,14 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let mut controller_exit = None;
     let mut recorder_exit = None;
     let mut restarts = 0u32;
+    let mut live = super::progress::LiveProgress::new(
+        super::progress::wanted(args.json),
+        &args.out.join("run.mcap"),
+        cfg.loop_.steps(),
+        cfg.loop_.rate_hz,
+    );
     let plant_status = loop {
+        live.tick();
         if let Some(s) = plant.try_wait()? {
             break s;
         }
@@ -435,6 +453,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         std::thread::sleep(Duration::from_millis(10));
     };
     let machine = sampler.finish();
+    live.finish();
     if !plant_status.success() {
         notes.push(format!("the plant {}", describe(plant_status)));
     }
@@ -721,8 +740,13 @@ fn spawn_controller(
     }
 }
 
-/// The recorder, told which external controller ran (for the log's metadata).
-fn spawn_recorder(external: Option<&ExternalController>, pargs: &ProcessArgs) -> Result<Child> {
+/// The recorder, told which external controller ran (for the log's
+/// metadata) and where to serve the live view (`--live`).
+fn spawn_recorder(
+    external: Option<&ExternalController>,
+    pargs: &ProcessArgs,
+    live: Option<&str>,
+) -> Result<Child> {
     let exe = std::env::current_exe().context("locating the npd binary")?;
     let mut c = Command::new(exe);
     c.arg("recorder")
@@ -735,6 +759,9 @@ fn spawn_recorder(external: Option<&ExternalController>, pargs: &ProcessArgs) ->
             npd_recorder::process::CONTROLLER_COMMAND_ENV,
             e.command.join(" "),
         );
+    }
+    if let Some(addr) = live {
+        c.env(npd_recorder::live::LIVE_ENV, addr);
     }
     c.spawn().context("starting the recorder process")
 }
