@@ -7,6 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod batch;
+pub mod campaign;
 pub mod commands;
 pub mod plot;
 pub mod report;

@@ -36,6 +36,8 @@ enum Command {
     Replay(commands::replay::ReplayArgs),
     /// Tune NPD or PD gains under the paper's constraints; compare both fairly; test robustness.
     Tune(commands::tune::TuneArgs),
+    /// Step tasks over the workspace: is NPD better than PD beyond the paper's step? Paired statistics, plots.
+    Campaign(commands::campaign::CampaignArgs),
     /// Benchmark jitter and latency against this machine's own timer and IPC baselines.
     Bench(commands::bench::BenchArgs),
     /// The echo side of the IPC baseline of `npd bench` (internal).
@@ -66,6 +68,7 @@ fn main() -> ExitCode {
         Command::Info(a) => commands::info::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Tune(a) => commands::tune::run(a),
+        Command::Campaign(a) => commands::campaign::run(a),
         Command::BenchPong(a) => commands::bench::pong(a),
         Command::Report(a) => commands::report::run(a),
         Command::Replay(a) => match commands::replay::run(a) {

@@ -2,6 +2,7 @@
 //! and output. Errors go up as `anyhow` chains; `main` maps them to exit codes.
 
 pub mod bench;
+pub mod campaign;
 pub mod info;
 pub mod replay;
 pub mod report;

@@ -109,7 +109,7 @@ struct RobustInfo {
 }
 
 /// A bad command-line value: a [`npd_common::ConfigError`], so `main` exits 2.
-fn bad_arg(flag: &str, message: String) -> anyhow::Error {
+pub(crate) fn bad_arg(flag: &str, message: String) -> anyhow::Error {
     npd_common::ConfigError::Invalid {
         path: PathBuf::from("command line"),
         field: flag.to_owned(),
@@ -156,9 +156,27 @@ fn write_tuned(
     budget: usize,
     gains: &ControlLawConfig,
 ) -> Result<PathBuf> {
-    let text = std::fs::read_to_string(&args.config)
-        .with_context(|| format!("reading {}", args.config.display()))?;
-    let mut raw = RawConfig::from_toml_str(&text, &args.config)?;
+    let header = format!(
+        "# Gains tuned by `npd tune` from {} ({how}objective {}, seed {}, budget {budget}, overshoot <= {} %, no saturation).\n\n",
+        args.config.display(),
+        args.objective,
+        args.seed,
+        args.max_overshoot
+    );
+    write_config_with(&args.config, &args.out.join(file), &header, gains)
+}
+
+/// Writes the config file `source` with its controller's gains replaced by
+/// `gains` (kind included, gravity model kept) to `path`, after `header`.
+pub(crate) fn write_config_with(
+    source: &Path,
+    path: &Path,
+    header: &str,
+    gains: &ControlLawConfig,
+) -> Result<PathBuf> {
+    let text =
+        std::fs::read_to_string(source).with_context(|| format!("reading {}", source.display()))?;
+    let mut raw = RawConfig::from_toml_str(&text, source)?;
     let model = match &raw.controller {
         RawController::Npd { gravity_model, .. } | RawController::Pd { gravity_model, .. } => {
             gravity_model.clone()
@@ -184,16 +202,9 @@ fn write_tuned(
         },
     };
     let body = toml::to_string(&raw).context("writing the tuned config")?;
-    let path = args.out.join(file);
-    let header = format!(
-        "# Gains tuned by `npd tune` from {} ({how}objective {}, seed {}, budget {budget}, overshoot <= {} %, no saturation).\n\n",
-        args.config.display(),
-        args.objective,
-        args.seed,
-        args.max_overshoot
-    );
-    std::fs::write(&path, header + &body).with_context(|| format!("writing {}", path.display()))?;
-    Ok(path)
+    std::fs::write(path, header.to_owned() + &body)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(path.to_owned())
 }
 
 /// Runs `npd tune`.
@@ -496,25 +507,15 @@ fn robust_verdict(rows: &[Row]) -> String {
     };
     let one = |name: &str, b: &Robustness| {
         format!(
-            "{name} settles both joints by {} s on 90 % of them (median {} s) and violates a constraint on {}",
-            opt_s(b.settling_both_p90_s),
+            "{name} settles both joints in a median {} s (p90 {} s), does not settle on {} and violates a constraint on {}",
             opt_s(b.settling_both_median_s),
+            opt_s(b.settling_both_p90_s),
+            b.unsettled_plants,
             b.violating_plants
         )
     };
-    let cmp = match (n.settling_both_p90_s, p.settling_both_p90_s) {
-        (Some(a), Some(b)) if a <= b => format!(
-            ": NPD is faster by {:.0} % at the 90th percentile",
-            100.0 * (b - a) / b
-        ),
-        (Some(a), Some(b)) => format!(
-            ": PD is faster by {:.0} % at the 90th percentile",
-            100.0 * (a - b) / a
-        ),
-        _ => String::new(),
-    };
     format!(
-        "robust-tuned, on {} fresh plants (±{} %, out of sample): {}; {}{cmp}",
+        "robust-tuned, on {} fresh plants (±{} %, out of sample): {}; {}",
         n.samples,
         n.uncertainty_pct,
         one("NPD", n),
