@@ -209,6 +209,8 @@ fn campaign_tunes_both_once_reproducibly() {
     let run_in = |out: &Path| {
         campaign(&[
             cfg.to_str().unwrap(),
+            "--tuning",
+            "once",
             "--tasks",
             "3",
             "--train-tasks",
@@ -225,7 +227,8 @@ fn campaign_tunes_both_once_reproducibly() {
         .0
     };
     let v = run_in(&a);
-    assert_eq!(v["gains_from"][0], "tuned on tasks 0-1");
+    assert_eq!(v["gains_from"][0], "tuned once on tasks 0-1");
+    assert!(v["nominal_held_out"]["tasks"] == 1);
     let w = run_in(&b);
     for f in ["campaign-npd.toml", "campaign-pd.toml"] {
         let t = std::fs::read_to_string(a.join(f)).unwrap();
@@ -235,6 +238,40 @@ fn campaign_tunes_both_once_reproducibly() {
         assert!(sim.status.success(), "{}", stderr(&sim));
     }
     assert_eq!(v["rows"], w["rows"]);
+}
+
+#[test]
+fn campaign_tunes_each_task_reproducibly() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(config("paper-npd.toml"))
+        .unwrap()
+        .replace("rate_hz = 1000.0", "rate_hz = 250.0");
+    let cfg = write_config(dir.path(), "npd250.toml", &text);
+    let run_in = |seed: &str| {
+        campaign(&[
+            cfg.to_str().unwrap(),
+            "--tasks",
+            "3",
+            "--budget",
+            "30",
+            "--samples",
+            "1",
+            "--resamples",
+            "200",
+            "--seed",
+            seed,
+            "--out",
+            dir.path().join(seed).to_str().unwrap(),
+        ])
+        .0
+    };
+    let v = run_in("2");
+    assert_eq!(v["gains_from"][1], "tuned on each task");
+    assert!(v["nominal_held_out"].is_null());
+    let rows = v["rows"].as_array().unwrap();
+    // Each task has its own gains (a search per task), and they re-simulate.
+    assert_ne!(rows[0]["npd"]["gains"], rows[1]["npd"]["gains"]);
+    assert_eq!(v["rows"], run_in("2")["rows"], "same seed, same campaign");
 }
 
 #[test]

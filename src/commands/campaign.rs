@@ -18,7 +18,9 @@ use crate::batch::{Exact, simulate_many};
 use crate::campaign::{
     Task, Wilcoxon, bootstrap_median_ci, draw_tasks, median, wilcoxon_signed_rank,
 };
-use crate::tune::{Aggregate, Constraints, Law, Objective, TuneSettings, sample_plants, tune_on};
+use crate::tune::{
+    Aggregate, Constraints, Law, Objective, TuneSettings, sample_plants, tune, tune_on,
+};
 
 /// Arguments of `npd campaign`.
 #[derive(Debug, clap::Args)]
@@ -31,12 +33,16 @@ pub struct CampaignArgs {
     /// Seed of the tasks, the searches, the plants and the bootstrap.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// The first K tasks are the ones both controllers are tuned on (worst case over them).
+    /// `per-task`: each controller tuned on each task; `once`: one set of gains per
+    /// controller, tuned for the worst case over the first --train-tasks tasks.
+    #[arg(long, default_value = "per-task", value_parser = ["per-task", "once"])]
+    pub tuning: String,
+    /// With --tuning once: the first K tasks are the ones tuned on.
     #[arg(long, default_value_t = 8, value_name = "K")]
     pub train_tasks: usize,
-    /// Candidate evaluations per controller (each simulates every training task).
-    #[arg(long, default_value_t = 1500, value_name = "N")]
-    pub budget: usize,
+    /// Candidate evaluations per controller and search (default 400 per task, 1500 once).
+    #[arg(long, value_name = "N")]
+    pub budget: Option<usize>,
     /// Perturbed plants per task for the robustness figures.
     #[arg(long, default_value_t = 20, value_name = "N")]
     pub samples: usize,
@@ -66,6 +72,8 @@ pub struct CampaignArgs {
 /// One controller on one task.
 #[derive(Debug, Clone, Serialize)]
 struct Side {
+    /// The gains run (`None`: the search found none meeting the constraints).
+    gains: Option<ControlLawConfig>,
     /// Nominal plant: the later joint's settling time (`None`: not settled).
     settling_s: Option<f64>,
     /// Nominal plant: per joint metrics.
@@ -118,13 +126,18 @@ struct CampaignReport {
     samples: usize,
     /// Times of unsettled runs are counted as the run length.
     censored_at_s: f64,
-    npd_gains: ControlLawConfig,
-    pd_gains: ControlLawConfig,
-    /// Where each controller's gains come from (NPD, PD).
+    /// `per-task` or `once`.
+    tuning: String,
+    /// Where each controller's gains come from (NPD, PD); the gains are in the rows.
     gains_from: Vec<String>,
+    /// Gains shared by every task (once or given), NPD and PD.
+    shared_gains: [Option<ControlLawConfig>; 2],
     nominal: Comparison,
-    nominal_held_out: Comparison,
+    /// With --tuning once: the tasks not tuned on.
+    nominal_held_out: Option<Comparison>,
     robust_p90: Comparison,
+    /// Σ_j IAE_j on the nominal plant ("faster" reads "lower").
+    nominal_iae: Comparison,
     npd_violating_tasks: usize,
     pd_violating_tasks: usize,
     rows: Vec<TaskRow>,
@@ -138,7 +151,7 @@ fn validate(args: &CampaignArgs) -> Result<()> {
     for (flag, n) in [
         ("--tasks", args.tasks),
         ("--train-tasks", args.train_tasks),
-        ("--budget", args.budget),
+        ("--budget", args.budget.unwrap_or(1)),
         ("--samples", args.samples),
         ("--resamples", args.resamples),
     ] {
@@ -216,10 +229,24 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
     let constraints = Constraints {
         max_overshoot_pct: args.max_overshoot,
     };
-    let mut gains = Vec::new();
+    let per_task = args.tuning == "per-task";
+    let budget = args.budget.unwrap_or(if per_task { 400 } else { 1500 });
     let mut files = Vec::new();
     let mut gains_from = Vec::new();
-    for (law, given) in [(Law::Npd, &args.npd_gains), (Law::Pd, &args.pd_gains)] {
+    // The gains of each controller on each task.
+    let mut gains: Vec<[Option<ControlLawConfig>; 2]> = vec![[None, None]; tasks.len()];
+    for (l, (law, given)) in [(Law::Npd, &args.npd_gains), (Law::Pd, &args.pd_gains)]
+        .into_iter()
+        .enumerate()
+    {
+        let settings = TuneSettings {
+            law,
+            objective: Objective::Settling,
+            constraints,
+            budget,
+            seed: args.seed,
+        };
+        let name = law.name().to_uppercase();
         if let Some(path) = given {
             let g = super::load_config(path)?.controller.law;
             if g.kind() != law.name() {
@@ -233,52 +260,55 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
                     ),
                 ));
             }
-            gains.push(g);
+            gains.iter_mut().for_each(|t| t[l] = Some(g));
             gains_from.push(path.display().to_string());
-            continue;
+        } else if per_task {
+            gains_from.push("tuned on each task".into());
+            let b = bar(
+                &format!("tuning {name} on each of {} tasks", tasks.len()),
+                budget * tasks.len(),
+                "candidates",
+            );
+            for (i, t) in tasks.iter().enumerate() {
+                let s = TuneSettings {
+                    seed: args.seed.wrapping_add(i as u64),
+                    ..settings
+                };
+                // A task on which nothing feasible is found counts as not
+                // settled and violating for that controller.
+                gains[i][l] = tune(&t.apply(&cfg), &s, &|| b.inc(1))
+                    .ok()
+                    .map(|x| x.best.gains);
+            }
+            b.finish_and_clear();
+        } else {
+            gains_from.push(format!("tuned once on tasks 0-{}", train.len() - 1));
+            let b = bar(
+                &format!("tuning {name} on {} tasks", train.len()),
+                budget,
+                "candidates",
+            );
+            let tuned = tune_on(&cfg, &train, Aggregate::Worst, &settings, &|| b.inc(1));
+            b.finish_and_clear();
+            let tuned = tuned.with_context(|| {
+                format!("tuning {name} once for the {} training tasks", train.len())
+            })?;
+            files.push(super::tune::write_config_with(
+                &args.config,
+                &args.out.join(format!("campaign-{}.toml", law.name())),
+                &format!(
+                    "# Gains tuned by `npd campaign` from {} for the worst case over its first {} tasks (seed {}, budget {}, overshoot <= {} %, no saturation).\n\n",
+                    args.config.display(),
+                    train.len(),
+                    args.seed,
+                    budget,
+                    args.max_overshoot
+                ),
+                &tuned.best.gains,
+            )?);
+            gains.iter_mut().for_each(|t| t[l] = Some(tuned.best.gains));
         }
-        gains_from.push(format!("tuned on tasks 0-{}", train.len() - 1));
-        let settings = TuneSettings {
-            law,
-            objective: Objective::Settling,
-            constraints,
-            budget: args.budget,
-            seed: args.seed,
-        };
-        let b = bar(
-            &format!(
-                "tuning {} on {} tasks",
-                law.name().to_uppercase(),
-                train.len()
-            ),
-            args.budget,
-            "candidates",
-        );
-        let tuned = tune_on(&cfg, &train, Aggregate::Worst, &settings, &|| b.inc(1));
-        b.finish_and_clear();
-        let tuned = tuned.with_context(|| {
-            format!(
-                "tuning {} once for the {} training tasks",
-                law.name().to_uppercase(),
-                train.len()
-            )
-        })?;
-        files.push(super::tune::write_config_with(
-            &args.config,
-            &args.out.join(format!("campaign-{}.toml", law.name())),
-            &format!(
-                "# Gains tuned by `npd campaign` from {} for the worst case over its first {} tasks (seed {}, budget {}, overshoot <= {} %, no saturation).\n\n",
-                args.config.display(),
-                train.len(),
-                args.seed,
-                args.budget,
-                args.max_overshoot
-            ),
-            &tuned.best.gains,
-        )?);
-        gains.push(tuned.best.gains);
     }
-    let (npd_gains, pd_gains) = (gains[0], gains[1]);
 
     // Every run of the evaluation: per task and controller the nominal plant
     // and `samples` perturbed ones (the same plants for both controllers).
@@ -291,10 +321,11 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
             .wrapping_add(1_000_000)
             .wrapping_add((i * args.samples) as u64);
         let plants = sample_plants(&base, args.uncertainty, args.samples, seed);
-        for g in [npd_gains, pd_gains] {
+        for g in gains[i] {
             for c in std::iter::once(&base).chain(&plants) {
                 let mut c = *c;
-                c.controller.law = g;
+                // Without gains the runs are placeholders, replaced below.
+                c.controller.law = g.unwrap_or(c.controller.law);
                 runs.push(c);
             }
         }
@@ -307,7 +338,20 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
     }
     b.finish_and_clear();
     let tol = args.max_overshoot;
-    let side = |o: &[Result<crate::batch::Outcome, crate::sim::SimError>]| -> Side {
+    let side = |o: &[Result<crate::batch::Outcome, crate::sim::SimError>],
+                gains: Option<ControlLawConfig>|
+     -> Side {
+        if gains.is_none() {
+            return Side {
+                gains,
+                settling_s: None,
+                joints: Vec::new(),
+                violates: true,
+                p90_settling_s: None,
+                unsettled_plants: o.len() - 1,
+                violating_plants: o.len() - 1,
+            };
+        }
         let nominal = o[0].as_ref().ok();
         let joints = nominal.map(|n| n.joints.to_vec()).unwrap_or_default();
         let mut both: Vec<f64> = o[1..]
@@ -322,6 +366,7 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
         both.sort_by(f64::total_cmp);
         let rank = ((0.9 * both.len() as f64).ceil() as usize).clamp(1, both.len()) - 1;
         Side {
+            gains,
             settling_s: nominal.and_then(|n| later_settling(&n.joints)),
             violates: nominal.is_none_or(|n| violates(&n.joints, tol)),
             joints,
@@ -343,9 +388,9 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
             TaskRow {
                 index: i,
                 task: *t,
-                training: i < args.train_tasks,
-                npd: side(&o[..per]),
-                pd: side(&o[per..]),
+                training: per_task || i < args.train_tasks,
+                npd: side(&o[..per], gains[i][0]),
+                pd: side(&o[per..], gains[i][1]),
             }
         })
         .collect();
@@ -369,9 +414,25 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
         args.resamples,
         args.seed,
     );
-    let nominal_held_out = compare(
-        "nominal settling time, held-out tasks",
-        &held_out,
+    let nominal_held_out = (!per_task).then(|| {
+        compare(
+            "nominal settling time, held-out tasks",
+            &held_out,
+            args.resamples,
+            args.seed,
+        )
+    });
+    let iae = |s: &Side| -> f64 {
+        if s.joints.is_empty() {
+            f64::INFINITY
+        } else {
+            s.joints.iter().map(|j| j.iae).sum()
+        }
+    };
+    let iae_pairs: Vec<(f64, f64)> = rows.iter().map(|r| (iae(&r.npd), iae(&r.pd))).collect();
+    let nominal_iae = compare(
+        "nominal IAE (sum of joints)",
+        &iae_pairs,
         args.resamples,
         args.seed,
     );
@@ -382,19 +443,23 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
         args.seed,
     );
     files.extend(write_outputs(args, &rows, &nominal_pairs, &robust_pairs)?);
-    let verdict = verdict_text(&nominal, &robust_p90);
+    let verdict = verdict_text(&nominal, &robust_p90, &nominal_iae);
     let report = CampaignReport {
         config: args.config.clone(),
         seed: args.seed,
         tasks: tasks.len(),
         train_tasks: train.len(),
-        budget: args.budget,
+        budget,
         uncertainty_pct: args.uncertainty,
         samples: args.samples,
         censored_at_s: cens,
-        npd_gains,
-        pd_gains,
+        tuning: args.tuning.clone(),
+        shared_gains: [0, 1].map(|l| {
+            let g = gains[0][l];
+            gains.iter().all(|t| t[l] == g).then_some(g).flatten()
+        }),
         gains_from,
+        nominal_iae,
         npd_violating_tasks: rows.iter().filter(|r| r.npd.violates).count(),
         pd_violating_tasks: rows.iter().filter(|r| r.pd.violates).count(),
         nominal,
@@ -413,27 +478,46 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
     Ok(())
 }
 
-fn verdict_text(n: &Comparison, r: &Comparison) -> String {
-    let who = |c: &Comparison| {
-        if c.median_ratio < 1.0 { "NPD" } else { "PD" }
+fn verdict_text(n: &Comparison, r: &Comparison, iae: &Comparison) -> String {
+    let who = |c: &Comparison, what: &str| {
+        let side = if c.median_ratio < 1.0 {
+            "NPD"
+        } else if c.median_ratio > 1.0 {
+            "PD"
+        } else {
+            "neither"
+        };
+        let sig = if c.wilcoxon.p_two_sided < 0.05 {
+            "significant at 5 %"
+        } else {
+            "not significant at 5 %"
+        };
+        format!("{side} {what} ({sig})")
     };
     format!(
-        "NPD settles faster on {} of {} tasks (PD on {}); median NPD/PD settling ratio {:.3} (95 % CI {:.3}-{:.3}), Wilcoxon p = {:.2e}: {}. On perturbed plants (p90): NPD faster on {} of {}, median ratio {:.3} ({:.3}-{:.3}), p = {:.2e}: {}.",
+        "NPD settles faster on {} of {} tasks, PD on {}, {} ties; median NPD/PD settling ratio {:.3} (95 % CI {:.3}-{:.3}), Wilcoxon p = {:.2e}: {}. On perturbed plants (p90): NPD faster on {}, PD on {}, median ratio {:.3} ({:.3}-{:.3}), p = {:.2e}: {}. IAE: NPD lower on {}, median ratio {:.3} ({:.3}-{:.3}), p = {:.2e}: {}.",
         n.npd_faster,
         n.tasks,
         n.pd_faster,
+        n.ties,
         n.median_ratio,
         n.ratio_ci95.0,
         n.ratio_ci95.1,
         n.wilcoxon.p_two_sided,
-        who(n),
+        who(n, "is faster"),
         r.npd_faster,
-        r.tasks,
+        r.pd_faster,
         r.median_ratio,
         r.ratio_ci95.0,
         r.ratio_ci95.1,
         r.wilcoxon.p_two_sided,
-        who(r),
+        who(r, "is faster"),
+        iae.npd_faster,
+        iae.median_ratio,
+        iae.ratio_ci95.0,
+        iae.ratio_ci95.1,
+        iae.wilcoxon.p_two_sided,
+        who(iae, "has the lower IAE"),
     )
 }
 
@@ -445,27 +529,32 @@ fn render(r: &CampaignReport) -> String {
         ControlLawConfig::Pd { kp, kd } => format!("kp={kp:.4?} kd={kd:.4?}"),
     };
     let mut o = format!(
-        "npd campaign: {} tasks (seed {}), gains tuned once for all tasks (worst case over tasks 0-{}, budget {}) unless given, {} perturbed plants per task (±{} %); unsettled times counted as {} s\n",
-        r.tasks,
-        r.seed,
-        r.train_tasks - 1,
-        r.budget,
-        r.samples,
-        r.uncertainty_pct,
-        r.censored_at_s
+        "npd campaign: {} tasks (seed {}), tuning {} (budget {} per search), {} perturbed plants per task (±{} %); unsettled times counted as {} s\n",
+        r.tasks, r.seed, r.tuning, r.budget, r.samples, r.uncertainty_pct, r.censored_at_s
     );
-    o += &format!(
-        "NPD {} ({})\nPD  {} ({})\n\n",
-        gains(&r.npd_gains),
-        r.gains_from[0],
-        gains(&r.pd_gains),
-        r.gains_from[1]
-    );
+    for (l, name) in ["NPD", "PD "].iter().enumerate() {
+        o += &format!(
+            "{name} {} ({})\n",
+            r.shared_gains[l]
+                .as_ref()
+                .map_or("gains per task in tasks.csv / --json".into(), gains),
+            r.gains_from[l]
+        );
+    }
+    o += "\n";
     o += &format!(
         "{:<42}{:>7}{:>12}{:>11}{:>6}{:>14}{:>20}{:>12}\n",
         "", "tasks", "NPD faster", "PD faster", "ties", "median ratio", "95 % CI", "Wilcoxon p"
     );
-    for c in [&r.nominal, &r.nominal_held_out, &r.robust_p90] {
+    for c in [
+        Some(&r.nominal),
+        r.nominal_held_out.as_ref(),
+        Some(&r.robust_p90),
+        Some(&r.nominal_iae),
+    ]
+    .into_iter()
+    .flatten()
+    {
         o += &format!(
             "{:<42}{:>7}{:>12}{:>11}{:>6}{:>14.3}{:>20}{:>12.2e}\n",
             c.figure,
