@@ -17,7 +17,9 @@ use npd_common::{Config, JOINTS};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
-use crate::batch::{Fast, LANES, Outcome, simulate_chunk, simulate_lanes, simulate_lanes_with};
+use crate::batch::{
+    Exact, Fast, LANES, Outcome, simulate_chunk, simulate_lanes, simulate_lanes_with,
+};
 use crate::sim::{SimError, simulate};
 
 /// Which controller to tune.
@@ -243,6 +245,17 @@ pub fn evaluate_set(
     c: &Constraints,
     aggregate: Aggregate,
 ) -> SetEvaluation {
+    set_cost(set, gains, objective, c, aggregate, false)
+}
+
+fn set_cost(
+    set: &[Config],
+    gains: ControlLawConfig,
+    objective: Objective,
+    c: &Constraints,
+    aggregate: Aggregate,
+    exact: bool,
+) -> SetEvaluation {
     let runs: Vec<Config> = set
         .iter()
         .map(|cfg| {
@@ -251,7 +264,14 @@ pub fn evaluate_set(
             r
         })
         .collect();
-    let outcomes = simulate_chunks(&runs);
+    let outcomes = match (exact, runs.as_slice()) {
+        (true, [one]) => simulate_lanes(&[*one]).to_vec(),
+        (true, _) => runs
+            .chunks(LANES)
+            .flat_map(simulate_chunk::<Exact>)
+            .collect(),
+        (false, _) => simulate_chunks(&runs),
+    };
     let evals: Vec<Evaluation> = set
         .iter()
         .zip(outcomes)
@@ -385,12 +405,15 @@ pub fn tune(
     settings: &TuneSettings,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Tuned, TuneError> {
-    tune_on(
+    // Exact trigonometry: the search sees what `npd sim` computes, bit for
+    // bit, so its path (and the gains) are those of the scalar simulator.
+    search(
         cfg,
         std::slice::from_ref(cfg),
         Aggregate::Worst,
         settings,
         progress,
+        true,
     )
 }
 
@@ -399,12 +422,25 @@ pub fn tune(
 /// by `aggregate` and the constraints required on every member
 /// ([`evaluate_set`]). `cfg` gives ε and is the config `Tuned::best` is
 /// scored on.
+/// Candidates are simulated with the fast trigonometry of [`Fast`] (metrics
+/// within 1e-9 of `npd sim`); the reported `Tuned::best` is exact.
 pub fn tune_on(
     cfg: &Config,
     set: &[Config],
     aggregate: Aggregate,
     settings: &TuneSettings,
     progress: &(dyn Fn() + Sync),
+) -> Result<Tuned, TuneError> {
+    search(cfg, set, aggregate, settings, progress, false)
+}
+
+fn search(
+    cfg: &Config,
+    set: &[Config],
+    aggregate: Aggregate,
+    settings: &TuneSettings,
+    progress: &(dyn Fn() + Sync),
+    exact: bool,
 ) -> Result<Tuned, TuneError> {
     check_holdable(cfg)?;
     for member in set {
@@ -419,12 +455,13 @@ pub fn tune_on(
     let objective = |x: &DVector<f64>| {
         evals.fetch_add(1, Ordering::Relaxed);
         progress();
-        let e = evaluate_set(
+        let e = set_cost(
             set,
             law.gains(x.as_slice(), epsilon),
             settings.objective,
             &settings.constraints,
             aggregate,
+            exact,
         );
         // Leaving the unit cube costs, so the search stays in range.
         let outside: f64 = x.iter().map(|v| (v - v.clamp(0.0, 1.0)).abs()).sum();

@@ -18,9 +18,7 @@ use crate::batch::{Exact, simulate_many};
 use crate::campaign::{
     Task, Wilcoxon, bootstrap_median_ci, draw_tasks, median, wilcoxon_signed_rank,
 };
-use crate::tune::{
-    Aggregate, Constraints, Law, Objective, TuneSettings, sample_plants, tune, tune_on,
-};
+use crate::tune::{Aggregate, Constraints, Law, Objective, TuneSettings, sample_plants, tune_on};
 
 /// Arguments of `npd campaign`.
 #[derive(Debug, clap::Args)]
@@ -276,7 +274,8 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
                 };
                 // A task on which nothing feasible is found counts as not
                 // settled and violating for that controller.
-                gains[i][l] = tune(&t.apply(&cfg), &s, &|| b.inc(1))
+                let task = t.apply(&cfg);
+                gains[i][l] = tune_on(&task, &[task], Aggregate::Worst, &s, &|| b.inc(1))
                     .ok()
                     .map(|x| x.best.gains);
             }
@@ -618,7 +617,8 @@ fn write_outputs(
     }
     std::fs::write(&csv, text).with_context(|| format!("writing {}", csv.display()))?;
     let mut files = vec![csv];
-    let train = args.train_tasks.min(rows.len());
+    // Task 0 (the config's step) is marked apart.
+    let train = 1.min(rows.len());
     files.extend(scatter(
         &args.out,
         "campaign-settling",
@@ -640,8 +640,8 @@ fn write_outputs(
     Ok(files)
 }
 
-/// A scatter of (PD, NPD) pairs with the diagonal, training tasks marked
-/// apart, as PNG and SVG.
+/// A scatter of (PD, NPD) pairs with the diagonal, the first `train`
+/// tasks marked apart, as PNG and SVG.
 fn scatter(
     dir: &Path,
     stem: &str,
@@ -715,7 +715,7 @@ fn scatter(
                     .map(|&(n, p)| Circle::new((p, n), 4, blue.filled())),
             )
             .map_err(err)?
-            .label("held-out task")
+            .label("task")
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, blue.filled()));
         chart
             .draw_series(
@@ -725,7 +725,7 @@ fn scatter(
                     .map(|&(n, p)| TriangleMarker::new((p, n), 6, red.filled())),
             )
             .map_err(err)?
-            .label("training task (0 = the paper's step)")
+            .label("task 0: the config's own step")
             .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, red.filled()));
         chart
             .configure_series_labels()
