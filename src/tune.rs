@@ -294,7 +294,12 @@ fn set_cost(
         .unwrap_or_default();
     SetEvaluation {
         gains,
-        cost: agg + 100.0 * (max_pen + mean_pen),
+        // One member: its own cost, exactly as `evaluate` scores it.
+        cost: if let [one] = evals.as_slice() {
+            one.cost
+        } else {
+            agg + 100.0 * (max_pen + mean_pen)
+        },
         feasible: violating == 0,
         violating,
         violations,
