@@ -1,0 +1,292 @@
+//! The machine's own limits, measured by `npd bench`: a bare periodic
+//! thread (the timer baseline, what cyclictest measures), a bare iceoryx2
+//! ping-pong between two processes (the IPC baseline, `npd bench-pong` is
+//! its far side) and CPU hogs for `--load`. Nothing of the loop runs here.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use npd_common::Config;
+use npd_common::config::WakeMechanism;
+use npd_ipc::latency::Latency;
+use npd_ipc::rt::{self, RealtimeRequest, mono_ns};
+use npd_ipc::services::{self, LOOP_QUEUE, LoopServices, RunId};
+use npd_ipc::wake::{NoMessage, Waiter, wake_peer};
+use npd_ipc::wire::{JointState, STATE_LAST, Torque};
+
+use super::BenchArgs;
+
+pub(super) fn mechanism(name: &str, cfg: &Config) -> WakeMechanism {
+    match name {
+        "event" => WakeMechanism::Event,
+        "spin" => WakeMechanism::Spin,
+        _ => WakeMechanism::SpinThenBlock {
+            spin_us: match cfg.runtime.wake {
+                WakeMechanism::SpinThenBlock { spin_us } => spin_us,
+                _ => 50,
+            },
+        },
+    }
+}
+
+fn realtime_request(cfg: &Config, cpu: Option<usize>) -> RealtimeRequest {
+    RealtimeRequest {
+        fifo_priority: cfg.runtime.fifo_priority,
+        cpu,
+        lock_memory: cfg.runtime.lock_memory,
+        cpu_latency_zero: cfg.runtime.cpu_latency_zero,
+    }
+}
+
+/// CPU hogs for `--load`.
+pub(super) struct Load {
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Load {
+    pub(super) fn start(n: usize) -> Load {
+        let stop = Arc::new(AtomicBool::new(false));
+        let threads = (0..n)
+            .map(|_| {
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    let mut x = 0u64;
+                    while !stop.load(Ordering::Relaxed) {
+                        x = std::hint::black_box(
+                            x.wrapping_mul(6364136223846793005).wrapping_add(1),
+                        );
+                    }
+                })
+            })
+            .collect();
+        Load { stop, threads }
+    }
+
+    pub(super) fn stop(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads {
+            let _ = t.join();
+        }
+    }
+}
+
+/// 1. A bare periodic thread: wake-up lateness of an absolute-deadline sleep.
+pub(super) fn timer_baseline(cfg: &Config, steps: u64) -> Result<(Latency, bool)> {
+    let req = realtime_request(cfg, cfg.runtime.plant_cpu);
+    let rate = cfg.loop_.rate_hz;
+    std::thread::spawn(move || {
+        let grant = rt::setup_realtime(&req);
+        let mut late = Latency::new("timer_wake_late");
+        let t0 = mono_ns() + 2_000_000;
+        for k in 0..steps {
+            let scheduled = t0 + (k as f64 * 1e9 / rate) as u64;
+            // As in the plant and in cyclictest: periods already past are
+            // backlog, not wake-ups.
+            let sleeps = mono_ns() < scheduled;
+            rt::sleep_until(scheduled, || false);
+            if sleeps {
+                late.record(mono_ns().saturating_sub(scheduled));
+            }
+        }
+        (late, grant.fifo)
+    })
+    .join()
+    .map_err(|_| anyhow::anyhow!("the timer thread panicked"))
+}
+
+/// Arguments of the hidden `npd bench-pong` process.
+#[derive(Debug, clap::Args)]
+pub struct PongArgs {
+    /// Experiment config (priority, CPUs).
+    pub config: PathBuf,
+    /// Run id of the ping-pong.
+    #[arg(long)]
+    pub run_id: String,
+    /// Wake-up mechanism.
+    #[arg(long, value_parser = ["event", "spin", "spin-then-block"])]
+    pub wake: String,
+    /// Rate override, Hz.
+    #[arg(long)]
+    pub rate: Option<f64>,
+}
+
+/// The pong side: answers every ping at once, then prints its CPU seconds.
+pub fn pong(args: &PongArgs) -> Result<()> {
+    let cfg = crate::commands::load_config(&args.config)?;
+    let run = RunId::new(&args.run_id)?;
+    npd_ipc::quiet_iceoryx();
+    let result = (|| -> Result<f64> {
+        let node = services::create_node(&run, "pong")?;
+        let s = LoopServices::open(&node, &run)?;
+        let listener = s
+            .state_ready
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let notifier = s
+            .torque_ready
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let publisher = services::publisher(&s.torque, Duration::ZERO)?;
+        let subscriber = services::subscriber(&s.state, LOOP_QUEUE)?;
+        let wake = mechanism(&args.wake, &cfg);
+        let _ = rt::setup_realtime(&realtime_request(&cfg, cfg.runtime.controller_cpu));
+        let waiter = Waiter::new(&subscriber, &listener, wake);
+        let cpu0 = rt::cpu_seconds();
+        let never = || false;
+        loop {
+            match waiter.wait_until(mono_ns() + 10_000_000_000, &never) {
+                Ok(ping) => {
+                    let received = mono_ns();
+                    let _ = publisher.send_copy(Torque {
+                        seq: ping.seq,
+                        state_received_mono_ns: received,
+                        publish_mono_ns: mono_ns(),
+                        ..Torque::default()
+                    });
+                    wake_peer(&notifier, wake);
+                    if ping.flags & STATE_LAST != 0 {
+                        break;
+                    }
+                }
+                Err(NoMessage::TimedOut) => bail!("no ping for 10 s"),
+                Err(NoMessage::Stopped) => break,
+            }
+        }
+        Ok(rt::cpu_seconds() - cpu0)
+    })();
+    services::leave_run(&run);
+    println!("{}", result?);
+    Ok(())
+}
+
+pub(super) struct PingResult {
+    pub run_id: String,
+    pub round_trip: Latency,
+    pub one_way: Latency,
+    pub misses: u64,
+    pub cpu_pct: f64,
+}
+
+/// 2. A bare ping-pong over iceoryx2, paced like the loop.
+pub(super) fn ipc_baseline(
+    args: &BenchArgs,
+    cfg: &Config,
+    wake: &str,
+    steps: u64,
+) -> Result<PingResult> {
+    let run = RunId::unique();
+    let exe = std::env::current_exe()?;
+    let child = std::process::Command::new(exe)
+        .args([
+            "bench-pong",
+            &args.config.display().to_string(),
+            "--run-id",
+            run.as_str(),
+            "--wake",
+            wake,
+        ])
+        .args(
+            args.rate
+                .map(|r| vec!["--rate".to_owned(), r.to_string()])
+                .unwrap_or_default(),
+        )
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .context("starting the pong process")?;
+    let cfg = *cfg;
+    let w = mechanism(wake, &cfg);
+    let run2 = run.clone();
+    let ping = std::thread::spawn(move || -> Result<(Latency, Latency, u64, f64)> {
+        let node = services::create_node(&run2, "ping")?;
+        let s = LoopServices::open(&node, &run2)?;
+        let publisher = services::publisher(&s.state, Duration::ZERO)?;
+        let subscriber = services::subscriber(&s.torque, LOOP_QUEUE)?;
+        let notifier = s
+            .state_ready
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let listener = s
+            .torque_ready
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let start = mono_ns();
+        while services::publishers_of(&s.torque) == 0 || services::subscribers_of(&s.state) == 0 {
+            if mono_ns() - start > 10_000_000_000 {
+                bail!("the pong process did not connect within 10 s");
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let _ = rt::setup_realtime(&realtime_request(&cfg, cfg.runtime.plant_cpu));
+        let waiter = Waiter::new(&subscriber, &listener, w);
+        let (mut rtt, mut one_way, mut misses) = (
+            Latency::new("ipc_round_trip"),
+            Latency::new("ipc_one_way"),
+            0u64,
+        );
+        let rate = cfg.loop_.rate_hz;
+        let budget = (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64;
+        let cpu0 = rt::thread_cpu_seconds();
+        let t0 = mono_ns() + 2_000_000;
+        let never = || false;
+        for k in 0..steps {
+            rt::sleep_until(t0 + (k as f64 * 1e9 / rate) as u64, never);
+            let sent = mono_ns();
+            let _ = publisher.send_copy(JointState {
+                seq: k,
+                publish_mono_ns: sent,
+                flags: if k + 1 == steps { STATE_LAST } else { 0 },
+                ..JointState::default()
+            });
+            wake_peer(&notifier, w);
+            loop {
+                match waiter.wait_until(sent + budget, &never) {
+                    Ok(pong) if pong.seq == k => {
+                        let now = mono_ns();
+                        rtt.record(now - sent);
+                        one_way.record(pong.state_received_mono_ns.saturating_sub(sent));
+                        break;
+                    }
+                    Ok(_) => continue,
+                    Err(_) => {
+                        misses += 1;
+                        break;
+                    }
+                }
+            }
+        }
+        let wall = (mono_ns() - t0) as f64 / 1e9;
+        Ok((
+            rtt,
+            one_way,
+            misses,
+            (rt::thread_cpu_seconds() - cpu0) / wall,
+        ))
+    });
+    let result = ping
+        .join()
+        .map_err(|_| anyhow::anyhow!("the ping thread panicked"))?;
+    let out = child.wait_with_output()?;
+    services::leave_run(&run);
+    let _ = services::remove_run_files(&run);
+    let (rtt, one_way, misses, ping_cpu) = result?;
+    let pong_cpu: f64 = String::from_utf8_lossy(&out.stdout)
+        .trim()
+        .parse()
+        .unwrap_or(0.0);
+    let wall = steps as f64 / cfg.loop_.rate_hz;
+    Ok(PingResult {
+        run_id: run.to_string(),
+        round_trip: rtt,
+        one_way,
+        misses,
+        cpu_pct: 100.0 * (ping_cpu + pong_cpu / wall),
+    })
+}

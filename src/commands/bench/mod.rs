@@ -1,0 +1,401 @@
+//! `npd bench`: how good a real-time loop can be on this machine, and how
+//! much of that the loop keeps. Every figure stands beside its baseline,
+//! measured in the same invocation:
+//!
+//! 1. timer baseline: a bare periodic thread, same rate, priority and CPU as
+//!    the plant, absolute-deadline sleep (what cyclictest measures);
+//! 2. IPC baseline: a bare iceoryx2 ping-pong between two processes, per
+//!    wake-up mechanism, paced like the loop;
+//! 3. the full three-process loop (`npd run` machinery, recorder included),
+//!    per wake-up mechanism;
+//! 4. lockstep throughput of the full loop, per wake-up mechanism.
+//!
+//! Each runs once per round, the rounds interleaved in a shuffled order
+//! ([`rounds`]); every ratio comes with a bootstrap interval over the rounds
+//! ([`stats`], [`figures`]); [`render`] draws the table and [`compare`] sets
+//! two saved results side by side. docs/bench.md explains the method.
+
+pub mod baselines;
+pub mod compare;
+pub mod figures;
+pub mod render;
+pub mod rounds;
+pub mod stats;
+
+use std::collections::BTreeMap;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::{Duration, SystemTime};
+
+use anyhow::{Context, Result};
+use npd_ipc::latency::{Latency, Percentiles};
+use serde::{Deserialize, Serialize};
+
+pub use baselines::{PongArgs, pong};
+use rounds::{Collected, RoundsData, Sets};
+use stats::Interval;
+
+use crate::report::latency_figure;
+
+/// Arguments of `npd bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// The loop under test (its rate, priority, CPUs and deadline are used).
+    #[arg(long, default_value = "configs/paper-npd.toml")]
+    pub config: PathBuf,
+    /// Length of each measurement, seconds, over all rounds.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    pub duration: f64,
+    /// Rounds: every condition runs once per round, in a shuffled order,
+    /// for DURATION / ROUNDS seconds (at least 2, for the intervals).
+    #[arg(long, default_value_t = 10, value_name = "R", value_parser = clap::value_parser!(u32).range(2..=10_000))]
+    pub rounds: u32,
+    /// Seed of the round order and of the bootstrap (default: from the clock,
+    /// printed and saved).
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
+    /// Loop rate, Hz (default: the config's).
+    #[arg(long, value_name = "HZ")]
+    pub rate: Option<f64>,
+    /// Which measurements: realtime (1-3), lockstep (4) or all.
+    #[arg(long, default_value = "all", value_parser = ["realtime", "lockstep", "all"])]
+    pub mode: String,
+    /// Wake-up mechanisms to compare (default: all three).
+    #[arg(long, value_delimiter = ',', default_value = "event,spin,spin-then-block", value_parser = ["event", "spin", "spin-then-block"])]
+    pub wake: Vec<String>,
+    /// Run this many CPU-hog threads during every measurement.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub load: usize,
+    /// Directory for .hgrm files, the runs' logs and the plot.
+    #[arg(long, default_value = "out/bench", value_name = "DIR")]
+    pub out: PathBuf,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Measure this controller program (protocol v1) in the full loop and
+    /// lockstep runs instead of npd's own, beside the same baselines.
+    #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
+    pub controller_cmd: Option<String>,
+    /// Measure nothing: set two saved results (bench.json or --json output)
+    /// side by side, each figure's B/A with its interval.
+    #[arg(long, num_args = 2, value_names = ["A.json", "B.json"])]
+    pub compare: Option<Vec<PathBuf>>,
+}
+
+/// One measured distribution, merged over the rounds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Measurement {
+    /// What was measured, e.g. `timer_wake_late`, `ipc_round_trip/event`.
+    pub name: String,
+    /// Percentiles, ns.
+    #[serde(flatten)]
+    pub p: Percentiles,
+    /// Periods without an answer in time.
+    pub deadline_misses: u64,
+}
+
+/// A figure with its interval and a verdict in words.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Judged {
+    /// The figure on all rounds.
+    pub estimate: f64,
+    /// 95 % percentile bootstrap interval over rounds.
+    pub ci95: [f64; 2],
+    /// "no measurable difference" or the factor and its interval.
+    pub verdict: String,
+}
+
+impl Judged {
+    fn ratio(i: Interval) -> Judged {
+        Judged {
+            estimate: i.estimate,
+            ci95: i.ci95,
+            verdict: stats::ratio_verdict(&i),
+        }
+    }
+
+    fn rate(i: Interval) -> Judged {
+        Judged {
+            estimate: i.estimate,
+            ci95: i.ci95,
+            verdict: format!(
+                "{:.0} steps/s (95 % CI {:.0}-{:.0})",
+                i.estimate, i.ci95[0], i.ci95[1]
+            ),
+        }
+    }
+
+    /// As an interval again.
+    pub fn interval(&self) -> Interval {
+        Interval {
+            estimate: self.estimate,
+            ci95: self.ci95,
+        }
+    }
+}
+
+/// A wake-up mechanism's figures.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MechanismResult {
+    /// `event`, `spin` or `spin-then-block`.
+    pub wake: String,
+    /// CPU use of the two ping-pong processes, % of one core, mean of rounds.
+    pub ipc_cpu_pct: Option<f64>,
+    /// CPU use of plant + controller in the realtime loop, % of one core.
+    pub loop_cpu_pct: Option<f64>,
+    /// Loop wake-up lateness p50 / timer baseline p50.
+    pub wake_late_p50_ratio: Option<Judged>,
+    /// Loop wake-up lateness p99 / timer baseline p99.
+    pub wake_late_p99_ratio: Option<Judged>,
+    /// Loop round trip p50 / IPC baseline round trip p50.
+    pub round_trip_p50_ratio: Option<Judged>,
+    /// Loop round trip p99 / IPC baseline round trip p99.
+    pub round_trip_p99_ratio: Option<Judged>,
+    /// Lockstep steps per second (all rounds' steps over their time).
+    pub lockstep_steps_per_second: Option<Judged>,
+    /// Causes of the realtime loop's deadline misses, all rounds
+    /// (`npd run`'s `miss_causes` summed; they sum to the misses).
+    pub miss_causes: BTreeMap<String, u64>,
+    /// Causes of the lockstep loop's deadline misses, all rounds.
+    pub lockstep_miss_causes: BTreeMap<String, u64>,
+    /// Largest peak RSS of each process of the realtime loop, bytes.
+    pub peak_rss_bytes: BTreeMap<String, u64>,
+}
+
+/// The result of `npd bench`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BenchReport {
+    /// Rounds: every condition once per round.
+    pub rounds: u32,
+    /// Seed of the round order and of the bootstrap.
+    pub seed: u64,
+    /// Machine description.
+    pub machine: String,
+    /// Rate, Hz.
+    pub rate_hz: f64,
+    /// Seconds per measurement, over all rounds.
+    pub duration_s: f64,
+    /// CPU-hog threads.
+    pub load: usize,
+    /// SCHED_FIFO was granted to the baselines.
+    pub fifo: bool,
+    /// Every distribution, merged over the rounds.
+    pub measurements: Vec<Measurement>,
+    /// Per mechanism.
+    pub mechanisms: Vec<MechanismResult>,
+    /// The run ids (iceoryx2 namespaces) the measurements used.
+    pub run_ids: Vec<String>,
+    /// The controller in the loop runs: `npd`'s own law, or the command line
+    /// of an external one.
+    pub controller: String,
+    /// Every round's measurements, for `--compare` and re-analysis.
+    pub rounds_data: RoundsData,
+}
+
+/// Distribution names in table order: the timer, then per mechanism the IPC
+/// baseline and the loop (whatever order the rounds ran them in).
+fn table_order(c: &Collected, wakes: &[String]) -> Vec<String> {
+    let mut names = c.names.clone();
+    names.sort_by_key(|n| match n.split_once('/') {
+        None => (0, 0),
+        Some((what, w)) => (
+            1 + wakes.iter().position(|x| x == w).unwrap_or(wakes.len()),
+            if what == "ipc_round_trip" {
+                0
+            } else if what == "ipc_one_way" {
+                1
+            } else {
+                2
+            },
+        ),
+    });
+    names
+}
+
+fn mean(v: Option<&Vec<f64>>) -> Option<f64> {
+    let v = v?;
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// The report of collected rounds.
+fn report(
+    args: &BenchArgs,
+    cfg: &npd_common::Config,
+    seed: u64,
+    c: &Collected,
+) -> Result<BenchReport> {
+    let sets = Sets::of(c);
+    let measurements = table_order(c, &args.wake)
+        .iter()
+        .map(|n| Measurement {
+            name: n.clone(),
+            p: c.merged(n).percentiles(),
+            deadline_misses: c.misses.get(n).copied().unwrap_or(0),
+        })
+        .collect();
+    let mechanisms = args
+        .wake
+        .iter()
+        .map(|w| {
+            let mut r: BTreeMap<&str, Option<Judged>> = figures::ratios(w)
+                .into_iter()
+                .map(|(name, f)| (name, sets.interval(&f, seed).map(Judged::ratio)))
+                .collect();
+            let mut take = |k: &str| r.remove(k).flatten();
+            MechanismResult {
+                wake: w.clone(),
+                ipc_cpu_pct: mean(c.ipc_cpu.get(w)),
+                loop_cpu_pct: mean(c.loop_cpu.get(w)),
+                wake_late_p50_ratio: take("wake_late_p50_ratio"),
+                wake_late_p99_ratio: take("wake_late_p99_ratio"),
+                round_trip_p50_ratio: take("round_trip_p50_ratio"),
+                round_trip_p99_ratio: take("round_trip_p99_ratio"),
+                lockstep_steps_per_second: sets
+                    .interval(&figures::Figure::Rate { wake: w.clone() }, seed)
+                    .map(Judged::rate),
+                miss_causes: c.miss_causes.get(w).cloned().unwrap_or_default(),
+                lockstep_miss_causes: c.lockstep_miss_causes.get(w).cloned().unwrap_or_default(),
+                peak_rss_bytes: c.peak_rss.get(w).cloned().unwrap_or_default(),
+            }
+        })
+        .collect();
+    Ok(BenchReport {
+        rounds: c.rounds as u32,
+        seed,
+        machine: machine(),
+        rate_hz: cfg.loop_.rate_hz,
+        duration_s: args.duration,
+        load: args.load,
+        fifo: c.fifo,
+        measurements,
+        mechanisms,
+        run_ids: c.run_ids.clone(),
+        controller: match &args.controller_cmd {
+            Some(c) => format!("external: {c}"),
+            None => format!("npd's own ({})", cfg.controller.law.kind()),
+        },
+        rounds_data: c.data()?,
+    })
+}
+
+fn write_hgrm(dir: &std::path::Path, l: &Latency) -> Result<()> {
+    l.write_files(dir, SystemTime::now(), Duration::ZERO)
+        .with_context(|| format!("writing {}", dir.display()))
+}
+
+/// Runs `npd bench`.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    if let Some(files) = &args.compare {
+        return compare::run(&files[0], &files[1], args.json);
+    }
+    let mut cfg = super::load_config(&args.config)?;
+    if let Some(line) = &args.controller_cmd {
+        // Bad input before the baselines run, not after.
+        let cmd = super::run::split_command(line)?;
+        super::run::find_program(&cmd[0]).map_err(|message| npd_common::ConfigError::Invalid {
+            path: "--controller-cmd".into(),
+            field: "program".into(),
+            message,
+        })?;
+    }
+    if let Some(r) = args.rate {
+        cfg = cfg.with_rate(r, "--rate")?;
+    }
+    // Validates the whole measurement and each round's share of it.
+    cfg.with_duration(args.duration, "--duration")?;
+    let rounds = args.rounds as usize;
+    let cfg = cfg.with_duration(args.duration / rounds as f64, "--duration / --rounds")?;
+    let seed = args.seed.unwrap_or_else(|| {
+        SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64)
+    });
+    let conds = rounds::conditions(args.mode != "lockstep", args.mode != "realtime", &args.wake);
+    let order = rounds::schedule(conds.len(), rounds, seed);
+    super::create_dir(&args.out)?;
+
+    let show = !args.json && std::io::stdout().is_terminal();
+    let bar = if show {
+        indicatif::ProgressBar::new((conds.len() * rounds) as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} {msg} [{elapsed}/~{duration}]",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    if show {
+        eprintln!(
+            "npd bench: {rounds} rounds of {} conditions, seed {seed}",
+            conds.len()
+        );
+    }
+    let load = baselines::Load::start(args.load);
+    let collected = rounds::run_rounds(args, &cfg, &conds, &order, |done, r, c| {
+        bar.set_position(done as u64);
+        bar.set_message(format!("round {}/{rounds}: {}", r + 1, c.label()));
+    });
+    load.stop();
+    bar.finish_and_clear();
+    let collected = collected?;
+
+    let hg = args.out.join("hgrm");
+    let mut plot = Vec::new();
+    for name in &table_order(&collected, &args.wake) {
+        let mut l = collected.merged(name);
+        l.name = name.replace('/', "-");
+        write_hgrm(&hg, &l)?;
+        let label = match name.as_str() {
+            "timer_wake_late" => Some("timer wake-up lateness".to_owned()),
+            n if n.starts_with("ipc_round_trip/") => {
+                Some(format!("IPC round trip, {}", &n["ipc_round_trip/".len()..]))
+            }
+            n if n.starts_with("loop_plant_wake_late/")
+                || n.starts_with("loop_plant_round_trip/") =>
+            {
+                let (what, wake) = n.split_once('/').unwrap_or((n, ""));
+                Some(format!("loop {}, {wake}", &what["loop_".len()..]))
+            }
+            _ => None,
+        };
+        if let Some(label) = label
+            && !l.hist.is_empty()
+        {
+            plot.push((label, l.hist));
+        }
+    }
+    if !plot.is_empty() {
+        latency_figure(
+            &format!("npd bench: {} Hz, load {}", cfg.loop_.rate_hz, args.load),
+            &plot,
+        )
+        .save(&args.out, "percentiles")?;
+    }
+    let report = report(args, &cfg, seed, &collected)?;
+    std::fs::write(
+        args.out.join("bench.json"),
+        serde_json::to_vec_pretty(&report)?,
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", render::render(&report, &args.out));
+    }
+    Ok(())
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let n = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
+    format!("{n} x {cpu}, Linux {}", kernel.trim())
+}

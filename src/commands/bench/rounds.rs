@@ -1,0 +1,387 @@
+//! Interleaved rounds: every condition (timer baseline, IPC baseline per
+//! wake-up mechanism, full loop per mechanism, lockstep per mechanism) once
+//! per round, in a seeded shuffled order, so that the machine's drift and
+//! stalls fall on every condition alike. Each condition's histograms are kept
+//! per round (for the bootstrap) and merged (for the table).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, SystemTime};
+
+use anyhow::{Result, bail};
+use hdrhistogram::Histogram;
+use npd_common::Config;
+use npd_ipc::latency::{Latency, read_hlog, write_hlog};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use serde::{Deserialize, Serialize};
+
+use super::BenchArgs;
+use super::baselines::{ipc_baseline, timer_baseline};
+use super::stats;
+use crate::commands::run::{RunArgs, RunSummary, launch};
+
+/// One thing measured once per round.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Condition {
+    /// The bare periodic thread.
+    Timer,
+    /// The bare iceoryx2 ping-pong with this wake-up mechanism.
+    Ipc(String),
+    /// The full realtime loop.
+    Loop(String),
+    /// The full loop in lockstep.
+    Lockstep(String),
+}
+
+impl Condition {
+    /// `timer`, `ipc/event`, `loop/spin`, `lockstep/spin-then-block`.
+    pub fn label(&self) -> String {
+        match self {
+            Condition::Timer => "timer".into(),
+            Condition::Ipc(w) => format!("ipc/{w}"),
+            Condition::Loop(w) => format!("loop/{w}"),
+            Condition::Lockstep(w) => format!("lockstep/{w}"),
+        }
+    }
+}
+
+/// The conditions of one round, in a fixed order (shuffled per round).
+pub fn conditions(realtime: bool, lockstep: bool, wakes: &[String]) -> Vec<Condition> {
+    let mut c = Vec::new();
+    if realtime {
+        c.push(Condition::Timer);
+        for w in wakes {
+            c.push(Condition::Ipc(w.clone()));
+            c.push(Condition::Loop(w.clone()));
+        }
+    }
+    if lockstep {
+        c.extend(wakes.iter().map(|w| Condition::Lockstep(w.clone())));
+    }
+    c
+}
+
+/// The order of the conditions in each round, from `seed`.
+pub fn schedule(n_conditions: usize, rounds: usize, seed: u64) -> Vec<Vec<usize>> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    (0..rounds)
+        .map(|_| stats::shuffled(n_conditions, &mut rng))
+        .collect()
+}
+
+/// Everything the rounds measured, round by round, as saved in bench.json:
+/// enough to recompute every figure and interval (`npd bench --compare`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoundsData {
+    /// The order the conditions ran in, per round.
+    pub order: Vec<Vec<String>>,
+    /// Distribution name → each round's histogram as an HdrHistogram
+    /// interval log (values in ns).
+    pub hlog: BTreeMap<String, Vec<String>>,
+    /// Wake-up mechanism → each round's lockstep steps per second.
+    pub lockstep_steps_per_second: BTreeMap<String, Vec<f64>>,
+}
+
+/// What the rounds collected, in memory.
+#[derive(Debug, Default)]
+pub struct Collected {
+    /// Rounds run.
+    pub rounds: usize,
+    /// Distribution names in table order.
+    pub names: Vec<String>,
+    /// Distribution name → one histogram per round.
+    pub hists: BTreeMap<String, Vec<Histogram<u64>>>,
+    /// Distribution name → periods without an answer in time, all rounds.
+    pub misses: BTreeMap<String, u64>,
+    /// Mechanism → causes of the realtime loop's deadline misses, all rounds.
+    pub miss_causes: BTreeMap<String, BTreeMap<String, u64>>,
+    /// Mechanism → causes of the lockstep loop's deadline misses.
+    pub lockstep_miss_causes: BTreeMap<String, BTreeMap<String, u64>>,
+    /// Mechanism → each round's lockstep steps per second.
+    pub lockstep: BTreeMap<String, Vec<f64>>,
+    /// Mechanism → CPU % of the ping-pong, per round.
+    pub ipc_cpu: BTreeMap<String, Vec<f64>>,
+    /// Mechanism → CPU % of plant + controller, per round.
+    pub loop_cpu: BTreeMap<String, Vec<f64>>,
+    /// Mechanism → largest peak RSS per process over the rounds.
+    pub peak_rss: BTreeMap<String, BTreeMap<String, u64>>,
+    /// The order of each round, as labels.
+    pub order: Vec<Vec<String>>,
+    /// Run ids of every measurement.
+    pub run_ids: Vec<String>,
+    /// SCHED_FIFO granted to the timer baseline.
+    pub fifo: bool,
+}
+
+impl Collected {
+    fn put(&mut self, name: &str, round: usize, h: Histogram<u64>) {
+        if !self.hists.contains_key(name) {
+            self.names.push(name.to_owned());
+        }
+        let v = self.hists.entry(name.to_owned()).or_default();
+        while v.len() < round {
+            v.push(Latency::new(name).hist);
+        }
+        v.push(h);
+    }
+
+    /// Pads every distribution to `rounds` (a loop round in which a
+    /// histogram stayed empty wrote no file).
+    fn finish(&mut self) {
+        for (name, v) in &mut self.hists {
+            while v.len() < self.rounds {
+                v.push(Latency::new(name.as_str()).hist);
+            }
+        }
+    }
+
+    /// The histogram of `name` merged over all rounds.
+    pub fn merged(&self, name: &str) -> Latency {
+        let mut l = Latency::new(name);
+        for h in self.hists.get(name).into_iter().flatten() {
+            let _ = l.hist.add(h);
+        }
+        l
+    }
+
+    /// The rounds as saved in bench.json.
+    pub fn data(&self) -> Result<RoundsData> {
+        let mut hlog = BTreeMap::new();
+        for (name, v) in &self.hists {
+            let texts = v
+                .iter()
+                .map(|h| {
+                    let mut b = Vec::new();
+                    write_hlog(h, &mut b, name, SystemTime::UNIX_EPOCH, Duration::ZERO)?;
+                    Ok(String::from_utf8_lossy(&b).into_owned())
+                })
+                .collect::<std::io::Result<Vec<_>>>()?;
+            hlog.insert(name.clone(), texts);
+        }
+        Ok(RoundsData {
+            order: self.order.clone(),
+            hlog,
+            lockstep_steps_per_second: self.lockstep.clone(),
+        })
+    }
+}
+
+/// Bucket `(value, count)` pairs of a histogram, for [`stats::RoundSet`].
+pub fn pairs(h: &Histogram<u64>) -> Vec<(u64, u64)> {
+    h.iter_recorded()
+        .map(|v| (v.value_iterated_to(), v.count_at_value()))
+        .collect()
+}
+
+/// The rounds' distributions ready for the statistics: decoded from
+/// bench.json or taken from memory.
+#[derive(Debug, Clone)]
+pub struct Sets {
+    /// Rounds.
+    pub rounds: usize,
+    /// Distribution name → its rounds.
+    pub dist: BTreeMap<String, stats::RoundSet>,
+    /// Mechanism → each round's lockstep steps per second.
+    pub lockstep: BTreeMap<String, Vec<f64>>,
+}
+
+impl Sets {
+    /// From collected rounds.
+    pub fn of(c: &Collected) -> Sets {
+        Sets {
+            rounds: c.rounds,
+            dist: c
+                .hists
+                .iter()
+                .map(|(n, v)| {
+                    let p: Vec<_> = v.iter().map(pairs).collect();
+                    (n.clone(), stats::RoundSet::new(&p))
+                })
+                .collect(),
+            lockstep: c.lockstep.clone(),
+        }
+    }
+
+    /// From saved rounds; `Err` names what does not fit.
+    pub fn from_data(d: &RoundsData, rounds: usize) -> Result<Sets, String> {
+        let mut dist = BTreeMap::new();
+        for (name, texts) in &d.hlog {
+            if texts.len() != rounds {
+                return Err(format!("{name} has {} rounds, not {rounds}", texts.len()));
+            }
+            let p = texts
+                .iter()
+                .map(|t| read_hlog(t.as_bytes()).map(|h| pairs(&h)))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| format!("{name}: {e}"))?;
+            dist.insert(name.clone(), stats::RoundSet::new(&p));
+        }
+        for (w, v) in &d.lockstep_steps_per_second {
+            if v.len() != rounds {
+                return Err(format!("lockstep/{w} has {} rounds, not {rounds}", v.len()));
+            }
+        }
+        Ok(Sets {
+            rounds,
+            dist,
+            lockstep: d.lockstep_steps_per_second.clone(),
+        })
+    }
+}
+
+fn loop_run(
+    args: &BenchArgs,
+    wake: &str,
+    mode: &str,
+    duration: f64,
+    out: &Path,
+) -> Result<RunSummary> {
+    let (summary, code) = launch(&RunArgs {
+        config: args.config.clone(),
+        mode: Some(mode.into()),
+        duration: Some(duration),
+        rate: args.rate,
+        out: out.to_owned(),
+        json: true,
+        restart_controller: false,
+        run_id: None,
+        wake: Some(wake.into()),
+        allow_fault_injection: false,
+        controller_cmd: args.controller_cmd.clone(),
+    })?;
+    if summary.steps_run == 0 || code == 1 || code == 2 {
+        bail!("the {mode} loop with {wake} wake-ups failed (status {code})");
+    }
+    Ok(summary)
+}
+
+fn add_causes(into: &mut BTreeMap<String, u64>, from: &BTreeMap<String, u64>) {
+    for (k, v) in from {
+        *into.entry(k.clone()).or_default() += v;
+    }
+}
+
+/// Runs condition `c` as round `round`: `cfg` has the round's duration.
+pub fn run_condition(
+    args: &BenchArgs,
+    cfg: &Config,
+    c: &Condition,
+    round: usize,
+    into: &mut Collected,
+) -> Result<()> {
+    let steps = cfg.loop_.steps();
+    let round_s = steps as f64 / cfg.loop_.rate_hz;
+    match c {
+        Condition::Timer => {
+            let (late, granted) = timer_baseline(cfg, steps)?;
+            into.fifo |= granted;
+            into.put("timer_wake_late", round, late.hist);
+        }
+        Condition::Ipc(wake) => {
+            let ping = ipc_baseline(args, cfg, wake, steps)?;
+            into.run_ids.push(ping.run_id.clone());
+            for (name, h) in [
+                (format!("ipc_round_trip/{wake}"), ping.round_trip.hist),
+                (format!("ipc_one_way/{wake}"), ping.one_way.hist),
+            ] {
+                *into.misses.entry(name.clone()).or_default() += ping.misses;
+                into.put(&name, round, h);
+            }
+            into.ipc_cpu
+                .entry(wake.clone())
+                .or_default()
+                .push(ping.cpu_pct);
+        }
+        Condition::Loop(wake) => {
+            let dir = args
+                .out
+                .join(format!("loop-{wake}"))
+                .join(format!("round-{round}"));
+            let s = loop_run(args, wake, "realtime", round_s, &dir)?;
+            into.run_ids.push(s.run_id.clone());
+            for l in &s.latency {
+                let name = format!("loop_{}/{wake}", l.name);
+                let h = std::fs::read(dir.join("latency").join(format!("{}.hlog", l.name)))
+                    .ok()
+                    .and_then(|b| read_hlog(&b).ok());
+                if let Some(h) = h {
+                    into.put(&name, round, h);
+                }
+                if l.name == "plant_round_trip" {
+                    *into.misses.entry(name).or_default() += s.deadline_misses;
+                }
+            }
+            add_causes(
+                into.miss_causes.entry(wake.clone()).or_default(),
+                &s.miss_causes,
+            );
+            let plant: Option<npd_plant::process::PlantSummary> = serde_json::from_slice(
+                &std::fs::read(dir.join("plant-summary.json")).unwrap_or_default(),
+            )
+            .ok();
+            let ctl: Option<npd_controller::process::ControllerSummary> = serde_json::from_slice(
+                &std::fs::read(dir.join("controller-summary.json")).unwrap_or_default(),
+            )
+            .ok();
+            if let (Some(p), Some(c)) = (plant, ctl)
+                && p.loop_seconds > 0.0
+            {
+                into.loop_cpu
+                    .entry(wake.clone())
+                    .or_default()
+                    .push(100.0 * (p.cpu_seconds + c.cpu_seconds) / p.loop_seconds);
+            }
+            let rss = into.peak_rss.entry(wake.clone()).or_default();
+            for (k, v) in &s.peak_rss_bytes {
+                let e = rss.entry(k.clone()).or_default();
+                *e = (*e).max(*v);
+            }
+        }
+        Condition::Lockstep(wake) => {
+            // Lockstep runs 20x the steps: it is fast, and a short run would
+            // be dominated by a single stall of the machine.
+            let dir = args
+                .out
+                .join(format!("lockstep-{wake}"))
+                .join(format!("round-{round}"));
+            let s = loop_run(args, wake, "lockstep", 20.0 * round_s, &dir)?;
+            into.run_ids.push(s.run_id.clone());
+            add_causes(
+                into.lockstep_miss_causes.entry(wake.clone()).or_default(),
+                &s.miss_causes,
+            );
+            into.lockstep
+                .entry(wake.clone())
+                .or_default()
+                .push(s.steps_per_second);
+        }
+    }
+    Ok(())
+}
+
+/// Runs `rounds` rounds of `conds` in the order of `schedule`, calling
+/// `progress(done, round, condition)` before each condition.
+pub fn run_rounds(
+    args: &BenchArgs,
+    cfg: &Config,
+    conds: &[Condition],
+    order: &[Vec<usize>],
+    mut progress: impl FnMut(usize, usize, &Condition),
+) -> Result<Collected> {
+    let mut c = Collected {
+        rounds: order.len(),
+        ..Collected::default()
+    };
+    for (r, perm) in order.iter().enumerate() {
+        c.order
+            .push(perm.iter().map(|&i| conds[i].label()).collect());
+        for (k, &i) in perm.iter().enumerate() {
+            progress(r * perm.len() + k, r, &conds[i]);
+            run_condition(args, cfg, &conds[i], r, &mut c)?;
+        }
+    }
+    c.finish();
+    Ok(c)
+}
