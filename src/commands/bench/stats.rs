@@ -263,7 +263,7 @@ mod tests {
     fn merged_quantile_equals_hdrhistogram_of_the_merged_histogram() {
         let mut rng = StdRng::seed_from_u64(1);
         let rounds: Vec<Histogram<u64>> = (0..7)
-            .map(|r| hist((0..300 + 50 * r).map(|_| rng.gen_range(1_000..500_000u64))))
+            .map(|r| hist((0..301 + 50 * r).map(|_| rng.gen_range(1_000..500_000u64))))
             .collect();
         let set = RoundSet::new(&rounds.iter().map(pairs).collect::<Vec<_>>());
         let weights = [2, 0, 1, 3, 0, 1, 0];
@@ -273,7 +273,7 @@ mod tests {
                 merged.add(h).unwrap();
             }
         }
-        for q in [0.0, 0.001, 0.25, 0.5, 0.9, 0.99, 0.999, 1.0] {
+        for q in [0.0, 0.001, 0.25, 0.5, 0.9, 0.99, 0.999, 0.9995, 1.0] {
             assert_eq!(
                 set.quantile(&weights, q),
                 Some(merged.value_at_quantile(q)),
@@ -295,6 +295,9 @@ mod tests {
         assert_eq!(set.quantile(&[1, 1], 0.5), Some(50));
         assert_eq!(set.quantile(&[1, 2], 0.5), Some(63));
         assert_eq!(set.quantile(&[1, 1], 0.99), Some(99));
+        // ⌈0.995·100⌉ = 100: the count reached rounds up.
+        assert_eq!(set.quantile(&[1, 1], 0.995), Some(100));
+        assert_eq!(set.quantile(&[1, 1], 0.0), Some(1));
     }
 
     #[test]
@@ -368,7 +371,8 @@ mod tests {
         for (ratio, q) in [(1.0, 0.5), (1.5, 0.5), (1.5, 0.99)] {
             let c = coverage(ratio, q, 10);
             eprintln!("coverage, ratio {ratio}, q {q}: {c}");
-            assert!((0.88..=0.99).contains(&c), "ratio {ratio}, q {q}: {c}");
+            // 200 experiments: the standard error of a 95 % coverage is 1.5 %.
+            assert!((0.92..=0.99).contains(&c), "ratio {ratio}, q {q}: {c}");
         }
     }
 
