@@ -159,6 +159,16 @@ fn bench_runs_interleaved_rounds_with_intervals_and_causes_and_compares_with_its
                 "{key}: {r}"
             );
         }
+        // How far from the limits: the loop's round trip p50 over two
+        // one-way hops and the compute, from the merged rounds.
+        let hops = merged(&hlog[&format!("ipc_one_way/{wake}")]);
+        let compute = merged(&hlog[&format!("loop_controller_compute/{wake}")]);
+        let over = (q(&rtt_loop, 0.5) - 2.0 * q(&hops, 0.5) - q(&compute, 0.5)) / 1000.0;
+        let lim = &mech["limits"]["round_trip_p50_over_hops_and_compute_us"];
+        assert!(
+            (lim["estimate"].as_f64().unwrap() - over).abs() < 1e-9,
+            "{lim} vs {over}"
+        );
         let ls = &mech["lockstep_steps_per_second"];
         assert!(ls["estimate"].as_f64().unwrap() > 0.0);
         assert!(ls["ci95"][0].as_f64().unwrap() <= ls["ci95"][1].as_f64().unwrap());

@@ -25,6 +25,16 @@ pub enum Figure {
         /// Quantile in [0, 1].
         q: f64,
     },
+    /// Quantile `q` of `dist` minus a sum of other distributions' quantiles
+    /// `q`, each with its factor, ns: how far a figure is from a limit.
+    Excess {
+        /// The distribution measured (the loop's).
+        dist: String,
+        /// `(factor, distribution)` of the limit's parts.
+        limit: Vec<(f64, String)>,
+        /// Quantile in [0, 1].
+        q: f64,
+    },
     /// Lockstep steps per second of a wake-up mechanism.
     Rate {
         /// The mechanism.
@@ -39,6 +49,10 @@ impl Figure {
         match self {
             Figure::Quantile { dist, q } => format!("{dist} {} [us]", pct(*q)),
             Figure::Ratio { num, den, q } => format!("{num} / {den} {}", pct(*q)),
+            Figure::Excess { dist, limit, q } => {
+                let parts: Vec<String> = limit.iter().map(|(c, d)| format!("{c} {d}")).collect();
+                format!("{dist} - ({}) {} [us]", parts.join(" + "), pct(*q))
+            }
             Figure::Rate { wake } => format!("lockstep/{wake} [steps/s]"),
         }
     }
@@ -58,6 +72,13 @@ impl Sets {
             Figure::Ratio { num, den, q: p } => {
                 let d = q(den, *p)?;
                 (d > 0.0).then_some(q(num, *p)? / d)
+            }
+            Figure::Excess { dist, limit, q: p } => {
+                let mut x = q(dist, *p)?;
+                for (c, d) in limit {
+                    x -= c * q(d, *p)?;
+                }
+                Some(x)
             }
             Figure::Rate { wake } => stats::rate(self.lockstep.get(wake)?, w),
         }
@@ -110,4 +131,83 @@ pub fn ratios(wake: &str) -> [(&'static str, Figure); 4] {
         ("round_trip_p50_ratio", r(&rtt, &ipc, 0.5)),
         ("round_trip_p99_ratio", r(&rtt, &ipc, 0.99)),
     ]
+}
+
+/// How far the loop is from the machine's limits, per mechanism: its
+/// wake-up lateness p50 over the timer baseline's, and its round trip p50
+/// over two one-way hops of the IPC baseline plus the controller's compute
+/// (issue 11's target with `spin`: within 2 µs).
+pub fn limits(wake: &str) -> [(&'static str, Figure); 2] {
+    [
+        (
+            "wake_late_p50_over_timer_us",
+            Figure::Excess {
+                dist: format!("loop_plant_wake_late/{wake}"),
+                limit: vec![(1.0, "timer_wake_late".into())],
+                q: 0.5,
+            },
+        ),
+        (
+            "round_trip_p50_over_hops_and_compute_us",
+            Figure::Excess {
+                dist: format!("loop_plant_round_trip/{wake}"),
+                limit: vec![
+                    (2.0, format!("ipc_one_way/{wake}")),
+                    (1.0, format!("loop_controller_compute/{wake}")),
+                ],
+                q: 0.5,
+            },
+        ),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use super::*;
+    use crate::commands::bench::stats::RoundSet;
+
+    fn sets() -> Sets {
+        // Two rounds; every value of a distribution the same, so every
+        // quantile is known.
+        let one = |v: u64| RoundSet::new(&[vec![(v, 10)], vec![(v, 10)]]);
+        let mut dist = BTreeMap::new();
+        dist.insert("loop_plant_round_trip/spin".to_owned(), one(10_000));
+        dist.insert("ipc_one_way/spin".to_owned(), one(3_000));
+        dist.insert("ipc_round_trip/spin".to_owned(), one(8_000));
+        dist.insert("loop_controller_compute/spin".to_owned(), one(1_000));
+        Sets {
+            rounds: 2,
+            dist,
+            lockstep: [("spin".to_owned(), vec![100_000.0, 50_000.0])].into(),
+        }
+    }
+
+    #[test]
+    fn figures_of_known_rounds() {
+        let s = sets();
+        let all = [1, 1];
+        let [_, (_, rtt)] = limits("spin");
+        // 10 µs − (2 · 3 µs + 1 µs) = 3 µs.
+        assert_eq!(s.eval(&rtt, &all), Some(3_000.0));
+        let [_, _, (_, p50), _] = ratios("spin");
+        assert_eq!(s.eval(&p50, &all), Some(1.25));
+        // 2 rounds of equal steps at 100,000 and 50,000 steps/s: 66,667.
+        let r = s
+            .eval(
+                &Figure::Rate {
+                    wake: "spin".into(),
+                },
+                &all,
+            )
+            .unwrap();
+        assert!((r - 200_000.0 / 3.0).abs() < 1e-6);
+        // A figure of a distribution not measured is undefined.
+        let [(_, late), _] = limits("spin");
+        assert_eq!(s.eval(&late, &all), None);
+        assert!(s.figures(&["spin".into()]).contains(&Figure::Rate {
+            wake: "spin".into()
+        }));
+    }
 }

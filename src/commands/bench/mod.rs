@@ -125,6 +125,21 @@ impl Judged {
         }
     }
 
+    /// A difference in ns, given in µs; its verdict against 0.
+    fn excess_us(i: Interval) -> Judged {
+        let [lo, hi] = i.ci95.map(|x| x / 1000.0);
+        let e = i.estimate / 1000.0;
+        Judged {
+            estimate: e,
+            ci95: [lo, hi],
+            verdict: if lo <= 0.0 && 0.0 <= hi {
+                format!("no measurable difference ({e:+.1} us, 95 % CI {lo:+.1} to {hi:+.1})")
+            } else {
+                format!("{e:+.1} us (95 % CI {lo:+.1} to {hi:+.1})")
+            },
+        }
+    }
+
     /// As an interval again.
     pub fn interval(&self) -> Interval {
         Interval {
@@ -160,6 +175,29 @@ pub struct MechanismResult {
     pub lockstep_miss_causes: BTreeMap<String, u64>,
     /// Largest peak RSS of each process of the realtime loop, bytes.
     pub peak_rss_bytes: BTreeMap<String, u64>,
+    /// How far the loop is from the machine's limits.
+    #[serde(default)]
+    pub limits: Limits,
+}
+
+/// How far the loop is from each limit, from the same rounds.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Limits {
+    /// Loop wake-up lateness p50 minus the timer baseline's, µs.
+    pub wake_late_p50_over_timer_us: Option<Judged>,
+    /// Loop round trip p50 minus two IPC one-way hops p50 and the
+    /// controller's compute p50, µs (target with `spin`: at most 2).
+    pub round_trip_p50_over_hops_and_compute_us: Option<Judged>,
+    /// Controller compute p50 and p99.9 in the loop, µs.
+    pub compute_us: Option<[f64; 2]>,
+    /// Physics step (10 RK4 substeps) p50 and p99.9 in the loop, µs.
+    pub physics_us: Option<[f64; 2]>,
+    /// Lockstep wall time per step, µs.
+    pub lockstep_us_per_step: Option<f64>,
+    /// The IPC baseline's round trip p50 plus the physics p50, µs: what a
+    /// lockstep step cannot go below with this transport (the recorder and
+    /// the loop's bookkeeping come on top).
+    pub lockstep_floor_us_per_step: Option<f64>,
 }
 
 /// The result of `npd bench`.
@@ -217,6 +255,30 @@ fn mean(v: Option<&Vec<f64>>) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
+fn limits(c: &Collected, sets: &Sets, w: &str, seed: u64) -> Limits {
+    let [(_, late), (_, rtt)] = figures::limits(w);
+    let p = |name: String| {
+        let m = c.merged(&name).percentiles();
+        (m.count > 0).then_some(m)
+    };
+    let us = |ns: u64| ns as f64 / 1000.0;
+    let compute = p(format!("loop_controller_compute/{w}"));
+    let physics = p(format!("loop_plant_physics/{w}"));
+    let ipc = p(format!("ipc_round_trip/{w}"));
+    let rate = sets.eval(
+        &figures::Figure::Rate { wake: w.into() },
+        &stats::all_rounds(sets.rounds),
+    );
+    Limits {
+        wake_late_p50_over_timer_us: sets.interval(&late, seed).map(Judged::excess_us),
+        round_trip_p50_over_hops_and_compute_us: sets.interval(&rtt, seed).map(Judged::excess_us),
+        compute_us: compute.map(|m| [us(m.p50), us(m.p999)]),
+        physics_us: physics.map(|m| [us(m.p50), us(m.p999)]),
+        lockstep_us_per_step: rate.map(|r| 1e6 / r),
+        lockstep_floor_us_per_step: ipc.zip(physics).map(|(i, f)| us(i.p50) + us(f.p50)),
+    }
+}
+
 /// The report of collected rounds.
 fn report(
     args: &BenchArgs,
@@ -256,6 +318,7 @@ fn report(
                 miss_causes: c.miss_causes.get(w).cloned().unwrap_or_default(),
                 lockstep_miss_causes: c.lockstep_miss_causes.get(w).cloned().unwrap_or_default(),
                 peak_rss_bytes: c.peak_rss.get(w).cloned().unwrap_or_default(),
+                limits: limits(c, &sets, w, seed),
             }
         })
         .collect();

@@ -26,6 +26,10 @@ fn causes(c: &BTreeMap<String, u64>) -> String {
         .join(", ")
 }
 
+fn yes(ok: bool) -> &'static str {
+    if ok { "met" } else { "NOT met" }
+}
+
 /// The table `npd bench` prints.
 pub fn render(r: &BenchReport, out: &Path) -> String {
     let mut o = format!(
@@ -97,8 +101,64 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
         }
         o += "\n";
     }
+    o += "\nwhere the limits are (medians; compute and physics p50 / p99.9)\n";
+    let j = |x: &Option<Judged>| x.as_ref().map_or_else(|| "-".into(), |j| j.verdict.clone());
+    let pair =
+        |x: Option<[f64; 2]>| x.map_or_else(|| "-".into(), |[a, b]| format!("{a:.1} / {b:.1} us"));
+    for m in &r.mechanisms {
+        let l = &m.limits;
+        o += &format!(
+            "  {:<17}wake-up over timer: {}\n  {:<17}round trip over 2 one-way hops + compute: {}\n  {:<17}compute {}, physics {}\n",
+            m.wake,
+            j(&l.wake_late_p50_over_timer_us),
+            "",
+            j(&l.round_trip_p50_over_hops_and_compute_us),
+            "",
+            pair(l.compute_us),
+            pair(l.physics_us),
+        );
+        if let (Some(s), Some(f)) = (l.lockstep_us_per_step, l.lockstep_floor_us_per_step) {
+            o += &format!(
+                "  {:<17}lockstep {s:.1} us/step; IPC round trip + physics {f:.1} us\n",
+                ""
+            );
+        }
+    }
+    o += "\ntargets (issue 11, checked here, not in tests)\n";
+    for m in &r.mechanisms {
+        if let Some(x) = &m.wake_late_p99_ratio {
+            o += &format!(
+                "  {:<17}wake late p99 ratio <= 1.25: {}\n",
+                m.wake,
+                yes(x.estimate <= 1.25)
+            );
+        }
+        if let Some(x) = &m.round_trip_p50_ratio {
+            o += &format!(
+                "  {:<17}round trip p50 ratio <= 1.5: {}\n",
+                m.wake,
+                yes(x.estimate <= 1.5)
+            );
+        }
+        if m.wake == "spin" {
+            if let Some(x) = &m.limits.round_trip_p50_over_hops_and_compute_us {
+                o += &format!(
+                    "  {:<17}round trip p50 within 2 us of 2 hops + compute: {}\n",
+                    m.wake,
+                    yes(x.estimate <= 2.0)
+                );
+            }
+            if let Some(x) = &m.lockstep_steps_per_second {
+                o += &format!(
+                    "  {:<17}lockstep >= 200,000 steps/s: {}\n",
+                    m.wake,
+                    yes(x.estimate >= 200_000.0)
+                );
+            }
+        }
+    }
     o += &format!(
-        "\ntargets: wake p99 ratio <= 1.25, round trip p50 ratio <= 1.5 (docs/bench.md)\nfiles: {0}/bench.json, {0}/hgrm/*.hgrm, {0}/percentiles.png, runs in {0}/loop-*/round-*/ and {0}/lockstep-*/round-*/\n",
+        "\nmethod: docs/bench.md\nfiles: {0}/bench.json, {0}/hgrm/*.hgrm, {0}/percentiles.png, runs in {0}/loop-*/round-*/ and {0}/lockstep-*/round-*/\n",
         out.display()
     );
     o
