@@ -421,3 +421,63 @@ fn compare_refuses_files_that_are_not_bench_results_with_one_line_and_status_2()
     let o = run(&["bench", "--rounds", "1"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+#[test]
+fn bench_measures_an_external_controller_in_every_round() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    let o = npd()
+        .env("PATH", path_with_venv())
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "bench",
+            "--config",
+            config("paper-pd.toml").to_str().unwrap(),
+            "--mode",
+            "lockstep",
+            "--wake",
+            "spin-then-block",
+            "--duration",
+            "0.1",
+            "--rounds",
+            "2",
+            "--controller-cmd",
+            "python3 python/examples/pd_gravity.py",
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(
+        v["controller"],
+        "external: python3 python/examples/pd_gravity.py"
+    );
+    let rate = &v["mechanisms"][0]["lockstep_steps_per_second"];
+    assert!(rate["estimate"].as_f64().unwrap() > 0.0, "{rate}");
+    // Each round: 20 x 0.05 s of lockstep at 1 kHz, all answered by the
+    // external program.
+    for k in 0..2 {
+        let log = std::fs::read_to_string(
+            out.join(format!("lockstep-spin-then-block/round-{k}/controller.log")),
+        )
+        .unwrap();
+        assert!(log.contains("answered 1000 states"), "{log}");
+    }
+    for id in v["run_ids"].as_array().unwrap() {
+        assert_run_left_nothing(id.as_str().unwrap());
+        assert!(processes_with_run_env(id.as_str().unwrap()).is_empty());
+    }
+    // A program that does not exist: one line, status 2, before any round.
+    let o = run(&[
+        "bench",
+        "--controller-cmd",
+        "no-such-program-npd",
+        "--out",
+        dir.path().join("never").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(!dir.path().join("never").exists());
+}
