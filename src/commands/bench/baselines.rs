@@ -263,6 +263,20 @@ pub(super) fn ipc_baseline(
             }
         }
         let wall = (mono_ns() - t0) as f64 / 1e9;
+        // The last ping can go unseen by a pong that fell far behind on a
+        // loaded machine; it would then wait 10 s for more. Repeat the end
+        // until the pong has gone (its torque publisher with it).
+        let end = mono_ns();
+        while services::publishers_of(&s.torque) > 0 && mono_ns() - end < 2_000_000_000 {
+            let _ = publisher.send_copy(JointState {
+                seq: steps,
+                publish_mono_ns: mono_ns(),
+                flags: STATE_LAST,
+                ..JointState::default()
+            });
+            wake_peer(&notifier, w);
+            std::thread::sleep(Duration::from_millis(5));
+        }
         Ok((
             rtt,
             one_way,
