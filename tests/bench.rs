@@ -187,6 +187,18 @@ fn bench_runs_interleaved_rounds_with_intervals_and_causes_and_compares_with_its
             "{wake}: {}",
             mech["miss_causes"]
         );
+        let ipc_causes: u64 = mech["ipc_miss_causes"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|c| c.as_u64().unwrap())
+            .sum();
+        assert_eq!(
+            ipc_causes,
+            rtt["deadline_misses"].as_u64().unwrap(),
+            "{wake}: {}",
+            mech["ipc_miss_causes"]
+        );
         assert!(mech["loop_cpu_pct"].as_f64().is_some());
         assert!(mech["peak_rss_bytes"]["plant"].as_u64().unwrap() > 0);
     }

@@ -3,13 +3,15 @@
 //! ping-pong between two processes (the IPC baseline, `npd bench-pong` is
 //! its far side) and CPU hogs for `--load`. Nothing of the loop runs here.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use npd_common::Config;
+use npd_common::causes::{self, LateAnswer, MissRecord};
 use npd_common::config::WakeMechanism;
 use npd_ipc::latency::Latency;
 use npd_ipc::rt::{self, RealtimeRequest, mono_ns};
@@ -170,6 +172,9 @@ pub(super) struct PingResult {
     pub round_trip: Latency,
     pub one_way: Latency,
     pub misses: u64,
+    /// One cause per miss, counted by name (`npd_common::causes`, the ping
+    /// in the plant's place, the pong in the controller's).
+    pub miss_causes: BTreeMap<String, u64>,
     pub cpu_pct: f64,
 }
 
@@ -202,95 +207,143 @@ pub(super) fn ipc_baseline(
     let cfg = *cfg;
     let w = mechanism(wake, &cfg);
     let run2 = run.clone();
-    let ping = std::thread::spawn(move || -> Result<(Latency, Latency, u64, f64)> {
-        let node = services::create_node(&run2, "ping")?;
-        let s = LoopServices::open(&node, &run2)?;
-        let publisher = services::publisher(&s.state, Duration::ZERO)?;
-        let subscriber = services::subscriber(&s.torque, LOOP_QUEUE)?;
-        let notifier = s
-            .state_ready
-            .notifier_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let listener = s
-            .torque_ready
-            .listener_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let start = mono_ns();
-        while services::publishers_of(&s.torque) == 0 || services::subscribers_of(&s.state) == 0 {
-            if mono_ns() - start > 10_000_000_000 {
-                bail!("the pong process did not connect within 10 s");
+    let sampler = crate::machine::Sampler::start(
+        cfg.runtime.plant_cpu,
+        cfg.runtime.controller_cpu,
+        Arc::new(AtomicU32::new(child.id())),
+    );
+    let ping = std::thread::spawn(
+        move || -> Result<(Latency, Latency, Vec<MissRecord>, f64)> {
+            let node = services::create_node(&run2, "ping")?;
+            let s = LoopServices::open(&node, &run2)?;
+            let publisher = services::publisher(&s.state, Duration::ZERO)?;
+            let subscriber = services::subscriber(&s.torque, LOOP_QUEUE)?;
+            let notifier = s
+                .state_ready
+                .notifier_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let listener = s
+                .torque_ready
+                .listener_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let start = mono_ns();
+            while services::publishers_of(&s.torque) == 0 || services::subscribers_of(&s.state) == 0
+            {
+                if mono_ns() - start > 10_000_000_000 {
+                    bail!("the pong process did not connect within 10 s");
+                }
+                std::thread::sleep(Duration::from_millis(1));
             }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        let _ = rt::setup_realtime(&realtime_request(&cfg, cfg.runtime.plant_cpu));
-        let waiter = Waiter::new(&subscriber, &listener, w);
-        let (mut rtt, mut one_way, mut misses) = (
-            Latency::new("ipc_round_trip"),
-            Latency::new("ipc_one_way"),
-            0u64,
-        );
-        let rate = cfg.loop_.rate_hz;
-        let budget = (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64;
-        let cpu0 = rt::thread_cpu_seconds();
-        let t0 = mono_ns() + 2_000_000;
-        let never = || false;
-        for k in 0..steps {
-            rt::sleep_until(t0 + (k as f64 * 1e9 / rate) as u64, never);
-            let sent = mono_ns();
-            let _ = publisher.send_copy(JointState {
-                seq: k,
-                publish_mono_ns: sent,
-                flags: if k + 1 == steps { STATE_LAST } else { 0 },
-                ..JointState::default()
-            });
-            wake_peer(&notifier, w);
-            loop {
-                match waiter.wait_until(sent + budget, &never) {
-                    Ok(pong) if pong.seq == k => {
-                        let now = mono_ns();
-                        rtt.record(now - sent);
-                        one_way.record(pong.state_received_mono_ns.saturating_sub(sent));
-                        break;
-                    }
-                    Ok(_) => continue,
-                    Err(_) => {
-                        misses += 1;
-                        break;
+            let _ = rt::setup_realtime(&realtime_request(&cfg, cfg.runtime.plant_cpu));
+            let waiter = Waiter::new(&subscriber, &listener, w);
+            let (mut rtt, mut one_way) =
+                (Latency::new("ipc_round_trip"), Latency::new("ipc_one_way"));
+            let mut sent_at = vec![0u64; steps as usize];
+            let mut misses: Vec<MissRecord> = Vec::with_capacity(steps as usize);
+            let rate = cfg.loop_.rate_hz;
+            let budget = (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64;
+            let cpu0 = rt::thread_cpu_seconds();
+            let t0 = mono_ns() + 2_000_000;
+            let never = || false;
+            for k in 0..steps {
+                let scheduled = t0 + (k as f64 * 1e9 / rate) as u64;
+                rt::sleep_until(scheduled, never);
+                let sent = mono_ns();
+                sent_at[k as usize] = sent;
+                let _ = publisher.send_copy(JointState {
+                    seq: k,
+                    publish_mono_ns: sent,
+                    flags: if k + 1 == steps { STATE_LAST } else { 0 },
+                    ..JointState::default()
+                });
+                wake_peer(&notifier, w);
+                loop {
+                    match waiter.wait_until(sent + budget, &never) {
+                        Ok(pong) if pong.seq == k => {
+                            let now = mono_ns();
+                            rtt.record(now - sent);
+                            one_way.record(pong.state_received_mono_ns.saturating_sub(sent));
+                            break;
+                        }
+                        Ok(pong) => {
+                            // A late answer to an earlier ping: its timestamps
+                            // tell why that one missed.
+                            let now = mono_ns();
+                            if let Some(m) = misses
+                                .iter_mut()
+                                .rev()
+                                .take(16)
+                                .find(|m| m.step == pong.seq && m.answer.is_none())
+                            {
+                                let s0 = sent_at[pong.seq as usize];
+                                let round_trip_ns = now.saturating_sub(s0);
+                                m.answer = Some(LateAnswer {
+                                    state_latency_ns: pong
+                                        .state_received_mono_ns
+                                        .checked_sub(s0)
+                                        .filter(|&l| l <= round_trip_ns),
+                                    compute_ns: pong
+                                        .publish_mono_ns
+                                        .saturating_sub(pong.state_received_mono_ns),
+                                    round_trip_ns,
+                                });
+                            }
+                            continue;
+                        }
+                        Err(_) => {
+                            misses.push(MissRecord {
+                                step: k,
+                                publish_mono_ns: sent,
+                                plant_late_ns: sent as i64 - scheduled as i64,
+                                answer: None,
+                            });
+                            break;
+                        }
                     }
                 }
             }
-        }
-        let wall = (mono_ns() - t0) as f64 / 1e9;
-        // The last ping can go unseen by a pong that fell far behind on a
-        // loaded machine; it would then wait 10 s for more. Repeat the end
-        // until the pong has gone (its torque publisher with it).
-        let end = mono_ns();
-        while services::publishers_of(&s.torque) > 0 && mono_ns() - end < 2_000_000_000 {
-            let _ = publisher.send_copy(JointState {
-                seq: steps,
-                publish_mono_ns: mono_ns(),
-                flags: STATE_LAST,
-                ..JointState::default()
-            });
-            wake_peer(&notifier, w);
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        Ok((
-            rtt,
-            one_way,
-            misses,
-            (rt::thread_cpu_seconds() - cpu0) / wall,
-        ))
-    });
+            let wall = (mono_ns() - t0) as f64 / 1e9;
+            // The last ping can go unseen by a pong that fell far behind on a
+            // loaded machine; it would then wait 10 s for more. Repeat the end
+            // until the pong has gone (its torque publisher with it).
+            let end = mono_ns();
+            while services::publishers_of(&s.torque) > 0 && mono_ns() - end < 2_000_000_000 {
+                let _ = publisher.send_copy(JointState {
+                    seq: steps,
+                    publish_mono_ns: mono_ns(),
+                    flags: STATE_LAST,
+                    ..JointState::default()
+                });
+                wake_peer(&notifier, w);
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            Ok((
+                rtt,
+                one_way,
+                misses,
+                (rt::thread_cpu_seconds() - cpu0) / wall,
+            ))
+        },
+    );
     let result = ping
         .join()
-        .map_err(|_| anyhow::anyhow!("the ping thread panicked"))?;
+        .map_err(|_| anyhow::anyhow!("the ping thread panicked"));
+    let samples = sampler.finish();
+    let result = result?;
     let out = child.wait_with_output()?;
     services::leave_run(&run);
     let _ = services::remove_run_files(&run);
     let (rtt, one_way, misses, ping_cpu) = result?;
+    let rate = cfg.loop_.rate_hz;
+    let timing = causes::Timing {
+        period_ns: (1e9 / rate) as u64,
+        budget_ns: (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64,
+        steal_resolution_ns: 10_000_000,
+        last_step: steps.saturating_sub(1),
+    };
+    let miss_causes = causes::count(&causes::classify(&misses, &samples, timing));
     let pong_cpu: f64 = String::from_utf8_lossy(&out.stdout)
         .trim()
         .parse()
@@ -300,7 +353,8 @@ pub(super) fn ipc_baseline(
         run_id: run.to_string(),
         round_trip: rtt,
         one_way,
-        misses,
+        misses: misses.len() as u64,
+        miss_causes,
         cpu_pct: 100.0 * (ping_cpu + pong_cpu / wall),
     })
 }

@@ -173,6 +173,10 @@ pub struct MechanismResult {
     pub miss_causes: BTreeMap<String, u64>,
     /// Causes of the lockstep loop's deadline misses, all rounds.
     pub lockstep_miss_causes: BTreeMap<String, u64>,
+    /// Causes of the IPC baseline's deadline misses, all rounds (the same
+    /// rules, the ping in the plant's place and the pong in the controller's).
+    #[serde(default)]
+    pub ipc_miss_causes: BTreeMap<String, u64>,
     /// Largest peak RSS of each process of the realtime loop, bytes.
     pub peak_rss_bytes: BTreeMap<String, u64>,
     /// How far the loop is from the machine's limits.
@@ -317,6 +321,7 @@ fn report(
                     .map(Judged::rate),
                 miss_causes: c.miss_causes.get(w).cloned().unwrap_or_default(),
                 lockstep_miss_causes: c.lockstep_miss_causes.get(w).cloned().unwrap_or_default(),
+                ipc_miss_causes: c.ipc_miss_causes.get(w).cloned().unwrap_or_default(),
                 peak_rss_bytes: c.peak_rss.get(w).cloned().unwrap_or_default(),
                 limits: limits(c, &sets, w, seed),
             }

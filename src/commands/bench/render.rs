@@ -93,9 +93,10 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
             }
         }
     }
-    o += "\ncauses of the loop's deadline misses, all rounds\n";
+    o += "\ncauses of the deadline misses, all rounds\n";
     for m in &r.mechanisms {
         o += &format!("  {:<17}realtime: {}", m.wake, causes(&m.miss_causes));
+        o += &format!("; IPC baseline: {}", causes(&m.ipc_miss_causes));
         if m.lockstep_miss_causes.values().any(|&v| v > 0) {
             o += &format!("; lockstep: {}", causes(&m.lockstep_miss_causes));
         }

@@ -97,6 +97,8 @@ pub struct Collected {
     pub misses: BTreeMap<String, u64>,
     /// Mechanism → causes of the realtime loop's deadline misses, all rounds.
     pub miss_causes: BTreeMap<String, BTreeMap<String, u64>>,
+    /// Mechanism → causes of the IPC baseline's deadline misses, all rounds.
+    pub ipc_miss_causes: BTreeMap<String, BTreeMap<String, u64>>,
     /// Mechanism → causes of the lockstep loop's deadline misses.
     pub lockstep_miss_causes: BTreeMap<String, BTreeMap<String, u64>>,
     /// Mechanism → each round's lockstep steps per second.
@@ -293,6 +295,10 @@ pub fn run_condition(
                 .entry(wake.clone())
                 .or_default()
                 .push(ping.cpu_pct);
+            add_causes(
+                into.ipc_miss_causes.entry(wake.clone()).or_default(),
+                &ping.miss_causes,
+            );
         }
         Condition::Loop(wake) => {
             let dir = args
