@@ -509,6 +509,8 @@ fn bench_measures_an_external_controller_beside_the_baselines() {
             "configs/paper-pd.toml",
             "--duration",
             "0.3",
+            "--rounds",
+            "2",
         ])
         .args(["--wake", "event", "--json", "--out"])
         .arg(&out)
@@ -537,13 +539,13 @@ fn bench_measures_an_external_controller_beside_the_baselines() {
         "{rtt}"
     );
     // Its own log says which controller ran.
-    let log = npd_recorder::log::read_log(&out.join("loop-event/run.mcap")).unwrap();
+    let log = npd_recorder::log::read_log(&out.join("loop-event/round-0/run.mcap")).unwrap();
     assert_eq!(
         log.metadata["controller_command"],
         "python3 python/examples/pd_gravity.py"
     );
-    assert!(out.join("loop-event/controller.log").exists());
-    let lockstep = v["mechanisms"][0]["lockstep_steps_per_second"]
+    assert!(out.join("loop-event/round-0/controller.log").exists());
+    let lockstep = v["mechanisms"][0]["lockstep_steps_per_second"]["estimate"]
         .as_f64()
         .unwrap();
     assert!(lockstep > 0.0, "{v}");
