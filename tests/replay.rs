@@ -301,8 +301,17 @@ fn a_truncated_log_is_read_up_to_its_last_complete_chunk() {
     let dir = tempfile::tempdir().unwrap();
     let log = make_log(dir.path(), "paper-npd.toml", "2.0");
     let bytes = std::fs::read(&log).unwrap();
+    // Cut in the middle of the middle chunk (the attachments at the end can
+    // be a large part of the file, so a cut at a fraction of its size may
+    // keep every chunk).
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut chunks: Vec<_> = summary.chunk_indexes.iter().collect();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    assert!(chunks.len() >= 2, "{} chunks", chunks.len());
+    let mid = chunks[chunks.len() / 2];
+    let at = (mid.chunk_start_offset + mid.chunk_length / 2) as usize;
     let cut = dir.path().join("cut.mcap");
-    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    std::fs::write(&cut, &bytes[..at]).unwrap();
     let o = run(&["info", cut.to_str().unwrap(), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v = json(&o);

@@ -16,14 +16,17 @@
 //!    while the state also reached the controller late: both processes
 //!    stopped together.
 //! 2. [`MissCause::PlantLate`]: the plant itself woke late by at least the
-//!    budget (it was catching up on a backlog).
+//!    budget (it was catching up on a backlog), in a short episode that the
+//!    controller ended by answering.
 //! 3. [`MissCause::Preempted`]: the controller was switched out
 //!    involuntarily around the miss of a short episode that it ended by
 //!    answering again, or waited, runnable, for a CPU for half
 //!    the episode (its scheduler run delay, which also grows while the
 //!    hypervisor does not run its CPU).
 //! 4. [`MissCause::StateLate`]: the answer shows the state reached the
-//!    controller after the budget: the wake-up or the IPC was late.
+//!    controller after the budget, or that the controller published its
+//!    answer within the budget and the plant took it late: a wake-up or the
+//!    IPC was late, one way or the other.
 //! 5. [`MissCause::ControllerCompute`]: the control law took at least half
 //!    the budget.
 //! 6. [`MissCause::ControllerLate`]: the controller had the state in time
@@ -84,6 +87,10 @@ pub struct LateAnswer {
     pub compute_ns: u64,
     /// State publication → answer reception by the plant, ns.
     pub round_trip_ns: u64,
+    /// State publication → the answer's publication by the controller, ns
+    /// (`None` when not believed or not given).
+    #[serde(default)]
+    pub answer_published_ns: Option<u64>,
 }
 
 /// One sample of what the machine did, taken by the launcher.
@@ -293,7 +300,9 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
     if e.steal_explains || (plant_jumped && state_late) {
         return MissCause::Machine;
     }
-    if plant_jumped {
+    // A plant that woke late explains a short episode, not a controller's
+    // long or final silence.
+    if plant_jumped && e.short_and_resumed {
         return MissCause::PlantLate;
     }
     let r = rise(
@@ -315,6 +324,9 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
         None if e.short_and_resumed => MissCause::StateLate,
         None => MissCause::ControllerSilent,
         Some(_) if state_late => MissCause::StateLate,
+        // Published in time but taken late: the torque's way back (the
+        // plant's wake-up or the IPC) was late, not the controller.
+        Some(a) if a.answer_published_ns.is_some_and(|p| p < t.budget_ns) => MissCause::StateLate,
         Some(a) if 2 * a.compute_ns >= t.budget_ns => MissCause::ControllerCompute,
         Some(_) => MissCause::ControllerLate,
     }
@@ -410,7 +422,23 @@ mod tests {
             state_latency_ns: Some(state_latency_ns),
             compute_ns,
             round_trip_ns: MS,
+            answer_published_ns: None,
         })
+    }
+
+    #[test]
+    fn an_answer_published_in_time_but_taken_late_is_not_the_controllers() {
+        let mut a = answer(50_000, 2_000);
+        a.as_mut().unwrap().answer_published_ns = Some(60_000);
+        assert_eq!(
+            classify(&[miss(30, a)], &quiet_samples(), T),
+            vec![MissCause::StateLate]
+        );
+        a.as_mut().unwrap().answer_published_ns = Some(700_000);
+        assert_eq!(
+            classify(&[miss(30, a)], &quiet_samples(), T),
+            vec![MissCause::ControllerLate]
+        );
     }
 
     #[test]

@@ -557,6 +557,9 @@ fn late_answer(misses: &mut [MissRecord], t: &Torque, received: u64) {
             .then(|| t.state_received_mono_ns - publish),
         compute_ns: t.compute_ns,
         round_trip_ns: received.saturating_sub(publish),
+        answer_published_ns: (publish..=received)
+            .contains(&t.publish_mono_ns)
+            .then(|| t.publish_mono_ns - publish),
     });
 }
 

@@ -288,6 +288,10 @@ pub(super) fn ipc_baseline(
                                         .publish_mono_ns
                                         .saturating_sub(pong.state_received_mono_ns),
                                     round_trip_ns,
+                                    answer_published_ns: pong
+                                        .publish_mono_ns
+                                        .checked_sub(s0)
+                                        .filter(|&p| p <= round_trip_ns),
                                 });
                             }
                             continue;
