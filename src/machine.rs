@@ -61,6 +61,7 @@ impl Sampler {
         plant_cpu: Option<usize>,
         controller_cpu: Option<usize>,
         controller_pid: Arc<AtomicU32>,
+        plant_pid: Arc<AtomicU32>,
     ) -> Sampler {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
@@ -91,6 +92,19 @@ impl Sampler {
                         last[2] = delay;
                     }
                 }
+                let (mut plant_delay, mut plant_switches) = (0, 0);
+                let ppid = plant_pid.load(Ordering::Relaxed);
+                if ppid != 0 {
+                    let read = |f: &str| std::fs::read_to_string(format!("/proc/{ppid}/{f}")).ok();
+                    plant_switches = read("status")
+                        .as_deref()
+                        .and_then(involuntary_switches)
+                        .unwrap_or(0);
+                    plant_delay = read("schedstat")
+                        .as_deref()
+                        .and_then(schedstat)
+                        .map_or(0, |(_, d)| d);
+                }
                 samples.push(MachineSample {
                     mono_ns: mono_ns(),
                     plant_cpu_steal_ns: steal_ns(&stat, plant_cpu, ticks).unwrap_or(0),
@@ -98,6 +112,8 @@ impl Sampler {
                     controller_involuntary_switches: base[0] + last[0],
                     controller_cpu_ns: base[1] + last[1],
                     controller_run_delay_ns: base[2] + last[2],
+                    plant_run_delay_ns: plant_delay,
+                    plant_involuntary_switches: plant_switches,
                 });
                 std::thread::sleep(SAMPLE_PERIOD);
             }
@@ -145,7 +161,7 @@ mod tests {
     #[test]
     fn the_sampler_sees_this_machine() {
         let pid = Arc::new(AtomicU32::new(std::process::id()));
-        let s = Sampler::start(Some(0), None, pid);
+        let s = Sampler::start(Some(0), None, pid.clone(), pid);
         std::thread::sleep(Duration::from_millis(50));
         let samples = s.finish();
         assert!(samples.len() >= 3, "{}", samples.len());

@@ -81,6 +81,26 @@ fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed(
         "one cause per miss: {}",
         v["miss_causes"]
     );
+    let wakeups: u64 = v["wakeup_causes"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        wakeups,
+        v["late_wakeups"].as_u64().unwrap(),
+        "{}",
+        v["wakeup_causes"]
+    );
+    // Independently: the log's steps that started later than the budget
+    // (half the 1 ms period) include every late timer wake-up.
+    let late_in_log = log
+        .timings
+        .iter()
+        .filter(|t| t.wake_late_ns >= 500_000)
+        .count() as u64;
+    assert!(v["late_wakeups"].as_u64().unwrap() <= late_in_log, "{v}");
     let events: Vec<&str> = log.events.iter().map(|e| e.kind.as_str()).collect();
     assert!(
         events.contains(&"start") && events.contains(&"stop"),

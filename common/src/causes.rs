@@ -14,7 +14,9 @@
 //!    explain its episode (the consecutive misses it belongs to), or the
 //!    plant's own clock jumped (it woke late by at least the torque budget)
 //!    while the state also reached the controller late: both processes
-//!    stopped together.
+//!    stopped together. Also (checked after rules 2-5): the controller took
+//!    longer between receiving the state and publishing its answer than all
+//!    the CPU time it used around the episode, so it was not run then.
 //! 2. [`MissCause::PlantLate`]: the plant itself woke late by at least the
 //!    budget (it was catching up on a backlog), in a short episode that the
 //!    controller ended by answering.
@@ -58,6 +60,12 @@
 //! [`SHORT_EPISODE_NS`] and then answers looks like a late wake-up
 //! ([`MissCause::StateLate`]) from outside.
 //!
+//! Timer wake-ups of the plant later than the torque budget get a cause too
+//! ([`classify_wakeups`]): the machine (steal on the plant's CPU as long as
+//! the lateness, within the counter's resolution), preemption (the plant
+//! waited, runnable, for half the lateness, or was switched out), or the
+//! timer (nothing sampled explains it).
+//!
 //! Pure: no clock, no I/O; the process shells gather the inputs.
 
 use std::collections::BTreeMap;
@@ -93,6 +101,87 @@ pub struct LateAnswer {
     pub answer_published_ns: Option<u64>,
 }
 
+/// A timer wake-up of the plant later than the threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LateWakeup {
+    /// Step k.
+    pub step: u64,
+    /// CLOCK_MONOTONIC the plant was to wake at, ns.
+    pub scheduled_mono_ns: u64,
+    /// How late it woke, ns.
+    pub late_ns: u64,
+}
+
+/// Why the plant woke late.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WakeupCause {
+    /// Steal time on the plant's CPU rose by about the lateness: the
+    /// hypervisor did not run it.
+    Machine,
+    /// The plant waited, runnable, for its CPU for half the lateness, or was
+    /// switched out involuntarily: another task had it.
+    Preempted,
+    /// Nothing sampled explains it: the timer fired late, or a stall too
+    /// short for the steal counter's resolution.
+    Timer,
+}
+
+impl WakeupCause {
+    /// Every cause.
+    pub const ALL: [WakeupCause; 3] = [
+        WakeupCause::Machine,
+        WakeupCause::Preempted,
+        WakeupCause::Timer,
+    ];
+
+    /// The name used in summaries and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            WakeupCause::Machine => "machine",
+            WakeupCause::Preempted => "preempted",
+            WakeupCause::Timer => "timer",
+        }
+    }
+}
+
+/// One cause per late wake-up, from the samples around it (the plant's CPU
+/// steal and the plant's own run delay and involuntary switches).
+pub fn classify_wakeups(
+    late: &[LateWakeup],
+    samples: &[MachineSample],
+    t: Timing,
+) -> Vec<WakeupCause> {
+    late.iter()
+        .map(|w| {
+            let r = rise(
+                samples,
+                w.scheduled_mono_ns,
+                w.scheduled_mono_ns + w.late_ns,
+            );
+            if r.plant_steal_ns > 0 && r.plant_steal_ns + t.steal_resolution_ns >= w.late_ns {
+                WakeupCause::Machine
+            } else if 2 * r.plant_run_delay_ns >= w.late_ns || r.plant_switches > 0 {
+                WakeupCause::Preempted
+            } else {
+                WakeupCause::Timer
+            }
+        })
+        .collect()
+}
+
+/// Counts per wake-up cause name, every cause present.
+pub fn count_wakeups(causes: &[WakeupCause]) -> BTreeMap<String, u64> {
+    let mut m: BTreeMap<String, u64> = WakeupCause::ALL
+        .iter()
+        .map(|c| (c.name().to_owned(), 0))
+        .collect();
+    for c in causes {
+        *m.get_mut(c.name()).expect("every cause is in ALL") += 1;
+    }
+    m
+}
+
 /// One sample of what the machine did, taken by the launcher.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct MachineSample {
@@ -109,6 +198,12 @@ pub struct MachineSample {
     /// Time the controller's loop thread waited, runnable, for a CPU so
     /// far, ns (the scheduler's run delay).
     pub controller_run_delay_ns: u64,
+    /// The same run delay for the plant's loop thread, ns.
+    #[serde(default)]
+    pub plant_run_delay_ns: u64,
+    /// Involuntary context switches of the plant process so far.
+    #[serde(default)]
+    pub plant_involuntary_switches: u64,
 }
 
 /// Why a deadline was missed.
@@ -200,6 +295,10 @@ pub struct Rise {
     pub cpu_ns: u64,
     /// Run delay of the controller, ns.
     pub run_delay_ns: u64,
+    /// Run delay of the plant, ns.
+    pub plant_run_delay_ns: u64,
+    /// Involuntary switches of the plant.
+    pub plant_switches: u64,
 }
 
 /// Rises of the sampled counters over [from, to] (between the sample just
@@ -224,6 +323,10 @@ fn rise(samples: &[MachineSample], from: u64, to: u64) -> Rise {
         run_delay_ns: b
             .controller_run_delay_ns
             .saturating_sub(a.controller_run_delay_ns),
+        plant_run_delay_ns: b.plant_run_delay_ns.saturating_sub(a.plant_run_delay_ns),
+        plant_switches: b
+            .plant_involuntary_switches
+            .saturating_sub(a.plant_involuntary_switches),
     }
 }
 
@@ -328,6 +431,19 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
         // plant's wake-up or the IPC) was late, not the controller.
         Some(a) if a.answer_published_ns.is_some_and(|p| p < t.budget_ns) => MissCause::StateLate,
         Some(a) if 2 * a.compute_ns >= t.budget_ns => MissCause::ControllerCompute,
+        // Between receiving the state and publishing the answer the
+        // controller spent more time than all the CPU it used over the
+        // episode's window: it was not running then, nor waiting to run in
+        // the guest's view, so its CPU was stalled (a stall below the steal
+        // counter's resolution).
+        Some(a)
+            if e.rise.span_ns > 0
+                && a.answer_published_ns
+                    .zip(a.state_latency_ns)
+                    .is_some_and(|(p, l)| p.saturating_sub(l + a.compute_ns) > e.rise.cpu_ns) =>
+        {
+            MissCause::Machine
+        }
         Some(_) => MissCause::ControllerLate,
     }
 }
@@ -413,6 +529,8 @@ mod tests {
                 controller_involuntary_switches: 7,
                 controller_cpu_ns: i * MS / 100,
                 controller_run_delay_ns: 0,
+                plant_run_delay_ns: 0,
+                plant_involuntary_switches: 3,
             })
             .collect()
     }
@@ -434,10 +552,21 @@ mod tests {
             classify(&[miss(30, a)], &quiet_samples(), T),
             vec![MissCause::StateLate]
         );
+        // Published late, with CPU time to account for the gap: its own doing.
         a.as_mut().unwrap().answer_published_ns = Some(700_000);
+        let mut busy = quiet_samples();
+        for (i, s) in busy.iter_mut().enumerate() {
+            s.controller_cpu_ns = i as u64 * MS / 4;
+        }
+        assert_eq!(
+            classify(&[miss(30, a)], &busy, T),
+            vec![MissCause::ControllerLate]
+        );
+        // Published 2.9 ms after receiving with 1 % CPU: it was not run.
+        a.as_mut().unwrap().answer_published_ns = Some(2_950_000);
         assert_eq!(
             classify(&[miss(30, a)], &quiet_samples(), T),
-            vec![MissCause::ControllerLate]
+            vec![MissCause::Machine]
         );
     }
 
@@ -572,6 +701,40 @@ mod tests {
             causes.iter().all(|c| *c == MissCause::ControllerLate),
             "{causes:?}"
         );
+    }
+
+    #[test]
+    fn a_late_wake_up_is_the_machines_the_preempters_or_the_timers() {
+        let late = |k: u64, ns: u64| LateWakeup {
+            step: k,
+            scheduled_mono_ns: 1_000 * MS + k * MS,
+            late_ns: ns,
+        };
+        let mut samples = quiet_samples();
+        // 20 ms of steal on the plant's CPU around step 100.
+        for s in &mut samples[1101..] {
+            s.plant_cpu_steal_ns = 20 * MS;
+        }
+        // 3 ms of run delay around step 500.
+        for s in &mut samples[1501..] {
+            s.plant_run_delay_ns = 3 * MS;
+        }
+        let w = [late(100, 25 * MS), late(500, 4 * MS), late(900, 2 * MS)];
+        assert_eq!(
+            classify_wakeups(&w, &samples, T),
+            vec![
+                WakeupCause::Machine,
+                WakeupCause::Preempted,
+                WakeupCause::Timer
+            ]
+        );
+        // 20 ms of steal does not explain a wake-up 40 ms late.
+        assert_eq!(
+            classify_wakeups(&[late(100, 40 * MS)], &samples, T),
+            vec![WakeupCause::Timer]
+        );
+        let c = count_wakeups(&classify_wakeups(&w, &samples, T));
+        assert_eq!(c.values().sum::<u64>(), 3);
     }
 
     #[test]

@@ -16,7 +16,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use nalgebra::Vector2;
 use npd_common::Config;
-use npd_common::causes::{LateAnswer, MissRecord};
+use npd_common::causes::{LateAnswer, LateWakeup, MissRecord};
 use npd_common::config::{Mode, SafeActionKind};
 use npd_ipc::StopSignal;
 use npd_ipc::args::ProcessArgs;
@@ -81,6 +81,11 @@ pub struct PlantSummary {
     pub misses: Vec<MissRecord>,
     /// Misses beyond [`MAX_MISS_RECORDS`], counted but not kept.
     pub misses_not_kept: u64,
+    /// Timer wake-ups later than the torque budget (at most
+    /// [`MAX_MISS_RECORDS`]), for their causes.
+    pub late_wakeups: Vec<LateWakeup>,
+    /// Late wake-ups beyond that, counted but not kept.
+    pub late_wakeups_not_kept: u64,
 }
 
 /// Watchdog trips and resumptions the plant keeps the steps of.
@@ -236,6 +241,9 @@ impl PlantLoop {
             physics: Latency::new("plant_physics"),
             summary: PlantSummary {
                 misses: Vec::with_capacity((cfg.loop_.steps() as usize).min(MAX_MISS_RECORDS)),
+                late_wakeups: Vec::with_capacity(
+                    (cfg.loop_.steps() as usize).min(MAX_MISS_RECORDS),
+                ),
                 // Allocated here, so that the step never allocates.
                 controller_lost_at: Vec::with_capacity(MAX_TRIP_RECORDS),
                 controller_resumed_at: Vec::with_capacity(MAX_TRIP_RECORDS),
@@ -641,6 +649,18 @@ fn run_loop(
             let late = mono_ns().saturating_sub(scheduled);
             if sleeps {
                 lp.wake_late.record(late);
+                if late >= deadline_offset {
+                    let s = &mut lp.summary;
+                    if s.late_wakeups.len() < s.late_wakeups.capacity() {
+                        s.late_wakeups.push(LateWakeup {
+                            step: k,
+                            scheduled_mono_ns: scheduled,
+                            late_ns: late,
+                        });
+                    } else {
+                        s.late_wakeups_not_kept += 1;
+                    }
+                }
             }
             lp.start_late.record(late);
             (late as i64, deadline_offset)

@@ -106,6 +106,11 @@ pub struct RunSummary {
     /// One cause per deadline miss (see `npd_common::causes`), counted by
     /// name; the counts sum to `deadline_misses`.
     pub miss_causes: std::collections::BTreeMap<String, u64>,
+    /// Timer wake-ups of the plant later than the torque budget.
+    pub late_wakeups: u64,
+    /// One cause per late wake-up (`machine`, `preempted`, `timer`), counted
+    /// by name; the counts sum to `late_wakeups`.
+    pub wakeup_causes: std::collections::BTreeMap<String, u64>,
     /// Watchdog trips none of whose misses was the controller's doing (the
     /// machine's, the plant's, or a late wake-up): these do not make the run
     /// a controller fault.
@@ -386,12 +391,15 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let mut controller = spawn_controller(external.as_ref(), &pargs, &mut outputs)?;
     let mut recorder = spawn_recorder(external.as_ref(), &pargs, args.live.as_deref())?;
     let controller_pid = Arc::new(AtomicU32::new(controller.id()));
+    let plant_pid = Arc::new(AtomicU32::new(0));
     let sampler = crate::machine::Sampler::start(
         cfg.runtime.plant_cpu,
         cfg.runtime.controller_cpu,
         controller_pid.clone(),
+        plant_pid.clone(),
     );
     let mut plant = spawn("plant", &pargs)?;
+    plant_pid.store(plant.id(), Ordering::Relaxed);
     let mut forwarded = false;
     let mut notes = Vec::new();
     let mut controller_exit = None;
@@ -610,6 +618,14 @@ fn summarise(
     if plant.misses_not_kept > 0 {
         miss_causes.insert("not_recorded".into(), plant.misses_not_kept);
     }
+    let mut wakeup_causes = causes::count_wakeups(&causes::classify_wakeups(
+        &plant.late_wakeups,
+        machine,
+        timing,
+    ));
+    if plant.late_wakeups_not_kept > 0 {
+        wakeup_causes.insert("not_recorded".into(), plant.late_wakeups_not_kept);
+    }
     let watchdog_trips_not_controllers = machine_trips(
         &plant.controller_lost_at,
         &plant.misses,
@@ -678,6 +694,8 @@ fn summarise(
         steps_planned: cfg.loop_.steps(),
         deadline_misses: plant.deadline_misses,
         miss_causes,
+        late_wakeups: plant.late_wakeups.len() as u64 + plant.late_wakeups_not_kept,
+        wakeup_causes,
         watchdog_trips_not_controllers,
         torques_rejected: plant.torques_rejected,
         recorded_steps: log.states.len() as u64,
@@ -802,6 +820,19 @@ fn render(s: &RunSummary) -> String {
             .map(|(c, n)| format!("{c} {n}"))
             .collect();
         o += &format!("deadline misses by cause: {}\n", causes.join(", "));
+    }
+    if s.late_wakeups > 0 {
+        let causes: Vec<String> = s
+            .wakeup_causes
+            .iter()
+            .filter(|(_, n)| **n > 0)
+            .map(|(c, n)| format!("{c} {n}"))
+            .collect();
+        o += &format!(
+            "plant wake-ups later than the torque budget: {} ({})\n",
+            s.late_wakeups,
+            causes.join(", ")
+        );
     }
     if let (Some(cmd), Some(status)) = (&s.controller_command, s.process_status[1]) {
         o += &format!(

@@ -211,6 +211,7 @@ pub(super) fn ipc_baseline(
         cfg.runtime.plant_cpu,
         cfg.runtime.controller_cpu,
         Arc::new(AtomicU32::new(child.id())),
+        Arc::new(AtomicU32::new(0)),
     );
     let ping = std::thread::spawn(
         move || -> Result<(Latency, Latency, Vec<MissRecord>, f64)> {
