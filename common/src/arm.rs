@@ -33,6 +33,16 @@ impl Arm {
         }
     }
 
+    /// The arm of the paper's section 4: m = [10, 3] kg, l = [1.1, 0.8] m,
+    /// g = 9.8 m/s² (what `configs/paper-*.toml` hold; tests use it).
+    pub fn paper() -> Arm {
+        Arm::new(&ArmParams {
+            masses_kg: [10.0, 3.0],
+            lengths_m: [1.1, 0.8],
+            gravity_mps2: 9.8,
+        })
+    }
+
     /// Inertia matrix M(q) of section 4.
     pub fn mass_matrix(&self, q: &Vector2<f64>) -> Matrix2<f64> {
         let Arm { m1, m2, l1, l2, .. } = *self;
@@ -93,11 +103,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn paper_arm() -> Arm {
-        Arm::new(&ArmParams {
-            masses_kg: [10.0, 3.0],
-            lengths_m: [1.1, 0.8],
-            gravity_mps2: 9.8,
-        })
+        Arm::paper()
     }
 
     #[test]

@@ -27,8 +27,9 @@
 //!    hypervisor does not run its CPU).
 //! 4. [`MissCause::StateLate`]: the answer shows the state reached the
 //!    controller after the budget, or that the controller published its
-//!    answer within the budget and the plant took it late: a wake-up or the
-//!    IPC was late, one way or the other.
+//!    answer within the budget and the plant took it late, or that the
+//!    state's delivery took longer than the controller's own part: a wake-up
+//!    or the IPC was late, one way or the other.
 //! 5. [`MissCause::ControllerCompute`]: the control law took at least half
 //!    the budget.
 //! 6. [`MissCause::ControllerLate`]: the controller had the state in time
@@ -430,6 +431,16 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
         // Published in time but taken late: the torque's way back (the
         // plant's wake-up or the IPC) was late, not the controller.
         Some(a) if a.answer_published_ns.is_some_and(|p| p < t.budget_ns) => MissCause::StateLate,
+        // Published late, but the state's delivery took longer than the
+        // controller's own part (receipt to publication): the delivery was
+        // the larger share of the lateness.
+        Some(a)
+            if a.answer_published_ns
+                .zip(a.state_latency_ns)
+                .is_some_and(|(p, l)| l > p.saturating_sub(l)) =>
+        {
+            MissCause::StateLate
+        }
         Some(a) if 2 * a.compute_ns >= t.budget_ns => MissCause::ControllerCompute,
         // Between receiving the state and publishing the answer the
         // controller spent more time than all the CPU it used over the
@@ -550,6 +561,14 @@ mod tests {
         a.as_mut().unwrap().answer_published_ns = Some(60_000);
         assert_eq!(
             classify(&[miss(30, a)], &quiet_samples(), T),
+            vec![MissCause::StateLate]
+        );
+        // Published late, the delivery (375 µs) the larger share: the
+        // state's way there.
+        let mut d = answer(375_000, 0);
+        d.as_mut().unwrap().answer_published_ns = Some(524_000);
+        assert_eq!(
+            classify(&[miss(30, d)], &quiet_samples(), T),
             vec![MissCause::StateLate]
         );
         // Published late, with CPU time to account for the gap: its own doing.

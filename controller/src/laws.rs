@@ -177,14 +177,9 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
     use nalgebra::{Vector2, Vector3};
-    use npd_common::config::ArmParams;
 
     fn paper_arm() -> Arm {
-        Arm::new(&ArmParams {
-            masses_kg: [10.0, 3.0],
-            lengths_m: [1.1, 0.8],
-            gravity_mps2: 9.8,
-        })
+        Arm::paper()
     }
 
     #[test]

@@ -179,10 +179,15 @@ pub fn remove_stale_nodes(run: &RunId) -> Result<u64, ServiceError> {
 /// the plant may wait up to the liveness timeout on each publish for a slow
 /// recorder, so silence alone does not tell).
 pub fn node_alive(run: &RunId, name: &str) -> bool {
+    !live_nodes_named(run, name).is_empty()
+}
+
+/// The ids of the live nodes of the run named `name`.
+fn live_nodes_named(run: &RunId, name: &str) -> Vec<iceoryx2::identifiers::UniqueNodeId> {
     let Ok(config) = iox_config(run) else {
-        return false;
+        return Vec::new();
     };
-    let mut alive = false;
+    let mut nodes = Vec::new();
     let _ = Node::<ipc::Service>::list(&config, |state| {
         if let NodeState::Alive(view) = state
             && view
@@ -190,12 +195,11 @@ pub fn node_alive(run: &RunId, name: &str) -> bool {
                 .as_ref()
                 .is_some_and(|d| d.name().as_str() == name)
         {
-            alive = true;
-            return CallbackProgression::Stop;
+            nodes.push(*view.id());
         }
         CallbackProgression::Continue
     });
-    alive
+    nodes
 }
 
 /// Number of live nodes of a run.
@@ -465,21 +469,7 @@ pub fn subscriber_ports_of_node<T: std::fmt::Debug + ZeroCopySend + 'static>(
     name: &str,
 ) -> Vec<u128> {
     use iceoryx2::service::port_factory::PortFactory;
-    let Ok(config) = iox_config(run) else {
-        return Vec::new();
-    };
-    let mut nodes = Vec::new();
-    let _ = Node::<ipc::Service>::list(&config, |state| {
-        if let NodeState::Alive(view) = state
-            && view
-                .details()
-                .as_ref()
-                .is_some_and(|d| d.name().as_str() == name)
-        {
-            nodes.push(*view.id());
-        }
-        CallbackProgression::Continue
-    });
+    let nodes = live_nodes_named(run, name);
     let mut ports = Vec::new();
     topic.dynamic_config().list_subscribers(|d| {
         if nodes.contains(&d.node_id) {

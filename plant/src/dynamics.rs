@@ -209,14 +209,9 @@ impl Plant {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
-    use npd_common::config::ArmParams;
 
     fn paper_arm() -> Arm {
-        Arm::new(&ArmParams {
-            masses_kg: [10.0, 3.0],
-            lengths_m: [1.1, 0.8],
-            gravity_mps2: 9.8,
-        })
+        Arm::paper()
     }
 
     fn frictionless(arm: Arm) -> PlantModel {
