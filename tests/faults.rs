@@ -16,6 +16,21 @@ fn id(name: &str) -> String {
     format!("{name}{}", std::process::id())
 }
 
+/// Stops the `role` process of a running loop (SIGSTOP) `after` into the run
+/// for `pause`, then lets it go on (SIGCONT): hung, not dead.
+fn stop_role_for(
+    role: &str,
+    run_id: &str,
+    out: &std::path::Path,
+    after: Duration,
+    pause: Duration,
+) {
+    kill_role_after(role, run_id, out, after, libc::SIGSTOP);
+    std::thread::sleep(pause);
+    let pid = role_pid(role, run_id).unwrap_or_else(|| panic!("{role} alive"));
+    unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+}
+
 /// Starts `npd run` of the PD paper config, SIGKILLs the `role` process
 /// `after` into the run, and returns the run's outcome.
 fn kill_mid_run(
@@ -458,16 +473,13 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
     );
     // The controller stops answering without dying (as in a deadlock) for
     // 300 ms, then goes on.
-    kill_role_after(
+    stop_role_for(
         "controller",
         &run_id,
         dir.path(),
         Duration::from_millis(900),
-        libc::SIGSTOP,
+        Duration::from_millis(300),
     );
-    std::thread::sleep(Duration::from_millis(300));
-    let pid = role_pid("controller", &run_id).expect("controller alive");
-    unsafe { libc::kill(pid as i32, libc::SIGCONT) };
     let (code, v, err) = finish_run(child);
     assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
     assert_eq!(v["steps_run"], 3000, "{v}");
@@ -597,16 +609,13 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     let out = dir.path().join("out");
     let run_id = id("gap");
     let child = spawn_run(&cfg, &run_id, &out, &["--duration", "4"]);
-    kill_role_after(
+    stop_role_for(
         "recorder",
         &run_id,
         &out,
         Duration::from_millis(500),
-        libc::SIGSTOP,
+        Duration::from_millis(2600),
     );
-    std::thread::sleep(Duration::from_millis(2600));
-    let pid = role_pid("recorder", &run_id).expect("recorder alive");
-    unsafe { libc::kill(pid as i32, libc::SIGCONT) };
     let (code, v, err) = finish_run(child);
     assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
     assert_eq!(v["steps_run"], 8000);
@@ -688,16 +697,13 @@ fn in_lockstep_a_hung_controller_holds_the_plant_up_one_timeout_then_not_at_all(
         dir.path(),
         &["--mode", "lockstep", "--duration", "5"],
     );
-    kill_role_after(
+    stop_role_for(
         "controller",
         &run_id,
         dir.path(),
         Duration::from_millis(200),
-        libc::SIGSTOP,
+        Duration::from_millis(2500),
     );
-    std::thread::sleep(Duration::from_millis(2500));
-    let pid = role_pid("controller", &run_id).expect("controller alive");
-    unsafe { libc::kill(pid as i32, libc::SIGCONT) };
     let (code, v, err) = finish_run(child);
     assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
     assert_eq!(v["recorded_steps"], v["steps_run"], "{v}");

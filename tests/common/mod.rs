@@ -89,8 +89,9 @@ pub fn assert_run_left_nothing(run_id: &str) {
     );
 }
 
-/// Pids of live processes whose command line contains `needle`.
-pub fn processes_with(needle: &str) -> Vec<u32> {
+/// Pids of live, non-zombie processes other than this one for which
+/// `file` of /proc/PID (e.g. `cmdline`, `environ`) satisfies `pred`.
+fn live_pids_where(file: &str, pred: impl Fn(&[u8]) -> bool) -> Vec<u32> {
     let me = std::process::id();
     std::fs::read_dir("/proc")
         .unwrap()
@@ -98,16 +99,23 @@ pub fn processes_with(needle: &str) -> Vec<u32> {
         .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
         .filter(|&pid| pid != me)
         .filter(|pid| {
-            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let bytes = std::fs::read(format!("/proc/{pid}/{file}")).unwrap_or_default();
             let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
             // Zombies are reaped by their parent; they hold nothing.
             let zombie = stat
                 .rsplit(')')
                 .next()
                 .is_some_and(|s| s.trim_start().starts_with('Z'));
-            !zombie && String::from_utf8_lossy(&cmd).contains(needle)
+            !zombie && pred(&bytes)
         })
         .collect()
+}
+
+/// Pids of live processes whose command line contains `needle`.
+pub fn processes_with(needle: &str) -> Vec<u32> {
+    live_pids_where("cmdline", |cmd| {
+        String::from_utf8_lossy(cmd).contains(needle)
+    })
 }
 
 /// The trajectory recorded in `DIR/run.mcap`, with the config it ran.
@@ -198,22 +206,9 @@ pub fn finish_run(child: std::process::Child) -> (i32, serde_json::Value, String
 /// not on their command line).
 pub fn processes_with_run_env(run_id: &str) -> Vec<u32> {
     let needle = format!("NPD_RUN_ID={run_id}");
-    let me = std::process::id();
-    std::fs::read_dir("/proc")
-        .unwrap()
-        .flatten()
-        .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
-        .filter(|&pid| pid != me)
-        .filter(|pid| {
-            let env = std::fs::read(format!("/proc/{pid}/environ")).unwrap_or_default();
-            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-            let zombie = stat
-                .rsplit(')')
-                .next()
-                .is_some_and(|s| s.trim_start().starts_with('Z'));
-            !zombie && env.split(|b| *b == 0).any(|v| v == needle.as_bytes())
-        })
-        .collect()
+    live_pids_where("environ", |env| {
+        env.split(|b| *b == 0).any(|v| v == needle.as_bytes())
+    })
 }
 
 /// The repository's Python environment (python/setup-venv.sh makes it under
