@@ -443,7 +443,9 @@ fn a_run_cleans_up_what_a_crashed_run_left_behind() {
             .count()
     };
     let started = std::time::Instant::now();
-    while shm_files() == 0 && started.elapsed().as_secs() < 5 {
+    // Both the shared memory and the iceoryx2 root exist once the node is
+    // made (the first shared-memory file comes before the root).
+    while (shm_files() == 0 || !root.join(&run_id).exists()) && started.elapsed().as_secs() < 5 {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     plant.kill().unwrap(); // SIGKILL: no chance to clean up
