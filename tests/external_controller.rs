@@ -586,7 +586,14 @@ fn a_dead_external_controller_is_restarted_and_control_resumes() {
     assert_eq!(v["process_status"][1], 0, "{v}");
     assert_eq!(v["recorded_steps"], 1000, "{v}");
     let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
-    assert!(log.contains("dying once at state 100"), "{log}");
+    // It dies at the first state with seq >= 100 it sees; under a stall of
+    // the VM that can be a later one (it reads only the newest state).
+    let died_at: u64 = log
+        .lines()
+        .find_map(|l| l.strip_prefix("dying once at state "))
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no death in {log}"));
+    assert!((100..1000).contains(&died_at), "{log}");
     assert!(log.contains("ended by last_step"), "{log}");
     assert_nothing_left(&run_id);
 }
