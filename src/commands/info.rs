@@ -30,6 +30,11 @@ struct Info {
     finished: bool,
     recovery: Option<String>,
     metadata: BTreeMap<String, String>,
+    /// Log time of the first message [ns since the Unix epoch]: where a
+    /// viewer's timeline starts.
+    start_ns: u64,
+    /// Log time of the last message [ns].
+    end_ns: u64,
     duration_s: f64,
     topics: BTreeMap<String, TopicInfo>,
     steps_planned: u64,
@@ -83,6 +88,8 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         finished: log.finished,
         recovery: super::recovery_note(&log),
         metadata,
+        start_ns: first,
+        end_ns: last,
         duration_s,
         topics,
         steps_planned: cfg.loop_.steps(),
