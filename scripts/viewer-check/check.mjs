@@ -189,7 +189,6 @@ async function view(browser, opts, log, info, shot) {
           }
           await page.getByTitle("Play", { exact: true }).click();
           // Playing shows "Pause"; at the end of the log Studio stops, and
-          // "Play" is back.
           // "Play" is back. (A log of a few ms may end before "Pause" shows.)
           await page
             .getByTitle("Pause", { exact: true })
