@@ -493,3 +493,96 @@ fn bench_measures_an_external_controller_in_every_round() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(!dir.path().join("never").exists());
 }
+
+#[test]
+fn bench_live_measures_the_loop_with_a_viewer_beside_the_same_loop_without() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+    let out = dir.path().join("bench");
+    let o = run(&[
+        "bench",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--duration",
+        "1",
+        "--rounds",
+        "2",
+        "--seed",
+        "3",
+        "--mode",
+        "realtime",
+        "--wake",
+        "event",
+        "--live",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    // The live loop is one more condition of every round.
+    for round in v["rounds_data"]["order"].as_array().unwrap() {
+        let labels: BTreeSet<&str> = round
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_str().unwrap())
+            .collect();
+        assert_eq!(
+            labels,
+            ["timer", "ipc/event", "loop/event", "live/event"].into()
+        );
+    }
+    let hlog = &v["rounds_data"]["hlog"];
+    let live = &v["mechanisms"][0]["live"];
+    let q = |name: &str, q: f64| merged(&hlog[name]).value_at_quantile(q) as f64;
+    for (key, what, p) in [
+        ("wake_late_p50_ratio", "plant_wake_late", 0.5),
+        ("wake_late_p99_ratio", "plant_wake_late", 0.99),
+        ("round_trip_p50_ratio", "plant_round_trip", 0.5),
+        ("round_trip_p99_ratio", "plant_round_trip", 0.99),
+    ] {
+        let expected =
+            q(&format!("live_loop_{what}/event"), p) / q(&format!("loop_{what}/event"), p);
+        let r = &live[key];
+        let est = r["estimate"].as_f64().unwrap();
+        assert!((est - expected).abs() < 1e-12, "{key}: {r} vs {expected}");
+        let (lo, hi) = (
+            r["ci95"][0].as_f64().unwrap(),
+            r["ci95"][1].as_f64().unwrap(),
+        );
+        assert_eq!(
+            r["verdict"]
+                .as_str()
+                .unwrap()
+                .starts_with("no measurable difference"),
+            lo <= 1.0 && 1.0 <= hi,
+            "{key}: {r}"
+        );
+    }
+    // The viewer got what the live loops' recorders served: some of the
+    // messages their logs hold (it may connect after the first ones), never
+    // more.
+    let mut logged = 0u64;
+    for r in 0..2 {
+        let bytes = std::fs::read(out.join(format!("live-event/round-{r}/run.mcap"))).unwrap();
+        logged += mcap::MessageStream::new(&bytes).unwrap().count() as u64;
+    }
+    let received = live["viewer_messages"].as_u64().unwrap();
+    assert!(
+        received > 0 && received <= logged,
+        "{received} received, {logged} logged"
+    );
+    assert_eq!(
+        live["plain_deadline_misses"],
+        v["measurements"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|m| m["name"] == "loop_plant_round_trip/event")
+            .unwrap()["deadline_misses"]
+    );
+    for id in v["run_ids"].as_array().unwrap() {
+        assert_run_left_nothing(id.as_str().unwrap());
+    }
+}

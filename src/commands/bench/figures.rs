@@ -100,7 +100,7 @@ impl Sets {
             }
         }
         for w in wakes {
-            for (_, f) in ratios(w) {
+            for (_, f) in ratios(w).into_iter().chain(live_ratios(w)) {
                 if self.eval(&f, &stats::all_rounds(self.rounds)).is_some() {
                     v.push(f);
                 }
@@ -130,6 +130,22 @@ pub fn ratios(wake: &str) -> [(&'static str, Figure); 4] {
         ("wake_late_p99_ratio", r(&late, "timer_wake_late", 0.99)),
         ("round_trip_p50_ratio", r(&rtt, &ipc, 0.5)),
         ("round_trip_p99_ratio", r(&rtt, &ipc, 0.99)),
+    ]
+}
+
+/// The loop with its live view serving a viewer over the same loop without
+/// (`npd bench --live`): wake-up lateness and round trip at p50 and p99.
+pub fn live_ratios(wake: &str) -> [(&'static str, Figure); 4] {
+    let r = |what: &str, q: f64| Figure::Ratio {
+        num: format!("live_loop_{what}/{wake}"),
+        den: format!("loop_{what}/{wake}"),
+        q,
+    };
+    [
+        ("wake_late_p50_ratio", r("plant_wake_late", 0.5)),
+        ("wake_late_p99_ratio", r("plant_wake_late", 0.99)),
+        ("round_trip_p50_ratio", r("plant_round_trip", 0.5)),
+        ("round_trip_p99_ratio", r("plant_round_trip", 0.99)),
     ]
 }
 

@@ -21,6 +21,7 @@ pub mod figures;
 pub mod render;
 pub mod rounds;
 pub mod stats;
+pub mod viewer;
 
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
@@ -76,6 +77,11 @@ pub struct BenchArgs {
     /// lockstep runs instead of npd's own, beside the same baselines.
     #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
     pub controller_cmd: Option<String>,
+    /// Also run every realtime loop with its live view serving a viewer
+    /// (`npd run --live` and a WebSocket client subscribed to every topic),
+    /// and give the live/plain ratios: does the live view change the loop?
+    #[arg(long)]
+    pub live: bool,
     /// Measure nothing: set two saved results (bench.json or --json output)
     /// side by side, each figure's B/A with its interval.
     #[arg(long, num_args = 2, value_names = ["A.json", "B.json"])]
@@ -182,6 +188,29 @@ pub struct MechanismResult {
     /// How far the loop is from the machine's limits.
     #[serde(default)]
     pub limits: Limits,
+    /// What the live view changed (`--live`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub live: Option<LiveEffect>,
+}
+
+/// The loop with its live view serving a viewer, over the same loop without
+/// (`npd bench --live`), from the same rounds.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct LiveEffect {
+    /// Wake-up lateness p50, live / plain.
+    pub wake_late_p50_ratio: Option<Judged>,
+    /// Wake-up lateness p99, live / plain.
+    pub wake_late_p99_ratio: Option<Judged>,
+    /// Round trip p50, live / plain.
+    pub round_trip_p50_ratio: Option<Judged>,
+    /// Round trip p99, live / plain.
+    pub round_trip_p99_ratio: Option<Judged>,
+    /// Deadline misses of the live loop, all rounds.
+    pub deadline_misses: u64,
+    /// Deadline misses of the plain loop, all rounds.
+    pub plain_deadline_misses: u64,
+    /// Messages the viewer received, all rounds.
+    pub viewer_messages: u64,
 }
 
 /// How far the loop is from each limit, from the same rounds.
@@ -324,6 +353,26 @@ fn report(
                 ipc_miss_causes: c.ipc_miss_causes.get(w).cloned().unwrap_or_default(),
                 peak_rss_bytes: c.peak_rss.get(w).cloned().unwrap_or_default(),
                 limits: limits(c, &sets, w, seed),
+                live: args.live.then(|| {
+                    let mut r: BTreeMap<&str, Option<Judged>> = figures::live_ratios(w)
+                        .into_iter()
+                        .map(|(name, f)| (name, sets.interval(&f, seed).map(Judged::ratio)))
+                        .collect();
+                    let mut take = |k: &str| r.remove(k).flatten();
+                    LiveEffect {
+                        wake_late_p50_ratio: take("wake_late_p50_ratio"),
+                        wake_late_p99_ratio: take("wake_late_p99_ratio"),
+                        round_trip_p50_ratio: take("round_trip_p50_ratio"),
+                        round_trip_p99_ratio: take("round_trip_p99_ratio"),
+                        deadline_misses: c.live_misses.get(w).copied().unwrap_or(0),
+                        plain_deadline_misses: c
+                            .misses
+                            .get(&format!("loop_plant_round_trip/{w}"))
+                            .copied()
+                            .unwrap_or(0),
+                        viewer_messages: c.live_messages.get(w).copied().unwrap_or(0),
+                    }
+                }),
             }
         })
         .collect();
@@ -378,7 +427,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             .duration_since(SystemTime::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos() as u64)
     });
-    let conds = rounds::conditions(args.mode != "lockstep", args.mode != "realtime", &args.wake);
+    let conds = rounds::conditions(
+        args.mode != "lockstep",
+        args.mode != "realtime",
+        args.live,
+        &args.wake,
+    );
     let order = rounds::schedule(conds.len(), rounds, seed);
     super::create_dir(&args.out)?;
 
@@ -425,6 +479,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             {
                 let (what, wake) = n.split_once('/').unwrap_or((n, ""));
                 Some(format!("loop {}, {wake}", &what["loop_".len()..]))
+            }
+            n if n.starts_with("live_loop_plant_wake_late/")
+                || n.starts_with("live_loop_plant_round_trip/") =>
+            {
+                let (what, wake) = n.split_once('/').unwrap_or((n, ""));
+                Some(format!(
+                    "loop --live {}, {wake}",
+                    &what["live_loop_".len()..]
+                ))
             }
             _ => None,
         };

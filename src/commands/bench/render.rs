@@ -80,6 +80,32 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
             f(m.loop_cpu_pct),
         );
     }
+    if r.mechanisms.iter().any(|m| m.live.is_some()) {
+        o += &format!(
+            "\nloop --live / loop, estimate [95 % CI] over rounds (a viewer subscribed to every topic)\n{:<17}{:>22}{:>22}{:>22}{:>22}{:>16}{:>12}\n",
+            "wake",
+            "wake late p50",
+            "wake late p99",
+            "round trip p50",
+            "round trip p99",
+            "misses live/not",
+            "messages"
+        );
+        for m in &r.mechanisms {
+            if let Some(l) = &m.live {
+                o += &format!(
+                    "{:<17}{:>22}{:>22}{:>22}{:>22}{:>16}{:>12}\n",
+                    m.wake,
+                    est(&l.wake_late_p50_ratio, 2),
+                    est(&l.wake_late_p99_ratio, 2),
+                    est(&l.round_trip_p50_ratio, 2),
+                    est(&l.round_trip_p99_ratio, 2),
+                    format!("{}/{}", l.deadline_misses, l.plain_deadline_misses),
+                    l.viewer_messages,
+                );
+            }
+        }
+    }
     o += "\nverdicts (an interval containing 1: no measurable difference)\n";
     for m in &r.mechanisms {
         for (name, j) in [
@@ -90,6 +116,16 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
         ] {
             if let Some(j) = j {
                 o += &format!("  {:<17}{:<16}{}\n", m.wake, name, j.verdict);
+            }
+        }
+        if let Some(l) = &m.live {
+            for (name, j) in [
+                ("live: wake p99", &l.wake_late_p99_ratio),
+                ("live: rtt p99", &l.round_trip_p99_ratio),
+            ] {
+                if let Some(j) = j {
+                    o += &format!("  {:<17}{:<16}{}\n", m.wake, name, j.verdict);
+                }
             }
         }
     }

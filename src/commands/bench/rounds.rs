@@ -32,6 +32,9 @@ pub enum Condition {
     Loop(String),
     /// The full loop in lockstep.
     Lockstep(String),
+    /// The full realtime loop with the live view serving a viewer
+    /// (`--live`).
+    Live(String),
 }
 
 impl Condition {
@@ -42,18 +45,22 @@ impl Condition {
             Condition::Ipc(w) => format!("ipc/{w}"),
             Condition::Loop(w) => format!("loop/{w}"),
             Condition::Lockstep(w) => format!("lockstep/{w}"),
+            Condition::Live(w) => format!("live/{w}"),
         }
     }
 }
 
 /// The conditions of one round, in a fixed order (shuffled per round).
-pub fn conditions(realtime: bool, lockstep: bool, wakes: &[String]) -> Vec<Condition> {
+pub fn conditions(realtime: bool, lockstep: bool, live: bool, wakes: &[String]) -> Vec<Condition> {
     let mut c = Vec::new();
     if realtime {
         c.push(Condition::Timer);
         for w in wakes {
             c.push(Condition::Ipc(w.clone()));
             c.push(Condition::Loop(w.clone()));
+            if live {
+                c.push(Condition::Live(w.clone()));
+            }
         }
     }
     if lockstep {
@@ -115,6 +122,10 @@ pub struct Collected {
     pub run_ids: Vec<String>,
     /// SCHED_FIFO granted to the timer baseline.
     pub fifo: bool,
+    /// Mechanism → messages the `--live` viewer received, all rounds.
+    pub live_messages: BTreeMap<String, u64>,
+    /// Mechanism → the `--live` loop's deadline misses, all rounds.
+    pub live_misses: BTreeMap<String, u64>,
 }
 
 impl Collected {
@@ -239,6 +250,7 @@ fn loop_run(
     mode: &str,
     duration: f64,
     out: &Path,
+    live: Option<String>,
 ) -> Result<RunSummary> {
     let (summary, code) = launch(&RunArgs {
         config: args.config.clone(),
@@ -252,7 +264,7 @@ fn loop_run(
         wake: Some(wake.into()),
         allow_fault_injection: false,
         controller_cmd: args.controller_cmd.clone(),
-        live: None,
+        live,
     })?;
     if summary.steps_run == 0 || code == 1 || code == 2 {
         bail!("the {mode} loop with {wake} wake-ups failed (status {code})");
@@ -306,7 +318,7 @@ pub fn run_condition(
                 .out
                 .join(format!("loop-{wake}"))
                 .join(format!("round-{round}"));
-            let s = loop_run(args, wake, "realtime", round_s, &dir)?;
+            let s = loop_run(args, wake, "realtime", round_s, &dir, None)?;
             into.run_ids.push(s.run_id.clone());
             for l in &s.latency {
                 let name = format!("loop_{}/{wake}", l.name);
@@ -346,6 +358,30 @@ pub fn run_condition(
                 *e = (*e).max(*v);
             }
         }
+        Condition::Live(wake) => {
+            // The same loop, its recorder serving the live view to a viewer
+            // subscribed to every topic.
+            let dir = args
+                .out
+                .join(format!("live-{wake}"))
+                .join(format!("round-{round}"));
+            let addr = super::viewer::free_addr()?;
+            let viewer = super::viewer::Viewer::start(&addr);
+            let s = loop_run(args, wake, "realtime", round_s, &dir, Some(addr));
+            let received = viewer.finish();
+            let s = s?;
+            into.run_ids.push(s.run_id.clone());
+            *into.live_messages.entry(wake.clone()).or_default() += received;
+            *into.live_misses.entry(wake.clone()).or_default() += s.deadline_misses;
+            for l in &s.latency {
+                let h = std::fs::read(dir.join("latency").join(format!("{}.hlog", l.name)))
+                    .ok()
+                    .and_then(|b| read_hlog(&b).ok());
+                if let Some(h) = h {
+                    into.put(&format!("live_loop_{}/{wake}", l.name), round, h);
+                }
+            }
+        }
         Condition::Lockstep(wake) => {
             // Lockstep runs 20x the steps: it is fast, and a short run would
             // be dominated by a single stall of the machine.
@@ -353,7 +389,7 @@ pub fn run_condition(
                 .out
                 .join(format!("lockstep-{wake}"))
                 .join(format!("round-{round}"));
-            let s = loop_run(args, wake, "lockstep", 20.0 * round_s, &dir)?;
+            let s = loop_run(args, wake, "lockstep", 20.0 * round_s, &dir, None)?;
             into.run_ids.push(s.run_id.clone());
             add_causes(
                 into.lockstep_miss_causes.entry(wake.clone()).or_default(),
