@@ -9,6 +9,8 @@
 //   topics     every topic with its schema and message count
 //   problems   the Problems tab lists none (a schema the viewer rejects
 //              shows there)
+//   3D         the 3D panel changes from the start of the log to its end
+//              (the arm moved)
 //   plots      every series of every Plot panel (as the panel exports it)
 //              is the log's messages: same log times, same values
 //   log        the Log panel, played to the end, has every /log record
@@ -108,6 +110,39 @@ function parseCsv(text) {
   return series;
 }
 
+/// The 3D panel of npd-rt's layout.
+function threeD(page) {
+  return page
+    .locator(".mosaic-window")
+    .filter({ has: page.getByText("3D", { exact: true }) })
+    .first();
+}
+
+/// Fraction of pixels that differ (by more than 48 in a channel) between
+/// two screenshots of the same element.
+async function changed(page, a, b) {
+  return page.evaluate(
+    async ([a64, b64]) => {
+      const pixels = async (b64) => {
+        const bytes = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0));
+        const bitmap = await createImageBitmap(new Blob([bytes], { type: "image/png" }));
+        const canvas = new OffscreenCanvas(bitmap.width, bitmap.height);
+        const ctx = canvas.getContext("2d");
+        ctx.drawImage(bitmap, 0, 0);
+        return ctx.getImageData(0, 0, bitmap.width, bitmap.height).data;
+      };
+      const [pa, pb] = [await pixels(a64), await pixels(b64)];
+      if (pa.length !== pb.length) return 1;
+      let n = 0;
+      for (let i = 0; i < pa.length; i += 4) {
+        if (Math.max(...[0, 1, 2].map((k) => Math.abs(pa[i + k] - pb[i + k]))) > 48) n++;
+      }
+      return n / (pa.length / 4);
+    },
+    [a.toString("base64"), b.toString("base64")],
+  );
+}
+
 /// Opens one log in Studio and reads what it shows.
 async function view(browser, opts, log, info, shot) {
   const server = await serve({
@@ -187,6 +222,9 @@ async function view(browser, opts, log, info, shot) {
             await page.getByTitle("Seek backward").click();
             await page.waitForTimeout(200);
           }
+          await page.waitForTimeout(1000);
+          const arm = threeD(page);
+          const before = await arm.screenshot();
           await page.getByTitle("Play", { exact: true }).click();
           // Playing shows "Pause"; at the end of the log Studio stops, and
           // "Play" is back. (A log of a few ms may end before "Pause" shows.)
@@ -195,7 +233,9 @@ async function view(browser, opts, log, info, shot) {
             .waitFor({ timeout: 5000 })
             .catch(() => {});
           await page.getByTitle("Play", { exact: true }).waitFor({ timeout: 300_000 });
-          await page.waitForTimeout(500);
+          await page.waitForTimeout(1000);
+          // The arm moved in the 3D panel between the start and the end.
+          seen.armMoved = await changed(page, before, await arm.screenshot());
           // The Log panel's records, as its "Copy log to clipboard" gives
           // them (its list only renders the rows in view).
           await page.getByTitle("Copy log to clipboard").click();
@@ -350,6 +390,13 @@ function judge(seen, info, expected) {
     wrong.join("; ") || `${Object.keys(info.topics).length} topics, counts equal`,
   );
   add("problems", seen.problems.length === 0, seen.problems.join(" | ") || "none");
+  add(
+    "3D",
+    (seen.armMoved ?? 0) >= 0.002,
+    seen.armMoved === undefined
+      ? seen.playError ?? "not played"
+      : `${(100 * seen.armMoved).toFixed(2)} % of the 3D panel's pixels changed from the start to the end`,
+  );
   add("plots", ...plotsMatch(seen.plots, expected.plots));
   const shown = (seen.logRecords ?? []).map((r) => `${r.message.level} ${r.message.message}`);
   const want = expected.logRecords.map((r) => `${r.level} ${r.message}`);

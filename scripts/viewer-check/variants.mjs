@@ -31,6 +31,12 @@ export const VARIANTS = [
     logTime: (t, _first, t0) => t0 + (t - t0) / 50n,
   },
   {
+    name: "still",
+    what: "every /tf message replaced by the first one (an arm that never moves in 3D)",
+    breaks: ["3D"],
+    data: (topic, data, firstOfTopic) => (topic === "/tf" ? firstOfTopic : data),
+  },
+  {
     name: "torn",
     what: "the last 30 % of the file cut off (a writer that died; Studio 1.48 falls back to reading it unindexed, Lichtblick refuses it)",
     breaks: ["opens", "problems"],
@@ -104,9 +110,14 @@ export async function writeVariant(input, output, variant) {
     );
   }
   const t0 = messages.reduce((m, r) => (r.logTime < m ? r.logTime : m), messages[0].logTime);
+  const firsts = new Map();
   for (const [i, m] of messages.entries()) {
     const logTime = variant.logTime ? variant.logTime(m.logTime, i === 0, t0) : m.logTime;
-    await writer.addMessage({ ...m, channelId: channelIds.get(m.channelId), logTime });
+    if (!firsts.has(m.channelId)) firsts.set(m.channelId, m.data);
+    const data = variant.data
+      ? variant.data(channels.get(m.channelId).topic, m.data, firsts.get(m.channelId))
+      : m.data;
+    await writer.addMessage({ ...m, channelId: channelIds.get(m.channelId), logTime, data });
   }
   for (const m of metadata) await writer.addMetadata({ name: m.name, metadata: m.metadata });
   await writer.end();
