@@ -10,22 +10,13 @@
 # and the log's own messages (scripts/viewer-check/check.mjs says how). The
 # check is first run on broken copies of a log, each of which it must fail.
 #
-# Usage: scripts/viewer-check.sh [--live] [OUT]   (default out/viewer-check)
-# --live: also watch `npd run configs/paper-npd.toml --live` in Studio while
-# it runs (the topics appear, the plots fill, every live point is the log's).
-# Not run by CI: Chromium drawing a 1 kHz live feed loads a 2-core machine
-# enough to disturb the loop it watches.
+# Usage: scripts/viewer-check.sh [OUT]   (default out/viewer-check)
 # Installs what it needs: Debian's chromium (apt, as root or with sudo) and
 # the npm packages of scripts/viewer-check/package-lock.json.
 # Exit status: 0 every check passed; 1 a check failed; 2 a tool is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
-live=0
-if [ "${1:-}" = "--live" ]; then
-  live=1
-  shift
-fi
 out=$(realpath -m "${1:-out/viewer-check}")
 
 if ! command -v chromium >/dev/null; then
@@ -73,8 +64,4 @@ echo "== the check on broken copies of the lockstep log (each must fail)"
 echo "== npd-rt's logs"
 "${check[@]}" --shots "$out/shots" \
   "$out/npd-realtime/run.mcap" "$out/pd-lockstep/run.mcap" "$out/pd-recorder-killed/run.mcap"
-if [ "$live" -eq 1 ]; then
-  echo "== a live run, watched"
-  "${check[@]}" --shots "$out/live" --live "$root/configs/paper-npd.toml"
-fi
 echo "screenshots and report.json: $out/shots"

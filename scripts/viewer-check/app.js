@@ -1,8 +1,6 @@
 // Mounts Foxglove Studio with in-memory settings and one layout: npd-rt's
 // docs/foxglove-layout.json, served at /layout.json. The log comes from the
-// page's deep link (?ds=remote-file&ds.url=... for a file,
-// ?ds=foxglove-websocket&ds.url=ws://... for `npd run --live`), as in
-// Studio's web build.
+// page's deep link (?ds=remote-file&ds.url=...), as in Studio's web build.
 "use strict";
 
 class MemoryConfiguration {
@@ -67,11 +65,7 @@ async function main() {
   const app = React.createElement(self.App, {
     deepLinks: [window.location.href],
     appConfiguration: new MemoryConfiguration({}),
-    dataSources: [
-      new self.RemoteDataSourceFactory(),
-      new self.McapLocalDataSourceFactory(),
-      new self.FoxgloveWebSocketDataSourceFactory(),
-    ],
+    dataSources: [new self.RemoteDataSourceFactory(), new self.McapLocalDataSourceFactory()],
     layoutStorage: new MemoryLayoutStorage([layout]),
     extensionLoaders: [],
     enableGlobalCss: true,

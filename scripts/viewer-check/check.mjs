@@ -22,8 +22,7 @@
 // message at time 0, wall-clock time squeezed 50x, a torn tail), checks that
 // each fails the check it breaks, and that LOG itself passes.
 // Exit status: 0 all passed, 1 a check failed, 2 bad usage.
-import { execFileSync, spawn } from "node:child_process";
-import { connect, createServer } from "node:net";
+import { execFileSync } from "node:child_process";
 import { mkdirSync, readFileSync, writeFileSync } from "node:fs";
 import { basename, dirname, join, resolve } from "node:path";
 import { chromium } from "playwright-core";
@@ -56,12 +55,11 @@ function parseArgs(argv) {
     else if (a === "--layout") opts.layout = argv[++i];
     else if (a === "--shots") opts.shots = argv[++i];
     else if (a === "--self-test") opts.selfTest = true;
-    else if (a === "--live") opts.live = resolve(argv[++i] ?? "");
     else if (a.startsWith("--")) usage(`unknown option ${a}`);
     else opts.logs.push(resolve(a));
   }
   if (!opts.npd || !opts.layout || !opts.shots) usage("--npd, --layout and --shots are required");
-  if (opts.logs.length === 0 && !opts.live) usage("no log given");
+  if (opts.logs.length === 0) usage("no log given");
   if (opts.selfTest && opts.logs.length !== 1) usage("--self-test takes one log");
   return opts;
 }
@@ -110,23 +108,6 @@ function parseCsv(text) {
     series.get(label).push([ns, Number(value)]);
   }
   return series;
-}
-
-/// What each Plot panel draws, as the panel itself exports it ("Download
-/// plot data as CSV"): title -> label -> [[receive ns, value]].
-async function plotted(page) {
-  const plots = {};
-  const windows = page.locator(".mosaic-window");
-  for (let i = 0; i < (await windows.count()); i++) {
-    const w = windows.nth(i);
-    const button = w.getByTitle("Download plot data as CSV");
-    if ((await button.count()) === 0) continue;
-    const title = (await w.innerText()).split("\n")[0].trim();
-    const [download] = await Promise.all([page.waitForEvent("download"), button.click()]);
-    const csv = await download.path().then((p) => readFileSync(p, "utf8"));
-    plots[title] = Object.fromEntries(parseCsv(csv));
-  }
-  return plots;
 }
 
 /// The 3D panel of npd-rt's layout.
@@ -265,7 +246,18 @@ async function view(browser, opts, log, info, shot) {
       } else {
         seen.playError = `not played: a timeline of ${seen.durationS} s`;
       }
-      seen.plots = await plotted(page);
+      // What each Plot panel draws, as the panel itself exports it.
+      seen.plots = {};
+      const windows = page.locator(".mosaic-window");
+      for (let i = 0; i < (await windows.count()); i++) {
+        const w = windows.nth(i);
+        const button = w.getByTitle("Download plot data as CSV");
+        if ((await button.count()) === 0) continue;
+        const title = (await w.innerText()).split("\n")[0].trim();
+        const [download] = await Promise.all([page.waitForEvent("download"), button.click()]);
+        const csv = await download.path().then((p) => readFileSync(p, "utf8"));
+        seen.plots[title] = Object.fromEntries(parseCsv(csv));
+      }
     }
     await page.screenshot({ path: shot });
   } finally {
@@ -438,191 +430,6 @@ function print(name, checks, errors) {
   return failed;
 }
 
-/// A TCP proxy on a free local port to the live view at `target` that
-/// renames the WebSocket subprotocol in the handshake. Studio 1.48 predates
-/// the protocol's rename: it offers only "foxglove.websocket.v1", the
-/// protocol that servers of today (the foxglove crate behind `npd run
-/// --live`) call "foxglove.sdk.v1"; the frames after the handshake are the
-/// same. (Foxglove and Lichtblick releases of today offer the new name.)
-function renamingProxy(target) {
-  const OLD = "foxglove.websocket.v1";
-  const NEW = "foxglove.sdk.v1";
-  const headEnd = (buf) => buf.indexOf("\r\n\r\n");
-  const proxy = createServer((client) => {
-    let head = Buffer.alloc(0);
-    const onClient = (d) => {
-      head = Buffer.concat([head, d]);
-      const end = headEnd(head);
-      if (end < 0) return;
-      client.off("data", onClient);
-      client.pause();
-      const request = head.subarray(0, end).toString("latin1").replaceAll(OLD, NEW);
-      if (process.env.NPD_VIEWER_DEBUG) console.log("proxy request", JSON.stringify(request));
-      const upstream = connect(target.port, target.host, () => {
-        upstream.write(Buffer.concat([Buffer.from(request, "latin1"), head.subarray(end)]));
-      });
-      let back = Buffer.alloc(0);
-      const onUpstream = (u) => {
-        back = Buffer.concat([back, u]);
-        const e = headEnd(back);
-        if (e < 0) return;
-        upstream.off("data", onUpstream);
-        const response = back.subarray(0, e).toString("latin1").replaceAll(NEW, OLD);
-        if (process.env.NPD_VIEWER_DEBUG) console.log("proxy response", JSON.stringify(response));
-        client.write(Buffer.concat([Buffer.from(response, "latin1"), back.subarray(e)]));
-        upstream.pipe(client);
-        client.pipe(upstream);
-        if (process.env.NPD_VIEWER_DEBUG) {
-          client.on("data", (d) => {
-            // Client frames are masked: unmask short text frames to see them.
-            if ((d[0] & 0x0f) !== 1) return console.log("proxy client frame op", d[0] & 0x0f, d.length);
-            let len = d[1] & 0x7f, off = 2;
-            if (len === 126) { len = d.readUInt16BE(2); off = 4; }
-            const mask = d.subarray(off, off + 4);
-            const body = Buffer.from(d.subarray(off + 4, off + 4 + len).map((b, i) => b ^ mask[i % 4]));
-            console.log("proxy client text", body.toString().slice(0, 200));
-          });
-          upstream.on("close", () => console.log("proxy upstream closed"));
-          client.on("close", () => console.log("proxy client closed"));
-        }
-        client.resume();
-      };
-      upstream.on("data", onUpstream);
-      upstream.on("error", () => client.destroy());
-      client.on("error", () => upstream.destroy());
-      upstream.on("close", () => client.destroy());
-      client.on("close", () => upstream.destroy());
-    };
-    client.on("data", onClient);
-  });
-  return new Promise((resolve) => proxy.listen(0, "127.0.0.1", () => resolve(proxy)));
-}
-
-/// A free local TCP port.
-function freePort() {
-  return new Promise((resolve, reject) => {
-    const srv = createServer();
-    srv.on("error", reject);
-    srv.listen(0, "127.0.0.1", () => {
-      const { port } = srv.address();
-      srv.close(() => resolve(port));
-    });
-  });
-}
-
-/// Points over every series of a Plot download.
-function count(plots) {
-  return Object.values(plots ?? {}).reduce(
-    (n, series) => n + Object.values(series).reduce((m, p) => m + p.length, 0),
-    0,
-  );
-}
-
-/// `npd run CONFIG --live`, watched in Studio while it runs: the topics
-/// appear, the plots fill (more points 2 s later), and every live point is
-/// the log's (same log time, same value) once the run has ended.
-async function live(browser, opts, layout) {
-  const port = await freePort();
-  const out = join(opts.shots, "live-run");
-  const run = spawn(
-    opts.npd,
-    ["run", opts.live, "--live", `127.0.0.1:${port}`, "--duration", "60", "--run-id", `viewerlive${process.pid}`, "--out", out, "--json"],
-    { stdio: ["ignore", "pipe", "pipe"] },
-  );
-  let stdout = "";
-  let stderr = "";
-  run.stdout.on("data", (d) => (stdout += d));
-  run.stderr.on("data", (d) => (stderr += d));
-  const ended = new Promise((resolve) => run.on("exit", (code, sig) => resolve(code ?? sig)));
-  const server = await serve({
-    root: dirname(new URL(import.meta.url).pathname),
-    layout: resolve(opts.layout),
-    logs: out,
-  });
-  const context = await browser.newContext({ viewport: { width: 1600, height: 1000 }, timezoneId: "UTC" });
-  const page = await context.newPage();
-  const seen = { errors: [] };
-  let proxy;
-  page.on("pageerror", (e) => seen.errors.push(String(e)));
-  page.on("console", (m) => {
-    if (process.env.NPD_VIEWER_DEBUG) console.log("console", m.type(), m.text().slice(0, 200));
-  });
-  try {
-    // Wait for the live view to listen before Studio connects.
-    for (let i = 0; i < 200 && !stderr.includes("live view on ws://"); i++) {
-      await new Promise((r) => setTimeout(r, 50));
-    }
-    proxy = await renamingProxy({ host: "127.0.0.1", port });
-    const ws = `ws://127.0.0.1:${proxy.address().port}`;
-    await page.goto(
-      `http://127.0.0.1:${server.address().port}/?layoutId=npd-rt&ds=foxglove-websocket&ds.url=${encodeURIComponent(ws)}`,
-    );
-    await page.waitForSelector("text=/joint_state", { timeout: 45_000 });
-    // Until the plots hold something (Studio reconnects by itself).
-    for (let i = 0; i < 30; i++) {
-      await page.waitForTimeout(1000);
-      seen.first = await plotted(page);
-      if (count(seen.first) > 0) break;
-    }
-    const body = await page.innerText("body");
-    seen.topics = [...body.matchAll(/^(\/[\w/]+)\n(?:npd|foxglove)\.\w+$/gm)].map((m) => m[1]);
-    await page.waitForTimeout(2000);
-    seen.second = await plotted(page);
-  } catch (err) {
-    seen.error = String(err.message ?? err).split("\n")[0];
-  } finally {
-    await page.screenshot({ path: join(opts.shots, "live.png") }).catch(() => {});
-    await context.close();
-    server.close();
-    proxy?.close();
-    // Enough: Ctrl-C ends the run with a finished log (status 130).
-    run.kill("SIGINT");
-  }
-  const code = await ended;
-  const checks = [];
-  const add = (name, ok, detail) => checks.push([name, Boolean(ok), detail]);
-  add("run", code === 130, `npd run --live, stopped by SIGINT, ended with ${code} (130 expected)${seen.error ? `; ${seen.error}` : ""}`);
-  let expected = { plots: {} };
-  let topics = [];
-  try {
-    const log = readLog(readFileSync(join(out, "run.mcap")));
-    expected = expectedView(layout, log);
-    topics = [...new Set([...log.channels.values()].map((c) => c.topic))].sort();
-  } catch (err) {
-    add("log", false, `the run's log: ${err.message ?? err}`);
-  }
-  const missing = topics.filter((t) => !(seen.topics ?? []).includes(t));
-  add("topics", topics.length > 0 && missing.length === 0, missing.length ? `not listed live: ${missing.join(", ")}` : `${topics.length} topics listed live`);
-  const [a, b] = [count(seen.first), count(seen.second)];
-  add("filling", a > 0 && b > a, `the plots held ${a} points, then ${b} points 2 s later`);
-  // Studio 1.48 stamps live messages with its own clock (ms), not their log
-  // time, so a live series is matched by its values: in order, each the
-  // log's value of a later message of that series (a slow viewer may be
-  // dropped some by the server; their number is reported).
-  const wrong = [];
-  let matched = 0;
-  let skipped = 0;
-  for (const [title, series] of Object.entries(seen.second ?? {})) {
-    for (const [label, points] of Object.entries(series)) {
-      const want = (expected.plots[title]?.[label] ?? []).map(([, v]) => v);
-      let j = -1;
-      for (const [, v] of points) {
-        const from = j + 1;
-        j = want.findIndex((w, k) => k >= from && Math.abs(v - w) <= 1e-9 * Math.max(1, Math.abs(w)));
-        if (j < 0) {
-          wrong.push(`${title} / ${label}: live value ${v} is not in the log after the previous one`);
-          break;
-        }
-        if (from > 0) skipped += j - from;
-        matched++;
-      }
-    }
-  }
-  add("points", matched > 0 && wrong.length === 0, wrong.slice(0, 2).join("; ") || `${matched} live points, in order the log's values (${skipped} of the log's between them not shown)`);
-  if (process.env.NPD_VIEWER_DEBUG) console.log("npd run stderr:", stderr);
-  return { checks, errors: seen.errors, stdout };
-}
-
 async function main() {
   const opts = parseArgs(process.argv.slice(2));
   mkdirSync(opts.shots, { recursive: true });
@@ -651,11 +458,7 @@ async function main() {
       report.push({ name, log, checks, seen: { ...rest, plot_points: points } });
       return { checks, failed: print(name, checks, seen.errors) };
     };
-    if (opts.live) {
-      const r = await live(browser, opts, layout);
-      report.push({ name: "live", checks: r.checks });
-      if (print("live", r.checks, r.errors) > 0) status = 1;
-    } else if (opts.selfTest) {
+    if (opts.selfTest) {
       const good = await one("original", opts.logs[0]);
       if (good.failed > 0) status = 1;
       for (const variant of VARIANTS) {
