@@ -405,6 +405,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let mut controller_exit = None;
     let mut recorder_exit = None;
     let mut restarts = 0u32;
+    // A controller process that failed while the loop ran: its silence is
+    // its own, whatever the miss causes make of the machine meanwhile.
+    let mut controller_failed = false;
     let mut live = super::progress::LiveProgress::new(
         super::progress::wanted(args.json),
         &args.out.join("run.mcap"),
@@ -434,6 +437,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             // Status 0 is the controller's normal end (it answered the last
             // state, or the plant stopped): not a fault.
             if !s.success() {
+                controller_failed = true;
                 notes.push(format!("the controller {} during the run", describe(s)));
                 // Let iceoryx2 release the dead node's ports now, so that
                 // no publisher waits on its full queues.
@@ -525,8 +529,11 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             summary.safe_action_steps
         ));
     }
-    let controller_trips =
-        summary.controller_lost_at.len() as u64 - summary.watchdog_trips_not_controllers;
+    let controller_trips = if controller_failed {
+        summary.controller_lost_at.len() as u64
+    } else {
+        summary.controller_lost_at.len() as u64 - summary.watchdog_trips_not_controllers
+    };
     if summary.watchdog_trips_not_controllers > 0 && controller_trips == 0 {
         notes.push(format!(
             "no watchdog trip ({}) was the controller's doing (see the miss causes and DIR/misses.json): the safe action held the arm, and the run is not a controller fault",
