@@ -162,7 +162,8 @@ mod tests {
     fn the_sampler_sees_this_machine() {
         let pid = Arc::new(AtomicU32::new(std::process::id()));
         let s = Sampler::start(Some(0), None, pid.clone(), pid);
-        std::thread::sleep(Duration::from_millis(50));
+        // 100 periods: room for a stall of the VM (the thread may start late).
+        std::thread::sleep(Duration::from_millis(500));
         let samples = s.finish();
         assert!(samples.len() >= 3, "{}", samples.len());
         assert!(samples.windows(2).all(|w| w[0].mono_ns < w[1].mono_ns));

@@ -16,8 +16,8 @@ fn id(name: &str) -> String {
     format!("{name}{}", std::process::id())
 }
 
-/// Stops the `role` process of a running loop (SIGSTOP) `after` into the run
-/// for `pause`, then lets it go on (SIGCONT): hung, not dead.
+/// Stops the `role` process of a running loop (SIGSTOP) `after` its first
+/// logged steps for `pause`, then lets it go on (SIGCONT): hung, not dead.
 fn stop_role_for(
     role: &str,
     run_id: &str,
@@ -32,24 +32,30 @@ fn stop_role_for(
 }
 
 /// Starts `npd run` of the PD paper config, SIGKILLs the `role` process
-/// `after` into the run, and returns the run's outcome.
+/// `after` the loop's first logged steps, and returns the run's outcome and
+/// how many steps the log held before the kill.
 fn kill_mid_run(
     name: &str,
     role: &str,
     after: Duration,
     extra: &[&str],
-) -> (tempfile::TempDir, String, (i32, serde_json::Value, String)) {
+) -> (
+    tempfile::TempDir,
+    String,
+    (i32, serde_json::Value, String),
+    u64,
+) {
     let dir = tempfile::tempdir().unwrap();
     let run_id = id(name);
     let child = spawn_run(&config("paper-pd.toml"), &run_id, dir.path(), extra);
-    kill_role_after(role, &run_id, dir.path(), after, libc::SIGKILL);
+    let seen = kill_role_after(role, &run_id, dir.path(), after, libc::SIGKILL);
     let outcome = finish_run(child);
-    (dir, run_id, outcome)
+    (dir, run_id, outcome, seen)
 }
 
 #[test]
 fn controller_killed_engages_the_safe_action_and_every_step_is_recorded() {
-    let (dir, run_id, (code, v, err)) =
+    let (dir, run_id, (code, v, err), seen) =
         kill_mid_run("killctl", "controller", Duration::from_millis(800), &[]);
     assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
     assert_eq!(v["steps_run"], 2000, "the plant kept stepping to the end");
@@ -77,7 +83,13 @@ fn controller_killed_engages_the_safe_action_and_every_step_is_recorded() {
         .unwrap()
         .clone();
     let k0 = last_lost.as_u64().unwrap() as usize;
-    assert!(k0 > 300 && k0 < 1900, "lost at {k0}");
+    // Killed mid-run: after the steps the log held before the kill (a
+    // constant lower bound broke when the loop started late), with most of
+    // the run left for the safe action.
+    assert!(
+        k0 as u64 > seen && k0 < 1900,
+        "lost at {k0}, {seen} logged before the kill"
+    );
     assert!(log.timings[k0..].iter().all(|t| t.safe_action));
     for s in &traj.steps[k0..] {
         assert!(s.q.iter().chain(&s.dq).all(|x| x.is_finite()));
@@ -105,7 +117,7 @@ fn a_restarted_controller_resumes_closed_loop_control() {
         "controller",
         &run_id,
         dir.path(),
-        Duration::from_millis(800),
+        Duration::from_millis(400),
         libc::SIGKILL,
     );
     let (code, v, err) = finish_run(child);
@@ -142,8 +154,8 @@ fn a_restarted_controller_resumes_closed_loop_control() {
 
 #[test]
 fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
-    let (dir, run_id, (code, v, err)) =
-        kill_mid_run("killrec", "recorder", Duration::from_millis(1300), &[]);
+    let (dir, run_id, (code, v, err), seen) =
+        kill_mid_run("killrec", "recorder", Duration::from_millis(600), &[]);
     assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
     assert_eq!(v["steps_run"], 2000, "the loop went on");
     assert!(
@@ -158,7 +170,8 @@ fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
         plant["loop_seconds"].as_f64().unwrap() < 2.5,
         "the plant was not held up: {plant}"
     );
-    // The log was flushed once a second, so about the first second survives.
+    // The log was flushed as it went, so what was in it before the kill
+    // (about the first second) survives.
     let o = run(&[
         "info",
         dir.path().join("run.mcap").to_str().unwrap(),
@@ -168,7 +181,10 @@ fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
     let info: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(info["finished"], false);
     let n = info["steps_recorded"].as_u64().unwrap();
-    assert!((500..2000).contains(&n), "recovered {n} steps");
+    assert!(
+        n >= seen && n < 2000,
+        "recovered {n} steps, {seen} logged before the kill"
+    );
     assert_run_left_nothing(&run_id);
 }
 
@@ -182,7 +198,7 @@ fn plant_killed_controller_and_recorder_stop_within_a_second() {
         dir.path(),
         &["--duration", "20"],
     );
-    kill_role_after(
+    let seen = kill_role_after(
         "plant",
         &run_id,
         dir.path(),
@@ -210,7 +226,7 @@ fn plant_killed_controller_and_recorder_stop_within_a_second() {
     assert_eq!(ctl["ended_by"], "plant_silent");
     let (log, _, _) = recorded(dir.path());
     assert!(log.finished, "the recorder finished the log");
-    assert!(log.states.len() > 300);
+    assert!(log.states.len() > 300 && log.states.len() as u64 >= seen);
     assert_run_left_nothing(&run_id);
 }
 
@@ -477,7 +493,7 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
         "controller",
         &run_id,
         dir.path(),
-        Duration::from_millis(900),
+        Duration::from_millis(500),
         Duration::from_millis(300),
     );
     let (code, v, err) = finish_run(child);
@@ -613,7 +629,7 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
         "recorder",
         &run_id,
         &out,
-        Duration::from_millis(500),
+        Duration::from_millis(300),
         Duration::from_millis(2600),
     );
     let (code, v, err) = finish_run(child);
@@ -638,26 +654,41 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     assert!(!gaps.is_empty());
     let recorded = log.states.len() as u64;
     assert_eq!(v["recorded_steps"], recorded);
+    // The plant counts the step reports the recorder did not take; each
+    // report it took is a /timing record of the log: the two agree exactly.
+    let missing = |seqs: std::collections::BTreeSet<u64>| -> Vec<u64> {
+        (0..8000).filter(|k| !seqs.contains(k)).collect()
+    };
+    let lost_states = missing(log.states.iter().map(|s| s.seq).collect());
+    let lost_reports = missing(log.timings.iter().map(|t| t.seq).collect());
+    assert_eq!(lost_reports.len() as u64, drops, "{plant}");
+    assert_eq!(lost_states.len() as u64, 8000 - recorded, "no seq twice");
+    // The states lost are not as many: the recorder drains its state queue
+    // before its report queue (writing each state as it goes), so after the
+    // stop the report queue stays full for as long as it takes to write
+    // 4096 states, and at the stop either queue can be the fuller by what
+    // the plant made in one turn of the recorder's loop (more under load).
+    // What holds whatever the VM does: both losses are one outage, each a
+    // single run of consecutive steps, and the two runs overlap.
+    let one_run = |v: &[u64]| !v.is_empty() && v.windows(2).all(|w| w[1] == w[0] + 1);
     assert!(
-        recorded < 8000 && recorded >= 8000 - drops,
-        "{recorded} recorded, {drops} dropped"
+        recorded < 8000 && one_run(&lost_states) && one_run(&lost_reports),
+        "{recorded} recorded, {drops} reports dropped"
     );
-    // The seqs missing from the log are exactly the steps not recorded.
-    let seqs: std::collections::BTreeSet<u64> = log.states.iter().map(|s| s.seq).collect();
-    assert_eq!(seqs.len() as u64, recorded, "no seq twice");
-    assert_eq!(
-        (0..8000).filter(|k| !seqs.contains(k)).count() as u64,
-        8000 - recorded
-    );
+    let span = |v: &[u64]| (v[0], v[v.len() - 1]);
+    let (s, r) = (span(&lost_states), span(&lost_reports));
+    assert!(s.0 <= r.1 && r.0 <= s.1, "states lost {s:?}, reports {r:?}");
     assert_run_left_nothing(&run_id);
 }
 
 #[test]
 fn in_lockstep_a_dead_controller_is_lost_at_its_first_silence_not_one_timeout_per_step() {
-    let (dir, run_id, (code, v, err)) = kill_mid_run(
+    // Killed as soon as the log shows steps (about 400 of 5000): a fixed
+    // delay from start-up could come after the end of a fast lockstep run.
+    let (dir, run_id, (code, v, err), _) = kill_mid_run(
         "killlock",
         "controller",
-        Duration::from_millis(300),
+        Duration::ZERO,
         &["--mode", "lockstep", "--duration", "5"],
     );
     assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
@@ -701,7 +732,7 @@ fn in_lockstep_a_hung_controller_holds_the_plant_up_one_timeout_then_not_at_all(
         "controller",
         &run_id,
         dir.path(),
-        Duration::from_millis(200),
+        Duration::ZERO,
         Duration::from_millis(2500),
     );
     let (code, v, err) = finish_run(child);

@@ -251,7 +251,9 @@ fn the_plant_says_truly_which_peers_are_missing() {
     let dir = tempfile::tempdir().unwrap();
     let run_id = format!("protomiss{}", std::process::id());
     let run = RunId::new(&run_id).unwrap();
-    let cfg = common::config_with_runtime(dir.path(), "paper-pd.toml", "startup_timeout_ms = 1500");
+    // The plant's peer count is taken at this deadline: the test's two
+    // ports must be there by then, even after a slow start of this thread.
+    let cfg = common::config_with_runtime(dir.path(), "paper-pd.toml", "startup_timeout_ms = 4000");
     let mut plant = spawn_role("plant", &cfg, &run_id, dir.path());
     let status = {
         // A controller's two ports, no recorder.

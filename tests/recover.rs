@@ -44,11 +44,11 @@ fn a_killed_recorder_leaves_a_log_that_opens_indexed_and_info_and_report_agree()
     let dir = tempfile::tempdir().unwrap();
     let run_id = format!("recoverkill{}", std::process::id());
     let child = spawn_run(&config("paper-pd.toml"), &run_id, dir.path(), &[]);
-    kill_role_after(
+    let seen = kill_role_after(
         "recorder",
         &run_id,
         dir.path(),
-        Duration::from_millis(1300),
+        Duration::from_millis(600),
         libc::SIGKILL,
     );
     let (code, v, err) = finish_run(child);
@@ -67,10 +67,14 @@ fn a_killed_recorder_leaves_a_log_that_opens_indexed_and_info_and_report_agree()
         "the kept file is the torn one"
     );
     // run.mcap is finished and indexed; its steps are those of the torn
-    // file's complete chunks, in order, none twice.
+    // file's complete chunks, in order, none twice; at least what the log
+    // held before the kill (a constant bound broke when the loop started late).
     let seqs: Vec<u64> = indexed_state_seqs(&log).concat();
     let n = seqs.len() as u64;
-    assert!((500..2000).contains(&n), "{n} steps survived");
+    assert!(
+        n >= seen && n < 2000,
+        "{n} steps survived, {seen} logged before the kill"
+    );
     assert_eq!(seqs, (0..n).collect::<Vec<_>>());
     let torn = npd_recorder::log::read_log(&kept).unwrap();
     let rebuilt = npd_recorder::log::read_log(&log).unwrap();

@@ -146,8 +146,8 @@ fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed(
 fn realtime_without_deadline_misses_equals_sim() {
     // 100 Hz with the torque due 9 ms into each 10 ms period. This VM
     // sometimes stalls for 100 ms and more (cyclictest sees it too), so a run
-    // may miss; up to three runs are made and the first clean one must equal
-    // `npd sim` bit for bit.
+    // may miss; up to five runs are made (each is short) and the first clean
+    // one must equal `npd sim` bit for bit.
     let dir = tempfile::tempdir().unwrap();
     // A large watchdog: a stall of the VM on the controller's CPU must not
     // turn a miss into a controller fault (exit 3); a run with a miss is
@@ -162,7 +162,7 @@ fn realtime_without_deadline_misses_equals_sim() {
         .replace("rate_hz = 1000.0", "rate_hz = 100.0");
     std::fs::write(&cfg_path, text).unwrap();
     let mut misses = Vec::new();
-    for attempt in 0..3 {
+    for attempt in 0..5 {
         let out = dir.path().join(format!("out{attempt}"));
         let (code, v, err) = npd_run(&cfg_path, &out, &["--duration", "0.5"]);
         assert_eq!(code, 0, "{err}\n{v}");
@@ -177,7 +177,7 @@ fn realtime_without_deadline_misses_equals_sim() {
         assert_bitwise_equal(&traj, &sim_of(&cfg));
         return;
     }
-    panic!("three realtime runs all missed 9 ms deadlines: {misses:?}");
+    panic!("five realtime runs all missed 9 ms deadlines: {misses:?}");
 }
 
 #[test]
@@ -217,15 +217,17 @@ fn every_wake_mechanism_runs_the_loop_end_to_end() {
         assert_eq!(log.metadata["wake"], wake);
         assert_bitwise_equal(&traj, &sim_of(&cfg.with_duration(0.5, "test").unwrap()));
         assert_run_left_nothing(v["run_id"].as_str().unwrap());
-        // Real time: every step runs and is recorded.
+        // Real time: every step runs and is recorded. 0.6 s, so that the
+        // half answered in time leaves room for 300 ms of stalls of the VM
+        // (each costs a miss per period; 0.3 s left room for only 150 ms).
         let dir = tempfile::tempdir().unwrap();
         let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
         let out = dir.path().join("out");
-        let (code, v, err) = npd_run(&cfg, &out, &["--duration", "0.3", "--wake", wake]);
+        let (code, v, err) = npd_run(&cfg, &out, &["--duration", "0.6", "--wake", wake]);
         assert_eq!(code, 0, "{wake}: {err}");
         assert_eq!(
             (v["steps_run"].as_u64(), v["recorded_steps"].as_u64()),
-            (Some(300), Some(300)),
+            (Some(600), Some(600)),
             "{wake}"
         );
         let (log, _, _) = recorded(&out);
@@ -236,8 +238,8 @@ fn every_wake_mechanism_runs_the_loop_end_to_end() {
             .filter(|t| t.command_seq == Some(t.seq))
             .count();
         assert!(
-            answered > 150,
-            "{wake}: the controller answered {answered} of 300 in time"
+            answered > 300,
+            "{wake}: the controller answered {answered} of 600 in time"
         );
         assert_run_left_nothing(v["run_id"].as_str().unwrap());
     }
@@ -309,26 +311,17 @@ fn every_message_validates_against_its_schema_with_the_mcap_crates_own_reader() 
 #[test]
 fn sigint_stops_all_three_and_leaves_a_finished_log() {
     let dir = tempfile::tempdir().unwrap();
-    let child = npd()
-        .args([
-            "run",
-            config("paper-pd.toml").to_str().unwrap(),
-            "--duration",
-            "30",
-            "--json",
-            "--out",
-        ])
-        .arg(dir.path())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Wait until the loop runs (the plant writes states), then interrupt npd alone.
-    let started = std::time::Instant::now();
-    while !dir.path().join("run.mcap").exists() && started.elapsed().as_secs() < 20 {
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    std::thread::sleep(std::time::Duration::from_millis(800));
+    let run_id = format!("sigint{}", std::process::id());
+    let child = spawn_run(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &["--duration", "30"],
+    );
+    // Wait until the loop has stepped (its log holds steps: a sleep after
+    // the log file appears did not tell), then interrupt npd alone.
+    let seen = wait_for_logged_steps(&run_id, dir.path());
+    std::thread::sleep(std::time::Duration::from_millis(300));
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
     let o = child.wait_with_output().unwrap();
     assert_eq!(
@@ -340,7 +333,10 @@ fn sigint_stops_all_three_and_leaves_a_finished_log() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["interrupted"].as_bool().unwrap());
     let steps = v["steps_run"].as_u64().unwrap();
-    assert!(steps > 100 && steps < 30_000, "{steps}");
+    assert!(
+        steps >= seen && seen > 0 && steps < 30_000,
+        "{steps} steps, {seen} logged before the signal"
+    );
     let (log, _, _) = recorded(dir.path());
     assert!(log.finished, "the MCAP was finished");
     assert_eq!(
@@ -355,7 +351,9 @@ fn sigint_stops_all_three_and_leaves_a_finished_log() {
 #[test]
 fn a_second_torque_publisher_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config_with_runtime(dir.path(), "paper-npd.toml", "startup_timeout_ms = 4000");
+    // The first controller waits this long for a plant that never comes; the
+    // test kills it once the second has been refused.
+    let cfg = config_with_runtime(dir.path(), "paper-npd.toml", "startup_timeout_ms = 60000");
     let run_id = format!("test2pub{}", std::process::id());
     let args = |out: &str| {
         vec![
@@ -372,7 +370,21 @@ fn a_second_torque_publisher_is_refused() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(700));
+    // Wait until the first one publishes torques (a fixed sleep could end
+    // before a slow start-up had got there), seen from a probe node of the run.
+    let id = npd_ipc::RunId::new(&run_id).unwrap();
+    {
+        let probe = npd_ipc::services::create_node(&id, "probe").unwrap();
+        let s = npd_ipc::services::LoopServices::open(&probe, &id).unwrap();
+        let started = std::time::Instant::now();
+        while npd_ipc::services::publishers_of(&s.torque) == 0 {
+            assert!(
+                started.elapsed().as_secs() < 30,
+                "the first controller never published"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
     let second = npd().args(args("b")).output().unwrap();
     let _ = first.kill();
     let _ = first.wait();
@@ -382,7 +394,6 @@ fn a_second_torque_publisher_is_refused() {
         err.contains("another controller already publishes torques"),
         "{err}"
     );
-    let id = npd_ipc::RunId::new(&run_id).unwrap();
     npd_ipc::services::remove_run_files(&id).unwrap();
     assert_run_left_nothing(&run_id);
 }

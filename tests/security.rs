@@ -5,7 +5,6 @@ mod common;
 
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 use common::*;
 
@@ -44,13 +43,9 @@ fn every_file_of_a_running_loop_is_owner_only() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let start = std::time::Instant::now();
-    while !(out.join("run.mcap").exists() && role_pid("plant", &run_id).is_some()) {
-        assert!(start.elapsed().as_secs() < 20, "the loop did not start");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    // All three processes have their nodes and ports by now.
-    std::thread::sleep(Duration::from_millis(500));
+    // Once the loop steps, all three processes have their nodes and ports
+    // (the plant steps only then); a sleep after start-up did not tell.
+    wait_for_logged_steps(&run_id, &out);
     let prefix = format!("npd_{run_id}_");
     let shm: Vec<PathBuf> = std::fs::read_dir("/dev/shm")
         .unwrap()

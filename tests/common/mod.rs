@@ -177,17 +177,45 @@ pub fn spawn_run(config: &Path, run_id: &str, out: &Path, extra: &[&str]) -> std
         .unwrap()
 }
 
-/// Waits until the loop of `run_id` has stepped for about `after` (its
-/// plant runs and the log exists), then sends `sig` to the process of `role`.
-pub fn kill_role_after(role: &str, run_id: &str, out: &Path, after: std::time::Duration, sig: i32) {
+/// Waits (up to 30 s) until the log in `out` holds completed steps, so the
+/// loop has really stepped (all three processes are connected: the plant
+/// steps only then), and returns how many steps the log held. A fixed sleep
+/// after the processes appear does not tell that: a slow start-up or a stall
+/// of the VM can keep the first step back for longer than the sleep. The
+/// recorder completes a chunk every 256 KiB (about 400 steps) or second.
+pub fn wait_for_logged_steps(run_id: &str, out: &Path) -> u64 {
     let start = std::time::Instant::now();
-    while !(out.join("run.mcap").exists() && role_pid("plant", run_id).is_some()) {
-        assert!(start.elapsed().as_secs() < 20, "the loop did not start");
+    let mut tail = npd_recorder::log::LogTail::new(&out.join("run.mcap"));
+    let mut seen = 0u64;
+    while seen == 0 || role_pid("plant", run_id).is_none() {
+        assert!(
+            start.elapsed().as_secs() < 30,
+            "the loop of {run_id} logged no step in 30 s"
+        );
+        if let Ok(u) = tail.poll() {
+            seen += u.timings.len() as u64;
+        }
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
+    seen
+}
+
+/// Waits until the loop of `run_id` has logged steps (see
+/// [`wait_for_logged_steps`]), then `after` more, then sends `sig` to the
+/// process of `role`. Returns the number of steps the log held before the
+/// signal: those were stepped, and written, before it.
+pub fn kill_role_after(
+    role: &str,
+    run_id: &str,
+    out: &Path,
+    after: std::time::Duration,
+    sig: i32,
+) -> u64 {
+    let seen = wait_for_logged_steps(run_id, out);
     std::thread::sleep(after);
     let pid = role_pid(role, run_id).unwrap_or_else(|| panic!("no {role} process"));
     unsafe { libc::kill(pid as i32, sig) };
+    seen
 }
 
 /// Waits for a background `npd run` and returns (exit code, summary, stderr).
