@@ -467,11 +467,14 @@ fn a_run_cleans_up_what_a_crashed_run_left_behind() {
     );
 
     assert!(root.join(&run_id).exists());
+    let next_id = format!("aftercrash{}", std::process::id());
     let o = npd()
         .env("NPD_RUNS_ROOT", &root)
         .args([
             "run",
             config("paper-pd.toml").to_str().unwrap(),
+            "--run-id",
+            &next_id,
             "--mode",
             "lockstep",
             "--duration",
@@ -487,7 +490,8 @@ fn a_run_cleans_up_what_a_crashed_run_left_behind() {
         !root.join(&run_id).exists(),
         "the crashed run's iceoryx2 root is gone"
     );
-    assert_run_left_nothing(&run_id);
+    assert_run_left_nothing_in(&run_id, &root);
+    assert_run_left_nothing_in(&next_id, &root);
 }
 
 #[test]

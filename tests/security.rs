@@ -73,5 +73,29 @@ fn every_file_of_a_running_loop_is_owner_only() {
         assert_eq!(m & 0o077, 0, "{} has mode {m:o}", p.display());
         assert_eq!(std::fs::symlink_metadata(p).unwrap().uid(), me);
     }
-    assert_run_left_nothing(&run_id);
+    assert_run_left_nothing_in(&run_id, &runs_root);
+}
+
+#[test]
+fn the_left_nothing_check_looks_under_the_runs_root_it_is_given() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("runs");
+    let run_id = format!("leftover{}", std::process::id());
+    // What a run that did not clean up leaves: its iceoryx2 root, with a file.
+    std::fs::create_dir_all(root.join(&run_id)).unwrap();
+    std::fs::write(root.join(&run_id).join("node"), b"").unwrap();
+    let caught = |f: &dyn Fn()| std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).is_err();
+    assert!(
+        caught(&|| assert_run_left_nothing_in(&run_id, &root)),
+        "the file left under the runs root was not seen"
+    );
+    // The check of the default root cannot see it: why the root is passed.
+    assert!(!caught(&|| assert_run_left_nothing(&run_id)));
+    // A root the run never used is refused, not passed.
+    assert!(caught(&|| assert_run_left_nothing_in(
+        &run_id,
+        &dir.path().join("elsewhere")
+    )));
+    std::fs::remove_dir_all(root.join(&run_id)).unwrap();
+    assert_run_left_nothing_in(&run_id, &root);
 }

@@ -68,9 +68,28 @@ pub fn npd_run(config: &Path, out: &Path, extra: &[&str]) -> (i32, serde_json::V
     (code, v, stderr(&o))
 }
 
-/// Asserts that a run left nothing behind: no shared-memory file with its
-/// prefix, no iceoryx2 root, no process with its id on the command line.
+/// Asserts that a run under the default runs root (/tmp/npd-rt) left
+/// nothing behind: no shared-memory file with its prefix, no iceoryx2 root,
+/// no process with its id on the command line. A test that sets
+/// `NPD_RUNS_ROOT` must use [`assert_run_left_nothing_in`]: this one would
+/// look for the iceoryx2 root in the wrong place and could not fail.
 pub fn assert_run_left_nothing(run_id: &str) {
+    assert_left_nothing(run_id, Path::new(npd_ipc::services::RUNS_ROOT));
+}
+
+/// Like [`assert_run_left_nothing`], for a run made with
+/// `NPD_RUNS_ROOT=runs_root`. The runs root itself must exist (npd makes it
+/// and leaves it), so a root the run never used is caught, not passed.
+pub fn assert_run_left_nothing_in(run_id: &str, runs_root: &Path) {
+    assert!(
+        runs_root.is_dir(),
+        "{} is not the runs root of {run_id}: no such directory",
+        runs_root.display()
+    );
+    assert_left_nothing(run_id, runs_root);
+}
+
+fn assert_left_nothing(run_id: &str, runs_root: &Path) {
     let prefix = format!("npd_{run_id}_");
     let left: Vec<String> = std::fs::read_dir("/dev/shm")
         .unwrap()
@@ -80,8 +99,9 @@ pub fn assert_run_left_nothing(run_id: &str) {
         .collect();
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
     assert!(
-        !Path::new("/tmp/npd-rt").join(run_id).exists(),
-        "iceoryx2 root of {run_id} left behind"
+        !runs_root.join(run_id).exists(),
+        "iceoryx2 root of {run_id} left behind in {}",
+        runs_root.display()
     );
     assert!(
         processes_with(run_id).is_empty(),
