@@ -597,3 +597,47 @@ fn a_dead_external_controller_is_restarted_and_control_resumes() {
     assert!(log.contains("ended by last_step"), "{log}");
     assert_nothing_left(&run_id);
 }
+
+#[test]
+fn a_controller_given_a_bad_npd_number_says_which_and_exits_2() {
+    // The environment of `npd run --controller-cmd`, with one value broken
+    // as a user's wrapper script might: refused, not the config's value.
+    let exe = pid_example();
+    let dir = tempfile::tempdir().unwrap();
+    for (var, value) in [
+        ("NPD_RATE_HZ", "1 kHz"),
+        ("NPD_DURATION_S", "2s"),
+        ("NPD_MODE", "fast"),
+    ] {
+        let run_id = format!("extenvbad{}", std::process::id());
+        let o = Command::new(&exe)
+            .env("NPD_CONFIG", config("paper-pd.toml"))
+            .env("NPD_RUN_ID", &run_id)
+            .env("NPD_OUT", dir.path())
+            .env(var, value)
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{var}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err:?}");
+        assert!(
+            err.contains(&format!("{var}={value:?}")) && !err.contains("panicked"),
+            "{err}"
+        );
+        assert_nothing_left(&run_id);
+    }
+    // The Python package and its example do the same.
+    for (var, value) in [("NPD_PROTOCOL_VERSION", "one"), ("NPD_WAKE", "poll")] {
+        let o = Command::new(python_venv_bin().join("python3"))
+            .arg(root().join("python/examples/pd_gravity.py"))
+            .env("NPD_CONFIG", config("paper-pd.toml"))
+            .env("NPD_RUN_ID", format!("extpyenvbad{}", std::process::id()))
+            .env(var, value)
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{var}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err:?}");
+        assert!(err.contains(&format!("{var}='{value}'")), "{err}");
+    }
+}

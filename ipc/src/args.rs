@@ -51,6 +51,17 @@ pub enum ArgsError {
         "{0}: [fault_injection] makes the controller send bad torques on purpose; pass --allow-fault-injection to run it"
     )]
     FaultInjectionRefused(String),
+    /// A variable of the environment (`NPD_RATE_HZ`, `NPD_DURATION_S`, …) is
+    /// set but is not what it must be.
+    #[error("{var}={value:?}: {expected}")]
+    Environment {
+        /// The variable.
+        var: String,
+        /// Its value.
+        value: String,
+        /// What it must be.
+        expected: &'static str,
+    },
 }
 
 impl ProcessArgs {

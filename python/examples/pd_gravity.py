@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from npd_rt import Loop, gravity  # noqa: E402
+from npd_rt import Loop, LoopError, gravity  # noqa: E402
 
 TABLE_1_PD = {"kp": [460.0, 115.0], "kd": [160.0, 28.0]}
 
@@ -28,7 +28,12 @@ def main():
     ap.add_argument("--kd", type=float, nargs=2, help="k_d per joint")
     args = ap.parse_args()
 
-    loop = Loop.from_env()
+    try:
+        loop = Loop.from_env()
+    except LoopError as e:
+        # Bad input (the environment): one line, exit status 2, as npd's own.
+        print(f"pd_gravity: error: {e}", file=sys.stderr)
+        sys.exit(2)
     cfg = loop.config
     ctl = cfg.get("controller", {})
     own = ctl if ctl.get("kind") == "pd" else TABLE_1_PD

@@ -111,7 +111,18 @@ class Loop:
                 "NPD_RUN_ID is not set: start this controller with "
                 "`npd run CONFIG --controller-cmd \"...\"`"
             )
-        version = int(env.get("NPD_PROTOCOL_VERSION", PROTOCOL_VERSION))
+        raw = env.get("NPD_PROTOCOL_VERSION", str(PROTOCOL_VERSION))
+        try:
+            version = int(raw)
+        except ValueError:
+            raise LoopError(f"NPD_PROTOCOL_VERSION={raw!r}: expected a protocol version number") from None
+        for var, allowed in (
+            ("NPD_MODE", ("realtime", "lockstep")),
+            ("NPD_WAKE", ("event", "spin", "spin-then-block")),
+        ):
+            if env.get(var, allowed[0]) not in allowed:
+                choices = ", ".join(allowed[:-1]) + " or " + allowed[-1]
+                raise LoopError(f"{var}={env[var]!r}: expected {choices}")
         if version != PROTOCOL_VERSION:
             raise LoopError(f"npd speaks protocol {version}; npd_rt speaks {PROTOCOL_VERSION}")
         config = {}

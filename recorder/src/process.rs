@@ -37,7 +37,13 @@ fn chunk_bytes() -> Result<u64> {
         Err(_) => Ok(crate::log::CHUNK_BYTES),
         Ok(v) => match v.parse::<u64>() {
             Ok(n) if n >= 1024 => Ok(n),
-            _ => bail!("{CHUNK_BYTES_ENV}={v:?}: expected a number of bytes >= 1024"),
+            // Bad input (exit status 2), like a bad config.
+            _ => Err(npd_ipc::args::ArgsError::Environment {
+                var: CHUNK_BYTES_ENV.into(),
+                value: v,
+                expected: "expected a number of bytes >= 1024",
+            }
+            .into()),
         },
     }
 }
