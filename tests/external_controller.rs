@@ -401,6 +401,74 @@ fn an_external_controller_that_hangs_is_lost_then_killed() {
     assert_nothing_left(&run_id);
 }
 
+/// Live (not zombie) processes whose process group is `pgid`, from /proc.
+fn group_members(pgid: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            let f: Vec<&str> = stat
+                .rsplit_once(')')
+                .map_or("", |(_, r)| r)
+                .split_whitespace()
+                .collect();
+            f.len() > 2 && f[0] != "Z" && f[2] == pgid.to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn a_wrapped_external_controller_that_hangs_is_ended_with_its_whole_process_group() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extwrap{}", std::process::id());
+    // A wrapper that starts the real controller and waits for it: killing
+    // the wrapper alone would leave the hung Python process running.
+    let cmd = format!("sh -c '{} & wait'", misbehave("hang", 100));
+    let (code, v, err) = run_external(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &["--duration", "0.5", "--controller-cmd", &cmd],
+    );
+    // As for a hung controller started directly: a controller fault.
+    assert_eq!(code, 3, "{err}\n{v}");
+    assert!(
+        !v["controller_lost_at"].as_array().unwrap().is_empty(),
+        "{v}"
+    );
+    assert_eq!(v["recorded_steps"], 500, "{v}");
+    assert!(
+        v["process_status"][1].is_null(),
+        "the wrapper was killed: {v}"
+    );
+    let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
+    assert!(log.contains("hanging at state"), "{log}");
+    let python: u32 = log
+        .lines()
+        .find_map(|l| l.strip_prefix("pid "))
+        .and_then(|p| p.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no pid in {log}"));
+    // The sampler followed the process holding the node, not the wrapper.
+    let sampled: Vec<u64> = v["controller_sampled_pids"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_u64().unwrap())
+        .collect();
+    let wrapper = sampled[0] as u32;
+    assert_ne!(wrapper, python, "{sampled:?}");
+    assert_eq!(sampled.last(), Some(&u64::from(python)), "{sampled:?}");
+    // Nothing of the group is left: not the wrapper, not the Python process.
+    assert!(
+        group_members(wrapper).is_empty(),
+        "left of group {wrapper}: {:?}",
+        group_members(wrapper)
+    );
+    assert_nothing_left(&run_id);
+}
+
 #[test]
 fn an_external_controller_that_never_connects_stops_the_plant_with_one_line() {
     let dir = tempfile::tempdir().unwrap();

@@ -182,6 +182,15 @@ pub fn node_alive(run: &RunId, name: &str) -> bool {
     !live_nodes_named(run, name).is_empty()
 }
 
+/// The pid of the process holding the live node of the run named `name`
+/// (iceoryx2's node ids carry it), if there is one.
+pub fn node_pid(run: &RunId, name: &str) -> Option<u32> {
+    live_nodes_named(run, name)
+        .first()
+        .and_then(|id| id.pid::<ipc::Service>().ok())
+        .and_then(|p| u32::try_from(p.value()).ok())
+}
+
 /// The ids of the live nodes of the run named `name`.
 fn live_nodes_named(run: &RunId, name: &str) -> Vec<iceoryx2::identifiers::UniqueNodeId> {
     let Ok(config) = iox_config(run) else {

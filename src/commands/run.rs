@@ -145,6 +145,11 @@ pub struct RunSummary {
     pub safe_action_steps: u64,
     /// Times the controller was restarted.
     pub controller_restarts: u32,
+    /// The controller processes whose CPU time, run delay and switches the
+    /// miss-cause sampler read: npd's controller, or for an external one the
+    /// process holding its iceoryx2 node (not a wrapper such as `sh -c`).
+    #[serde(default)]
+    pub controller_sampled_pids: Vec<u32>,
     /// Step at which the state became non-finite.
     pub non_finite_at: Option<u64>,
     /// Every step run is in the log.
@@ -241,12 +246,18 @@ impl ExternalController {
     /// terminal's stderr prefixed `[controller]` and to `DIR/controller.log`.
     fn spawn(&self, outputs: &mut Vec<std::thread::JoinHandle<()>>) -> Result<Child> {
         use std::io::{BufRead, Write};
+        use std::os::unix::process::CommandExt;
         let mut child = Command::new(&self.command[0])
             .args(&self.command[1..])
             .envs(self.env.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
+            // Its own process group, whose id is its pid: a wrapper (`sh -c`,
+            // `cargo run`) and everything it starts are signalled and ended
+            // together (see `signal_group`, `end_group`). The terminal's
+            // Ctrl-C then reaches it through npd, which passes signals on.
+            .process_group(0)
             .spawn()
             .map_err(|e| npd_common::ConfigError::Invalid {
                 path: "controller command".into(),
@@ -319,13 +330,76 @@ fn signal_child(c: &Child, sig: i32) {
     unsafe { libc::kill(c.id() as libc::pid_t, sig) };
 }
 
-fn wait_with_timeout(c: &mut Child, timeout: Duration) -> Result<ExitStatus> {
+/// Sends `sig` to the process group led by `c` (an external controller,
+/// started as its group's leader).
+fn signal_group(c: &Child, sig: i32) {
+    // SAFETY: kill(2) on the (negated) id of a group we created.
+    unsafe { libc::kill(-(c.id() as libc::pid_t), sig) };
+}
+
+/// The live (not zombie) processes of process group `pgid`, from /proc.
+/// Orphans of a group are not always reaped on this kind of machine (its
+/// pid 1 may not reap), so `kill(-pgid, 0)` alone would see zombies.
+pub fn group_members(pgid: u32) -> Vec<u32> {
+    let Ok(procs) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    procs
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+                return false;
+            };
+            // pid (comm) state ppid pgrp ...: comm may hold spaces and parentheses.
+            let mut rest = stat
+                .rsplit_once(')')
+                .map_or("", |(_, r)| r)
+                .split_whitespace();
+            let state = rest.next();
+            let pgrp = rest.nth(1).and_then(|g| g.parse::<u32>().ok());
+            state != Some("Z") && pgrp == Some(pgid)
+        })
+        .collect()
+}
+
+/// Ends what is left of the process group `pgid` of an external controller
+/// whose leader has exited: SIGTERM (so a controller can drop its node),
+/// up to a second, then SIGKILL. Returns how many processes were left.
+fn end_group(pgid: u32) -> usize {
+    let left = group_members(pgid).len();
+    if left == 0 {
+        return 0;
+    }
+    // SAFETY: kill(2) on the (negated) id of a group we created.
+    unsafe { libc::kill(-(pgid as libc::pid_t), libc::SIGTERM) };
+    let end = Instant::now() + Duration::from_secs(1);
+    while !group_members(pgid).is_empty() && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if !group_members(pgid).is_empty() {
+        // SAFETY: as above.
+        unsafe { libc::kill(-(pgid as libc::pid_t), libc::SIGKILL) };
+        let end = Instant::now() + Duration::from_secs(1);
+        while !group_members(pgid).is_empty() && Instant::now() < end {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    left
+}
+
+/// Waits up to `timeout` for `c`, then kills it: its whole process group
+/// when `group` (an external controller and whatever its wrapper started).
+fn wait_with_timeout(c: &mut Child, timeout: Duration, group: bool) -> Result<ExitStatus> {
     let end = Instant::now() + timeout;
     loop {
         if let Some(s) = c.try_wait()? {
             return Ok(s);
         }
         if Instant::now() > end {
+            if group {
+                signal_group(c, libc::SIGKILL);
+            }
             let _ = c.kill();
             return Ok(c.wait()?);
         }
@@ -391,6 +465,10 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let mut controller = spawn_controller(external.as_ref(), &pargs, &mut outputs)?;
     let mut recorder = spawn_recorder(external.as_ref(), &pargs, args.live.as_deref())?;
     let controller_pid = Arc::new(AtomicU32::new(controller.id()));
+    let mut sampled_pids = vec![controller.id()];
+    // An external program may be a wrapper: the sampler is moved to the
+    // process that holds the controller's iceoryx2 node once it has one.
+    let mut node_pid_found = external.is_none();
     let plant_pid = Arc::new(AtomicU32::new(0));
     let sampler = crate::machine::Sampler::start(
         cfg.runtime.plant_cpu,
@@ -422,12 +500,25 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         if let Some(sig) = stop.signal()
             && !forwarded
         {
-            // The terminal's Ctrl-C reaches all three already; a signal sent
-            // to npd alone is passed on, the plant first so it ends the run.
+            // The terminal's Ctrl-C reaches npd's own three already; a
+            // signal sent to npd alone is passed on, the plant first so it
+            // ends the run, and to an external controller's whole group (it
+            // is not in the terminal's foreground group).
             signal_child(&plant, sig);
-            signal_child(&controller, sig);
+            if external.is_some() {
+                signal_group(&controller, sig);
+            } else {
+                signal_child(&controller, sig);
+            }
             signal_child(&recorder, sig);
             forwarded = true;
+        }
+        if !node_pid_found && let Some(pid) = services::node_pid(&run_id, "controller") {
+            node_pid_found = true;
+            if pid != controller.id() {
+                controller_pid.store(pid, Ordering::Relaxed);
+                sampled_pids.push(pid);
+            }
         }
         // A dead controller or recorder does not stop the loop: the plant's
         // watchdog keeps the arm safe, and the loop goes on unrecorded.
@@ -439,6 +530,11 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             if !s.success() {
                 controller_failed = true;
                 notes.push(format!("the controller {} during the run", describe(s)));
+                // What its wrapper started goes with it (it may hold the
+                // node, and a restarted controller must be the only one).
+                if external.is_some() {
+                    end_group(controller.id());
+                }
                 // Let iceoryx2 release the dead node's ports now, so that
                 // no publisher waits on its full queues.
                 let _ = services::remove_stale_nodes(&run_id);
@@ -447,6 +543,8 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             {
                 controller = spawn_controller(external.as_ref(), &pargs, &mut outputs)?;
                 controller_pid.store(controller.id(), Ordering::Relaxed);
+                sampled_pids.push(controller.id());
+                node_pid_found = external.is_none();
                 restarts += 1;
                 notes.push(format!("the controller was restarted ({restarts})"));
             } else {
@@ -471,12 +569,22 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     }
     let controller_status = match controller_exit {
         Some(s) => s,
-        None => wait_with_timeout(&mut controller, Duration::from_secs(5))?,
+        None => wait_with_timeout(&mut controller, Duration::from_secs(5), external.is_some())?,
     };
+    if external.is_some() {
+        // Before the run's files are removed: a process left of the group
+        // (a wrapper's child) may still hold the controller's node.
+        let left = end_group(controller.id());
+        if left > 0 {
+            notes.push(format!(
+                "{left} process(es) of the external controller's group outlived it and were ended"
+            ));
+        }
+    }
     let recorder_status = match recorder_exit {
         Some(s) => s,
         None => {
-            let s = wait_with_timeout(&mut recorder, Duration::from_secs(10))?;
+            let s = wait_with_timeout(&mut recorder, Duration::from_secs(10), false)?;
             if !s.success() {
                 notes.push(format!("the recorder {}", describe(s)));
             }
@@ -520,6 +628,8 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         &machine,
     )?;
     summary.controller_restarts = restarts;
+    sampled_pids.dedup();
+    summary.controller_sampled_pids = sampled_pids;
     summary.controller_command = external.map(|e| e.command);
     if let Some(k) = summary.controller_lost_at.first() {
         notes.push(format!(
@@ -725,6 +835,7 @@ fn summarise(
         controller_resumed_at: plant.controller_resumed_at.clone(),
         safe_action_steps: plant.safe_action_steps,
         controller_restarts: 0,
+        controller_sampled_pids: Vec::new(),
         non_finite_at: plant.non_finite_at,
         recording_complete: log.states.len() as u64 >= plant.steps_run
             && log.timings.len() as u64 >= plant.steps_run

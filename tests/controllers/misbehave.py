@@ -3,7 +3,7 @@
 
     misbehave.py MODE [N]
 
-prints its NPD_* environment as one JSON line, then holds the arm against
+prints its NPD_* environment as one JSON line and its pid, then holds the arm against
 gravity (tau = G(q)) and, from state N on, misbehaves: `die` exits 7,
 `nan` sends NaN torques, `hang` stops answering but stays alive,
 `die-once` exits 7 unless NPD_OUT/died-once exists (which it leaves
@@ -23,6 +23,7 @@ from npd_rt import Loop, gravity  # noqa: E402
 mode = sys.argv[1]
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 0
 print("env " + json.dumps({k: v for k, v in os.environ.items() if k.startswith("NPD_")}), flush=True)
+print(f"pid {os.getpid()}", flush=True)
 with Loop.from_env() as loop:
     robot = loop.config["robot"]
     for s in loop.states():
