@@ -709,3 +709,39 @@ fn a_controller_given_a_bad_npd_number_says_which_and_exits_2() {
         assert!(err.contains(&format!("{var}='{value}'")), "{err}");
     }
 }
+
+#[test]
+fn sigint_to_npd_run_reaches_an_external_controller_in_its_own_group() {
+    // The program is not in the terminal's foreground group any more, so a
+    // Ctrl-C reaches it only through npd: SIGINT to npd alone must stop it.
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extint{}", std::process::id());
+    let child = npd_py()
+        .args([
+            "run",
+            config("paper-pd.toml").to_str().unwrap(),
+            "--run-id",
+            &run_id,
+            "--json",
+            "--duration",
+            "30",
+            "--controller-cmd",
+            "python3 python/examples/pd_gravity.py",
+            "--out",
+        ])
+        .arg(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_logged_steps(&run_id, dir.path());
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, 130, "{err}\n{v}");
+    // The Python controller saw the signal and ended by itself (status 0),
+    // not killed after the 5 s grace.
+    assert_eq!(v["process_status"][1], 0, "{v}");
+    let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
+    assert!(log.contains("ended by signal"), "{log}");
+    assert_nothing_left(&run_id);
+}
