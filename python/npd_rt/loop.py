@@ -183,7 +183,14 @@ class Loop:
                 if not self.spin:
                     # Wake at least every 50 ms to look at the signal flag.
                     ms = int(min(left, 0.05) * 1000) + 1
-                    self._listener.timed_wait(iox.Duration.from_millis(ms))
+                    try:
+                        self._listener.timed_wait(iox.Duration.from_millis(ms))
+                    except iox.ListenerWaitError as e:
+                        # A signal interrupts the wait (InterruptSignal): wait
+                        # on. Python runs our handler (which sets the stop
+                        # flag for SIGINT/SIGTERM) only after this returns.
+                        if "InterruptSignal" not in str(e):
+                            raise
                 state = self._take_newest()
             if state is None:
                 break
