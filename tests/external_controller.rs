@@ -745,3 +745,102 @@ fn sigint_to_npd_run_reaches_an_external_controller_in_its_own_group() {
     assert!(log.contains("ended by signal"), "{log}");
     assert_nothing_left(&run_id);
 }
+
+#[test]
+fn the_python_controller_waits_out_a_stopped_plant_whose_node_lives_and_control_resumes() {
+    // The plant stops (SIGSTOP) for 2.5 s, more than two liveness timeouts
+    // (1 s): silent, but its node is alive. The Python controller must not
+    // take that for the end of the run (it did, and the plant then ran on
+    // under the safe action to the end).
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extplantstop{}", std::process::id());
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+    let out = dir.path().join("out");
+    let child = npd_py()
+        .args(["run", cfg.to_str().unwrap(), "--run-id", &run_id, "--json"])
+        .args(["--duration", "4", "--out"])
+        .arg(&out)
+        .args(["--controller-cmd", "python3 python/examples/pd_gravity.py"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let seen = wait_for_logged_steps(&run_id, &out);
+    let plant = role_pid("plant", &run_id).expect("a plant");
+    unsafe { libc::kill(plant as i32, libc::SIGSTOP) };
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    unsafe { libc::kill(plant as i32, libc::SIGCONT) };
+    let (code, v, err) = finish_run(child);
+    // The plant's catch-up after its stop may cost misses; with the large
+    // watchdog none of them is a controller fault.
+    assert_eq!(code, 0, "{err}\n{v}");
+    assert_eq!(v["recorded_steps"], 4000, "{v}");
+    assert_eq!(v["process_status"][1], 0, "{v}");
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(log.contains("ended by last_step"), "{log}");
+    // Control resumed: the stop is where the plant's steps start more than a
+    // second late (it then catches up on the periods it slept through);
+    // from there the controller answered again, many times, not a stray one.
+    let (rlog, traj, _) = recorded(&out);
+    let stop = rlog
+        .timings
+        .iter()
+        .position(|t| t.wake_late_ns > 1_000_000_000)
+        .expect("the stop is in the log");
+    assert!(
+        stop as u64 >= seen,
+        "stopped at {stop}, {seen} logged before"
+    );
+    let after = rlog.torques[stop..]
+        .iter()
+        .filter(|t| t.command_seq == Some(t.seq))
+        .count();
+    assert!(
+        after > 500,
+        "{after} of {} answered after the stop",
+        4000 - stop
+    );
+    let last = traj.steps.last().unwrap();
+    assert!(
+        (last.q[0] - 1.0).abs() < 0.05 && (last.q[1] - 1.5).abs() < 0.05,
+        "{:?}",
+        last.q
+    );
+    assert_nothing_left(&run_id);
+}
+
+#[test]
+fn the_python_controller_stops_when_the_plant_is_killed() {
+    // The other side of the rule: silence and a dead plant node end the loop
+    // (no wait for npd run to kill the program after its 5 s of grace).
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extplantkill{}", std::process::id());
+    let child = npd_py()
+        .args([
+            "run",
+            config("paper-pd.toml").to_str().unwrap(),
+            "--run-id",
+            &run_id,
+            "--json",
+        ])
+        .args(["--duration", "20", "--out"])
+        .arg(dir.path())
+        .args(["--controller-cmd", "python3 python/examples/pd_gravity.py"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    kill_role_after(
+        "plant",
+        &run_id,
+        dir.path(),
+        std::time::Duration::ZERO,
+        libc::SIGKILL,
+    );
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, 1, "{err}\n{v}");
+    assert_eq!(v["process_status"][1], 0, "ended by itself: {v}");
+    let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
+    assert!(log.contains("ended by plant_silent"), "{log}");
+    assert_nothing_left(&run_id);
+}

@@ -9,8 +9,9 @@
 `Loop.from_env()` reads the run's coordinates that `npd run --controller-cmd`
 puts in the environment. `states()` blocks on the `state_ready` event (no
 core is burnt while waiting), yields the newest state, and ends after the
-run's last state, when the plant stays silent for `liveness_timeout_ms`, or
-on SIGINT/SIGTERM.
+run's last state, when the plant stays silent for `liveness_timeout_ms` and
+its iceoryx2 node is gone too (a plant that is stopped or stalled but alive
+is waited for, as npd's own controller does), or on SIGINT/SIGTERM.
 """
 
 import ctypes
@@ -63,6 +64,7 @@ class Loop:
         cfg = iox.config.default()
         cfg.global_cfg.prefix = iox.FileName.new(f"npd_{run_id}_")
         cfg.global_cfg.root_path = iox.Path.new(f"{runs_root.rstrip('/')}/{run_id}/")
+        self._cfg = cfg
         self._node = (
             iox.NodeBuilder.new()
             .name(iox.NodeName.new(node_name))
@@ -151,6 +153,21 @@ class Loop:
                     raise LoopError(f"service npd/{self.run_id}/{what} did not appear: {e}")
                 time.sleep(0.005)
 
+    def plant_alive(self):
+        """True while the run has a live iceoryx2 node named `plant`. Silence
+        alone does not tell a gone plant from a stopped or stalled one; a
+        node whose process died is listed as dead, not alive."""
+        try:
+            nodes = iox.Node.list(iox.ServiceType.Ipc, self._cfg)
+        except Exception:  # iceoryx2 raises its own error types
+            return False
+        for state in nodes:
+            if isinstance(state, iox.NodeState.Alive):
+                details = state[0].details
+                if details is not None and details.name.as_str() == "plant":
+                    return True
+        return False
+
     def _on_signal(self, signum, frame):
         self._stop = True
 
@@ -178,8 +195,13 @@ class Loop:
             while state is None and not self._stop:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    self.ended_by = "plant_silent"
-                    return
+                    if first or not self.plant_alive():
+                        self.ended_by = "plant_silent"
+                        return
+                    # Silent but alive (stopped, or stalled by the machine):
+                    # wait another liveness timeout.
+                    deadline = time.monotonic() + timeout
+                    continue
                 if not self.spin:
                     # Wake at least every 50 ms to look at the signal flag.
                     ms = int(min(left, 0.05) * 1000) + 1
