@@ -140,6 +140,13 @@ fn a_restarted_controller_resumes_closed_loop_control() {
         resumed.iter().any(|&r| r > lost),
         "resumed after the loss at {lost}: {resumed:?}"
     );
+    // The outage is the dead controller's silence, not the machine's (the
+    // restarted process's start-up counters once made it "preempted").
+    assert!(
+        v["miss_causes"]["controller_silent"].as_u64().unwrap() >= 3,
+        "{}",
+        v["miss_causes"]
+    );
     let (log, traj, _) = recorded(dir.path());
     assert!(log.events.iter().any(|e| e.kind == "controller_resumed"));
     // Closed-loop control brought the arm back to the target.

@@ -498,6 +498,26 @@ pub fn explain(misses: &[MissRecord], samples: &[MachineSample], t: Timing) -> V
     out
 }
 
+/// Corrects the causes for what the samples cannot see: the controller's
+/// process was dead from `a` to `b` (CLOCK_MONOTONIC ns, as its launcher saw
+/// it: from its death to its restart, or `u64::MAX` for none) for each
+/// `(a, b)` in `dead`. A miss without an answer in an episode whose window
+/// overlaps such an interval is [`MissCause::ControllerSilent`]: a dead
+/// process was not preempted or stalled, and the counters of a restarted
+/// one (its run delay at start-up) are not the dead one's.
+pub fn dead_controller(explained: &mut [Explained], dead: &[(u64, u64)], t: Timing) {
+    let misses: Vec<MissRecord> = explained.iter().map(|e| e.miss).collect();
+    for (range, from, to) in episodes(&misses, t) {
+        if dead.iter().any(|&(a, b)| a <= to && from <= b) {
+            for x in &mut explained[range] {
+                if x.miss.answer.is_none() {
+                    x.cause = MissCause::ControllerSilent;
+                }
+            }
+        }
+    }
+}
+
 /// Counts per cause name, every cause present (zero where none).
 pub fn count(causes: &[MissCause]) -> BTreeMap<String, u64> {
     let mut m: BTreeMap<String, u64> = MissCause::ALL
@@ -586,6 +606,36 @@ mod tests {
         assert_eq!(
             classify(&[miss(30, a)], &quiet_samples(), T),
             vec![MissCause::Machine]
+        );
+    }
+
+    #[test]
+    fn a_dead_controllers_outage_is_its_silence_whatever_a_restart_did_to_the_counters() {
+        // Killed at step 100 (seen dead 5 ms later), restarted at step 230,
+        // answering again from 237; the restarted process's start-up run
+        // delay (100 ms) shows as a rise over the outage.
+        let misses: Vec<_> = (100..237).map(|k| miss(k, None)).collect();
+        let mut samples = quiet_samples();
+        for s in &mut samples[1230..] {
+            s.controller_run_delay_ns = 100 * MS;
+        }
+        let mut explained = explain(&misses, &samples, T);
+        assert!(
+            explained.iter().all(|e| e.cause == MissCause::Preempted),
+            "the samples alone blame the machine"
+        );
+        let died = 1_000 * MS + 105 * MS;
+        let restarted = 1_000 * MS + 230 * MS;
+        // An episode elsewhere keeps its cause.
+        let mut other = explain(&[miss(900, None)], &quiet_samples(), T);
+        let before = other[0].cause;
+        dead_controller(&mut other, &[(died, restarted)], T);
+        assert_eq!(other[0].cause, before);
+        dead_controller(&mut explained, &[(died, restarted)], T);
+        assert!(
+            explained
+                .iter()
+                .all(|e| e.cause == MissCause::ControllerSilent)
         );
     }
 

@@ -486,6 +486,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     // A controller process that failed while the loop ran: its silence is
     // its own, whatever the miss causes make of the machine meanwhile.
     let mut controller_failed = false;
+    // When the controller's process was dead ([death seen, restart]), for
+    // the miss causes: the machine samples cannot tell a dead process.
+    let mut controller_dead: Vec<(u64, u64)> = Vec::new();
     let mut live = super::progress::LiveProgress::new(
         super::progress::wanted(args.json),
         &args.out.join("run.mcap"),
@@ -529,6 +532,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             // state, or the plant stopped): not a fault.
             if !s.success() {
                 controller_failed = true;
+                controller_dead.push((npd_ipc::rt::mono_ns(), u64::MAX));
                 notes.push(format!("the controller {} during the run", describe(s)));
                 // What its wrapper started goes with it (it may hold the
                 // node, and a restarted controller must be the only one).
@@ -545,6 +549,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
                 controller_pid.store(controller.id(), Ordering::Relaxed);
                 sampled_pids.push(controller.id());
                 node_pid_found = external.is_none();
+                if let Some(d) = controller_dead.last_mut() {
+                    d.1 = npd_ipc::rt::mono_ns();
+                }
                 restarts += 1;
                 notes.push(format!("the controller was restarted ({restarts})"));
             } else {
@@ -626,6 +633,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         &run_id,
         [plant_status, controller_status, recorder_status],
         &machine,
+        &controller_dead,
     )?;
     summary.controller_restarts = restarts;
     sampled_pids.dedup();
@@ -704,6 +712,7 @@ fn summarise(
     run_id: &RunId,
     status: [ExitStatus; 3],
     machine: &[MachineSample],
+    controller_dead: &[(u64, u64)],
 ) -> Result<RunSummary> {
     let plant: PlantSummary = read_json(&args.out.join("plant-summary.json")).unwrap_or_default();
     let timing = causes::Timing {
@@ -713,6 +722,7 @@ fn summarise(
         last_step: plant.steps_run.saturating_sub(1),
     };
     let mut explained = causes::explain(&plant.misses, machine, timing);
+    causes::dead_controller(&mut explained, controller_dead, timing);
     let lockstep = cfg.runtime.mode == npd_common::config::Mode::Lockstep;
     if lockstep {
         // In lockstep a miss is a whole liveness timeout of silence: no stall
