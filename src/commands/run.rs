@@ -469,6 +469,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     // An external program may be a wrapper: the sampler is moved to the
     // process that holds the controller's iceoryx2 node once it has one.
     let mut node_pid_found = external.is_none();
+    let mut polls = 0u64;
     let plant_pid = Arc::new(AtomicU32::new(0));
     let sampler = crate::machine::Sampler::start(
         cfg.runtime.plant_cpu,
@@ -516,7 +517,13 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             signal_child(&recorder, sig);
             forwarded = true;
         }
-        if !node_pid_found && let Some(pid) = services::node_pid(&run_id, "controller") {
+        polls += 1;
+        // Every ~100 ms (listing the nodes reads the run's iceoryx2 root): a
+        // program that never names a node `controller` is looked for all run.
+        if !node_pid_found
+            && polls % 10 == 1
+            && let Some(pid) = services::node_pid(&run_id, "controller")
+        {
             node_pid_found = true;
             if pid != controller.id() {
                 controller_pid.store(pid, Ordering::Relaxed);
