@@ -16,7 +16,10 @@
 //!    while the state also reached the controller late: both processes
 //!    stopped together. Also (checked after rules 2-5): the controller took
 //!    longer between receiving the state and publishing its answer than all
-//!    the CPU time it used around the episode, so it was not run then.
+//!    the CPU time it used around the episode, so it was not run then (for a
+//!    gap shorter than the steal counter's resolution: a longer one the
+//!    counter would have shown, so the controller was blocked or stopped in
+//!    its own code, rule 6).
 //! 2. [`MissCause::PlantLate`]: the plant itself woke late by at least the
 //!    budget (it was catching up on a backlog), in a short episode that the
 //!    controller ended by answering.
@@ -446,12 +449,15 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
         // controller spent more time than all the CPU it used over the
         // episode's window: it was not running then, nor waiting to run in
         // the guest's view, so its CPU was stalled (a stall below the steal
-        // counter's resolution).
+        // counter's resolution). A longer gap the steal counter would have
+        // seen (rule 1 did not): the controller was blocked or stopped in
+        // its own code (a lock, SIGSTOP), which is its own doing.
         Some(a)
             if e.rise.span_ns > 0
                 && a.answer_published_ns
                     .zip(a.state_latency_ns)
-                    .is_some_and(|(p, l)| p.saturating_sub(l + a.compute_ns) > e.rise.cpu_ns) =>
+                    .map(|(p, l)| p.saturating_sub(l + a.compute_ns))
+                    .is_some_and(|gap| gap > e.rise.cpu_ns && gap < t.steal_resolution_ns) =>
         {
             MissCause::Machine
         }
@@ -606,6 +612,27 @@ mod tests {
         assert_eq!(
             classify(&[miss(30, a)], &quiet_samples(), T),
             vec![MissCause::Machine]
+        );
+    }
+
+    #[test]
+    fn a_controller_stopped_between_state_and_answer_is_not_the_machine() {
+        // SIGSTOP lands after the controller took state 100 and before it
+        // published: its answer comes 300 ms late, then 299 silent steps.
+        // Steal (10 ms ticks) saw no stall, so the machine did run it.
+        let mut late = answer(60_000, 3_000);
+        late.as_mut().unwrap().answer_published_ns = Some(300 * MS);
+        let misses: Vec<_> = std::iter::once(miss(100, late))
+            .chain((101..400).map(|k| miss(k, None)))
+            .collect();
+        let causes = classify(&misses, &quiet_samples(), T);
+        assert_eq!(causes[0], MissCause::ControllerLate);
+        assert!(
+            causes[1..]
+                .iter()
+                .all(|c| *c == MissCause::ControllerSilent),
+            "{:?}",
+            &causes[..5]
         );
     }
 
