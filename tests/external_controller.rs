@@ -636,9 +636,11 @@ fn a_dead_external_controller_is_restarted_and_control_resumes() {
         &config("paper-pd.toml"),
         &run_id,
         dir.path(),
+        // 2 s: the restarted Python program must start (import, node,
+        // ports) and answer before the end, also on a loaded machine.
         &[
             "--duration",
-            "1",
+            "2",
             "--restart-controller",
             "--controller-cmd",
             &misbehave("die-once", 100),
@@ -652,7 +654,7 @@ fn a_dead_external_controller_is_restarted_and_control_resumes() {
     );
     // The restarted program ended the run normally.
     assert_eq!(v["process_status"][1], 0, "{v}");
-    assert_eq!(v["recorded_steps"], 1000, "{v}");
+    assert_eq!(v["recorded_steps"], 2000, "{v}");
     let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
     // It dies at the first state with seq >= 100 it sees; under a stall of
     // the VM that can be a later one (it reads only the newest state).
@@ -661,7 +663,7 @@ fn a_dead_external_controller_is_restarted_and_control_resumes() {
         .find_map(|l| l.strip_prefix("dying once at state "))
         .and_then(|n| n.trim().parse().ok())
         .unwrap_or_else(|| panic!("no death in {log}"));
-    assert!((100..1000).contains(&died_at), "{log}");
+    assert!((100..2000).contains(&died_at), "{log}");
     assert!(log.contains("ended by last_step"), "{log}");
     assert_nothing_left(&run_id);
 }
