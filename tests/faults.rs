@@ -18,17 +18,19 @@ fn id(name: &str) -> String {
 
 /// Stops the `role` process of a running loop (SIGSTOP) `after` its first
 /// logged steps for `pause`, then lets it go on (SIGCONT): hung, not dead.
+/// Returns how many steps the log held before the stop.
 fn stop_role_for(
     role: &str,
     run_id: &str,
     out: &std::path::Path,
     after: Duration,
     pause: Duration,
-) {
-    kill_role_after(role, run_id, out, after, libc::SIGSTOP);
+) -> u64 {
+    let seen = kill_role_after(role, run_id, out, after, libc::SIGSTOP);
     std::thread::sleep(pause);
     let pid = role_pid(role, run_id).unwrap_or_else(|| panic!("{role} alive"));
     unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+    seen
 }
 
 /// Starts `npd run` of the PD paper config, SIGKILLs the `role` process
@@ -460,6 +462,21 @@ fn bits(v: [f64; 2]) -> [u64; 2] {
     v.map(f64::to_bits)
 }
 
+/// `v` (sorted) as ranges of consecutive values, for messages.
+fn runs_of(v: &[u64]) -> String {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < v.len() {
+        let mut j = i + 1;
+        while j < v.len() && v[j] == v[j - 1] + 1 {
+            j += 1;
+        }
+        out.push(format!("{}..={}", v[i], v[j - 1]));
+        i = j;
+    }
+    out.join(", ")
+}
+
 /// The longest run of consecutive steps that applied the safe action.
 fn longest_safe_run(log: &npd_recorder::log::RunLog) -> std::ops::Range<usize> {
     let mut best = 0..0;
@@ -632,7 +649,7 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     let out = dir.path().join("out");
     let run_id = id("gap");
     let child = spawn_run(&cfg, &run_id, &out, &["--duration", "4"]);
-    stop_role_for(
+    let seen = stop_role_for(
         "recorder",
         &run_id,
         &out,
@@ -670,21 +687,27 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     let lost_reports = missing(log.timings.iter().map(|t| t.seq).collect());
     assert_eq!(lost_reports.len() as u64, drops, "{plant}");
     assert_eq!(lost_states.len() as u64, 8000 - recorded, "no seq twice");
-    // The states lost are not as many: the recorder drains its state queue
-    // before its report queue (writing each state as it goes), so after the
-    // stop the report queue stays full for as long as it takes to write
-    // 4096 states, and at the stop either queue can be the fuller by what
-    // the plant made in one turn of the recorder's loop (more under load).
-    // What holds whatever the VM does: both losses are one outage, each a
-    // single run of consecutive steps, and the two runs overlap.
-    let one_run = |v: &[u64]| !v.is_empty() && v.windows(2).all(|w| w[1] == w[0] + 1);
+    // Both queues overflowed: the recorder was stopped 2.6 s, its queues
+    // hold 2.05 s, so each lost about 0.55 s of steps (1100); 500 leaves
+    // 300 ms for stalls of the VM. The two losses are not equal, and which
+    // is the larger depends on where the stop caught the recorder's loop:
+    // it drains states, torques, then reports, writing as it goes, and a
+    // turn that writes a full queue's backlog takes hundreds of ms in a
+    // debug build, while the other queue stays full (seen: 1452 states and
+    // 1110 reports lost, or 1118 states and 2026 reports). Near the restart
+    // a queue can flip between full and not, so a loss need not be one run.
     assert!(
-        recorded < 8000 && one_run(&lost_states) && one_run(&lost_reports),
-        "{recorded} recorded, {drops} reports dropped"
+        recorded < 8000 && lost_states.len() >= 500 && drops >= 500,
+        "{recorded} recorded, {drops} reports dropped; states lost {}, reports lost {}",
+        runs_of(&lost_states),
+        runs_of(&lost_reports)
     );
-    let span = |v: &[u64]| (v[0], v[v.len() - 1]);
-    let (s, r) = (span(&lost_states), span(&lost_reports));
-    assert!(s.0 <= r.1 && r.0 <= s.1, "states lost {s:?}, reports {r:?}");
+    // Nothing the log held before the stop was lost.
+    assert!(
+        lost_states[0] >= seen && lost_reports[0] >= seen,
+        "{seen} logged before the stop; states lost {}",
+        runs_of(&lost_states)
+    );
     assert_run_left_nothing(&run_id);
 }
 
