@@ -48,6 +48,11 @@ fn chunk_bytes() -> Result<u64> {
     }
 }
 
+/// Messages of one topic the recorder takes per turn of its loop (it turns
+/// every millisecond or faster): far more than the plant makes meanwhile, so
+/// a backlog is caught up on in a few turns, topic by topic.
+const DRAIN_BATCH: usize = 256;
+
 /// A run of missing sequence numbers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Gap {
@@ -206,7 +211,21 @@ fn run_loop(
     let ended_by = loop {
         let stop_was_seen = stop_seen;
         let mut got = false;
-        while let Ok(Some(m)) = state_sub.receive() {
+        // At most DRAIN_BATCH messages of each topic per turn: a recorder
+        // that writes slower than the plant steps for a while (a debug
+        // build, a loaded machine) must still write torques and timings and
+        // flush, not stay in the state drain while states keep coming. After
+        // the plant's stop a turn takes everything that is left.
+        let batch = if stop_was_seen {
+            usize::MAX
+        } else {
+            DRAIN_BATCH
+        };
+        let mut taken = 0;
+        while taken < batch
+            && let Ok(Some(m)) = state_sub.receive()
+        {
+            taken += 1;
             let m = *m.payload();
             got = true;
             if let Some(g) = state_seq.see(m.seq) {
@@ -225,11 +244,19 @@ fn run_loop(
             summary.states += 1;
             lag.record(mono_ns().saturating_sub(m.publish_mono_ns));
         }
-        while let Ok(Some(m)) = torque_sub.receive() {
+        let mut taken = 0;
+        while taken < batch
+            && let Ok(Some(m)) = torque_sub.receive()
+        {
+            taken += 1;
             got = true;
             torques.insert(m.seq, *m.payload());
         }
-        while let Ok(Some(m)) = step_sub.receive() {
+        let mut taken = 0;
+        while taken < batch
+            && let Ok(Some(m)) = step_sub.receive()
+        {
+            taken += 1;
             got = true;
             pending.push_back((*m.payload(), mono_ns()));
         }

@@ -199,25 +199,36 @@ pub fn spawn_run(config: &Path, run_id: &str, out: &Path, extra: &[&str]) -> std
 
 /// Waits (up to 30 s) until the log in `out` holds completed steps, so the
 /// loop has really stepped (all three processes are connected: the plant
-/// steps only then), and returns how many steps the log held. A fixed sleep
+/// steps only then), and returns how many steps the log held. A plant that
+/// ends with nothing logged fails at once. A fixed sleep
 /// after the processes appear does not tell that: a slow start-up or a stall
 /// of the VM can keep the first step back for longer than the sleep. The
 /// recorder completes a chunk every 256 KiB (about 400 steps) or second.
 pub fn wait_for_logged_steps(run_id: &str, out: &Path) -> u64 {
     let start = std::time::Instant::now();
     let mut tail = npd_recorder::log::LogTail::new(&out.join("run.mcap"));
-    let mut seen = 0u64;
-    while seen == 0 || role_pid("plant", run_id).is_none() {
-        assert!(
-            start.elapsed().as_secs() < 30,
-            "the loop of {run_id} logged no step in 30 s"
-        );
+    let (mut seen, mut plant_seen) = (0u64, false);
+    loop {
+        let plant = role_pid("plant", run_id).is_some();
         if let Ok(u) = tail.poll() {
             seen += u.timings.len() as u64;
         }
+        if seen > 0 {
+            return seen;
+        }
+        // A run that failed at start-up (a peer that did not start in time
+        // on an overloaded machine) is said as such, not waited on.
+        assert!(
+            !(plant_seen && !plant && seen == 0),
+            "the plant of {run_id} ended before its log held a step"
+        );
+        plant_seen |= plant;
+        assert!(
+            start.elapsed().as_secs() < 30,
+            "the loop of {run_id} logged no step in 30 s (plant seen: {plant_seen})"
+        );
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    seen
 }
 
 /// Waits until the loop of `run_id` has logged steps (see
