@@ -401,6 +401,74 @@ fn an_external_controller_that_hangs_is_lost_then_killed() {
     assert_nothing_left(&run_id);
 }
 
+/// Live (not zombie) processes whose process group is `pgid`, from /proc.
+fn group_members(pgid: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            let f: Vec<&str> = stat
+                .rsplit_once(')')
+                .map_or("", |(_, r)| r)
+                .split_whitespace()
+                .collect();
+            f.len() > 2 && f[0] != "Z" && f[2] == pgid.to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn a_wrapped_external_controller_that_hangs_is_ended_with_its_whole_process_group() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extwrap{}", std::process::id());
+    // A wrapper that starts the real controller and waits for it: killing
+    // the wrapper alone would leave the hung Python process running.
+    let cmd = format!("sh -c '{} & wait'", misbehave("hang", 100));
+    let (code, v, err) = run_external(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &["--duration", "0.5", "--controller-cmd", &cmd],
+    );
+    // As for a hung controller started directly: a controller fault.
+    assert_eq!(code, 3, "{err}\n{v}");
+    assert!(
+        !v["controller_lost_at"].as_array().unwrap().is_empty(),
+        "{v}"
+    );
+    assert_eq!(v["recorded_steps"], 500, "{v}");
+    assert!(
+        v["process_status"][1].is_null(),
+        "the wrapper was killed: {v}"
+    );
+    let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
+    assert!(log.contains("hanging at state"), "{log}");
+    let python: u32 = log
+        .lines()
+        .find_map(|l| l.strip_prefix("pid "))
+        .and_then(|p| p.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no pid in {log}"));
+    // The sampler followed the process holding the node, not the wrapper.
+    let sampled: Vec<u64> = v["controller_sampled_pids"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_u64().unwrap())
+        .collect();
+    let wrapper = sampled[0] as u32;
+    assert_ne!(wrapper, python, "{sampled:?}");
+    assert_eq!(sampled.last(), Some(&u64::from(python)), "{sampled:?}");
+    // Nothing of the group is left: not the wrapper, not the Python process.
+    assert!(
+        group_members(wrapper).is_empty(),
+        "left of group {wrapper}: {:?}",
+        group_members(wrapper)
+    );
+    assert_nothing_left(&run_id);
+}
+
 #[test]
 fn an_external_controller_that_never_connects_stops_the_plant_with_one_line() {
     let dir = tempfile::tempdir().unwrap();
@@ -568,9 +636,11 @@ fn a_dead_external_controller_is_restarted_and_control_resumes() {
         &config("paper-pd.toml"),
         &run_id,
         dir.path(),
+        // 2 s: the restarted Python program must start (import, node,
+        // ports) and answer before the end, also on a loaded machine.
         &[
             "--duration",
-            "1",
+            "2",
             "--restart-controller",
             "--controller-cmd",
             &misbehave("die-once", 100),
@@ -584,7 +654,7 @@ fn a_dead_external_controller_is_restarted_and_control_resumes() {
     );
     // The restarted program ended the run normally.
     assert_eq!(v["process_status"][1], 0, "{v}");
-    assert_eq!(v["recorded_steps"], 1000, "{v}");
+    assert_eq!(v["recorded_steps"], 2000, "{v}");
     let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
     // It dies at the first state with seq >= 100 it sees; under a stall of
     // the VM that can be a later one (it reads only the newest state).
@@ -593,7 +663,186 @@ fn a_dead_external_controller_is_restarted_and_control_resumes() {
         .find_map(|l| l.strip_prefix("dying once at state "))
         .and_then(|n| n.trim().parse().ok())
         .unwrap_or_else(|| panic!("no death in {log}"));
-    assert!((100..1000).contains(&died_at), "{log}");
+    assert!((100..2000).contains(&died_at), "{log}");
     assert!(log.contains("ended by last_step"), "{log}");
+    assert_nothing_left(&run_id);
+}
+
+#[test]
+fn a_controller_given_a_bad_npd_number_says_which_and_exits_2() {
+    // The environment of `npd run --controller-cmd`, with one value broken
+    // as a user's wrapper script might: refused, not the config's value.
+    let exe = pid_example();
+    let dir = tempfile::tempdir().unwrap();
+    for (var, value) in [
+        ("NPD_RATE_HZ", "1 kHz"),
+        ("NPD_DURATION_S", "2s"),
+        ("NPD_MODE", "fast"),
+    ] {
+        let run_id = format!("extenvbad{}", std::process::id());
+        let o = Command::new(&exe)
+            .env("NPD_CONFIG", config("paper-pd.toml"))
+            .env("NPD_RUN_ID", &run_id)
+            .env("NPD_OUT", dir.path())
+            .env(var, value)
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{var}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err:?}");
+        assert!(
+            err.contains(&format!("{var}={value:?}")) && !err.contains("panicked"),
+            "{err}"
+        );
+        assert_nothing_left(&run_id);
+    }
+    // The Python package and its example do the same.
+    for (var, value) in [("NPD_PROTOCOL_VERSION", "one"), ("NPD_WAKE", "poll")] {
+        let o = Command::new(python_venv_bin().join("python3"))
+            .arg(root().join("python/examples/pd_gravity.py"))
+            .env("NPD_CONFIG", config("paper-pd.toml"))
+            .env("NPD_RUN_ID", format!("extpyenvbad{}", std::process::id()))
+            .env(var, value)
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{var}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err:?}");
+        assert!(err.contains(&format!("{var}='{value}'")), "{err}");
+    }
+}
+
+#[test]
+fn sigint_to_npd_run_reaches_an_external_controller_in_its_own_group() {
+    // The program is not in the terminal's foreground group any more, so a
+    // Ctrl-C reaches it only through npd: SIGINT to npd alone must stop it.
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extint{}", std::process::id());
+    let child = npd_py()
+        .args([
+            "run",
+            config("paper-pd.toml").to_str().unwrap(),
+            "--run-id",
+            &run_id,
+            "--json",
+            "--duration",
+            "30",
+            "--controller-cmd",
+            "python3 python/examples/pd_gravity.py",
+            "--out",
+        ])
+        .arg(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_logged_steps(&run_id, dir.path());
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, 130, "{err}\n{v}");
+    // The Python controller saw the signal and ended by itself (status 0),
+    // not killed after the 5 s grace.
+    assert_eq!(v["process_status"][1], 0, "{v}");
+    let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
+    assert!(log.contains("ended by signal"), "{log}");
+    assert_nothing_left(&run_id);
+}
+
+#[test]
+fn the_python_controller_waits_out_a_stopped_plant_whose_node_lives_and_control_resumes() {
+    // The plant stops (SIGSTOP) for 2.5 s, more than two liveness timeouts
+    // (1 s): silent, but its node is alive. The Python controller must not
+    // take that for the end of the run (it did, and the plant then ran on
+    // under the safe action to the end).
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extplantstop{}", std::process::id());
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+    let out = dir.path().join("out");
+    let child = npd_py()
+        .args(["run", cfg.to_str().unwrap(), "--run-id", &run_id, "--json"])
+        .args(["--duration", "4", "--out"])
+        .arg(&out)
+        .args(["--controller-cmd", "python3 python/examples/pd_gravity.py"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let seen = wait_for_logged_steps(&run_id, &out);
+    let plant = role_pid("plant", &run_id).expect("a plant");
+    unsafe { libc::kill(plant as i32, libc::SIGSTOP) };
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    unsafe { libc::kill(plant as i32, libc::SIGCONT) };
+    let (code, v, err) = finish_run(child);
+    // The plant's catch-up after its stop may cost misses; with the large
+    // watchdog none of them is a controller fault.
+    assert_eq!(code, 0, "{err}\n{v}");
+    assert_eq!(v["recorded_steps"], 4000, "{v}");
+    assert_eq!(v["process_status"][1], 0, "{v}");
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(log.contains("ended by last_step"), "{log}");
+    // Control resumed: the stop is where the plant's steps start more than a
+    // second late (it then catches up on the periods it slept through);
+    // from there the controller answered again, many times, not a stray one.
+    let (rlog, traj, _) = recorded(&out);
+    let stop = rlog
+        .timings
+        .iter()
+        .position(|t| t.wake_late_ns > 1_000_000_000)
+        .expect("the stop is in the log");
+    assert!(
+        stop as u64 >= seen,
+        "stopped at {stop}, {seen} logged before"
+    );
+    let after = rlog.torques[stop..]
+        .iter()
+        .filter(|t| t.command_seq == Some(t.seq))
+        .count();
+    assert!(
+        after > 500,
+        "{after} of {} answered after the stop",
+        4000 - stop
+    );
+    let last = traj.steps.last().unwrap();
+    assert!(
+        (last.q[0] - 1.0).abs() < 0.05 && (last.q[1] - 1.5).abs() < 0.05,
+        "{:?}",
+        last.q
+    );
+    assert_nothing_left(&run_id);
+}
+
+#[test]
+fn the_python_controller_stops_when_the_plant_is_killed() {
+    // The other side of the rule: silence and a dead plant node end the loop
+    // (no wait for npd run to kill the program after its 5 s of grace).
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extplantkill{}", std::process::id());
+    let child = npd_py()
+        .args([
+            "run",
+            config("paper-pd.toml").to_str().unwrap(),
+            "--run-id",
+            &run_id,
+            "--json",
+        ])
+        .args(["--duration", "20", "--out"])
+        .arg(dir.path())
+        .args(["--controller-cmd", "python3 python/examples/pd_gravity.py"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    kill_role_after(
+        "plant",
+        &run_id,
+        dir.path(),
+        std::time::Duration::ZERO,
+        libc::SIGKILL,
+    );
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, 1, "{err}\n{v}");
+    assert_eq!(v["process_status"][1], 0, "ended by itself: {v}");
+    let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
+    assert!(log.contains("ended by plant_silent"), "{log}");
     assert_nothing_left(&run_id);
 }

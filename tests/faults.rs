@@ -16,40 +16,48 @@ fn id(name: &str) -> String {
     format!("{name}{}", std::process::id())
 }
 
-/// Stops the `role` process of a running loop (SIGSTOP) `after` into the run
-/// for `pause`, then lets it go on (SIGCONT): hung, not dead.
+/// Stops the `role` process of a running loop (SIGSTOP) `after` its first
+/// logged steps for `pause`, then lets it go on (SIGCONT): hung, not dead.
+/// Returns how many steps the log held before the stop.
 fn stop_role_for(
     role: &str,
     run_id: &str,
     out: &std::path::Path,
     after: Duration,
     pause: Duration,
-) {
-    kill_role_after(role, run_id, out, after, libc::SIGSTOP);
+) -> u64 {
+    let seen = kill_role_after(role, run_id, out, after, libc::SIGSTOP);
     std::thread::sleep(pause);
     let pid = role_pid(role, run_id).unwrap_or_else(|| panic!("{role} alive"));
     unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+    seen
 }
 
 /// Starts `npd run` of the PD paper config, SIGKILLs the `role` process
-/// `after` into the run, and returns the run's outcome.
+/// `after` the loop's first logged steps, and returns the run's outcome and
+/// how many steps the log held before the kill.
 fn kill_mid_run(
     name: &str,
     role: &str,
     after: Duration,
     extra: &[&str],
-) -> (tempfile::TempDir, String, (i32, serde_json::Value, String)) {
+) -> (
+    tempfile::TempDir,
+    String,
+    (i32, serde_json::Value, String),
+    u64,
+) {
     let dir = tempfile::tempdir().unwrap();
     let run_id = id(name);
     let child = spawn_run(&config("paper-pd.toml"), &run_id, dir.path(), extra);
-    kill_role_after(role, &run_id, dir.path(), after, libc::SIGKILL);
+    let seen = kill_role_after(role, &run_id, dir.path(), after, libc::SIGKILL);
     let outcome = finish_run(child);
-    (dir, run_id, outcome)
+    (dir, run_id, outcome, seen)
 }
 
 #[test]
 fn controller_killed_engages_the_safe_action_and_every_step_is_recorded() {
-    let (dir, run_id, (code, v, err)) =
+    let (dir, run_id, (code, v, err), seen) =
         kill_mid_run("killctl", "controller", Duration::from_millis(800), &[]);
     assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
     assert_eq!(v["steps_run"], 2000, "the plant kept stepping to the end");
@@ -77,7 +85,13 @@ fn controller_killed_engages_the_safe_action_and_every_step_is_recorded() {
         .unwrap()
         .clone();
     let k0 = last_lost.as_u64().unwrap() as usize;
-    assert!(k0 > 300 && k0 < 1900, "lost at {k0}");
+    // Killed mid-run: after the steps the log held before the kill (a
+    // constant lower bound broke when the loop started late), with most of
+    // the run left for the safe action.
+    assert!(
+        k0 as u64 > seen && k0 < 1900,
+        "lost at {k0}, {seen} logged before the kill"
+    );
     assert!(log.timings[k0..].iter().all(|t| t.safe_action));
     for s in &traj.steps[k0..] {
         assert!(s.q.iter().chain(&s.dq).all(|x| x.is_finite()));
@@ -105,7 +119,7 @@ fn a_restarted_controller_resumes_closed_loop_control() {
         "controller",
         &run_id,
         dir.path(),
-        Duration::from_millis(800),
+        Duration::from_millis(400),
         libc::SIGKILL,
     );
     let (code, v, err) = finish_run(child);
@@ -128,6 +142,13 @@ fn a_restarted_controller_resumes_closed_loop_control() {
         resumed.iter().any(|&r| r > lost),
         "resumed after the loss at {lost}: {resumed:?}"
     );
+    // The outage is the dead controller's silence, not the machine's (the
+    // restarted process's start-up counters once made it "preempted").
+    assert!(
+        v["miss_causes"]["controller_silent"].as_u64().unwrap() >= 3,
+        "{}",
+        v["miss_causes"]
+    );
     let (log, traj, _) = recorded(dir.path());
     assert!(log.events.iter().any(|e| e.kind == "controller_resumed"));
     // Closed-loop control brought the arm back to the target.
@@ -142,8 +163,8 @@ fn a_restarted_controller_resumes_closed_loop_control() {
 
 #[test]
 fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
-    let (dir, run_id, (code, v, err)) =
-        kill_mid_run("killrec", "recorder", Duration::from_millis(1300), &[]);
+    let (dir, run_id, (code, v, err), seen) =
+        kill_mid_run("killrec", "recorder", Duration::from_millis(600), &[]);
     assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
     assert_eq!(v["steps_run"], 2000, "the loop went on");
     assert!(
@@ -158,7 +179,8 @@ fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
         plant["loop_seconds"].as_f64().unwrap() < 2.5,
         "the plant was not held up: {plant}"
     );
-    // The log was flushed once a second, so about the first second survives.
+    // The log was flushed as it went, so what was in it before the kill
+    // (about the first second) survives.
     let o = run(&[
         "info",
         dir.path().join("run.mcap").to_str().unwrap(),
@@ -168,7 +190,10 @@ fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
     let info: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(info["finished"], false);
     let n = info["steps_recorded"].as_u64().unwrap();
-    assert!((500..2000).contains(&n), "recovered {n} steps");
+    assert!(
+        n >= seen && n < 2000,
+        "recovered {n} steps, {seen} logged before the kill"
+    );
     assert_run_left_nothing(&run_id);
 }
 
@@ -182,7 +207,7 @@ fn plant_killed_controller_and_recorder_stop_within_a_second() {
         dir.path(),
         &["--duration", "20"],
     );
-    kill_role_after(
+    let seen = kill_role_after(
         "plant",
         &run_id,
         dir.path(),
@@ -210,7 +235,7 @@ fn plant_killed_controller_and_recorder_stop_within_a_second() {
     assert_eq!(ctl["ended_by"], "plant_silent");
     let (log, _, _) = recorded(dir.path());
     assert!(log.finished, "the recorder finished the log");
-    assert!(log.states.len() > 300);
+    assert!(log.states.len() > 300 && log.states.len() as u64 >= seen);
     assert_run_left_nothing(&run_id);
 }
 
@@ -437,6 +462,21 @@ fn bits(v: [f64; 2]) -> [u64; 2] {
     v.map(f64::to_bits)
 }
 
+/// `v` (sorted) as ranges of consecutive values, for messages.
+fn runs_of(v: &[u64]) -> String {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < v.len() {
+        let mut j = i + 1;
+        while j < v.len() && v[j] == v[j - 1] + 1 {
+            j += 1;
+        }
+        out.push(format!("{}..={}", v[i], v[j - 1]));
+        i = j;
+    }
+    out.join(", ")
+}
+
 /// The longest run of consecutive steps that applied the safe action.
 fn longest_safe_run(log: &npd_recorder::log::RunLog) -> std::ops::Range<usize> {
     let mut best = 0..0;
@@ -477,7 +517,7 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
         "controller",
         &run_id,
         dir.path(),
-        Duration::from_millis(900),
+        Duration::from_millis(500),
         Duration::from_millis(300),
     );
     let (code, v, err) = finish_run(child);
@@ -609,11 +649,11 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     let out = dir.path().join("out");
     let run_id = id("gap");
     let child = spawn_run(&cfg, &run_id, &out, &["--duration", "4"]);
-    stop_role_for(
+    let seen = stop_role_for(
         "recorder",
         &run_id,
         &out,
-        Duration::from_millis(500),
+        Duration::from_millis(300),
         Duration::from_millis(2600),
     );
     let (code, v, err) = finish_run(child);
@@ -638,26 +678,47 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     assert!(!gaps.is_empty());
     let recorded = log.states.len() as u64;
     assert_eq!(v["recorded_steps"], recorded);
+    // The plant counts the step reports the recorder did not take; each
+    // report it took is a /timing record of the log: the two agree exactly.
+    let missing = |seqs: std::collections::BTreeSet<u64>| -> Vec<u64> {
+        (0..8000).filter(|k| !seqs.contains(k)).collect()
+    };
+    let lost_states = missing(log.states.iter().map(|s| s.seq).collect());
+    let lost_reports = missing(log.timings.iter().map(|t| t.seq).collect());
+    assert_eq!(lost_reports.len() as u64, drops, "{plant}");
+    assert_eq!(lost_states.len() as u64, 8000 - recorded, "no seq twice");
+    // Both queues overflowed: the recorder was stopped 2.6 s, its queues
+    // hold 2.05 s, so each lost about 0.55 s of steps (1100); 500 leaves
+    // 300 ms for stalls of the VM. The two losses are not equal, and which
+    // is the larger depends on where the stop caught the recorder's loop:
+    // it drains states, torques, then reports, writing as it goes, and a
+    // turn that writes a full queue's backlog takes hundreds of ms in a
+    // debug build, while the other queue stays full (seen: 1452 states and
+    // 1110 reports lost, or 1118 states and 2026 reports). Near the restart
+    // a queue can flip between full and not, so a loss need not be one run.
     assert!(
-        recorded < 8000 && recorded >= 8000 - drops,
-        "{recorded} recorded, {drops} dropped"
+        recorded < 8000 && lost_states.len() >= 500 && drops >= 500,
+        "{recorded} recorded, {drops} reports dropped; states lost {}, reports lost {}",
+        runs_of(&lost_states),
+        runs_of(&lost_reports)
     );
-    // The seqs missing from the log are exactly the steps not recorded.
-    let seqs: std::collections::BTreeSet<u64> = log.states.iter().map(|s| s.seq).collect();
-    assert_eq!(seqs.len() as u64, recorded, "no seq twice");
-    assert_eq!(
-        (0..8000).filter(|k| !seqs.contains(k)).count() as u64,
-        8000 - recorded
+    // Nothing the log held before the stop was lost.
+    assert!(
+        lost_states[0] >= seen && lost_reports[0] >= seen,
+        "{seen} logged before the stop; states lost {}",
+        runs_of(&lost_states)
     );
     assert_run_left_nothing(&run_id);
 }
 
 #[test]
 fn in_lockstep_a_dead_controller_is_lost_at_its_first_silence_not_one_timeout_per_step() {
-    let (dir, run_id, (code, v, err)) = kill_mid_run(
+    // Killed as soon as the log shows steps (about 400 of 5000): a fixed
+    // delay from start-up could come after the end of a fast lockstep run.
+    let (dir, run_id, (code, v, err), _) = kill_mid_run(
         "killlock",
         "controller",
-        Duration::from_millis(300),
+        Duration::ZERO,
         &["--mode", "lockstep", "--duration", "5"],
     );
     assert_eq!(code, CONTROLLER_FAULT, "{err}\n{v}");
@@ -701,7 +762,7 @@ fn in_lockstep_a_hung_controller_holds_the_plant_up_one_timeout_then_not_at_all(
         "controller",
         &run_id,
         dir.path(),
-        Duration::from_millis(200),
+        Duration::ZERO,
         Duration::from_millis(2500),
     );
     let (code, v, err) = finish_run(child);

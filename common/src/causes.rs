@@ -16,7 +16,10 @@
 //!    while the state also reached the controller late: both processes
 //!    stopped together. Also (checked after rules 2-5): the controller took
 //!    longer between receiving the state and publishing its answer than all
-//!    the CPU time it used around the episode, so it was not run then.
+//!    the CPU time it used around the episode, so it was not run then (for a
+//!    gap shorter than the steal counter's resolution: a longer one the
+//!    counter would have shown, so the controller was blocked or stopped in
+//!    its own code, rule 6).
 //! 2. [`MissCause::PlantLate`]: the plant itself woke late by at least the
 //!    budget (it was catching up on a backlog), in a short episode that the
 //!    controller ended by answering.
@@ -446,12 +449,15 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
         // controller spent more time than all the CPU it used over the
         // episode's window: it was not running then, nor waiting to run in
         // the guest's view, so its CPU was stalled (a stall below the steal
-        // counter's resolution).
+        // counter's resolution). A longer gap the steal counter would have
+        // seen (rule 1 did not): the controller was blocked or stopped in
+        // its own code (a lock, SIGSTOP), which is its own doing.
         Some(a)
             if e.rise.span_ns > 0
                 && a.answer_published_ns
                     .zip(a.state_latency_ns)
-                    .is_some_and(|(p, l)| p.saturating_sub(l + a.compute_ns) > e.rise.cpu_ns) =>
+                    .map(|(p, l)| p.saturating_sub(l + a.compute_ns))
+                    .is_some_and(|gap| gap > e.rise.cpu_ns && gap < t.steal_resolution_ns) =>
         {
             MissCause::Machine
         }
@@ -496,6 +502,26 @@ pub fn explain(misses: &[MissRecord], samples: &[MachineSample], t: Timing) -> V
         }
     }
     out
+}
+
+/// Corrects the causes for what the samples cannot see: the controller's
+/// process was dead from `a` to `b` (CLOCK_MONOTONIC ns, as its launcher saw
+/// it: from its death to its restart, or `u64::MAX` for none) for each
+/// `(a, b)` in `dead`. A miss without an answer in an episode whose window
+/// overlaps such an interval is [`MissCause::ControllerSilent`]: a dead
+/// process was not preempted or stalled, and the counters of a restarted
+/// one (its run delay at start-up) are not the dead one's.
+pub fn dead_controller(explained: &mut [Explained], dead: &[(u64, u64)], t: Timing) {
+    let misses: Vec<MissRecord> = explained.iter().map(|e| e.miss).collect();
+    for (range, from, to) in episodes(&misses, t) {
+        if dead.iter().any(|&(a, b)| a <= to && from <= b) {
+            for x in &mut explained[range] {
+                if x.miss.answer.is_none() {
+                    x.cause = MissCause::ControllerSilent;
+                }
+            }
+        }
+    }
 }
 
 /// Counts per cause name, every cause present (zero where none).
@@ -586,6 +612,57 @@ mod tests {
         assert_eq!(
             classify(&[miss(30, a)], &quiet_samples(), T),
             vec![MissCause::Machine]
+        );
+    }
+
+    #[test]
+    fn a_controller_stopped_between_state_and_answer_is_not_the_machine() {
+        // SIGSTOP lands after the controller took state 100 and before it
+        // published: its answer comes 300 ms late, then 299 silent steps.
+        // Steal (10 ms ticks) saw no stall, so the machine did run it.
+        let mut late = answer(60_000, 3_000);
+        late.as_mut().unwrap().answer_published_ns = Some(300 * MS);
+        let misses: Vec<_> = std::iter::once(miss(100, late))
+            .chain((101..400).map(|k| miss(k, None)))
+            .collect();
+        let causes = classify(&misses, &quiet_samples(), T);
+        assert_eq!(causes[0], MissCause::ControllerLate);
+        assert!(
+            causes[1..]
+                .iter()
+                .all(|c| *c == MissCause::ControllerSilent),
+            "{:?}",
+            &causes[..5]
+        );
+    }
+
+    #[test]
+    fn a_dead_controllers_outage_is_its_silence_whatever_a_restart_did_to_the_counters() {
+        // Killed at step 100 (seen dead 5 ms later), restarted at step 230,
+        // answering again from 237; the restarted process's start-up run
+        // delay (100 ms) shows as a rise over the outage.
+        let misses: Vec<_> = (100..237).map(|k| miss(k, None)).collect();
+        let mut samples = quiet_samples();
+        for s in &mut samples[1230..] {
+            s.controller_run_delay_ns = 100 * MS;
+        }
+        let mut explained = explain(&misses, &samples, T);
+        assert!(
+            explained.iter().all(|e| e.cause == MissCause::Preempted),
+            "the samples alone blame the machine"
+        );
+        let died = 1_000 * MS + 105 * MS;
+        let restarted = 1_000 * MS + 230 * MS;
+        // An episode elsewhere keeps its cause.
+        let mut other = explain(&[miss(900, None)], &quiet_samples(), T);
+        let before = other[0].cause;
+        dead_controller(&mut other, &[(died, restarted)], T);
+        assert_eq!(other[0].cause, before);
+        dead_controller(&mut explained, &[(died, restarted)], T);
+        assert!(
+            explained
+                .iter()
+                .all(|e| e.cause == MissCause::ControllerSilent)
         );
     }
 

@@ -9,8 +9,9 @@
 `Loop.from_env()` reads the run's coordinates that `npd run --controller-cmd`
 puts in the environment. `states()` blocks on the `state_ready` event (no
 core is burnt while waiting), yields the newest state, and ends after the
-run's last state, when the plant stays silent for `liveness_timeout_ms`, or
-on SIGINT/SIGTERM.
+run's last state, when the plant stays silent for `liveness_timeout_ms` and
+its iceoryx2 node is gone too (a plant that is stopped or stalled but alive
+is waited for, as npd's own controller does), or on SIGINT/SIGTERM.
 """
 
 import ctypes
@@ -63,6 +64,7 @@ class Loop:
         cfg = iox.config.default()
         cfg.global_cfg.prefix = iox.FileName.new(f"npd_{run_id}_")
         cfg.global_cfg.root_path = iox.Path.new(f"{runs_root.rstrip('/')}/{run_id}/")
+        self._cfg = cfg
         self._node = (
             iox.NodeBuilder.new()
             .name(iox.NodeName.new(node_name))
@@ -111,7 +113,18 @@ class Loop:
                 "NPD_RUN_ID is not set: start this controller with "
                 "`npd run CONFIG --controller-cmd \"...\"`"
             )
-        version = int(env.get("NPD_PROTOCOL_VERSION", PROTOCOL_VERSION))
+        raw = env.get("NPD_PROTOCOL_VERSION", str(PROTOCOL_VERSION))
+        try:
+            version = int(raw)
+        except ValueError:
+            raise LoopError(f"NPD_PROTOCOL_VERSION={raw!r}: expected a protocol version number") from None
+        for var, allowed in (
+            ("NPD_MODE", ("realtime", "lockstep")),
+            ("NPD_WAKE", ("event", "spin", "spin-then-block")),
+        ):
+            if env.get(var, allowed[0]) not in allowed:
+                choices = ", ".join(allowed[:-1]) + " or " + allowed[-1]
+                raise LoopError(f"{var}={env[var]!r}: expected {choices}")
         if version != PROTOCOL_VERSION:
             raise LoopError(f"npd speaks protocol {version}; npd_rt speaks {PROTOCOL_VERSION}")
         config = {}
@@ -140,6 +153,21 @@ class Loop:
                     raise LoopError(f"service npd/{self.run_id}/{what} did not appear: {e}")
                 time.sleep(0.005)
 
+    def plant_alive(self):
+        """True while the run has a live iceoryx2 node named `plant`. Silence
+        alone does not tell a gone plant from a stopped or stalled one; a
+        node whose process died is listed as dead, not alive."""
+        try:
+            nodes = iox.Node.list(iox.ServiceType.Ipc, self._cfg)
+        except Exception:  # iceoryx2 raises its own error types
+            return False
+        for state in nodes:
+            if isinstance(state, iox.NodeState.Alive):
+                details = state[0].details
+                if details is not None and details.name.as_str() == "plant":
+                    return True
+        return False
+
     def _on_signal(self, signum, frame):
         self._stop = True
 
@@ -167,12 +195,24 @@ class Loop:
             while state is None and not self._stop:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    self.ended_by = "plant_silent"
-                    return
+                    if first or not self.plant_alive():
+                        self.ended_by = "plant_silent"
+                        return
+                    # Silent but alive (stopped, or stalled by the machine):
+                    # wait another liveness timeout.
+                    deadline = time.monotonic() + timeout
+                    continue
                 if not self.spin:
                     # Wake at least every 50 ms to look at the signal flag.
                     ms = int(min(left, 0.05) * 1000) + 1
-                    self._listener.timed_wait(iox.Duration.from_millis(ms))
+                    try:
+                        self._listener.timed_wait(iox.Duration.from_millis(ms))
+                    except iox.ListenerWaitError as e:
+                        # A signal interrupts the wait (InterruptSignal): wait
+                        # on. Python runs our handler (which sets the stop
+                        # flag for SIGINT/SIGTERM) only after this returns.
+                        if "InterruptSignal" not in str(e):
+                            raise
                 state = self._take_newest()
             if state is None:
                 break

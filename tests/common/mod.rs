@@ -68,9 +68,28 @@ pub fn npd_run(config: &Path, out: &Path, extra: &[&str]) -> (i32, serde_json::V
     (code, v, stderr(&o))
 }
 
-/// Asserts that a run left nothing behind: no shared-memory file with its
-/// prefix, no iceoryx2 root, no process with its id on the command line.
+/// Asserts that a run under the default runs root (/tmp/npd-rt) left
+/// nothing behind: no shared-memory file with its prefix, no iceoryx2 root,
+/// no process with its id on the command line. A test that sets
+/// `NPD_RUNS_ROOT` must use [`assert_run_left_nothing_in`]: this one would
+/// look for the iceoryx2 root in the wrong place and could not fail.
 pub fn assert_run_left_nothing(run_id: &str) {
+    assert_left_nothing(run_id, Path::new(npd_ipc::services::RUNS_ROOT));
+}
+
+/// Like [`assert_run_left_nothing`], for a run made with
+/// `NPD_RUNS_ROOT=runs_root`. The runs root itself must exist (npd makes it
+/// and leaves it), so a root the run never used is caught, not passed.
+pub fn assert_run_left_nothing_in(run_id: &str, runs_root: &Path) {
+    assert!(
+        runs_root.is_dir(),
+        "{} is not the runs root of {run_id}: no such directory",
+        runs_root.display()
+    );
+    assert_left_nothing(run_id, runs_root);
+}
+
+fn assert_left_nothing(run_id: &str, runs_root: &Path) {
     let prefix = format!("npd_{run_id}_");
     let left: Vec<String> = std::fs::read_dir("/dev/shm")
         .unwrap()
@@ -80,8 +99,9 @@ pub fn assert_run_left_nothing(run_id: &str) {
         .collect();
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
     assert!(
-        !Path::new("/tmp/npd-rt").join(run_id).exists(),
-        "iceoryx2 root of {run_id} left behind"
+        !runs_root.join(run_id).exists(),
+        "iceoryx2 root of {run_id} left behind in {}",
+        runs_root.display()
     );
     assert!(
         processes_with(run_id).is_empty(),
@@ -177,17 +197,56 @@ pub fn spawn_run(config: &Path, run_id: &str, out: &Path, extra: &[&str]) -> std
         .unwrap()
 }
 
-/// Waits until the loop of `run_id` has stepped for about `after` (its
-/// plant runs and the log exists), then sends `sig` to the process of `role`.
-pub fn kill_role_after(role: &str, run_id: &str, out: &Path, after: std::time::Duration, sig: i32) {
+/// Waits (up to 30 s) until the log in `out` holds completed steps, so the
+/// loop has really stepped (all three processes are connected: the plant
+/// steps only then), and returns how many steps the log held. A plant that
+/// ends with nothing logged fails at once. A fixed sleep
+/// after the processes appear does not tell that: a slow start-up or a stall
+/// of the VM can keep the first step back for longer than the sleep. The
+/// recorder completes a chunk every 256 KiB (about 400 steps) or second.
+pub fn wait_for_logged_steps(run_id: &str, out: &Path) -> u64 {
     let start = std::time::Instant::now();
-    while !(out.join("run.mcap").exists() && role_pid("plant", run_id).is_some()) {
-        assert!(start.elapsed().as_secs() < 20, "the loop did not start");
+    let mut tail = npd_recorder::log::LogTail::new(&out.join("run.mcap"));
+    let (mut seen, mut plant_seen) = (0u64, false);
+    loop {
+        let plant = role_pid("plant", run_id).is_some();
+        if let Ok(u) = tail.poll() {
+            seen += u.timings.len() as u64;
+        }
+        if seen > 0 {
+            return seen;
+        }
+        // A run that failed at start-up (a peer that did not start in time
+        // on an overloaded machine) is said as such, not waited on.
+        assert!(
+            !(plant_seen && !plant && seen == 0),
+            "the plant of {run_id} ended before its log held a step"
+        );
+        plant_seen |= plant;
+        assert!(
+            start.elapsed().as_secs() < 30,
+            "the loop of {run_id} logged no step in 30 s (plant seen: {plant_seen})"
+        );
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
+}
+
+/// Waits until the loop of `run_id` has logged steps (see
+/// [`wait_for_logged_steps`]), then `after` more, then sends `sig` to the
+/// process of `role`. Returns the number of steps the log held before the
+/// signal: those were stepped, and written, before it.
+pub fn kill_role_after(
+    role: &str,
+    run_id: &str,
+    out: &Path,
+    after: std::time::Duration,
+    sig: i32,
+) -> u64 {
+    let seen = wait_for_logged_steps(run_id, out);
     std::thread::sleep(after);
     let pid = role_pid(role, run_id).unwrap_or_else(|| panic!("no {role} process"));
     unsafe { libc::kill(pid as i32, sig) };
+    seen
 }
 
 /// Waits for a background `npd run` and returns (exit code, summary, stderr).
