@@ -1,6 +1,7 @@
 // Opens npd-rt logs in Foxglove Studio 1.48 (the app bundle of the npm
 // package @foxglove/studio-base) in headless Chromium, with npd-rt's layout,
-// and checks what the viewer shows against `npd info --json` of the same log:
+// and checks what the viewer shows against `npd info --json` of the same log
+// and the log's own messages (read with @mcap/core's streaming reader):
 //
 //   opens      the data source sidebar shows the log (start, end, duration)
 //   start      the timeline starts at the log's first message (not 1970)
@@ -18,9 +19,10 @@
 //
 // Usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR LOG...
 //        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR --self-test LOG
-// --self-test writes broken copies of LOG (a type list in a schema, a
-// message at time 0, wall-clock time squeezed 50x, a torn tail), checks that
-// each fails the check it breaks, and that LOG itself passes.
+// --self-test writes broken copies of LOG (variants.mjs: a type list in a
+// schema, a message at time 0, wall-clock time squeezed 50x, an arm that
+// never moves, a torn tail), checks that each fails a check it breaks, and
+// that LOG itself passes.
 // Exit status: 0 all passed, 1 a check failed, 2 bad usage.
 import { execFileSync } from "node:child_process";
 import { mkdirSync, readFileSync, writeFileSync } from "node:fs";
