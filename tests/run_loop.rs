@@ -203,6 +203,36 @@ fn two_runs_in_parallel_do_not_interfere() {
 }
 
 #[test]
+fn a_second_run_into_the_same_directory_is_refused_and_the_first_log_is_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+    let run_id = format!("outlock{}", std::process::id());
+    let first = spawn_run(&cfg, &run_id, dir.path(), &["--duration", "2"]);
+    wait_for_logged_steps(&run_id, dir.path());
+    let o = npd()
+        .args(["run", cfg.to_str().unwrap(), "--duration", "1", "--out"])
+        .arg(dir.path())
+        .args(["--run-id", &format!("{run_id}b")])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("another npd run") && err.contains(&first.id().to_string()),
+        "{err}"
+    );
+    // The first run's log is whole: the second removed and wrote nothing.
+    let (code, v, e) = finish_run(first);
+    assert_eq!(code, 0, "{e}\n{v}");
+    let log = npd_recorder::log::read_log(&dir.path().join("run.mcap")).unwrap();
+    assert!(log.finished);
+    assert_eq!(log.states.len(), 2000);
+    assert_run_left_nothing(&run_id);
+    assert_run_left_nothing(&format!("{run_id}b"));
+}
+
+#[test]
 fn every_wake_mechanism_runs_the_loop_end_to_end() {
     for wake in ["event", "spin", "spin-then-block"] {
         // Lockstep: the mechanism changes nothing in the trajectory.

@@ -407,6 +407,51 @@ fn wait_with_timeout(c: &mut Child, timeout: Duration, group: bool) -> Result<Ex
     }
 }
 
+/// `DIR/.npd-run.lock`, locked (flock) for as long as a run writes into DIR:
+/// a second run given the same `--out` would remove and overwrite the
+/// first one's log, so it is refused (exit 2) instead. The lock goes with
+/// the process, so a crashed run leaves none behind.
+struct OutDirLock(#[allow(dead_code)] std::fs::File);
+
+impl OutDirLock {
+    const NAME: &'static str = ".npd-run.lock";
+
+    fn take(dir: &Path) -> Result<OutDirLock> {
+        use std::io::{Read, Seek, Write};
+        let path = dir.join(Self::NAME);
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .read(true)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("cannot open {}", path.display()))?;
+        match f.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let mut pid = String::new();
+                let _ = f.read_to_string(&mut pid);
+                return Err(npd_common::ConfigError::Invalid {
+                    path: "--out".into(),
+                    field: dir.display().to_string(),
+                    message: format!(
+                        "another npd run (pid {}) is writing into this directory; give another --out",
+                        pid.trim()
+                    ),
+                }
+                .into());
+            }
+            Err(std::fs::TryLockError::Error(e)) => {
+                return Err(e).with_context(|| format!("cannot lock {}", path.display()));
+            }
+        }
+        f.set_len(0)?;
+        f.rewind()?;
+        write!(f, "{}", std::process::id())?;
+        Ok(OutDirLock(f))
+    }
+}
+
 /// Runs `npd run`; returns the exit status to use.
 pub fn run(args: &RunArgs) -> Result<u8> {
     let (summary, code) = launch(args)?;
@@ -438,6 +483,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     // Bad input is reported here, before any process starts.
     let (cfg, _) = pargs.settings()?;
     super::create_dir(&args.out)?;
+    let _out_lock = OutDirLock::take(&args.out)?;
     let external = ExternalController::from_args(args, &cfg, &run_id)?;
     let mut outputs = Vec::new();
     for f in [
