@@ -23,9 +23,11 @@ use npd_common::{Config, JOINTS};
 
 use crate::sim::SimError;
 
-/// Lanes per batch used by [`simulate_many`] (measured best on this VM's
-/// AVX2 cores; `benches/batch.rs` compares 1, 4 and 8).
-pub const LANES: usize = 4;
+/// Lanes per batch used by [`simulate_many`] and [`simulate_chunk`]: two
+/// AVX2 vectors or one AVX-512 vector per quantity (measured best on this
+/// VM; `benches/batch.rs` compares 1, 4 and 8). A chunk of four or fewer
+/// runs as a 4-lane batch instead, so small sets are not padded to eight.
+pub const LANES: usize = 8;
 
 /// What one experiment gives: its metrics and the ITAE objective.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -125,6 +127,9 @@ impl<const N: usize> Params<N> {
 
 /// How the lanes' sines and cosines are computed.
 pub trait Trig {
+    /// Whether the functions call libm, one lane at a time: such loops run
+    /// slower with 512-bit vectors (each call saves and restores them).
+    const CALLS_LIBM: bool;
     /// cos of every lane.
     fn cos<const N: usize>(x: &[f64; N]) -> [f64; N];
     /// (sin, cos) of every lane.
@@ -137,6 +142,7 @@ pub trait Trig {
 pub struct Exact;
 
 impl Trig for Exact {
+    const CALLS_LIBM: bool = true;
     #[inline(always)]
     fn cos<const N: usize>(x: &[f64; N]) -> [f64; N] {
         x.map(f64::cos)
@@ -223,6 +229,7 @@ impl Fast {
 }
 
 impl Trig for Fast {
+    const CALLS_LIBM: bool = false;
     #[inline(always)]
     fn cos<const N: usize>(x: &[f64; N]) -> [f64; N] {
         if Self::in_range(x) {
@@ -386,10 +393,102 @@ pub fn simulate_lanes<const N: usize>(cfgs: &[Config; N]) -> [Result<Outcome, Si
     simulate_lanes_with::<Exact, N>(cfgs)
 }
 
-/// [`simulate_lanes`] with the trigonometry of `T` ([`Fast`] for searches).
+/// [`simulate_lanes`] with the trigonometry of `T` ([`Fast`] for searches),
+/// compiled for the widest vector instructions this CPU has ([`Isa::best`]).
 pub fn simulate_lanes_with<T: Trig, const N: usize>(
     cfgs: &[Config; N],
 ) -> [Result<Outcome, SimError>; N] {
+    simulate_lanes_on::<T, N>(Isa::best::<T>(N), cfgs)
+}
+
+/// Vector instruction sets the batched loop is compiled for. The build
+/// targets baseline x86-64 (SSE2: two f64 per instruction); the loop is also
+/// compiled with AVX2 (four) and AVX-512F (eight) and chosen at run time, so
+/// the binary still runs on any x86-64. None of them enables FMA, and Rust
+/// never contracts a product and a sum into one, so every lane's arithmetic
+/// rounds as the scalar code's whatever the instruction set (the bit-for-bit
+/// test runs each one this CPU has).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// The build's target: SSE2 on x86-64, whatever the target has elsewhere.
+    Baseline,
+    /// x86-64 with AVX2: 256-bit vectors.
+    Avx2,
+    /// x86-64 with AVX-512F: 512-bit vectors.
+    Avx512,
+}
+
+impl Isa {
+    /// Every instruction set, narrowest first.
+    pub const ALL: [Isa; 3] = [Isa::Baseline, Isa::Avx2, Isa::Avx512];
+
+    /// Whether this CPU can run the loop compiled for `self`.
+    pub fn is_available(self) -> bool {
+        match self {
+            Isa::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            Isa::Avx2 | Isa::Avx512 => false,
+        }
+    }
+
+    /// The instruction set [`simulate_lanes_with`] uses for `lanes` lanes
+    /// of `T`: AVX-512 for eight lanes or more of [`Fast`], else AVX2, else
+    /// the baseline. Measured on this VM (`benches/batch.rs`): AVX-512 is
+    /// the fastest for 8 lanes of `Fast` but slower than AVX2 for 4 lanes,
+    /// and slower for [`Exact`], whose libm calls save the wide registers.
+    pub fn best<T: Trig>(lanes: usize) -> Isa {
+        if lanes >= 8 && !T::CALLS_LIBM && Isa::Avx512.is_available() {
+            Isa::Avx512
+        } else if Isa::Avx2.is_available() {
+            Isa::Avx2
+        } else {
+            Isa::Baseline
+        }
+    }
+}
+
+/// [`simulate_lanes_with`] compiled for `isa`.
+///
+/// # Panics
+/// If this CPU lacks `isa` ([`Isa::is_available`]).
+pub fn simulate_lanes_on<T: Trig, const N: usize>(
+    isa: Isa,
+    cfgs: &[Config; N],
+) -> [Result<Outcome, SimError>; N] {
+    assert!(isa.is_available(), "this CPU has no {isa:?}");
+    match isa {
+        Isa::Baseline => lanes_loop::<T, N>(cfgs),
+        // SAFETY: the CPU has the features, checked above.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { lanes_loop_avx2::<T, N>(cfgs) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { lanes_loop_avx512::<T, N>(cfgs) },
+        #[cfg(not(target_arch = "x86_64"))]
+        Isa::Avx2 | Isa::Avx512 => unreachable!("checked by is_available"),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lanes_loop_avx2<T: Trig, const N: usize>(cfgs: &[Config; N]) -> [Result<Outcome, SimError>; N] {
+    lanes_loop::<T, N>(cfgs)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn lanes_loop_avx512<T: Trig, const N: usize>(
+    cfgs: &[Config; N],
+) -> [Result<Outcome, SimError>; N] {
+    lanes_loop::<T, N>(cfgs)
+}
+
+/// The loop itself, inlined into each instruction set's copy.
+#[inline(always)]
+fn lanes_loop<T: Trig, const N: usize>(cfgs: &[Config; N]) -> [Result<Outcome, SimError>; N] {
     let lp = cfgs[0].loop_;
     assert!(
         cfgs.iter().all(|c| c.loop_ == lp),
@@ -520,15 +619,26 @@ pub fn simulate_many<T: Trig>(cfgs: &[Config]) -> Vec<Result<Outcome, SimError>>
 }
 
 /// Up to [`LANES`] configs in one batch on the calling thread (padded with
-/// copies of the last one).
+/// copies of the last one; four or fewer run as a 4-lane batch).
 pub fn simulate_chunk<T: Trig>(chunk: &[Config]) -> Vec<Result<Outcome, SimError>> {
+    fn padded<T: Trig, const N: usize>(
+        chunk: &[Config],
+        last: &Config,
+    ) -> Vec<Result<Outcome, SimError>> {
+        let lanes: [Config; N] = std::array::from_fn(|i| *chunk.get(i).unwrap_or(last));
+        let mut out = simulate_lanes_with::<T, N>(&lanes).to_vec();
+        out.truncate(chunk.len());
+        out
+    }
     let Some(last) = chunk.last() else {
         return Vec::new();
     };
-    let lanes: [Config; LANES] = std::array::from_fn(|i| *chunk.get(i).unwrap_or(last));
-    let mut out = simulate_lanes_with::<T, LANES>(&lanes).to_vec();
-    out.truncate(chunk.len());
-    out
+    assert!(chunk.len() <= LANES, "a chunk has at most {LANES} configs");
+    if chunk.len() <= 4 {
+        padded::<T, 4>(chunk, last)
+    } else {
+        padded::<T, LANES>(chunk, last)
+    }
 }
 
 #[cfg(test)]
@@ -627,11 +737,38 @@ mod tests {
             settled > 5,
             "the comparison covers settled joints: {settled}"
         );
-        // 8 lanes give the same as 4.
+        // 8 lanes and 4 lanes, compiled for every instruction set this CPU
+        // has, give the same.
         let eight: [Config; 8] = std::array::from_fn(|i| cfgs[i]);
-        for (i, r) in simulate_lanes(&eight).iter().enumerate() {
-            assert_eq!(r, &batched[i]);
+        let four: [Config; 4] = std::array::from_fn(|i| cfgs[7 + i]);
+        let mut isas = 0;
+        for isa in Isa::ALL.into_iter().filter(|i| i.is_available()) {
+            isas += 1;
+            for (i, r) in simulate_lanes_on::<Exact, 8>(isa, &eight)
+                .iter()
+                .enumerate()
+            {
+                assert_eq!(r, &batched[i], "{isa:?}, lane {i} of 8");
+            }
+            for (i, r) in simulate_lanes_on::<Exact, 4>(isa, &four).iter().enumerate() {
+                assert_eq!(r, &batched[7 + i], "{isa:?}, lane {i} of 4");
+            }
         }
+        eprintln!("bit for bit on {isas} instruction sets");
+    }
+
+    #[test]
+    fn chunks_of_any_size_give_each_configs_own_outcome() {
+        let cfgs = mixed(8);
+        let whole = simulate_many::<Exact>(&cfgs);
+        for n in 1..=LANES {
+            assert_eq!(
+                simulate_chunk::<Exact>(&cfgs[..n]),
+                whole[..n],
+                "chunk of {n}"
+            );
+        }
+        assert_eq!(simulate_many::<Exact>(&mixed(11)).len(), 11);
     }
 
     #[test]
@@ -657,9 +794,29 @@ mod tests {
 
     #[test]
     fn fast_batched_metrics_agree_with_the_scalar_simulator_to_1e_9() {
-        let cfgs = mixed(12);
-        for (i, (c, b)) in cfgs.iter().zip(simulate_many::<Fast>(&cfgs)).enumerate() {
-            match (simulate(c), b) {
+        let cfgs = mixed(16);
+        let scalar: Vec<_> = cfgs.iter().map(simulate).collect();
+        let mut runs = vec![simulate_many::<Fast>(&cfgs)];
+        for isa in Isa::ALL.into_iter().filter(|i| i.is_available()) {
+            let (mut eight, mut four) = (Vec::new(), Vec::new());
+            for batch in cfgs.chunks(8) {
+                let lanes: [Config; 8] = std::array::from_fn(|i| batch[i]);
+                eight.extend(simulate_lanes_on::<Fast, 8>(isa, &lanes));
+            }
+            for batch in cfgs.chunks(4) {
+                let lanes: [Config; 4] = std::array::from_fn(|i| batch[i]);
+                four.extend(simulate_lanes_on::<Fast, 4>(isa, &lanes));
+            }
+            runs.extend([eight, four]);
+        }
+        for run in &runs {
+            assert_eq!(run.len(), cfgs.len());
+        }
+        let pairs = runs
+            .iter()
+            .flat_map(|run| scalar.iter().zip(run).enumerate());
+        for (i, (s, b)) in pairs {
+            match (s, b) {
                 (Ok(t), Ok(b)) => {
                     for (m, f) in t.metrics().iter().zip(&b.joints) {
                         assert_eq!(m.settling_time_s, f.settling_time_s, "lane {i}");
@@ -679,7 +836,7 @@ mod tests {
                     }
                 }
                 (Err(_), Err(_)) => {}
-                (s, b) => panic!("lane {i}: scalar {s:?}, batched {b:?}"),
+                (s, b) => panic!("lane {i}: scalar {:?}, batched {b:?}", s.as_ref().err()),
             }
         }
     }
