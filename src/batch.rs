@@ -23,11 +23,12 @@ use npd_common::{Config, JOINTS};
 
 use crate::sim::SimError;
 
-/// Lanes per batch used by [`simulate_many`] and [`simulate_chunk`]: two
-/// AVX2 vectors or one AVX-512 vector per quantity (measured best on this
-/// VM; `benches/batch.rs` compares 1, 4 and 8). A chunk of four or fewer
-/// runs as a 4-lane batch instead, so small sets are not padded to eight.
-pub const LANES: usize = 8;
+/// Lanes per batch used by [`simulate_many`] and [`simulate_chunk`]: one
+/// AVX2 vector per quantity. Measured on this VM (`benches/batch.rs`): 4
+/// lanes with AVX2 are as fast per lane as 8 with AVX-512 and faster than 8
+/// with AVX2 (which run out of registers), and sets of 16 or 20 plants need
+/// no padding.
+pub const LANES: usize = 4;
 
 /// What one experiment gives: its metrics and the ITAE objective.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -134,6 +135,14 @@ pub trait Trig {
     fn cos<const N: usize>(x: &[f64; N]) -> [f64; N];
     /// (sin, cos) of every lane.
     fn sin_cos<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]);
+    /// (cos q1, sin q2, cos q2, cos(q1 + q2)) of every lane: what eq. (1)
+    /// needs of the configuration.
+    #[inline(always)]
+    fn arm<const N: usize>(q1: &[f64; N], q2: &[f64; N]) -> [[f64; N]; 4] {
+        let sum: [f64; N] = std::array::from_fn(|i| q1[i] + q2[i]);
+        let (sin2, cos2) = Self::sin_cos(q2);
+        [Self::cos(q1), sin2, cos2, Self::cos(&sum)]
+    }
 }
 
 /// `f64::sin`/`f64::cos` (the platform's libm), as `npd sim`: lanes equal
@@ -230,6 +239,20 @@ impl Fast {
 
 impl Trig for Fast {
     const CALLS_LIBM: bool = false;
+    /// cos(q1 + q2) = cos q1 cos q2 − sin q1 sin q2 from the two kernels
+    /// instead of a third kernel (a quarter of the loop's arithmetic): within
+    /// 4e-16 absolutely of the cosine of the exact sum (tested), though not
+    /// within a few ulp where cos(q1 + q2) is near 0.
+    #[inline(always)]
+    fn arm<const N: usize>(q1: &[f64; N], q2: &[f64; N]) -> [[f64; N]; 4] {
+        if !(Self::in_range(q1) && Self::in_range(q2)) {
+            return Exact::arm(q1, q2);
+        }
+        let (s1, c1) = Self::kernel(q1);
+        let (s2, c2) = Self::kernel(q2);
+        let c12 = std::array::from_fn(|i| c1[i] * c2[i] - s1[i] * s2[i]);
+        [c1, s2, c2, c12]
+    }
     #[inline(always)]
     fn cos<const N: usize>(x: &[f64; N]) -> [f64; N] {
         if Self::in_range(x) {
@@ -269,10 +292,7 @@ fn acceleration<T: Trig, const N: usize>(
     tau: &[[f64; N]; JOINTS],
 ) -> [[f64; N]; JOINTS] {
     let mut out = [[0.0; N]; JOINTS];
-    let sum: [f64; N] = std::array::from_fn(|i| q[0][i] + q[1][i]);
-    let cos1 = T::cos(&q[0]);
-    let (sin2, cos2) = T::sin_cos(&q[1]);
-    let cos12 = T::cos(&sum);
+    let [cos1, sin2, cos2, cos12] = T::arm(&q[0], &q[1]);
     for i in 0..N {
         let (v0, v1) = (dq[0][i], dq[1][i]);
         let (c1, c2, s2, c12) = (cos1[i], cos2[i], sin2[i], cos12[i]);
@@ -619,26 +639,16 @@ pub fn simulate_many<T: Trig>(cfgs: &[Config]) -> Vec<Result<Outcome, SimError>>
 }
 
 /// Up to [`LANES`] configs in one batch on the calling thread (padded with
-/// copies of the last one; four or fewer run as a 4-lane batch).
+/// copies of the last one).
 pub fn simulate_chunk<T: Trig>(chunk: &[Config]) -> Vec<Result<Outcome, SimError>> {
-    fn padded<T: Trig, const N: usize>(
-        chunk: &[Config],
-        last: &Config,
-    ) -> Vec<Result<Outcome, SimError>> {
-        let lanes: [Config; N] = std::array::from_fn(|i| *chunk.get(i).unwrap_or(last));
-        let mut out = simulate_lanes_with::<T, N>(&lanes).to_vec();
-        out.truncate(chunk.len());
-        out
-    }
     let Some(last) = chunk.last() else {
         return Vec::new();
     };
     assert!(chunk.len() <= LANES, "a chunk has at most {LANES} configs");
-    if chunk.len() <= 4 {
-        padded::<T, 4>(chunk, last)
-    } else {
-        padded::<T, LANES>(chunk, last)
-    }
+    let lanes: [Config; LANES] = std::array::from_fn(|i| *chunk.get(i).unwrap_or(last));
+    let mut out = simulate_lanes_with::<T, LANES>(&lanes).to_vec();
+    out.truncate(chunk.len());
+    out
 }
 
 #[cfg(test)]
@@ -790,6 +800,35 @@ mod tests {
         assert!(worst <= 2.0, "worst error {worst} ulp");
         assert!(Fast::cos(&[f64::NAN])[0].is_nan());
         assert_eq!(Fast::cos(&[1e7]), [1e7f64.cos()]);
+    }
+
+    #[test]
+    fn fast_cosine_of_the_sum_is_within_4e_16_of_libm() {
+        // Over the angles the runs reach (|q| < 8 rad here, a diverging one
+        // aside), on a grid that is not a multiple of π/4.
+        let xs: Vec<f64> = (0..401).map(|i| -8.0 + i as f64 * 0.04 + 1e-3).collect();
+        let mut worst = 0.0_f64;
+        for &a in &xs {
+            for b in xs.chunks(4) {
+                let q1 = [a; 4];
+                let q2: [f64; 4] = std::array::from_fn(|i| b[i.min(b.len() - 1)]);
+                let [c1, s2, c2, c12] = Fast::arm(&q1, &q2);
+                assert_eq!((c1, (s2, c2)), (Fast::cos(&q1), Fast::sin_cos(&q2)));
+                for i in 0..4 {
+                    // libm's cos of the rounded sum, corrected to first order
+                    // for the rounding (two-sum), so the reference is cos of
+                    // the exact sum.
+                    let sum = q1[i] + q2[i];
+                    let b = sum - q1[i];
+                    let lost = (q1[i] - (sum - b)) + (q2[i] - b);
+                    let exact = sum.cos() - sum.sin() * lost;
+                    worst = worst.max((c12[i] - exact).abs());
+                }
+            }
+        }
+        assert!(worst <= 4e-16, "worst error {worst:e}");
+        // Beyond the kernels' range, libm's.
+        assert_eq!(Fast::arm(&[1e7], &[0.5]), Exact::arm(&[1e7], &[0.5]));
     }
 
     #[test]
