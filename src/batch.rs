@@ -167,8 +167,9 @@ impl Trig for Exact {
 /// Waite), then the minimax polynomials of fdlibm's `__kernel_sin` and
 /// `__kernel_cos` on [−π/4, π/4]. Within about 1 ulp of libm, not bit
 /// for bit, so metrics agree with `npd sim` to ~1e-12 rather than exactly
-/// (tested to 1e-9). Arguments beyond ±1e6 rad (only a diverging run gets
-/// there) fall back to [`Exact`].
+/// (tested to 1e-9). Lanes with arguments beyond ±1e6 rad (only a diverging
+/// run gets there) fall back to [`Exact`], lane by lane, so that a lane's
+/// results do not depend on the other lanes of its batch (tested).
 #[derive(Debug, Clone, Copy)]
 pub struct Fast;
 
@@ -245,29 +246,36 @@ impl Trig for Fast {
     /// within a few ulp where cos(q1 + q2) is near 0.
     #[inline(always)]
     fn arm<const N: usize>(q1: &[f64; N], q2: &[f64; N]) -> [[f64; N]; 4] {
-        if !(Self::in_range(q1) && Self::in_range(q2)) {
-            return Exact::arm(q1, q2);
-        }
         let (s1, c1) = Self::kernel(q1);
         let (s2, c2) = Self::kernel(q2);
         let c12 = std::array::from_fn(|i| c1[i] * c2[i] - s1[i] * s2[i]);
-        [c1, s2, c2, c12]
+        let mut out = [c1, s2, c2, c12];
+        if !(Self::in_range(q1) && Self::in_range(q2)) {
+            for i in 0..N {
+                if !(Self::in_range(&[q1[i]]) && Self::in_range(&[q2[i]])) {
+                    let [c1, s2, c2, c12] = Exact::arm(&[q1[i]], &[q2[i]]);
+                    [out[0][i], out[1][i], out[2][i], out[3][i]] = [c1[0], s2[0], c2[0], c12[0]];
+                }
+            }
+        }
+        out
     }
     #[inline(always)]
     fn cos<const N: usize>(x: &[f64; N]) -> [f64; N] {
-        if Self::in_range(x) {
-            Self::kernel(x).1
-        } else {
-            Exact::cos(x)
-        }
+        Self::sin_cos(x).1
     }
     #[inline(always)]
     fn sin_cos<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
-        if Self::in_range(x) {
-            Self::kernel(x)
-        } else {
-            Exact::sin_cos(x)
+        let (mut sin, mut cos) = Self::kernel(x);
+        // Lane by lane, so a lane's result never depends on its neighbours.
+        if !Self::in_range(x) {
+            for i in 0..N {
+                if !Self::in_range(&[x[i]]) {
+                    (sin[i], cos[i]) = (x[i].sin(), x[i].cos());
+                }
+            }
         }
+        (sin, cos)
     }
 }
 
@@ -832,7 +840,7 @@ mod tests {
     }
 
     #[test]
-    fn fast_batched_metrics_agree_with_the_scalar_simulator_to_1e_9() {
+    fn fast_batched_metrics_agree_with_the_scalar_simulator_to_1e_9_on_every_isa_alike() {
         let cfgs = mixed(16);
         let scalar: Vec<_> = cfgs.iter().map(simulate).collect();
         let mut runs = vec![simulate_many::<Fast>(&cfgs)];
@@ -848,8 +856,10 @@ mod tests {
             }
             runs.extend([eight, four]);
         }
+        // No FMA and the same operations in every lane: lane count and
+        // instruction set do not change a bit.
         for run in &runs {
-            assert_eq!(run.len(), cfgs.len());
+            assert_eq!(run, &runs[0]);
         }
         let pairs = runs
             .iter()
