@@ -24,11 +24,12 @@ use npd_common::{Config, JOINTS};
 use crate::sim::SimError;
 
 /// Lanes per batch used by [`simulate_many`] and [`simulate_chunk`]: one
-/// AVX2 vector per quantity. Measured on this VM (`benches/batch.rs`): 4
-/// lanes with AVX2 are as fast per lane as 8 with AVX-512 and faster than 8
-/// with AVX2 (which run out of registers), and sets of 16 or 20 plants need
-/// no padding.
-pub const LANES: usize = 4;
+/// AVX-512 vector, or two AVX2 vectors, per quantity. Measured on this VM
+/// (`benches/batch.rs`, `Fast`): 8 lanes with AVX-512 are about 1.3 times
+/// as fast per lane as 4 with AVX2, which are a little faster than 8 with
+/// AVX2 (they run out of registers). A chunk of four or fewer runs as a
+/// 4-lane batch, so small sets are not padded to eight.
+pub const LANES: usize = 8;
 
 /// What one experiment gives: its metrics and the ITAE objective.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -251,12 +252,7 @@ impl Trig for Fast {
         let c12 = std::array::from_fn(|i| c1[i] * c2[i] - s1[i] * s2[i]);
         let mut out = [c1, s2, c2, c12];
         if !(Self::in_range(q1) && Self::in_range(q2)) {
-            for i in 0..N {
-                if !(Self::in_range(&[q1[i]]) && Self::in_range(&[q2[i]])) {
-                    let [c1, s2, c2, c12] = Exact::arm(&[q1[i]], &[q2[i]]);
-                    [out[0][i], out[1][i], out[2][i], out[3][i]] = [c1[0], s2[0], c2[0], c12[0]];
-                }
-            }
+            arm_out_of_range(q1, q2, &mut out);
         }
         out
     }
@@ -269,13 +265,32 @@ impl Trig for Fast {
         let (mut sin, mut cos) = Self::kernel(x);
         // Lane by lane, so a lane's result never depends on its neighbours.
         if !Self::in_range(x) {
-            for i in 0..N {
-                if !Self::in_range(&[x[i]]) {
-                    (sin[i], cos[i]) = (x[i].sin(), x[i].cos());
-                }
-            }
+            sin_cos_out_of_range(x, &mut sin, &mut cos);
         }
         (sin, cos)
+    }
+}
+
+// The lanes out of the kernels' range, with libm, out of line: calls inside
+// the hot loop would make it keep fewer values in registers.
+#[cold]
+#[inline(never)]
+fn sin_cos_out_of_range<const N: usize>(x: &[f64; N], sin: &mut [f64; N], cos: &mut [f64; N]) {
+    for i in 0..N {
+        if !Fast::in_range(&[x[i]]) {
+            (sin[i], cos[i]) = (x[i].sin(), x[i].cos());
+        }
+    }
+}
+
+#[cold]
+#[inline(never)]
+fn arm_out_of_range<const N: usize>(q1: &[f64; N], q2: &[f64; N], out: &mut [[f64; N]; 4]) {
+    for i in 0..N {
+        if !(Fast::in_range(&[q1[i]]) && Fast::in_range(&[q2[i]])) {
+            let [c1, s2, c2, c12] = Exact::arm(&[q1[i]], &[q2[i]]);
+            [out[0][i], out[1][i], out[2][i], out[3][i]] = [c1[0], s2[0], c2[0], c12[0]];
+        }
     }
 }
 
@@ -647,16 +662,26 @@ pub fn simulate_many<T: Trig>(cfgs: &[Config]) -> Vec<Result<Outcome, SimError>>
 }
 
 /// Up to [`LANES`] configs in one batch on the calling thread (padded with
-/// copies of the last one).
+/// copies of the last one; four or fewer run as a 4-lane batch).
 pub fn simulate_chunk<T: Trig>(chunk: &[Config]) -> Vec<Result<Outcome, SimError>> {
+    fn padded<T: Trig, const N: usize>(
+        chunk: &[Config],
+        last: &Config,
+    ) -> Vec<Result<Outcome, SimError>> {
+        let lanes: [Config; N] = std::array::from_fn(|i| *chunk.get(i).unwrap_or(last));
+        let mut out = simulate_lanes_with::<T, N>(&lanes).to_vec();
+        out.truncate(chunk.len());
+        out
+    }
     let Some(last) = chunk.last() else {
         return Vec::new();
     };
     assert!(chunk.len() <= LANES, "a chunk has at most {LANES} configs");
-    let lanes: [Config; LANES] = std::array::from_fn(|i| *chunk.get(i).unwrap_or(last));
-    let mut out = simulate_lanes_with::<T, LANES>(&lanes).to_vec();
-    out.truncate(chunk.len());
-    out
+    if chunk.len() <= 4 {
+        padded::<T, 4>(chunk, last)
+    } else {
+        padded::<T, LANES>(chunk, last)
+    }
 }
 
 #[cfg(test)]
