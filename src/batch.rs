@@ -25,10 +25,9 @@ use crate::sim::SimError;
 
 /// Lanes per batch used by [`simulate_many`] and [`simulate_chunk`]: one
 /// AVX-512 vector, or two AVX2 vectors, per quantity. Measured on this VM
-/// (`benches/batch.rs`, `Fast`): 8 lanes with AVX-512 are about 1.3 times
-/// as fast per lane as 4 with AVX2, which are a little faster than 8 with
-/// AVX2 (they run out of registers). A chunk of four or fewer runs as a
-/// 4-lane batch, so small sets are not padded to eight.
+/// (`benches/batch.rs`, `Fast`, periods per CPU second): 8 lanes 4.4 M with
+/// AVX-512, 3.9 M with AVX2; 4 lanes 3.4 M with AVX2. A chunk of four or
+/// fewer runs as a 4-lane batch, so small sets are not padded to eight.
 pub const LANES: usize = 8;
 
 /// What one experiment gives: its metrics and the ITAE objective.
