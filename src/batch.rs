@@ -23,9 +23,12 @@ use npd_common::{Config, JOINTS};
 
 use crate::sim::SimError;
 
-/// Lanes per batch used by [`simulate_many`] (measured best on this VM's
-/// AVX2 cores; `benches/batch.rs` compares 1, 4 and 8).
-pub const LANES: usize = 4;
+/// Lanes per batch used by [`simulate_many`] and [`simulate_chunk`]: one
+/// AVX-512 vector, or two AVX2 vectors, per quantity. Measured on this VM
+/// (`benches/batch.rs`, `Fast`, periods per CPU second): 8 lanes 4.4 M with
+/// AVX-512, 3.9 M with AVX2; 4 lanes 3.4 M with AVX2. A chunk of four or
+/// fewer runs as a 4-lane batch, so small sets are not padded to eight.
+pub const LANES: usize = 8;
 
 /// What one experiment gives: its metrics and the ITAE objective.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -125,10 +128,21 @@ impl<const N: usize> Params<N> {
 
 /// How the lanes' sines and cosines are computed.
 pub trait Trig {
+    /// Whether the functions call libm, one lane at a time: such loops run
+    /// slower with 512-bit vectors (each call saves and restores them).
+    const CALLS_LIBM: bool;
     /// cos of every lane.
     fn cos<const N: usize>(x: &[f64; N]) -> [f64; N];
     /// (sin, cos) of every lane.
     fn sin_cos<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]);
+    /// (cos q1, sin q2, cos q2, cos(q1 + q2)) of every lane: what eq. (1)
+    /// needs of the configuration.
+    #[inline(always)]
+    fn arm<const N: usize>(q1: &[f64; N], q2: &[f64; N]) -> [[f64; N]; 4] {
+        let sum: [f64; N] = std::array::from_fn(|i| q1[i] + q2[i]);
+        let (sin2, cos2) = Self::sin_cos(q2);
+        [Self::cos(q1), sin2, cos2, Self::cos(&sum)]
+    }
 }
 
 /// `f64::sin`/`f64::cos` (the platform's libm), as `npd sim`: lanes equal
@@ -137,6 +151,7 @@ pub trait Trig {
 pub struct Exact;
 
 impl Trig for Exact {
+    const CALLS_LIBM: bool = true;
     #[inline(always)]
     fn cos<const N: usize>(x: &[f64; N]) -> [f64; N] {
         x.map(f64::cos)
@@ -152,8 +167,9 @@ impl Trig for Exact {
 /// Waite), then the minimax polynomials of fdlibm's `__kernel_sin` and
 /// `__kernel_cos` on [−π/4, π/4]. Within about 1 ulp of libm, not bit
 /// for bit, so metrics agree with `npd sim` to ~1e-12 rather than exactly
-/// (tested to 1e-9). Arguments beyond ±1e6 rad (only a diverging run gets
-/// there) fall back to [`Exact`].
+/// (tested to 1e-9). Lanes with arguments beyond ±1e6 rad (only a diverging
+/// run gets there) fall back to [`Exact`], lane by lane, so that a lane's
+/// results do not depend on the other lanes of its batch (tested).
 #[derive(Debug, Clone, Copy)]
 pub struct Fast;
 
@@ -223,20 +239,56 @@ impl Fast {
 }
 
 impl Trig for Fast {
+    const CALLS_LIBM: bool = false;
+    /// cos(q1 + q2) = cos q1 cos q2 − sin q1 sin q2 from the two kernels
+    /// instead of a third kernel (a quarter of the loop's arithmetic): within
+    /// 4e-16 absolutely of the cosine of the exact sum (tested), though not
+    /// within a few ulp where cos(q1 + q2) is near 0.
+    #[inline(always)]
+    fn arm<const N: usize>(q1: &[f64; N], q2: &[f64; N]) -> [[f64; N]; 4] {
+        let (s1, c1) = Self::kernel(q1);
+        let (s2, c2) = Self::kernel(q2);
+        let c12 = std::array::from_fn(|i| c1[i] * c2[i] - s1[i] * s2[i]);
+        let mut out = [c1, s2, c2, c12];
+        if !(Self::in_range(q1) && Self::in_range(q2)) {
+            arm_out_of_range(q1, q2, &mut out);
+        }
+        out
+    }
     #[inline(always)]
     fn cos<const N: usize>(x: &[f64; N]) -> [f64; N] {
-        if Self::in_range(x) {
-            Self::kernel(x).1
-        } else {
-            Exact::cos(x)
-        }
+        Self::sin_cos(x).1
     }
     #[inline(always)]
     fn sin_cos<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
-        if Self::in_range(x) {
-            Self::kernel(x)
-        } else {
-            Exact::sin_cos(x)
+        let (mut sin, mut cos) = Self::kernel(x);
+        // Lane by lane, so a lane's result never depends on its neighbours.
+        if !Self::in_range(x) {
+            sin_cos_out_of_range(x, &mut sin, &mut cos);
+        }
+        (sin, cos)
+    }
+}
+
+// The lanes out of the kernels' range, with libm, out of line: calls inside
+// the hot loop would make it keep fewer values in registers.
+#[cold]
+#[inline(never)]
+fn sin_cos_out_of_range<const N: usize>(x: &[f64; N], sin: &mut [f64; N], cos: &mut [f64; N]) {
+    for i in 0..N {
+        if !Fast::in_range(&[x[i]]) {
+            (sin[i], cos[i]) = (x[i].sin(), x[i].cos());
+        }
+    }
+}
+
+#[cold]
+#[inline(never)]
+fn arm_out_of_range<const N: usize>(q1: &[f64; N], q2: &[f64; N], out: &mut [[f64; N]; 4]) {
+    for i in 0..N {
+        if !(Fast::in_range(&[q1[i]]) && Fast::in_range(&[q2[i]])) {
+            let [c1, s2, c2, c12] = Exact::arm(&[q1[i]], &[q2[i]]);
+            [out[0][i], out[1][i], out[2][i], out[3][i]] = [c1[0], s2[0], c2[0], c12[0]];
         }
     }
 }
@@ -262,10 +314,7 @@ fn acceleration<T: Trig, const N: usize>(
     tau: &[[f64; N]; JOINTS],
 ) -> [[f64; N]; JOINTS] {
     let mut out = [[0.0; N]; JOINTS];
-    let sum: [f64; N] = std::array::from_fn(|i| q[0][i] + q[1][i]);
-    let cos1 = T::cos(&q[0]);
-    let (sin2, cos2) = T::sin_cos(&q[1]);
-    let cos12 = T::cos(&sum);
+    let [cos1, sin2, cos2, cos12] = T::arm(&q[0], &q[1]);
     for i in 0..N {
         let (v0, v1) = (dq[0][i], dq[1][i]);
         let (c1, c2, s2, c12) = (cos1[i], cos2[i], sin2[i], cos12[i]);
@@ -386,10 +435,102 @@ pub fn simulate_lanes<const N: usize>(cfgs: &[Config; N]) -> [Result<Outcome, Si
     simulate_lanes_with::<Exact, N>(cfgs)
 }
 
-/// [`simulate_lanes`] with the trigonometry of `T` ([`Fast`] for searches).
+/// [`simulate_lanes`] with the trigonometry of `T` ([`Fast`] for searches),
+/// compiled for the widest vector instructions this CPU has ([`Isa::best`]).
 pub fn simulate_lanes_with<T: Trig, const N: usize>(
     cfgs: &[Config; N],
 ) -> [Result<Outcome, SimError>; N] {
+    simulate_lanes_on::<T, N>(Isa::best::<T>(N), cfgs)
+}
+
+/// Vector instruction sets the batched loop is compiled for. The build
+/// targets baseline x86-64 (SSE2: two f64 per instruction); the loop is also
+/// compiled with AVX2 (four) and AVX-512F (eight) and chosen at run time, so
+/// the binary still runs on any x86-64. None of them enables FMA, and Rust
+/// never contracts a product and a sum into one, so every lane's arithmetic
+/// rounds as the scalar code's whatever the instruction set (the bit-for-bit
+/// test runs each one this CPU has).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// The build's target: SSE2 on x86-64, whatever the target has elsewhere.
+    Baseline,
+    /// x86-64 with AVX2: 256-bit vectors.
+    Avx2,
+    /// x86-64 with AVX-512F: 512-bit vectors.
+    Avx512,
+}
+
+impl Isa {
+    /// Every instruction set, narrowest first.
+    pub const ALL: [Isa; 3] = [Isa::Baseline, Isa::Avx2, Isa::Avx512];
+
+    /// Whether this CPU can run the loop compiled for `self`.
+    pub fn is_available(self) -> bool {
+        match self {
+            Isa::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            Isa::Avx2 | Isa::Avx512 => false,
+        }
+    }
+
+    /// The instruction set [`simulate_lanes_with`] uses for `lanes` lanes
+    /// of `T`: AVX-512 for eight lanes or more of [`Fast`], else AVX2, else
+    /// the baseline. Measured on this VM (`benches/batch.rs`): AVX-512 is
+    /// the fastest for 8 lanes of `Fast` but slower than AVX2 for 4 lanes,
+    /// and slower for [`Exact`], whose libm calls save the wide registers.
+    pub fn best<T: Trig>(lanes: usize) -> Isa {
+        if lanes >= 8 && !T::CALLS_LIBM && Isa::Avx512.is_available() {
+            Isa::Avx512
+        } else if Isa::Avx2.is_available() {
+            Isa::Avx2
+        } else {
+            Isa::Baseline
+        }
+    }
+}
+
+/// [`simulate_lanes_with`] compiled for `isa`.
+///
+/// # Panics
+/// If this CPU lacks `isa` ([`Isa::is_available`]).
+pub fn simulate_lanes_on<T: Trig, const N: usize>(
+    isa: Isa,
+    cfgs: &[Config; N],
+) -> [Result<Outcome, SimError>; N] {
+    assert!(isa.is_available(), "this CPU has no {isa:?}");
+    match isa {
+        Isa::Baseline => lanes_loop::<T, N>(cfgs),
+        // SAFETY: the CPU has the features, checked above.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { lanes_loop_avx2::<T, N>(cfgs) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { lanes_loop_avx512::<T, N>(cfgs) },
+        #[cfg(not(target_arch = "x86_64"))]
+        Isa::Avx2 | Isa::Avx512 => unreachable!("checked by is_available"),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lanes_loop_avx2<T: Trig, const N: usize>(cfgs: &[Config; N]) -> [Result<Outcome, SimError>; N] {
+    lanes_loop::<T, N>(cfgs)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn lanes_loop_avx512<T: Trig, const N: usize>(
+    cfgs: &[Config; N],
+) -> [Result<Outcome, SimError>; N] {
+    lanes_loop::<T, N>(cfgs)
+}
+
+/// The loop itself, inlined into each instruction set's copy.
+#[inline(always)]
+fn lanes_loop<T: Trig, const N: usize>(cfgs: &[Config; N]) -> [Result<Outcome, SimError>; N] {
     let lp = cfgs[0].loop_;
     assert!(
         cfgs.iter().all(|c| c.loop_ == lp),
@@ -520,15 +661,26 @@ pub fn simulate_many<T: Trig>(cfgs: &[Config]) -> Vec<Result<Outcome, SimError>>
 }
 
 /// Up to [`LANES`] configs in one batch on the calling thread (padded with
-/// copies of the last one).
+/// copies of the last one; four or fewer run as a 4-lane batch).
 pub fn simulate_chunk<T: Trig>(chunk: &[Config]) -> Vec<Result<Outcome, SimError>> {
+    fn padded<T: Trig, const N: usize>(
+        chunk: &[Config],
+        last: &Config,
+    ) -> Vec<Result<Outcome, SimError>> {
+        let lanes: [Config; N] = std::array::from_fn(|i| *chunk.get(i).unwrap_or(last));
+        let mut out = simulate_lanes_with::<T, N>(&lanes).to_vec();
+        out.truncate(chunk.len());
+        out
+    }
     let Some(last) = chunk.last() else {
         return Vec::new();
     };
-    let lanes: [Config; LANES] = std::array::from_fn(|i| *chunk.get(i).unwrap_or(last));
-    let mut out = simulate_lanes_with::<T, LANES>(&lanes).to_vec();
-    out.truncate(chunk.len());
-    out
+    assert!(chunk.len() <= LANES, "a chunk has at most {LANES} configs");
+    if chunk.len() <= 4 {
+        padded::<T, 4>(chunk, last)
+    } else {
+        padded::<T, LANES>(chunk, last)
+    }
 }
 
 #[cfg(test)]
@@ -627,11 +779,38 @@ mod tests {
             settled > 5,
             "the comparison covers settled joints: {settled}"
         );
-        // 8 lanes give the same as 4.
+        // 8 lanes and 4 lanes, compiled for every instruction set this CPU
+        // has, give the same.
         let eight: [Config; 8] = std::array::from_fn(|i| cfgs[i]);
-        for (i, r) in simulate_lanes(&eight).iter().enumerate() {
-            assert_eq!(r, &batched[i]);
+        let four: [Config; 4] = std::array::from_fn(|i| cfgs[7 + i]);
+        let mut isas = 0;
+        for isa in Isa::ALL.into_iter().filter(|i| i.is_available()) {
+            isas += 1;
+            for (i, r) in simulate_lanes_on::<Exact, 8>(isa, &eight)
+                .iter()
+                .enumerate()
+            {
+                assert_eq!(r, &batched[i], "{isa:?}, lane {i} of 8");
+            }
+            for (i, r) in simulate_lanes_on::<Exact, 4>(isa, &four).iter().enumerate() {
+                assert_eq!(r, &batched[7 + i], "{isa:?}, lane {i} of 4");
+            }
         }
+        eprintln!("bit for bit on {isas} instruction sets");
+    }
+
+    #[test]
+    fn chunks_of_any_size_give_each_configs_own_outcome() {
+        let cfgs = mixed(8);
+        let whole = simulate_many::<Exact>(&cfgs);
+        for n in 1..=LANES {
+            assert_eq!(
+                simulate_chunk::<Exact>(&cfgs[..n]),
+                whole[..n],
+                "chunk of {n}"
+            );
+        }
+        assert_eq!(simulate_many::<Exact>(&mixed(11)).len(), 11);
     }
 
     #[test]
@@ -656,10 +835,61 @@ mod tests {
     }
 
     #[test]
-    fn fast_batched_metrics_agree_with_the_scalar_simulator_to_1e_9() {
-        let cfgs = mixed(12);
-        for (i, (c, b)) in cfgs.iter().zip(simulate_many::<Fast>(&cfgs)).enumerate() {
-            match (simulate(c), b) {
+    fn fast_cosine_of_the_sum_is_within_4e_16_of_libm() {
+        // Over the angles the runs reach (|q| < 8 rad here, a diverging one
+        // aside), on a grid that is not a multiple of π/4.
+        let xs: Vec<f64> = (0..401).map(|i| -8.0 + i as f64 * 0.04 + 1e-3).collect();
+        let mut worst = 0.0_f64;
+        for &a in &xs {
+            for b in xs.chunks(4) {
+                let q1 = [a; 4];
+                let q2: [f64; 4] = std::array::from_fn(|i| b[i.min(b.len() - 1)]);
+                let [c1, s2, c2, c12] = Fast::arm(&q1, &q2);
+                assert_eq!((c1, (s2, c2)), (Fast::cos(&q1), Fast::sin_cos(&q2)));
+                for i in 0..4 {
+                    // libm's cos of the rounded sum, corrected to first order
+                    // for the rounding (two-sum), so the reference is cos of
+                    // the exact sum.
+                    let sum = q1[i] + q2[i];
+                    let b = sum - q1[i];
+                    let lost = (q1[i] - (sum - b)) + (q2[i] - b);
+                    let exact = sum.cos() - sum.sin() * lost;
+                    worst = worst.max((c12[i] - exact).abs());
+                }
+            }
+        }
+        assert!(worst <= 4e-16, "worst error {worst:e}");
+        // Beyond the kernels' range, libm's.
+        assert_eq!(Fast::arm(&[1e7], &[0.5]), Exact::arm(&[1e7], &[0.5]));
+    }
+
+    #[test]
+    fn fast_batched_metrics_agree_with_the_scalar_simulator_to_1e_9_on_every_isa_alike() {
+        let cfgs = mixed(16);
+        let scalar: Vec<_> = cfgs.iter().map(simulate).collect();
+        let mut runs = vec![simulate_many::<Fast>(&cfgs)];
+        for isa in Isa::ALL.into_iter().filter(|i| i.is_available()) {
+            let (mut eight, mut four) = (Vec::new(), Vec::new());
+            for batch in cfgs.chunks(8) {
+                let lanes: [Config; 8] = std::array::from_fn(|i| batch[i]);
+                eight.extend(simulate_lanes_on::<Fast, 8>(isa, &lanes));
+            }
+            for batch in cfgs.chunks(4) {
+                let lanes: [Config; 4] = std::array::from_fn(|i| batch[i]);
+                four.extend(simulate_lanes_on::<Fast, 4>(isa, &lanes));
+            }
+            runs.extend([eight, four]);
+        }
+        // No FMA and the same operations in every lane: lane count and
+        // instruction set do not change a bit.
+        for run in &runs {
+            assert_eq!(run, &runs[0]);
+        }
+        let pairs = runs
+            .iter()
+            .flat_map(|run| scalar.iter().zip(run).enumerate());
+        for (i, (s, b)) in pairs {
+            match (s, b) {
                 (Ok(t), Ok(b)) => {
                     for (m, f) in t.metrics().iter().zip(&b.joints) {
                         assert_eq!(m.settling_time_s, f.settling_time_s, "lane {i}");
@@ -679,7 +909,7 @@ mod tests {
                     }
                 }
                 (Err(_), Err(_)) => {}
-                (s, b) => panic!("lane {i}: scalar {s:?}, batched {b:?}"),
+                (s, b) => panic!("lane {i}: scalar {:?}, batched {b:?}", s.as_ref().err()),
             }
         }
     }
