@@ -30,6 +30,21 @@ fn yes(ok: bool) -> &'static str {
     if ok { "met" } else { "NOT met" }
 }
 
+/// The heads of the four ratio columns.
+const RATIO_HEADS: [&str; 4] = [
+    "wake late p50",
+    "wake late p99",
+    "round trip p50",
+    "round trip p99",
+];
+
+/// A row of the ratio tables, without its line end: the mechanism and four
+/// cells.
+fn ratios_row(wake: &str, cells: [String; 4]) -> String {
+    let [a, b, c, d] = cells;
+    format!("{wake:<17}{a:>22}{b:>22}{c:>22}{d:>22}")
+}
+
 /// The table `npd bench` prints.
 pub fn render(r: &BenchReport, out: &Path) -> String {
     let mut o = format!(
@@ -53,19 +68,21 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
         );
     }
     let f = |x: Option<f64>| x.map_or_else(|| "-".into(), |v| format!("{v:.1}"));
-    o += &format!(
-        "\nloop / baseline, estimate [95 % CI] over rounds\n{:<17}{:>22}{:>22}{:>22}{:>22}\n",
-        "wake", "wake late p50", "wake late p99", "round trip p50", "round trip p99"
-    );
+    o += "\nloop / baseline, estimate [95 % CI] over rounds\n";
+    o += &ratios_row("wake", RATIO_HEADS.map(String::from));
+    o += "\n";
     for m in &r.mechanisms {
-        o += &format!(
-            "{:<17}{:>22}{:>22}{:>22}{:>22}\n",
-            m.wake,
-            est(&m.wake_late_p50_ratio, 2),
-            est(&m.wake_late_p99_ratio, 2),
-            est(&m.round_trip_p50_ratio, 2),
-            est(&m.round_trip_p99_ratio, 2),
+        o += &ratios_row(
+            &m.wake,
+            [
+                &m.wake_late_p50_ratio,
+                &m.wake_late_p99_ratio,
+                &m.round_trip_p50_ratio,
+                &m.round_trip_p99_ratio,
+            ]
+            .map(|j| est(j, 2)),
         );
+        o += "\n";
     }
     o += &format!(
         "\n{:<17}{:>28}{:>14}{:>14}\n",
@@ -81,25 +98,23 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
         );
     }
     if r.mechanisms.iter().any(|m| m.live.is_some()) {
-        o += &format!(
-            "\nloop --live / loop, estimate [95 % CI] over rounds (a viewer subscribed to every topic)\n{:<17}{:>22}{:>22}{:>22}{:>22}{:>16}{:>12}\n",
-            "wake",
-            "wake late p50",
-            "wake late p99",
-            "round trip p50",
-            "round trip p99",
-            "misses live/not",
-            "messages"
-        );
+        o += "\nloop --live / loop, estimate [95 % CI] over rounds (a viewer subscribed to every topic)\n";
+        o += &ratios_row("wake", RATIO_HEADS.map(String::from));
+        o += &format!("{:>16}{:>12}\n", "misses live/not", "messages");
         for m in &r.mechanisms {
             if let Some(l) = &m.live {
+                o += &ratios_row(
+                    &m.wake,
+                    [
+                        &l.wake_late_p50_ratio,
+                        &l.wake_late_p99_ratio,
+                        &l.round_trip_p50_ratio,
+                        &l.round_trip_p99_ratio,
+                    ]
+                    .map(|j| est(j, 2)),
+                );
                 o += &format!(
-                    "{:<17}{:>22}{:>22}{:>22}{:>22}{:>16}{:>12}\n",
-                    m.wake,
-                    est(&l.wake_late_p50_ratio, 2),
-                    est(&l.wake_late_p99_ratio, 2),
-                    est(&l.round_trip_p50_ratio, 2),
-                    est(&l.round_trip_p99_ratio, 2),
+                    "{:>16}{:>12}\n",
                     format!("{}/{}", l.deadline_misses, l.plain_deadline_misses),
                     l.viewer_messages,
                 );
