@@ -278,6 +278,26 @@ fn add_causes(into: &mut BTreeMap<String, u64>, from: &BTreeMap<String, u64>) {
     }
 }
 
+/// Keeps a loop run's histograms (its `DIR/latency/*.hlog`) as round `round`
+/// of `PREFIX_NAME/WAKE`.
+fn put_run_latencies(
+    into: &mut Collected,
+    s: &RunSummary,
+    dir: &Path,
+    prefix: &str,
+    wake: &str,
+    round: usize,
+) {
+    for l in &s.latency {
+        let h = std::fs::read(dir.join("latency").join(format!("{}.hlog", l.name)))
+            .ok()
+            .and_then(|b| read_hlog(&b).ok());
+        if let Some(h) = h {
+            into.put(&format!("{prefix}_{}/{wake}", l.name), round, h);
+        }
+    }
+}
+
 /// Runs condition `c` as round `round`: `cfg` has the round's duration.
 pub fn run_condition(
     args: &BenchArgs,
@@ -320,18 +340,11 @@ pub fn run_condition(
                 .join(format!("round-{round}"));
             let s = loop_run(args, wake, "realtime", round_s, &dir, None)?;
             into.run_ids.push(s.run_id.clone());
-            for l in &s.latency {
-                let name = format!("loop_{}/{wake}", l.name);
-                let h = std::fs::read(dir.join("latency").join(format!("{}.hlog", l.name)))
-                    .ok()
-                    .and_then(|b| read_hlog(&b).ok());
-                if let Some(h) = h {
-                    into.put(&name, round, h);
-                }
-                if l.name == "plant_round_trip" {
-                    *into.misses.entry(name).or_default() += s.deadline_misses;
-                }
-            }
+            put_run_latencies(into, &s, &dir, "loop", wake, round);
+            *into
+                .misses
+                .entry(format!("loop_plant_round_trip/{wake}"))
+                .or_default() += s.deadline_misses;
             add_causes(
                 into.miss_causes.entry(wake.clone()).or_default(),
                 &s.miss_causes,
@@ -373,14 +386,7 @@ pub fn run_condition(
             into.run_ids.push(s.run_id.clone());
             *into.live_messages.entry(wake.clone()).or_default() += received;
             *into.live_misses.entry(wake.clone()).or_default() += s.deadline_misses;
-            for l in &s.latency {
-                let h = std::fs::read(dir.join("latency").join(format!("{}.hlog", l.name)))
-                    .ok()
-                    .and_then(|b| read_hlog(&b).ok());
-                if let Some(h) = h {
-                    into.put(&format!("live_loop_{}/{wake}", l.name), round, h);
-                }
-            }
+            put_run_latencies(into, &s, &dir, "live_loop", wake, round);
         }
         Condition::Lockstep(wake) => {
             // Lockstep runs 20x the steps: it is fast, and a short run would
