@@ -123,7 +123,7 @@ fn free_port() -> u16 {
 }
 
 #[test]
-fn a_websocket_viewer_receives_the_joint_states_live_with_increasing_seq() {
+fn a_websocket_viewer_receives_the_joint_states_live_at_the_live_rate_and_every_log_record() {
     use std::time::{Duration, Instant};
     use tungstenite::Message;
     use tungstenite::client::IntoClientRequest;
@@ -136,7 +136,7 @@ fn a_websocket_viewer_receives_the_joint_states_live_with_increasing_seq() {
         &cfg,
         &run_id,
         dir.path(),
-        &["--duration", "4", "--live", &addr],
+        &["--duration", "4", "--live", &addr, "--live-rate", "50"],
     );
     // Connect as Foxglove and Lichtblick do: the foxglove.sdk.v1 subprotocol
     // (the Foxglove WebSocket protocol under its current name).
@@ -165,7 +165,10 @@ fn a_websocket_viewer_receives_the_joint_states_live_with_increasing_seq() {
     }
     // The server advertises the log's topics with their schemas.
     let mut ids = std::collections::BTreeMap::new();
-    while !(ids.contains_key("/joint_state") && ids.contains_key("/tf")) {
+    while !(["/joint_state", "/tf", "/log"]
+        .iter()
+        .all(|t| ids.contains_key(*t)))
+    {
         if let Message::Text(t) = ws.read().unwrap() {
             let v: serde_json::Value = serde_json::from_str(&t).unwrap();
             if v["op"] == "advertise" {
@@ -181,11 +184,13 @@ fn a_websocket_viewer_receives_the_joint_states_live_with_increasing_seq() {
         }
     }
     let sub = serde_json::json!({"op": "subscribe", "subscriptions": [
-        {"id": 1, "channelId": ids["/joint_state"]}, {"id": 2, "channelId": ids["/tf"]}]});
+        {"id": 1, "channelId": ids["/joint_state"]}, {"id": 2, "channelId": ids["/tf"]},
+        {"id": 3, "channelId": ids["/log"]}]});
     ws.send(Message::Text(sub.to_string().into())).unwrap();
-    let (mut seqs, mut tfs, mut last_time) = (Vec::new(), 0, 0u64);
-    while seqs.len() < 300 {
-        let Message::Binary(b) = ws.read().unwrap() else {
+    // Everything until the run ends and the server closes the connection.
+    let (mut states, mut tfs, mut logs) = (Vec::new(), 0, Vec::new());
+    while let Ok(m) = ws.read() {
+        let Message::Binary(b) = m else {
             continue;
         };
         // Message data: opcode 1, subscription id (u32), log time (u64), payload.
@@ -195,28 +200,92 @@ fn a_websocket_viewer_receives_the_joint_states_live_with_increasing_seq() {
         let v: serde_json::Value = serde_json::from_slice(&b[13..]).unwrap();
         match sub_id {
             1 => {
-                assert!(time >= last_time, "log times go forward");
-                last_time = time;
                 assert_eq!(v["q"].as_array().unwrap().len(), 2);
-                seqs.push(v["seq"].as_u64().unwrap());
+                states.push((time, v["seq"].as_u64().unwrap()));
             }
             2 => {
                 assert_eq!(v["transforms"].as_array().unwrap().len(), 6);
                 tfs += 1;
             }
+            3 => logs.push((time, v["message"].as_str().unwrap().to_owned())),
             other => panic!("subscription {other}"),
         }
     }
-    assert!(
-        seqs.windows(2).all(|w| w[1] > w[0]),
-        "increasing seq: {seqs:?}"
-    );
-    assert!(tfs > 0, "the 3D arm's transforms arrive too");
     drop(ws);
     let (code, v, err) = finish_run(child);
     assert_eq!(code, 0, "{err}\n{v}");
-    assert!(err.contains(&format!("live view on ws://{addr}")), "{err}");
+    assert!(
+        err.contains(&format!("live view on ws://{addr} at 50 Hz")),
+        "{err}"
+    );
+    assert!(states.len() >= 50, "a second or more of states: {states:?}");
+    assert!(tfs > 0, "the 3D arm's transforms arrive too");
+
+    // What the log holds, read with the mcap crate: from the first state the
+    // viewer received to the last, the viewer got exactly the first
+    // /joint_state of every 20 ms of log time; and every /log record from
+    // the first it got (its subscription's start) to the end of the run.
+    let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
+    let (first, last) = (states[0].0, states.last().unwrap().0);
+    let (mut want_states, mut want_logs, mut slot) = (Vec::new(), Vec::new(), None);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        match m.channel.topic.as_str() {
+            "/joint_state" => {
+                let s = m.log_time / 20_000_000;
+                if slot != Some(s) && (first..=last).contains(&m.log_time) {
+                    want_states.push((m.log_time, v["seq"].as_u64().unwrap()));
+                }
+                slot = Some(s);
+            }
+            "/log" => want_logs.push((m.log_time, v["message"].as_str().unwrap().to_owned())),
+            _ => {}
+        }
+    }
+    assert_eq!(states, want_states, "the first state of each 20 ms");
+    assert!(
+        want_logs.last().is_some_and(|(_, m)| m.starts_with("stop")),
+        "{want_logs:?}"
+    );
+    let from = want_logs
+        .iter()
+        .position(|l| Some(l) == logs.first())
+        .unwrap_or_else(|| panic!("the viewer's first /log record is in the log: {logs:?}"));
+    assert!(
+        want_logs[..from].iter().all(|l| l.0 < first),
+        "none missed since the first state: {logs:?}"
+    );
+    assert_eq!(logs, want_logs[from..], "every /log record");
     assert_run_left_nothing(&run_id);
+}
+
+#[test]
+fn a_live_rate_that_is_not_positive_or_without_live_is_refused() {
+    for (args, says) in [
+        (
+            vec!["--live", "127.0.0.1:0", "--live-rate", "0"],
+            "positive number of Hz",
+        ),
+        (
+            vec!["--live", "127.0.0.1:0", "--live-rate", "fast"],
+            "positive number of Hz",
+        ),
+        (vec!["--live-rate", "50"], "--live"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out");
+        let o = npd()
+            .args(["run", config("paper-pd.toml").to_str().unwrap()])
+            .args(&args)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
+        assert!(!out.exists(), "{args:?}");
+    }
 }
 
 #[test]

@@ -217,6 +217,9 @@ const CH_EVENTS: usize = 3;
 const CH_TF: usize = 4;
 const CH_ARM: usize = 5;
 const CH_LOG: usize = 6;
+/// The topics of which the live view sends every record, whatever its rate:
+/// `/events` and `/log`.
+pub(crate) const EVERY_RECORD_LIVE: [usize; 2] = [CH_EVENTS, CH_LOG];
 
 /// The arm as the log draws it, and how often its scene is written.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -354,7 +357,8 @@ impl McapLog {
         self
     }
 
-    /// Also sends every message, as written, to the viewers of `live`.
+    /// Also sends the messages, as written, to the viewers of `live` (at
+    /// its rate; every `/events` and `/log` record).
     pub fn with_live(mut self, live: crate::live::LiveServer) -> McapLog {
         self.live = Some(live);
         self
@@ -430,7 +434,7 @@ impl McapLog {
             publish_time: wall_ns,
         };
         self.unflushed = true;
-        if let Some(live) = &self.live {
+        if let Some(live) = &mut self.live {
             live.log(channel, log_time, &self.buf);
         }
         let path = self.path.clone();

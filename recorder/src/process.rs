@@ -153,8 +153,16 @@ fn run_loop(
     let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?
         .with_arm(ArmView::of(&cfg));
     if let Ok(addr) = std::env::var(crate::live::LIVE_ENV) {
-        let live = crate::live::LiveServer::start(&addr)?;
-        eprintln!("recorder: live view on ws://{addr} (Foxglove or Lichtblick: Open connection)");
+        let rate = match std::env::var(crate::live::LIVE_RATE_ENV) {
+            Ok(r) => r
+                .parse::<f64>()
+                .with_context(|| format!("{}={r} is not a number", crate::live::LIVE_RATE_ENV))?,
+            Err(_) => crate::live::DEFAULT_RATE_HZ,
+        };
+        let live = crate::live::LiveServer::start(&addr, rate)?;
+        eprintln!(
+            "recorder: live view on ws://{addr} at {rate} Hz per topic (Foxglove or Lichtblick: Open connection)"
+        );
         log = log.with_live(live);
     }
     let config_text = std::fs::read_to_string(&args.config)

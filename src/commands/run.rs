@@ -68,6 +68,21 @@ pub struct RunArgs {
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = npd_recorder::live::DEFAULT_ADDR, value_parser = parse_live_addr)]
     pub live: Option<String>,
+    /// With --live: send each topic at most HZ times a second of log time (the first message of
+    /// each 1/HZ); every /events and /log record is sent. The log holds every step whatever HZ.
+    #[arg(long, value_name = "HZ", requires = "live",
+          default_value_t = npd_recorder::live::DEFAULT_RATE_HZ, value_parser = parse_live_rate)]
+    pub live_rate: f64,
+}
+
+/// A positive, finite rate in Hz (`--live-rate`).
+pub fn parse_live_rate(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(r) if r.is_finite() && r > 0.0 => Ok(r),
+        _ => Err(format!(
+            "expected a positive number of Hz such as 100, got {s}"
+        )),
+    }
 }
 
 fn parse_live_addr(s: &str) -> Result<String, String> {
@@ -509,7 +524,8 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
 
     // An external controller first: if it cannot start, nothing else has.
     let mut controller = spawn_controller(external.as_ref(), &pargs, &mut outputs)?;
-    let mut recorder = spawn_recorder(external.as_ref(), &pargs, args.live.as_deref())?;
+    let live = args.live.as_deref().map(|addr| (addr, args.live_rate));
+    let mut recorder = spawn_recorder(external.as_ref(), &pargs, live)?;
     let controller_pid = Arc::new(AtomicU32::new(controller.id()));
     let mut sampled_pids = vec![controller.id()];
     // An external program may be a wrapper: the sampler is moved to the
@@ -940,11 +956,12 @@ fn spawn_controller(
 }
 
 /// The recorder, told which external controller ran (for the log's
-/// metadata) and where to serve the live view (`--live`).
+/// metadata) and where and at what rate to serve the live view (`--live`,
+/// `--live-rate`).
 fn spawn_recorder(
     external: Option<&ExternalController>,
     pargs: &ProcessArgs,
-    live: Option<&str>,
+    live: Option<(&str, f64)>,
 ) -> Result<Child> {
     let exe = std::env::current_exe().context("locating the npd binary")?;
     let mut c = Command::new(exe);
@@ -959,8 +976,9 @@ fn spawn_recorder(
             e.command.join(" "),
         );
     }
-    if let Some(addr) = live {
-        c.env(npd_recorder::live::LIVE_ENV, addr);
+    if let Some((addr, rate)) = live {
+        c.env(npd_recorder::live::LIVE_ENV, addr)
+            .env(npd_recorder::live::LIVE_RATE_ENV, rate.to_string());
     }
     c.spawn().context("starting the recorder process")
 }

@@ -82,6 +82,11 @@ pub struct BenchArgs {
     /// and give the live/plain ratios: does the live view change the loop?
     #[arg(long)]
     pub live: bool,
+    /// With --live: the live view's rate per topic, as `npd run --live-rate`.
+    #[arg(long, value_name = "HZ", requires = "live",
+          default_value_t = npd_recorder::live::DEFAULT_RATE_HZ,
+          value_parser = crate::commands::run::parse_live_rate)]
+    pub live_rate: f64,
     /// Measure nothing: set two saved results (bench.json or --json output)
     /// side by side, each figure's B/A with its interval.
     #[arg(long, num_args = 2, value_names = ["A.json", "B.json"])]

@@ -265,6 +265,7 @@ fn loop_run(
         allow_fault_injection: false,
         controller_cmd: args.controller_cmd.clone(),
         live,
+        live_rate: args.live_rate,
     })?;
     if summary.steps_run == 0 || code == 1 || code == 2 {
         bail!("the {mode} loop with {wake} wake-ups failed (status {code})");
