@@ -1,15 +1,19 @@
-// Opens npd-rt logs in Foxglove Studio 1.48 (the app bundle of the npm
-// package @foxglove/studio-base) in headless Chromium, with npd-rt's layout,
+// Opens npd-rt logs in a viewer in headless Chromium, with npd-rt's layout,
 // and checks what the viewer shows against `npd info --json` of the same log
-// and the log's own messages (read with @mcap/core's streaming reader):
+// and the log's own messages (read with @mcap/core's streaming reader). The
+// viewer is Foxglove Studio 1.48 (the app bundle of the npm package
+// @foxglove/studio-base, mounted by index.html), or with --app DIR a web
+// build of Lichtblick (scripts/lichtblick-check.sh makes one):
 //
 //   opens      the data source sidebar shows the log (start, end, duration)
 //   start      the timeline starts at the log's first message (not 1970)
 //   duration   its length is the log's, and the recorded steps at the run's
 //              rate (so playback at 1x takes as long as the run simulated)
 //   topics     every topic with its schema and message count
-//   problems   the Problems tab lists none (a schema the viewer rejects
-//              shows there)
+//   problems   the Problems tab (Lichtblick: Alerts) lists none (a schema
+//              the viewer rejects shows there); Lichtblick's two advisories
+//              for any 1 kHz log ("High frequency topics detected",
+//              "Transform topics detected") are reported, not failed
 //   3D         the 3D panel changes from the start of the log to its end
 //              (the arm moved)
 //   plots      every series of every Plot panel (as the panel exports it)
@@ -17,8 +21,8 @@
 //   log        the Log panel, played to the end, has every /log record
 //              with its level and text
 //
-// Usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR LOG...
-//        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR --self-test LOG
+// Usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] LOG...
+//        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] --self-test LOG
 // --self-test writes broken copies of LOG (variants.mjs: a type list in a
 // schema, a message at time 0, wall-clock time squeezed 50x, an arm that
 // never moves, a torn tail), checks that each fails a check it breaks, and
@@ -44,7 +48,7 @@ const CHROMIUM_ARGS = [
 function usage(msg) {
   console.error(`viewer check: ${msg}`);
   console.error(
-    "usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--self-test] LOG...",
+    "usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] [--self-test] LOG...",
   );
   process.exit(2);
 }
@@ -57,6 +61,7 @@ function parseArgs(argv) {
     else if (a === "--layout") opts.layout = argv[++i];
     else if (a === "--shots") opts.shots = argv[++i];
     else if (a === "--self-test") opts.selfTest = true;
+    else if (a === "--app") opts.app = resolve(argv[++i]);
     else if (a.startsWith("--")) usage(`unknown option ${a}`);
     else opts.logs.push(resolve(a));
   }
@@ -145,10 +150,188 @@ async function changed(page, a, b) {
   );
 }
 
-/// Opens one log in Studio and reads what it shows.
+/// Lichtblick's alerts that any 1 kHz log with transforms raises: advice
+/// about performance, not a fault of the log.
+const ADVISORIES = [/^High frequency topics detected/, /^Transform topics detected/];
+
+/// A log's data source times, as the sidebar (Studio) or the tooltip of the
+/// playback bar's info button (Lichtblick) shows them.
+function sourceTimes(text) {
+  const after = (label) => {
+    const i = text.indexOf(label);
+    return i < 0 ? "" : text.slice(i + label.length, i + label.length + 60);
+  };
+  return {
+    startMs: parseStudioTime(after("START TIME")),
+    endMs: parseStudioTime(after("END TIME")),
+    durationS: parseDuration(after("DURATION")),
+  };
+}
+
+/// Topic rows: Studio "/topic\nschema\ncount", Lichtblick
+/// "/topic\nschema\n1000.00 Hz\ncount".
+function topicRows(text) {
+  const topics = {};
+  for (const m of text.matchAll(/^(\/[\w/]+)\n([\w.]+)\n(?:[\d.,]+ Hz\n)?([\d,]+)$/gm)) {
+    topics[m[1]] = { schema: m[2], count: Number(m[3].replaceAll(",", "")) };
+  }
+  return topics;
+}
+
+/// Lichtblick's info button: the leftmost button of the playback bar.
+async function hoverSourceInfo(page) {
+  const at = await page.evaluate(() => {
+    const bottom = Math.max(...[...document.querySelectorAll("button")].map((b) => b.getBoundingClientRect().bottom));
+    const bar = [...document.querySelectorAll("button")]
+      .map((b) => b.getBoundingClientRect())
+      .filter((r) => r.width > 0 && bottom - r.bottom < 40);
+    bar.sort((p, q) => p.x - q.x);
+    return bar.length ? { x: bar[0].x + bar[0].width / 2, y: bar[0].y + bar[0].height / 2 } : undefined;
+  });
+  if (!at) return "";
+  await page.mouse.move(at.x, at.y);
+  const tip = page.locator("[role=tooltip]").filter({ hasText: "DURATION" });
+  await tip.waitFor({ timeout: 5000 }).catch(() => {});
+  const text = (await tip.allInnerTexts()).join("\n");
+  await page.mouse.move(800, 5);
+  return text;
+}
+
+/// What each viewer needs: how to open a log, where it shows the source,
+/// the topics and the problems, and how its panels export what they show.
+const VIEWERS = {
+  studio: {
+    name: "Foxglove Studio 1.48",
+    url: (port, file) => `/?layoutId=npd-rt&ds=remote-file&ds.url=${encodeURIComponent(file)}`,
+    async source(page, topics) {
+      await page.waitForSelector("text=DURATION", { timeout: 120_000 });
+      // The duration appears before the topic list is complete: wait until
+      // it holds as many topics as the log (or 30 s).
+      for (let i = 0; i < 60; i++) {
+        if (Object.keys(topicRows(await page.innerText("body"))).length >= topics) break;
+        await page.waitForTimeout(500);
+      }
+      const text = await page.locator("text=CURRENT SOURCE").locator("xpath=../../../../..").innerText();
+      return { sidebar: text, ...sourceTimes(text), topics: topicRows(await page.innerText("body")) };
+    },
+    async problems(page) {
+      await page.getByRole("tab", { name: /Problems/ }).click();
+      await page.waitForTimeout(500);
+      // The sidebar's text: the source, its times, the tabs, then the list.
+      const side = await page.locator("text=CURRENT SOURCE").locator("xpath=../../../../..").innerText();
+      const list = side.slice(side.lastIndexOf("Problems") + "Problems".length);
+      return list
+        .split("\n")
+        .map((l) => l.trim())
+        .filter((l) => l && !/^\d+$/.test(l) && !/^no problems found$/i.test(l));
+    },
+    /// The Log panel's records as "Copy log to clipboard" gives them (its
+    /// list only renders the rows in view): [{level, message}].
+    async logRecords(page) {
+      await page.getByTitle("Copy log to clipboard").click();
+      const records = JSON.parse(await page.evaluate(() => navigator.clipboard.readText()));
+      return records.map((r) => ({ level: LEVELS[r.message.level] ?? r.message.level, message: r.message.message }));
+    },
+    /// Plot panel → its "Download plot data as CSV" button.
+    async plotDownloads(page, w) {
+      const button = w.getByTitle("Download plot data as CSV");
+      return (await button.count()) === 0 ? undefined : () => button.click();
+    },
+  },
+  lichtblick: {
+    name: "Lichtblick",
+    url: (port, file) =>
+      `/?ds=remote-file&ds.url=${encodeURIComponent(file)}&layoutUrl=${encodeURIComponent(`http://127.0.0.1:${port}/layout.json`)}`,
+    async source(page, topics) {
+      await page.getByRole("tab", { name: /Topics/ }).waitFor({ timeout: 120_000 });
+      await page.getByRole("tab", { name: /Topics/ }).click();
+      let rows = {};
+      for (let i = 0; i < 120; i++) {
+        rows = topicRows(await page.innerText("body"));
+        if (Object.keys(rows).length >= topics) break;
+        await page.waitForTimeout(500);
+      }
+      if (Object.keys(rows).length === 0) throw new Error("no topics listed");
+      const text = await hoverSourceInfo(page);
+      return { sidebar: text, ...sourceTimes(text), topics: rows };
+    },
+    async problems(page) {
+      await page.getByRole("tab", { name: /Alerts/ }).click();
+      await page.waitForTimeout(500);
+      // The Alerts list: each alert's title, then its text.
+      const body = await page.innerText("body");
+      const start = body.indexOf("Layouts\n");
+      const end = body.indexOf("\n3D\n", start);
+      const lines = body
+        .slice(start + "Layouts\n".length, end < 0 ? undefined : end)
+        .split("\n")
+        .map((l) => l.trim())
+        .filter((l) => l && !/^no alerts found$/i.test(l));
+      // Titles are followed by their explanation; keep the titles of the
+      // known advisories apart.
+      const advisories = lines.filter((l) => ADVISORIES.some((re) => re.test(l)));
+      const rest = [];
+      for (let i = 0; i < lines.length; i++) {
+        if (ADVISORIES.some((re) => re.test(lines[i]))) {
+          i++; // its explanation
+          continue;
+        }
+        rest.push(lines[i]);
+      }
+      return { problems: rest, advisories };
+    },
+    /// "Copy Logs": "[LEVEL] [time] [name] message" per line. Seeking back
+    /// to the log's first instant and playing shows the records of that
+    /// instant twice (once from the seek, once played); a line equal to the
+    /// one before it, stamp and all, is counted once.
+    async logRecords(page) {
+      await page.getByTitle("Copy Logs").first().click();
+      const text = await page.evaluate(() => navigator.clipboard.readText());
+      const lines = text.split("\n").filter((l) => l);
+      return lines
+        .filter((l, i) => i === 0 || l !== lines[i - 1])
+        .map((l) => {
+          const m = /^\[(\w+)\] \[[^\]]*\] \[[^\]]*\] (.*)$/.exec(l);
+          return m ? { level: m[1] === "WARN" ? "WARNING" : m[1], message: m[2] } : { level: "?", message: l };
+        });
+    },
+    /// Plot panel → its context menu's "Download plot data as CSV".
+    async plotDownloads(page, w) {
+      return async () => {
+        // Right-click the plot area, away from its legend (top left); the
+        // menu may take a second try while the panel redraws.
+        const box = await w.boundingBox();
+        const item = page
+          .getByText("Download plot data as CSV", { exact: true })
+          .filter({ visible: true })
+          .first();
+        // No menu of an earlier panel may still be open.
+        for (let i = 0; i < 5 && (await item.isVisible()); i++) {
+          await page.keyboard.press("Escape");
+          await page.waitForTimeout(300);
+        }
+        for (const [fx, fy] of [[0.75, 0.7], [0.6, 0.8], [0.9, 0.6]]) {
+          await page.mouse.click(box.x + box.width * fx, box.y + box.height * fy, { button: "right" });
+          if (await item.waitFor({ timeout: 2000 }).then(() => true, () => false)) break;
+        }
+        await item.click();
+        await item.waitFor({ state: "hidden", timeout: 2000 }).catch(() => page.keyboard.press("Escape"));
+      };
+    },
+  },
+};
+
+/// Opens one log in the viewer and reads what it shows.
 async function view(browser, opts, log, info, shot) {
+  const viewer = VIEWERS[opts.app ? "lichtblick" : "studio"];
+  const layout = JSON.parse(readFileSync(opts.layout, "utf8"));
+  const plotTitles = new Set(
+    Object.entries(layout.configById)
+      .filter(([id]) => id.startsWith("Plot!"))
+      .map(([, c]) => c.title),
+  );
   const server = await serve({
-    root: dirname(new URL(import.meta.url).pathname),
+    root: opts.app ?? dirname(new URL(import.meta.url).pathname),
     layout: resolve(opts.layout),
     logs: dirname(log),
   });
@@ -168,53 +351,20 @@ async function view(browser, opts, log, info, shot) {
     if (r.status() >= 400) errors.push(`HTTP ${r.status()} for ${r.url()}`);
   });
   const file = `http://127.0.0.1:${port}/logs/${encodeURIComponent(basename(log))}`;
-  const seen = { errors };
+  const seen = { errors, viewer: viewer.name };
   try {
-    await page.goto(
-      `http://127.0.0.1:${port}/?layoutId=npd-rt&ds=remote-file&ds.url=${encodeURIComponent(file)}`,
-    );
+    await page.goto(`http://127.0.0.1:${port}${viewer.url(port, file)}`);
     try {
-      await page.waitForSelector("text=DURATION", { timeout: 120_000 });
-      // The duration appears before the topic list is complete: wait until
-      // it holds as many topics as the log (or 30 s).
-      const topics = Object.keys(info.topics ?? {}).length;
-      for (let i = 0; i < 60; i++) {
-        const body = await page.innerText("body");
-        if ([...body.matchAll(/^\/[\w/]+\n[\w.]+\n[\d,]+\n/gm)].length >= topics) break;
-        await page.waitForTimeout(500);
-      }
+      Object.assign(seen, await viewer.source(page, Object.keys(info.topics ?? {}).length));
+      seen.opened = true;
     } catch {
       seen.opened = false;
     }
-    if (seen.opened !== false) {
-      const text = await page.locator("text=CURRENT SOURCE").locator("xpath=../../../../..").innerText();
-      const after = (label) => {
-        const i = text.indexOf(label);
-        return i < 0 ? "" : text.slice(i + label.length, i + label.length + 60);
-      };
-      seen.opened = true;
-      seen.sidebar = text;
-      seen.startMs = parseStudioTime(after("START TIME"));
-      seen.endMs = parseStudioTime(after("END TIME"));
-      seen.durationS = parseDuration(after("DURATION"));
-      seen.topics = {};
-      const body = await page.innerText("body");
-      const re = /^(\/[\w/]+)\n([\w.]+)\n([\d,]+)\n/gm;
-      for (const m of body.matchAll(re)) {
-        seen.topics[m[1]] = { schema: m[2], count: Number(m[3].replaceAll(",", "")) };
-      }
-    }
-    await page.getByRole("tab", { name: /Problems/ }).click();
-    await page.waitForTimeout(500);
-    // The sidebar's text: the source, its times, the tabs, then the list.
-    const side = await page.locator("text=CURRENT SOURCE").locator("xpath=../../../../..").innerText();
-    const list = side.slice(side.lastIndexOf("Problems") + "Problems".length);
-    seen.problems = list
-      .split("\n")
-      .map((l) => l.trim())
-      .filter((l) => l && !/^\d+$/.test(l) && !/^no problems found$/i.test(l));
+    const p = await viewer.problems(page);
+    seen.problems = Array.isArray(p) ? p : p.problems;
+    seen.advisories = Array.isArray(p) ? [] : p.advisories;
     if (seen.opened) {
-      // Back to the start (Studio opens a log 99 ms in, and a panel then
+      // Back to the start (a viewer opens a log 99 ms in, and a panel then
       // shows only the newest record before that), then play the log to its
       // end at 1x, as a user would: the Log panel then holds every record.
       // A timeline longer than 2 minutes is not played (it is wrong anyway).
@@ -228,8 +378,9 @@ async function view(browser, opts, log, info, shot) {
           const arm = threeD(page);
           const before = await arm.screenshot();
           await page.getByTitle("Play", { exact: true }).click();
-          // Playing shows "Pause"; at the end of the log Studio stops, and
-          // "Play" is back. (A log of a few ms may end before "Pause" shows.)
+          // Playing shows "Pause"; at the end of the log the viewer stops,
+          // and "Play" is back. (A log of a few ms may end before "Pause"
+          // shows.)
           await page
             .getByTitle("Pause", { exact: true })
             .waitFor({ timeout: 5000 })
@@ -238,10 +389,7 @@ async function view(browser, opts, log, info, shot) {
           await page.waitForTimeout(1000);
           // The arm moved in the 3D panel between the start and the end.
           seen.armMoved = await changed(page, before, await arm.screenshot());
-          // The Log panel's records, as its "Copy log to clipboard" gives
-          // them (its list only renders the rows in view).
-          await page.getByTitle("Copy log to clipboard").click();
-          seen.logRecords = JSON.parse(await page.evaluate(() => navigator.clipboard.readText()));
+          seen.logRecords = await viewer.logRecords(page);
         } catch (err) {
           seen.playError = String(err.message ?? err).split("\n")[0];
         }
@@ -253,11 +401,16 @@ async function view(browser, opts, log, info, shot) {
       const windows = page.locator(".mosaic-window");
       for (let i = 0; i < (await windows.count()); i++) {
         const w = windows.nth(i);
-        const button = w.getByTitle("Download plot data as CSV");
-        if ((await button.count()) === 0) continue;
         const title = (await w.innerText()).split("\n")[0].trim();
-        const [download] = await Promise.all([page.waitForEvent("download"), button.click()]);
-        const csv = await download.path().then((p) => readFileSync(p, "utf8"));
+        if (!plotTitles.has(title)) continue;
+        const download = await viewer.plotDownloads(page, w);
+        if (!download) continue;
+        const [file] = await Promise.all([page.waitForEvent("download"), download()]);
+        // Lichtblick names the file after the panel it exported.
+        if (opts.app && file.suggestedFilename() !== `${title}.csv`) {
+          throw new Error(`the CSV of panel "${title}" came as ${file.suggestedFilename()}`);
+        }
+        const csv = await file.path().then((p) => readFileSync(p, "utf8"));
         seen.plots[title] = Object.fromEntries(parseCsv(csv));
       }
     }
@@ -289,14 +442,17 @@ function expectedView(layout, log) {
     return decoded.get(topic);
   };
   const plots = {};
+  const paths = {};
   for (const [id, config] of Object.entries(layout.configById)) {
     if (!id.startsWith("Plot!")) continue;
     plots[config.title] = {};
+    paths[config.title] = {};
     for (const path of config.paths) {
       // Paths of npd-rt's layout are "/topic.field" or "/topic.field[i]".
       const m = /^(\/[\w/]+)\.(\w+)(?:\[(\d+)\])?$/.exec(path.value);
       if (!m) throw new Error(`layout path ${path.value} is not /topic.field[i]`);
       const [, topic, field, index] = m;
+      paths[config.title][path.label] = path.value;
       plots[config.title][path.label] = messagesOf(topic)
         .map(([t, msg]) => [t, index === undefined ? msg[field] : msg[field]?.[Number(index)]])
         .filter(([, v]) => typeof v === "number");
@@ -305,6 +461,7 @@ function expectedView(layout, log) {
   const lateness = messagesOf("/timing").map(([, m]) => m.wake_late_ns ?? 0);
   return {
     plots,
+    paths,
     logRecords: messagesOf("/log").map(([, m]) => m),
     maxLateS: lateness.reduce((a, b) => Math.max(a, b), 0) / 1e9,
   };
@@ -312,7 +469,8 @@ function expectedView(layout, log) {
 
 /// Every plotted point is a message of the log at its log time with its
 /// value, and every message of the log is plotted.
-function plotsMatch(seen, expected) {
+/// (Studio names a series by its label, Lichtblick by its path.)
+function plotsMatch(seen, expected, paths) {
   const wrong = [];
   let points = 0;
   for (const [title, series] of Object.entries(expected)) {
@@ -322,7 +480,7 @@ function plotsMatch(seen, expected) {
       continue;
     }
     for (const [label, want] of Object.entries(series)) {
-      const got = shown[label] ?? [];
+      const got = shown[label] ?? shown[paths?.[title]?.[label]] ?? [];
       if (got.length !== want.length) {
         wrong.push(`${title} / ${label}: ${got.length} points, log ${want.length}`);
         continue;
@@ -351,7 +509,7 @@ function judge(seen, info, expected) {
     add("npd info", false, info.error);
     return checks;
   }
-  add("opens", seen.opened, seen.opened ? "shown in the data source sidebar" : "no DURATION after 60 s");
+  add("opens", seen.opened, seen.opened ? `${seen.viewer} shows the source`: `${seen.viewer} shows no source or topics after 60 s`);
   if (!seen.opened) {
     add("problems", seen.problems.length === 0, seen.problems.join(" | ") || "none");
     return checks;
@@ -391,7 +549,12 @@ function judge(seen, info, expected) {
     wrong.length === 0,
     wrong.join("; ") || `${Object.keys(info.topics).length} topics, counts equal`,
   );
-  add("problems", seen.problems.length === 0, seen.problems.join(" | ") || "none");
+  add(
+    "problems",
+    seen.problems.length === 0,
+    (seen.problems.join(" | ") || "none") +
+      (seen.advisories.length ? ` (advisories, not failed: ${seen.advisories.join("; ")})` : ""),
+  );
   add(
     "3D",
     (seen.armMoved ?? 0) >= 0.002,
@@ -399,9 +562,9 @@ function judge(seen, info, expected) {
       ? seen.playError ?? "not played"
       : `${(100 * seen.armMoved).toFixed(2)} % of the 3D panel's pixels changed from the start to the end`,
   );
-  add("plots", ...plotsMatch(seen.plots, expected.plots));
-  const shown = (seen.logRecords ?? []).map((r) => `${r.message.level} ${r.message.message}`);
-  const want = expected.logRecords.map((r) => `${r.level} ${r.message}`);
+  add("plots", ...plotsMatch(seen.plots, expected.plots, expected.paths));
+  const shown = (seen.logRecords ?? []).map((r) => `${r.level} ${r.message}`);
+  const want = expected.logRecords.map((r) => `${LEVELS[r.level] ?? r.level} ${r.message}`);
   const firstDiff = want.findIndex((w, i) => shown[i] !== w);
   add(
     "log",
