@@ -10,13 +10,25 @@
 # and the log's own messages (scripts/viewer-check/check.mjs says how). The
 # check is first run on broken copies of a log, each of which it must fail.
 #
-# Usage: scripts/viewer-check.sh [OUT]   (default out/viewer-check)
+# With --lichtblick APP, the same logs and the same self-test are opened in
+# a Lichtblick web build APP (scripts/viewer-check/build-lichtblick.sh makes
+# one from a Lichtblick checkout), and a live run is watched in it:
+# `npd run --live` of swing-pd.toml, Open connection (Foxglove WebSocket).
+#
+# Usage: scripts/viewer-check.sh [--lichtblick APP] [OUT]   (default out/viewer-check)
 # Installs what it needs: Debian's chromium (apt, as root or with sudo) and
 # the npm packages of scripts/viewer-check/package-lock.json.
 # Exit status: 0 every check passed; 1 a check failed; 2 a tool is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
+app=""
+if [ "${1:-}" = "--lichtblick" ]; then
+  [ -n "${2:-}" ] && [ -f "$2/index.html" ] ||
+    { echo "viewer check: --lichtblick needs a Lichtblick web build (a directory with index.html)" >&2; exit 2; }
+  app=$(realpath "$2")
+  shift 2
+fi
 out=$(realpath -m "${1:-out/viewer-check}")
 
 if ! command -v chromium >/dev/null; then
@@ -59,6 +71,11 @@ wait "$run" || status=$?
 
 cd scripts/viewer-check
 check=(node check.mjs --npd "$npd" --layout "$root/docs/foxglove-layout.json")
+if [ -n "$app" ]; then
+  check+=(--app "$app")
+  echo "== live: npd run --live watched in Lichtblick"
+  "${check[@]}" --shots "$out/live" --live "$root/scripts/viewer-check/swing-pd.toml" "$out/live-run"
+fi
 echo "== the check on broken copies of the lockstep log (each must fail)"
 "${check[@]}" --shots "$out/self-test" --self-test "$out/pd-lockstep/run.mcap"
 echo "== npd-rt's logs"

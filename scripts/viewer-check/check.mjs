@@ -23,6 +23,12 @@
 //
 // Usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] LOG...
 //        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] --self-test LOG
+//        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR --app DIR --live CONFIG OUT
+// --live runs `npd run CONFIG --live` into OUT and watches it in Lichtblick
+// (Open connection, Foxglove WebSocket) while it runs: every topic listed,
+// the 3D arm moving, every Plot panel filling; after the run, every plotted
+// value is one of the log's, in the log's order (a live viewer stamps
+// messages with its own clock, so values, not times, are compared).
 // --self-test writes broken copies of LOG (variants.mjs: a type list in a
 // schema, a message at time 0, wall-clock time squeezed 50x, an arm that
 // never moves, a torn tail), checks that each fails a check it breaks, and
@@ -62,10 +68,16 @@ function parseArgs(argv) {
     else if (a === "--shots") opts.shots = argv[++i];
     else if (a === "--self-test") opts.selfTest = true;
     else if (a === "--app") opts.app = resolve(argv[++i]);
+    else if (a === "--live") opts.live = resolve(argv[++i]);
     else if (a.startsWith("--")) usage(`unknown option ${a}`);
     else opts.logs.push(resolve(a));
   }
   if (!opts.npd || !opts.layout || !opts.shots) usage("--npd, --layout and --shots are required");
+  if (opts.live) {
+    if (!opts.app) usage("--live needs --app (Lichtblick's web build)");
+    if (opts.logs.length !== 1) usage("--live takes one output directory");
+    return opts;
+  }
   if (opts.logs.length === 0) usage("no log given");
   if (opts.selfTest && opts.logs.length !== 1) usage("--self-test takes one log");
   return opts;
@@ -169,11 +181,15 @@ function sourceTimes(text) {
 }
 
 /// Topic rows: Studio "/topic\nschema\ncount", Lichtblick
-/// "/topic\nschema\n1000.00 Hz\ncount".
-function topicRows(text) {
+/// "/topic\nschema\n1000.00 Hz\ncount"; live, Lichtblick lists
+/// "/topic\nschema" and maybe a rate.
+function topicRows(text, live = false) {
   const topics = {};
-  for (const m of text.matchAll(/^(\/[\w/]+)\n([\w.]+)\n(?:[\d.,]+ Hz\n)?([\d,]+)$/gm)) {
-    topics[m[1]] = { schema: m[2], count: Number(m[3].replaceAll(",", "")) };
+  const re = live
+    ? /^(\/[\w/]+)\n((?:npd|foxglove)\.\w+)$/gm
+    : /^(\/[\w/]+)\n([\w.]+)\n(?:[\d.,]+ Hz\n)?([\d,]+)$/gm;
+  for (const m of text.matchAll(re)) {
+    topics[m[1]] = { schema: m[2], count: m[3] === undefined ? undefined : Number(m[3].replaceAll(",", "")) };
   }
   return topics;
 }
@@ -595,6 +611,204 @@ function print(name, checks, errors) {
   return failed;
 }
 
+/// A free TCP port on the loopback.
+async function freePort() {
+  const { createServer } = await import("node:net");
+  return new Promise((res) => {
+    const s = createServer().listen(0, "127.0.0.1", () => {
+      const { port } = s.address();
+      s.close(() => res(port));
+    });
+  });
+}
+
+/// The first plotted point (of [[viewer stamp, value]]) that is not the
+/// log's next value ([[log time, value]]), or -1: every plotted value must
+/// come later in the log than the one before. The viewer stamps live
+/// messages with its clock in ms, and messages that arrive in the same ms
+/// may be plotted in any order among themselves: such a group must come
+/// later in the log as a whole.
+function notInLogOrder(got, values) {
+  const same = (a, b) => Math.abs(a - b) <= 1e-9 * Math.max(1, Math.abs(a));
+  let j = 0;
+  for (let i = 0; i < got.length; ) {
+    let end = i;
+    while (end < got.length && got[end][0] === got[i][0]) end++;
+    const used = new Set();
+    for (let g = i; g < end; g++) {
+      let k = j;
+      while (k < values.length && (used.has(k) || !same(values[k][1], got[g][1]))) k++;
+      if (k === values.length) return g;
+      used.add(k);
+    }
+    j = Math.max(...used) + 1;
+    i = end;
+  }
+  return -1;
+}
+
+/// The live check: `npd run --live` watched in Lichtblick.
+async function liveCheck(browser, opts, layout) {
+  const { spawn } = await import("node:child_process");
+  const { connect } = await import("node:net");
+  const out = opts.logs[0];
+  const port = await freePort();
+  const addr = `127.0.0.1:${port}`;
+  const duration = 30;
+  const run = spawn(
+    opts.npd,
+    ["run", opts.live, "--live", addr, "--duration", String(duration), "--out", out, "--json"],
+    { stdio: ["ignore", "pipe", "pipe"] },
+  );
+  let runOut = "";
+  let runErr = "";
+  run.stdout.on("data", (d) => (runOut += d));
+  run.stderr.on("data", (d) => (runErr += d));
+  const ended = new Promise((res) => run.on("exit", (code) => res(code)));
+  // Wait for the server.
+  for (let i = 0; i < 200; i++) {
+    const up = await new Promise((res) => {
+      const c = connect(port, "127.0.0.1", () => (c.destroy(), res(true)));
+      c.on("error", () => res(false));
+    });
+    if (up) break;
+    await new Promise((r) => setTimeout(r, 100));
+  }
+  const server = await serve({ root: opts.app, layout: resolve(opts.layout), logs: out });
+  const web = server.address().port;
+  const context = await browser.newContext({ viewport: { width: 1600, height: 1000 }, timezoneId: "UTC" });
+  const page = await context.newPage();
+  const errors = [];
+  page.on("pageerror", (e) => errors.push(String(e)));
+  const seen = { viewer: "Lichtblick (live)", errors };
+  const plotTitles = new Set(
+    Object.entries(layout.configById)
+      .filter(([id]) => id.startsWith("Plot!"))
+      .map(([, c]) => c.title),
+  );
+  const t0 = Date.now();
+  try {
+    await page.goto(
+      `http://127.0.0.1:${web}/?ds=foxglove-websocket&ds.url=${encodeURIComponent(`ws://${addr}`)}&layoutUrl=${encodeURIComponent(`http://127.0.0.1:${web}/layout.json`)}`,
+    );
+    await page.getByRole("tab", { name: /Topics/ }).click({ timeout: 60_000 });
+    for (let i = 0; i < 60; i++) {
+      seen.topicsText = await page.innerText("body");
+      seen.topics = topicRows(seen.topicsText, true);
+      if (Object.keys(seen.topics).length >= 7) break;
+      await page.waitForTimeout(500);
+    }
+    seen.connectedAfterS = (Date.now() - t0) / 1000;
+    await page.waitForTimeout(2000);
+    const arm = threeD(page);
+    const before = await arm.screenshot();
+    await page.waitForTimeout(3000);
+    seen.armMoved = await changed(page, before, await arm.screenshot());
+    await page.screenshot({ path: join(opts.shots, "live.png") });
+    const p = await VIEWERS.lichtblick.problems(page);
+    seen.problems = p.problems;
+    seen.advisories = p.advisories;
+    seen.plots = {};
+    const windows = page.locator(".mosaic-window");
+    for (let i = 0; i < (await windows.count()); i++) {
+      const w = windows.nth(i);
+      const title = (await w.innerText()).split("\n")[0].trim();
+      if (!plotTitles.has(title)) continue;
+      const download = await VIEWERS.lichtblick.plotDownloads(page, w);
+      const [file] = await Promise.all([page.waitForEvent("download"), download()]);
+      if (file.suggestedFilename() !== `${title}.csv`) {
+        throw new Error(`the CSV of panel "${title}" came as ${file.suggestedFilename()}`);
+      }
+      seen.plots[title] = Object.fromEntries(parseCsv(readFileSync(await file.path(), "utf8")));
+    }
+    seen.readAfterS = (Date.now() - t0) / 1000;
+  } catch (err) {
+    seen.error = String(err.message ?? err).split("\n")[0];
+  } finally {
+    await context.close();
+    server.close();
+  }
+  const code = await ended;
+  const checks = [];
+  const add = (name, ok, detail) => checks.push([name, Boolean(ok), detail]);
+  add(
+    "run",
+    code === 0 || code === 3,
+    `npd run --live ended ${code}${code === 4 ? " (recording incomplete)" : ""}${seen.error ? `; ${seen.error}` : ""}`,
+  );
+  const log = join(out, "run.mcap");
+  const info = npdInfo(opts.npd, log);
+  const want = Object.keys(info.topics ?? {});
+  const listed = Object.keys(seen.topics ?? {});
+  add(
+    "topics",
+    want.length > 0 && want.every((t) => listed.includes(t)) && listed.length === want.length,
+    `listed live: ${listed.join(", ") || "none"} (after ${seen.connectedAfterS} s)`,
+  );
+  add(
+    "problems",
+    (seen.problems ?? ["not read"]).length === 0,
+    (seen.problems?.join(" | ") || "none") +
+      (seen.advisories?.length ? ` (advisories, not failed: ${seen.advisories.join("; ")})` : ""),
+  );
+  add(
+    "3D",
+    (seen.armMoved ?? 0) >= 0.002,
+    seen.armMoved === undefined ? "not seen" : `${(100 * seen.armMoved).toFixed(2)} % of the 3D panel's pixels changed in 3 s`,
+  );
+  // Every plotted value is one of the log's, in order.
+  let expected;
+  try {
+    expected = expectedView(layout, readLog(readFileSync(log)));
+  } catch (err) {
+    expected = { plots: {}, paths: {} };
+    add("log", false, `unreadable: ${err.message ?? err}`);
+  }
+  const wrong = [];
+  let points = 0;
+  let repeated = 0;
+  for (const [title, series] of Object.entries(expected.plots)) {
+    for (const [label, values] of Object.entries(series)) {
+      const all = seen.plots?.[title]?.[label] ?? seen.plots?.[title]?.[expected.paths[title][label]] ?? [];
+      // Lichtblick's live CSV can hold the newest points twice (the end of
+      // its kept data and its newest block overlap): a point equal to an
+      // earlier one, stamp and value, is counted once.
+      const keys = new Set();
+      const got = all.filter(([t, v]) => {
+        const key = `${t} ${v}`;
+        return keys.has(key) ? false : keys.add(key);
+      });
+      repeated += all.length - got.length;
+      if (got.length < 20) {
+        wrong.push(`${title} / ${label}: ${got.length} points`);
+        continue;
+      }
+      const bad = notInLogOrder(got, values);
+      // The comparison can fail: against the log's values moved by a
+      // millionth, it must.
+      const moved = values.map(([t, v]) => [t, v + 1e-6 * Math.max(1, Math.abs(v))]);
+      if (notInLogOrder(got, moved) < 0) wrong.push(`${title} / ${label}: matched moved values too`);
+      if (bad >= 0) {
+        const near = got.slice(Math.max(0, bad - 3), bad + 3).map(([, v]) => v);
+        (seen.failedSeries ??= {})[`${title} / ${label}`] = { got, log: values.map(([t, v]) => [String(t), v]) };
+        wrong.push(`${title} / ${label}: point ${bad} of ${got.length} (${got[bad][1]}) is not next in the log (plotted around it: ${near.join(", ")})`);
+      }
+      else points += got.length;
+    }
+  }
+  add(
+    "plots",
+    wrong.length === 0 && points > 0,
+    wrong.slice(0, 3).join("; ") || `${Object.keys(expected.plots).length} panels, ${points} live points, each the log's next value${repeated ? ` (${repeated} exported twice, counted once)` : ""}`,
+  );
+  const failed = print("live", checks, errors);
+  writeFileSync(
+    join(opts.shots, "live.json"),
+    JSON.stringify({ checks, run: { code, stderr: runErr, summary: runOut }, seen: { ...seen, plots: undefined } }, (k, v) => (typeof v === "bigint" ? String(v) : v), 2),
+  );
+  return failed;
+}
+
 async function main() {
   const opts = parseArgs(process.argv.slice(2));
   mkdirSync(opts.shots, { recursive: true });
@@ -602,6 +816,14 @@ async function main() {
   const browser = await chromium.launch({ executablePath: "/usr/bin/chromium", args: CHROMIUM_ARGS });
   const report = [];
   let status = 0;
+  if (opts.live) {
+    try {
+      status = (await liveCheck(browser, opts, layout)) > 0 ? 1 : 0;
+    } finally {
+      await browser.close();
+    }
+    process.exit(status);
+  }
   try {
     const one = async (name, log) => {
       const info = npdInfo(opts.npd, log);
