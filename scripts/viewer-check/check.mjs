@@ -23,7 +23,7 @@
 //
 // Usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] LOG...
 //        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] --self-test LOG
-//        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR --app DIR --live CONFIG OUT
+//        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR --app DIR --live CONFIG [--live-rate HZ] OUT
 // --live runs `npd run CONFIG --live` into OUT and watches it in Lichtblick
 // (Open connection, Foxglove WebSocket) while it runs: every topic listed,
 // the 3D arm moving, every Plot panel filling; after the run, every plotted
@@ -69,6 +69,7 @@ function parseArgs(argv) {
     else if (a === "--self-test") opts.selfTest = true;
     else if (a === "--app") opts.app = resolve(argv[++i]);
     else if (a === "--live") opts.live = resolve(argv[++i]);
+    else if (a === "--live-rate") opts.liveRate = argv[++i];
     else if (a.startsWith("--")) usage(`unknown option ${a}`);
     else opts.logs.push(resolve(a));
   }
@@ -337,15 +338,41 @@ const VIEWERS = {
   },
 };
 
-/// Opens one log in the viewer and reads what it shows.
-async function view(browser, opts, log, info, shot) {
-  const viewer = VIEWERS[opts.app ? "lichtblick" : "studio"];
-  const layout = JSON.parse(readFileSync(opts.layout, "utf8"));
-  const plotTitles = new Set(
+/// Titles of the layout's Plot panels.
+function plotTitlesOf(layout) {
+  return new Set(
     Object.entries(layout.configById)
       .filter(([id]) => id.startsWith("Plot!"))
       .map(([, c]) => c.title),
   );
+}
+
+/// What each Plot panel of the layout draws, as the panel itself exports it:
+/// title -> label (Studio) or path (Lichtblick) -> [[stamp ns, value]].
+async function readPlots(page, viewer, titles) {
+  const plots = {};
+  const windows = page.locator(".mosaic-window");
+  for (let i = 0; i < (await windows.count()); i++) {
+    const w = windows.nth(i);
+    const title = (await w.innerText()).split("\n")[0].trim();
+    if (!titles.has(title)) continue;
+    const download = await viewer.plotDownloads(page, w);
+    if (!download) continue;
+    const [file] = await Promise.all([page.waitForEvent("download"), download()]);
+    // Lichtblick names the file after the panel it exported.
+    if (viewer === VIEWERS.lichtblick && file.suggestedFilename() !== `${title}.csv`) {
+      throw new Error(`the CSV of panel "${title}" came as ${file.suggestedFilename()}`);
+    }
+    plots[title] = Object.fromEntries(parseCsv(readFileSync(await file.path(), "utf8")));
+  }
+  return plots;
+}
+
+/// Opens one log in the viewer and reads what it shows.
+async function view(browser, opts, log, info, shot) {
+  const viewer = VIEWERS[opts.app ? "lichtblick" : "studio"];
+  const layout = JSON.parse(readFileSync(opts.layout, "utf8"));
+  const plotTitles = plotTitlesOf(layout);
   const server = await serve({
     root: opts.app ?? dirname(new URL(import.meta.url).pathname),
     layout: resolve(opts.layout),
@@ -413,22 +440,7 @@ async function view(browser, opts, log, info, shot) {
         seen.playError = `not played: a timeline of ${seen.durationS} s`;
       }
       // What each Plot panel draws, as the panel itself exports it.
-      seen.plots = {};
-      const windows = page.locator(".mosaic-window");
-      for (let i = 0; i < (await windows.count()); i++) {
-        const w = windows.nth(i);
-        const title = (await w.innerText()).split("\n")[0].trim();
-        if (!plotTitles.has(title)) continue;
-        const download = await viewer.plotDownloads(page, w);
-        if (!download) continue;
-        const [file] = await Promise.all([page.waitForEvent("download"), download()]);
-        // Lichtblick names the file after the panel it exported.
-        if (opts.app && file.suggestedFilename() !== `${title}.csv`) {
-          throw new Error(`the CSV of panel "${title}" came as ${file.suggestedFilename()}`);
-        }
-        const csv = await file.path().then((p) => readFileSync(p, "utf8"));
-        seen.plots[title] = Object.fromEntries(parseCsv(csv));
-      }
+      seen.plots = await readPlots(page, viewer, plotTitles);
     }
     await page.screenshot({ path: shot });
   } finally {
@@ -657,7 +669,10 @@ async function liveCheck(browser, opts, layout) {
   const duration = 30;
   const run = spawn(
     opts.npd,
-    ["run", opts.live, "--live", addr, "--duration", String(duration), "--out", out, "--json"],
+    [
+      ...["run", opts.live, "--live", addr, "--duration", String(duration), "--out", out, "--json"],
+      ...(opts.liveRate ? ["--live-rate", opts.liveRate] : []),
+    ],
     { stdio: ["ignore", "pipe", "pipe"] },
   );
   let runOut = "";
@@ -681,11 +696,7 @@ async function liveCheck(browser, opts, layout) {
   const errors = [];
   page.on("pageerror", (e) => errors.push(String(e)));
   const seen = { viewer: "Lichtblick (live)", errors };
-  const plotTitles = new Set(
-    Object.entries(layout.configById)
-      .filter(([id]) => id.startsWith("Plot!"))
-      .map(([, c]) => c.title),
-  );
+  const plotTitles = plotTitlesOf(layout);
   const t0 = Date.now();
   try {
     await page.goto(
@@ -708,19 +719,7 @@ async function liveCheck(browser, opts, layout) {
     const p = await VIEWERS.lichtblick.problems(page);
     seen.problems = p.problems;
     seen.advisories = p.advisories;
-    seen.plots = {};
-    const windows = page.locator(".mosaic-window");
-    for (let i = 0; i < (await windows.count()); i++) {
-      const w = windows.nth(i);
-      const title = (await w.innerText()).split("\n")[0].trim();
-      if (!plotTitles.has(title)) continue;
-      const download = await VIEWERS.lichtblick.plotDownloads(page, w);
-      const [file] = await Promise.all([page.waitForEvent("download"), download()]);
-      if (file.suggestedFilename() !== `${title}.csv`) {
-        throw new Error(`the CSV of panel "${title}" came as ${file.suggestedFilename()}`);
-      }
-      seen.plots[title] = Object.fromEntries(parseCsv(readFileSync(await file.path(), "utf8")));
-    }
+    seen.plots = await readPlots(page, VIEWERS.lichtblick, plotTitles);
     seen.readAfterS = (Date.now() - t0) / 1000;
   } catch (err) {
     seen.error = String(err.message ?? err).split("\n")[0];
