@@ -697,7 +697,12 @@ fn a_controller_given_a_bad_npd_number_says_which_and_exits_2() {
         assert_nothing_left(&run_id);
     }
     // The Python package and its example do the same.
-    for (var, value) in [("NPD_PROTOCOL_VERSION", "one"), ("NPD_WAKE", "poll")] {
+    for (var, value) in [
+        ("NPD_PROTOCOL_VERSION", "one"),
+        ("NPD_WAKE", "poll"),
+        ("NPD_RATE_HZ", "1 kHz"),
+        ("NPD_DURATION_S", "-2"),
+    ] {
         let o = Command::new(python_venv_bin().join("python3"))
             .arg(root().join("python/examples/pd_gravity.py"))
             .env("NPD_CONFIG", config("paper-pd.toml"))
@@ -710,6 +715,39 @@ fn a_controller_given_a_bad_npd_number_says_which_and_exits_2() {
         assert_eq!(err.trim_end().lines().count(), 1, "one line: {err:?}");
         assert!(err.contains(&format!("{var}='{value}'")), "{err}");
     }
+}
+
+#[test]
+fn the_python_package_takes_the_runs_rate_and_duration_from_the_environment() {
+    // `npd run --rate 250 --duration 3.5` puts them in NPD_RATE_HZ and
+    // NPD_DURATION_S; the config file still says 1000 Hz and 2 s.
+    let loop_of = |extra: &[(&str, &str)]| {
+        let mut c = Command::new(python_venv_bin().join("python3"));
+        c.args([
+            "-c",
+            "import json, os, npd_rt; \
+             print(json.dumps(npd_rt.settings_from_env(os.environ)['config']['loop']))",
+        ])
+        .env("PYTHONPATH", root().join("python"))
+        .env("NPD_CONFIG", config("paper-pd.toml"))
+        .env("NPD_RUN_ID", "unused");
+        for (k, v) in extra {
+            c.env(k, v);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+    };
+    let file = loop_of(&[]);
+    assert_eq!(
+        (file["rate_hz"].as_f64(), file["duration_s"].as_f64()),
+        (Some(1000.0), Some(2.0))
+    );
+    let run = loop_of(&[("NPD_RATE_HZ", "250"), ("NPD_DURATION_S", "3.5")]);
+    assert_eq!(run["rate_hz"].as_f64(), Some(250.0));
+    assert_eq!(run["duration_s"].as_f64(), Some(3.5));
+    // The rest of [loop] is the file's.
+    assert_eq!(run["integrator_substeps"], file["integrator_substeps"]);
 }
 
 #[test]

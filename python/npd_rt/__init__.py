@@ -13,7 +13,7 @@ Run it with `npd run CONFIG --controller-cmd "python3 my_controller.py"`.
 """
 
 from .arm import gravity
-from .loop import Loop, LoopError
+from .loop import Loop, LoopError, settings_from_env
 from .wire import JOINTS, PROTOCOL_VERSION, STATE_LAST, Event, JointState, StepReport, Torque
 
 __all__ = [
@@ -27,4 +27,5 @@ __all__ = [
     "StepReport",
     "Torque",
     "gravity",
+    "settings_from_env",
 ]

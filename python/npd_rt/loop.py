@@ -15,6 +15,7 @@ is waited for, as npd's own controller does), or on SIGINT/SIGTERM.
 """
 
 import ctypes
+import math
 import os
 import signal
 import time
@@ -107,41 +108,7 @@ class Loop:
     @staticmethod
     def from_env(node_name="controller"):
         """The loop of the run that `npd run` started this program for."""
-        env = os.environ
-        if "NPD_RUN_ID" not in env:
-            raise LoopError(
-                "NPD_RUN_ID is not set: start this controller with "
-                "`npd run CONFIG --controller-cmd \"...\"`"
-            )
-        raw = env.get("NPD_PROTOCOL_VERSION", str(PROTOCOL_VERSION))
-        try:
-            version = int(raw)
-        except ValueError:
-            raise LoopError(f"NPD_PROTOCOL_VERSION={raw!r}: expected a protocol version number") from None
-        for var, allowed in (
-            ("NPD_MODE", ("realtime", "lockstep")),
-            ("NPD_WAKE", ("event", "spin", "spin-then-block")),
-        ):
-            if env.get(var, allowed[0]) not in allowed:
-                choices = ", ".join(allowed[:-1]) + " or " + allowed[-1]
-                raise LoopError(f"{var}={env[var]!r}: expected {choices}")
-        if version != PROTOCOL_VERSION:
-            raise LoopError(f"npd speaks protocol {version}; npd_rt speaks {PROTOCOL_VERSION}")
-        config = {}
-        if env.get("NPD_CONFIG"):
-            with open(env["NPD_CONFIG"], "rb") as f:
-                config = tomllib.load(f)
-        runtime = config.get("runtime", {})
-        return Loop(
-            env["NPD_RUN_ID"],
-            runs_root=env.get("NPD_RUNS_ROOT", "/tmp/npd-rt"),
-            config=config,
-            mode=env.get("NPD_MODE", "realtime"),
-            wake=env.get("NPD_WAKE", "event"),
-            startup_timeout_s=runtime.get("startup_timeout_ms", 10000) / 1000.0,
-            liveness_timeout_s=runtime.get("liveness_timeout_ms", 1000) / 1000.0,
-            node_name=node_name,
-        )
+        return Loop(**settings_from_env(os.environ), node_name=node_name)
 
     def _open(self, open_fn, what, deadline):
         # The plant and the recorder create the services; wait for them.
@@ -262,3 +229,58 @@ class Loop:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def settings_from_env(env):
+    """The arguments of `Loop` for the run whose coordinates `npd run
+    --controller-cmd` put in `env`; raises `LoopError` naming a variable
+    whose value cannot be used. `config` is the run's config file with
+    `[loop] rate_hz` and `duration_s` as the run uses them (after
+    `npd run --rate/--duration`, from NPD_RATE_HZ and NPD_DURATION_S)."""
+    if "NPD_RUN_ID" not in env:
+        raise LoopError(
+            "NPD_RUN_ID is not set: start this controller with "
+            "`npd run CONFIG --controller-cmd \"...\"`"
+        )
+    raw = env.get("NPD_PROTOCOL_VERSION", str(PROTOCOL_VERSION))
+    try:
+        version = int(raw)
+    except ValueError:
+        raise LoopError(f"NPD_PROTOCOL_VERSION={raw!r}: expected a protocol version number") from None
+    for var, allowed in (
+        ("NPD_MODE", ("realtime", "lockstep")),
+        ("NPD_WAKE", ("event", "spin", "spin-then-block")),
+    ):
+        if env.get(var, allowed[0]) not in allowed:
+            choices = ", ".join(allowed[:-1]) + " or " + allowed[-1]
+            raise LoopError(f"{var}={env[var]!r}: expected {choices}")
+    if version != PROTOCOL_VERSION:
+        raise LoopError(f"npd speaks protocol {version}; npd_rt speaks {PROTOCOL_VERSION}")
+    config = {}
+    if env.get("NPD_CONFIG"):
+        with open(env["NPD_CONFIG"], "rb") as f:
+            config = tomllib.load(f)
+    # `npd run --rate/--duration` override the config's [loop]; the
+    # environment says what this run uses, never the file in silence.
+    for var, key, what in (
+        ("NPD_RATE_HZ", "rate_hz", "a rate in Hz"),
+        ("NPD_DURATION_S", "duration_s", "a duration in s"),
+    ):
+        if var in env:
+            try:
+                value = float(env[var])
+            except ValueError:
+                value = float("nan")
+            if not math.isfinite(value) or value <= 0:
+                raise LoopError(f"{var}={env[var]!r}: expected {what}")
+            config.setdefault("loop", {})[key] = value
+    runtime = config.get("runtime", {})
+    return dict(
+        run_id=env["NPD_RUN_ID"],
+        runs_root=env.get("NPD_RUNS_ROOT", "/tmp/npd-rt"),
+        config=config,
+        mode=env.get("NPD_MODE", "realtime"),
+        wake=env.get("NPD_WAKE", "event"),
+        startup_timeout_s=runtime.get("startup_timeout_ms", 10000) / 1000.0,
+        liveness_timeout_s=runtime.get("liveness_timeout_ms", 1000) / 1000.0,
+    )
