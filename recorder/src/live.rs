@@ -12,9 +12,9 @@
 //! A viewer draws at screen rate, not at 1 kHz: the live view sends at most
 //! one message per topic in each 1/`rate_hz` of log time (the first of
 //! each such interval), except `/events` and `/log`, of which it sends
-//! every record. Decoding and drawing four 1 kHz topics took a browser on a
-//! 2-core machine enough CPU to starve the recorder (docs/foxglove.md). The
-//! log itself always holds every message.
+//! every record. A viewer on a small machine falls behind a 1 kHz feed of
+//! seven topics, and once starved the recorder (docs/foxglove.md, "Rate").
+//! The log itself always holds every message.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
