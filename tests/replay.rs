@@ -235,6 +235,10 @@ fn publish_at_rate_zero_delivers_every_message_in_order() {
         .stdout(std::process::Stdio::null())
         .spawn()
         .unwrap();
+    // A consumer stalled while the replay publishes and ends (as a VM stall
+    // does): the replay stays (--linger, 1 s by default) so that it still
+    // finds every message, which lives in the replay's shared memory.
+    std::thread::sleep(std::time::Duration::from_millis(300));
     let (mut got_s, mut got_t) = (Vec::new(), Vec::new());
     let started = std::time::Instant::now();
     while (got_s.len() < 300 || got_t.len() < 300) && started.elapsed().as_secs() < 20 {

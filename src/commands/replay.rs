@@ -55,6 +55,11 @@ pub struct ReplayArgs {
     /// With --publish: wait this long for a subscriber on each topic, s.
     #[arg(long, default_value_t = 10.0, value_name = "S")]
     pub wait: f64,
+    /// With --publish: stay this long after the last message, s. The messages live in the
+    /// publisher's shared memory: a consumer stalled when the replay ends reads them only while
+    /// it is there.
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    pub linger: f64,
     /// Print the result as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -372,6 +377,12 @@ fn publish(args: &ReplayArgs, log: &RunLog) -> Result<u8> {
     if !(args.rate.is_finite() && args.rate >= 0.0) {
         bail!("--rate must be 0 or a positive number, got {}", args.rate);
     }
+    if !(args.linger.is_finite() && args.linger >= 0.0) {
+        bail!(
+            "--linger must be 0 or a positive number of s, got {}",
+            args.linger
+        );
+    }
     let run = RunId::new(&args.run_id)?;
     npd_ipc::quiet_iceoryx();
     let stop = StopSignal::install().context("installing signal handlers")?;
@@ -485,6 +496,9 @@ fn publish_into(args: &ReplayArgs, log: &RunLog, run: &RunId, stop: &StopSignal)
         bar.reset();
     }
     bar.finish_and_clear();
+    // A consumer that was stalled at the end still finds the messages: they
+    // are gone with this process's shared memory.
+    sleep_until(mono_ns() + (args.linger * 1e9) as u64, || stop.raised());
     if args.json {
         println!(
             "{}",
