@@ -519,6 +519,8 @@ fn bench_live_measures_the_loop_with_a_viewer_beside_the_same_loop_without() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // The loops' recorders do not each announce their live view.
+    assert!(!stderr(&o).contains("live view on ws://"), "{}", stderr(&o));
     let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
     // The live loop is one more condition of every round.
     for round in v["rounds_data"]["order"].as_array().unwrap() {

@@ -31,6 +31,10 @@ pub const LIVE_ENV: &str = "NPD_LIVE";
 /// recorder process how often to send each topic (absent: [`DEFAULT_RATE_HZ`]).
 pub const LIVE_RATE_ENV: &str = "NPD_LIVE_RATE";
 
+/// Environment variable set (to `1`) when the recorder should not say where
+/// it serves the live view (`npd bench`, whose rounds start many loops).
+pub const LIVE_QUIET_ENV: &str = "NPD_LIVE_QUIET";
+
 /// Default address of `npd run --live`.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 

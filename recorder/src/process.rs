@@ -160,9 +160,11 @@ fn run_loop(
             Err(_) => crate::live::DEFAULT_RATE_HZ,
         };
         let live = crate::live::LiveServer::start(&addr, rate)?;
-        eprintln!(
-            "recorder: live view on ws://{addr} at {rate} Hz per topic (Foxglove or Lichtblick: Open connection)"
-        );
+        if std::env::var_os(crate::live::LIVE_QUIET_ENV).is_none() {
+            eprintln!(
+                "recorder: live view on ws://{addr} at {rate} Hz per topic (Foxglove or Lichtblick: Open connection)"
+            );
+        }
         log = log.with_live(live);
     }
     let config_text = std::fs::read_to_string(&args.config)

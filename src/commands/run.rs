@@ -73,6 +73,10 @@ pub struct RunArgs {
     #[arg(long, value_name = "HZ", requires = "live",
           default_value_t = npd_recorder::live::DEFAULT_RATE_HZ, value_parser = parse_live_rate)]
     pub live_rate: f64,
+    /// Whether the recorder says where it serves the live view (`npd bench`
+    /// runs many loops and says it once).
+    #[arg(skip = true)]
+    pub announce_live: bool,
 }
 
 /// A positive, finite rate in Hz (`--live-rate`).
@@ -524,7 +528,10 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
 
     // An external controller first: if it cannot start, nothing else has.
     let mut controller = spawn_controller(external.as_ref(), &pargs, &mut outputs)?;
-    let live = args.live.as_deref().map(|addr| (addr, args.live_rate));
+    let live = args
+        .live
+        .as_deref()
+        .map(|addr| (addr, args.live_rate, args.announce_live));
     let mut recorder = spawn_recorder(external.as_ref(), &pargs, live)?;
     let controller_pid = Arc::new(AtomicU32::new(controller.id()));
     let mut sampled_pids = vec![controller.id()];
@@ -961,7 +968,7 @@ fn spawn_controller(
 fn spawn_recorder(
     external: Option<&ExternalController>,
     pargs: &ProcessArgs,
-    live: Option<(&str, f64)>,
+    live: Option<(&str, f64, bool)>,
 ) -> Result<Child> {
     let exe = std::env::current_exe().context("locating the npd binary")?;
     let mut c = Command::new(exe);
@@ -976,9 +983,12 @@ fn spawn_recorder(
             e.command.join(" "),
         );
     }
-    if let Some((addr, rate)) = live {
+    if let Some((addr, rate, announce)) = live {
         c.env(npd_recorder::live::LIVE_ENV, addr)
             .env(npd_recorder::live::LIVE_RATE_ENV, rate.to_string());
+        if !announce {
+            c.env(npd_recorder::live::LIVE_QUIET_ENV, "1");
+        }
     }
     c.spawn().context("starting the recorder process")
 }

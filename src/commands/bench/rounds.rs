@@ -266,6 +266,7 @@ fn loop_run(
         controller_cmd: args.controller_cmd.clone(),
         live,
         live_rate: args.live_rate,
+        announce_live: false,
     })?;
     if summary.steps_run == 0 || code == 1 || code == 2 {
         bail!("the {mode} loop with {wake} wake-ups failed (status {code})");
