@@ -237,10 +237,11 @@ const VIEWERS = {
       // The sidebar's text: the source, its times, the tabs, then the list.
       const side = await page.locator("text=CURRENT SOURCE").locator("xpath=../../../../..").innerText();
       const list = side.slice(side.lastIndexOf("Problems") + "Problems".length);
-      return list
+      const problems = list
         .split("\n")
         .map((l) => l.trim())
         .filter((l) => l && !/^\d+$/.test(l) && !/^no problems found$/i.test(l));
+      return { problems, advisories: [] };
     },
     /// The Log panel's records as "Copy log to clipboard" gives them (its
     /// list only renders the rows in view): [{level, message}].
@@ -403,9 +404,7 @@ async function view(browser, opts, log, info, shot) {
     } catch {
       seen.opened = false;
     }
-    const p = await viewer.problems(page);
-    seen.problems = Array.isArray(p) ? p : p.problems;
-    seen.advisories = Array.isArray(p) ? [] : p.advisories;
+    Object.assign(seen, await viewer.problems(page));
     if (seen.opened) {
       // Back to the start (a viewer opens a log 99 ms in, and a panel then
       // shows only the newest record before that), then play the log to its
@@ -529,6 +528,18 @@ function plotsMatch(seen, expected, paths) {
   ];
 }
 
+/// The problems check: none, besides the known advisories (named).
+function problemsCheck(seen) {
+  const problems = seen.problems ?? ["not read"];
+  const advisories = seen.advisories ?? [];
+  return [
+    "problems",
+    problems.length === 0,
+    (problems.join(" | ") || "none") +
+      (advisories.length ? ` (advisories, not failed: ${advisories.join("; ")})` : ""),
+  ];
+}
+
 /// Every check on one log: a list of [name, ok, detail].
 function judge(seen, info, expected) {
   const checks = [];
@@ -539,7 +550,7 @@ function judge(seen, info, expected) {
   }
   add("opens", seen.opened, seen.opened ? `${seen.viewer} shows the source`: `${seen.viewer} shows no source or topics after 60 s`);
   if (!seen.opened) {
-    add("problems", seen.problems.length === 0, seen.problems.join(" | ") || "none");
+    add(...problemsCheck(seen));
     return checks;
   }
   const startMs = Number(BigInt(info.start_ns) / 1_000_000n);
@@ -577,12 +588,7 @@ function judge(seen, info, expected) {
     wrong.length === 0,
     wrong.join("; ") || `${Object.keys(info.topics).length} topics, counts equal`,
   );
-  add(
-    "problems",
-    seen.problems.length === 0,
-    (seen.problems.join(" | ") || "none") +
-      (seen.advisories.length ? ` (advisories, not failed: ${seen.advisories.join("; ")})` : ""),
-  );
+  add(...problemsCheck(seen));
   add(
     "3D",
     (seen.armMoved ?? 0) >= 0.002,
@@ -716,9 +722,7 @@ async function liveCheck(browser, opts, layout) {
     await page.waitForTimeout(3000);
     seen.armMoved = await changed(page, before, await arm.screenshot());
     await page.screenshot({ path: join(opts.shots, "live.png") });
-    const p = await VIEWERS.lichtblick.problems(page);
-    seen.problems = p.problems;
-    seen.advisories = p.advisories;
+    Object.assign(seen, await VIEWERS.lichtblick.problems(page));
     seen.plots = await readPlots(page, VIEWERS.lichtblick, plotTitles);
     seen.readAfterS = (Date.now() - t0) / 1000;
   } catch (err) {
@@ -744,12 +748,7 @@ async function liveCheck(browser, opts, layout) {
     want.length > 0 && want.every((t) => listed.includes(t)) && listed.length === want.length,
     `listed live: ${listed.join(", ") || "none"} (after ${seen.connectedAfterS} s)`,
   );
-  add(
-    "problems",
-    (seen.problems ?? ["not read"]).length === 0,
-    (seen.problems?.join(" | ") || "none") +
-      (seen.advisories?.length ? ` (advisories, not failed: ${seen.advisories.join("; ")})` : ""),
-  );
+  add(...problemsCheck(seen));
   add(
     "3D",
     (seen.armMoved ?? 0) >= 0.002,

@@ -528,10 +528,11 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
 
     // An external controller first: if it cannot start, nothing else has.
     let mut controller = spawn_controller(external.as_ref(), &pargs, &mut outputs)?;
-    let live = args
-        .live
-        .as_deref()
-        .map(|addr| (addr, args.live_rate, args.announce_live));
+    let live = args.live.as_deref().map(|addr| LiveView {
+        addr,
+        rate_hz: args.live_rate,
+        announce: args.announce_live,
+    });
     let mut recorder = spawn_recorder(external.as_ref(), &pargs, live)?;
     let controller_pid = Arc::new(AtomicU32::new(controller.id()));
     let mut sampled_pids = vec![controller.id()];
@@ -962,13 +963,20 @@ fn spawn_controller(
     }
 }
 
+/// Where and how the recorder serves the live view (`--live`, `--live-rate`).
+struct LiveView<'a> {
+    addr: &'a str,
+    rate_hz: f64,
+    /// Whether the recorder says where it serves.
+    announce: bool,
+}
+
 /// The recorder, told which external controller ran (for the log's
-/// metadata) and where and at what rate to serve the live view (`--live`,
-/// `--live-rate`).
+/// metadata) and how to serve the live view.
 fn spawn_recorder(
     external: Option<&ExternalController>,
     pargs: &ProcessArgs,
-    live: Option<(&str, f64, bool)>,
+    live: Option<LiveView>,
 ) -> Result<Child> {
     let exe = std::env::current_exe().context("locating the npd binary")?;
     let mut c = Command::new(exe);
@@ -983,10 +991,10 @@ fn spawn_recorder(
             e.command.join(" "),
         );
     }
-    if let Some((addr, rate, announce)) = live {
-        c.env(npd_recorder::live::LIVE_ENV, addr)
-            .env(npd_recorder::live::LIVE_RATE_ENV, rate.to_string());
-        if !announce {
+    if let Some(live) = live {
+        c.env(npd_recorder::live::LIVE_ENV, live.addr)
+            .env(npd_recorder::live::LIVE_RATE_ENV, live.rate_hz.to_string());
+        if !live.announce {
             c.env(npd_recorder::live::LIVE_QUIET_ENV, "1");
         }
     }

@@ -359,16 +359,14 @@ fn report(
                 peak_rss_bytes: c.peak_rss.get(w).cloned().unwrap_or_default(),
                 limits: limits(c, &sets, w, seed),
                 live: args.live.then(|| {
-                    let mut r: BTreeMap<&str, Option<Judged>> = figures::live_ratios(w)
-                        .into_iter()
-                        .map(|(name, f)| (name, sets.interval(&f, seed).map(Judged::ratio)))
-                        .collect();
-                    let mut take = |k: &str| r.remove(k).flatten();
+                    // In the order of `figures::live_ratios`.
+                    let [wake_p50, wake_p99, rtt_p50, rtt_p99] = figures::live_ratios(w)
+                        .map(|(_, f)| sets.interval(&f, seed).map(Judged::ratio));
                     LiveEffect {
-                        wake_late_p50_ratio: take("wake_late_p50_ratio"),
-                        wake_late_p99_ratio: take("wake_late_p99_ratio"),
-                        round_trip_p50_ratio: take("round_trip_p50_ratio"),
-                        round_trip_p99_ratio: take("round_trip_p99_ratio"),
+                        wake_late_p50_ratio: wake_p50,
+                        wake_late_p99_ratio: wake_p99,
+                        round_trip_p50_ratio: rtt_p50,
+                        round_trip_p99_ratio: rtt_p99,
                         deadline_misses: c.live_misses.get(w).copied().unwrap_or(0),
                         plain_deadline_misses: c
                             .misses
