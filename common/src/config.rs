@@ -233,6 +233,11 @@ pub struct RawRuntime {
     /// Consecutive missing torques after which the plant takes the controller as lost (default 3).
     #[serde(default = "default_watchdog")]
     pub watchdog_periods: u32,
+    /// Realtime only: before step 0 the controller must answer this many
+    /// warm-up states in a row within the torque budget (default 50; 0 = no
+    /// warm-up). docs/protocol.md, "Warm-up".
+    #[serde(default = "default_warmup_answers")]
+    pub warmup_answers: u32,
     /// What the plant applies without a good torque: `hold` (gravity compensation plus damping, default) or `zero`.
     #[serde(default)]
     pub safe_action: SafeActionKind,
@@ -286,6 +291,9 @@ fn default_one() -> u64 {
 }
 fn default_watchdog() -> u32 {
     3
+}
+fn default_warmup_answers() -> u32 {
+    50
 }
 fn default_safe_damping() -> Vec<f64> {
     vec![20.0, 5.0]
@@ -525,6 +533,8 @@ pub struct RuntimeConfig {
     pub absurd_torque_multiple: f64,
     /// Consecutive misses that mean "controller lost", ≥ 1.
     pub watchdog_periods: u32,
+    /// Warm-up answers in a row before step 0 (realtime), 0 = none.
+    pub warmup_answers: u32,
     /// The safe action.
     pub safe_action: SafeActionKind,
     /// Damping of `hold`, ≥ 0.
@@ -775,8 +785,15 @@ impl RawConfig {
         if rt.watchdog_periods == 0 {
             return Err(v.invalid("runtime.watchdog_periods", "must be at least 1, got 0"));
         }
+        if rt.warmup_answers > 100_000 {
+            return Err(v.invalid(
+                "runtime.warmup_answers",
+                format!("must be at most 100000, got {}", rt.warmup_answers),
+            ));
+        }
         let runtime = RuntimeConfig {
             watchdog_periods: rt.watchdog_periods,
+            warmup_answers: rt.warmup_answers,
             safe_action: rt.safe_action,
             safe_damping: v.array("runtime.safe_damping", &rt.safe_damping, Check::NonNegative)?,
             absurd_torque_multiple: absurd,

@@ -36,6 +36,9 @@ pub struct ControllerSummary {
     pub answered: u64,
     /// States skipped because a newer one was queued.
     pub skipped: u64,
+    /// Warm-up states answered before step 0 (not counted in `answered`).
+    #[serde(default)]
+    pub warm_up_answered: u64,
     /// Why it stopped: `last_step`, `plant_stopped`, `plant_silent`, `signal`.
     pub ended_by: String,
     /// `npd`, `pd`, or the name of a user's law.
@@ -79,6 +82,8 @@ pub struct ControllerLoop<L: ControlLaw = Controller> {
 pub enum Served {
     /// Answered a state.
     Answered,
+    /// Answered a warm-up state (docs/protocol.md, "Warm-up").
+    AnsweredWarmUp,
     /// Answered the run's last state.
     AnsweredLast,
     /// No state by the deadline.
@@ -177,6 +182,10 @@ impl<L: ControlLaw> ControllerLoop<L> {
             skipped += 1;
         }
         let received = mono_ns();
+        if state.flags & STATE_WARMUP != 0 {
+            self.answer_warm_up(&state, received);
+            return Served::AnsweredWarmUp;
+        }
         self.state_latency
             .record(received.saturating_sub(state.publish_mono_ns));
         let c0 = mono_ns();
@@ -216,6 +225,23 @@ impl<L: ControlLaw> ControllerLoop<L> {
         } else {
             Served::Answered
         }
+    }
+}
+
+impl<L: ControlLaw> ControllerLoop<L> {
+    /// Answers a warm-up state with its seq and zero torque through the same
+    /// ports as the run's answers, without calling the law: a law with state
+    /// of its own (an integrator) sees only the run's states, and the
+    /// histograms hold only the run's steps.
+    fn answer_warm_up(&mut self, state: &JointState, received: u64) {
+        let _ = self.torque_pub.send_copy(Torque {
+            seq: state.seq,
+            state_received_mono_ns: received,
+            publish_mono_ns: mono_ns(),
+            ..Torque::default()
+        });
+        wake_peer(&self.torque_ready, self.cfg.runtime.wake);
+        self.summary.warm_up_answered += 1;
     }
 }
 
@@ -262,7 +288,7 @@ fn run_loop<L: ControlLaw>(
     let started = SystemTime::now();
     let stop = || stop_signal.raised();
     let mut first = true;
-    let warm_up = (cfg.loop_.rate_hz as u64)
+    let rss_baseline_at = (cfg.loop_.rate_hz as u64)
         .min(cfg.loop_.steps().saturating_sub(1))
         .max(1);
     let ended_by = loop {
@@ -272,9 +298,10 @@ fn run_loop<L: ControlLaw>(
             cfg.runtime.liveness_timeout_ms
         };
         match lp.serve(mono_ns() + wait_ms * 1_000_000, &stop) {
+            Served::AnsweredWarmUp => first = false,
             Served::Answered => {
                 first = false;
-                if lp.summary.answered == warm_up {
+                if lp.summary.answered == rss_baseline_at {
                     // Once, after a second of running: the RSS growth baseline.
                     lp.summary.start_rss_bytes = rt::rss_bytes();
                 }

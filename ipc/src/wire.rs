@@ -19,6 +19,22 @@ pub const JOINTS: usize = npd_common::JOINTS;
 /// controller answers it and stops.
 pub const STATE_LAST: u32 = 1;
 
+/// Flag in [`JointState::flags`]: a warm-up state, sent before step 0 in
+/// real time (docs/protocol.md, "Warm-up"). It carries x_0 and a seq of
+/// [`WARMUP_SEQ_BASE`] or more; the controller answers it with that seq
+/// like any state, and must not take it for a step of the run.
+pub const STATE_WARMUP: u32 = 2;
+
+/// The seq of the i-th warm-up state is `WARMUP_SEQ_BASE + i`: no step of
+/// a run has a seq this large, so a late answer to a warm-up state is never
+/// taken for an answer to a step, nor rejected as one from the future.
+pub const WARMUP_SEQ_BASE: u64 = 1 << 63;
+
+/// True for the seq of a warm-up state (or of an answer to one).
+pub fn is_warmup_seq(seq: u64) -> bool {
+    seq >= WARMUP_SEQ_BASE && seq != u64::MAX
+}
+
 /// x_k: the plant's state at step k, published at the start of period k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("npd::JointState")]
@@ -36,7 +52,7 @@ pub struct JointState {
     pub publish_mono_ns: u64,
     /// CLOCK_REALTIME at publication, ns since the UNIX epoch (the MCAP log time).
     pub publish_wall_ns: u64,
-    /// [`STATE_LAST`] or 0.
+    /// [`STATE_LAST`], [`STATE_WARMUP`] or 0.
     pub flags: u32,
     /// Reserved, zero.
     pub _pad: u32,
@@ -137,6 +153,9 @@ pub enum EventKind {
     ControllerLost = 9,
     /// Closed-loop control resumed (a = step).
     ControllerResumed = 10,
+    /// The warm-up before step 0 ended (a = warm-up states answered within
+    /// the torque budget, b = warm-up states sent).
+    WarmUp = 11,
 }
 
 impl EventKind {
@@ -154,6 +173,7 @@ impl EventKind {
             8 => StateNonFinite,
             9 => ControllerLost,
             10 => ControllerResumed,
+            11 => WarmUp,
             _ => return None,
         })
     }
@@ -172,6 +192,7 @@ impl EventKind {
             StateNonFinite => "state_non_finite",
             ControllerLost => "controller_lost",
             ControllerResumed => "controller_resumed",
+            WarmUp => "warm_up",
         }
     }
 }
@@ -246,6 +267,10 @@ impl Event {
                     self.a
                 )
             }
+            Some(EventKind::WarmUp) => format!(
+                "warm-up before step 0: the controller answered {} of {} warm-up states within the torque budget",
+                self.a, self.b
+            ),
             None => format!("unknown event code {}", self.kind),
         }
     }

@@ -86,6 +86,21 @@ pub struct PlantSummary {
     pub late_wakeups: Vec<LateWakeup>,
     /// Late wake-ups beyond that, counted but not kept.
     pub late_wakeups_not_kept: u64,
+    /// The warm-up before step 0 (real time only; `None` when there was none).
+    pub warm_up: Option<WarmUp>,
+}
+
+/// What the warm-up before step 0 saw (docs/protocol.md, "Warm-up").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WarmUp {
+    /// Warm-up states published, one per period.
+    pub sent: u64,
+    /// Of them, answered with their own seq within the torque budget.
+    pub answered: u64,
+    /// Answers in a row asked for (`[runtime] warmup_answers`).
+    pub needed: u32,
+    /// From the first warm-up state to the end of the warm-up, ns.
+    pub duration_ns: u64,
 }
 
 /// Watchdog trips and resumptions the plant keeps the steps of.
@@ -341,22 +356,10 @@ impl PlantLoop {
     ) -> StepEnd {
         let q = self.plant.q();
         let dq = self.plant.dq();
-        let publish_mono_ns = mono_ns();
-        let publish_wall_ns = wall_ns();
+        let t = self.cfg.loop_.time_of_step(k);
+        let state_flags = if last { STATE_LAST } else { 0 };
+        let (publish_mono_ns, publish_wall_ns) = self.publish_state(k, t, state_flags);
         let mut flags = 0;
-        // Lost states are found by the recorder from the seqs; a dead
-        // controller's full queue must not count as a recorder drop.
-        let _ = self.state_pub.send_copy(JointState {
-            seq: k,
-            t: self.cfg.loop_.time_of_step(k),
-            q: q.into(),
-            dq: dq.into(),
-            publish_mono_ns,
-            publish_wall_ns,
-            flags: if last { STATE_LAST } else { 0 },
-            _pad: 0,
-        });
-        wake_peer(&self.state_ready, self.cfg.runtime.wake);
         let torque_deadline_ns = publish_mono_ns.saturating_add(torque_budget_ns);
 
         // Wait for the answer to x_k; stale answers to earlier states are dropped.
@@ -370,6 +373,9 @@ impl PlantLoop {
                     answer = Some((t, mono_ns()));
                     break;
                 }
+                // A late answer to a warm-up state: not an answer to anything
+                // of the run.
+                Ok(t) if is_warmup_seq(t.seq) => continue,
                 Ok(t) if t.seq < k => {
                     // An answer that missed its deadline: keep what its
                     // timestamps say, for the miss's cause.
@@ -533,6 +539,96 @@ impl PlantLoop {
         StepEnd::Continue
     }
 
+    /// Publishes the plant's current state with `seq`, `t` and `flags`, and
+    /// wakes the controller; returns the publication's CLOCK_MONOTONIC and
+    /// CLOCK_REALTIME, ns.
+    fn publish_state(&self, seq: u64, t: f64, flags: u32) -> (u64, u64) {
+        let publish_mono_ns = mono_ns();
+        let publish_wall_ns = wall_ns();
+        // Lost states are found by the recorder from the seqs; a dead
+        // controller's full queue must not count as a recorder drop.
+        let _ = self.state_pub.send_copy(JointState {
+            seq,
+            t,
+            q: self.plant.q().into(),
+            dq: self.plant.dq().into(),
+            publish_mono_ns,
+            publish_wall_ns,
+            flags,
+            _pad: 0,
+        });
+        wake_peer(&self.state_ready, self.cfg.runtime.wake);
+        (publish_mono_ns, publish_wall_ns)
+    }
+
+    /// Exchanges warm-up states with the controller before step 0, one per
+    /// period from `first_period_ns` on, until it has answered
+    /// `[runtime] warmup_answers` of them in a row, each within `budget_ns`
+    /// of its publication (docs/protocol.md, "Warm-up"). Each warm-up state
+    /// carries x_0; the physics step runs on a copy of the arm whose result
+    /// is thrown away, so the run's trajectory is that of `npd sim`. Returns
+    /// the start of the first period after the warm-up (step 0's), or
+    /// `None` when `stop()` ended it.
+    pub fn warm_up(
+        &mut self,
+        first_period_ns: u64,
+        budget_ns: u64,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Option<u64>> {
+        let need = self.cfg.runtime.warmup_answers;
+        let period = (1e9 / self.cfg.loop_.rate_hz) as u64;
+        let timeout_ns = self.cfg.runtime.startup_timeout_ms * 1_000_000;
+        let mut scratch = self.plant.clone();
+        let mut w = WarmUp {
+            needed: need,
+            ..WarmUp::default()
+        };
+        let (mut next, mut in_a_row) = (first_period_ns, 0);
+        while in_a_row < need {
+            rt::sleep_until(next, stop);
+            if stop() {
+                return Ok(None);
+            }
+            if mono_ns().saturating_sub(first_period_ns) > timeout_ns {
+                bail!("{}", warm_up_failure(&w, budget_ns, timeout_ns));
+            }
+            let seq = WARMUP_SEQ_BASE + w.sent;
+            let (published, _) = self.publish_state(seq, 0.0, STATE_WARMUP);
+            w.sent += 1;
+            if self.warm_answer(seq, published.saturating_add(budget_ns), stop) {
+                w.answered += 1;
+                in_a_row += 1;
+            } else {
+                in_a_row = 0;
+            }
+            scratch.clone_from(&self.plant);
+            let _ = scratch.step(&Vector2::zeros());
+            // After a stall, the next period on the grid that is still ahead.
+            next += period;
+            let now = mono_ns();
+            if next <= now {
+                next += (now - next) / period * period + period;
+            }
+        }
+        w.duration_ns = mono_ns().saturating_sub(first_period_ns);
+        self.summary.warm_up = Some(w);
+        self.event(EventKind::WarmUp, 0, w.answered as i64, w.sent as i64);
+        Ok(Some(next))
+    }
+
+    /// Waits until `deadline_ns` for the answer to warm-up state `seq`;
+    /// answers to earlier warm-up states (and anything else) are dropped.
+    fn warm_answer(&self, seq: u64, deadline_ns: u64, stop: &dyn Fn() -> bool) -> bool {
+        let waiter = Waiter::new(&self.torque_sub, &self.torque_ready, self.cfg.runtime.wake);
+        loop {
+            match waiter.wait_until(deadline_ns, stop) {
+                Ok(t) if t.seq == seq => return true,
+                Ok(_) => continue,
+                Err(_) => return false,
+            }
+        }
+    }
+
     /// The plant trusts nothing it receives.
     fn check_torque(&self, t: &Torque) -> Result<(), i64> {
         let limits = self.plant.model().torque_limits;
@@ -547,6 +643,18 @@ impl PlantLoop {
         }
         Ok(())
     }
+}
+
+/// The one line `npd run` prints when the controller never warmed up.
+fn warm_up_failure(w: &WarmUp, budget_ns: u64, timeout_ns: u64) -> String {
+    format!(
+        "the controller answered {} of {} warm-up states within the torque budget of {} µs, never {} in a row, within the start-up timeout of {} ms ([runtime] warmup_answers, startup_timeout_ms; docs/protocol.md, \"Warm-up\")",
+        w.answered,
+        w.sent,
+        budget_ns / 1000,
+        w.needed,
+        timeout_ns / 1_000_000
+    )
 }
 
 /// Attaches a late answer to the record of the miss it answers (one of
@@ -627,16 +735,22 @@ fn run_loop(
     }
 
     let steps = cfg.loop_.steps();
-    lp.event(EventKind::Start, 0, steps as i64, i64::from(!realtime));
     let rate = cfg.loop_.rate_hz;
     let deadline_offset = (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64;
     let liveness_ns = cfg.runtime.liveness_timeout_ms * 1_000_000;
-    // In real time the first period starts 2 ms from now, leaving the peers
-    // time to block.
-    let t0 = mono_ns() + if realtime { 2_000_000 } else { 0 };
-    let warm_up_steps = (rate as u64).min(steps.saturating_sub(1));
-    let started = SystemTime::now();
     let stop = || stop_signal.raised();
+    // In real time the first period starts 2 ms from now, leaving the peers
+    // time to block; after a warm-up, step 0 takes the period that follows it.
+    let mut t0 = mono_ns() + if realtime { 2_000_000 } else { 0 };
+    if realtime && cfg.runtime.warmup_answers > 0 {
+        // Stopped by a signal: the loop below stops at once and says so.
+        if let Some(next) = lp.warm_up(t0, deadline_offset, &stop)? {
+            t0 = next;
+        }
+    }
+    lp.event(EventKind::Start, 0, steps as i64, i64::from(!realtime));
+    let rss_baseline_step = (rate as u64).min(steps.saturating_sub(1));
+    let started = SystemTime::now();
 
     for k in 0..steps {
         let (wake_late, torque_budget) = if realtime {
@@ -678,7 +792,7 @@ fn run_loop(
             StepEnd::Continue => {}
             StepEnd::Stopped | StepEnd::NonFinite => break,
         }
-        if k == warm_up_steps {
+        if k == rss_baseline_step {
             // One read of /proc after a second of running, once every
             // segment is mapped: the baseline of the RSS growth.
             lp.summary.start_rss_bytes = rt::rss_bytes();

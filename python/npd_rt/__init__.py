@@ -14,7 +14,17 @@ Run it with `npd run CONFIG --controller-cmd "python3 my_controller.py"`.
 
 from .arm import gravity
 from .loop import Loop, LoopError, settings_from_env
-from .wire import JOINTS, PROTOCOL_VERSION, STATE_LAST, Event, JointState, StepReport, Torque
+from .wire import (
+    JOINTS,
+    PROTOCOL_VERSION,
+    STATE_LAST,
+    STATE_WARMUP,
+    WARMUP_SEQ_BASE,
+    Event,
+    JointState,
+    StepReport,
+    Torque,
+)
 
 __all__ = [
     "Event",
@@ -24,6 +34,8 @@ __all__ = [
     "LoopError",
     "PROTOCOL_VERSION",
     "STATE_LAST",
+    "STATE_WARMUP",
+    "WARMUP_SEQ_BASE",
     "StepReport",
     "Torque",
     "gravity",

@@ -23,7 +23,7 @@ import tomllib
 
 import iceoryx2 as iox
 
-from .wire import PROTOCOL_VERSION, STATE_LAST, JointState, Torque
+from .wire import PROTOCOL_VERSION, STATE_LAST, STATE_WARMUP, JointState, Torque
 
 
 class LoopError(RuntimeError):
@@ -54,6 +54,7 @@ class Loop:
         self.liveness_timeout_s = liveness_timeout_s
         self.answered = 0
         self.skipped = 0
+        self.warm_up_answered = 0
         self.ended_by = None
         self._state = None
         self._received_ns = 0
@@ -184,6 +185,10 @@ class Loop:
             if state is None:
                 break
             first = False
+            if state.flags & STATE_WARMUP:
+                # Answered here, never yielded: the law sees only the run's states.
+                self._answer_warm_up(state)
+                continue
             self._received_ns = time.monotonic_ns()
             self._state = state
             yield state
@@ -191,6 +196,13 @@ class Loop:
                 self.ended_by = "last_step"
                 return
         self.ended_by = "signal"
+
+    def _answer_warm_up(self, state):
+        """Answers a warm-up state with its seq and zero torque."""
+        now = time.monotonic_ns()
+        self._pub.send_copy(Torque(seq=state.seq, state_received_mono_ns=now, publish_mono_ns=now))
+        self._notifier.notify()
+        self.warm_up_answered += 1
 
     def send(self, tau_cmd, kp=(0.0, 0.0), kd=(0.0, 0.0), e=(0.0, 0.0)):
         """Publishes the answer to the state last yielded and wakes the plant."""

@@ -18,6 +18,13 @@ JOINTS = 2
 #: Bit in `JointState.flags`: the last step of the run; answer it and stop.
 STATE_LAST = 1
 
+#: Bit in `JointState.flags`: a warm-up state before step 0 (docs/protocol.md,
+#: "Warm-up"); answer it with its seq, and do not take it for a step.
+STATE_WARMUP = 2
+
+#: Warm-up states have seqs WARMUP_SEQ_BASE, WARMUP_SEQ_BASE + 1, ...
+WARMUP_SEQ_BASE = 1 << 63
+
 _Vec = ctypes.c_double * JOINTS
 
 
@@ -31,7 +38,7 @@ class JointState(ctypes.Structure):
         ("dq", _Vec),  # rad/s
         ("publish_mono_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC, ns
         ("publish_wall_ns", ctypes.c_uint64),  # CLOCK_REALTIME, ns
-        ("flags", ctypes.c_uint32),  # STATE_LAST or 0
+        ("flags", ctypes.c_uint32),  # STATE_LAST, STATE_WARMUP or 0
         ("_pad", ctypes.c_uint32),
     ]
 

@@ -77,6 +77,10 @@ pub struct RecorderSummary {
     pub timings: u64,
     /// `/events` messages written.
     pub events: u64,
+    /// Warm-up states seen before step 0 (not steps: not logged; the
+    /// plant's `warm_up` event says how the warm-up went).
+    #[serde(default)]
+    pub warm_up_states: u64,
     /// Steps whose torque missed the deadline (from the step reports).
     pub deadline_misses: u64,
     /// Missing sequence numbers.
@@ -238,6 +242,10 @@ fn run_loop(
             taken += 1;
             let m = *m.payload();
             got = true;
+            if m.flags & wire::STATE_WARMUP != 0 {
+                summary.warm_up_states += 1;
+                continue;
+            }
             if let Some(g) = state_seq.see(m.seq) {
                 report_gap(&mut log, &mut summary, &cfg, g)?;
             }
@@ -260,7 +268,10 @@ fn run_loop(
         {
             taken += 1;
             got = true;
-            torques.insert(m.seq, *m.payload());
+            // Answers to warm-up states belong to no step.
+            if !wire::is_warmup_seq(m.seq) {
+                torques.insert(m.seq, *m.payload());
+            }
         }
         let mut taken = 0;
         while taken < batch
@@ -278,7 +289,9 @@ fn run_loop(
                 Some(c) => {
                     if !torques.contains_key(&c) {
                         while let Ok(Some(m)) = torque_sub.receive() {
-                            torques.insert(m.seq, *m.payload());
+                            if !wire::is_warmup_seq(m.seq) {
+                                torques.insert(m.seq, *m.payload());
+                            }
                         }
                     }
                     match torques.get(&c) {

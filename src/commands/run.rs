@@ -24,6 +24,10 @@ use serde::Serialize;
 
 use crate::report::{LatencyLine, MetricsReport, latency_table};
 
+mod verdict;
+pub use verdict::{FaultKinds, Outcome};
+use verdict::{Findings, RunFacts};
+
 /// Arguments of `npd run`.
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
@@ -173,8 +177,22 @@ pub struct RunSummary {
     pub non_finite_at: Option<u64>,
     /// Every step run is in the log.
     pub recording_complete: bool,
-    /// Faults and what was done about them, in words.
+    /// Watchdog trips with at least one of the controller's own misses
+    /// (all of them when its process died): these make a controller fault.
+    pub watchdog_trips_controllers: u64,
+    /// The causes of the misses that tripped the watchdog in the trips that
+    /// were not the controller's, counted by name.
+    pub watchdog_trip_causes: std::collections::BTreeMap<String, u64>,
+    /// How the run ended, which decides the exit status.
+    pub outcome: Outcome,
+    /// Which kinds of fault the run had (the `faults` lines say what).
+    pub fault_kinds: FaultKinds,
+    /// One line per kind of fault, in words: the `FAULT:` lines of the
+    /// summary. Empty for a run without a fault.
     pub faults: Vec<String>,
+    /// What else happened that a user should know, in words (a watchdog
+    /// trip that was the machine's, a restart): not faults.
+    pub notes: Vec<String>,
     /// The external controller's command line, when one ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub controller_command: Option<Vec<String>>,
@@ -550,7 +568,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let mut plant = spawn("plant", &pargs)?;
     plant_pid.store(plant.id(), Ordering::Relaxed);
     let mut forwarded = false;
-    let mut notes = Vec::new();
+    let mut found = Findings::default();
     let mut controller_exit = None;
     let mut recorder_exit = None;
     let mut restarts = 0u32;
@@ -610,7 +628,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             if !s.success() {
                 controller_failed = true;
                 controller_dead.push((npd_ipc::rt::mono_ns(), u64::MAX));
-                notes.push(format!("the controller {} during the run", describe(s)));
+                found
+                    .controller
+                    .push(format!("the controller {} during the run", describe(s)));
                 // What its wrapper started goes with it (it may hold the
                 // node, and a restarted controller must be the only one).
                 if external.is_some() {
@@ -630,7 +650,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
                     d.1 = npd_ipc::rt::mono_ns();
                 }
                 restarts += 1;
-                notes.push(format!("the controller was restarted ({restarts})"));
+                found
+                    .notes
+                    .push(format!("the controller was restarted ({restarts})"));
             } else {
                 controller_exit = Some(s);
             }
@@ -639,7 +661,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             && let Some(s) = recorder.try_wait()?
         {
             if !s.success() {
-                notes.push(format!("recording stopped: the recorder {}", describe(s)));
+                found
+                    .recording
+                    .push(format!("recording stopped: the recorder {}", describe(s)));
                 let _ = services::remove_stale_nodes(&run_id);
             }
             recorder_exit = Some(s);
@@ -649,7 +673,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let machine = sampler.finish();
     live.finish();
     if !plant_status.success() {
-        notes.push(format!("the plant {}", describe(plant_status)));
+        found
+            .plant
+            .push(format!("the plant {}", describe(plant_status)));
     }
     let controller_status = match controller_exit {
         Some(s) => s,
@@ -660,7 +686,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         // (a wrapper's child) may still hold the controller's node.
         let left = end_group(controller.id());
         if left > 0 {
-            notes.push(format!(
+            found.notes.push(format!(
                 "{left} process(es) of the external controller's group outlived it and were ended"
             ));
         }
@@ -670,7 +696,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         None => {
             let s = wait_with_timeout(&mut recorder, Duration::from_secs(10), false)?;
             if !s.success() {
-                notes.push(format!("the recorder {}", describe(s)));
+                found
+                    .recording
+                    .push(format!("the recorder {}", describe(s)));
             }
             s
         }
@@ -681,13 +709,17 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
             services::remove_run_files(&run_id).context("removing the run's shared-memory files")?
         }
         // A viewer or a replay attached with --run-id is still there.
-        Ok(n) => notes.push(format!(
+        Ok(n) => found.notes.push(format!(
             "{n} other process(es) still use run {run_id}; its shared memory is left to them"
         )),
-        Err(e) => notes.push(format!("could not list the nodes of run {run_id}: {e}")),
+        Err(e) => found
+            .notes
+            .push(format!("could not list the nodes of run {run_id}: {e}")),
     }
     // A recorder that died left a log without its end: rebuild it.
-    notes.extend(super::recover::after_recorder_died(&args.out));
+    found
+        .recording
+        .extend(super::recover::after_recorder_died(&args.out));
 
     // The pipes close when the controller and any child of it exit; a child
     // that keeps them open must not keep npd waiting.
@@ -698,7 +730,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     if let Some(e) = &external
         && !controller_status.success()
     {
-        notes.push(format!(
+        found.controller.push(format!(
             "the external controller {} (its output is in {})",
             describe(controller_status),
             e.log.display()
@@ -716,55 +748,32 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     sampled_pids.dedup();
     summary.controller_sampled_pids = sampled_pids;
     summary.controller_command = external.map(|e| e.command);
-    if let Some(k) = summary.controller_lost_at.first() {
-        notes.push(format!(
-            "the plant's watchdog took the controller for lost {} time(s) (first at step {k}), closed-loop control resumed {} time(s); the safe action ran for {} steps",
-            summary.controller_lost_at.len(),
-            summary.controller_resumed_at.len(),
-            summary.safe_action_steps
-        ));
+    if controller_failed {
+        // A dead controller's silence is its own, whatever the machine did.
+        summary.watchdog_trips_not_controllers = 0;
+        summary.watchdog_trip_causes.clear();
+        summary.watchdog_trips_controllers = summary.controller_lost_at.len() as u64;
     }
-    let controller_trips = if controller_failed {
-        summary.controller_lost_at.len() as u64
-    } else {
-        summary.controller_lost_at.len() as u64 - summary.watchdog_trips_not_controllers
+    found.judge(&summary);
+    let facts = RunFacts {
+        interrupted: stop.raised() || summary.interrupted,
+        plant_ok: plant_status.success(),
+        unstable: summary.non_finite_at.is_some(),
+        recording_complete: summary.recording_complete && recorder_status.success(),
+        controller_fault: summary.watchdog_trips_controllers > 0 || summary.torques_rejected > 0,
+        processes_ok: plant_status.success()
+            && controller_status.success()
+            && recorder_status.success(),
     };
-    if summary.watchdog_trips_not_controllers > 0 && controller_trips == 0 {
-        notes.push(format!(
-            "no watchdog trip ({}) was the controller's doing (see the miss causes and DIR/misses.json): the safe action held the arm, and the run is not a controller fault",
-            summary.watchdog_trips_not_controllers
-        ));
-    }
-    if summary.torques_rejected > 0 {
-        notes.push(format!(
-            "{} torques rejected by the plant (non-finite, absurd, or answering a state not yet published)",
-            summary.torques_rejected
-        ));
-    }
-    if !summary.recording_complete {
-        notes.push(format!(
-            "the log holds {} of the {} steps run",
-            summary.recorded_steps, summary.steps_run
-        ));
-    }
-    summary.faults = notes;
-    let all_ok = plant_status.success() && controller_status.success() && recorder_status.success();
-    let code = if stop.raised() || summary.interrupted {
-        EXIT_INTERRUPTED
-    } else if !plant_status.success() && summary.non_finite_at.is_none() {
-        // The plant died or never started: nothing else is meaningful.
-        1
-    } else if summary.non_finite_at.is_some() {
-        EXIT_UNSTABLE
-    } else if !summary.recording_complete || !recorder_status.success() {
-        EXIT_RECORDING_INCOMPLETE
-    } else if controller_trips > 0 || summary.torques_rejected > 0 {
-        EXIT_CONTROLLER_FAULT
-    } else if all_ok {
-        0
-    } else {
-        1
+    summary.outcome = facts.outcome();
+    summary.fault_kinds = FaultKinds {
+        controller: !found.controller.is_empty(),
+        recording_incomplete: !facts.recording_complete,
+        unstable: facts.unstable,
+        plant_failed: !facts.plant_ok && !facts.unstable,
     };
+    (summary.faults, summary.notes) = found.lines(&summary);
+    let code = summary.outcome.exit_status();
     Ok((summary, code))
 }
 
@@ -830,7 +839,7 @@ fn summarise(
     if plant.late_wakeups_not_kept > 0 {
         wakeup_causes.insert("not_recorded".into(), plant.late_wakeups_not_kept);
     }
-    let watchdog_trips_not_controllers = machine_trips(
+    let (watchdog_trips_not_controllers, watchdog_trip_causes) = machine_trips(
         &plant.controller_lost_at,
         &plant.misses,
         &miss_cause,
@@ -901,6 +910,12 @@ fn summarise(
         late_wakeups: plant.late_wakeups.len() as u64 + plant.late_wakeups_not_kept,
         wakeup_causes,
         watchdog_trips_not_controllers,
+        watchdog_trips_controllers: (plant.controller_lost_at.len() as u64)
+            .saturating_sub(watchdog_trips_not_controllers),
+        watchdog_trip_causes,
+        outcome: Outcome::Ok,
+        fault_kinds: FaultKinds::default(),
+        notes: Vec::new(),
         torques_rejected: plant.torques_rejected,
         recorded_steps: log.states.len() as u64,
         recorder_gaps: recorder
@@ -934,21 +949,32 @@ fn summarise(
 }
 
 /// Watchdog trips whose misses (the `watchdog_periods` consecutive ones
-/// that tripped it) are all causes other than the controller's.
-fn machine_trips(lost_at: &[u64], misses: &[MissRecord], cause: &[MissCause], w: u32) -> u64 {
-    lost_at
-        .iter()
-        .filter(|&&k| {
-            let first = k.saturating_sub(u64::from(w) - 1);
-            let trip: Vec<MissCause> = misses
-                .iter()
-                .zip(cause)
-                .filter(|(m, _)| (first..=k).contains(&m.step))
-                .map(|(_, c)| *c)
-                .collect();
-            trip.len() as u64 == k - first + 1 && trip.iter().all(|c| !c.is_controllers())
-        })
-        .count() as u64
+/// that tripped it) are all causes other than the controller's, and the
+/// causes of those misses counted by name.
+fn machine_trips(
+    lost_at: &[u64],
+    misses: &[MissRecord],
+    cause: &[MissCause],
+    w: u32,
+) -> (u64, std::collections::BTreeMap<String, u64>) {
+    let mut causes = std::collections::BTreeMap::new();
+    let mut trips = 0;
+    for &k in lost_at {
+        let first = k.saturating_sub(u64::from(w) - 1);
+        let trip: Vec<MissCause> = misses
+            .iter()
+            .zip(cause)
+            .filter(|(m, _)| (first..=k).contains(&m.step))
+            .map(|(_, c)| *c)
+            .collect();
+        if trip.len() as u64 == k - first + 1 && trip.iter().all(|c| !c.is_controllers()) {
+            trips += 1;
+            for c in trip {
+                *causes.entry(c.name().to_owned()).or_insert(0) += 1;
+            }
+        }
+    }
+    (trips, causes)
 }
 
 /// npd's own controller, or the user's program.
@@ -1065,7 +1091,10 @@ fn render(s: &RunSummary) -> String {
     for f in &s.faults {
         o += &format!("FAULT: {f}\n");
     }
-    if !s.faults.is_empty() {
+    for n in &s.notes {
+        o += &format!("{n}\n");
+    }
+    if !s.faults.is_empty() || !s.notes.is_empty() {
         o += "\n";
     }
     o += &s.metrics.table();
@@ -1099,13 +1128,13 @@ mod tests {
             MissCause::StateLate,
         ];
         let mut c: Vec<MissCause> = machine.iter().chain(&machine).copied().collect();
-        assert_eq!(machine_trips(&[12, 22], &m, &c, 3), 2);
+        assert_eq!(machine_trips(&[12, 22], &m, &c, 3).0, 2);
         // One silent miss in the second trip makes it the controller's.
         c[4] = MissCause::ControllerSilent;
-        assert_eq!(machine_trips(&[12, 22], &m, &c, 3), 1);
+        assert_eq!(machine_trips(&[12, 22], &m, &c, 3).0, 1);
         // A miss before the W that tripped it does not count.
-        assert_eq!(machine_trips(&[12], &m, &c, 2), 1);
+        assert_eq!(machine_trips(&[12], &m, &c, 2).0, 1);
         // A trip whose misses were not all kept is not exonerated.
-        assert_eq!(machine_trips(&[30], &m, &c, 3), 0);
+        assert_eq!(machine_trips(&[30], &m, &c, 3).0, 0);
     }
 }

@@ -1,0 +1,249 @@
+//! What a run's facts say about it: its outcome (and so the exit status),
+//! its `FAULT:` lines, and its plain notes. Pure: no process, no file.
+//!
+//! A `FAULT:` line is printed only for a fault: the controller's (a watchdog
+//! trip with a miss of its own, a rejected torque, a controller process that
+//! failed), an incomplete recording, a non-finite state, or a plant that
+//! failed. One line per kind, so a controller-fault run has exactly one. A
+//! watchdog trip that was the machine's is a plain line with its causes.
+
+use serde::Serialize;
+
+use super::{
+    EXIT_CONTROLLER_FAULT, EXIT_INTERRUPTED, EXIT_RECORDING_INCOMPLETE, EXIT_UNSTABLE, RunSummary,
+};
+
+/// How a run ended; [`Outcome::exit_status`] is `npd run`'s exit status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Every step run and recorded, no fault: 0.
+    #[default]
+    Ok,
+    /// Stopped by a signal: 130.
+    Interrupted,
+    /// The plant failed or a process ended badly without a fault of the
+    /// kinds below: 1.
+    Failed,
+    /// The state became non-finite: 5.
+    Unstable,
+    /// The log misses steps, or the recorder failed: 4.
+    RecordingIncomplete,
+    /// The controller's own doing put the arm under the safe action, or
+    /// the plant rejected its torques: 3.
+    ControllerFault,
+}
+
+impl Outcome {
+    /// The exit status of `npd run` (README, docs/loop.md).
+    pub fn exit_status(self) -> u8 {
+        match self {
+            Outcome::Ok => 0,
+            Outcome::Interrupted => EXIT_INTERRUPTED,
+            Outcome::Failed => 1,
+            Outcome::Unstable => EXIT_UNSTABLE,
+            Outcome::RecordingIncomplete => EXIT_RECORDING_INCOMPLETE,
+            Outcome::ControllerFault => EXIT_CONTROLLER_FAULT,
+        }
+    }
+}
+
+/// Which kinds of fault a run had, as fields for `--json`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct FaultKinds {
+    /// The controller's: a trip of its own, a rejected torque, a failure.
+    pub controller: bool,
+    /// The log misses steps or the recorder failed.
+    pub recording_incomplete: bool,
+    /// The state became non-finite.
+    pub unstable: bool,
+    /// The plant failed (for another reason than an unstable state).
+    pub plant_failed: bool,
+}
+
+/// The facts that decide a run's outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RunFacts {
+    /// A signal stopped the run.
+    pub interrupted: bool,
+    /// The plant exited 0.
+    pub plant_ok: bool,
+    /// The state became non-finite.
+    pub unstable: bool,
+    /// Every step run is in the log and the recorder exited 0.
+    pub recording_complete: bool,
+    /// A watchdog trip of the controller's own, or a rejected torque.
+    pub controller_fault: bool,
+    /// Plant, controller and recorder all exited 0.
+    pub processes_ok: bool,
+}
+
+impl RunFacts {
+    /// The outcome, in order of precedence: a signal, a plant that failed,
+    /// an unstable state, an incomplete log, the controller's fault.
+    pub fn outcome(&self) -> Outcome {
+        if self.interrupted {
+            Outcome::Interrupted
+        } else if self.unstable {
+            Outcome::Unstable
+        } else if !self.plant_ok {
+            // The plant died or never started: nothing else is meaningful.
+            Outcome::Failed
+        } else if !self.recording_complete {
+            Outcome::RecordingIncomplete
+        } else if self.controller_fault {
+            Outcome::ControllerFault
+        } else if self.processes_ok {
+            Outcome::Ok
+        } else {
+            Outcome::Failed
+        }
+    }
+}
+
+/// What the supervisor saw while the run went on, sorted by whose it is.
+#[derive(Debug, Clone, Default)]
+pub struct Findings {
+    /// The controller's faults (its process failed, and so on).
+    pub controller: Vec<String>,
+    /// Why the recording is incomplete.
+    pub recording: Vec<String>,
+    /// The plant's failure.
+    pub plant: Vec<String>,
+    /// Plain notes, not faults.
+    pub notes: Vec<String>,
+}
+
+impl Findings {
+    /// Adds what the run's summary says: the watchdog's trips (the
+    /// controller's, or a plain line when the machine's), rejected torques,
+    /// steps missing from the log.
+    pub fn judge(&mut self, s: &RunSummary) {
+        let trips = s.controller_lost_at.len() as u64;
+        if s.watchdog_trips_controllers > 0 {
+            self.controller.push(format!(
+                "the plant's watchdog took the controller for lost {trips} time(s) (first at step {}), {} of them on misses of its own; closed-loop control resumed {} time(s); the safe action ran for {} steps",
+                s.controller_lost_at[0],
+                s.watchdog_trips_controllers,
+                s.controller_resumed_at.len(),
+                s.safe_action_steps
+            ));
+        }
+        if s.watchdog_trips_not_controllers > 0 {
+            let causes: Vec<String> = s
+                .watchdog_trip_causes
+                .iter()
+                .map(|(c, n)| format!("{c} {n}"))
+                .collect();
+            let held = if s.watchdog_trips_controllers == 0 {
+                format!(
+                    "; the safe action held the arm for {} steps",
+                    s.safe_action_steps
+                )
+            } else {
+                String::new()
+            };
+            self.notes.push(format!(
+                "watchdog: {} trip(s) on misses that were not the controller's ({}){held}; not a controller fault (DIR/misses.json)",
+                s.watchdog_trips_not_controllers,
+                causes.join(", ")
+            ));
+        }
+        if s.torques_rejected > 0 {
+            self.controller.push(format!(
+                "{} torques rejected by the plant (non-finite, absurd, or answering a state not yet published)",
+                s.torques_rejected
+            ));
+        }
+        if !s.recording_complete {
+            self.recording.push(if s.recorded_steps < s.steps_run {
+                format!(
+                    "the log holds {} of the {} steps run",
+                    s.recorded_steps, s.steps_run
+                )
+            } else {
+                format!(
+                    "the recorder missed {} message(s) or step report(s)",
+                    s.recorder_gaps.max(1)
+                )
+            });
+        }
+    }
+
+    /// The `FAULT:` lines (one per kind) and the plain notes.
+    pub fn lines(self, s: &RunSummary) -> (Vec<String>, Vec<String>) {
+        let mut faults = Vec::new();
+        if let Some(k) = s.non_finite_at {
+            faults.push(format!(
+                "unstable: the state became non-finite at step {k}, and the plant stopped the run"
+            ));
+        } else if !self.plant.is_empty() {
+            faults.push(self.plant.join("; "));
+        }
+        if !self.controller.is_empty() {
+            faults.push(format!("controller: {}", self.controller.join("; ")));
+        }
+        if !self.recording.is_empty() {
+            faults.push(format!(
+                "recording incomplete: {}",
+                self.recording.join("; ")
+            ));
+        }
+        (faults, self.notes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn clean() -> RunFacts {
+        RunFacts {
+            plant_ok: true,
+            recording_complete: true,
+            processes_ok: true,
+            ..RunFacts::default()
+        }
+    }
+
+    #[test]
+    fn each_fact_gives_its_exit_status_in_order_of_precedence() {
+        assert_eq!(clean().outcome().exit_status(), 0);
+        let with = |f: fn(&mut RunFacts)| {
+            let mut r = clean();
+            f(&mut r);
+            r.outcome().exit_status()
+        };
+        assert_eq!(with(|r| r.controller_fault = true), 3);
+        assert_eq!(with(|r| r.processes_ok = false), 1);
+        assert_eq!(
+            with(|r| {
+                r.controller_fault = true;
+                r.recording_complete = false
+            }),
+            4
+        );
+        assert_eq!(
+            with(|r| {
+                r.recording_complete = false;
+                r.unstable = true;
+                r.plant_ok = false
+            }),
+            5
+        );
+        assert_eq!(
+            with(|r| {
+                r.plant_ok = false;
+                r.controller_fault = true
+            }),
+            1
+        );
+        assert_eq!(
+            with(|r| {
+                r.interrupted = true;
+                r.unstable = true
+            }),
+            130
+        );
+    }
+}
