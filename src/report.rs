@@ -97,7 +97,7 @@ pub struct JointReport {
 }
 
 /// The JSON object of `npd sim --json` (and of `npd report --json`).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct MetricsReport {
     /// Where the trajectory came from (config or log path).
     pub source: String,

@@ -178,8 +178,9 @@ impl<L: ControlLaw> ControllerLoop<L> {
         // Answer the freshest state; older ones are stale.
         let mut skipped = 0;
         while let Some(newer) = waiter.try_take() {
+            // A skipped warm-up state is not a skipped step of the run.
+            skipped += u64::from(state.flags & STATE_WARMUP == 0);
             state = newer;
-            skipped += 1;
         }
         let received = mono_ns();
         if state.flags & STATE_WARMUP != 0 {

@@ -145,7 +145,8 @@ class Loop:
             sample = self._sub.receive()
             if sample is None:
                 break
-            if newest is not None:
+            # A skipped warm-up state is not a skipped step of the run.
+            if newest is not None and not newest.flags & STATE_WARMUP:
                 self.skipped += 1
             # Copy out of shared memory, then release the sample.
             newest = JointState.from_buffer_copy(sample.payload().contents)

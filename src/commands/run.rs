@@ -112,7 +112,7 @@ pub const EXIT_UNSTABLE: u8 = 5;
 const MAX_RESTARTS: u32 = 10;
 
 /// The summary `npd run` prints.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Default, Serialize)]
 pub struct RunSummary {
     /// The run id (iceoryx2 namespace).
     pub run_id: String,

@@ -7,7 +7,8 @@ prints its NPD_* environment as one JSON line and its pid, then holds the arm ag
 gravity (tau = G(q)) and, from state N on, misbehaves: `die` exits 7,
 `nan` sends NaN torques, `hang` stops answering but stays alive,
 `die-once` exits 7 unless NPD_OUT/died-once exists (which it leaves
-behind), `well` never misbehaves.
+behind), `mute-warmup` never answers a warm-up state (docs/protocol.md,
+"Warm-up"), `well` never misbehaves.
 """
 
 import json
@@ -25,6 +26,8 @@ n = int(sys.argv[2]) if len(sys.argv) > 2 else 0
 print("env " + json.dumps({k: v for k, v in os.environ.items() if k.startswith("NPD_")}), flush=True)
 print(f"pid {os.getpid()}", flush=True)
 with Loop.from_env() as loop:
+    if mode == "mute-warmup":
+        loop._answer_warm_up = lambda state: None
     robot = loop.config["robot"]
     for s in loop.states():
         if s.seq >= n and mode == "die":

@@ -206,6 +206,76 @@ mod tests {
         }
     }
 
+    /// A run whose watchdog tripped twice at steps 10 and 40.
+    fn tripped(controllers: u64) -> RunSummary {
+        RunSummary {
+            steps_run: 100,
+            recorded_steps: 100,
+            recording_complete: true,
+            controller_lost_at: vec![10, 40],
+            controller_resumed_at: vec![12, 42],
+            safe_action_steps: 4,
+            watchdog_trips_controllers: controllers,
+            watchdog_trips_not_controllers: 2 - controllers,
+            watchdog_trip_causes: [("machine".to_owned(), 3), ("preempted".to_owned(), 3)]
+                .into_iter()
+                .take(if controllers == 2 { 0 } else { 2 })
+                .collect(),
+            ..RunSummary::default()
+        }
+    }
+
+    fn judged(s: &RunSummary) -> (Vec<String>, Vec<String>) {
+        let mut f = Findings::default();
+        f.judge(s);
+        f.lines(s)
+    }
+
+    #[test]
+    fn the_machines_trips_are_a_plain_line_with_their_causes_not_a_fault() {
+        let (faults, notes) = judged(&tripped(0));
+        assert!(faults.is_empty(), "{faults:?}");
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(
+            notes[0].contains("2 trip(s)")
+                && notes[0].contains("machine 3, preempted 3")
+                && notes[0].contains("4 steps"),
+            "{notes:?}"
+        );
+    }
+
+    #[test]
+    fn a_controller_fault_is_one_line_however_many_things_the_controller_did() {
+        let mut s = tripped(1);
+        s.torques_rejected = 5;
+        let mut f = Findings::default();
+        f.controller
+            .push("the controller failed with status 7 during the run".into());
+        f.judge(&s);
+        let (faults, notes) = f.lines(&s);
+        assert_eq!(faults.len(), 1, "{faults:?}");
+        assert!(faults[0].starts_with("controller: "), "{faults:?}");
+        for part in ["status 7", "1 of them", "5 torques rejected"] {
+            assert!(faults[0].contains(part), "{part}: {faults:?}");
+        }
+        // The trip that was the machine's is still said, plainly.
+        assert_eq!(notes.len(), 1, "{notes:?}");
+    }
+
+    #[test]
+    fn an_unstable_run_says_so_once_not_as_a_plant_failure() {
+        let s = RunSummary {
+            non_finite_at: Some(77),
+            recording_complete: true,
+            ..RunSummary::default()
+        };
+        let mut f = Findings::default();
+        f.plant.push("the plant failed with status 1".into());
+        let (faults, _) = f.lines(&s);
+        assert_eq!(faults.len(), 1, "{faults:?}");
+        assert!(faults[0].contains("non-finite at step 77"), "{faults:?}");
+    }
+
     #[test]
     fn each_fact_gives_its_exit_status_in_order_of_precedence() {
         assert_eq!(clean().outcome().exit_status(), 0);
