@@ -603,6 +603,11 @@ impl PlantLoop {
             }
             scratch.clone_from(&self.plant);
             let _ = scratch.step(&Vector2::zeros());
+            // The step report's loan, written and dropped unsent: its pages
+            // are touched before step 0, and the recorder sees nothing.
+            if let Ok(sample) = self.step_pub.loan_uninit() {
+                drop(sample.write_payload(StepReport::default()));
+            }
             // After a stall, the next period on the grid that is still ahead.
             next += period;
             let now = mono_ns();
