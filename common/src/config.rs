@@ -212,9 +212,15 @@ pub struct RawRuntime {
     /// CPU to pin the plant's loop thread to (default 1; -1 = no pinning).
     #[serde(default = "default_plant_cpu")]
     pub plant_cpu: i64,
-    /// CPU to pin the controller's loop thread to (default 0; -1 = no pinning).
+    /// CPU of the controller (default 0; -1 = no pinning): npd's controller
+    /// pins its loop thread to it, `npd run` pins an external controller's
+    /// process to it before the program starts.
     #[serde(default)]
     pub controller_cpu: i64,
+    /// SCHED_FIFO priority `npd run` gives an external controller's process
+    /// before the program starts; 0 = leave it SCHED_OTHER (default 0).
+    #[serde(default)]
+    pub external_fifo_priority: u8,
     /// mlockall where permitted (default true).
     #[serde(default = "default_true")]
     pub lock_memory: bool,
@@ -511,8 +517,10 @@ pub struct RuntimeConfig {
     pub fifo_priority: Option<u8>,
     /// CPU of the plant's loop thread.
     pub plant_cpu: Option<usize>,
-    /// CPU of the controller's loop thread.
+    /// CPU of the controller (npd's loop thread, or an external program).
     pub controller_cpu: Option<usize>,
+    /// SCHED_FIFO priority of an external controller, `None` = SCHED_OTHER.
+    pub external_fifo_priority: Option<u8>,
     /// mlockall.
     pub lock_memory: bool,
     /// Hold `/dev/cpu_dma_latency` at 0.
@@ -737,11 +745,13 @@ impl RawConfig {
                 format!("must be between 0 and 1 (exclusive), got {fraction}"),
             ));
         }
-        if rt.fifo_priority > 99 {
-            return Err(v.invalid(
-                "runtime.fifo_priority",
-                format!("must be 0 (do not ask) or 1-99, got {}", rt.fifo_priority),
-            ));
+        for (field, p) in [
+            ("runtime.fifo_priority", rt.fifo_priority),
+            ("runtime.external_fifo_priority", rt.external_fifo_priority),
+        ] {
+            if p > 99 {
+                return Err(v.invalid(field, format!("must be 0 (do not ask) or 1-99, got {p}")));
+            }
         }
         let cpu = |field: &str, c: i64| -> Result<Option<usize>, ConfigError> {
             match c {
@@ -790,6 +800,8 @@ impl RawConfig {
             },
             torque_deadline_fraction: fraction,
             fifo_priority: (rt.fifo_priority > 0).then_some(rt.fifo_priority),
+            external_fifo_priority: (rt.external_fifo_priority > 0)
+                .then_some(rt.external_fifo_priority),
             plant_cpu: cpu("runtime.plant_cpu", rt.plant_cpu)?,
             controller_cpu: cpu("runtime.controller_cpu", rt.controller_cpu)?,
             lock_memory: rt.lock_memory,
