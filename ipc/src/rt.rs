@@ -170,6 +170,90 @@ pub fn pin_to_cpu(cpu: usize) -> std::io::Result<()> {
     Ok(())
 }
 
+/// The CPU and SCHED_FIFO priority asked for another program's process (an
+/// external controller): applied in the child between fork and exec, so the
+/// program and every thread and process it starts inherit them, then checked
+/// from the parent, which alone can report what was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ChildRealtime {
+    /// Pin the process to this CPU.
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO at this priority (1-99); `None` keeps SCHED_OTHER.
+    pub fifo_priority: Option<u8>,
+}
+
+impl ChildRealtime {
+    /// Applies the request to the calling process, ignoring refusals. Only
+    /// async-signal-safe system calls: fit for `CommandExt::pre_exec`.
+    pub fn apply_to_self(&self) {
+        if let Some(cpu) = self.cpu
+            && cpu < libc::CPU_SETSIZE as usize
+        {
+            // SAFETY: cpu_set_t is plain data, cpu is below CPU_SETSIZE.
+            unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                libc::CPU_SET(cpu, &mut set);
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+            }
+        }
+        if let Some(p) = self.fifo_priority {
+            let param = libc::sched_param {
+                sched_priority: i32::from(p),
+            };
+            // SAFETY: plain system call on the calling process.
+            unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        }
+    }
+
+    /// What the process `pid` was granted of the request, with one line
+    /// per refusal (none when nothing was asked).
+    pub fn granted(&self, pid: u32) -> RealtimeGrant {
+        let mut g = RealtimeGrant::default();
+        let pid = pid as libc::pid_t;
+        if let Some(cpu) = self.cpu {
+            let cpus = affinity_of(pid);
+            g.pinned = cpus == [cpu];
+            if !g.pinned {
+                g.refusals.push(format!(
+                    "pinning to CPU {cpu} refused (it may run on CPUs {cpus:?})"
+                ));
+            }
+        }
+        if let Some(p) = self.fifo_priority {
+            let mut param = libc::sched_param { sched_priority: 0 };
+            // SAFETY: plain system calls; param is written by the kernel.
+            let (policy, read) = unsafe {
+                (
+                    libc::sched_getscheduler(pid),
+                    libc::sched_getparam(pid, &mut param),
+                )
+            };
+            g.fifo = policy == libc::SCHED_FIFO && read == 0 && param.sched_priority == i32::from(p);
+            if !g.fifo {
+                g.refusals.push(format!(
+                    "SCHED_FIFO priority {p} refused (it needs CAP_SYS_NICE or an RLIMIT_RTPRIO of {p}); it runs with normal priority"
+                ));
+            }
+        }
+        g
+    }
+}
+
+/// The CPUs the process `pid` may run on (empty if it cannot be read).
+pub fn affinity_of(pid: libc::pid_t) -> Vec<usize> {
+    // SAFETY: cpu_set_t is plain data written by the kernel; CPU_ISSET is
+    // bounds-checked against CPU_SETSIZE.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
 /// Peak resident set size of this process (VmHWM), bytes.
 pub fn peak_rss_bytes() -> Option<u64> {
     status_kb("VmHWM:")
@@ -232,5 +316,22 @@ mod tests {
         assert!(!g.pinned);
         assert_eq!(g.refusals.len(), 1, "{:?}", g.refusals);
         assert!(pin_to_cpu(1000).is_err());
+    }
+
+    #[test]
+    fn what_a_process_was_not_given_is_read_back_as_refused() {
+        // This test runs SCHED_OTHER, and on no machine of ours has CPU 1023
+        // alone: both are refusals, said once each.
+        let me = std::process::id();
+        let asked = ChildRealtime {
+            cpu: Some(1023),
+            fifo_priority: Some(7),
+        };
+        let g = asked.granted(me);
+        assert!(!g.fifo && !g.pinned);
+        assert_eq!(g.refusals.len(), 2, "{:?}", g.refusals);
+        assert!(g.refusals[1].starts_with("SCHED_FIFO priority 7 refused"));
+        // Nothing asked, nothing refused.
+        assert!(ChildRealtime::default().granted(me).refusals.is_empty());
     }
 }

@@ -199,6 +199,10 @@ pub struct ExternalController {
     pub command: Vec<String>,
     env: Vec<(&'static str, String)>,
     log: PathBuf,
+    /// `[runtime] controller_cpu` and `external_fifo_priority`, in realtime mode.
+    rt: npd_ipc::rt::ChildRealtime,
+    /// SCHED_FIFO was granted to the last program started.
+    fifo: std::cell::Cell<bool>,
 }
 
 impl ExternalController {
@@ -254,10 +258,17 @@ impl ExternalController {
         if args.allow_fault_injection {
             env.push(("NPD_ALLOW_FAULT_INJECTION", "1".into()));
         }
+        let realtime = cfg.runtime.mode == npd_common::config::Mode::Realtime;
+        let rt = npd_ipc::rt::ChildRealtime {
+            cpu: cfg.runtime.controller_cpu.filter(|_| realtime),
+            fifo_priority: cfg.runtime.external_fifo_priority.filter(|_| realtime),
+        };
         Ok(Some(ExternalController {
             command,
             env,
             log: args.out.join("controller.log"),
+            rt,
+            fifo: std::cell::Cell::new(false),
         }))
     }
 
@@ -266,7 +277,11 @@ impl ExternalController {
     fn spawn(&self, outputs: &mut Vec<std::thread::JoinHandle<()>>) -> Result<Child> {
         use std::io::{BufRead, Write};
         use std::os::unix::process::CommandExt;
-        let mut child = Command::new(&self.command[0])
+        let rt = self.rt;
+        let mut command = Command::new(&self.command[0]);
+        // SAFETY: the closure makes only async-signal-safe system calls.
+        unsafe { command.pre_exec(move || Ok(rt.apply_to_self())) };
+        let mut child = command
             .args(&self.command[1..])
             .envs(self.env.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null())
@@ -283,6 +298,11 @@ impl ExternalController {
                 field: self.command[0].clone(),
                 message: format!("cannot start it: {e}"),
             })?;
+        let grant = rt.granted(child.id());
+        for r in &grant.refusals {
+            eprintln!("npd run: external controller: {r}");
+        }
+        self.fifo.set(grant.fifo);
         let log = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -715,6 +735,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     summary.controller_restarts = restarts;
     sampled_pids.dedup();
     summary.controller_sampled_pids = sampled_pids;
+    if let Some(e) = &external {
+        summary.fifo[1] = e.fifo.get();
+    }
     summary.controller_command = external.map(|e| e.command);
     if let Some(k) = summary.controller_lost_at.first() {
         notes.push(format!(
