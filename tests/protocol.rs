@@ -289,3 +289,57 @@ fn the_plant_says_truly_which_peers_are_missing() {
     assert_eq!(err.lines().count(), 1, "one line: {err:?}");
     common::assert_run_left_nothing(&run_id);
 }
+
+#[test]
+fn documented_flags_event_kinds_and_codes_are_the_real_ones() {
+    use npd_ipc::wire::*;
+    let md = protocol_md();
+    let has = |s: String| assert!(md.contains(&s), "{s:?} not in docs/protocol.md");
+    has(format!("bit 0 `STATE_LAST` (value {STATE_LAST})"));
+    assert_eq!(STATE_LAST, 1 << 0);
+    for (name, value) in [
+        ("STEP_DEADLINE_MISS", STEP_DEADLINE_MISS),
+        ("STEP_LAST", STEP_LAST),
+        ("STEP_TORQUE_REJECTED", STEP_TORQUE_REJECTED),
+        ("STEP_SAFE_ACTION", STEP_SAFE_ACTION),
+    ] {
+        has(format!("| `{name}` | bit {} ({value}) |", value.trailing_zeros()));
+    }
+    for (j, joint) in ["joint 1", "joint 2"].iter().enumerate() {
+        let bit = STEP_SATURATED_SHIFT + j as u32;
+        has(format!("| saturated, {joint} | bit {bit} ({}) |", 1u32 << bit));
+    }
+    let mut code = 1;
+    while let Some(kind) = EventKind::from_code(code) {
+        has(format!("| `{}` | {code} |", kind.name()));
+        code += 1;
+    }
+    assert_eq!(code, 11, "event kinds 1-10");
+    has(format!(
+        "reason: {REJECT_NOT_FINITE} not finite, {REJECT_ABSURD} beyond `absurd_torque_multiple` × limit, {REJECT_FUTURE_SEQ} the seq of a state not yet published"
+    ));
+    has(format!(
+        "`source` is {SOURCE_PLANT} plant, {SOURCE_CONTROLLER} controller, {SOURCE_RECORDER} recorder"
+    ));
+    let sizes = [
+        std::mem::size_of::<JointState>(),
+        std::mem::size_of::<Torque>(),
+        std::mem::size_of::<StepReport>(),
+        std::mem::size_of::<Event>(),
+    ];
+    has(format!(
+        "the size ({}, {}, {}, {} bytes) and the alignment ({})",
+        sizes[0],
+        sizes[1],
+        sizes[2],
+        sizes[3],
+        std::mem::align_of::<JointState>()
+    ));
+    for a in [
+        std::mem::align_of::<Torque>(),
+        std::mem::align_of::<StepReport>(),
+        std::mem::align_of::<Event>(),
+    ] {
+        assert_eq!(a, std::mem::align_of::<JointState>());
+    }
+}
