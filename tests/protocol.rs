@@ -297,6 +297,12 @@ fn documented_flags_event_kinds_and_codes_are_the_real_ones() {
     let has = |s: String| assert!(md.contains(&s), "{s:?} not in docs/protocol.md");
     has(format!("bit 0 `STATE_LAST` (value {STATE_LAST})"));
     assert_eq!(STATE_LAST, 1 << 0);
+    has(format!("bit 1 `STATE_WARMUP` (value {STATE_WARMUP})"));
+    assert_eq!(STATE_WARMUP, 1 << 1);
+    has(format!(
+        "`WARMUP_SEQ_BASE` = 2^{} = {WARMUP_SEQ_BASE}",
+        WARMUP_SEQ_BASE.trailing_zeros()
+    ));
     for (name, value) in [
         ("STEP_DEADLINE_MISS", STEP_DEADLINE_MISS),
         ("STEP_LAST", STEP_LAST),
@@ -314,7 +320,7 @@ fn documented_flags_event_kinds_and_codes_are_the_real_ones() {
         has(format!("| `{}` | {code} |", kind.name()));
         code += 1;
     }
-    assert_eq!(code, 11, "event kinds 1-10");
+    assert_eq!(code, 12, "event kinds 1-11");
     has(format!(
         "reason: {REJECT_NOT_FINITE} not finite, {REJECT_ABSURD} beyond `absurd_torque_multiple` × limit, {REJECT_FUTURE_SEQ} the seq of a state not yet published"
     ));
