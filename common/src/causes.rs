@@ -38,6 +38,14 @@
 //! 6. [`MissCause::ControllerLate`]: the controller had the state in time
 //!    and computed fast, but its answer still came late (it published late).
 //!
+//! 3b. [`MissCause::ControllerWrongSeq`]: while the plant waited for this
+//!    step's answer, torques came that answered nothing in need of an
+//!    answer (duplicates of answers already given, seqs of states not yet
+//!    published), or the late answer says the controller took this state a
+//!    period or more after its publication: the next state was out by then,
+//!    and a controller that answers the newest state, as it must, would
+//!    have answered that one (a stale seq).
+//!
 //! Rules 4-6 read the late answer's timestamps, rule 7 applies when there is
 //! none. The episode's CPU time, run delay and involuntary switches come
 //! from /proc/PID/schedstat and /proc/PID/status of the controller's
@@ -87,6 +95,12 @@ pub struct MissRecord {
     pub plant_late_ns: i64,
     /// The controller's answer, if it came after the deadline.
     pub answer: Option<LateAnswer>,
+    /// Torques that came while the plant waited for this step's answer
+    /// but answered no state in need of one: duplicates of answers already
+    /// given, seqs of states not yet published. The plant's own evidence
+    /// that the controller was answering, wrongly.
+    #[serde(default)]
+    pub wrong_answers: u32,
 }
 
 /// What a late answer's timestamps say.
@@ -228,11 +242,15 @@ pub enum MissCause {
     ControllerLate,
     /// No answer came (dead, hung, or skipped).
     ControllerSilent,
+    /// The controller answered, but not with the seq of the state in need
+    /// of an answer: it sent duplicates or seqs from the future while the
+    /// plant waited, or answered a state after it had taken a newer one.
+    ControllerWrongSeq,
 }
 
 impl MissCause {
     /// Every cause, in the order of the rules.
-    pub const ALL: [MissCause; 7] = [
+    pub const ALL: [MissCause; 8] = [
         MissCause::Machine,
         MissCause::PlantLate,
         MissCause::Preempted,
@@ -240,6 +258,7 @@ impl MissCause {
         MissCause::ControllerCompute,
         MissCause::ControllerLate,
         MissCause::ControllerSilent,
+        MissCause::ControllerWrongSeq,
     ];
 
     /// The name used in summaries and JSON.
@@ -252,6 +271,7 @@ impl MissCause {
             MissCause::ControllerCompute => "controller_compute",
             MissCause::ControllerLate => "controller_late",
             MissCause::ControllerSilent => "controller_silent",
+            MissCause::ControllerWrongSeq => "controller_wrong_seq",
         }
     }
 
@@ -260,7 +280,10 @@ impl MissCause {
     pub fn is_controllers(self) -> bool {
         matches!(
             self,
-            MissCause::ControllerCompute | MissCause::ControllerLate | MissCause::ControllerSilent
+            MissCause::ControllerCompute
+                | MissCause::ControllerLate
+                | MissCause::ControllerSilent
+                | MissCause::ControllerWrongSeq
         )
     }
 }
@@ -423,6 +446,16 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
     if e.controller_waited || (r.switches > 0 && e.short_and_resumed) {
         return MissCause::Preempted;
     }
+    // The plant saw the controller answer while it waited, wrongly; or the
+    // answer says the controller took this state a period or more after
+    // its publication, when the next one was out: a controller that
+    // answers the newest state, as it must, never answers this one then.
+    let took_after_next = m
+        .answer
+        .is_some_and(|a| a.state_latency_ns.is_some_and(|l| l >= t.period_ns));
+    if m.wrong_answers > 0 || took_after_next {
+        return MissCause::ControllerWrongSeq;
+    }
     match m.answer {
         // Running but not answering is the controller's own doing.
         None if e.controller_busy => MissCause::ControllerLate,
@@ -554,6 +587,7 @@ mod tests {
             publish_mono_ns: 1_000 * MS + step * MS,
             plant_late_ns: 20_000,
             answer,
+            wrong_answers: 0,
         }
     }
 
@@ -579,6 +613,36 @@ mod tests {
             round_trip_ns: MS,
             answer_published_ns: None,
         })
+    }
+
+    #[test]
+    fn answers_with_the_wrong_seq_are_the_controllers() {
+        // Duplicates came while the plant waited for step 30.
+        let mut dup = miss(30, None);
+        dup.wrong_answers = 3;
+        assert_eq!(
+            classify(&[dup], &quiet_samples(), T),
+            vec![MissCause::ControllerWrongSeq]
+        );
+        // Its late answer says it took state 30 1.05 periods after it went
+        // out, when state 31 was out: it answered a stale seq.
+        assert_eq!(
+            classify(&[miss(30, answer(MS + 50_000, 2_000))], &quiet_samples(), T),
+            vec![MissCause::ControllerWrongSeq]
+        );
+        // Taken late but within the period: the state's way there.
+        assert_eq!(
+            classify(&[miss(30, answer(MS - 50_000, 2_000))], &quiet_samples(), T),
+            vec![MissCause::StateLate]
+        );
+        // The machine's evidence comes first: a stalled controller skips.
+        let mut stolen = quiet_samples();
+        for (i, s) in stolen.iter_mut().enumerate() {
+            s.controller_cpu_steal_ns = i as u64 * MS;
+        }
+        let mut dup = miss(30, None);
+        dup.wrong_answers = 3;
+        assert_eq!(classify(&[dup], &stolen, T), vec![MissCause::Machine]);
     }
 
     #[test]
@@ -686,11 +750,14 @@ mod tests {
     #[test]
     fn steal_that_covers_an_episode_makes_every_miss_of_it_the_machines() {
         // 3 misses in a row (steps 500-502); 20 ms of steal on the
-        // controller's CPU in that window; only the last state was answered.
+        // controller's CPU in that window; only the last state was answered,
+        // taken 0.8 ms after its publication (within its period: taken a
+        // period or more late, it would be a stale seq, since the next
+        // state was out by then).
         let misses = vec![
             miss(500, None),
             miss(501, None),
-            miss(502, answer(3 * MS, 2_000)),
+            miss(502, answer(8 * MS / 10, 2_000)),
         ];
         let mut samples = quiet_samples();
         for s in &mut samples[1501..] {

@@ -40,6 +40,19 @@ pub struct PlantSummary {
     pub deadline_misses: u64,
     /// Torques rejected as non-finite, absurd or of the wrong seq.
     pub torques_rejected: u64,
+    /// Of them: a NaN or infinite value.
+    #[serde(default)]
+    pub rejected_not_finite: u64,
+    /// Of them: beyond `absurd_torque_multiple` × the limit.
+    #[serde(default)]
+    pub rejected_absurd: u64,
+    /// Of them: the seq of a state not yet published.
+    #[serde(default)]
+    pub rejected_future_seq: u64,
+    /// Answers to a state that had already been answered (the controller
+    /// sent one answer twice), dropped.
+    #[serde(default)]
+    pub duplicate_answers: u64,
     /// Step reports no recorder took (it died, or its queue was full).
     pub recorder_drops: u64,
     /// Steps at which the watchdog took the controller for lost.
@@ -125,6 +138,8 @@ pub struct PlantLoop {
     recorder_ports: services::WaitFor,
     held: Torque,
     held_valid: bool,
+    /// Bit k % 64: step k (of the last 64) has been answered, in time or late.
+    answered_mask: u64,
     consecutive_misses: u32,
     lost: bool,
     gravity_model: crate::Arm,
@@ -183,6 +198,19 @@ impl PeerCounts {
         }
         o
     }
+}
+
+/// What [`PlantLoop::take_answers`] took.
+#[derive(Debug, Clone, Copy, Default)]
+struct Awaited {
+    /// The answer to x_k and when it came (CLOCK_MONOTONIC, ns).
+    answer: Option<(Torque, u64)>,
+    /// A signal ended the wait.
+    stopped: bool,
+    /// A torque with the seq of a state not yet published came.
+    future_seq: bool,
+    /// Duplicates and seqs from the future that came meanwhile.
+    wrong_answers: u32,
 }
 
 /// How a step ended.
@@ -247,6 +275,7 @@ impl PlantLoop {
                 ..Torque::default()
             },
             held_valid: false,
+            answered_mask: 0,
             consecutive_misses: 0,
             lost: false,
             gravity_model: crate::Arm::new(&cfg.controller.gravity_model),
@@ -358,44 +387,27 @@ impl PlantLoop {
         let dq = self.plant.dq();
         let t = self.cfg.loop_.time_of_step(k);
         let state_flags = if last { STATE_LAST } else { 0 };
+        // What came while the plant slept was sent before x_k: late answers
+        // (or duplicates), not answers to x_k.
+        self.answered_mask &= !(1 << (k % 64));
+        let early = self.take_answers(k, None, &|| false);
         let (publish_mono_ns, publish_wall_ns) = self.publish_state(k, t, state_flags);
         let mut flags = 0;
         let torque_deadline_ns = publish_mono_ns.saturating_add(torque_budget_ns);
-
-        // Wait for the answer to x_k; stale answers to earlier states are dropped.
-        let waiter = Waiter::new(&self.torque_sub, &self.torque_ready, self.cfg.runtime.wake);
-        let mut answer = None;
-        let mut stopped = false;
-        let mut future_seq = false;
-        loop {
-            match waiter.wait_until(torque_deadline_ns, stop) {
-                Ok(t) if t.seq == k => {
-                    answer = Some((t, mono_ns()));
-                    break;
-                }
-                // A late answer to a warm-up state: not an answer to anything
-                // of the run.
-                Ok(t) if is_warmup_seq(t.seq) => continue,
-                Ok(t) if t.seq < k => {
-                    // An answer that missed its deadline: keep what its
-                    // timestamps say, for the miss's cause.
-                    late_answer(&mut self.summary.misses, &t, mono_ns());
-                    continue;
-                }
-                Ok(_) => {
-                    // A seq from the future is not an answer to anything we
-                    // sent: the controller is confused. This step gets the
-                    // safe action at once (waiting on would only make a
-                    // lockstep controller wait for a state that never comes).
-                    future_seq = true;
-                    break;
-                }
-                Err(NoMessage::TimedOut) => break,
-                Err(NoMessage::Stopped) => {
-                    stopped = true;
-                    break;
-                }
-            }
+        let Awaited {
+            answer,
+            stopped,
+            future_seq,
+            wrong_answers,
+        } = if early.future_seq {
+            early
+        } else {
+            let mut a = self.take_answers(k, Some(torque_deadline_ns), stop);
+            a.wrong_answers += early.wrong_answers;
+            a
+        };
+        if answer.is_some() {
+            self.answered_mask |= 1 << (k % 64);
         }
 
         let mut round_trip_ns = 0;
@@ -428,6 +440,10 @@ impl PlantLoop {
                     }
                     Err(reason) => {
                         self.summary.torques_rejected += 1;
+                        match reason {
+                            REJECT_NOT_FINITE => self.summary.rejected_not_finite += 1,
+                            _ => self.summary.rejected_absurd += 1,
+                        }
                         flags |= STEP_TORQUE_REJECTED;
                         safe = true;
                         self.event(EventKind::TorqueRejected, k, k as i64, reason);
@@ -444,6 +460,7 @@ impl PlantLoop {
                     publish_mono_ns,
                     plant_late_ns: wake_late_ns,
                     answer: None,
+                    wrong_answers,
                 };
                 if self.summary.misses.len() < self.summary.misses.capacity() {
                     self.summary.misses.push(record);
@@ -477,6 +494,7 @@ impl PlantLoop {
         }
         if future_seq {
             self.summary.torques_rejected += 1;
+            self.summary.rejected_future_seq += 1;
             flags |= STEP_TORQUE_REJECTED;
             if !safe {
                 self.event(EventKind::TorqueRejected, k, k as i64, REJECT_FUTURE_SEQ);
@@ -630,6 +648,68 @@ impl PlantLoop {
                 Ok(t) if t.seq == seq => return true,
                 Ok(_) => continue,
                 Err(_) => return false,
+            }
+        }
+    }
+
+    /// Takes the torques queued for step k: with `deadline_ns`, waits until
+    /// the answer to x_k, a seq from the future, the deadline or `stop()`;
+    /// without, only what is already queued (before x_k is out: anything
+    /// there is for an earlier state, or from the future). Late answers to
+    /// earlier states are kept as evidence of their misses; an answer to a
+    /// state already answered is a duplicate, counted in the run and in
+    /// `wrong_answers`, the controller's own evidence against it.
+    fn take_answers(
+        &mut self,
+        k: u64,
+        deadline_ns: Option<u64>,
+        stop: &dyn Fn() -> bool,
+    ) -> Awaited {
+        let waiter = Waiter::new(&self.torque_sub, &self.torque_ready, self.cfg.runtime.wake);
+        let mut out = Awaited::default();
+        loop {
+            let next = match deadline_ns {
+                Some(d) => waiter.wait_until(d, stop),
+                None => waiter.try_take().ok_or(NoMessage::TimedOut),
+            };
+            match next {
+                Ok(t) if t.seq == k && deadline_ns.is_some() => {
+                    out.answer = Some((t, mono_ns()));
+                    return out;
+                }
+                // A late answer to a warm-up state: not an answer to anything
+                // of the run.
+                Ok(t) if is_warmup_seq(t.seq) => {}
+                Ok(t)
+                    if t.seq < k
+                        && k - t.seq < 64
+                        && self.answered_mask & (1 << (t.seq % 64)) != 0 =>
+                {
+                    self.summary.duplicate_answers += 1;
+                    out.wrong_answers += 1;
+                }
+                Ok(t) if t.seq < k => {
+                    // An answer that missed its deadline: keep what its
+                    // timestamps say, for the miss's cause.
+                    late_answer(&mut self.summary.misses, &t, mono_ns());
+                    if k - t.seq < 64 {
+                        self.answered_mask |= 1 << (t.seq % 64);
+                    }
+                }
+                Ok(_) => {
+                    // A seq from the future is not an answer to anything we
+                    // sent: the controller is confused. This step gets the
+                    // safe action at once (waiting on would only make a
+                    // lockstep controller wait for a state that never comes).
+                    out.future_seq = true;
+                    out.wrong_answers += 1;
+                    return out;
+                }
+                Err(NoMessage::TimedOut) => return out,
+                Err(NoMessage::Stopped) => {
+                    out.stopped = true;
+                    return out;
+                }
             }
         }
     }

@@ -140,6 +140,13 @@ pub struct RunSummary {
     pub watchdog_trips_not_controllers: u64,
     /// Torques rejected by the plant.
     pub torques_rejected: u64,
+    /// The rejected torques by cause: `controller_bad_value` (NaN, ±∞, or
+    /// beyond `absurd_torque_multiple` × the limit), `controller_wrong_seq`
+    /// (the seq of a state not yet published); the counts sum to
+    /// `torques_rejected`.
+    pub rejection_causes: std::collections::BTreeMap<String, u64>,
+    /// Answers to a state already answered, dropped by the plant.
+    pub duplicate_answers: u64,
     /// Steps in the log (`/joint_state` messages).
     pub recorded_steps: u64,
     /// Missing seqs in the log.
@@ -787,6 +794,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         processes_ok: plant_status.success()
             && controller_status.success()
             && recorder_status.success(),
+        mostly_safe_action: 2 * summary.safe_action_steps > summary.steps_run,
     };
     summary.outcome = facts.outcome();
     summary.fault_kinds = FaultKinds {
@@ -794,6 +802,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         recording_incomplete: !facts.recording_complete,
         unstable: facts.unstable,
         plant_failed: !facts.plant_ok && !facts.unstable,
+        mostly_safe_action: facts.mostly_safe_action,
     };
     (summary.faults, summary.notes) = found.lines(&summary);
     let code = summary.outcome.exit_status();
@@ -940,6 +949,16 @@ fn summarise(
         fault_kinds: FaultKinds::default(),
         notes: Vec::new(),
         torques_rejected: plant.torques_rejected,
+        rejection_causes: [
+            (
+                "controller_bad_value".to_owned(),
+                plant.rejected_not_finite + plant.rejected_absurd,
+            ),
+            ("controller_wrong_seq".to_owned(), plant.rejected_future_seq),
+        ]
+        .into_iter()
+        .collect(),
+        duplicate_answers: plant.duplicate_answers,
         recorded_steps: log.states.len() as u64,
         recorder_gaps: recorder
             .as_ref()
@@ -1087,6 +1106,23 @@ fn render(s: &RunSummary) -> String {
             .collect();
         o += &format!("deadline misses by cause: {}\n", causes.join(", "));
     }
+    if s.torques_rejected > 0 || s.duplicate_answers > 0 {
+        let causes: Vec<String> = s
+            .rejection_causes
+            .iter()
+            .filter(|(_, n)| **n > 0)
+            .map(|(c, n)| format!("{c} {n}"))
+            .collect();
+        o += &format!(
+            "torques rejected by cause: {}; duplicate answers dropped: {}\n",
+            if causes.is_empty() {
+                "none".to_owned()
+            } else {
+                causes.join(", ")
+            },
+            s.duplicate_answers
+        );
+    }
     if s.late_wakeups > 0 {
         let causes: Vec<String> = s
             .wakeup_causes
@@ -1137,6 +1173,7 @@ mod tests {
                 publish_mono_ns: step * 1_000_000,
                 plant_late_ns: 0,
                 answer: None,
+                wrong_answers: 0,
             })
             .collect()
     }

@@ -8,7 +8,9 @@ gravity (tau = G(q)) and, from state N on, misbehaves: `die` exits 7,
 `nan` sends NaN torques, `hang` stops answering but stays alive,
 `die-once` exits 7 unless NPD_OUT/died-once exists (which it leaves
 behind), `mute-warmup` never answers a warm-up state (docs/protocol.md,
-"Warm-up"), `well` never misbehaves.
+"Warm-up"), `stale` answers each state with the previous state's seq,
+`flood` sends each answer 16 times and then 16 torques with future seqs,
+`well` never misbehaves.
 """
 
 import json
@@ -19,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "python"))
 
-from npd_rt import Loop, gravity  # noqa: E402
+from npd_rt import JointState, Loop, gravity  # noqa: E402
 
 mode = sys.argv[1]
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 0
@@ -44,5 +46,13 @@ with Loop.from_env() as loop:
         tau = gravity(s.q, robot["masses_kg"], robot["lengths_m"], robot["gravity_mps2"])
         if s.seq >= n and mode == "nan":
             tau = (float("nan"), tau[1])
+        if s.seq >= n and mode in ("stale", "flood"):
+            wrong = JointState.from_buffer_copy(s)
+            seqs = [s.seq - 1] if mode == "stale" else [s.seq] * 16 + [s.seq + i for i in range(1, 17)]
+            for q in seqs:
+                wrong.seq = q
+                loop._state = wrong
+                loop.send(tau)
+            continue
         loop.send(tau)
 print(f"answered {loop.answered}, ended by {loop.ended_by}", flush=True)

@@ -303,6 +303,7 @@ pub(super) fn ipc_baseline(
                                 publish_mono_ns: sent,
                                 plant_late_ns: sent as i64 - scheduled as i64,
                                 answer: None,
+                                wrong_answers: 0,
                             });
                             break;
                         }

@@ -59,6 +59,8 @@ pub struct FaultKinds {
     pub unstable: bool,
     /// The plant failed (for another reason than an unstable state).
     pub plant_failed: bool,
+    /// Most steps ran under the safe action, whoever's doing that was.
+    pub mostly_safe_action: bool,
 }
 
 /// The facts that decide a run's outcome.
@@ -76,6 +78,8 @@ pub struct RunFacts {
     pub controller_fault: bool,
     /// Plant, controller and recorder all exited 0.
     pub processes_ok: bool,
+    /// More than half of the steps run applied the safe action.
+    pub mostly_safe_action: bool,
 }
 
 impl RunFacts {
@@ -93,7 +97,7 @@ impl RunFacts {
             Outcome::RecordingIncomplete
         } else if self.controller_fault {
             Outcome::ControllerFault
-        } else if self.processes_ok {
+        } else if self.processes_ok && !self.mostly_safe_action {
             Outcome::Ok
         } else {
             Outcome::Failed
@@ -173,6 +177,13 @@ impl Findings {
     /// The `FAULT:` lines (one per kind) and the plain notes.
     pub fn lines(self, s: &RunSummary) -> (Vec<String>, Vec<String>) {
         let mut faults = Vec::new();
+        // The controller's line says it when it was the controller's doing.
+        if s.fault_kinds.mostly_safe_action && self.controller.is_empty() {
+            faults.push(format!(
+                "the arm spent {} of the {} steps under the safe action: the run did not control it",
+                s.safe_action_steps, s.steps_run
+            ));
+        }
         if let Some(k) = s.non_finite_at {
             faults.push(format!(
                 "unstable: the state became non-finite at step {k}, and the plant stopped the run"
@@ -286,6 +297,14 @@ mod tests {
         };
         assert_eq!(with(|r| r.controller_fault = true), 3);
         assert_eq!(with(|r| r.processes_ok = false), 1);
+        assert_eq!(with(|r| r.mostly_safe_action = true), 1);
+        assert_eq!(
+            with(|r| {
+                r.mostly_safe_action = true;
+                r.controller_fault = true
+            }),
+            3
+        );
         assert_eq!(
             with(|r| {
                 r.controller_fault = true;
