@@ -40,6 +40,14 @@ pub fn involuntary_switches(status: &str) -> Option<u64> {
         .ok()
 }
 
+/// Whether the process's main thread is asleep in the kernel (`S`
+/// sleeping or `D` uninterruptible), from the `State:` line of the text of
+/// /proc/PID/status; `None` without one.
+pub fn asleep(status: &str) -> Option<bool> {
+    let state = status.lines().find_map(|l| l.strip_prefix("State:"))?;
+    Some(matches!(state.trim_start().chars().next()?, 'S' | 'D'))
+}
+
 /// CPU time and run delay of a thread so far, ns, from the text of
 /// /proc/PID/schedstat.
 pub fn schedstat(text: &str) -> Option<(u64, u64)> {
@@ -72,6 +80,8 @@ impl Sampler {
             // Counts of earlier controller processes, so that they only
             // rise across a restart: [switches, cpu, run delay].
             let (mut pid_seen, mut base, mut last) = (0u32, [0u64; 3], [0u64; 3]);
+            // Samples that read the controller's state, and found it asleep.
+            let (mut seen, mut asleep_seen) = (0u64, 0u64);
             while !flag.load(Ordering::Relaxed) {
                 let stat = std::fs::read_to_string("/proc/stat").unwrap_or_default();
                 let pid = controller_pid.load(Ordering::Relaxed);
@@ -84,8 +94,13 @@ impl Sampler {
                 }
                 if pid != 0 {
                     let read = |f: &str| std::fs::read_to_string(format!("/proc/{pid}/{f}")).ok();
-                    if let Some(n) = read("status").as_deref().and_then(involuntary_switches) {
+                    let status = read("status");
+                    if let Some(n) = status.as_deref().and_then(involuntary_switches) {
                         last[0] = n;
+                    }
+                    if let Some(a) = status.as_deref().and_then(asleep) {
+                        seen += 1;
+                        asleep_seen += u64::from(a);
                     }
                     if let Some((cpu, delay)) = read("schedstat").as_deref().and_then(schedstat) {
                         last[1] = cpu;
@@ -114,6 +129,8 @@ impl Sampler {
                     controller_run_delay_ns: base[2] + last[2],
                     plant_run_delay_ns: plant_delay,
                     plant_involuntary_switches: plant_switches,
+                    controller_samples: seen,
+                    controller_asleep_samples: asleep_seen,
                 });
                 std::thread::sleep(SAMPLE_PERIOD);
             }
@@ -150,6 +167,15 @@ mod tests {
         let status = "Name:\tnpd\nvoluntary_ctxt_switches:\t120\nnonvoluntary_ctxt_switches:\t7\n";
         assert_eq!(involuntary_switches(status), Some(7));
         assert_eq!(involuntary_switches("Name:\tnpd\n"), None);
+    }
+
+    #[test]
+    fn asleep_is_read_from_the_state_line() {
+        assert_eq!(asleep("Name:\tpy\nState:\tS (sleeping)\n"), Some(true));
+        assert_eq!(asleep("State:\tD (disk sleep)\n"), Some(true));
+        assert_eq!(asleep("State:\tR (running)\n"), Some(false));
+        assert_eq!(asleep("State:\tT (stopped)\n"), Some(false));
+        assert_eq!(asleep("Name:\tpy\n"), None);
     }
 
     #[test]

@@ -19,7 +19,9 @@
 //!    the CPU time it used around the episode, so it was not run then (for a
 //!    gap shorter than the steal counter's resolution: a longer one the
 //!    counter would have shown, so the controller was blocked or stopped in
-//!    its own code, rule 6).
+//!    its own code, rule 6), unless most samples around the episode (at
+//!    least two) found it asleep in the kernel (`S` or `D`): then it slept
+//!    or blocked in its own code, rule 6.
 //! 2. [`MissCause::PlantLate`]: the plant itself woke late by at least the
 //!    budget (it was catching up on a backlog), in a short episode that the
 //!    controller ended by answering.
@@ -45,6 +47,11 @@
 //!    period or more after its publication: the next state was out by then,
 //!    and a controller that answers the newest state, as it must, would
 //!    have answered that one (a stale seq).
+//!
+//! 3c. [`MissCause::ControllerLate`]: an answer to an earlier state came
+//!    after this state's publication: the controller was still busy with
+//!    that one when this one went out (a backlog of its own, not a late
+//!    wake-up). The plant's clock says so, not the answer's claims.
 //!
 //! Rules 4-6 read the late answer's timestamps, rule 7 applies when there is
 //! none. The episode's CPU time, run delay and involuntary switches come
@@ -101,6 +108,11 @@ pub struct MissRecord {
     /// that the controller was answering, wrongly.
     #[serde(default)]
     pub wrong_answers: u32,
+    /// Answers to earlier states that came after this state's publication:
+    /// the controller was still busy with an earlier state when this one
+    /// went out (the plant's evidence of a backlog of its own).
+    #[serde(default)]
+    pub earlier_answers: u32,
 }
 
 /// What a late answer's timestamps say.
@@ -222,6 +234,14 @@ pub struct MachineSample {
     /// Involuntary context switches of the plant process so far.
     #[serde(default)]
     pub plant_involuntary_switches: u64,
+    /// Samples so far (this one included) that read the controller's
+    /// process.
+    #[serde(default)]
+    pub controller_samples: u64,
+    /// Of them, those that found it asleep in the kernel (`S` or `D` in
+    /// /proc/PID/status), a count so far.
+    #[serde(default)]
+    pub controller_asleep_samples: u64,
 }
 
 /// Why a deadline was missed.
@@ -326,6 +346,10 @@ pub struct Rise {
     pub plant_run_delay_ns: u64,
     /// Involuntary switches of the plant.
     pub plant_switches: u64,
+    /// Samples that read the controller's process.
+    pub controller_samples: u64,
+    /// Of them, those that found it asleep.
+    pub controller_asleep_samples: u64,
 }
 
 /// Rises of the sampled counters over [from, to] (between the sample just
@@ -354,6 +378,10 @@ fn rise(samples: &[MachineSample], from: u64, to: u64) -> Rise {
         plant_switches: b
             .plant_involuntary_switches
             .saturating_sub(a.plant_involuntary_switches),
+        controller_samples: b.controller_samples.saturating_sub(a.controller_samples),
+        controller_asleep_samples: b
+            .controller_asleep_samples
+            .saturating_sub(a.controller_asleep_samples),
     }
 }
 
@@ -363,6 +391,7 @@ struct Episode {
     steal_explains: bool,
     controller_busy: bool,
     controller_waited: bool,
+    controller_asleep: bool,
     short_and_resumed: bool,
     rise: Rise,
 }
@@ -407,6 +436,14 @@ fn episode(
         controller_busy: r.span_ns > 0 && 2 * r.cpu_ns >= r.span_ns,
         // It waited, runnable, for a CPU for half the episode.
         controller_waited: r.span_ns > 0 && 2 * r.run_delay_ns >= d,
+        // Most samples around the episode found it asleep in the kernel,
+        // while states waited for it: it slept or blocked in its own code
+        // (a controller waiting for its next state is asleep only between
+        // the publication and its wake-up, microseconds, and a stalled
+        // machine leaves it running or runnable in the guest's view). At
+        // least two samples, so that one unlucky sample does not decide.
+        controller_asleep: r.controller_samples >= 2
+            && 2 * r.controller_asleep_samples > r.controller_samples,
         short_and_resumed: d <= SHORT_EPISODE_NS.max(3 * t.period_ns)
             && misses.last().is_some_and(|m| m.step < t.last_step),
         rise: r,
@@ -459,6 +496,9 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
     match m.answer {
         // Running but not answering is the controller's own doing.
         None if e.controller_busy => MissCause::ControllerLate,
+        // Still busy with an earlier state when this one went out: its own
+        // backlog, not a late wake-up.
+        _ if m.earlier_answers > 0 => MissCause::ControllerLate,
         // Idle, briefly, then answering again: it was woken late and
         // answered the newest state, skipping this one.
         None if e.short_and_resumed => MissCause::StateLate,
@@ -487,6 +527,7 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
         // its own code (a lock, SIGSTOP), which is its own doing.
         Some(a)
             if e.rise.span_ns > 0
+                && !e.controller_asleep
                 && a.answer_published_ns
                     .zip(a.state_latency_ns)
                     .map(|(p, l)| p.saturating_sub(l + a.compute_ns))
@@ -525,12 +566,21 @@ pub fn explain(misses: &[MissRecord], samples: &[MachineSample], t: Timing) -> V
             });
         }
         // A controller that was not run skips the states that queued up
-        // meanwhile: its silence in a machine episode is the machine's.
-        if out[first..].iter().any(|x| x.cause == MissCause::Machine) {
-            for x in &mut out[first..] {
-                if x.cause == MissCause::ControllerSilent {
-                    x.cause = MissCause::Machine;
-                }
+        // meanwhile: its silence near a miss of the machine's, in the same
+        // episode, is the machine's. Near: within a short episode's length
+        // (a stall explains what it stalled, not a long silence after it).
+        let near = SHORT_EPISODE_NS.max(3 * t.period_ns);
+        let stalls: Vec<u64> = out[first..]
+            .iter()
+            .filter(|x| x.cause == MissCause::Machine)
+            .map(|x| x.miss.publish_mono_ns)
+            .collect();
+        for x in &mut out[first..] {
+            let p = x.miss.publish_mono_ns;
+            if x.cause == MissCause::ControllerSilent
+                && stalls.iter().any(|&s| p.abs_diff(s) <= near)
+            {
+                x.cause = MissCause::Machine;
             }
         }
     }
@@ -588,6 +638,7 @@ mod tests {
             plant_late_ns: 20_000,
             answer,
             wrong_answers: 0,
+            earlier_answers: 0,
         }
     }
 
@@ -602,6 +653,8 @@ mod tests {
                 controller_run_delay_ns: 0,
                 plant_run_delay_ns: 0,
                 plant_involuntary_switches: 3,
+                controller_samples: i,
+                controller_asleep_samples: 0,
             })
             .collect()
     }
@@ -613,6 +666,74 @@ mod tests {
             round_trip_ns: MS,
             answer_published_ns: None,
         })
+    }
+
+    #[test]
+    fn a_gap_between_state_and_answer_is_the_machines_only_if_the_controller_was_awake() {
+        let mut asleep = quiet_samples();
+        for (i, s) in asleep.iter_mut().enumerate() {
+            s.controller_asleep_samples = i as u64 * 9 / 10;
+        }
+        // A 2.9 ms gap between receipt and answer with 1 % CPU: the machine's
+        // when it was awake (not run), its own sleep when it was asleep.
+        let mut gap = answer(50_000, 2_000);
+        gap.as_mut().unwrap().answer_published_ns = Some(2_950_000);
+        assert_eq!(
+            classify(&[miss(30, gap)], &quiet_samples(), T),
+            vec![MissCause::Machine]
+        );
+        assert_eq!(
+            classify(&[miss(30, gap)], &asleep, T),
+            vec![MissCause::ControllerLate]
+        );
+        // Asleep, a state that claims it came late is still the delivery's:
+        // a controller waiting for its next state is asleep too.
+        assert_eq!(
+            classify(&[miss(30, answer(MS * 8 / 10, 2_000))], &asleep, T),
+            vec![MissCause::StateLate]
+        );
+    }
+
+    #[test]
+    fn a_state_that_went_out_while_the_controller_was_busy_with_an_earlier_one_is_its_own() {
+        // Claimed late, but an answer to an earlier state came after this
+        // one's publication: the controller's backlog.
+        let mut m = miss(33, answer(MS * 8 / 10, 2_000));
+        m.earlier_answers = 1;
+        assert_eq!(
+            classify(&[m], &quiet_samples(), T),
+            vec![MissCause::ControllerLate]
+        );
+        // Without the answer: the same.
+        let mut m = miss(33, None);
+        m.earlier_answers = 1;
+        assert_eq!(
+            classify(&[m], &quiet_samples(), T),
+            vec![MissCause::ControllerLate]
+        );
+    }
+
+    #[test]
+    fn a_stall_absolves_the_silence_near_it_not_a_long_silence_after_it() {
+        // Steps 100-199 miss; step 100's answer says both clocks jumped
+        // (the machine); the rest have no answer and the run ends at 199.
+        let end = Timing {
+            last_step: 199,
+            ..T
+        };
+        let mut first = miss(100, answer(600_000, 2_000));
+        first.plant_late_ns = 700_000;
+        let misses: Vec<_> = std::iter::once(first)
+            .chain((101..200).map(|k| miss(k, None)))
+            .collect();
+        let causes = classify(&misses, &quiet_samples(), end);
+        assert_eq!(causes[0], MissCause::Machine);
+        assert!(causes[1..=10].iter().all(|c| *c == MissCause::Machine));
+        assert!(
+            causes[11..]
+                .iter()
+                .all(|c| *c == MissCause::ControllerSilent)
+        );
     }
 
     #[test]

@@ -275,6 +275,13 @@ pub struct FaultInjection {
     /// How many consecutive steps.
     #[serde(default = "default_one")]
     pub steps: u64,
+    /// The delay of `sleep`, `busy` and `lie`, µs (default 3000).
+    #[serde(default = "default_fault_delay_us")]
+    pub delay_us: u64,
+}
+
+fn default_fault_delay_us() -> u64 {
+    3000
 }
 
 /// A bad torque to inject.
@@ -290,6 +297,20 @@ pub enum InjectedTorque {
     /// A finite torque answering a state not yet published (seq + 1).
     #[serde(rename = "future_seq")]
     FutureSeq,
+    /// The answer carries the previous state's seq (seq − 1).
+    #[serde(rename = "stale_seq")]
+    StaleSeq,
+    /// Each answer is sent 16 times.
+    Duplicate,
+    /// The controller sleeps `delay_us` in its own code before answering.
+    Sleep,
+    /// The controller computes (spins) for `delay_us` before answering.
+    Busy,
+    /// It sleeps `delay_us`, and its answer claims the state reached it
+    /// then and took no time to compute (a lie that blames the delivery).
+    Lie,
+    /// It stops answering, its process and node alive.
+    Silent,
 }
 
 fn default_one() -> u64 {
@@ -827,7 +848,15 @@ impl RawConfig {
             startup_timeout_ms: rt.startup_timeout_ms,
         };
         Ok(Config {
-            fault_injection: self.fault_injection,
+            fault_injection: match self.fault_injection {
+                Some(f) if f.delay_us > 1_000_000 => {
+                    return Err(v.invalid(
+                        "fault_injection.delay_us",
+                        format!("must be at most 1000000 µs, got {}", f.delay_us),
+                    ));
+                }
+                f => f,
+            },
             runtime,
             robot,
             initial_q,

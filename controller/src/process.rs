@@ -16,7 +16,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use nalgebra::Vector2;
 use npd_common::Config;
-use npd_common::config::{InjectedTorque, Mode};
+use npd_common::config::{FaultInjection, InjectedTorque, Mode};
 use npd_ipc::StopSignal;
 use npd_ipc::args::ProcessArgs;
 use npd_ipc::latency::{Latency, Percentiles};
@@ -195,31 +195,33 @@ impl<L: ControlLaw> ControllerLoop<L> {
             .compute(state.t, &Vector2::from(state.q), &Vector2::from(state.dq));
         let compute_ns = mono_ns().saturating_sub(c0);
         self.compute.record(compute_ns);
-        let mut tau_cmd: [f64; JOINTS] = out.tau_cmd.into();
-        let mut seq = state.seq;
-        if let Some(f) = &self.cfg.fault_injection
-            && (f.at_step..f.at_step.saturating_add(f.steps)).contains(&state.seq)
-        {
-            match f.torque {
-                InjectedTorque::Nan => tau_cmd[0] = f64::NAN,
-                InjectedTorque::Inf => tau_cmd[1] = f64::INFINITY,
-                InjectedTorque::Absurd => tau_cmd[0] = 1e6 * self.cfg.robot.torque_limits_nm[0],
-                InjectedTorque::FutureSeq => seq += 1,
-            }
-        }
         self.summary.skipped += skipped;
-        let _ = self.torque_pub.send_copy(Torque {
-            seq,
-            tau_cmd,
+        let mut torque = Torque {
+            seq: state.seq,
+            tau_cmd: out.tau_cmd.into(),
             kp: out.kp.into(),
             kd: out.kd.into(),
             e: out.e.into(),
             state_received_mono_ns: received,
-            publish_mono_ns: mono_ns(),
+            publish_mono_ns: 0,
             compute_ns,
             skipped_states: self.summary.skipped,
-        });
-        wake_peer(&self.torque_ready, self.cfg.runtime.wake);
+        };
+        let copies = match self.cfg.fault_injection {
+            Some(f) if (f.at_step..f.at_step.saturating_add(f.steps)).contains(&state.seq) => {
+                misbehave(&f, &mut torque, self.cfg.robot.torque_limits_nm[0])
+            }
+            _ => 1,
+        };
+        if torque.publish_mono_ns == 0 {
+            torque.publish_mono_ns = mono_ns();
+        }
+        for _ in 0..copies {
+            let _ = self.torque_pub.send_copy(torque);
+        }
+        if copies > 0 {
+            wake_peer(&self.torque_ready, self.cfg.runtime.wake);
+        }
         self.summary.answered += 1;
         if state.flags & STATE_LAST != 0 {
             Served::AnsweredLast
@@ -244,6 +246,36 @@ impl<L: ControlLaw> ControllerLoop<L> {
         wake_peer(&self.torque_ready, self.cfg.runtime.wake);
         self.summary.warm_up_answered += 1;
     }
+}
+
+/// What `[fault_injection]` makes of an answer (tests only): corrupts
+/// `t` or delays it, and returns how many copies of it to send.
+fn misbehave(f: &FaultInjection, t: &mut Torque, limit: f64) -> usize {
+    let delay = Duration::from_micros(f.delay_us);
+    match f.torque {
+        InjectedTorque::Nan => t.tau_cmd[0] = f64::NAN,
+        InjectedTorque::Inf => t.tau_cmd[1] = f64::INFINITY,
+        InjectedTorque::Absurd => t.tau_cmd[0] = 1e6 * limit,
+        InjectedTorque::FutureSeq => t.seq += 1,
+        InjectedTorque::StaleSeq => t.seq = t.seq.saturating_sub(1),
+        InjectedTorque::Duplicate => return 16,
+        InjectedTorque::Sleep => std::thread::sleep(delay),
+        InjectedTorque::Busy => {
+            let until = mono_ns() + f.delay_us * 1000;
+            while mono_ns() < until {
+                std::hint::spin_loop();
+            }
+        }
+        InjectedTorque::Lie => {
+            std::thread::sleep(delay);
+            let now = mono_ns();
+            t.state_received_mono_ns = now;
+            t.publish_mono_ns = now;
+            t.compute_ns = 0;
+        }
+        InjectedTorque::Silent => return 0,
+    }
+    1
 }
 
 /// Runs the controller process with the config's built-in law until the run

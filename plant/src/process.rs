@@ -211,6 +211,8 @@ struct Awaited {
     future_seq: bool,
     /// Duplicates and seqs from the future that came meanwhile.
     wrong_answers: u32,
+    /// Late answers to earlier states that came after x_k went out.
+    earlier_answers: u32,
 }
 
 /// How a step ended.
@@ -399,6 +401,7 @@ impl PlantLoop {
             stopped,
             future_seq,
             wrong_answers,
+            earlier_answers,
         } = if early.future_seq {
             early
         } else {
@@ -461,6 +464,7 @@ impl PlantLoop {
                     plant_late_ns: wake_late_ns,
                     answer: None,
                     wrong_answers,
+                    earlier_answers,
                 };
                 if self.summary.misses.len() < self.summary.misses.capacity() {
                     self.summary.misses.push(record);
@@ -694,6 +698,9 @@ impl PlantLoop {
                     late_answer(&mut self.summary.misses, &t, mono_ns());
                     if k - t.seq < 64 {
                         self.answered_mask |= 1 << (t.seq % 64);
+                    }
+                    if deadline_ns.is_some() {
+                        out.earlier_answers += 1;
                     }
                 }
                 Ok(_) => {

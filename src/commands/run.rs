@@ -1174,6 +1174,7 @@ mod tests {
                 plant_late_ns: 0,
                 answer: None,
                 wrong_answers: 0,
+                earlier_answers: 0,
             })
             .collect()
     }

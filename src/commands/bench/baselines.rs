@@ -304,6 +304,7 @@ pub(super) fn ipc_baseline(
                                 plant_late_ns: sent as i64 - scheduled as i64,
                                 answer: None,
                                 wrong_answers: 0,
+                                earlier_answers: 0,
                             });
                             break;
                         }
