@@ -71,7 +71,11 @@ fn parse(log: &str) -> Seen {
             ))
         })
         .collect();
-    assert_eq!(seen.len(), 2, "a line from the program and its thread: {log}");
+    assert_eq!(
+        seen.len(),
+        2,
+        "a line from the program and its thread: {log}"
+    );
     seen
 }
 
@@ -101,7 +105,10 @@ fn an_external_controller_gets_the_cpu_and_priority_asked_and_its_threads_inheri
     }
     assert_eq!(v["fifo"][1], !fifo_refused, "summary's fifo: {v}");
     assert!(!err.contains("pinning to CPU"), "{err}");
-    assert!(err.matches("npd run: external controller:").count() <= 1, "{err}");
+    assert!(
+        err.matches("npd run: external controller:").count() <= 1,
+        "{err}"
+    );
 }
 
 #[test]

@@ -303,11 +303,17 @@ fn documented_flags_event_kinds_and_codes_are_the_real_ones() {
         ("STEP_TORQUE_REJECTED", STEP_TORQUE_REJECTED),
         ("STEP_SAFE_ACTION", STEP_SAFE_ACTION),
     ] {
-        has(format!("| `{name}` | bit {} ({value}) |", value.trailing_zeros()));
+        has(format!(
+            "| `{name}` | bit {} ({value}) |",
+            value.trailing_zeros()
+        ));
     }
     for (j, joint) in ["joint 1", "joint 2"].iter().enumerate() {
         let bit = STEP_SATURATED_SHIFT + j as u32;
-        has(format!("| saturated, {joint} | bit {bit} ({}) |", 1u32 << bit));
+        has(format!(
+            "| saturated, {joint} | bit {bit} ({}) |",
+            1u32 << bit
+        ));
     }
     let mut code = 1;
     while let Some(kind) = EventKind::from_code(code) {

@@ -228,7 +228,8 @@ impl ChildRealtime {
                     libc::sched_getparam(pid, &mut param),
                 )
             };
-            g.fifo = policy == libc::SCHED_FIFO && read == 0 && param.sched_priority == i32::from(p);
+            g.fifo =
+                policy == libc::SCHED_FIFO && read == 0 && param.sched_priority == i32::from(p);
             if !g.fifo {
                 g.refusals.push(format!(
                     "SCHED_FIFO priority {p} refused (it needs CAP_SYS_NICE or an RLIMIT_RTPRIO of {p}); it runs with normal priority"

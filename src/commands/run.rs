@@ -280,7 +280,12 @@ impl ExternalController {
         let rt = self.rt;
         let mut command = Command::new(&self.command[0]);
         // SAFETY: the closure makes only async-signal-safe system calls.
-        unsafe { command.pre_exec(move || Ok(rt.apply_to_self())) };
+        unsafe {
+            command.pre_exec(move || {
+                rt.apply_to_self();
+                Ok(())
+            })
+        };
         let mut child = command
             .args(&self.command[1..])
             .envs(self.env.iter().map(|(k, v)| (k, v)))
