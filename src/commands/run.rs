@@ -279,13 +279,15 @@ impl ExternalController {
         use std::os::unix::process::CommandExt;
         let rt = self.rt;
         let mut command = Command::new(&self.command[0]);
-        // SAFETY: the closure makes only async-signal-safe system calls.
-        unsafe {
-            command.pre_exec(move || {
-                rt.apply_to_self();
-                Ok(())
-            })
-        };
+        if rt != npd_ipc::rt::ChildRealtime::default() {
+            // SAFETY: the closure makes only async-signal-safe system calls.
+            unsafe {
+                command.pre_exec(move || {
+                    rt.apply_to_self();
+                    Ok(())
+                })
+            };
+        }
         let mut child = command
             .args(&self.command[1..])
             .envs(self.env.iter().map(|(k, v)| (k, v)))
