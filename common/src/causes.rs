@@ -577,9 +577,10 @@ pub fn explain(misses: &[MissRecord], samples: &[MachineSample], t: Timing) -> V
             .collect();
         for x in &mut out[first..] {
             let p = x.miss.publish_mono_ns;
-            if x.cause == MissCause::ControllerSilent
-                && stalls.iter().any(|&s| p.abs_diff(s) <= near)
-            {
+            // A backlog behind a stalled state is the stall's too.
+            let skipped = x.cause == MissCause::ControllerSilent
+                || (x.cause == MissCause::ControllerLate && x.miss.earlier_answers > 0);
+            if skipped && stalls.iter().any(|&s| p.abs_diff(s) <= near) {
                 x.cause = MissCause::Machine;
             }
         }
@@ -733,6 +734,15 @@ mod tests {
             causes[11..]
                 .iter()
                 .all(|c| *c == MissCause::ControllerSilent)
+        );
+        // The backlog behind a stalled state is the stall's too.
+        let mut stalled = miss(100, answer(600_000, 2_000));
+        stalled.plant_late_ns = 700_000;
+        let mut behind = miss(101, answer(MS * 8 / 10, 2_000));
+        behind.earlier_answers = 1;
+        assert_eq!(
+            classify(&[stalled, behind], &quiet_samples(), T),
+            vec![MissCause::Machine; 2]
         );
     }
 

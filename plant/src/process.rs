@@ -752,6 +752,13 @@ fn warm_up_failure(w: &WarmUp, budget_ns: u64, timeout_ns: u64) -> String {
 /// Attaches a late answer to the record of the miss it answers (one of
 /// the last few: older answers are not looked for).
 fn late_answer(misses: &mut [MissRecord], t: &Torque, received: u64) {
+    // Every later state that missed went out while the controller was still
+    // busy with this one: a backlog of its own (the plant's clock says so).
+    for m in misses.iter_mut().rev().take(64) {
+        if m.step > t.seq {
+            m.earlier_answers += 1;
+        }
+    }
     let Some(m) = misses.iter_mut().rev().take(64).find(|m| m.step == t.seq) else {
         return;
     };
