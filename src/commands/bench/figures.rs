@@ -197,6 +197,7 @@ mod tests {
             rounds: 2,
             dist,
             lockstep: [("spin".to_owned(), vec![100_000.0, 50_000.0])].into(),
+            misses: BTreeMap::new(),
         }
     }
 

@@ -22,6 +22,7 @@ pub mod render;
 pub mod rounds;
 pub mod stats;
 pub mod viewer;
+pub mod vs;
 
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
@@ -87,6 +88,15 @@ pub struct BenchArgs {
           default_value_t = npd_recorder::live::DEFAULT_RATE_HZ,
           value_parser = crate::commands::run::parse_live_rate)]
     pub live_rate: f64,
+    /// Condition B: also run the loop (and lockstep) with this config in
+    /// the same rounds, in the same shuffled order, and give every loop
+    /// figure's B/A with a paired interval over rounds (A is `--config`).
+    #[arg(long, value_name = "CONFIG_B")]
+    pub vs: Option<PathBuf>,
+    /// Condition B: also run the loop (and lockstep) with this controller
+    /// program in the same rounds (with `--vs`: B's config and this program).
+    #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
+    pub vs_controller_cmd: Option<String>,
     /// Measure nothing: set two saved results (bench.json or --json output)
     /// side by side, each figure's B/A with its interval.
     #[arg(long, num_args = 2, value_names = ["A.json", "B.json"])]
@@ -266,6 +276,10 @@ pub struct BenchReport {
     pub controller: String,
     /// Every round's measurements, for `--compare` and re-analysis.
     pub rounds_data: RoundsData,
+    /// Condition B against A in the same rounds (`--vs`,
+    /// `--vs-controller-cmd`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vs: Option<vs::VsReport>,
 }
 
 /// Distribution names in table order: the timer, then per mechanism the IPC
@@ -317,10 +331,19 @@ fn limits(c: &Collected, sets: &Sets, w: &str, seed: u64) -> Limits {
     }
 }
 
-/// The report of collected rounds.
+fn controller(cmd: &Option<String>, cfg: &npd_common::Config) -> String {
+    match cmd {
+        Some(c) => format!("external: {c}"),
+        None => format!("npd's own ({})", cfg.controller.law.kind()),
+    }
+}
+
+/// The report of collected rounds; `vs_b` is condition B's config with
+/// `--vs` or `--vs-controller-cmd`.
 fn report(
     args: &BenchArgs,
     cfg: &npd_common::Config,
+    vs_b: Option<&npd_common::Config>,
     seed: u64,
     c: &Collected,
 ) -> Result<BenchReport> {
@@ -390,11 +413,18 @@ fn report(
         measurements,
         mechanisms,
         run_ids: c.run_ids.clone(),
-        controller: match &args.controller_cmd {
-            Some(c) => format!("external: {c}"),
-            None => format!("npd's own ({})", cfg.controller.law.kind()),
-        },
+        controller: controller(&args.controller_cmd, cfg),
         rounds_data: c.data()?,
+        vs: vs_b.map(|cfg_b| {
+            let a = format!("{} with {}", args.config.display(), controller(&args.controller_cmd, cfg));
+            let b_cmd = args.vs_controller_cmd.as_ref().or(args.controller_cmd.as_ref());
+            let b = format!(
+                "{} with {}",
+                args.vs.as_ref().unwrap_or(&args.config).display(),
+                controller(&b_cmd.cloned(), cfg_b)
+            );
+            vs::report(&sets, &args.wake, seed, [a, b])
+        }),
     })
 }
 
@@ -408,23 +438,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if let Some(files) = &args.compare {
         return compare::run(&files[0], &files[1], args.json);
     }
-    let mut cfg = super::load_config(&args.config)?;
-    if let Some(line) = &args.controller_cmd {
-        // Bad input before the baselines run, not after.
-        let cmd = super::run::split_command(line)?;
-        super::run::find_program(&cmd[0]).map_err(|message| npd_common::ConfigError::Invalid {
-            path: "--controller-cmd".into(),
-            field: "program".into(),
-            message,
-        })?;
-    }
-    if let Some(r) = args.rate {
-        cfg = cfg.with_rate(r, "--rate")?;
-    }
-    // Validates the whole measurement and each round's share of it.
-    cfg.with_duration(args.duration, "--duration")?;
     let rounds = args.rounds as usize;
-    let cfg = cfg.with_duration(args.duration / rounds as f64, "--duration / --rounds")?;
+    // Bad input (of A and of B) before the baselines run, not after.
+    let cfg = checked_config(args, &args.config)?;
+    check_controller(&args.controller_cmd, "--controller-cmd")?;
+    let vs_b = if args.vs.is_some() || args.vs_controller_cmd.is_some() {
+        check_controller(&args.vs_controller_cmd, "--vs-controller-cmd")?;
+        Some(checked_config(args, args.vs.as_ref().unwrap_or(&args.config))?)
+    } else {
+        None
+    };
     let seed = args.seed.unwrap_or_else(|| {
         SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)
@@ -434,6 +457,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         args.mode != "lockstep",
         args.mode != "realtime",
         args.live,
+        vs_b.is_some(),
         &args.wake,
     );
     let order = rounds::schedule(conds.len(), rounds, seed);
@@ -507,7 +531,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         )
         .save(&args.out, "percentiles")?;
     }
-    let report = report(args, &cfg, seed, &collected)?;
+    let report = report(args, &cfg, vs_b.as_ref(), seed, &collected)?;
     std::fs::write(
         args.out.join("bench.json"),
         serde_json::to_vec_pretty(&report)?,
@@ -516,6 +540,40 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         print!("{}", render::render(&report, &args.out));
+    }
+    Ok(())
+}
+
+/// The config at `path` as a round runs it, `--rate` applied; validates the
+/// whole measurement and each round's share of it.
+fn checked_config(args: &BenchArgs, path: &std::path::Path) -> Result<npd_common::Config> {
+    let mut cfg = super::load_config(path)?;
+    if let Some(r) = args.rate {
+        cfg = cfg.with_rate(r, "--rate")?;
+    }
+    cfg.with_duration(args.duration, "--duration")?;
+    let rounds = f64::from(args.rounds);
+    Ok(cfg.with_duration(args.duration / rounds, "--duration / --rounds")?)
+}
+
+/// The program of a controller command line exists.
+fn check_controller(line: &Option<String>, flag: &str) -> Result<()> {
+    if let Some(line) = line {
+        let cmd = super::run::split_command(line).map_err(|e| match e {
+            npd_common::ConfigError::Invalid { field, message, .. } => {
+                npd_common::ConfigError::Invalid {
+                    path: flag.into(),
+                    field,
+                    message,
+                }
+            }
+            e => e,
+        })?;
+        super::run::find_program(&cmd[0]).map_err(|message| npd_common::ConfigError::Invalid {
+            path: flag.into(),
+            field: "program".into(),
+            message,
+        })?;
     }
     Ok(())
 }

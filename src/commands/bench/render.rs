@@ -144,6 +144,10 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
             }
         }
     }
+    if let Some(vs) = &r.vs {
+        o += "\n";
+        o += &super::vs::render(vs);
+    }
     o += "\ncauses of the deadline misses, all rounds\n";
     for m in &r.mechanisms {
         o += &format!("  {:<17}realtime: {}", m.wake, causes(&m.miss_causes));

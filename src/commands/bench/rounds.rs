@@ -35,7 +35,25 @@ pub enum Condition {
     /// The full realtime loop with the live view serving a viewer
     /// (`--live`).
     Live(String),
+    /// Condition B of `--vs` / `--vs-controller-cmd`: the full realtime
+    /// loop with B's config or controller.
+    VsLoop(String),
+    /// Condition B in lockstep.
+    VsLockstep(String),
 }
+
+/// Which condition of a `--vs` comparison a loop run measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    /// `--config` / `--controller-cmd`.
+    A,
+    /// `--vs` / `--vs-controller-cmd`.
+    B,
+}
+
+/// The name prefix of condition B's distributions (`vs_loop_*/WAKE`) and
+/// the key prefix of its lockstep rates (`vs/WAKE`).
+pub const VS: &str = "vs";
 
 impl Condition {
     /// `timer`, `ipc/event`, `loop/spin`, `lockstep/spin-then-block`.
@@ -46,12 +64,21 @@ impl Condition {
             Condition::Loop(w) => format!("loop/{w}"),
             Condition::Lockstep(w) => format!("lockstep/{w}"),
             Condition::Live(w) => format!("live/{w}"),
+            Condition::VsLoop(w) => format!("{VS}-loop/{w}"),
+            Condition::VsLockstep(w) => format!("{VS}-lockstep/{w}"),
         }
     }
 }
 
-/// The conditions of one round, in a fixed order (shuffled per round).
-pub fn conditions(realtime: bool, lockstep: bool, live: bool, wakes: &[String]) -> Vec<Condition> {
+/// The conditions of one round, in a fixed order (shuffled per round);
+/// with `vs`, condition B's loop beside A's.
+pub fn conditions(
+    realtime: bool,
+    lockstep: bool,
+    live: bool,
+    vs: bool,
+    wakes: &[String],
+) -> Vec<Condition> {
     let mut c = Vec::new();
     if realtime {
         c.push(Condition::Timer);
@@ -61,10 +88,18 @@ pub fn conditions(realtime: bool, lockstep: bool, live: bool, wakes: &[String]) 
             if live {
                 c.push(Condition::Live(w.clone()));
             }
+            if vs {
+                c.push(Condition::VsLoop(w.clone()));
+            }
         }
     }
     if lockstep {
-        c.extend(wakes.iter().map(|w| Condition::Lockstep(w.clone())));
+        for w in wakes {
+            c.push(Condition::Lockstep(w.clone()));
+            if vs {
+                c.push(Condition::VsLockstep(w.clone()));
+            }
+        }
     }
     c
 }
@@ -87,8 +122,13 @@ pub struct RoundsData {
     /// Distribution name → each round's histogram as an HdrHistogram
     /// interval log (values in ns).
     pub hlog: BTreeMap<String, Vec<String>>,
-    /// Wake-up mechanism → each round's lockstep steps per second.
+    /// Wake-up mechanism → each round's lockstep steps per second (`vs/WAKE`
+    /// for condition B).
     pub lockstep_steps_per_second: BTreeMap<String, Vec<f64>>,
+    /// Realtime loop condition (`loop/WAKE`, `vs-loop/WAKE`) → each round's
+    /// deadline misses (absent in results saved before `--vs`).
+    #[serde(default)]
+    pub deadline_misses: BTreeMap<String, Vec<u64>>,
 }
 
 /// What the rounds collected, in memory.
@@ -126,6 +166,8 @@ pub struct Collected {
     pub live_messages: BTreeMap<String, u64>,
     /// Mechanism → the `--live` loop's deadline misses, all rounds.
     pub live_misses: BTreeMap<String, u64>,
+    /// Realtime loop condition label → each round's deadline misses.
+    pub round_misses: BTreeMap<String, Vec<u64>>,
 }
 
 impl Collected {
@@ -140,6 +182,12 @@ impl Collected {
         v.push(h);
     }
 
+    fn put_misses(&mut self, label: String, round: usize, n: u64) {
+        let v = self.round_misses.entry(label).or_default();
+        v.resize(round, 0);
+        v.push(n);
+    }
+
     /// Pads every distribution to `rounds` (a loop round in which a
     /// histogram stayed empty wrote no file).
     fn finish(&mut self) {
@@ -147,6 +195,9 @@ impl Collected {
             while v.len() < self.rounds {
                 v.push(Latency::new(name.as_str()).hist);
             }
+        }
+        for v in self.round_misses.values_mut() {
+            v.resize(self.rounds, 0);
         }
     }
 
@@ -177,6 +228,7 @@ impl Collected {
             order: self.order.clone(),
             hlog,
             lockstep_steps_per_second: self.lockstep.clone(),
+            deadline_misses: self.round_misses.clone(),
         })
     }
 }
@@ -198,6 +250,8 @@ pub struct Sets {
     pub dist: BTreeMap<String, stats::RoundSet>,
     /// Mechanism → each round's lockstep steps per second.
     pub lockstep: BTreeMap<String, Vec<f64>>,
+    /// Realtime loop condition label → each round's deadline misses.
+    pub misses: BTreeMap<String, Vec<u64>>,
 }
 
 impl Sets {
@@ -214,6 +268,7 @@ impl Sets {
                 })
                 .collect(),
             lockstep: c.lockstep.clone(),
+            misses: c.round_misses.clone(),
         }
     }
 
@@ -236,24 +291,42 @@ impl Sets {
                 return Err(format!("lockstep/{w} has {} rounds, not {rounds}", v.len()));
             }
         }
+        for (label, v) in &d.deadline_misses {
+            if v.len() != rounds {
+                return Err(format!("misses of {label} have {} rounds, not {rounds}", v.len()));
+            }
+        }
         Ok(Sets {
             rounds,
             dist,
             lockstep: d.lockstep_steps_per_second.clone(),
+            misses: d.deadline_misses.clone(),
         })
     }
 }
 
 fn loop_run(
     args: &BenchArgs,
+    side: Side,
     wake: &str,
     mode: &str,
     duration: f64,
     out: &Path,
     live: Option<String>,
 ) -> Result<RunSummary> {
+    let (config, controller_cmd) = match side {
+        Side::A => (&args.config, &args.controller_cmd),
+        Side::B => (
+            args.vs.as_ref().unwrap_or(&args.config),
+            if args.vs_controller_cmd.is_some() {
+                &args.vs_controller_cmd
+            } else {
+                &args.controller_cmd
+            },
+        ),
+    };
     let (summary, code) = launch(&RunArgs {
-        config: args.config.clone(),
+        config: config.clone(),
         mode: Some(mode.into()),
         duration: Some(duration),
         rate: args.rate,
@@ -263,13 +336,14 @@ fn loop_run(
         run_id: None,
         wake: Some(wake.into()),
         allow_fault_injection: false,
-        controller_cmd: args.controller_cmd.clone(),
+        controller_cmd: controller_cmd.clone(),
         live,
         live_rate: args.live_rate,
         announce_live: false,
     })?;
     if summary.steps_run == 0 || code == 1 || code == 2 {
-        bail!("the {mode} loop with {wake} wake-ups failed (status {code})");
+        let which = if side == Side::B { " of condition B" } else { "" };
+        bail!("the {mode} loop{which} with {wake} wake-ups failed (status {code})");
     }
     Ok(summary)
 }
@@ -298,6 +372,96 @@ fn put_run_latencies(
             into.put(&format!("{prefix}_{}/{wake}", l.name), round, h);
         }
     }
+}
+
+/// One realtime loop run of condition A (`loop/WAKE`, its distributions
+/// `loop_*/WAKE`) or B (`vs-loop/WAKE`, `vs_loop_*/WAKE`) as round `round`.
+/// CPU use, peak RSS and miss causes are kept for A only.
+fn realtime_loop(
+    args: &BenchArgs,
+    side: Side,
+    wake: &String,
+    round: usize,
+    round_s: f64,
+    into: &mut Collected,
+) -> Result<()> {
+    let (label, prefix) = match side {
+        Side::A => (Condition::Loop(wake.clone()).label(), "loop".to_owned()),
+        Side::B => (Condition::VsLoop(wake.clone()).label(), format!("{VS}_loop")),
+    };
+    let dir = args
+        .out
+        .join(label.replace('/', "-"))
+        .join(format!("round-{round}"));
+    let s = loop_run(args, side, wake, "realtime", round_s, &dir, None)?;
+    into.run_ids.push(s.run_id.clone());
+    put_run_latencies(into, &s, &dir, &prefix, wake, round);
+    *into
+        .misses
+        .entry(format!("{prefix}_plant_round_trip/{wake}"))
+        .or_default() += s.deadline_misses;
+    into.put_misses(label, round, s.deadline_misses);
+    if side == Side::B {
+        return Ok(());
+    }
+    add_causes(
+        into.miss_causes.entry(wake.clone()).or_default(),
+        &s.miss_causes,
+    );
+    let plant: Option<npd_plant::process::PlantSummary> = serde_json::from_slice(
+        &std::fs::read(dir.join("plant-summary.json")).unwrap_or_default(),
+    )
+    .ok();
+    let ctl: Option<npd_controller::process::ControllerSummary> = serde_json::from_slice(
+        &std::fs::read(dir.join("controller-summary.json")).unwrap_or_default(),
+    )
+    .ok();
+    if let (Some(p), Some(c)) = (plant, ctl)
+        && p.loop_seconds > 0.0
+    {
+        into.loop_cpu
+            .entry(wake.clone())
+            .or_default()
+            .push(100.0 * (p.cpu_seconds + c.cpu_seconds) / p.loop_seconds);
+    }
+    let rss = into.peak_rss.entry(wake.clone()).or_default();
+    for (k, v) in &s.peak_rss_bytes {
+        let e = rss.entry(k.clone()).or_default();
+        *e = (*e).max(*v);
+    }
+    Ok(())
+}
+
+/// One lockstep run of condition A (rates under `WAKE`, miss causes kept)
+/// or B (rates under `vs/WAKE`) as round `round`.
+fn lockstep_loop(
+    args: &BenchArgs,
+    side: Side,
+    wake: &String,
+    round: usize,
+    round_s: f64,
+    into: &mut Collected,
+) -> Result<()> {
+    let (label, key) = match side {
+        Side::A => (Condition::Lockstep(wake.clone()).label(), wake.clone()),
+        Side::B => (Condition::VsLockstep(wake.clone()).label(), format!("{VS}/{wake}")),
+    };
+    // Lockstep runs 20x the steps: it is fast, and a short run would be
+    // dominated by a single stall of the machine.
+    let dir = args
+        .out
+        .join(label.replace('/', "-"))
+        .join(format!("round-{round}"));
+    let s = loop_run(args, side, wake, "lockstep", 20.0 * round_s, &dir, None)?;
+    into.run_ids.push(s.run_id.clone());
+    if side == Side::A {
+        add_causes(
+            into.lockstep_miss_causes.entry(wake.clone()).or_default(),
+            &s.miss_causes,
+        );
+    }
+    into.lockstep.entry(key).or_default().push(s.steps_per_second);
+    Ok(())
 }
 
 /// Runs condition `c` as round `round`: `cfg` has the round's duration.
@@ -335,44 +499,8 @@ pub fn run_condition(
                 &ping.miss_causes,
             );
         }
-        Condition::Loop(wake) => {
-            let dir = args
-                .out
-                .join(format!("loop-{wake}"))
-                .join(format!("round-{round}"));
-            let s = loop_run(args, wake, "realtime", round_s, &dir, None)?;
-            into.run_ids.push(s.run_id.clone());
-            put_run_latencies(into, &s, &dir, "loop", wake, round);
-            *into
-                .misses
-                .entry(format!("loop_plant_round_trip/{wake}"))
-                .or_default() += s.deadline_misses;
-            add_causes(
-                into.miss_causes.entry(wake.clone()).or_default(),
-                &s.miss_causes,
-            );
-            let plant: Option<npd_plant::process::PlantSummary> = serde_json::from_slice(
-                &std::fs::read(dir.join("plant-summary.json")).unwrap_or_default(),
-            )
-            .ok();
-            let ctl: Option<npd_controller::process::ControllerSummary> = serde_json::from_slice(
-                &std::fs::read(dir.join("controller-summary.json")).unwrap_or_default(),
-            )
-            .ok();
-            if let (Some(p), Some(c)) = (plant, ctl)
-                && p.loop_seconds > 0.0
-            {
-                into.loop_cpu
-                    .entry(wake.clone())
-                    .or_default()
-                    .push(100.0 * (p.cpu_seconds + c.cpu_seconds) / p.loop_seconds);
-            }
-            let rss = into.peak_rss.entry(wake.clone()).or_default();
-            for (k, v) in &s.peak_rss_bytes {
-                let e = rss.entry(k.clone()).or_default();
-                *e = (*e).max(*v);
-            }
-        }
+        Condition::Loop(wake) => realtime_loop(args, Side::A, wake, round, round_s, into)?,
+        Condition::VsLoop(wake) => realtime_loop(args, Side::B, wake, round, round_s, into)?,
         Condition::Live(wake) => {
             // The same loop, its recorder serving the live view to a viewer
             // subscribed to every topic.
@@ -382,7 +510,7 @@ pub fn run_condition(
                 .join(format!("round-{round}"));
             let addr = super::viewer::free_addr()?;
             let viewer = super::viewer::Viewer::start(&addr);
-            let s = loop_run(args, wake, "realtime", round_s, &dir, Some(addr));
+            let s = loop_run(args, Side::A, wake, "realtime", round_s, &dir, Some(addr));
             let received = viewer.finish();
             let s = s?;
             into.run_ids.push(s.run_id.clone());
@@ -390,24 +518,8 @@ pub fn run_condition(
             *into.live_misses.entry(wake.clone()).or_default() += s.deadline_misses;
             put_run_latencies(into, &s, &dir, "live_loop", wake, round);
         }
-        Condition::Lockstep(wake) => {
-            // Lockstep runs 20x the steps: it is fast, and a short run would
-            // be dominated by a single stall of the machine.
-            let dir = args
-                .out
-                .join(format!("lockstep-{wake}"))
-                .join(format!("round-{round}"));
-            let s = loop_run(args, wake, "lockstep", 20.0 * round_s, &dir, None)?;
-            into.run_ids.push(s.run_id.clone());
-            add_causes(
-                into.lockstep_miss_causes.entry(wake.clone()).or_default(),
-                &s.miss_causes,
-            );
-            into.lockstep
-                .entry(wake.clone())
-                .or_default()
-                .push(s.steps_per_second);
-        }
+        Condition::Lockstep(wake) => lockstep_loop(args, Side::A, wake, round, round_s, into)?,
+        Condition::VsLockstep(wake) => lockstep_loop(args, Side::B, wake, round, round_s, into)?,
     }
     Ok(())
 }
