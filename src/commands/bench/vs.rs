@@ -312,43 +312,52 @@ mod tests {
         }
     }
 
-    /// Fraction of figures "no measurable difference" over `seeds`
-    /// experiments with B `b_scale` times A, and the figures per experiment.
-    fn no_difference_rate(b_scale: f64, seeds: u64) -> (f64, usize) {
+    /// Per figure, the fraction of `seeds` experiments with B `b_scale`
+    /// times A in which it says "no measurable difference".
+    fn no_difference_rates(b_scale: f64, seeds: u64) -> BTreeMap<String, f64> {
         let mut rng = StdRng::seed_from_u64(20);
-        let (mut same, mut all) = (0, 0);
-        let mut per = 0;
+        let mut same: BTreeMap<String, u64> = BTreeMap::new();
         for seed in 0..seeds {
             let sets = experiment(&mut rng, b_scale);
-            let rows = rows(&sets, &[WAKE.to_owned()], seed);
-            per = rows.len();
-            for r in &rows {
+            for r in rows(&sets, &[WAKE.to_owned()], seed) {
                 assert!(r.change().is_some(), "{r:?}");
-                all += 1;
-                same += usize::from(r.no_difference());
+                *same.entry(r.figure.clone()).or_default() += u64::from(r.no_difference());
             }
         }
-        (same as f64 / all as f64, per)
+        same.into_iter()
+            .map(|(k, n)| (k, n as f64 / seeds as f64))
+            .collect()
+    }
+
+    fn overall(rates: &BTreeMap<String, f64>) -> f64 {
+        rates.values().sum::<f64>() / rates.len() as f64
     }
 
     #[test]
     fn a_against_a_with_drift_between_rounds_says_no_difference_at_the_nominal_rate() {
-        let (rate, per) = no_difference_rate(1.0, 200);
-        eprintln!("A/A: {rate} of 200 x {per} figures say no measurable difference");
+        let rates = no_difference_rates(1.0, 200);
+        let all = overall(&rates);
+        eprintln!("A/A, no measurable difference over 200 experiments: {all:.3}, {rates:?}");
         // 4 quantiles, misses, lockstep.
-        assert_eq!(per, 6);
-        // Nominal 95 %; 1200 verdicts (correlated within an experiment):
-        // at least 90 %, and not all of them, or the interval is too wide.
-        assert!((0.9..=0.99).contains(&rate), "{rate}");
+        assert_eq!(rates.len(), 6, "{rates:?}");
+        // Nominal 95 %: at least 90 % of the 1200 verdicts.
+        assert!(all >= 0.9, "{all}");
+        // And no figure's interval so wide that it never sees a difference
+        // (200 experiments at 95 %: 199 or 200 of them would be a 1-in-20
+        // chance... of 0.04 % and below).
+        for (f, r) in &rates {
+            assert!(*r <= 0.99, "{f}: {r}");
+        }
     }
 
     #[test]
     fn a_true_difference_of_1_3x_is_detected_despite_the_drift() {
         // The drift between rounds (log-sd 0.4) is far larger than 1.3x; an
         // unpaired interval could not see through it.
-        let (rate, _) = no_difference_rate(1.3, 60);
-        eprintln!("1.3x: {rate} of figures say no measurable difference");
-        assert!(rate <= 0.2, "{rate}");
+        let rates = no_difference_rates(1.3, 60);
+        let all = overall(&rates);
+        eprintln!("1.3x, no measurable difference over 60 experiments: {all:.3}, {rates:?}");
+        assert!(all <= 0.2, "{all}");
     }
 
     #[test]
