@@ -247,6 +247,9 @@ fn bench_runs_interleaved_rounds_with_intervals_and_causes_and_compares_with_its
             "{r}"
         );
         assert!((r["b_over_a"]["estimate"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+        // Only a ratio of two conditions of the same rounds is within-run.
+        let label = r["figure"].as_str().unwrap();
+        assert_eq!(r["within_run"], label.contains(" / "), "{r}");
     }
     let figures: Vec<&str> = rows.iter().map(|r| r["figure"].as_str().unwrap()).collect();
     for f in [
@@ -357,6 +360,15 @@ fn compare_finds_a_known_difference_and_only_that() {
         ("lockstep/event [steps/s]", 0.8),
     ] {
         let r = row(f);
+        // An absolute figure of two runs: a change or the machine's drift.
+        assert_eq!(r["within_run"], false, "{f}: {r}");
+        assert!(
+            r["verdict"]
+                .as_str()
+                .unwrap()
+                .contains("cannot separate a change from drift"),
+            "{f}: {r}"
+        );
         let d = &r["b_over_a"];
         let (lo, hi) = (
             d["ci95"][0].as_f64().unwrap(),
@@ -383,7 +395,7 @@ fn compare_finds_a_known_difference_and_only_that() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
-        stdout(&o).contains("3 of 5 figures differ significantly"),
+        stdout(&o).contains("absolute figures: 3 of 5 moved beyond their runs' own scatter"),
         "{}",
         stdout(&o)
     );
@@ -586,5 +598,114 @@ fn bench_live_measures_the_loop_with_a_viewer_beside_the_same_loop_without() {
     );
     for id in v["run_ids"].as_array().unwrap() {
         assert_run_left_nothing(id.as_str().unwrap());
+    }
+}
+
+#[test]
+fn bench_vs_gives_every_loop_figure_b_over_a_with_a_paired_interval() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-npd.toml", "watchdog_periods = 1000000");
+    let out = dir.path().join("bench");
+    let wake = "spin-then-block";
+    let o = run(&[
+        "bench",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--vs",
+        cfg.to_str().unwrap(),
+        "--duration",
+        "0.3",
+        "--rounds",
+        "3",
+        "--seed",
+        "5",
+        "--wake",
+        wake,
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
+
+    // A and B once each in every round, in its shuffled order.
+    for round in v["rounds_data"]["order"].as_array().unwrap() {
+        let labels: Vec<&str> = round
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_str().unwrap())
+            .collect();
+        for c in ["loop", "vs-loop", "lockstep", "vs-lockstep"] {
+            let c = format!("{c}/{wake}");
+            assert_eq!(labels.iter().filter(|l| **l == c).count(), 1, "{labels:?}");
+        }
+    }
+    let misses = &v["rounds_data"]["deadline_misses"];
+    for c in ["loop", "vs-loop"] {
+        assert_eq!(misses[format!("{c}/{wake}")].as_array().unwrap().len(), 3);
+    }
+
+    // A B/A (or B - A) row with an interval for every loop figure: p50 and
+    // p99 of the seven loop distributions, misses per round, lockstep.
+    let vs = &v["vs"];
+    assert!(vs["a"].as_str().unwrap().contains("npd's own"), "{vs}");
+    let rows = vs["figures"].as_array().unwrap();
+    let mut expected: Vec<String> = [
+        "controller_compute",
+        "controller_state_latency",
+        "plant_physics",
+        "plant_round_trip",
+        "plant_start_late",
+        "plant_wake_late",
+        "recorder_lag",
+    ]
+    .iter()
+    .flat_map(|d| ["p50", "p99"].map(|p| format!("{d}/{wake} {p} [us]")))
+    .collect();
+    expected.push(format!("deadline misses/{wake} [per round]"));
+    expected.push(format!("lockstep/{wake} [steps/s]"));
+    let names: Vec<&str> = rows.iter().map(|r| r["figure"].as_str().unwrap()).collect();
+    assert_eq!(names, expected);
+    let mut same = 0;
+    for r in rows {
+        let change = if r["figure"].as_str().unwrap().starts_with("deadline misses") {
+            &r["b_minus_a"]
+        } else {
+            &r["b_over_a"]
+        };
+        let [lo, hi] = [0, 1].map(|i| change["ci95"][i].as_f64().unwrap());
+        assert!(lo.is_finite() && lo <= hi, "{r}");
+        assert!(r["a"].as_f64().is_some() && r["b"].as_f64().is_some(), "{r}");
+        let verdict = change["verdict"].as_str().unwrap();
+        same += usize::from(verdict.starts_with("no measurable difference"));
+    }
+    assert_eq!(vs["no_measurable_difference"], same);
+
+    // The round trip p50's B/A is the merged histograms' (computed here
+    // from the saved rounds, not by the code under test).
+    let hlog = &v["rounds_data"]["hlog"];
+    let q = |d: &str| merged(&hlog[format!("{d}/{wake}")]).value_at_quantile(0.5) as f64;
+    let rtt = rows
+        .iter()
+        .find(|r| r["figure"] == format!("plant_round_trip/{wake} p50 [us]"))
+        .unwrap();
+    let expected = q("vs_loop_plant_round_trip") / q("loop_plant_round_trip");
+    assert!((rtt["b_over_a"]["estimate"].as_f64().unwrap() - expected).abs() < 1e-12);
+    for id in v["run_ids"].as_array().unwrap() {
+        assert_run_left_nothing(id.as_str().unwrap());
+    }
+
+    // Bad input of B: one line, status 2, before anything runs.
+    let missing = dir.path().join("missing-b.toml");
+    for args in [
+        ["--vs", missing.to_str().unwrap()],
+        ["--vs-controller-cmd", "no-such-program-npd-b"],
+    ] {
+        let o = run(&["bench", "--rounds", "2", "--out", out.to_str().unwrap(), args[0], args[1]]);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert_eq!(e.lines().count(), 1, "{e}");
+        assert!(e.contains(args[1]) || e.contains(args[0]), "{e}");
     }
 }

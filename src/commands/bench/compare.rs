@@ -2,8 +2,17 @@
 //! kernels, settings or versions) figure by figure. Each difference is the
 //! ratio B/A with a bootstrap interval that resamples A's rounds and B's
 //! rounds independently (the two are separate experiments); it is
-//! significant when the interval excludes 1, as in criterion's comparison
-//! with a saved baseline.
+//! significant when the interval excludes 1.
+//!
+//! What two runs can and cannot say: the interval covers how much each
+//! run's rounds scatter, not how far the machine drifted between the runs
+//! (a neighbour started compiling, the host got busier), and on a shared
+//! VM that drift is usually larger than any change. So only a *within-run
+//! ratio* (loop / baseline, live / plain: two conditions of the same
+//! rounds, the drift common to both cancelled) is given a verdict of
+//! better or worse; every absolute figure that moved is reported as "a
+//! change or the machine's drift, which two runs cannot tell apart", and
+//! `--vs` is the way to measure both conditions in the same rounds.
 
 use std::path::Path;
 
@@ -29,6 +38,13 @@ pub struct Row {
     pub b_over_a: Interval,
     /// The interval of B / A excludes 1.
     pub significant: bool,
+    /// The figure is a ratio of two conditions of the same rounds, so drift
+    /// of the machine between the runs cancels in it; an absolute figure's
+    /// B / A cannot separate a change from that drift.
+    pub within_run: bool,
+    /// "better" or "worse", when significant.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub direction: Option<&'static str>,
     /// In words.
     pub verdict: String,
 }
@@ -73,6 +89,23 @@ fn better(f: &Figure, b_over_a: f64) -> &'static str {
     }
 }
 
+fn verdict(d: &Interval, direction: Option<&str>, within_run: bool) -> String {
+    let [lo, hi] = d.ci95;
+    match direction {
+        None => format!(
+            "no significant difference ({:.2}, 95 % CI {lo:.2}-{hi:.2})",
+            d.estimate
+        ),
+        Some(dir) if within_run => {
+            format!("B {:.2}x A (95 % CI {lo:.2}-{hi:.2}): {dir}", d.estimate)
+        }
+        Some(dir) => format!(
+            "B {:.2}x A (95 % CI {lo:.2}-{hi:.2}): {dir}, or the machine drifted between the runs; two separate runs cannot separate a change from drift (measure both in the same rounds with --vs)",
+            d.estimate
+        ),
+    }
+}
+
 /// Compares two loaded results.
 pub fn compare(a: &(BenchReport, Sets), b: &(BenchReport, Sets), names: [&str; 2]) -> Comparison {
     let (ra, sa) = a;
@@ -89,26 +122,17 @@ pub fn compare(a: &(BenchReport, Sets), b: &(BenchReport, Sets), names: [&str; 2
                 (x > 0.0).then_some(sb.eval(&f, wb)? / x)
             })?;
             let significant = stats::significant(&d);
-            let [lo, hi] = d.ci95;
-            let verdict = if significant {
-                format!(
-                    "B {:.2}x A (95 % CI {lo:.2}-{hi:.2}): {}",
-                    d.estimate,
-                    better(&f, d.estimate)
-                )
-            } else {
-                format!(
-                    "no significant difference ({:.2}, 95 % CI {lo:.2}-{hi:.2})",
-                    d.estimate
-                )
-            };
+            let within_run = f.is_ratio();
+            let direction = significant.then(|| better(&f, d.estimate));
             Some(Row {
                 figure: f.label(),
                 a: sa.interval(&f, ra.seed),
                 b: sb.interval(&f, rb.seed),
+                verdict: verdict(&d, direction, within_run),
                 b_over_a: d,
                 significant,
-                verdict,
+                within_run,
+                direction,
             })
         })
         .collect();
@@ -138,28 +162,35 @@ fn fmt(i: &Option<Interval>, us: bool) -> String {
 /// The table of a comparison.
 pub fn render(c: &Comparison) -> String {
     let mut o = format!(
-        "A: {}\nB: {}\nestimate [95 % CI]; B/A significant when its interval excludes 1\n\n{:<58}{:>28}{:>28}{:>24}  verdict\n",
+        "A: {}\nB: {}\nestimate [95 % CI]; B/A significant when its interval excludes 1; within-run ratios marked *\n\n{:<58}{:>28}{:>28}{:>24}  verdict\n",
         c.a, c.b, "figure", "A", "B", "B/A"
     );
     for r in &c.figures {
         let us = r.figure.ends_with("[us]");
+        let name = format!("{}{}", if r.within_run { "* " } else { "" }, r.figure);
         o += &format!(
             "{:<58}{:>28}{:>28}{:>24}  {}\n",
-            r.figure,
+            name,
             fmt(&r.a, us),
             fmt(&r.b, us),
             fmt(&Some(r.b_over_a), false),
-            if r.significant {
-                r.verdict.split(": ").last().unwrap_or("")
-            } else {
-                "-"
+            match (r.direction, r.within_run) {
+                (None, _) => "-".to_owned(),
+                (Some(d), true) => d.to_owned(),
+                (Some(d), false) => format!("{d}, or drift"),
             }
         );
     }
-    let n = c.figures.iter().filter(|r| r.significant).count();
+    let count = |within: bool| {
+        let rows = c.figures.iter().filter(|r| r.within_run == within);
+        (rows.clone().filter(|r| r.significant).count(), rows.count())
+    };
+    let (n, m) = count(true);
+    let (k, j) = count(false);
     o += &format!(
-        "\n{n} of {} figures differ significantly\n",
-        c.figures.len()
+        "\n* within-run ratios (the machine's drift between the runs cancels in them): {n} of {m} differ significantly\n\
+         absolute figures: {k} of {j} moved beyond their runs' own scatter, by a change or by the machine's drift\n\
+         between the runs: two separate runs cannot separate a change from drift (measure both with --vs)\n"
     );
     o
 }
