@@ -676,7 +676,10 @@ fn bench_vs_gives_every_loop_figure_b_over_a_with_a_paired_interval() {
         };
         let [lo, hi] = [0, 1].map(|i| change["ci95"][i].as_f64().unwrap());
         assert!(lo.is_finite() && lo <= hi, "{r}");
-        assert!(r["a"].as_f64().is_some() && r["b"].as_f64().is_some(), "{r}");
+        assert!(
+            r["a"].as_f64().is_some() && r["b"].as_f64().is_some(),
+            "{r}"
+        );
         let verdict = change["verdict"].as_str().unwrap();
         same += usize::from(verdict.starts_with("no measurable difference"));
     }
@@ -702,7 +705,15 @@ fn bench_vs_gives_every_loop_figure_b_over_a_with_a_paired_interval() {
         ["--vs", missing.to_str().unwrap()],
         ["--vs-controller-cmd", "no-such-program-npd-b"],
     ] {
-        let o = run(&["bench", "--rounds", "2", "--out", out.to_str().unwrap(), args[0], args[1]]);
+        let o = run(&[
+            "bench",
+            "--rounds",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+            args[0],
+            args[1],
+        ]);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         let e = stderr(&o);
         assert_eq!(e.lines().count(), 1, "{e}");

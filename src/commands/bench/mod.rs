@@ -13,7 +13,11 @@
 //! Each runs once per round, the rounds interleaved in a shuffled order
 //! ([`rounds`]); every ratio comes with a bootstrap interval over the rounds
 //! ([`stats`], [`figures`]); [`render`] draws the table and [`compare`] sets
-//! two saved results side by side. docs/bench.md explains the method.
+//! two saved results side by side, saying which of its differences two
+//! separate runs cannot separate from the machine's drift; with `--vs` or
+//! `--vs-controller-cmd` a condition B runs beside the loop in the same
+//! rounds and [`vs`] gives every loop figure's B/A with a paired interval.
+//! docs/bench.md explains the method.
 
 pub mod baselines;
 pub mod compare;
@@ -416,8 +420,15 @@ fn report(
         controller: controller(&args.controller_cmd, cfg),
         rounds_data: c.data()?,
         vs: vs_b.map(|cfg_b| {
-            let a = format!("{} with {}", args.config.display(), controller(&args.controller_cmd, cfg));
-            let b_cmd = args.vs_controller_cmd.as_ref().or(args.controller_cmd.as_ref());
+            let a = format!(
+                "{} with {}",
+                args.config.display(),
+                controller(&args.controller_cmd, cfg)
+            );
+            let b_cmd = args
+                .vs_controller_cmd
+                .as_ref()
+                .or(args.controller_cmd.as_ref());
             let b = format!(
                 "{} with {}",
                 args.vs.as_ref().unwrap_or(&args.config).display(),
@@ -444,7 +455,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     check_controller(&args.controller_cmd, "--controller-cmd")?;
     let vs_b = if args.vs.is_some() || args.vs_controller_cmd.is_some() {
         check_controller(&args.vs_controller_cmd, "--vs-controller-cmd")?;
-        Some(checked_config(args, args.vs.as_ref().unwrap_or(&args.config))?)
+        Some(checked_config(
+            args,
+            args.vs.as_ref().unwrap_or(&args.config),
+        )?)
     } else {
         None
     };

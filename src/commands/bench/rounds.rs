@@ -293,7 +293,10 @@ impl Sets {
         }
         for (label, v) in &d.deadline_misses {
             if v.len() != rounds {
-                return Err(format!("misses of {label} have {} rounds, not {rounds}", v.len()));
+                return Err(format!(
+                    "misses of {label} have {} rounds, not {rounds}",
+                    v.len()
+                ));
             }
         }
         Ok(Sets {
@@ -342,7 +345,11 @@ fn loop_run(
         announce_live: false,
     })?;
     if summary.steps_run == 0 || code == 1 || code == 2 {
-        let which = if side == Side::B { " of condition B" } else { "" };
+        let which = if side == Side::B {
+            " of condition B"
+        } else {
+            ""
+        };
         bail!("the {mode} loop{which} with {wake} wake-ups failed (status {code})");
     }
     Ok(summary)
@@ -387,7 +394,10 @@ fn realtime_loop(
 ) -> Result<()> {
     let (label, prefix) = match side {
         Side::A => (Condition::Loop(wake.clone()).label(), "loop".to_owned()),
-        Side::B => (Condition::VsLoop(wake.clone()).label(), format!("{VS}_loop")),
+        Side::B => (
+            Condition::VsLoop(wake.clone()).label(),
+            format!("{VS}_loop"),
+        ),
     };
     let dir = args
         .out
@@ -408,10 +418,9 @@ fn realtime_loop(
         into.miss_causes.entry(wake.clone()).or_default(),
         &s.miss_causes,
     );
-    let plant: Option<npd_plant::process::PlantSummary> = serde_json::from_slice(
-        &std::fs::read(dir.join("plant-summary.json")).unwrap_or_default(),
-    )
-    .ok();
+    let plant: Option<npd_plant::process::PlantSummary> =
+        serde_json::from_slice(&std::fs::read(dir.join("plant-summary.json")).unwrap_or_default())
+            .ok();
     let ctl: Option<npd_controller::process::ControllerSummary> = serde_json::from_slice(
         &std::fs::read(dir.join("controller-summary.json")).unwrap_or_default(),
     )
@@ -444,7 +453,10 @@ fn lockstep_loop(
 ) -> Result<()> {
     let (label, key) = match side {
         Side::A => (Condition::Lockstep(wake.clone()).label(), wake.clone()),
-        Side::B => (Condition::VsLockstep(wake.clone()).label(), format!("{VS}/{wake}")),
+        Side::B => (
+            Condition::VsLockstep(wake.clone()).label(),
+            format!("{VS}/{wake}"),
+        ),
     };
     // Lockstep runs 20x the steps: it is fast, and a short run would be
     // dominated by a single stall of the machine.
@@ -460,7 +472,10 @@ fn lockstep_loop(
             &s.miss_causes,
         );
     }
-    into.lockstep.entry(key).or_default().push(s.steps_per_second);
+    into.lockstep
+        .entry(key)
+        .or_default()
+        .push(s.steps_per_second);
     Ok(())
 }
 

@@ -126,7 +126,11 @@ fn quantile_rows(sets: &Sets, wake: &str, seed: u64, rows: &mut Vec<VsRow>) {
 fn mean(x: &[u64], w: &[u32]) -> Option<f64> {
     let n: u32 = w.iter().sum();
     (n > 0).then(|| {
-        x.iter().zip(w).map(|(&v, &k)| v as f64 * f64::from(k)).sum::<f64>() / f64::from(n)
+        x.iter()
+            .zip(w)
+            .map(|(&v, &k)| v as f64 * f64::from(k))
+            .sum::<f64>()
+            / f64::from(n)
     })
 }
 
@@ -215,7 +219,12 @@ pub fn render(r: &VsReport) -> String {
     );
     for row in &r.figures {
         let (change, verdict) = row.change().map_or_else(
-            || ("-".to_owned(), "no interval (too few rounds measured it)".to_owned()),
+            || {
+                (
+                    "-".to_owned(),
+                    "no interval (too few rounds measured it)".to_owned(),
+                )
+            },
             |j| {
                 (
                     format!("{:.2} [{:.2}, {:.2}]", j.estimate, j.ci95[0], j.ci95[1]),
@@ -306,7 +315,10 @@ mod tests {
         }
         Sets {
             rounds: ROUNDS,
-            dist: dist.iter().map(|(k, v)| (k.clone(), RoundSet::new(v))).collect(),
+            dist: dist
+                .iter()
+                .map(|(k, v)| (k.clone(), RoundSet::new(v)))
+                .collect(),
             lockstep,
             misses,
         }
