@@ -1,6 +1,8 @@
-//! A controller that answers, but wrongly, is said to be at fault: its
-//! misses get the controller's causes (`controller_wrong_seq`), its rejected
-//! torques theirs, and `npd run` exits 3 (docs/faults.md).
+//! A controller at fault is said to be: its misses get the controller's
+//! causes (`controller_wrong_seq`, `controller_late`, `controller_silent`),
+//! its rejected torques theirs, and `npd run` exits 3 (docs/faults.md). Each
+//! misbehaviour by a Python controller (tests/controllers/misbehave.py) and
+//! by npd's Rust controller (`[fault_injection]`).
 
 mod common;
 
@@ -92,4 +94,105 @@ fn nan_torques_are_rejected_as_the_controllers_bad_values() {
         "{v}"
     );
     assert_eq!(v["rejection_causes"]["controller_wrong_seq"], 0, "{v}");
+}
+
+/// `npd run` of the PD paper config for 1 s of real time with npd's own
+/// (Rust) controller misbehaving from step 100 as `[fault_injection] torque
+/// = KIND` says → (status, summary, stderr).
+fn run_rust_misbehaving(kind: &str) -> (i32, serde_json::Value, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "fault.toml",
+        &format!(
+            "{}\n[fault_injection]\ntorque = \"{kind}\"\nat_step = 100\nsteps = 100000\n",
+            std::fs::read_to_string(config("paper-pd.toml")).unwrap()
+        ),
+    );
+    npd_run(
+        &cfg,
+        &dir.path().join("out"),
+        &["--duration", "1", "--allow-fault-injection"],
+    )
+}
+
+/// Exit 3, most steps missed, and at least 90 % of the misses the
+/// controller's.
+fn assert_controllers_fault(what: &str, (code, v, err): (i32, serde_json::Value, String)) {
+    assert_eq!(code, 3, "{what}: {err}\n{v}");
+    assert!(
+        v["deadline_misses"].as_u64().unwrap() >= 500,
+        "{what}: {}",
+        v["deadline_misses"]
+    );
+    assert!(
+        controllers_share(&v) >= 0.9,
+        "{what}: {}",
+        v["miss_causes"]
+    );
+    assert_eq!(v["outcome"], "controller_fault", "{what}: {v}");
+}
+
+#[test]
+fn a_controller_that_sleeps_in_its_own_code_is_late_not_the_machine() {
+    assert_controllers_fault("python sleep", run_misbehaving("sleep"));
+    assert_controllers_fault("rust sleep", run_rust_misbehaving("sleep"));
+}
+
+#[test]
+fn a_controller_that_computes_too_long_is_late() {
+    assert_controllers_fault("rust busy", run_rust_misbehaving("busy"));
+    // A Python controller busy 3 ms a state, at SCHED_OTHER, also waits for
+    // its CPU when the machine has other work (run delay): those misses go
+    // to `preempted`, rightly, so on a loaded machine the run may not be
+    // the controller's fault. From the arm's point of view it still failed:
+    // most steps ran under the safe action, and that never exits 0.
+    let (code, v, err) = run_misbehaving("busy");
+    assert!(
+        v["safe_action_steps"].as_u64().unwrap() * 2 > 1000,
+        "{err}\n{v}"
+    );
+    assert!(
+        (code == 3 && v["outcome"] == "controller_fault")
+            || (code == 1 && v["outcome"] == "failed"),
+        "{code}: {v}"
+    );
+    assert!(!v["faults"].as_array().unwrap().is_empty(), "{v}");
+}
+
+#[test]
+fn a_controller_whose_timestamps_lie_is_still_at_fault() {
+    assert_controllers_fault("python lie", run_misbehaving("lie"));
+    assert_controllers_fault("rust lie", run_rust_misbehaving("lie"));
+}
+
+#[test]
+fn a_rust_controller_that_answers_the_previous_seq_is_at_fault() {
+    let r = run_rust_misbehaving("stale_seq");
+    assert!(r.1["miss_causes"]["controller_wrong_seq"].as_u64().unwrap() > 0, "{}", r.1);
+    assert_controllers_fault("rust stale_seq", r);
+}
+
+#[test]
+fn a_silent_controller_with_its_node_alive_is_silent() {
+    assert_controllers_fault("python hang", run_misbehaving("hang"));
+    assert_controllers_fault("rust silent", run_rust_misbehaving("silent"));
+}
+
+#[test]
+fn a_rust_controller_that_sends_duplicates_or_future_seqs_or_nan_is_at_fault() {
+    let (code, v, err) = run_rust_misbehaving("duplicate");
+    // Duplicates cost the arm nothing: dropped and counted, not a fault.
+    assert_eq!(code, 0, "{err}\n{v}");
+    assert!(v["duplicate_answers"].as_u64().unwrap() >= 900, "{v}");
+    for (kind, cause) in [
+        ("future_seq", "controller_wrong_seq"),
+        ("nan", "controller_bad_value"),
+    ] {
+        let (code, v, err) = run_rust_misbehaving(kind);
+        assert_eq!(code, 3, "{kind}: {err}\n{v}");
+        let rejected = v["torques_rejected"].as_u64().unwrap();
+        assert!(rejected > 0, "{kind}: {v}");
+        assert_eq!(v["rejection_causes"][cause], rejected, "{kind}: {v}");
+    }
 }

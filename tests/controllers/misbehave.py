@@ -10,7 +10,9 @@ gravity (tau = G(q)) and, from state N on, misbehaves: `die` exits 7,
 behind), `mute-warmup` never answers a warm-up state (docs/protocol.md,
 "Warm-up"), `stale` answers each state with the previous state's seq,
 `flood` sends each answer 16 times and then 16 torques with future seqs,
-`well` never misbehaves.
+`sleep` sleeps 3 ms in its own code before answering, `busy` computes
+(spins) 3 ms before answering, `lie` sleeps 3 ms and then claims it has
+just received the state, `well` never misbehaves.
 """
 
 import json
@@ -46,6 +48,14 @@ with Loop.from_env() as loop:
         tau = gravity(s.q, robot["masses_kg"], robot["lengths_m"], robot["gravity_mps2"])
         if s.seq >= n and mode == "nan":
             tau = (float("nan"), tau[1])
+        if s.seq >= n and mode in ("sleep", "lie"):
+            time.sleep(0.003)
+        if s.seq >= n and mode == "lie":
+            loop._received_ns = time.monotonic_ns()
+        if s.seq >= n and mode == "busy":
+            until = time.monotonic_ns() + 3_000_000
+            while time.monotonic_ns() < until:
+                pass
         if s.seq >= n and mode in ("stale", "flood"):
             wrong = JointState.from_buffer_copy(s)
             seqs = [s.seq - 1] if mode == "stale" else [s.seq] * 16 + [s.seq + i for i in range(1, 17)]
