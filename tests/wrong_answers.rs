@@ -125,11 +125,7 @@ fn assert_controllers_fault(what: &str, (code, v, err): (i32, serde_json::Value,
         "{what}: {}",
         v["deadline_misses"]
     );
-    assert!(
-        controllers_share(&v) >= 0.9,
-        "{what}: {}",
-        v["miss_causes"]
-    );
+    assert!(controllers_share(&v) >= 0.9, "{what}: {}", v["miss_causes"]);
     assert_eq!(v["outcome"], "controller_fault", "{what}: {v}");
 }
 
@@ -169,7 +165,11 @@ fn a_controller_whose_timestamps_lie_is_still_at_fault() {
 #[test]
 fn a_rust_controller_that_answers_the_previous_seq_is_at_fault() {
     let r = run_rust_misbehaving("stale_seq");
-    assert!(r.1["miss_causes"]["controller_wrong_seq"].as_u64().unwrap() > 0, "{}", r.1);
+    assert!(
+        r.1["miss_causes"]["controller_wrong_seq"].as_u64().unwrap() > 0,
+        "{}",
+        r.1
+    );
     assert_controllers_fault("rust stale_seq", r);
 }
 
