@@ -82,6 +82,7 @@ fn full_configs() -> Vec<Value> {
                     torque: InjectedTorque::Nan,
                     at_step: 0,
                     steps: 1,
+                    delay_us: 3000,
                 }),
             };
             serde_json::to_value(&c).unwrap()
