@@ -4,18 +4,22 @@
 #
 #   scripts/soak.sh quiet [SECONDS] [CONFIG]   # default 600 s, configs/paper-pd.toml
 #   scripts/soak.sh load  [SECONDS] [CONFIG]
+#   SOAK_OUT=DIR scripts/soak.sh quiet 3600    # output elsewhere (default out/soak-<condition>)
 #
-# Writes out/soak-<condition>/ (run.mcap, misses.json, histograms) and
-# out/soak-<condition>/summary.json (npd run --json), and prints the figures
-# docs/measured.md reports: steps recorded, misses and their causes, RSS
-# growth, exit status.
+# Writes DIR (run.mcap, misses.json, histograms), DIR/summary.json (npd run
+# --json), DIR/rss.jsonl (every process's RSS every 10 s and at its end,
+# scripts/rss_watch.py), and DIR/info.json and DIR/report/ with how long
+# `npd info` and `npd report` took on the log (DIR/readers.txt), and prints
+# the figures docs/measured.md reports: steps recorded of planned, misses and
+# their causes, RSS at the start and the end of each process, the log's
+# size, the readers' time and peak RSS, exit status.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 condition=${1:?usage: scripts/soak.sh quiet|load [SECONDS] [CONFIG]}
 seconds=${2:-600}
 config=${3:-configs/paper-pd.toml}
 case "$condition" in quiet|load) ;; *) echo "soak.sh: condition must be quiet or load, got $condition" >&2; exit 2 ;; esac
-out="out/soak-$condition"
+out="${SOAK_OUT:-out/soak-$condition}"
 mkdir -p "$out"
 cargo build --release --quiet
 load_pid=
@@ -32,11 +36,21 @@ if [ "$condition" = load ]; then
     trap 'kill "$load_pid" 2>/dev/null || true' EXIT
 fi
 set +e
-./target/release/npd run "$config" --duration "$seconds" --out "$out" --json > "$out/summary.json"
+./target/release/npd run "$config" --duration "$seconds" --out "$out" --json > "$out/summary.json" &
+npd_pid=$!
+python3 scripts/rss_watch.py "$npd_pid" "$out/rss.jsonl" 10 &
+watch_pid=$!
+wait "$npd_pid"
 status=$?
+wait "$watch_pid"
+# The readers of the log, timed: wall time [s] and peak RSS [kB].
+/usr/bin/time -f "npd info: %e s, peak RSS %M kB" -a -o "$out/readers.txt" \
+    ./target/release/npd info "$out/run.mcap" --json > "$out/info.json"
+/usr/bin/time -f "npd report: %e s, peak RSS %M kB" -a -o "$out/readers.txt" \
+    ./target/release/npd report "$out/run.mcap" --out "$out/report" --json > "$out/report.json"
 set -e
-python3 - "$out/summary.json" "$status" "$condition" "$seconds" <<'PY'
-import json, sys
+python3 - "$out/summary.json" "$status" "$condition" "$seconds" "$out" <<'PY'
+import json, os, sys
 v = json.load(open(sys.argv[1]))
 causes = {k: n for k, n in v["miss_causes"].items() if n}
 print(f"soak {sys.argv[3]} {sys.argv[4]} s: {v['recorded_steps']} of {v['steps_run']} steps recorded, "
@@ -47,5 +61,21 @@ print(f"soak {sys.argv[3]} {sys.argv[4]} s: {v['recorded_steps']} of {v['steps_r
 for l in v["latency"]:
     if l["name"] in ("plant_wake_late", "plant_round_trip"):
         print(f"  {l['name']}: p50 {l['p50'] / 1e3:.1f} us, p99 {l['p99'] / 1e3:.1f} us, max {l['max'] / 1e3:.1f} us")
+out = sys.argv[5]
+print(f"  steps recorded {v['recorded_steps']} of {v['steps_planned']} planned")
+# "At the start": the first sample 10 s in (the loop running), else the first.
+first, last = {}, {}
+for line in open(os.path.join(out, "rss.jsonl")):
+    r = json.loads(line)
+    if r.get("last"):
+        last[r["role"]] = r
+    elif r["role"] not in first or (first[r["role"]]["t"] < 10 <= r["t"]):
+        first[r["role"]] = r
+for role, r in first.items():
+    e = last.get(role, r)
+    print(f"  RSS {role}: {r['rss_kb'] / 1e3:.1f} MB at {r['t']:.0f} s, {e['rss_kb'] / 1e3:.1f} MB at its end ({e['t']:.0f} s), peak {e['hwm_kb'] / 1e3:.1f} MB")
+print(f"  log {os.path.getsize(os.path.join(out, 'run.mcap')) / 1e6:.1f} MB")
+for line in open(os.path.join(out, "readers.txt")):
+    print("  " + line.strip())
 PY
 exit "$status"

@@ -5,7 +5,17 @@
 //!
 //! This runs in `npd run`'s own process, never in the plant or the
 //! controller: reading /proc is I/O and has no place on the real-time path.
+//!
+//! The samples go to a file as they are taken ([`SampleFile`]: 64 bytes
+//! each, about 46 MB an hour), never into memory: a run of hours keeps the
+//! launcher's memory flat. The file is unlinked as soon as it is created, so
+//! it is gone with the process whatever happens; the miss causes read back,
+//! in one pass, only the samples around the misses
+//! ([`npd_common::causes::evidence`]).
 
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Seek, Write};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::thread::JoinHandle;
@@ -47,28 +57,126 @@ pub fn schedstat(text: &str) -> Option<(u64, u64)> {
     Some((f.next()??, f.next()??))
 }
 
+/// Fields of a [`MachineSample`], in the order a [`SampleFile`] stores them.
+const FIELDS: usize = 8;
+
+fn encode(s: &MachineSample) -> [u8; FIELDS * 8] {
+    let f = [
+        s.mono_ns,
+        s.plant_cpu_steal_ns,
+        s.controller_cpu_steal_ns,
+        s.controller_involuntary_switches,
+        s.controller_cpu_ns,
+        s.controller_run_delay_ns,
+        s.plant_run_delay_ns,
+        s.plant_involuntary_switches,
+    ];
+    let mut out = [0u8; FIELDS * 8];
+    for (chunk, v) in out.chunks_exact_mut(8).zip(f) {
+        chunk.copy_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+fn decode(b: &[u8; FIELDS * 8]) -> MachineSample {
+    let f: [u64; FIELDS] =
+        std::array::from_fn(|i| u64::from_le_bytes(b[i * 8..i * 8 + 8].try_into().expect("8")));
+    MachineSample {
+        mono_ns: f[0],
+        plant_cpu_steal_ns: f[1],
+        controller_cpu_steal_ns: f[2],
+        controller_involuntary_switches: f[3],
+        controller_cpu_ns: f[4],
+        controller_run_delay_ns: f[5],
+        plant_run_delay_ns: f[6],
+        plant_involuntary_switches: f[7],
+    }
+}
+
+/// The samples of a run, in time order, in an unlinked file: read them
+/// back with [`SampleFile::samples`], one at a time.
+#[derive(Debug)]
+pub struct SampleFile {
+    file: File,
+    count: u64,
+}
+
+impl SampleFile {
+    /// A new, empty file in `dir`, unlinked at once (it lives as long as
+    /// this handle).
+    pub fn create(dir: &Path) -> std::io::Result<SampleFile> {
+        let path = dir.join(format!(".npd-machine-samples.{}", std::process::id()));
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&path)?;
+        std::fs::remove_file(&path)?;
+        Ok(SampleFile { file, count: 0 })
+    }
+
+    /// Samples stored.
+    pub fn len(&self) -> u64 {
+        self.count
+    }
+
+    /// No sample stored.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// The samples, from the first, read as the iterator goes; it ends
+    /// early if the file cannot be read.
+    pub fn samples(&self) -> impl Iterator<Item = MachineSample> + '_ {
+        let mut f = &self.file;
+        let ok = f.rewind().is_ok();
+        let mut r = BufReader::with_capacity(1 << 16, f);
+        let mut left = if ok { self.count } else { 0 };
+        std::iter::from_fn(move || {
+            if left == 0 {
+                return None;
+            }
+            left -= 1;
+            let mut b = [0u8; FIELDS * 8];
+            r.read_exact(&mut b).ok()?;
+            Some(decode(&b))
+        })
+    }
+
+    /// Every sample, in memory (for short runs and tests).
+    pub fn to_vec(&self) -> Vec<MachineSample> {
+        self.samples().collect()
+    }
+}
+
 /// A running sampler; [`Sampler::finish`] stops it and returns its samples.
 pub struct Sampler {
     stop: Arc<AtomicBool>,
-    thread: JoinHandle<Vec<MachineSample>>,
+    thread: JoinHandle<std::io::Result<SampleFile>>,
 }
 
 impl Sampler {
     /// Starts sampling the CPUs of the plant and the controller (`None`: not
     /// pinned, all CPUs) and the process whose pid is in `controller_pid`
-    /// (0: none yet; a restarted controller's pid is written there).
+    /// (0: none yet; a restarted controller's pid is written there), into a
+    /// [`SampleFile`] in `dir`.
     pub fn start(
+        dir: &Path,
         plant_cpu: Option<usize>,
         controller_cpu: Option<usize>,
         controller_pid: Arc<AtomicU32>,
         plant_pid: Arc<AtomicU32>,
-    ) -> Sampler {
+    ) -> std::io::Result<Sampler> {
+        let store = SampleFile::create(dir)?;
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
         // SAFETY: sysconf has no preconditions.
         let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as u64;
         let thread = std::thread::spawn(move || {
-            let mut samples = Vec::with_capacity(1 << 16);
+            let mut store = store;
+            let mut out = BufWriter::new(&store.file);
+            let mut count = 0u64;
             // Counts of earlier controller processes, so that they only
             // rise across a restart: [switches, cpu, run delay].
             let (mut pid_seen, mut base, mut last) = (0u32, [0u64; 3], [0u64; 3]);
@@ -105,7 +213,7 @@ impl Sampler {
                         .and_then(schedstat)
                         .map_or(0, |(_, d)| d);
                 }
-                samples.push(MachineSample {
+                let sample = MachineSample {
                     mono_ns: mono_ns(),
                     plant_cpu_steal_ns: steal_ns(&stat, plant_cpu, ticks).unwrap_or(0),
                     controller_cpu_steal_ns: steal_ns(&stat, controller_cpu, ticks).unwrap_or(0),
@@ -114,18 +222,25 @@ impl Sampler {
                     controller_run_delay_ns: base[2] + last[2],
                     plant_run_delay_ns: plant_delay,
                     plant_involuntary_switches: plant_switches,
-                });
+                };
+                out.write_all(&encode(&sample))?;
+                count += 1;
                 std::thread::sleep(SAMPLE_PERIOD);
             }
-            samples
+            out.flush()?;
+            drop(out);
+            store.count = count;
+            Ok(store)
         });
-        Sampler { stop, thread }
+        Ok(Sampler { stop, thread })
     }
 
     /// Stops the sampler and returns what it saw, in time order.
-    pub fn finish(self) -> Vec<MachineSample> {
+    pub fn finish(self) -> std::io::Result<SampleFile> {
         self.stop.store(true, Ordering::Relaxed);
-        self.thread.join().unwrap_or_default()
+        self.thread
+            .join()
+            .unwrap_or_else(|_| Err(std::io::Error::other("the machine sampler panicked")))
     }
 }
 
@@ -161,10 +276,15 @@ mod tests {
     #[test]
     fn the_sampler_sees_this_machine() {
         let pid = Arc::new(AtomicU32::new(std::process::id()));
-        let s = Sampler::start(Some(0), None, pid.clone(), pid);
+        let dir = tempfile::tempdir().unwrap();
+        let s = Sampler::start(dir.path(), Some(0), None, pid.clone(), pid).unwrap();
         // 100 periods: room for a stall of the VM (the thread may start late).
         std::thread::sleep(Duration::from_millis(500));
-        let samples = s.finish();
+        let file = s.finish().unwrap();
+        // Unlinked: nothing is left in the directory.
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        let samples = file.to_vec();
+        assert_eq!(samples.len() as u64, file.len());
         assert!(samples.len() >= 3, "{}", samples.len());
         assert!(samples.windows(2).all(|w| w[0].mono_ns < w[1].mono_ns));
         assert!(samples.windows(2).all(|w| {
@@ -173,5 +293,36 @@ mod tests {
         }));
         // This test's process has run, so its main thread has CPU time.
         assert!(samples.last().unwrap().controller_cpu_ns > 0);
+    }
+}
+
+#[cfg(test)]
+mod file_tests {
+    use super::*;
+
+    #[test]
+    fn a_sample_file_gives_back_every_sample_in_order_twice() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut f = SampleFile::create(dir.path()).unwrap();
+        let sample = |k: u64| MachineSample {
+            mono_ns: k,
+            plant_cpu_steal_ns: k + 1,
+            controller_cpu_steal_ns: k + 2,
+            controller_involuntary_switches: k + 3,
+            controller_cpu_ns: k + 4,
+            controller_run_delay_ns: k + 5,
+            plant_run_delay_ns: k + 6,
+            plant_involuntary_switches: u64::MAX - k,
+        };
+        {
+            let mut w = BufWriter::new(&f.file);
+            for k in 0..1000 {
+                w.write_all(&encode(&sample(k))).unwrap();
+            }
+        }
+        f.count = 1000;
+        let want: Vec<MachineSample> = (0..1000).map(sample).collect();
+        assert_eq!(f.to_vec(), want);
+        assert_eq!(f.to_vec(), want, "read again from the start");
     }
 }

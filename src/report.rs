@@ -7,7 +7,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use npd_common::metrics::{JointMetrics, SETTLING_BAND};
-use npd_common::{JOINTS, Trajectory};
+use npd_common::{JOINTS, StepScore, Trajectory};
 use serde::Serialize;
 
 use crate::plot::{Band, Figure, PALETTE, Series};
@@ -128,6 +128,24 @@ impl MetricsReport {
         }
     }
 
+    /// The report of metrics scored step by step.
+    pub fn of_score(source: &str, controller: &str, score: &StepScore) -> MetricsReport {
+        MetricsReport {
+            source: source.to_owned(),
+            controller: controller.to_owned(),
+            steps: score.steps() as usize,
+            joints: score
+                .finish()
+                .into_iter()
+                .enumerate()
+                .map(|(j, metrics)| JointReport {
+                    joint: j + 1,
+                    metrics,
+                })
+                .collect(),
+        }
+    }
+
     /// A fixed-width table, one row per joint.
     pub fn table(&self) -> String {
         let mut s = format!(
@@ -167,16 +185,200 @@ pub fn opt_s(t: Option<f64>) -> String {
     t.map_or_else(|| "not settled".to_owned(), |t| format!("{t:.3}"))
 }
 
-/// A labelled trajectory for figures that overlay several runs.
+/// A labelled run for figures that overlay several runs.
 pub struct Run<'a> {
     /// Legend prefix, e.g. "NPD".
     pub name: &'a str,
-    /// The steps.
-    pub traj: &'a Trajectory,
+    /// What its figures draw.
+    pub curves: Curves,
 }
 
-fn series_of(traj: &Trajectory, f: impl Fn(&npd_common::StepRecord) -> f64) -> Vec<(f64, f64)> {
-    traj.steps.iter().map(|s| (s.t, f(s))).collect()
+impl<'a> Run<'a> {
+    /// The figures' curves of a trajectory held whole.
+    pub fn of(name: &'a str, traj: &Trajectory) -> Run<'a> {
+        Run {
+            name,
+            curves: Curves::of(traj),
+        }
+    }
+}
+
+/// Time buckets a [`Decimated`] series keeps at most: at least twice the
+/// pixel columns of a figure's plot area, so that its line looks as the
+/// full series' would.
+pub const PLOT_BUCKETS: usize = 4096;
+
+/// One series decimated online to at most [`PLOT_BUCKETS`] time buckets,
+/// each keeping its first, lowest, highest and last point: a spike is never
+/// lost, and a run of any length is drawn from at most four points per
+/// bucket. A bucket is one control period wide until the run outgrows
+/// them; then neighbours merge, doubling the width. A run of up to
+/// [`PLOT_BUCKETS`] steps keeps every point. Non-finite points (which a
+/// figure does not draw) are left out.
+#[derive(Debug, Clone)]
+pub struct Decimated {
+    t0: Option<f64>,
+    width: f64,
+    buckets: Vec<Option<Bucket>>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Bucket {
+    first: (f64, f64),
+    low: (f64, f64),
+    high: (f64, f64),
+    last: (f64, f64),
+}
+
+impl Bucket {
+    fn merge(a: Option<Bucket>, b: Option<Bucket>) -> Option<Bucket> {
+        match (a, b) {
+            (Some(a), Some(b)) => Some(Bucket {
+                first: a.first,
+                low: if b.low.1 < a.low.1 { b.low } else { a.low },
+                high: if b.high.1 > a.high.1 { b.high } else { a.high },
+                last: b.last,
+            }),
+            (a, None) => a,
+            (None, b) => b,
+        }
+    }
+}
+
+impl Decimated {
+    /// An empty series whose first buckets are `period_s` wide.
+    pub fn new(period_s: f64) -> Decimated {
+        Decimated {
+            t0: None,
+            width: if period_s.is_finite() && period_s > 0.0 {
+                period_s
+            } else {
+                1e-3
+            },
+            buckets: Vec::new(),
+        }
+    }
+
+    /// The point (t, y), in time order.
+    pub fn push(&mut self, t: f64, y: f64) {
+        if !(t.is_finite() && y.is_finite()) {
+            return;
+        }
+        let t0 = *self.t0.get_or_insert(t);
+        let mut i = ((t - t0) / self.width).floor().max(0.0);
+        while i >= PLOT_BUCKETS as f64 {
+            let merged: Vec<Option<Bucket>> = self
+                .buckets
+                .chunks(2)
+                .map(|p| Bucket::merge(p[0], p.get(1).copied().flatten()))
+                .collect();
+            self.buckets = merged;
+            self.width *= 2.0;
+            i = ((t - t0) / self.width).floor().max(0.0);
+        }
+        let i = i as usize;
+        if self.buckets.len() <= i {
+            self.buckets.resize(i + 1, None);
+        }
+        let p = (t, y);
+        let b = self.buckets[i].get_or_insert(Bucket {
+            first: p,
+            low: p,
+            high: p,
+            last: p,
+        });
+        if y < b.low.1 {
+            b.low = p;
+        }
+        if y > b.high.1 {
+            b.high = p;
+        }
+        b.last = p;
+    }
+
+    /// The points kept, in time order.
+    pub fn points(&self) -> Vec<(f64, f64)> {
+        let mut out = Vec::new();
+        for b in self.buckets.iter().flatten() {
+            let mut four = [b.first, b.low, b.high, b.last];
+            four.sort_by(|x, y| x.0.total_cmp(&y.0));
+            for p in four {
+                if out.last().is_none_or(|l: &(f64, f64)| l.0 != p.0) {
+                    out.push(p);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// What the figures of one run draw, built step by step (from a log as it
+/// streams by, or from a trajectory held whole): decimated series of each
+/// joint's q, e, commanded and applied torque and gains, and the run's
+/// first state, end time, target and limits.
+#[derive(Debug, Clone)]
+pub struct Curves {
+    q: [Decimated; JOINTS],
+    e: [Decimated; JOINTS],
+    tau_cmd: [Decimated; JOINTS],
+    tau: [Decimated; JOINTS],
+    kp: [Decimated; JOINTS],
+    kd: [Decimated; JOINTS],
+    q0: Option<[f64; JOINTS]>,
+    t_end: Option<f64>,
+    target: [f64; JOINTS],
+    torque_limits: [f64; JOINTS],
+}
+
+impl Curves {
+    /// Before the first step of a run with this target, these limits and
+    /// this control period.
+    pub fn new(target: [f64; JOINTS], torque_limits: [f64; JOINTS], period_s: f64) -> Curves {
+        let d = || std::array::from_fn(|_| Decimated::new(period_s));
+        Curves {
+            q: d(),
+            e: d(),
+            tau_cmd: d(),
+            tau: d(),
+            kp: d(),
+            kd: d(),
+            q0: None,
+            t_end: None,
+            target,
+            torque_limits,
+        }
+    }
+
+    /// The curves of a trajectory held whole.
+    pub fn of(traj: &Trajectory) -> Curves {
+        let mut c = Curves::new(traj.target, traj.torque_limits, traj.period_s);
+        for s in &traj.steps {
+            c.step(s);
+        }
+        c
+    }
+
+    /// The next step, in step order.
+    pub fn step(&mut self, s: &npd_common::StepRecord) {
+        self.q0.get_or_insert(s.q);
+        self.t_end = Some(s.t);
+        for j in 0..JOINTS {
+            self.q[j].push(s.t, s.q[j]);
+            self.e[j].push(s.t, s.e[j]);
+            self.tau_cmd[j].push(s.t, s.tau_cmd[j]);
+            self.tau[j].push(s.t, s.tau[j]);
+            self.kp[j].push(s.t, s.kp[j]);
+            self.kd[j].push(s.t, s.kd[j]);
+        }
+    }
+
+    fn t_end(&self) -> f64 {
+        self.t_end.unwrap_or(1.0)
+    }
+
+    fn q0(&self, j: usize) -> f64 {
+        self.q0.map_or(0.0, |q| q[j])
+    }
 }
 
 /// Joint positions over time with targets and 2 % bands (the paper's Figs. 4 and 6).
@@ -192,7 +394,7 @@ pub fn step_response_figure(title: &str, runs: &[Run<'_>]) -> Figure {
         for j in 0..JOINTS {
             fig.series.push(Series {
                 label: format!("{} q{}", run.name, j + 1),
-                points: series_of(run.traj, |s| s.q[j]),
+                points: run.curves.q[j].points(),
                 color: PALETTE[color % PALETTE.len()],
                 dashed: false,
             });
@@ -200,10 +402,10 @@ pub fn step_response_figure(title: &str, runs: &[Run<'_>]) -> Figure {
         }
     }
     if let Some(first) = runs.first() {
-        let t_end = first.traj.steps.last().map_or(1.0, |s| s.t);
+        let t_end = first.curves.t_end();
         for j in 0..JOINTS {
-            let target = first.traj.target[j];
-            let q0 = first.traj.steps.first().map_or(0.0, |s| s.q[j]);
+            let target = first.curves.target[j];
+            let q0 = first.curves.q0(j);
             let band = SETTLING_BAND * (target - q0).abs();
             fig.series.push(Series {
                 label: format!("target q_d{}", j + 1),
@@ -234,7 +436,7 @@ pub fn error_figure(title: &str, runs: &[Run<'_>]) -> Figure {
         for j in 0..JOINTS {
             fig.series.push(Series {
                 label: format!("{} e{}", run.name, j + 1),
-                points: series_of(run.traj, |s| s.e[j]),
+                points: run.curves.e[j].points(),
                 color: PALETTE[color % PALETTE.len()],
                 dashed: false,
             });
@@ -243,8 +445,8 @@ pub fn error_figure(title: &str, runs: &[Run<'_>]) -> Figure {
     }
     if let Some(first) = runs.first() {
         for j in 0..JOINTS {
-            let q0 = first.traj.steps.first().map_or(0.0, |s| s.q[j]);
-            let band = SETTLING_BAND * (first.traj.target[j] - q0).abs();
+            let q0 = first.curves.q0(j);
+            let band = SETTLING_BAND * (first.curves.target[j] - q0).abs();
             fig.bands.push(Band {
                 lo: -band,
                 hi: band,
@@ -269,13 +471,13 @@ pub fn torque_figure(title: &str, runs: &[Run<'_>]) -> Figure {
             let c = PALETTE[color % PALETTE.len()];
             fig.series.push(Series {
                 label: format!("{} tau_cmd{} commanded", run.name, j + 1),
-                points: series_of(run.traj, |s| s.tau_cmd[j]),
+                points: run.curves.tau_cmd[j].points(),
                 color: c,
                 dashed: true,
             });
             fig.series.push(Series {
                 label: format!("{} tau{} applied", run.name, j + 1),
-                points: series_of(run.traj, |s| s.tau[j]),
+                points: run.curves.tau[j].points(),
                 color: c,
                 dashed: false,
             });
@@ -283,9 +485,9 @@ pub fn torque_figure(title: &str, runs: &[Run<'_>]) -> Figure {
         }
     }
     if let Some(first) = runs.first() {
-        let t_end = first.traj.steps.last().map_or(1.0, |s| s.t);
+        let t_end = first.curves.t_end();
         for j in 0..JOINTS {
-            let lim = first.traj.torque_limits[j];
+            let lim = first.curves.torque_limits[j];
             for (sign, label) in [
                 (1.0, format!("limit joint {}", j + 1)),
                 (-1.0, String::new()),
@@ -340,7 +542,11 @@ pub fn gains_figure(title: &str, runs: &[Run<'_>], derivative: bool) -> Figure {
         for j in 0..JOINTS {
             fig.series.push(Series {
                 label: format!("{} {}{}", run.name, label, j + 1),
-                points: series_of(run.traj, |s| if derivative { s.kd[j] } else { s.kp[j] }),
+                points: if derivative {
+                    run.curves.kd[j].points()
+                } else {
+                    run.curves.kp[j].points()
+                },
                 color: PALETTE[color % PALETTE.len()],
                 dashed: false,
             });

@@ -57,23 +57,68 @@ pub fn simulate(cfg: &Config) -> Result<Trajectory, SimError> {
 pub fn simulate_with(
     cfg: &Config,
     controller: Controller,
-    mut plant: Plant,
+    plant: Plant,
 ) -> Result<Trajectory, SimError> {
-    let n = cfg.loop_.steps();
-    let mut steps = Vec::with_capacity(n as usize);
-    for k in 0..n {
-        let t = cfg.loop_.time_of_step(k);
-        if !plant.state_is_finite() {
-            return Err(SimError::Diverged { step: k, t_s: t });
-        }
-        steps.push(closed_loop_step(&controller, &mut plant, k, t));
-    }
+    let steps = ClosedLoop::with(cfg, controller, plant).collect::<Result<Vec<_>, _>>()?;
     Ok(Trajectory {
         steps,
         target: cfg.target_q,
         torque_limits: cfg.robot.torque_limits_nm,
         period_s: cfg.loop_.period_s(),
     })
+}
+
+/// The configured experiment one step at a time, for a caller that holds
+/// no trajectory (`npd replay --resim` beside a streaming log): the steps
+/// of [`simulate`], then `None`; or the error, then `None`.
+pub struct ClosedLoop {
+    loop_: npd_common::config::LoopConfig,
+    controller: Controller,
+    plant: Plant,
+    k: u64,
+    n: u64,
+}
+
+impl ClosedLoop {
+    /// The experiment of `cfg` with its own controller and plant.
+    pub fn new(cfg: &Config) -> Result<ClosedLoop, SimError> {
+        let controller = Controller::from_config(cfg).map_err(|_| SimError::External)?;
+        Ok(ClosedLoop::with(cfg, controller, Plant::from_config(cfg)))
+    }
+
+    /// `controller` against `plant` for the steps of `cfg.loop_`.
+    pub fn with(cfg: &Config, controller: Controller, plant: Plant) -> ClosedLoop {
+        ClosedLoop {
+            loop_: cfg.loop_,
+            controller,
+            plant,
+            k: 0,
+            n: cfg.loop_.steps(),
+        }
+    }
+}
+
+impl Iterator for ClosedLoop {
+    type Item = Result<StepRecord, SimError>;
+
+    fn next(&mut self) -> Option<Result<StepRecord, SimError>> {
+        if self.k >= self.n {
+            return None;
+        }
+        let k = self.k;
+        let t = self.loop_.time_of_step(k);
+        if !self.plant.state_is_finite() {
+            self.k = self.n;
+            return Some(Err(SimError::Diverged { step: k, t_s: t }));
+        }
+        self.k += 1;
+        Some(Ok(closed_loop_step(
+            &self.controller,
+            &mut self.plant,
+            k,
+            t,
+        )))
+    }
 }
 
 /// The controller's commanded torque for a given state, for callers that

@@ -524,6 +524,77 @@ pub fn dead_controller(explained: &mut [Explained], dead: &[(u64, u64)], t: Timi
     }
 }
 
+/// Every window over which [`explain`] (and so [`classify`]) and
+/// [`classify_wakeups`] read the counters' rise, for these misses and late
+/// wake-ups: with [`evidence`], the samples they need out of a run's.
+pub fn windows(misses: &[MissRecord], late: &[LateWakeup], t: Timing) -> Vec<(u64, u64)> {
+    let mut w: Vec<(u64, u64)> = episodes(misses, t)
+        .into_iter()
+        .map(|(_, from, to)| (from, to))
+        .collect();
+    w.extend(misses.iter().map(|m| {
+        (
+            m.publish_mono_ns.saturating_sub(t.period_ns),
+            m.publish_mono_ns + t.budget_ns,
+        )
+    }));
+    w.extend(
+        late.iter()
+            .map(|l| (l.scheduled_mono_ns, l.scheduled_mono_ns + l.late_ns)),
+    );
+    w
+}
+
+/// Out of `samples` (in time order, read once as they stream by), the
+/// ones a window of `windows` reads: for each, the last sample at or
+/// before its start and the first at or after its end. Classifying with
+/// these gives what classifying with all of them gives, in memory bounded
+/// by the number of windows rather than the run's length.
+pub fn evidence(
+    samples: impl IntoIterator<Item = MachineSample>,
+    windows: &[(u64, u64)],
+) -> Vec<MachineSample> {
+    let mut starts: Vec<u64> = windows.iter().map(|w| w.0).collect();
+    let mut ends: Vec<u64> = windows.iter().map(|w| w.1).collect();
+    starts.sort_unstable();
+    ends.sort_unstable();
+    let (mut si, mut ei) = (0, 0);
+    let mut kept: Vec<(usize, MachineSample)> = Vec::new();
+    let keep = |kept: &mut Vec<(usize, MachineSample)>, i: usize, s: MachineSample| {
+        if kept.last().is_none_or(|k| k.0 != i) {
+            kept.push((i, s));
+        }
+    };
+    let mut prev: Option<(usize, MachineSample)> = None;
+    for (i, s) in samples.into_iter().enumerate() {
+        // Starts before this sample: the previous one is their last at or before.
+        let mut before = false;
+        while si < starts.len() && starts[si] < s.mono_ns {
+            before = true;
+            si += 1;
+        }
+        if before && let Some((pi, p)) = prev {
+            keep(&mut kept, pi, p);
+        }
+        // Ends at or before this sample: it is their first at or after.
+        let mut after = false;
+        while ei < ends.len() && ends[ei] <= s.mono_ns {
+            after = true;
+            ei += 1;
+        }
+        if after {
+            keep(&mut kept, i, s);
+        }
+        prev = Some((i, s));
+    }
+    if si < starts.len()
+        && let Some((pi, p)) = prev
+    {
+        keep(&mut kept, pi, p);
+    }
+    kept.into_iter().map(|(_, s)| s).collect()
+}
+
 /// Counts per cause name, every cause present (zero where none).
 pub fn count(causes: &[MissCause]) -> BTreeMap<String, u64> {
     let mut m: BTreeMap<String, u64> = MissCause::ALL
@@ -840,5 +911,63 @@ mod tests {
         assert_eq!(c["machine"], 2);
         assert_eq!(c["state_late"], 1);
         assert_eq!(c.values().sum::<u64>(), 3);
+    }
+
+    proptest::proptest! {
+        /// The samples `evidence` keeps classify every miss and wake-up as
+        /// all of them do (the reference: `explain` on every sample).
+        #[test]
+        fn the_evidence_classifies_as_every_sample_does(
+            gaps in proptest::collection::vec(1u64..8_000_000, 50..400),
+            rises in proptest::collection::vec((0u64..3, 0u64..2_000_000, 0u64..3_000_000, 0u64..2), 400),
+            steps in proptest::collection::btree_set(0u64..1500, 0..40),
+            answers in proptest::collection::vec(proptest::option::of((0u64..900_000, 0u64..600_000)), 40),
+            wakes in proptest::collection::vec((0u64..1500, 0u64..30_000_000), 0..10),
+        ) {
+            let mut samples = Vec::new();
+            let (mut mono, mut c) = (900 * MS, [0u64; 4]);
+            for (i, g) in gaps.iter().enumerate() {
+                let r = rises[i];
+                mono += g;
+                c[0] += r.0 * 10 * MS;
+                c[1] += r.1;
+                c[2] += r.2;
+                c[3] += r.3;
+                samples.push(MachineSample {
+                    mono_ns: mono,
+                    plant_cpu_steal_ns: c[0],
+                    controller_cpu_steal_ns: c[0] / 2,
+                    controller_involuntary_switches: c[3],
+                    controller_cpu_ns: c[1],
+                    controller_run_delay_ns: c[2],
+                    plant_run_delay_ns: c[2] / 3,
+                    plant_involuntary_switches: c[3] / 2,
+                });
+            }
+            let misses: Vec<MissRecord> = steps
+                .iter()
+                .zip(&answers)
+                .map(|(&k, a)| miss(k, a.and_then(|(l, c)| answer(l, c))))
+                .collect();
+            let late: Vec<LateWakeup> = wakes
+                .iter()
+                .map(|&(k, ns)| LateWakeup {
+                    step: k,
+                    scheduled_mono_ns: 1_000 * MS + k * MS,
+                    late_ns: ns,
+                })
+                .collect();
+            let kept = evidence(samples.iter().copied(), &windows(&misses, &late, T));
+            proptest::prop_assert!(kept.len() <= 2 * (2 * misses.len() + late.len()));
+            let all: Vec<(MissCause, Rise)> =
+                explain(&misses, &samples, T).iter().map(|e| (e.cause, e.episode)).collect();
+            let few: Vec<(MissCause, Rise)> =
+                explain(&misses, &kept, T).iter().map(|e| (e.cause, e.episode)).collect();
+            proptest::prop_assert_eq!(all, few);
+            proptest::prop_assert_eq!(
+                classify_wakeups(&late, &samples, T),
+                classify_wakeups(&late, &kept, T)
+            );
+        }
     }
 }

@@ -13,4 +13,4 @@ pub mod trajectory;
 
 pub use arm::Arm;
 pub use config::{Config, ConfigError, JOINTS};
-pub use trajectory::{StepRecord, Trajectory};
+pub use trajectory::{StepRecord, StepScore, Trajectory};

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::JOINTS;
-use crate::metrics::{JointMetrics, JointSamples, joint_metrics};
+use crate::metrics::{JointMetrics, JointScore};
 
 /// What happened in control step k (state x_k, torque τ_k held over
 /// [t_k, t_k+1]).
@@ -49,19 +49,11 @@ pub struct Trajectory {
 impl Trajectory {
     /// The step-response metrics of each joint.
     pub fn metrics(&self) -> [JointMetrics; JOINTS] {
-        let t: Vec<f64> = self.steps.iter().map(|s| s.t).collect();
-        std::array::from_fn(|j| {
-            let q: Vec<f64> = self.steps.iter().map(|s| s.q[j]).collect();
-            let tau: Vec<f64> = self.steps.iter().map(|s| s.tau_cmd[j]).collect();
-            joint_metrics(JointSamples {
-                t: &t,
-                q: &q,
-                tau_cmd: &tau,
-                target: self.target[j],
-                torque_limit: self.torque_limits[j],
-                dt: self.period_s,
-            })
-        })
+        let mut score = StepScore::new(self.target, self.torque_limits, self.period_s);
+        for s in &self.steps {
+            score.step(s);
+        }
+        score.finish()
     }
 
     /// The header of [`Trajectory::write_csv`].
@@ -93,5 +85,44 @@ impl Trajectory {
             )?;
         }
         Ok(())
+    }
+}
+
+/// The metrics of a run scored step by step, in memory that does not grow
+/// with the steps: what [`Trajectory::metrics`] computes, for a trajectory
+/// that is never held whole (a log read as it streams by).
+#[derive(Debug, Clone, Copy)]
+pub struct StepScore {
+    joints: [JointScore; JOINTS],
+    steps: u64,
+}
+
+impl StepScore {
+    /// Before the first step, for set point `target`, actuator limits
+    /// `torque_limits` (N·m) and control period `period_s`.
+    pub fn new(target: [f64; JOINTS], torque_limits: [f64; JOINTS], period_s: f64) -> StepScore {
+        StepScore {
+            joints: std::array::from_fn(|j| JointScore::new(target[j], torque_limits[j], period_s)),
+            steps: 0,
+        }
+    }
+
+    /// The next step, in step order.
+    pub fn step(&mut self, s: &StepRecord) {
+        for (j, score) in self.joints.iter_mut().enumerate() {
+            score.sample(s.t, s.q[j]);
+            score.command(s.tau_cmd[j]);
+        }
+        self.steps += 1;
+    }
+
+    /// Steps scored.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The metrics of each joint over the steps so far.
+    pub fn finish(&self) -> [JointMetrics; JOINTS] {
+        std::array::from_fn(|j| self.joints[j].finish())
     }
 }

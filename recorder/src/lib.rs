@@ -10,5 +10,6 @@ pub mod foxglove;
 pub mod live;
 pub mod log;
 pub mod process;
+pub mod read;
 pub mod recover;
 mod scan;

@@ -5,6 +5,8 @@
 //! the file with no plugin. The same serde structs write and read, so a log
 //! round-trips exactly (f64 printed shortest-round-trip and parsed exactly).
 //!
+//! Reading goes through [`crate::read`], one streaming pass:
+//!
 //! ```no_run
 //! # fn main() -> Result<(), npd_recorder::log::LogError> {
 //! let log = npd_recorder::log::read_log(std::path::Path::new("out/run/run.mcap"))?;
@@ -19,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
-use npd_common::{Config, JOINTS, StepRecord, Trajectory};
+use npd_common::{Config, JOINTS};
 use serde::{Deserialize, Serialize};
 
 use crate::foxglove;
@@ -537,260 +539,7 @@ impl McapLog {
     }
 }
 
-/// Everything read back from a log.
-#[derive(Debug, Clone, Default)]
-pub struct RunLog {
-    /// The metadata record's entries.
-    pub metadata: BTreeMap<String, String>,
-    /// `/joint_state`, in file order.
-    pub states: Vec<StateRecord>,
-    /// `/torque`.
-    pub torques: Vec<TorqueRecord>,
-    /// `/timing`.
-    pub timings: Vec<TimingRecord>,
-    /// `/events`.
-    pub events: Vec<EventRecord>,
-    /// Attachments, name → bytes.
-    pub attachments: BTreeMap<String, Vec<u8>>,
-    /// Log time of each `/joint_state` message, ns since the epoch.
-    pub state_log_times: Vec<u64>,
-    /// True when the recorder closed the log itself. False for a file
-    /// without its end (a recorder that crashed: what was read is everything
-    /// up to the last complete chunk), and for a log that `npd recover`
-    /// rebuilt from such a file (see [`RunLog::recovery`]).
-    pub finished: bool,
-    /// The `npd-recovery` metadata of a log rebuilt by `npd recover`.
-    pub recovery: Option<BTreeMap<String, String>>,
-    /// Per topic: message count and first and last log time (ns).
-    pub topics: BTreeMap<String, TopicStats>,
-}
-
-/// Messages of one topic.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct TopicStats {
-    /// Number of messages.
-    pub count: u64,
-    /// First log time, ns since the epoch.
-    pub first_ns: u64,
-    /// Last log time, ns since the epoch.
-    pub last_ns: u64,
-}
-
-impl RunLog {
-    /// Fails unless the log has the topics every run writes.
-    pub fn require_loop_topics(&self, path: &Path) -> Result<(), LogError> {
-        for topic in [TOPIC_STATE, TOPIC_TORQUE] {
-            if !self.topics.contains_key(topic) {
-                return Err(LogError::Incomplete {
-                    path: path.to_owned(),
-                    message: format!("has no {topic} messages: not a log of npd run"),
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// Seqs missing from `/joint_state` (first, count), given the planned steps.
-    pub fn state_gaps(&self) -> Vec<(u64, u64)> {
-        let mut gaps = Vec::new();
-        let mut next = 0;
-        for s in &self.states {
-            if s.seq > next {
-                gaps.push((next, s.seq - next));
-            }
-            next = next.max(s.seq + 1);
-        }
-        gaps
-    }
-
-    /// The config the run used (from the metadata).
-    pub fn config(&self, path: &Path) -> Result<Config, LogError> {
-        let text = self
-            .metadata
-            .get("config")
-            .ok_or_else(|| LogError::Incomplete {
-                path: path.to_owned(),
-                message: "no config in the metadata".into(),
-            })?;
-        Config::from_toml_str(text, path).map_err(|e| LogError::Incomplete {
-            path: path.to_owned(),
-            message: format!("config in the metadata does not load: {e}"),
-        })
-    }
-
-    /// Rebuilds the step records from `/joint_state` and `/torque`, joined on seq.
-    pub fn trajectory(&self, cfg: &Config) -> Trajectory {
-        let torques: BTreeMap<u64, &TorqueRecord> =
-            self.torques.iter().map(|t| (t.seq, t)).collect();
-        let steps = self
-            .states
-            .iter()
-            .filter_map(|s| {
-                let t = torques.get(&s.seq)?;
-                let nan = [f64::NAN; JOINTS];
-                Some(StepRecord {
-                    k: s.seq,
-                    t: s.t,
-                    q: s.q,
-                    dq: s.dq,
-                    tau_cmd: t.tau_cmd,
-                    tau: t.tau,
-                    kp: t.kp.unwrap_or(nan),
-                    kd: t.kd.unwrap_or(nan),
-                    e: t.e.unwrap_or(nan),
-                })
-            })
-            .collect();
-        Trajectory {
-            steps,
-            target: cfg.target_q,
-            torque_limits: cfg.robot.torque_limits_nm,
-            period_s: cfg.loop_.period_s(),
-        }
-    }
-}
-
-/// Reads a whole log. A file without its end (crashed recorder) is read up
-/// to its last complete chunk and marked `finished = false`.
-pub fn read_log(path: &Path) -> Result<RunLog, LogError> {
-    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
-    read_log_bytes(&bytes, path)
-}
-
-/// [`read_log`] on bytes in memory; `path` is for messages.
-///
-/// One pass over the file's records; each chunk is decompressed and checked
-/// against its CRC whole before any of its messages is used, so a damaged
-/// chunk or attachment is an error (also in an unfinished file), never a
-/// silent end: only a torn last record ends an unfinished file quietly.
-pub fn read_log_bytes(bytes: &[u8], path: &Path) -> Result<RunLog, LogError> {
-    use crate::scan::{Item, Walk};
-    let mc = |source| LogError::Mcap {
-        path: path.to_owned(),
-        source,
-    };
-    if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
-        return Err(mc(mcap::McapError::BadMagic));
-    }
-    let complete = crate::recover::is_finished(bytes);
-    let mut log = RunLog {
-        finished: complete,
-        ..RunLog::default()
-    };
-    let damaged = |steps: usize, chunk: u64, e: mcap::McapError| -> LogError {
-        if complete {
-            mc(e)
-        } else {
-            LogError::CorruptUnfinished {
-                path: path.to_owned(),
-                chunk,
-                steps,
-                source: e,
-            }
-        }
-    };
-    let mut sink = MessageSink {
-        path,
-        topics: std::collections::HashMap::new(),
-        index: 0,
-    };
-    let mut chunk = 0;
-    for item in Walk::new(bytes) {
-        match item {
-            Item::Chunk {
-                number, records, ..
-            } => {
-                chunk = number;
-                let records = records.map_err(|e| damaged(log.states.len(), chunk, e))?;
-                for r in records {
-                    sink.record(&mut log, r)?;
-                }
-            }
-            Item::Record(r) => sink.record(&mut log, r)?,
-            Item::Bad(e) => return Err(damaged(log.states.len(), chunk, e)),
-            // Only an unfinished file may end inside a record.
-            Item::TornEnd if !complete => break,
-            Item::TornEnd => return Err(mc(mcap::McapError::UnexpectedEof)),
-        }
-    }
-    if log.states.is_empty() && log.metadata.is_empty() {
-        return Err(LogError::Incomplete {
-            path: path.to_owned(),
-            message: format!("no {TOPIC_STATE} messages and no metadata: not a log of npd run"),
-        });
-    }
-    Ok(log)
-}
-
-/// Turns the records of a log into a [`RunLog`].
-struct MessageSink<'p> {
-    path: &'p Path,
-    topics: std::collections::HashMap<u16, String>,
-    index: usize,
-}
-
-impl MessageSink<'_> {
-    fn record(&mut self, log: &mut RunLog, r: mcap::records::Record<'_>) -> Result<(), LogError> {
-        use mcap::records::Record;
-        match r {
-            Record::Channel(c) => {
-                self.topics.insert(c.id, c.topic);
-            }
-            Record::Metadata(m) if m.name == METADATA_NAME => log.metadata = m.metadata,
-            Record::Metadata(m) if m.name == RECOVERY_METADATA_NAME => {
-                log.recovery = Some(m.metadata);
-                log.finished = false;
-            }
-            Record::Attachment { header, data, .. } => {
-                log.attachments.insert(header.name, data.into_owned());
-            }
-            Record::Message { header, data } => {
-                let index = self.index;
-                self.index += 1;
-                let Some(topic) = self.topics.get(&header.channel_id) else {
-                    return Err(LogError::Mcap {
-                        path: self.path.to_owned(),
-                        source: mcap::McapError::UnknownChannel(index as u32, header.channel_id),
-                    });
-                };
-                let st = log.topics.entry(topic.clone()).or_default();
-                if st.count == 0 {
-                    st.first_ns = header.log_time;
-                }
-                st.count += 1;
-                st.last_ns = st.last_ns.max(header.log_time);
-                let schema_err = |e: serde_json::Error| LogError::Schema {
-                    path: self.path.to_owned(),
-                    topic: topic.clone(),
-                    index,
-                    message: e.to_string(),
-                };
-                match topic.as_str() {
-                    TOPIC_STATE => {
-                        log.states
-                            .push(serde_json::from_slice(&data).map_err(schema_err)?);
-                        log.state_log_times.push(header.log_time);
-                    }
-                    TOPIC_TORQUE => log
-                        .torques
-                        .push(serde_json::from_slice(&data).map_err(schema_err)?),
-                    TOPIC_TIMING => log
-                        .timings
-                        .push(serde_json::from_slice(&data).map_err(schema_err)?),
-                    TOPIC_EVENTS => log
-                        .events
-                        .push(serde_json::from_slice(&data).map_err(schema_err)?),
-                    _ => {}
-                }
-            }
-            _ => {}
-        }
-        Ok(())
-    }
-}
+pub use crate::read::{RunLog, TopicStats, read_log, read_log_bytes};
 
 /// Follows a log while its recorder writes it: each [`LogTail::poll`] reads
 /// the chunks completed since the last one (the recorder completes one at
@@ -848,19 +597,20 @@ impl LogTail {
         } else {
             0
         };
-        let mut walk = crate::scan::Walk::at(&bytes, start);
-        let mut consumed = start;
+        let rest = &bytes[start..];
+        let mut walk = crate::scan::Walk::new(rest, rest.len() as u64);
+        let mut consumed = start as u64;
         loop {
             let records = match walk.next() {
-                Some(crate::scan::Item::Chunk {
+                Some(Ok(crate::scan::Item::Chunk {
                     records: Ok(records),
                     ..
-                }) => records,
-                Some(crate::scan::Item::Record(r)) => vec![r.into_owned()],
-                Some(crate::scan::Item::Bad(_)) => Vec::new(),
+                })) => records,
+                Some(Ok(crate::scan::Item::Record(r))) => vec![r],
+                Some(Ok(crate::scan::Item::Bad(_))) => Vec::new(),
                 _ => break,
             };
-            consumed = walk.offset();
+            consumed = start as u64 + walk.offset();
             for r in records {
                 match r {
                     Record::Channel(c) => {
@@ -886,7 +636,7 @@ impl LogTail {
                 }
             }
         }
-        self.offset += consumed as u64;
+        self.offset += consumed;
         Ok(update)
     }
 }

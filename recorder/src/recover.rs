@@ -27,7 +27,7 @@ use mcap::{Attachment, McapError};
 use serde::Serialize;
 
 use crate::log::{CHUNK_BYTES, LogError, RECOVERY_METADATA_NAME, TOPIC_STATE, write_options};
-use crate::scan::{Item, Walk};
+use crate::scan::Item;
 
 /// What [`recover`] did.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -153,22 +153,33 @@ pub fn is_finished(bytes: &[u8]) -> bool {
     bytes.len() >= 16 && &bytes[bytes.len() - 8..] == mcap::MAGIC
 }
 
+/// Whether the file at `path` is MCAP (`None`: it does not start with the
+/// magic) and, if so, finished; reads its first and last 8 bytes only.
+pub fn finished_file(path: &Path) -> Result<Option<bool>, LogError> {
+    let io = |source| LogError::Io {
+        path: path.to_owned(),
+        source,
+    };
+    let file = File::open(path).map_err(io)?;
+    Ok(crate::scan::open(file).map_err(io)?.map(|o| o.finished))
+}
+
 /// Rewrites every readable chunk of `input` into a finished, indexed MCAP
 /// at `output` (which must be another file). Fails only when `input` is not
 /// MCAP at all or a file cannot be read or written; damage inside is
 /// skipped and listed in [`Recovery::skipped`].
 pub fn recover(input: &Path, output: &Path) -> Result<Recovery, LogError> {
-    let bytes = std::fs::read(input).map_err(|source| LogError::Io {
-        path: input.to_owned(),
-        source,
-    })?;
-    let imc = |source| LogError::Mcap {
+    let iio = |source| LogError::Io {
         path: input.to_owned(),
         source,
     };
-    if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
-        return Err(imc(McapError::BadMagic));
-    }
+    let file = File::open(input).map_err(iio)?;
+    let Some(opened) = crate::scan::open(file).map_err(iio)? else {
+        return Err(LogError::Mcap {
+            path: input.to_owned(),
+            source: McapError::BadMagic,
+        });
+    };
     let file = File::create(output).map_err(|source| LogError::Io {
         path: output.to_owned(),
         source,
@@ -192,8 +203,8 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, LogError> {
         output: output.to_owned(),
         ..Recovery::default()
     };
-    for item in Walk::new(&bytes) {
-        match item {
+    for item in opened.walk {
+        match item.map_err(iio)? {
             Item::TornEnd => r.torn_end = true,
             Item::Bad(e) => r
                 .skipped

@@ -1,12 +1,16 @@
 //! A walk over the top-level records of an MCAP file, finished or not, that
 //! tells a torn end (a crash) from damage inside the file.
 //!
-//! The framing (opcode, u64 length, body) is read here; each record is
-//! parsed by the mcap crate, and each chunk is decompressed and checked
-//! against its CRC whole by the crate's sans-io reader before any of its
-//! records is handed out. A damaged chunk is reported and the walk goes on
-//! with the next record, so a caller can both refuse it (`read_log`) and
-//! skip it (`recover`).
+//! The framing (opcode, u64 length, body) is read here, one record at a
+//! time from a reader (a file is never held whole in memory: only the
+//! record being read, a chunk at most); each record is parsed by the mcap
+//! crate, and each chunk is decompressed and checked against its CRC whole
+//! by the crate's sans-io reader before any of its records is handed out. A
+//! damaged chunk is reported and the walk goes on with the next record, so
+//! a caller can both refuse it (`read_log`) and skip it (`recover`).
+
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
 
 use mcap::McapError;
 use mcap::records::Record;
@@ -23,9 +27,9 @@ const OP_FOOTER: u8 = 0x02;
 const RECORD_LIMIT: usize = 256 << 20;
 
 /// One step of the walk.
-pub(crate) enum Item<'a> {
+pub(crate) enum Item {
     /// A top-level record other than a chunk, parsed.
-    Record(Record<'a>),
+    Record(Record<'static>),
     /// A chunk (numbered from 1) and its records, or why they cannot be read.
     Chunk {
         number: u64,
@@ -40,67 +44,65 @@ pub(crate) enum Item<'a> {
     TornEnd,
 }
 
-/// Walks the records of `bytes` (which start with the MCAP magic) up to the
-/// end of the data section, or to the torn end of an unfinished file.
-pub(crate) struct Walk<'a> {
-    bytes: &'a [u8],
-    offset: usize,
+/// Walks the records read from `src` (which starts at a record, after the
+/// file's magic), of which `len` bytes are there, up to the end of the data
+/// section or to the torn end of an unfinished file. Yields an I/O error
+/// once and ends if the reader fails.
+pub(crate) struct Walk<R> {
+    src: R,
+    len: u64,
+    offset: u64,
     chunks: u64,
     done: bool,
+    /// The record being read (reused: the largest record's size at most).
+    buf: Vec<u8>,
 }
 
-impl<'a> Walk<'a> {
-    /// From the first record of a file (after its magic).
-    pub(crate) fn new(bytes: &'a [u8]) -> Walk<'a> {
-        Walk::at(bytes, mcap::MAGIC.len())
-    }
-
-    /// From a record that starts at `offset` of `bytes`.
-    pub(crate) fn at(bytes: &'a [u8], offset: usize) -> Walk<'a> {
+impl<R: Read> Walk<R> {
+    /// From the first record of `src`, of which `len` bytes can be read.
+    pub(crate) fn new(src: R, len: u64) -> Walk<R> {
         Walk {
-            bytes,
-            offset,
+            src,
+            len,
+            offset: 0,
             chunks: 0,
             done: false,
+            buf: Vec::new(),
         }
     }
 
-    /// Where the next record starts: after the last one handed out.
-    pub(crate) fn offset(&self) -> usize {
+    /// Bytes of `src` before the next record: after the last one handed out.
+    pub(crate) fn offset(&self) -> u64 {
         self.offset
     }
-}
 
-impl<'a> Iterator for Walk<'a> {
-    type Item = Item<'a>;
-
-    fn next(&mut self) -> Option<Item<'a>> {
-        if self.done {
-            return None;
+    fn step(&mut self) -> std::io::Result<Option<Item>> {
+        let rest = self.len.saturating_sub(self.offset);
+        if rest == 0 {
+            return Ok(None);
         }
-        let rest = &self.bytes[self.offset.min(self.bytes.len())..];
-        if rest.is_empty() {
-            self.done = true;
-            return None;
+        if rest < 9 {
+            return Ok(Some(Item::TornEnd));
         }
-        if rest.len() < 9 {
-            self.done = true;
-            return Some(Item::TornEnd);
+        let mut head = [0u8; 9];
+        self.src.read_exact(&mut head)?;
+        let op = head[0];
+        let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+        if len == u64::MAX || len > rest - 9 {
+            return Ok(Some(Item::TornEnd));
         }
-        let op = rest[0];
-        let len = u64::from_le_bytes(rest[1..9].try_into().expect("8 bytes"));
-        if len == u64::MAX || len > (rest.len() - 9) as u64 {
-            self.done = true;
-            return Some(Item::TornEnd);
-        }
-        let end = 9 + len as usize;
-        let record = &rest[..end];
-        let body = &rest[9..end];
-        self.offset += end;
         if op == OP_DATA_END || op == OP_FOOTER {
-            self.done = true;
-            return None;
+            self.offset += 9 + len;
+            return Ok(None);
         }
+        // A length that passed the check above is within the file.
+        self.buf.clear();
+        self.buf.extend_from_slice(&head);
+        let body_len = usize::try_from(len).map_err(std::io::Error::other)?;
+        self.buf.resize(9 + body_len, 0);
+        self.src.read_exact(&mut self.buf[9..])?;
+        self.offset += 9 + len;
+        let body = &self.buf[9..];
         if op == OP_CHUNK {
             self.chunks += 1;
             let (start_ns, end_ns) = if body.len() >= 16 {
@@ -111,18 +113,68 @@ impl<'a> Iterator for Walk<'a> {
             } else {
                 (0, 0)
             };
-            return Some(Item::Chunk {
+            return Ok(Some(Item::Chunk {
                 number: self.chunks,
                 start_ns,
                 end_ns,
-                records: chunk_records(record),
-            });
+                records: chunk_records(&self.buf),
+            }));
         }
-        Some(match mcap::parse_record(op, body) {
-            Ok(r) => Item::Record(r),
+        Ok(Some(match mcap::parse_record(op, body) {
+            Ok(r) => Item::Record(r.into_owned()),
             Err(e) => Item::Bad(e),
-        })
+        }))
     }
+}
+
+impl<R: Read> Iterator for Walk<R> {
+    type Item = std::io::Result<Item>;
+
+    fn next(&mut self) -> Option<std::io::Result<Item>> {
+        if self.done {
+            return None;
+        }
+        let item = self.step();
+        match &item {
+            Ok(Some(Item::TornEnd)) | Ok(None) | Err(_) => self.done = true,
+            Ok(Some(_)) => {}
+        }
+        item.transpose()
+    }
+}
+
+/// An MCAP file opened for a walk: whether it is finished (ends with the
+/// magic), and a buffered reader at its first record.
+pub(crate) struct Opened {
+    /// It ends with the MCAP magic (its writer finished it).
+    pub(crate) finished: bool,
+    /// The walk over its records.
+    pub(crate) walk: Walk<std::io::BufReader<File>>,
+}
+
+/// Opens `file` for a walk. `Ok(None)`: it does not start with the MCAP magic.
+pub(crate) fn open(mut file: File) -> std::io::Result<Option<Opened>> {
+    let len = file.metadata()?.len();
+    let magic = mcap::MAGIC.len() as u64;
+    if len < magic {
+        return Ok(None);
+    }
+    let mut head = [0u8; 8];
+    file.read_exact(&mut head)?;
+    if head != *mcap::MAGIC {
+        return Ok(None);
+    }
+    let finished = len >= 2 * magic && {
+        let mut tail = [0u8; 8];
+        file.seek(SeekFrom::Start(len - magic))?;
+        file.read_exact(&mut tail)?;
+        tail == *mcap::MAGIC
+    };
+    file.seek(SeekFrom::Start(magic))?;
+    Ok(Some(Opened {
+        finished,
+        walk: Walk::new(std::io::BufReader::with_capacity(1 << 16, file), len - magic),
+    }))
 }
 
 /// The records of one whole chunk record (opcode and length included),

@@ -48,7 +48,7 @@ struct Info {
 
 /// Runs `npd info`.
 pub fn run(args: &InfoArgs) -> Result<()> {
-    let (log, cfg) = super::open_log(&args.log)?;
+    let (log, cfg, ()) = super::scan_log(&args.log, |_, _| Ok(()))?;
     let first = log.topics.values().map(|t| t.first_ns).min().unwrap_or(0);
     let last = log.topics.values().map(|t| t.last_ns).max().unwrap_or(0);
     let duration_s = last.saturating_sub(first) as f64 / 1e9;
@@ -71,10 +71,11 @@ pub fn run(args: &InfoArgs) -> Result<()> {
             )
         })
         .collect();
-    let mut events = BTreeMap::new();
-    for e in &log.events {
-        *events.entry(e.kind.clone()).or_insert(0) += 1;
-    }
+    let events = log
+        .events
+        .iter()
+        .map(|(k, &n)| (k.clone(), n as usize))
+        .collect();
     let latency = LATENCY_NAMES
         .iter()
         .filter_map(|n| {
@@ -93,10 +94,10 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         duration_s,
         topics,
         steps_planned: cfg.loop_.steps(),
-        steps_recorded: log.states.len(),
-        missing: log.state_gaps(),
-        deadline_misses: log.timings.iter().filter(|t| t.deadline_miss).count(),
-        torques_rejected: log.timings.iter().filter(|t| t.torque_rejected).count(),
+        steps_recorded: log.states as usize,
+        missing: log.state_gaps.clone(),
+        deadline_misses: log.deadline_misses as usize,
+        torques_rejected: log.torques_rejected as usize,
         events,
         latency,
     };

@@ -17,6 +17,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use npd_common::Config;
+use npd_recorder::read::{LogOverview, LogReader, Message, StepJoin};
 
 /// Loads and validates a config; a [`npd_common::ConfigError`] stays at the
 /// root of the chain, so `main` can give it exit status 2.
@@ -46,32 +47,135 @@ pub fn create_dir(dir: &Path) -> Result<()> {
         .with_context(|| format!("cannot create output directory {}", dir.display()))
 }
 
-/// Reads a log of `npd run` and the config it ran, failing with one line
-/// when the file is not such a log.
-pub fn open_log(path: &Path) -> Result<(npd_recorder::log::RunLog, Config)> {
-    let log = npd_recorder::log::read_log(path)?;
-    log.require_loop_topics(path)?;
-    let cfg = log.config(path)?;
-    let cfg = match log
-        .metadata
-        .get("duration_s")
-        .and_then(|d| d.parse::<f64>().ok())
-    {
-        Some(d) => cfg.with_duration(d, &path.display().to_string())?,
-        None => cfg,
+/// What takes a log's messages as they stream by (see [`scan_log`]).
+pub trait LogConsumer {
+    /// The next message, in file order.
+    fn message(&mut self, m: &Message);
+    /// After the last message.
+    fn end(&mut self) {}
+}
+
+/// Takes nothing: [`scan_log`] for the overview alone.
+impl LogConsumer for () {
+    fn message(&mut self, _: &Message) {}
+}
+
+/// The steps of a log as they stream by (states joined with their
+/// torques), scored, and drawn when `curves` is there.
+pub struct StepStream {
+    join: StepJoin,
+    /// The step metrics so far.
+    pub score: npd_common::StepScore,
+    /// The figures' curves so far.
+    pub curves: Option<crate::report::Curves>,
+}
+
+impl StepStream {
+    /// For a run of `cfg`; with the figures' curves when `curves`.
+    pub fn new(cfg: &Config, curves: bool) -> StepStream {
+        let (target, limits, period) = (
+            cfg.target_q,
+            cfg.robot.torque_limits_nm,
+            cfg.loop_.period_s(),
+        );
+        StepStream {
+            join: StepJoin::default(),
+            score: npd_common::StepScore::new(target, limits, period),
+            curves: curves.then(|| crate::report::Curves::new(target, limits, period)),
+        }
+    }
+}
+
+impl LogConsumer for StepStream {
+    fn message(&mut self, m: &Message) {
+        let (score, curves) = (&mut self.score, &mut self.curves);
+        self.join.push(m, &mut |s| {
+            score.step(&s);
+            if let Some(c) = curves.as_mut() {
+                c.step(&s);
+            }
+        });
+    }
+
+    fn end(&mut self) {
+        let (score, curves) = (&mut self.score, &mut self.curves);
+        self.join.finish(&mut |s| {
+            score.step(&s);
+            if let Some(c) = curves.as_mut() {
+                c.step(&s);
+            }
+        });
+    }
+}
+
+/// The config a log's run used, with the duration it ran.
+fn run_config(o: &LogOverview, path: &Path) -> Result<Config> {
+    let cfg = o.config(path)?;
+    Ok(
+        match o.metadata.get("duration_s").and_then(|d| d.parse::<f64>().ok()) {
+            Some(d) => cfg.with_duration(d, &path.display().to_string())?,
+            None => cfg,
+        },
+    )
+}
+
+/// Reads a log of `npd run` in one streaming pass, feeding each message to
+/// the consumer `make` builds from the overview so far and the run's config
+/// (made once the config is known: at the first message, since the
+/// metadata comes first); fails with one line when the file is not such a
+/// log. Errors come in the order of a whole read: the file's, then missing
+/// topics, then the config, then `make`'s. A log whose config comes after
+/// its first message (none that `npd run` writes) is read twice.
+pub fn scan_log<C: LogConsumer>(
+    path: &Path,
+    mut make: impl FnMut(&LogOverview, &Config) -> Result<C>,
+) -> Result<(LogOverview, Config, C)> {
+    let mut r = LogReader::open(path)?;
+    let mut consumer = None;
+    let mut late = false;
+    while let Some(m) = r.next_message()? {
+        if consumer.is_none() && !late {
+            match run_config(r.overview(), path).and_then(|cfg| make(r.overview(), &cfg)) {
+                Ok(c) => consumer = Some(c),
+                Err(_) => late = true,
+            }
+        }
+        if let Some(c) = &mut consumer {
+            c.message(&m);
+        }
+    }
+    let overview = r.finish()?;
+    overview.require_loop_topics(path)?;
+    let cfg = run_config(&overview, path)?;
+    let consumer = match consumer {
+        Some(mut c) => {
+            c.end();
+            c
+        }
+        None => {
+            let mut c = make(&overview, &cfg)?;
+            if late {
+                let mut r = LogReader::open(path)?;
+                while let Some(m) = r.next_message()? {
+                    c.message(&m);
+                }
+            }
+            c.end();
+            c
+        }
     };
-    Ok((log, cfg))
+    Ok((overview, cfg, consumer))
 }
 
 /// "finished" or a sentence on how much of an unfinished log was recovered.
-pub fn recovery_note(log: &npd_recorder::log::RunLog) -> Option<String> {
+pub fn recovery_note(log: &LogOverview) -> Option<String> {
     if let Some(r) = &log.recovery {
         let get = |k: &str| r.get(k).map_or("?", String::as_str);
         let skipped = get("skipped");
         return Some(format!(
             "rebuilt by npd recover from {} (its recorder stopped without closing it): {} steps in {} complete chunks{}",
             get("source"),
-            log.states.len(),
+            log.states,
             get("chunks"),
             if skipped.is_empty() {
                 String::new()
@@ -83,7 +187,7 @@ pub fn recovery_note(log: &npd_recorder::log::RunLog) -> Option<String> {
     (!log.finished).then(|| {
         format!(
             "the log is unfinished (its recorder stopped without closing it): recovered {} steps up to the last complete chunk",
-            log.states.len()
+            log.states
         )
     })
 }

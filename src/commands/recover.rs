@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use npd_recorder::recover::{Recovery, is_finished, recover};
+use npd_recorder::recover::{Recovery, finished_file, recover};
 
 /// Arguments of `npd recover`.
 #[derive(Debug, clap::Args)]
@@ -42,9 +42,7 @@ pub fn run(args: &RecoverArgs) -> Result<u8> {
         );
         return Ok(2);
     }
-    let head =
-        std::fs::read(&args.log).map_err(|e| anyhow::anyhow!("{}: {e}", args.log.display()))?;
-    if head.len() >= 8 && &head[..8] == mcap::MAGIC && is_finished(&head) {
+    if finished_file(&args.log)? == Some(true) {
         if args.json {
             println!(
                 "{}",
@@ -58,7 +56,6 @@ pub fn run(args: &RecoverArgs) -> Result<u8> {
         }
         return Ok(0);
     }
-    drop(head);
     let r = recover(&args.log, &out)?;
     if args.json {
         println!("{}", serde_json::to_string(&r)?);
@@ -104,11 +101,9 @@ pub const UNFINISHED_NAME: &str = "run.unfinished.mcap";
 /// log the run leaves opens in a viewer. Returns what was done, in words.
 pub fn after_recorder_died(dir: &Path) -> Option<String> {
     let log = dir.join("run.mcap");
-    let bytes = std::fs::read(&log).ok()?;
-    if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC || is_finished(&bytes) {
+    if finished_file(&log).ok()? != Some(false) {
         return None;
     }
-    drop(bytes);
     let kept = dir.join(UNFINISHED_NAME);
     if let Err(e) = std::fs::rename(&log, &kept) {
         return Some(format!(

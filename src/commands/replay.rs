@@ -7,17 +7,19 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use nalgebra::Vector2;
-use npd_common::Config;
+use npd_common::StepRecord;
 use npd_controller::Controller;
 use npd_ipc::StopSignal;
 use npd_ipc::rt::{mono_ns, sleep_until, wall_ns};
 use npd_ipc::services::{self, LoopServices, RunId};
 use npd_ipc::wire::{JointState, STATE_LAST, Torque};
 use npd_plant::Plant;
-use npd_recorder::log::RunLog;
+use npd_recorder::log::{StateRecord, TorqueRecord};
+use npd_recorder::read::{LogOverview, LogReader, Message, SeqJoin, StepJoin};
 use serde::Serialize;
 
-use crate::sim::simulate;
+use super::LogConsumer;
+use crate::sim::ClosedLoop;
 
 /// Arguments of `npd replay`.
 #[derive(Debug, clap::Args)]
@@ -67,19 +69,21 @@ pub struct ReplayArgs {
 
 /// Runs `npd replay`; returns the exit status.
 pub fn run(args: &ReplayArgs) -> Result<u8> {
-    let (log, cfg) = super::open_log(&args.log)?;
-    if let Some(note) = super::recovery_note(&log) {
-        eprintln!("npd replay: note: {note}");
-    }
     if args.publish {
-        publish(args, &log)
+        publish(args)
     } else if args.verify {
         match &args.controller {
-            None => verify(args, &log, &cfg),
-            Some(other) => compare_controller(args, &log, other),
+            None => verify(args),
+            Some(other) => compare_controller(args, other),
         }
     } else {
-        resim(args, &log, &cfg)
+        resim(args)
+    }
+}
+
+fn note_recovery(log: &LogOverview) {
+    if let Some(note) = super::recovery_note(log) {
+        eprintln!("npd replay: note: {note}");
     }
 }
 
@@ -87,8 +91,21 @@ fn bits(v: [f64; 2]) -> [u64; 2] {
     v.map(f64::to_bits)
 }
 
-fn state_map(log: &RunLog) -> std::collections::HashMap<u64, &npd_recorder::log::StateRecord> {
-    log.states.iter().map(|s| (s.seq, s)).collect()
+/// Each `/torque` of a log (in file order) with the `/joint_state` its
+/// command answered (`command_seq`), as the log streams by.
+#[derive(Default)]
+struct Answered {
+    join: SeqJoin<TorqueRecord, StateRecord>,
+}
+
+impl Answered {
+    fn push(&mut self, m: &Message, out: &mut impl FnMut(TorqueRecord, Option<StateRecord>)) {
+        match m {
+            Message::Torque(t) => self.join.drive(t.command_seq, *t, out),
+            Message::State { record, .. } => self.join.look_up(record.seq, *record, out),
+            _ => {}
+        }
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -113,48 +130,91 @@ struct Difference {
 
 /// The command line of the external controller that produced the log, if
 /// one did (`npd run --controller-cmd` or `kind = "external"`).
-fn external_controller(log: &RunLog) -> Option<&str> {
+fn external_controller(log: &LogOverview) -> Option<&str> {
     log.metadata.get("controller_command").map(String::as_str)
 }
 
-fn verify(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
-    if let Some(cmd) = external_controller(log) {
-        eprintln!(
-            "npd replay --verify: {}: this run's controller was an external program ({cmd}); npd cannot re-run it. Compare a built-in law with --verify --controller CONFIG, or the plant with --resim",
-            args.log.display()
-        );
-        return Ok(2);
-    }
-    let controller = Controller::from_config(cfg)?;
-    let states = state_map(log);
-    let mut compared = 0;
-    let mut held = 0;
-    let mut safe_action = 0;
-    let mut first = None;
-    for t in &log.torques {
+/// `--verify` as the log streams by: each controller torque recomputed
+/// from the state it answered, up to the first that differs.
+struct Verify {
+    controller: Controller,
+    answered: Answered,
+    compared: usize,
+    held: usize,
+    safe_action: usize,
+    first: Option<Difference>,
+}
+
+impl Verify {
+    fn take(&mut self, t: TorqueRecord, s: Option<StateRecord>) {
+        if self.first.is_some() {
+            return;
+        }
         // The command applied in step k answers state `command_seq` (k itself
         // unless the torque of k missed its deadline and an older one was held).
         let Some(c) = t.command_seq else {
-            safe_action += 1;
-            continue;
+            self.safe_action += 1;
+            return;
         };
         if c != t.seq {
-            held += 1;
+            self.held += 1;
         }
-        let Some(s) = states.get(&c) else { continue };
-        let out = controller.compute(&Vector2::from(s.q), &Vector2::from(s.dq));
+        let Some(s) = s else { return };
+        let out = self.controller.compute(&Vector2::from(s.q), &Vector2::from(s.dq));
         let recomputed: [f64; 2] = out.tau_cmd.into();
-        compared += 1;
+        self.compared += 1;
         if bits(recomputed) != bits(t.tau_cmd) {
-            first = Some(Difference {
+            self.first = Some(Difference {
                 seq: t.seq,
                 recorded: t.tau_cmd,
                 recomputed,
             });
-            break;
         }
     }
-    if compared == 0 {
+}
+
+impl LogConsumer for Option<Verify> {
+    fn message(&mut self, m: &Message) {
+        if let Some(v) = self {
+            let mut answered = std::mem::take(&mut v.answered);
+            answered.push(m, &mut |t, s| v.take(t, s));
+            v.answered = answered;
+        }
+    }
+
+    fn end(&mut self) {
+        if let Some(v) = self {
+            let mut answered = std::mem::take(&mut v.answered);
+            answered.join.finish(&mut |t, s| v.take(t, s));
+            v.answered = answered;
+        }
+    }
+}
+
+fn verify(args: &ReplayArgs) -> Result<u8> {
+    let (log, cfg, v) = super::scan_log(&args.log, |o, cfg| {
+        Ok(match external_controller(o) {
+            Some(_) => None,
+            None => Some(Verify {
+                controller: Controller::from_config(cfg)?,
+                answered: Answered::default(),
+                compared: 0,
+                held: 0,
+                safe_action: 0,
+                first: None,
+            }),
+        })
+    })?;
+    note_recovery(&log);
+    let Some(v) = v else {
+        eprintln!(
+            "npd replay --verify: {}: this run's controller was an external program ({}); npd cannot re-run it. Compare a built-in law with --verify --controller CONFIG, or the plant with --resim",
+            args.log.display(),
+            external_controller(&log).unwrap_or_default()
+        );
+        return Ok(2);
+    };
+    if v.compared == 0 {
         bail!(
             "{}: no torque in the log answers a recorded state",
             args.log.display()
@@ -162,11 +222,11 @@ fn verify(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
     }
     let r = VerifyResult {
         log: args.log.clone(),
-        compared,
-        held,
-        safe_action,
-        agree: first.is_none(),
-        first_difference: first,
+        compared: v.compared,
+        held: v.held,
+        safe_action: v.safe_action,
+        agree: v.first.is_none(),
+        first_difference: v.first,
     };
     if args.json {
         println!("{}", serde_json::to_string(&r)?);
@@ -199,29 +259,23 @@ struct ControllerComparison {
     rms_difference_nm: [f64; 2],
 }
 
-fn compare_controller(args: &ReplayArgs, log: &RunLog, other: &std::path::Path) -> Result<u8> {
-    let ocfg = super::load_config(other)?;
-    super::require_builtin_law(&ocfg, other, "npd replay --verify --controller")?;
-    let controller = Controller::from_config(&ocfg)?;
-    let states = state_map(log);
-    let mut r = ControllerComparison {
-        log: args.log.clone(),
-        controller_config: other.to_owned(),
-        controller: ocfg.controller.law.kind().into(),
-        steps: 0,
-        steps_differing: 0,
-        max_abs_difference_nm: [0.0; 2],
-        rms_difference_nm: [0.0; 2],
-    };
-    let mut sq = [0.0; 2];
-    for t in &log.torques {
-        let Some(s) = t.command_seq.and_then(|c| states.get(&c)) else {
-            continue;
-        };
-        let out: [f64; 2] = controller
+/// `--verify --controller` as the log streams by.
+struct Compare {
+    controller: Controller,
+    answered: Answered,
+    r: ControllerComparison,
+    sq: [f64; 2],
+}
+
+impl Compare {
+    fn take(&mut self, t: TorqueRecord, s: Option<StateRecord>) {
+        let Some(s) = s else { return };
+        let out: [f64; 2] = self
+            .controller
             .compute(&Vector2::from(s.q), &Vector2::from(s.dq))
             .tau_cmd
             .into();
+        let r = &mut self.r;
         r.steps += 1;
         if bits(out) != bits(t.tau_cmd) {
             r.steps_differing += 1;
@@ -229,9 +283,46 @@ fn compare_controller(args: &ReplayArgs, log: &RunLog, other: &std::path::Path) 
         for j in 0..2 {
             let d = out[j] - t.tau_cmd[j];
             r.max_abs_difference_nm[j] = r.max_abs_difference_nm[j].max(d.abs());
-            sq[j] += d * d;
+            self.sq[j] += d * d;
         }
     }
+}
+
+impl LogConsumer for Compare {
+    fn message(&mut self, m: &Message) {
+        let mut answered = std::mem::take(&mut self.answered);
+        answered.push(m, &mut |t, s| self.take(t, s));
+        self.answered = answered;
+    }
+
+    fn end(&mut self) {
+        let mut answered = std::mem::take(&mut self.answered);
+        answered.join.finish(&mut |t, s| self.take(t, s));
+        self.answered = answered;
+    }
+}
+
+fn compare_controller(args: &ReplayArgs, other: &std::path::Path) -> Result<u8> {
+    let (log, _, c) = super::scan_log(&args.log, |_, _| {
+        let ocfg = super::load_config(other)?;
+        super::require_builtin_law(&ocfg, other, "npd replay --verify --controller")?;
+        Ok(Compare {
+            controller: Controller::from_config(&ocfg)?,
+            answered: Answered::default(),
+            r: ControllerComparison {
+                log: args.log.clone(),
+                controller_config: other.to_owned(),
+                controller: ocfg.controller.law.kind().into(),
+                steps: 0,
+                steps_differing: 0,
+                max_abs_difference_nm: [0.0; 2],
+                rms_difference_nm: [0.0; 2],
+            },
+            sq: [0.0; 2],
+        })
+    })?;
+    note_recovery(&log);
+    let Compare { mut r, sq, .. } = c;
     for j in 0..2 {
         r.rms_difference_nm[j] = (sq[j] / r.steps.max(1) as f64).sqrt();
     }
@@ -274,9 +365,20 @@ struct ResimResult {
     closed_loop_not_compared: Option<String>,
 }
 
-/// Why step `k` of the log need not equal `npd sim`, from its timing record.
-fn difference_cause(log: &RunLog, k: u64) -> &'static str {
-    match log.timings.iter().find(|t| t.seq == k) {
+/// Why step `k` of the log need not equal `npd sim`, from its first timing
+/// record (found in a second pass over the log).
+fn difference_cause(path: &std::path::Path, k: u64) -> Result<&'static str> {
+    let mut r = LogReader::open(path)?;
+    let mut timing = None;
+    while let Some(m) = r.next_message()? {
+        if let Message::Timing(t) = m
+            && t.seq == k
+        {
+            timing = Some(t);
+            break;
+        }
+    }
+    Ok(match timing {
         Some(t) if t.safe_action => {
             "applied the plant's safe action (a torque was rejected or the controller was lost)"
         }
@@ -285,56 +387,122 @@ fn difference_cause(log: &RunLog, k: u64) -> &'static str {
             "applied the controller's answer to its own state: the controller differs from npd sim's"
         }
         None => "has no timing record",
+    })
+}
+
+/// `--resim` as the log streams by: the plant re-integrating the recorded
+/// commands, and `npd sim` of the recorded config stepping beside the log.
+struct Resim {
+    join: StepJoin,
+    steps: usize,
+    plant: Plant,
+    plant_diff: Option<u64>,
+    /// `None` for an external controller (not re-run).
+    sim: Option<ClosedLoop>,
+    sim_steps: usize,
+    sim_error: Option<crate::sim::SimError>,
+    loop_diff: Option<u64>,
+    max_dq: f64,
+}
+
+impl Resim {
+    fn take(&mut self, a: StepRecord) {
+        self.steps += 1;
+        // Open loop: the plant fed the recorded commands must give the recorded states.
+        if self.plant_diff.is_none() {
+            let p = &mut self.plant;
+            if bits(p.q().into()) != bits(a.q) || bits(p.dq().into()) != bits(a.dq) {
+                self.plant_diff = Some(a.k);
+            } else {
+                p.step(&Vector2::from(a.tau_cmd));
+            }
+        }
+        // Closed loop: `npd sim` of the same config, step for step.
+        if let Some(b) = self.next_sim() {
+            if self.loop_diff.is_none()
+                && (bits(a.q) != bits(b.q) || bits(a.tau_cmd) != bits(b.tau_cmd))
+            {
+                self.loop_diff = Some(a.k);
+            }
+            for j in 0..2 {
+                self.max_dq = self.max_dq.max((a.q[j] - b.q[j]).abs());
+            }
+        }
+    }
+
+    fn next_sim(&mut self) -> Option<StepRecord> {
+        match self.sim.as_mut()?.next()? {
+            Ok(b) => {
+                self.sim_steps += 1;
+                Some(b)
+            }
+            Err(e) => {
+                self.sim_error = Some(e);
+                None
+            }
+        }
     }
 }
 
-fn resim(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
-    let recorded = log.trajectory(cfg);
+impl LogConsumer for Resim {
+    fn message(&mut self, m: &Message) {
+        let mut join = std::mem::take(&mut self.join);
+        join.push(m, &mut |a| self.take(a));
+        self.join = join;
+    }
+
+    fn end(&mut self) {
+        let mut join = std::mem::take(&mut self.join);
+        join.finish(&mut |a| self.take(a));
+        self.join = join;
+        // The simulation's steps beyond the log's: it must not diverge there either.
+        while self.next_sim().is_some() {}
+    }
+}
+
+fn resim(args: &ReplayArgs) -> Result<u8> {
+    let (log, _, r) = super::scan_log(&args.log, |o, cfg| {
+        Ok(Resim {
+            join: StepJoin::default(),
+            steps: 0,
+            plant: Plant::from_config(cfg),
+            plant_diff: None,
+            sim: match external_controller(o) {
+                Some(_) => None,
+                None => Some(ClosedLoop::new(cfg).context("re-simulating the recorded config")?),
+            },
+            sim_steps: 0,
+            sim_error: None,
+            loop_diff: None,
+            max_dq: 0.0,
+        })
+    })?;
+    note_recovery(&log);
+    if let Some(e) = r.sim_error {
+        return Err(anyhow::Error::new(e).context("re-simulating the recorded config"));
+    }
     // An external controller cannot be re-run: only the plant is checked.
-    let external = external_controller(log)
+    let external = external_controller(&log)
         .map(|c| format!("the controller was an external program ({c}), which npd cannot re-run"));
-    let sim = match external {
-        Some(_) => npd_common::Trajectory {
-            steps: Vec::new(),
-            ..recorded.clone()
-        },
-        None => simulate(cfg).context("re-simulating the recorded config")?,
+    let mut loop_diff = r.loop_diff;
+    if r.steps != r.sim_steps && loop_diff.is_none() && external.is_none() {
+        loop_diff = Some(r.steps.min(r.sim_steps) as u64);
+    }
+    let (plant_diff, max_dq) = (r.plant_diff, r.max_dq);
+    let cause = match loop_diff {
+        Some(k) => Some(difference_cause(&args.log, k)?),
+        None => None,
     };
-    let misses = log.timings.iter().filter(|t| t.deadline_miss).count();
-    // Open loop: the plant fed the recorded commands must give the recorded states.
-    let mut plant = Plant::from_config(cfg);
-    let mut plant_diff = None;
-    for s in &recorded.steps {
-        if bits(plant.q().into()) != bits(s.q) || bits(plant.dq().into()) != bits(s.dq) {
-            plant_diff = Some(s.k);
-            break;
-        }
-        plant.step(&Vector2::from(s.tau_cmd));
-    }
-    // Closed loop: `npd sim` of the same config.
-    let mut loop_diff = None;
-    let mut max_dq = 0.0_f64;
-    for (a, b) in recorded.steps.iter().zip(&sim.steps) {
-        if loop_diff.is_none() && (bits(a.q) != bits(b.q) || bits(a.tau_cmd) != bits(b.tau_cmd)) {
-            loop_diff = Some(a.k);
-        }
-        for j in 0..2 {
-            max_dq = max_dq.max((a.q[j] - b.q[j]).abs());
-        }
-    }
-    if recorded.steps.len() != sim.steps.len() && loop_diff.is_none() && external.is_none() {
-        loop_diff = Some(recorded.steps.len().min(sim.steps.len()) as u64);
-    }
     let loop_compared = external.is_none();
     let r = ResimResult {
         log: args.log.clone(),
-        steps: recorded.steps.len(),
-        deadline_misses_in_log: misses,
+        steps: r.steps,
+        deadline_misses_in_log: log.deadline_misses as usize,
         plant_reproduces_log: plant_diff.is_none(),
         plant_first_difference: plant_diff,
         closed_loop_identical: loop_diff.is_none() && external.is_none(),
         closed_loop_first_difference: loop_diff,
-        closed_loop_first_difference_cause: loop_diff.map(|k| difference_cause(log, k)),
+        closed_loop_first_difference_cause: cause,
         max_abs_q_difference_rad: max_dq,
         closed_loop_not_compared: external,
     };
@@ -373,7 +541,33 @@ fn resim(args: &ReplayArgs, log: &RunLog, cfg: &Config) -> Result<u8> {
     )
 }
 
-fn publish(args: &ReplayArgs, log: &RunLog) -> Result<u8> {
+/// Counts the states `--publish` sends: from the first at or after
+/// `--start` to the end.
+struct FromStart {
+    start: f64,
+    count: u64,
+}
+
+impl LogConsumer for FromStart {
+    fn message(&mut self, m: &Message) {
+        if let Message::State { record, .. } = m
+            && (self.count > 0 || record.t >= self.start)
+        {
+            self.count += 1;
+        }
+    }
+}
+
+fn publish(args: &ReplayArgs) -> Result<u8> {
+    // A first pass checks the whole log (as every other action does before
+    // it acts) and counts what will be sent.
+    let (log, _, from) = super::scan_log(&args.log, |_, _| {
+        Ok(FromStart {
+            start: args.start,
+            count: 0,
+        })
+    })?;
+    note_recovery(&log);
     if !(args.rate.is_finite() && args.rate >= 0.0) {
         bail!("--rate must be 0 or a positive number, got {}", args.rate);
     }
@@ -386,12 +580,12 @@ fn publish(args: &ReplayArgs, log: &RunLog) -> Result<u8> {
     let run = RunId::new(&args.run_id)?;
     npd_ipc::quiet_iceoryx();
     let stop = StopSignal::install().context("installing signal handlers")?;
-    let result = publish_into(args, log, &run, &stop);
+    let result = publish_into(args, from.count, &run, &stop);
     services::leave_run(&run);
     result
 }
 
-fn publish_into(args: &ReplayArgs, log: &RunLog, run: &RunId, stop: &StopSignal) -> Result<u8> {
+fn publish_into(args: &ReplayArgs, steps: u64, run: &RunId, stop: &StopSignal) -> Result<u8> {
     let node = services::create_node(run, "replay")?;
     let s = LoopServices::open(&node, run)?;
     let want_state = args.topics.iter().any(|t| t == "state");
@@ -432,16 +626,38 @@ fn publish_into(args: &ReplayArgs, log: &RunLog, run: &RunId, stop: &StopSignal)
         std::thread::sleep(Duration::from_millis(5));
     }
 
-    let torques: std::collections::HashMap<u64, &npd_recorder::log::TorqueRecord> =
-        log.torques.iter().map(|t| (t.seq, t)).collect();
-    let first = log
-        .states
-        .iter()
-        .position(|s| s.t >= args.start)
-        .unwrap_or(log.states.len());
-    let steps = &log.states[first..];
-    let times = &log.state_log_times[first..];
-    let bar = indicatif::ProgressBar::new(steps.len() as u64);
+    // One recorded step: its state (flagged the last when `last`) and, if
+    // it has one, its torque.
+    let send = |st: &StateRecord, torque: Option<&TorqueRecord>, last: bool| -> Result<()> {
+        if let Some(p) = &state_pub {
+            p.send_copy(JointState {
+                seq: st.seq,
+                t: st.t,
+                q: st.q,
+                dq: st.dq,
+                publish_mono_ns: mono_ns(),
+                publish_wall_ns: wall_ns(),
+                flags: if last { STATE_LAST } else { 0 },
+                _pad: 0,
+            })
+            .map_err(|e| anyhow::anyhow!("publishing a state: {e:?}"))?;
+            let _ = notifier.notify();
+        }
+        if let (Some(p), Some(t)) = (&torque_pub, torque) {
+            p.send_copy(Torque {
+                seq: t.seq,
+                tau_cmd: t.tau_cmd,
+                kp: t.kp.unwrap_or_default(),
+                kd: t.kd.unwrap_or_default(),
+                e: t.e.unwrap_or_default(),
+                publish_mono_ns: mono_ns(),
+                ..Torque::default()
+            })
+            .map_err(|e| anyhow::anyhow!("publishing a torque: {e:?}"))?;
+        }
+        Ok(())
+    };
+    let bar = indicatif::ProgressBar::new(steps);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{bar:40} {pos}/{len} steps {elapsed_precise} {msg}",
@@ -451,44 +667,49 @@ fn publish_into(args: &ReplayArgs, log: &RunLog, run: &RunId, stop: &StopSignal)
     let mut sent = 0u64;
     'outer: loop {
         let t0 = mono_ns();
-        let base = times.first().copied().unwrap_or(0);
-        for (i, st) in steps.iter().enumerate() {
-            if stop.raised() {
-                break 'outer;
+        let mut base = None;
+        let mut i = 0u64;
+        // Each pass streams the log again: the states from `--start` on,
+        // each with the torque of its step.
+        let mut reader = LogReader::open(&args.log)?;
+        let mut join: SeqJoin<(StateRecord, u64), TorqueRecord> = SeqJoin::default();
+        let mut ready = std::collections::VecDeque::new();
+        let mut started = false;
+        loop {
+            let m = reader.next_message()?;
+            let mut push = |a, b| ready.push_back((a, b));
+            match &m {
+                Some(Message::State {
+                    log_time_ns,
+                    record,
+                }) => {
+                    started |= record.t >= args.start;
+                    if started {
+                        join.drive(Some(record.seq), (*record, *log_time_ns), &mut push);
+                    }
+                }
+                Some(Message::Torque(t)) if started => join.look_up(t.seq, *t, &mut push),
+                Some(_) => {}
+                None => join.finish(&mut push),
             }
-            if args.rate > 0.0 {
-                let offset = (times[i].saturating_sub(base) as f64 / args.rate) as u64;
-                sleep_until(t0 + offset, || stop.raised());
+            while let Some(((st, log_time), torque)) = ready.pop_front() {
+                if stop.raised() {
+                    break 'outer;
+                }
+                let base = *base.get_or_insert(log_time);
+                if args.rate > 0.0 {
+                    let offset = (log_time.saturating_sub(base) as f64 / args.rate) as u64;
+                    sleep_until(t0 + offset, || stop.raised());
+                }
+                let last = i + 1 == steps && !args.repeat;
+                i += 1;
+                send(&st, torque.as_ref(), last)?;
+                sent += 1;
+                bar.inc(1);
             }
-            let last = i + 1 == steps.len() && !args.repeat;
-            if let Some(p) = &state_pub {
-                p.send_copy(JointState {
-                    seq: st.seq,
-                    t: st.t,
-                    q: st.q,
-                    dq: st.dq,
-                    publish_mono_ns: mono_ns(),
-                    publish_wall_ns: wall_ns(),
-                    flags: if last { STATE_LAST } else { 0 },
-                    _pad: 0,
-                })
-                .map_err(|e| anyhow::anyhow!("publishing a state: {e:?}"))?;
-                let _ = notifier.notify();
+            if m.is_none() {
+                break;
             }
-            if let (Some(p), Some(t)) = (&torque_pub, torques.get(&st.seq)) {
-                p.send_copy(Torque {
-                    seq: t.seq,
-                    tau_cmd: t.tau_cmd,
-                    kp: t.kp.unwrap_or_default(),
-                    kd: t.kd.unwrap_or_default(),
-                    e: t.e.unwrap_or_default(),
-                    publish_mono_ns: mono_ns(),
-                    ..Torque::default()
-                })
-                .map_err(|e| anyhow::anyhow!("publishing a torque: {e:?}"))?;
-            }
-            sent += 1;
-            bar.inc(1);
         }
         if !args.repeat {
             break;

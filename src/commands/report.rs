@@ -4,8 +4,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use npd_common::Trajectory;
-
 use crate::report::{
     LATENCY_NAMES, MetricsReport, Run, error_figure, gains_figure, latency_figure,
     step_response_figure, torque_figure,
@@ -23,12 +21,6 @@ pub struct ReportArgs {
     /// Print one JSON object per log (the object of `npd sim --json`).
     #[arg(long)]
     pub json: bool,
-}
-
-struct Loaded {
-    name: String,
-    traj: Trajectory,
-    hists: Vec<(String, hdrhistogram::Histogram<u64>)>,
 }
 
 fn label(path: &Path, controller: &str, several: bool) -> String {
@@ -52,12 +44,12 @@ fn label(path: &Path, controller: &str, several: bool) -> String {
 /// Runs `npd report`.
 pub fn run(args: &ReportArgs) -> Result<()> {
     let several = args.logs.len() > 1;
-    let mut loaded = Vec::new();
+    let (mut names, mut curves, mut hists) = (Vec::new(), Vec::new(), Vec::new());
     for path in &args.logs {
-        let (log, cfg) = super::open_log(path)?;
-        let traj = log.trajectory(&cfg);
+        let (log, cfg, steps) =
+            super::scan_log(path, |_, cfg| Ok(super::StepStream::new(cfg, true)))?;
         let kind = cfg.controller.law.kind();
-        let report = MetricsReport::new(&path.display().to_string(), kind, &traj);
+        let report = MetricsReport::of_score(&path.display().to_string(), kind, &steps.score);
         if args.json {
             println!("{}", serde_json::to_string(&report)?);
         } else {
@@ -68,23 +60,21 @@ pub fn run(args: &ReportArgs) -> Result<()> {
             println!();
         }
         let name = label(path, kind, several);
-        let hists = LATENCY_NAMES
+        hists.extend(LATENCY_NAMES
             .iter()
             .filter(|n| ["plant_wake_late", "plant_round_trip", "controller_compute"].contains(n))
             .filter_map(|n| {
                 let bytes = log.attachments.get(&format!("latency/{n}.hlog"))?;
                 let h = npd_ipc::latency::read_hlog(bytes).ok()?;
                 (!h.is_empty()).then(|| (format!("{name} {n}"), h))
-            })
-            .collect();
-        loaded.push(Loaded { name, traj, hists });
+            }));
+        curves.push(steps.curves.expect("asked for"));
+        names.push(name);
     }
-    let runs: Vec<Run<'_>> = loaded
+    let runs: Vec<Run<'_>> = names
         .iter()
-        .map(|l| Run {
-            name: &l.name,
-            traj: &l.traj,
-        })
+        .zip(curves)
+        .map(|(name, curves)| Run { name, curves })
         .collect();
     super::create_dir(&args.out)?;
     let o = &args.out;
@@ -93,10 +83,6 @@ pub fn run(args: &ReportArgs) -> Result<()> {
     torque_figure("Commanded and applied torques with the limits", &runs).save(o, "torque")?;
     gains_figure("Proportional gain in force, k_p(e) (eq. 3)", &runs, false).save(o, "gain-kp")?;
     gains_figure("Derivative gain in force, k_d(e) (eq. 4)", &runs, true).save(o, "gain-kd")?;
-    let hists: Vec<_> = loaded
-        .iter()
-        .flat_map(|l| l.hists.iter().cloned())
-        .collect();
     if !hists.is_empty() {
         latency_figure("Latency distribution of the run", &hists).save(o, "latency")?;
     }

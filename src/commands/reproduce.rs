@@ -153,14 +153,8 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
     ];
 
     super::create_dir(&args.out)?;
-    let npd_run = || Run {
-        name: "NPD",
-        traj: &npd,
-    };
-    let pd_run = || Run {
-        name: "PD",
-        traj: &pd,
-    };
+    let npd_run = || Run::of("NPD", &npd);
+    let pd_run = || Run::of("PD", &pd);
     let o = &args.out;
     step_response_figure("Fig. 4: step response of the NPD control", &[npd_run()])
         .save(o, "fig4-npd-position")?;

@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use npd_common::causes::{self, MachineSample, MissCause, MissRecord};
+use npd_common::causes::{self, MissCause, MissRecord};
 use npd_controller::process::ControllerSummary;
 use npd_ipc::StopSignal;
 use npd_ipc::args::ProcessArgs;
@@ -542,11 +542,13 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let mut polls = 0u64;
     let plant_pid = Arc::new(AtomicU32::new(0));
     let sampler = crate::machine::Sampler::start(
+        &args.out,
         cfg.runtime.plant_cpu,
         cfg.runtime.controller_cpu,
         controller_pid.clone(),
         plant_pid.clone(),
-    );
+    )
+    .with_context(|| format!("starting the machine sampler in {}", args.out.display()))?;
     let mut plant = spawn("plant", &pargs)?;
     plant_pid.store(plant.id(), Ordering::Relaxed);
     let mut forwarded = false;
@@ -646,7 +648,9 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         }
         std::thread::sleep(Duration::from_millis(10));
     };
-    let machine = sampler.finish();
+    let machine = sampler
+        .finish()
+        .context("storing the machine sampler's samples")?;
     live.finish();
     if !plant_status.success() {
         notes.push(format!("the plant {}", describe(plant_status)));
@@ -788,7 +792,7 @@ fn summarise(
     cfg: &npd_common::Config,
     run_id: &RunId,
     status: [ExitStatus; 3],
-    machine: &[MachineSample],
+    machine: &crate::machine::SampleFile,
     controller_dead: &[(u64, u64)],
 ) -> Result<RunSummary> {
     let plant: PlantSummary = read_json(&args.out.join("plant-summary.json")).unwrap_or_default();
@@ -798,6 +802,13 @@ fn summarise(
         steal_resolution_ns: 10_000_000,
         last_step: plant.steps_run.saturating_sub(1),
     };
+    // Only the samples around the misses and late wake-ups, read in one
+    // pass: the run's samples stay on disk whatever its length.
+    let machine = causes::evidence(
+        machine.samples(),
+        &causes::windows(&plant.misses, &plant.late_wakeups, timing),
+    );
+    let machine = &machine[..];
     let mut explained = causes::explain(&plant.misses, machine, timing);
     causes::dead_controller(&mut explained, controller_dead, timing);
     let lockstep = cfg.runtime.mode == npd_common::config::Mode::Lockstep;
@@ -816,7 +827,7 @@ fn summarise(
     let miss_cause: Vec<MissCause> = explained.iter().map(|e| e.cause).collect();
     // Every miss with its cause and evidence, for a user who doubts a verdict.
     let misses_json = args.out.join("misses.json");
-    std::fs::write(&misses_json, serde_json::to_vec_pretty(&explained)?)
+    write_misses(&misses_json, &explained)
         .with_context(|| format!("writing {}", misses_json.display()))?;
     let mut miss_causes = causes::count(&miss_cause);
     if plant.misses_not_kept > 0 {
@@ -847,12 +858,11 @@ fn summarise(
     if !mcap.exists() {
         bail!("the recorder wrote no log ({} is missing)", mcap.display());
     }
-    let log = npd_recorder::log::read_log(&mcap)?;
-    let traj = log.trajectory(cfg);
-    let metrics = MetricsReport::new(
+    let (log, steps) = stream_log(&mcap, cfg)?;
+    let metrics = MetricsReport::of_score(
         &mcap.display().to_string(),
         cfg.controller.law.kind(),
-        &traj,
+        &steps.score,
     );
     let latency = crate::report::LATENCY_NAMES
         .iter()
@@ -902,7 +912,7 @@ fn summarise(
         wakeup_causes,
         watchdog_trips_not_controllers,
         torques_rejected: plant.torques_rejected,
-        recorded_steps: log.states.len() as u64,
+        recorded_steps: log.states,
         recorder_gaps: recorder
             .as_ref()
             .map_or(0, |r| r.gaps.iter().map(|g| g.count).sum()),
@@ -924,13 +934,38 @@ fn summarise(
         controller_restarts: 0,
         controller_sampled_pids: Vec::new(),
         non_finite_at: plant.non_finite_at,
-        recording_complete: log.states.len() as u64 >= plant.steps_run
-            && log.timings.len() as u64 >= plant.steps_run
+        recording_complete: log.states >= plant.steps_run
+            && log.timings >= plant.steps_run
             && plant.recorder_drops == 0
             && recorder.as_ref().is_some_and(|r| r.gaps.is_empty()),
         faults: Vec::new(),
         controller_command: None,
     })
+}
+
+/// Reads the run's log in one streaming pass: its overview and the step
+/// metrics of its trajectory (as the run's config scores it).
+fn stream_log(
+    mcap: &Path,
+    cfg: &npd_common::Config,
+) -> Result<(npd_recorder::read::LogOverview, super::StepStream)> {
+    use super::LogConsumer;
+    let mut reader = npd_recorder::read::LogReader::open(mcap)?;
+    let mut steps = super::StepStream::new(cfg, false);
+    while let Some(m) = reader.next_message()? {
+        steps.message(&m);
+    }
+    steps.end();
+    Ok((reader.finish()?, steps))
+}
+
+/// Writes `DIR/misses.json` as it serialises (no copy of it in memory).
+fn write_misses(path: &Path, explained: &[causes::Explained]) -> Result<()> {
+    use std::io::Write;
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    serde_json::to_writer_pretty(&mut w, explained)?;
+    w.flush()?;
+    Ok(())
 }
 
 /// Watchdog trips whose misses (the `watchdog_periods` consecutive ones

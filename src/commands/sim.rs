@@ -38,10 +38,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
         write_run_figures(
             dir,
             kind,
-            Run {
-                name: &kind.to_uppercase(),
-                traj: &traj,
-            },
+            Run::of(&kind.to_uppercase(), &traj),
         )?;
     }
     if args.json {

@@ -425,7 +425,7 @@ pub fn run(args: &TuneArgs) -> Result<()> {
         let runs: Vec<Run<'_>> = tuned_trajs
             .iter()
             .zip(&names)
-            .map(|((_, t), n)| Run { name: n, traj: t })
+            .map(|((_, t), n)| Run::of(n, t))
             .collect();
         step_response_figure("Step responses of the tuned NPD and PD controllers", &runs)
             .save(&args.out, "tuned-position")?;

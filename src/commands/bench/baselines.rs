@@ -208,11 +208,13 @@ pub(super) fn ipc_baseline(
     let w = mechanism(wake, &cfg);
     let run2 = run.clone();
     let sampler = crate::machine::Sampler::start(
+        &std::env::temp_dir(),
         cfg.runtime.plant_cpu,
         cfg.runtime.controller_cpu,
         Arc::new(AtomicU32::new(child.id())),
         Arc::new(AtomicU32::new(0)),
-    );
+    )
+    .context("starting the machine sampler")?;
     let ping = std::thread::spawn(
         move || -> Result<(Latency, Latency, Vec<MissRecord>, f64)> {
             let node = services::create_node(&run2, "ping")?;
@@ -335,7 +337,9 @@ pub(super) fn ipc_baseline(
     let result = ping
         .join()
         .map_err(|_| anyhow::anyhow!("the ping thread panicked"));
-    let samples = sampler.finish();
+    let samples = sampler
+        .finish()
+        .context("storing the machine sampler's samples")?;
     let result = result?;
     let out = child.wait_with_output()?;
     services::leave_run(&run);
@@ -348,6 +352,7 @@ pub(super) fn ipc_baseline(
         steal_resolution_ns: 10_000_000,
         last_step: steps.saturating_sub(1),
     };
+    let samples = causes::evidence(samples.samples(), &causes::windows(&misses, &[], timing));
     let miss_causes = causes::count(&causes::classify(&misses, &samples, timing));
     let pong_cpu: f64 = String::from_utf8_lossy(&out.stdout)
         .trim()
