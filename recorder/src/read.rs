@@ -383,9 +383,10 @@ impl<R: Read> LogReader<R> {
 
 /// How far (in seq) the looked-up side of a [`SeqJoin`] may run ahead of
 /// a waiting entry before that entry is taken to have no partner. The
-/// recorder writes a step's torque within its queue's length (4 s at 1 kHz)
-/// of the step's state.
-pub const JOIN_AHEAD: u64 = 1 << 16;
+/// recorder writes each topic in seq order, so a partner that did not come
+/// before a later seq of its stream never comes; this is the disorder
+/// within one stream that is tolerated.
+pub const JOIN_AHEAD: u64 = 256;
 /// Looked-up entries a [`SeqJoin`] keeps behind its oldest waiting entry
 /// (a torque held through misses answers an older state).
 pub const JOIN_BEHIND: u64 = 4096;
@@ -399,8 +400,8 @@ pub const JOIN_MAX_KEPT: usize = 1 << 16;
 /// the entry of the looked-up stream that has its key, wherever the
 /// latter comes in the file, as if the whole looked-up stream were in a map
 /// (the last of equal keys wins). Exact for any log whose two streams are
-/// each in seq order, as the recorder writes them, and stay within
-/// [`JOIN_AHEAD`] of each other.
+/// each in seq order (within [`JOIN_AHEAD`]), as the recorder writes them,
+/// and stay within [`JOIN_MAX_KEPT`] entries of each other.
 #[derive(Debug)]
 pub struct SeqJoin<A, B> {
     waiting: VecDeque<(Option<u64>, A)>,
@@ -761,10 +762,18 @@ mod tests {
             most_waiting = most_waiting.max(join.waiting.len());
             most_found = most_found.max(join.found.len());
         }
+        join.finish(&mut |_, t: Option<TorqueRecord>| out += u64::from(t.is_some()));
+        let ms = messages(200_000, 20, 7);
+        assert_eq!(out, map_join(&ms).len() as u64);
         assert!(out > 180_000, "{out}");
-        // The lag (20 steps) and what is kept behind the oldest waiting state.
-        assert!(most_waiting <= 64, "{most_waiting}");
-        assert!(most_found <= JOIN_BEHIND as usize + 64, "{most_found}");
+        // The lag (20 steps; a torque that never comes holds the states
+        // after it for JOIN_AHEAD) and what is kept behind the oldest
+        // waiting state.
+        assert!(most_waiting <= JOIN_AHEAD as usize + 64, "{most_waiting}");
+        assert!(
+            most_found <= (JOIN_BEHIND + JOIN_AHEAD) as usize + 64,
+            "{most_found}"
+        );
     }
 
     #[test]
