@@ -3,8 +3,9 @@
 //! RSS (a wide margin: the test fails on growth with the log, not on noise).
 //!
 //! The logs are written here with the recorder's own writer, as a lockstep
-//! run writes them (states with the arm's /tf, torques, timings), which is
-//! much faster than running the loop for 200 s.
+//! run writes them (states, torques, timings, events; without the arm's
+//! /tf, which the readers skip), which is much faster than running the loop
+//! for 200 s.
 
 mod common;
 
@@ -12,9 +13,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use npd_recorder::log::{
-    ArmView, EventRecord, McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord,
-};
+use npd_recorder::log::{EventRecord, McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
 
 /// Writes a lockstep log of `steps` steps of the paper's PD config.
 fn write_log(path: &Path, steps: u64) {
@@ -22,9 +21,7 @@ fn write_log(path: &Path, steps: u64) {
     let cfg = npd_common::Config::from_toml_str(&text, Path::new("paper-pd.toml")).unwrap();
     let rate = cfg.loop_.rate_hz;
     let duration = steps as f64 / rate;
-    let mut log = McapLog::create(path, Timeline::Simulated)
-        .unwrap()
-        .with_arm(ArmView::of(&cfg));
+    let mut log = McapLog::create(path, Timeline::Simulated).unwrap();
     log.metadata(BTreeMap::from([
         ("config".to_owned(), text),
         ("config_path".to_owned(), "configs/paper-pd.toml".to_owned()),
@@ -106,10 +103,11 @@ fn write_log(path: &Path, steps: u64) {
     log.finish().unwrap();
 }
 
-/// Runs `cmd` to its end and returns its peak RSS in kB (from wait4).
-fn peak_rss_kb(cmd: &mut Command) -> i64 {
+/// Runs `cmd` to its end, its stdout into `out`, and returns its peak RSS
+/// in kB (from wait4).
+fn peak_rss_kb(cmd: &mut Command, out: &Path) -> i64 {
     let child = cmd
-        .stdout(Stdio::null())
+        .stdout(std::fs::File::create(out).unwrap())
         .stderr(Stdio::inherit())
         .spawn()
         .expect("npd starts");
@@ -133,32 +131,29 @@ fn reading_a_log_ten_times_longer_takes_about_the_same_memory() {
     write_log(&short, 20_000);
     write_log(&long, 200_000);
     let long_len = std::fs::metadata(&long).unwrap().len();
-    assert!(long_len > 20 << 20, "the long log is {long_len} bytes");
+    assert!(long_len > 10 << 20, "the long log is {long_len} bytes");
 
+    let stdout = dir.path().join("stdout.json");
+    let info = |p: &Path| {
+        peak_rss_kb(
+            common::npd().args(["info", p.to_str().unwrap(), "--json"]),
+            &stdout,
+        )
+    };
+    let report = |p: &Path| {
+        let plots = dir.path().join("plots");
+        let args = ["report", p.to_str().unwrap(), "--out", plots.to_str().unwrap(), "--json"];
+        peak_rss_kb(common::npd().args(args), &stdout)
+    };
+    let (info_short, info_long) = (info(&short), info(&long));
     // What was read is all of it.
-    let o = common::run(&["info", long.to_str().unwrap(), "--json"]);
-    assert!(o.status.success(), "{}", common::stderr(&o));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stdout).unwrap()).unwrap();
     assert_eq!(v["steps_recorded"], 200_000);
     assert_eq!(v["steps_planned"], 200_000);
     assert_eq!(v["deadline_misses"], 20);
-
-    let info = |p: &Path| {
-        peak_rss_kb(common::npd().args(["info", p.to_str().unwrap(), "--json"]))
-    };
-    let report = |p: &Path| {
-        let out = dir.path().join("plots");
-        peak_rss_kb(common::npd().args([
-            "report",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--json",
-        ]))
-    };
-    // Interleaved, so that the machine's drift falls on both alike.
-    let (info_short, info_long) = (info(&short), info(&long));
     let (report_short, report_long) = (report(&short), report(&long));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stdout).unwrap()).unwrap();
+    assert_eq!(v["steps"], 200_000);
     eprintln!(
         "peak RSS [kB]: info {info_short} / {info_long}, report {report_short} / {report_long} (log of {long_len} bytes)"
     );
