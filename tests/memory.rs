@@ -39,7 +39,10 @@ fn write_log(path: &Path, steps: u64) {
         // A response that settles, with a spike now and then.
         let x = (-t * 3.0).exp();
         let spike = if k % 997 == 0 { 0.3 } else { 0.0 };
-        let q = [cfg.target_q[0] * (1.0 - x) + spike, cfg.target_q[1] * (1.0 - x)];
+        let q = [
+            cfg.target_q[0] * (1.0 - x) + spike,
+            cfg.target_q[1] * (1.0 - x),
+        ];
         log.state(
             wall,
             &StateRecord {
@@ -105,6 +108,8 @@ fn write_log(path: &Path, steps: u64) {
 
 /// Runs `cmd` to its end, its stdout into `out`, and returns its peak RSS
 /// in kB (from wait4).
+// wait4 reaps the child (std's `wait` has no rusage), which clippy cannot see.
+#[allow(clippy::zombie_processes)]
 fn peak_rss_kb(cmd: &mut Command, out: &Path) -> i64 {
     let child = cmd
         .stdout(std::fs::File::create(out).unwrap())
@@ -142,7 +147,13 @@ fn reading_a_log_ten_times_longer_takes_about_the_same_memory() {
     };
     let report = |p: &Path| {
         let plots = dir.path().join("plots");
-        let args = ["report", p.to_str().unwrap(), "--out", plots.to_str().unwrap(), "--json"];
+        let args = [
+            "report",
+            p.to_str().unwrap(),
+            "--out",
+            plots.to_str().unwrap(),
+            "--json",
+        ];
         peak_rss_kb(common::npd().args(args), &stdout)
     };
     let (info_short, info_long) = (info(&short), info(&long));

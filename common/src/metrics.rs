@@ -286,7 +286,11 @@ mod tests {
             final_error_rad: s.q[..n].last().map_or(f64::NAN, |&q| s.target - q),
             iae: s.q[..n].iter().map(|&q| (s.target - q).abs()).sum::<f64>() * s.dt,
             max_abs_torque_cmd_nm: s.tau_cmd.iter().map(|t| t.abs()).fold(0.0_f64, f64::max),
-            saturated_steps: s.tau_cmd.iter().filter(|t| t.abs() > s.torque_limit).count() as u64,
+            saturated_steps: s
+                .tau_cmd
+                .iter()
+                .filter(|t| t.abs() > s.torque_limit)
+                .count() as u64,
         }
     }
 

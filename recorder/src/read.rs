@@ -147,13 +147,14 @@ pub(crate) fn require_loop_topics(
     Ok(())
 }
 
-pub(crate) fn config_of(metadata: &BTreeMap<String, String>, path: &Path) -> Result<Config, LogError> {
-    let text = metadata
-        .get("config")
-        .ok_or_else(|| LogError::Incomplete {
-            path: path.to_owned(),
-            message: "no config in the metadata".into(),
-        })?;
+pub(crate) fn config_of(
+    metadata: &BTreeMap<String, String>,
+    path: &Path,
+) -> Result<Config, LogError> {
+    let text = metadata.get("config").ok_or_else(|| LogError::Incomplete {
+        path: path.to_owned(),
+        message: "no config in the metadata".into(),
+    })?;
     Config::from_toml_str(text, path).map_err(|e| LogError::Incomplete {
         path: path.to_owned(),
         message: format!("config in the metadata does not load: {e}"),
@@ -313,9 +314,7 @@ impl<R: Read> LogReader<R> {
         if self.overview.states == 0 && self.overview.metadata.is_empty() {
             return Err(LogError::Incomplete {
                 path: self.path,
-                message: format!(
-                    "no {TOPIC_STATE} messages and no metadata: not a log of npd run"
-                ),
+                message: format!("no {TOPIC_STATE} messages and no metadata: not a log of npd run"),
             });
         }
         Ok(self.overview)
@@ -453,7 +452,9 @@ impl<A, B: Clone> SeqJoin<A, B> {
                     Some(b) => Some(Some(b.clone())),
                     None if end
                         || self.waiting.len() > JOIN_MAX_KEPT
-                        || self.max_found.is_some_and(|m| m >= k.saturating_add(JOIN_AHEAD)) =>
+                        || self
+                            .max_found
+                            .is_some_and(|m| m >= k.saturating_add(JOIN_AHEAD)) =>
                     {
                         Some(None)
                     }
@@ -469,7 +470,11 @@ impl<A, B: Clone> SeqJoin<A, B> {
         let floor = self.waiting.iter().find_map(|(k, _)| *k).or(self.last_key);
         if let Some(floor) = floor {
             let floor = floor.saturating_sub(JOIN_BEHIND);
-            while self.found.first_key_value().is_some_and(|(&k, _)| k < floor) {
+            while self
+                .found
+                .first_key_value()
+                .is_some_and(|(&k, _)| k < floor)
+            {
                 self.found.pop_first();
             }
         }
@@ -667,7 +672,7 @@ mod tests {
             tau_cmd: [seq as f64 * 2.0, 3.0],
             tau: [1.0, 2.0],
             tau_max: [600.0, 200.0],
-            kp: (seq % 3 != 0).then_some([1.0, 2.0]),
+            kp: (!seq.is_multiple_of(3)).then_some([1.0, 2.0]),
             kd: None,
             e: Some([0.1, 0.2]),
             command_seq: Some(seq),
@@ -678,7 +683,10 @@ mod tests {
     struct Lcg(u64);
     impl Lcg {
         fn below(&mut self, n: u64) -> u64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (self.0 >> 33) % n
         }
     }
@@ -700,7 +708,10 @@ mod tests {
             if rng.below(40) != 0 {
                 torques.push_back(k);
             }
-            while torques.front().is_some_and(|&t| t + rng.below(lag + 1) <= k) {
+            while torques
+                .front()
+                .is_some_and(|&t| t + rng.below(lag + 1) <= k)
+            {
                 out.push(Message::Torque(torque(torques.pop_front().unwrap())));
             }
         }

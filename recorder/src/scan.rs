@@ -173,7 +173,10 @@ pub(crate) fn open(mut file: File) -> std::io::Result<Option<Opened>> {
     file.seek(SeekFrom::Start(magic))?;
     Ok(Some(Opened {
         finished,
-        walk: Walk::new(std::io::BufReader::with_capacity(1 << 16, file), len - magic),
+        walk: Walk::new(
+            std::io::BufReader::with_capacity(1 << 16, file),
+            len - magic,
+        ),
     }))
 }
 

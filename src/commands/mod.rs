@@ -112,7 +112,11 @@ impl LogConsumer for StepStream {
 fn run_config(o: &LogOverview, path: &Path) -> Result<Config> {
     let cfg = o.config(path)?;
     Ok(
-        match o.metadata.get("duration_s").and_then(|d| d.parse::<f64>().ok()) {
+        match o
+            .metadata
+            .get("duration_s")
+            .and_then(|d| d.parse::<f64>().ok())
+        {
             Some(d) => cfg.with_duration(d, &path.display().to_string())?,
             None => cfg,
         },

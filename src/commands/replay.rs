@@ -160,7 +160,9 @@ impl Verify {
             self.held += 1;
         }
         let Some(s) = s else { return };
-        let out = self.controller.compute(&Vector2::from(s.q), &Vector2::from(s.dq));
+        let out = self
+            .controller
+            .compute(&Vector2::from(s.q), &Vector2::from(s.dq));
         let recomputed: [f64; 2] = out.tau_cmd.into();
         self.compared += 1;
         if bits(recomputed) != bits(t.tau_cmd) {

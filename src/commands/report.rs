@@ -3,11 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Result;
 use crate::report::{
     LATENCY_NAMES, MetricsReport, Run, error_figure, gains_figure, latency_figure,
     step_response_figure, torque_figure,
 };
+use anyhow::Result;
 
 /// Arguments of `npd report`.
 #[derive(Debug, clap::Args)]
@@ -60,14 +60,18 @@ pub fn run(args: &ReportArgs) -> Result<()> {
             println!();
         }
         let name = label(path, kind, several);
-        hists.extend(LATENCY_NAMES
-            .iter()
-            .filter(|n| ["plant_wake_late", "plant_round_trip", "controller_compute"].contains(n))
-            .filter_map(|n| {
-                let bytes = log.attachments.get(&format!("latency/{n}.hlog"))?;
-                let h = npd_ipc::latency::read_hlog(bytes).ok()?;
-                (!h.is_empty()).then(|| (format!("{name} {n}"), h))
-            }));
+        hists.extend(
+            LATENCY_NAMES
+                .iter()
+                .filter(|n| {
+                    ["plant_wake_late", "plant_round_trip", "controller_compute"].contains(n)
+                })
+                .filter_map(|n| {
+                    let bytes = log.attachments.get(&format!("latency/{n}.hlog"))?;
+                    let h = npd_ipc::latency::read_hlog(bytes).ok()?;
+                    (!h.is_empty()).then(|| (format!("{name} {n}"), h))
+                }),
+        );
         curves.push(steps.curves.expect("asked for"));
         names.push(name);
     }

@@ -35,11 +35,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
             std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
         traj.write_csv(BufWriter::new(f))
             .with_context(|| format!("writing {}", csv.display()))?;
-        write_run_figures(
-            dir,
-            kind,
-            Run::of(&kind.to_uppercase(), &traj),
-        )?;
+        write_run_figures(dir, kind, Run::of(&kind.to_uppercase(), &traj))?;
     }
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
