@@ -667,53 +667,8 @@ fn publish_into(args: &ReplayArgs, steps: u64, run: &RunId, stop: &StopSignal) -
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut sent = 0u64;
-    'outer: loop {
-        let t0 = mono_ns();
-        let mut base = None;
-        let mut i = 0u64;
-        // Each pass streams the log again: the states from `--start` on,
-        // each with the torque of its step.
-        let mut reader = LogReader::open(&args.log)?;
-        let mut join: SeqJoin<(StateRecord, u64), TorqueRecord> = SeqJoin::default();
-        let mut ready = std::collections::VecDeque::new();
-        let mut started = false;
-        loop {
-            let m = reader.next_message()?;
-            let mut push = |a, b| ready.push_back((a, b));
-            match &m {
-                Some(Message::State {
-                    log_time_ns,
-                    record,
-                }) => {
-                    started |= record.t >= args.start;
-                    if started {
-                        join.drive(Some(record.seq), (*record, *log_time_ns), &mut push);
-                    }
-                }
-                Some(Message::Torque(t)) if started => join.look_up(t.seq, *t, &mut push),
-                Some(_) => {}
-                None => join.finish(&mut push),
-            }
-            while let Some(((st, log_time), torque)) = ready.pop_front() {
-                if stop.raised() {
-                    break 'outer;
-                }
-                let base = *base.get_or_insert(log_time);
-                if args.rate > 0.0 {
-                    let offset = (log_time.saturating_sub(base) as f64 / args.rate) as u64;
-                    sleep_until(t0 + offset, || stop.raised());
-                }
-                let last = i + 1 == steps && !args.repeat;
-                i += 1;
-                send(&st, torque.as_ref(), last)?;
-                sent += 1;
-                bar.inc(1);
-            }
-            if m.is_none() {
-                break;
-            }
-        }
-        if !args.repeat {
+    loop {
+        if publish_pass(args, steps, stop, &send, &bar, &mut sent)? || !args.repeat {
             break;
         }
         bar.reset();
@@ -738,4 +693,60 @@ fn publish_into(args: &ReplayArgs, steps: u64, run: &RunId, stop: &StopSignal) -
     } else {
         0
     })
+}
+
+/// One pass of `--publish` over the log, streamed again from its start: the
+/// states from `--start` on, each with the torque of its step, at the
+/// recorded timing. Returns whether it was stopped by a signal.
+fn publish_pass(
+    args: &ReplayArgs,
+    steps: u64,
+    stop: &StopSignal,
+    send: &impl Fn(&StateRecord, Option<&TorqueRecord>, bool) -> Result<()>,
+    bar: &indicatif::ProgressBar,
+    sent: &mut u64,
+) -> Result<bool> {
+    let t0 = mono_ns();
+    let mut base = None;
+    let mut i = 0u64;
+    let mut reader = LogReader::open(&args.log)?;
+    let mut join: SeqJoin<(StateRecord, u64), TorqueRecord> = SeqJoin::default();
+    let mut ready = std::collections::VecDeque::new();
+    let mut started = false;
+    loop {
+        let m = reader.next_message()?;
+        let mut push = |a, b| ready.push_back((a, b));
+        match &m {
+            Some(Message::State {
+                log_time_ns,
+                record,
+            }) => {
+                started |= record.t >= args.start;
+                if started {
+                    join.drive(Some(record.seq), (*record, *log_time_ns), &mut push);
+                }
+            }
+            Some(Message::Torque(t)) if started => join.look_up(t.seq, *t, &mut push),
+            Some(_) => {}
+            None => join.finish(&mut push),
+        }
+        while let Some(((st, log_time), torque)) = ready.pop_front() {
+            if stop.raised() {
+                return Ok(true);
+            }
+            let base = *base.get_or_insert(log_time);
+            if args.rate > 0.0 {
+                let offset = (log_time.saturating_sub(base) as f64 / args.rate) as u64;
+                sleep_until(t0 + offset, || stop.raised());
+            }
+            let last = i + 1 == steps && !args.repeat;
+            i += 1;
+            send(&st, torque.as_ref(), last)?;
+            *sent += 1;
+            bar.inc(1);
+        }
+        if m.is_none() {
+            return Ok(false);
+        }
+    }
 }
