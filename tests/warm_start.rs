@@ -229,7 +229,7 @@ fn a_controller_that_never_answers_the_warm_up_fails_the_start_with_one_line() {
     assert_eq!(lines.len(), 1, "one line says why: {err}");
     assert!(
         lines[0].starts_with("plant: error: the controller answered 0 of ")
-            && lines[0].contains("never 50 in a row")
+            && lines[0].contains("(needed: 50, the last 3 in a row)")
             && lines[0].contains("1500 ms"),
         "{err}"
     );

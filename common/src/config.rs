@@ -240,8 +240,8 @@ pub struct RawRuntime {
     #[serde(default = "default_watchdog")]
     pub watchdog_periods: u32,
     /// Realtime only: before step 0 the controller must answer this many
-    /// warm-up states in a row within the torque budget (default 50; 0 = no
-    /// warm-up). docs/protocol.md, "Warm-up".
+    /// warm-up states within the torque budget, the last `watchdog_periods`
+    /// in a row (default 50; 0 = no warm-up). docs/protocol.md, "Warm-up".
     #[serde(default = "default_warmup_answers")]
     pub warmup_answers: u32,
     /// What the plant applies without a good torque: `hold` (gravity compensation plus damping, default) or `zero`.
@@ -562,7 +562,7 @@ pub struct RuntimeConfig {
     pub absurd_torque_multiple: f64,
     /// Consecutive misses that mean "controller lost", ≥ 1.
     pub watchdog_periods: u32,
-    /// Warm-up answers in a row before step 0 (realtime), 0 = none.
+    /// Warm-up answers in time before step 0 (realtime), 0 = none.
     pub warmup_answers: u32,
     /// The safe action.
     pub safe_action: SafeActionKind,

@@ -110,7 +110,7 @@ pub struct WarmUp {
     pub sent: u64,
     /// Of them, answered with their own seq within the torque budget.
     pub answered: u64,
-    /// Answers in a row asked for (`[runtime] warmup_answers`).
+    /// Answers in time asked for, the last `watchdog_periods` in a row (`[runtime] warmup_answers`).
     pub needed: u32,
     /// From the first warm-up state to the end of the warm-up, ns.
     pub duration_ns: u64,
@@ -585,8 +585,9 @@ impl PlantLoop {
 
     /// Exchanges warm-up states with the controller before step 0, one per
     /// period from `first_period_ns` on, until it has answered
-    /// `[runtime] warmup_answers` of them in a row, each within `budget_ns`
-    /// of its publication (docs/protocol.md, "Warm-up"). Each warm-up state
+    /// `[runtime] warmup_answers` of them within `budget_ns` of their
+    /// publication, the last `watchdog_periods` in a row (docs/protocol.md,
+    /// "Warm-up"). Each warm-up state
     /// carries x_0; the physics step runs on a copy of the arm whose result
     /// is thrown away, so the run's trajectory is that of `npd sim`. Returns
     /// the start of the first period after the warm-up (step 0's), or
@@ -605,14 +606,17 @@ impl PlantLoop {
             needed: need,
             ..WarmUp::default()
         };
+        // Answers in time in all, and the last ones in a row: enough that
+        // step 0 does not start on a streak that would trip the watchdog.
+        let streak = self.cfg.runtime.watchdog_periods.min(need);
         let (mut next, mut in_a_row) = (first_period_ns, 0);
-        while in_a_row < need {
+        while w.answered < u64::from(need) || in_a_row < streak {
             rt::sleep_until(next, stop);
             if stop() {
                 return Ok(None);
             }
             if mono_ns().saturating_sub(first_period_ns) > timeout_ns {
-                bail!("{}", warm_up_failure(&w, budget_ns, timeout_ns));
+                bail!("{}", warm_up_failure(&w, streak, budget_ns, timeout_ns));
             }
             let seq = WARMUP_SEQ_BASE + w.sent;
             let (published, _) = self.publish_state(seq, 0.0, STATE_WARMUP);
@@ -738,9 +742,9 @@ impl PlantLoop {
 }
 
 /// The one line `npd run` prints when the controller never warmed up.
-fn warm_up_failure(w: &WarmUp, budget_ns: u64, timeout_ns: u64) -> String {
+fn warm_up_failure(w: &WarmUp, streak: u32, budget_ns: u64, timeout_ns: u64) -> String {
     format!(
-        "the controller answered {} of {} warm-up states within the torque budget of {} µs, never {} in a row, within the start-up timeout of {} ms ([runtime] warmup_answers, startup_timeout_ms; docs/protocol.md, \"Warm-up\")",
+        "the controller answered {} of {} warm-up states within the torque budget of {} µs (needed: {}, the last {streak} in a row) within the start-up timeout of {} ms ([runtime] warmup_answers, startup_timeout_ms; docs/protocol.md, \"Warm-up\")",
         w.answered,
         w.sent,
         budget_ns / 1000,
