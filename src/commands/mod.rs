@@ -108,6 +108,19 @@ impl LogConsumer for StepStream {
     }
 }
 
+/// Reads a log in one streaming pass with `cfg` (the run's own, as `npd
+/// run` summarises its log): its overview and the step metrics of its
+/// trajectory.
+pub fn stream_steps(path: &Path, cfg: &Config) -> Result<(LogOverview, StepStream)> {
+    let mut reader = LogReader::open(path)?;
+    let mut steps = StepStream::new(cfg, false);
+    while let Some(m) = reader.next_message()? {
+        steps.message(&m);
+    }
+    steps.end();
+    Ok((reader.finish()?, steps))
+}
+
 /// The config a log's run used, with the duration it ran.
 fn run_config(o: &LogOverview, path: &Path) -> Result<Config> {
     let cfg = o.config(path)?;

@@ -858,7 +858,7 @@ fn summarise(
     if !mcap.exists() {
         bail!("the recorder wrote no log ({} is missing)", mcap.display());
     }
-    let (log, steps) = stream_log(&mcap, cfg)?;
+    let (log, steps) = super::stream_steps(&mcap, cfg)?;
     let metrics = MetricsReport::of_score(
         &mcap.display().to_string(),
         cfg.controller.law.kind(),
@@ -941,22 +941,6 @@ fn summarise(
         faults: Vec::new(),
         controller_command: None,
     })
-}
-
-/// Reads the run's log in one streaming pass: its overview and the step
-/// metrics of its trajectory (as the run's config scores it).
-fn stream_log(
-    mcap: &Path,
-    cfg: &npd_common::Config,
-) -> Result<(npd_recorder::read::LogOverview, super::StepStream)> {
-    use super::LogConsumer;
-    let mut reader = npd_recorder::read::LogReader::open(mcap)?;
-    let mut steps = super::StepStream::new(cfg, false);
-    while let Some(m) = reader.next_message()? {
-        steps.message(&m);
-    }
-    steps.end();
-    Ok((reader.finish()?, steps))
 }
 
 /// Writes `DIR/misses.json` as it serialises (no copy of it in memory).
