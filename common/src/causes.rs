@@ -497,8 +497,9 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
         // Running but not answering is the controller's own doing.
         None if e.controller_busy => MissCause::ControllerLate,
         // Still busy with an earlier state when this one went out: its own
-        // backlog, not a late wake-up.
-        _ if m.earlier_answers > 0 => MissCause::ControllerLate,
+        // backlog, not a late wake-up (a long silence stays a silence).
+        Some(_) if m.earlier_answers > 0 => MissCause::ControllerLate,
+        None if m.earlier_answers > 0 && e.short_and_resumed => MissCause::ControllerLate,
         // Idle, briefly, then answering again: it was woken late and
         // answered the newest state, skipping this one.
         None if e.short_and_resumed => MissCause::StateLate,
