@@ -484,21 +484,6 @@ fn an_external_controller_that_never_connects_stops_the_plant_with_one_line() {
     assert_nothing_left(&run_id);
 }
 
-/// Builds examples/pid_gravity.rs (a no-op when it is up to date).
-fn pid_example() -> PathBuf {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let o = Command::new(cargo)
-        .args(["build", "--offline", "--example", "pid_gravity"])
-        .current_dir(root())
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
-    // Examples sit beside the test binaries' deps/ directory.
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().unwrap().parent().unwrap();
-    dir.join("examples/pid_gravity")
-}
-
 #[test]
 fn rust_pid_example_in_lockstep_matches_an_independent_simulation() {
     let exe = pid_example();

@@ -5,7 +5,6 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
 
 use common::*;
 
@@ -198,20 +197,6 @@ fn a_rust_control_law_answers_the_warm_up() {
     let ctl = json_file(&out.join("controller-summary.json"));
     assert_run_states_answered_or_skipped(&ctl, 300);
     assert!(ctl["warm_up_answered"].as_u64().unwrap() >= 50, "{ctl}");
-}
-
-/// Builds examples/pid_gravity.rs (a no-op when it is up to date).
-fn pid_example() -> std::path::PathBuf {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let o = Command::new(cargo)
-        .args(["build", "--offline", "--example", "pid_gravity"])
-        .current_dir(root())
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().unwrap().parent().unwrap();
-    dir.join("examples/pid_gravity")
 }
 
 #[test]

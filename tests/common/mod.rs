@@ -300,3 +300,18 @@ pub fn path_with_venv() -> std::ffi::OsString {
     ));
     std::env::join_paths(dirs).unwrap()
 }
+
+/// Builds examples/pid_gravity.rs (a no-op when it is up to date) and
+/// returns its path: examples sit beside the test binaries' deps/ directory.
+pub fn pid_example() -> PathBuf {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let o = Command::new(cargo)
+        .args(["build", "--offline", "--example", "pid_gravity"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().unwrap().parent().unwrap();
+    dir.join("examples/pid_gravity")
+}
