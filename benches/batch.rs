@@ -1,5 +1,5 @@
 //! Control periods per second on one core: the scalar closed loop of
-//! `npd sim` against the batched one of `npd_rt::batch`, with libm's
+//! `npd sim` against the batched one of `npd_sim::batch`, with libm's
 //! trigonometry (exact) and with the vectorisable one (fast) (issue 14: aim
 //! for 4x). One iteration is a whole 2 s experiment (2000 periods) per lane,
 //! so the throughput is in control periods. The batched loop runs compiled
@@ -16,8 +16,8 @@ use std::path::Path;
 
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main};
-use npd_common::Config;
-use npd_rt::batch::{Exact, Fast, Isa, Trig, simulate_lanes_on};
+use npd_model::Config;
+use npd_sim::batch::{Exact, Fast, Isa, Trig, simulate_lanes_on};
 
 fn config(name: &str) -> Config {
     Config::load(
@@ -114,7 +114,7 @@ fn bench(c: &mut Criterion<CpuTime>) {
         let stem = name.trim_end_matches(".toml");
         g.throughput(Throughput::Elements(cfg.loop_.steps()));
         g.bench_function(format!("{stem}/scalar_sim"), |b| {
-            b.iter(|| npd_rt::sim::simulate(black_box(&cfg)))
+            b.iter(|| npd_sim::simulate(black_box(&cfg)))
         });
         lanes::<Exact, 1>(&mut g, Isa::Baseline, &cfg, stem, "exact");
         lanes::<Fast, 1>(&mut g, Isa::Baseline, &cfg, stem, "fast");

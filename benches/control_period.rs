@@ -6,8 +6,8 @@ use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector2;
-use npd_common::Config;
-use npd_controller::Controller;
+use npd_control::Controller;
+use npd_model::Config;
 use npd_plant::Plant;
 
 fn config(name: &str) -> Config {

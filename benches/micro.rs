@@ -8,11 +8,11 @@ use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector2;
-use npd_common::Config;
-use npd_ipc::services::{self, LoopServices, RunId};
-use npd_ipc::wire::JointState;
+use npd_log::log::{McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
+use npd_model::Config;
 use npd_plant::Plant;
-use npd_recorder::log::{McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
+use npd_protocol::services::{self, LoopServices, RunId};
+use npd_protocol::wire::JointState;
 
 fn config() -> Config {
     Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper-npd.toml")).unwrap()
@@ -39,7 +39,7 @@ fn physics(c: &mut Criterion) {
 }
 
 fn ipc(c: &mut Criterion) {
-    npd_ipc::quiet_iceoryx();
+    npd_nodes::shell::quiet_iceoryx();
     let run = RunId::new(&format!("bench{}", std::process::id())).unwrap();
     {
         let node = services::create_node(&run, "bench").unwrap();
@@ -79,7 +79,7 @@ fn mcap_write_with(c: &mut Criterion, arm: bool) {
     let mut log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
     if arm {
         let cfg = Config::load(std::path::Path::new("configs/paper-npd.toml")).unwrap();
-        log = log.with_arm(npd_recorder::log::ArmView::of(&cfg));
+        log = log.with_arm(npd_log::log::ArmView::of(&cfg));
     }
     let mut g = c.benchmark_group("mcap");
     g.throughput(Throughput::Elements(1));

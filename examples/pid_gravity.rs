@@ -18,10 +18,11 @@
 
 use anyhow::bail;
 use nalgebra::Vector2;
-use npd_common::config::ControlLawConfig;
-use npd_common::{Arm, Config};
-use npd_controller::ControlOutput;
-use npd_controller::control::{ControlLaw, main_with};
+use npd_control::ControlLaw;
+use npd_control::ControlOutput;
+use npd_model::config::ControlLawConfig;
+use npd_model::{Arm, Config};
+use npd_nodes::control::main_with;
 
 /// Integral gains, N·m/(rad·s).
 pub const KI: [f64; 2] = [300.0, 60.0];

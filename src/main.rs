@@ -46,17 +46,12 @@ enum Command {
     #[command(hide = true)]
     BenchPong(commands::bench::PongArgs),
     /// The plant process of a loop (what `npd run` starts; also by hand).
-    Plant(npd_ipc::args::ProcessArgs),
+    Plant(npd_nodes::args::ProcessArgs),
     /// The controller process of a loop.
-    Controller(npd_ipc::args::ProcessArgs),
+    Controller(npd_nodes::args::ProcessArgs),
     /// The recorder process of a loop.
-    Recorder(npd_ipc::args::ProcessArgs),
+    Recorder(npd_nodes::args::ProcessArgs),
 }
-
-/// Exit status for bad input: a config or an argument the user must fix.
-const EXIT_BAD_INPUT: u8 = 2;
-/// Exit status for a failure at run time.
-const EXIT_FAILURE: u8 = 1;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -82,26 +77,26 @@ fn main() -> ExitCode {
             Err(e) => Err(e),
         },
         Command::Plant(a) => {
-            return npd_ipc::exit_code("plant", npd_plant::process::run(a).map(|_| ()));
+            return npd_nodes::shell::exit_code("plant", npd_nodes::plant::run(a).map(|_| ()));
         }
         Command::Controller(a) => {
-            return npd_ipc::exit_code("controller", npd_controller::process::run(a).map(|_| ()));
+            return npd_nodes::shell::exit_code(
+                "controller",
+                npd_nodes::controller::run(a).map(|_| ()),
+            );
         }
         Command::Recorder(a) => {
-            return npd_ipc::exit_code("recorder", npd_recorder::process::run(a).map(|_| ()));
+            return npd_nodes::shell::exit_code(
+                "recorder",
+                npd_nodes::recorder::run(a).map(|_| ()),
+            );
         }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            if e.chain()
-                .any(|c| c.is::<npd_common::ConfigError>() || c.is::<npd_ipc::args::ArgsError>())
-            {
-                ExitCode::from(EXIT_BAD_INPUT)
-            } else {
-                ExitCode::from(EXIT_FAILURE)
-            }
+            ExitCode::from(npd_nodes::shell::failure_status(&e))
         }
     }
 }

@@ -14,7 +14,7 @@ use std::time::{Duration, SystemTime};
 
 use common::*;
 use hdrhistogram::Histogram;
-use npd_ipc::latency::{Latency, read_hlog, write_hlog};
+use npd_realtime::latency::{Latency, read_hlog, write_hlog};
 use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};
 

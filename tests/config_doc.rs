@@ -12,7 +12,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use npd_common::config::{
+use npd_model::config::{
     FaultInjection, InjectedTorque, RawConfig, RawController, RawGravityModel, RawRuntime,
 };
 use serde_json::Value;

@@ -86,10 +86,10 @@ fn lockstep_equals_sim(paper: &str, tag: &str) {
     assert!(processes_with_run_env(&run_id).is_empty());
 
     let (_, traj, cfg) = recorded(&out);
-    let sim = npd_rt::sim::simulate(&cfg).unwrap();
+    let sim = npd_sim::simulate(&cfg).unwrap();
     // How far apart, said before the bitwise check stops at the first step
     // that differs (docs/laws.md quotes it for an order broken on purpose).
-    let worst = |f: fn(&npd_common::StepRecord) -> [f64; 2]| {
+    let worst = |f: fn(&npd_model::StepRecord) -> [f64; 2]| {
         traj.steps
             .iter()
             .zip(&sim.steps)

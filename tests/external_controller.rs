@@ -127,7 +127,7 @@ fn python_pd_in_lockstep_reproduces_npd_sim_and_the_log_knows_it_was_external() 
     // Independent reference: the in-process simulation of the same config
     // with the Rust PD law.
     let (rlog, traj, cfg) = recorded(&out);
-    let sim = npd_rt::sim::simulate(&cfg).unwrap();
+    let sim = npd_sim::simulate(&cfg).unwrap();
     assert_eq!(traj.steps.len(), 2000);
     assert_eq!(sim.steps.len(), 2000);
     let mut worst = 0.0_f64;
@@ -515,7 +515,7 @@ fn rust_pid_example_in_lockstep_matches_an_independent_simulation() {
     // from its definition (K_i = [300, 60], integral separation at 0.05 rad).
     let (_, traj, cfg) = recorded(dir.path());
     let mut plant = npd_plant::Plant::from_config(&cfg);
-    let arm = npd_common::Arm::new(&cfg.controller.gravity_model);
+    let arm = npd_model::Arm::new(&cfg.controller.gravity_model);
     let (kp, kd, ki) = ([460.0, 115.0], [160.0, 28.0], [300.0, 60.0]);
     let target = [1.0, 1.5];
     let mut integral = [0.0_f64; 2];
@@ -592,7 +592,7 @@ fn bench_measures_an_external_controller_beside_the_baselines() {
         "{rtt}"
     );
     // Its own log says which controller ran.
-    let log = npd_recorder::log::read_log(&out.join("loop-event/round-0/run.mcap")).unwrap();
+    let log = npd_log::log::read_log(&out.join("loop-event/round-0/run.mcap")).unwrap();
     assert_eq!(
         log.metadata["controller_command"],
         "python3 python/examples/pd_gravity.py"

@@ -81,7 +81,7 @@ fn parse(log: &str) -> Seen {
 
 /// The CPUs this test may use.
 fn my_cpus() -> Vec<usize> {
-    npd_ipc::rt::affinity_of(0)
+    npd_realtime::rt::affinity_of(0)
 }
 
 #[test]

@@ -270,9 +270,9 @@ fn injected(
 ) -> (
     i32,
     serde_json::Value,
-    npd_recorder::log::RunLog,
-    npd_common::Trajectory,
-    npd_common::Config,
+    npd_log::log::RunLog,
+    npd_model::Trajectory,
+    npd_model::Config,
     tempfile::TempDir,
 ) {
     let dir = tempfile::tempdir().unwrap();
@@ -305,7 +305,7 @@ fn injected(
 fn check_rejected(
     kind: &str,
     runtime: &str,
-    expected: impl Fn(&npd_common::StepRecord) -> [f64; 2],
+    expected: impl Fn(&npd_model::StepRecord) -> [f64; 2],
 ) {
     let (code, v, log, traj, _cfg, dir) = injected(kind, runtime);
     let out_dir = dir.path().join("out");
@@ -375,7 +375,7 @@ fn check_rejected(
 #[test]
 fn nan_inf_absurd_and_future_torques_are_rejected_and_the_safe_action_applied_instead() {
     for kind in ["nan", "inf", "absurd", "future_seq"] {
-        let cfg = npd_common::Config::load(&config("paper-npd.toml")).unwrap();
+        let cfg = npd_model::Config::load(&config("paper-npd.toml")).unwrap();
         check_rejected(kind, "", |s| hold_torque(&cfg, s.q, s.dq));
     }
 }
@@ -439,7 +439,7 @@ fn a_state_that_goes_non_finite_stops_the_run_cleanly() {
 /// G(q) of the paper's arm, eqs. (7)-(8), written out here from the masses
 /// and lengths of the controller's model (the safe action compensates with
 /// it), independently of the plant's code.
-fn paper_gravity(cfg: &npd_common::Config, q: [f64; 2]) -> [f64; 2] {
+fn paper_gravity(cfg: &npd_model::Config, q: [f64; 2]) -> [f64; 2] {
     let arm = cfg.controller.gravity_model;
     let [m1, m2] = arm.masses_kg;
     let [l1, l2] = arm.lengths_m;
@@ -452,7 +452,7 @@ fn paper_gravity(cfg: &npd_common::Config, q: [f64; 2]) -> [f64; 2] {
 }
 
 /// The `hold` safe action, τ = G(q) − D q̇, from the recorded state.
-fn hold_torque(cfg: &npd_common::Config, q: [f64; 2], dq: [f64; 2]) -> [f64; 2] {
+fn hold_torque(cfg: &npd_model::Config, q: [f64; 2], dq: [f64; 2]) -> [f64; 2] {
     let g = paper_gravity(cfg, q);
     let d = cfg.runtime.safe_damping;
     [g[0] - d[0] * dq[0], g[1] - d[1] * dq[1]]
@@ -478,7 +478,7 @@ fn runs_of(v: &[u64]) -> String {
 }
 
 /// The longest run of consecutive steps that applied the safe action.
-fn longest_safe_run(log: &npd_recorder::log::RunLog) -> std::ops::Range<usize> {
+fn longest_safe_run(log: &npd_log::log::RunLog) -> std::ops::Range<usize> {
     let mut best = 0..0;
     let mut start = None;
     for (k, t) in log.timings.iter().enumerate() {
@@ -670,7 +670,7 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     // The recorder lived on, saw the gap, and finished the log.
     let (log, _, _) = recorded(&out);
     assert!(log.finished, "the recorder finished the log");
-    let gaps: Vec<&npd_recorder::log::EventRecord> = log
+    let gaps: Vec<&npd_log::log::EventRecord> = log
         .events
         .iter()
         .filter(|e| e.kind == "recorder_gap")

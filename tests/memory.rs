@@ -13,12 +13,12 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use npd_recorder::log::{EventRecord, McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
+use npd_log::log::{EventRecord, McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
 
 /// Writes a lockstep log of `steps` steps of the paper's PD config.
 fn write_log(path: &Path, steps: u64) {
     let text = std::fs::read_to_string(common::config("paper-pd.toml")).unwrap();
-    let cfg = npd_common::Config::from_toml_str(&text, Path::new("paper-pd.toml")).unwrap();
+    let cfg = npd_model::Config::from_toml_str(&text, Path::new("paper-pd.toml")).unwrap();
     let rate = cfg.loop_.rate_hz;
     let duration = steps as f64 / rate;
     let mut log = McapLog::create(path, Timeline::Simulated).unwrap();

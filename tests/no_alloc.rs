@@ -14,11 +14,11 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::SeqCst};
 use std::sync::{Arc, Barrier};
 
-use npd_controller::process::{ControllerLoop, Served};
-use npd_ipc::RunId;
-use npd_ipc::rt::mono_ns;
-use npd_ipc::services;
-use npd_plant::process::{PlantLoop, StepEnd};
+use npd_nodes::controller::{ControllerLoop, Served};
+use npd_nodes::plant::{PlantLoop, StepEnd};
+use npd_protocol::RunId;
+use npd_protocol::services;
+use npd_realtime::rt::mono_ns;
 
 struct Counting;
 
@@ -54,8 +54,8 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn per_step_heap_use_is_only_iceoryx2s_loan_state() {
-    let mut cfg = npd_common::Config::load(&common::config("paper-npd.toml")).unwrap();
-    cfg.runtime.mode = npd_common::config::Mode::Lockstep;
+    let mut cfg = npd_model::Config::load(&common::config("paper-npd.toml")).unwrap();
+    cfg.runtime.mode = npd_model::config::Mode::Lockstep;
     let run = RunId::new(&format!("noalloc{}", std::process::id())).unwrap();
     let warmup = 200u64;
     let measured = 2000u64;

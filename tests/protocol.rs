@@ -13,9 +13,9 @@ use std::time::{Duration, Instant};
 
 use common::wire::{Layout, real_layouts};
 use iceoryx2::prelude::*;
-use npd_ipc::RunId;
-use npd_ipc::services::{self, ServiceNames};
-use npd_ipc::wire::{JointState, PROTOCOL_VERSION, STATE_LAST, Torque};
+use npd_protocol::RunId;
+use npd_protocol::services::{self, ServiceNames};
+use npd_protocol::wire::{JointState, PROTOCOL_VERSION, STATE_LAST, Torque};
 
 fn protocol_md() -> String {
     std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/protocol.md")).unwrap()
@@ -292,7 +292,7 @@ fn the_plant_says_truly_which_peers_are_missing() {
 
 #[test]
 fn documented_flags_event_kinds_and_codes_are_the_real_ones() {
-    use npd_ipc::wire::*;
+    use npd_protocol::wire::*;
     let md = protocol_md();
     let has = |s: String| assert!(md.contains(&s), "{s:?} not in docs/protocol.md");
     has(format!("bit 0 `STATE_LAST` (value {STATE_LAST})"));

@@ -212,10 +212,10 @@ fn resim_reproduces_a_lockstep_log() {
 
 #[test]
 fn publish_at_rate_zero_delivers_every_message_in_order() {
-    use npd_ipc::services::{self, LoopServices, RunId};
+    use npd_protocol::services::{self, LoopServices, RunId};
     let dir = tempfile::tempdir().unwrap();
     let log_path = make_log(dir.path(), "paper-npd.toml", "0.3");
-    let log = npd_recorder::log::read_log(&log_path).unwrap();
+    let log = npd_log::log::read_log(&log_path).unwrap();
 
     let run = RunId::new(&format!("replaytest{}", std::process::id())).unwrap();
     let node = services::create_node(&run, "viewer").unwrap();
@@ -262,7 +262,7 @@ fn publish_at_rate_zero_delivers_every_message_in_order() {
         assert_eq!(m.seq, r.seq);
         assert_eq!(m.tau_cmd.map(f64::to_bits), r.tau_cmd.map(f64::to_bits));
     }
-    assert_eq!(got_s.last().unwrap().flags, npd_ipc::wire::STATE_LAST);
+    assert_eq!(got_s.last().unwrap().flags, npd_protocol::wire::STATE_LAST);
     drop((states, torques, s, node));
     services::leave_run(&run);
     assert_run_left_nothing(run.as_str());
@@ -434,7 +434,7 @@ fn a_bad_attachment_crc_is_a_one_line_error_and_recover_skips_that_attachment() 
             .contains("Attachment CRC failed"),
         "{r}"
     );
-    let fixed = npd_recorder::log::read_log(&out).unwrap();
+    let fixed = npd_log::log::read_log(&out).unwrap();
     assert!(!fixed.attachments.contains_key(&a.name));
     assert_eq!(
         fixed.attachments.len() as u64,

@@ -5,10 +5,10 @@ mod common;
 use std::path::Path;
 
 use common::*;
-use npd_common::Config;
-use npd_rt::sim::simulate;
+use npd_model::Config;
+use npd_sim::simulate;
 
-fn sim_of(cfg: &Config) -> npd_common::Trajectory {
+fn sim_of(cfg: &Config) -> npd_model::Trajectory {
     simulate(cfg).unwrap()
 }
 
@@ -114,7 +114,7 @@ fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed(
     // The plant integrated exactly the torques it reports (physics is
     // deterministic), and every torque that arrived in time is the
     // controller's law on the recorded state, bit for bit.
-    let controller = npd_controller::Controller::from_config(&cfg).unwrap();
+    let controller = npd_control::Controller::from_config(&cfg).unwrap();
     let mut plant = npd_plant::Plant::from_config(&cfg);
     for (s, t) in traj.steps.iter().zip(&log.timings) {
         assert_eq!(
@@ -124,7 +124,7 @@ fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed(
             s.k
         );
         if !t.deadline_miss {
-            let tau = npd_rt::sim::torque_for_state(&controller, s.q, s.dq);
+            let tau = npd_sim::torque_for_state(&controller, s.q, s.dq);
             assert_eq!(
                 tau.map(f64::to_bits),
                 s.tau_cmd.map(f64::to_bits),
@@ -225,7 +225,7 @@ fn a_second_run_into_the_same_directory_is_refused_and_the_first_log_is_kept() {
     // The first run's log is whole: the second removed and wrote nothing.
     let (code, v, e) = finish_run(first);
     assert_eq!(code, 0, "{e}\n{v}");
-    let log = npd_recorder::log::read_log(&dir.path().join("run.mcap")).unwrap();
+    let log = npd_log::log::read_log(&dir.path().join("run.mcap")).unwrap();
     assert!(log.finished);
     assert_eq!(log.states.len(), 2000);
     assert_run_left_nothing(&run_id);
@@ -402,12 +402,12 @@ fn a_second_torque_publisher_is_refused() {
         .unwrap();
     // Wait until the first one publishes torques (a fixed sleep could end
     // before a slow start-up had got there), seen from a probe node of the run.
-    let id = npd_ipc::RunId::new(&run_id).unwrap();
+    let id = npd_protocol::RunId::new(&run_id).unwrap();
     {
-        let probe = npd_ipc::services::create_node(&id, "probe").unwrap();
-        let s = npd_ipc::services::LoopServices::open(&probe, &id).unwrap();
+        let probe = npd_protocol::services::create_node(&id, "probe").unwrap();
+        let s = npd_protocol::services::LoopServices::open(&probe, &id).unwrap();
         let started = std::time::Instant::now();
-        while npd_ipc::services::publishers_of(&s.torque) == 0 {
+        while npd_protocol::services::publishers_of(&s.torque) == 0 {
             assert!(
                 started.elapsed().as_secs() < 30,
                 "the first controller never published"
@@ -424,7 +424,7 @@ fn a_second_torque_publisher_is_refused() {
         err.contains("another controller already publishes torques"),
         "{err}"
     );
-    npd_ipc::services::remove_run_files(&id).unwrap();
+    npd_protocol::services::remove_run_files(&id).unwrap();
     assert_run_left_nothing(&run_id);
 }
 

@@ -132,8 +132,8 @@ fn compare_tunes_both_and_gives_a_verdict_with_robustness() {
 /// The in-sample statistics of a robust row, recomputed from the written
 /// config through the scalar simulator of `npd sim` on the sampled plants.
 fn resimulate(tuned: &Path, p: f64, samples: usize, seed: u64) -> (usize, usize, Vec<f64>) {
-    let cfg = npd_common::Config::load(tuned).unwrap();
-    let plants = npd_rt::tune::sample_plants(&cfg, p, samples, seed);
+    let cfg = npd_model::Config::load(tuned).unwrap();
+    let plants = npd_analysis::tune::sample_plants(&cfg, p, samples, seed);
     let (mut violating, mut unsettled, mut both) = (0, 0, Vec::new());
     for (i, plant) in plants.iter().enumerate() {
         // Each plant is a perturbation of the nominal one within ±p %.
@@ -155,7 +155,7 @@ fn resimulate(tuned: &Path, p: f64, samples: usize, seed: u64) -> (usize, usize,
             plant.controller, cfg.controller,
             "the controller keeps its model"
         );
-        let m = npd_rt::sim::simulate(plant).unwrap().metrics();
+        let m = npd_sim::simulate(plant).unwrap().metrics();
         if m.iter()
             .any(|j| j.overshoot_pct > 0.5 || j.saturated_steps > 0)
         {

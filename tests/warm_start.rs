@@ -110,7 +110,7 @@ fn a_realtime_run_warms_up_before_step_0_without_moving_the_arm() {
     // The warm-up stepped a copy of the arm: step 0 is still x_0 exactly.
     let log = logged(&out);
     let q0 = &log.states[0].1["q"];
-    let initial = npd_common::Config::load(&cfg).unwrap().initial_q;
+    let initial = npd_model::Config::load(&cfg).unwrap().initial_q;
     assert_eq!(
         q0.as_array()
             .unwrap()

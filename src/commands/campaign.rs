@@ -8,17 +8,19 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use npd_common::Config;
-use npd_common::config::ControlLawConfig;
-use npd_common::metrics::JointMetrics;
+use npd_model::Config;
+use npd_model::config::ControlLawConfig;
+use npd_model::metrics::JointMetrics;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use crate::batch::{Exact, simulate_many};
-use crate::campaign::{
+use npd_analysis::campaign::{
     Task, Wilcoxon, bootstrap_median_ci, draw_tasks, median, wilcoxon_signed_rank,
 };
-use crate::tune::{Aggregate, Constraints, Law, Objective, TuneSettings, sample_plants, tune_on};
+use npd_analysis::tune::{
+    Aggregate, Constraints, Law, Objective, TuneSettings, sample_plants, tune_on,
+};
+use npd_sim::batch::{Exact, simulate_many};
 
 /// Arguments of `npd campaign`.
 #[derive(Debug, clap::Args)]
@@ -337,7 +339,7 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
     }
     b.finish_and_clear();
     let tol = args.max_overshoot;
-    let side = |o: &[Result<crate::batch::Outcome, crate::sim::SimError>],
+    let side = |o: &[Result<npd_sim::batch::Outcome, npd_sim::SimError>],
                 gains: Option<ControlLawConfig>|
      -> Side {
         if gains.is_none() {

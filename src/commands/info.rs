@@ -4,9 +4,11 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Result;
+use npd_protocol::run_dir::hlog_attachment;
 use serde::Serialize;
 
-use crate::report::{LATENCY_NAMES, LatencyLine, latency_table};
+use npd_protocol::names::hist;
+use npd_report::report::{LatencyLine, latency_table};
 
 /// Arguments of `npd info`.
 #[derive(Debug, clap::Args)]
@@ -76,11 +78,9 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         .iter()
         .map(|(k, &n)| (k.clone(), n as usize))
         .collect();
-    let latency = LATENCY_NAMES
+    let latency = hist::ALL
         .iter()
-        .filter_map(|n| {
-            LatencyLine::from_hlog(n, log.attachments.get(&format!("latency/{n}.hlog"))?)
-        })
+        .filter_map(|n| LatencyLine::from_hlog(n, log.attachments.get(&hlog_attachment(n))?))
         .collect();
     let mut metadata = log.metadata.clone();
     metadata.remove("config");

@@ -16,10 +16,10 @@ pub mod tune;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use npd_common::Config;
-use npd_recorder::read::{LogOverview, LogReader, Message, StepJoin};
+use npd_log::read::{LogOverview, LogReader, Message, StepJoin};
+use npd_model::Config;
 
-/// Loads and validates a config; a [`npd_common::ConfigError`] stays at the
+/// Loads and validates a config; a [`npd_model::ConfigError`] stays at the
 /// root of the chain, so `main` can give it exit status 2.
 pub fn load_config(path: &Path) -> Result<Config> {
     Ok(Config::load(path)?)
@@ -29,7 +29,7 @@ pub fn load_config(path: &Path) -> Result<Config> {
 /// commands that run the built-in laws in-process.
 pub fn require_builtin_law(cfg: &Config, path: &Path, command: &str) -> Result<()> {
     if cfg.controller.law.is_external() {
-        return Err(npd_common::ConfigError::Invalid {
+        return Err(npd_model::ConfigError::Invalid {
             path: path.to_owned(),
             field: "controller.kind".into(),
             message: format!(
@@ -65,9 +65,9 @@ impl LogConsumer for () {
 pub struct StepStream {
     join: StepJoin,
     /// The step metrics so far.
-    pub score: npd_common::StepScore,
+    pub score: npd_model::StepScore,
     /// The figures' curves so far.
-    pub curves: Option<crate::report::Curves>,
+    pub curves: Option<npd_report::report::Curves>,
 }
 
 impl StepStream {
@@ -80,8 +80,8 @@ impl StepStream {
         );
         StepStream {
             join: StepJoin::default(),
-            score: npd_common::StepScore::new(target, limits, period),
-            curves: curves.then(|| crate::report::Curves::new(target, limits, period)),
+            score: npd_model::StepScore::new(target, limits, period),
+            curves: curves.then(|| npd_report::report::Curves::new(target, limits, period)),
         }
     }
 }

@@ -11,7 +11,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use npd_recorder::log::{LogTail, TimingRecord};
+use npd_log::log::{LogTail, TimingRecord};
 
 /// How often the log is read.
 const POLL: Duration = Duration::from_millis(250);

@@ -8,7 +8,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use npd_recorder::recover::{Recovery, finished_file, recover};
+use npd_log::recover::{Recovery, finished_file, recover};
+use npd_protocol::RunDir;
 
 /// Arguments of `npd recover`.
 #[derive(Debug, clap::Args)]
@@ -92,19 +93,16 @@ pub fn render(r: &Recovery) -> String {
     o
 }
 
-/// The file `npd run` keeps, as the recorder left it, when it rebuilt
-/// `run.mcap` (in the run's directory).
-pub const UNFINISHED_NAME: &str = "run.unfinished.mcap";
-
 /// After a run: when `DIR/run.mcap` has no end (its recorder died), moves it
 /// to `DIR/run.unfinished.mcap` and rebuilds `DIR/run.mcap` from it, so the
 /// log the run leaves opens in a viewer. Returns what was done, in words.
 pub fn after_recorder_died(dir: &Path) -> Option<String> {
-    let log = dir.join("run.mcap");
+    let run = RunDir::new(dir);
+    let log = run.log();
     if finished_file(&log).ok()? != Some(false) {
         return None;
     }
-    let kept = dir.join(UNFINISHED_NAME);
+    let kept = run.unfinished_log();
     if let Err(e) = std::fs::rename(&log, &kept) {
         return Some(format!(
             "the log is unfinished and could not be moved aside for recovery: {e}"

@@ -7,19 +7,19 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use nalgebra::Vector2;
-use npd_common::StepRecord;
-use npd_controller::Controller;
-use npd_ipc::StopSignal;
-use npd_ipc::rt::{mono_ns, sleep_until, wall_ns};
-use npd_ipc::services::{self, LoopServices, RunId};
-use npd_ipc::wire::{JointState, STATE_LAST, Torque};
+use npd_control::Controller;
+use npd_log::log::{StateRecord, TorqueRecord};
+use npd_log::read::{LogOverview, LogReader, Message, SeqJoin, StepJoin};
+use npd_model::StepRecord;
 use npd_plant::Plant;
-use npd_recorder::log::{StateRecord, TorqueRecord};
-use npd_recorder::read::{LogOverview, LogReader, Message, SeqJoin, StepJoin};
+use npd_protocol::services::{self, LoopServices, RunId};
+use npd_protocol::wire::{JointState, STATE_LAST, Torque};
+use npd_realtime::StopSignal;
+use npd_realtime::rt::{mono_ns, sleep_until, wall_ns};
 use serde::Serialize;
 
 use super::LogConsumer;
-use crate::sim::ClosedLoop;
+use npd_sim::ClosedLoop;
 
 /// Arguments of `npd replay`.
 #[derive(Debug, clap::Args)]
@@ -402,7 +402,7 @@ struct Resim {
     /// `None` for an external controller (not re-run).
     sim: Option<ClosedLoop>,
     sim_steps: usize,
-    sim_error: Option<crate::sim::SimError>,
+    sim_error: Option<npd_sim::SimError>,
     loop_diff: Option<u64>,
     max_dq: f64,
 }
@@ -580,7 +580,7 @@ fn publish(args: &ReplayArgs) -> Result<u8> {
         );
     }
     let run = RunId::new(&args.run_id)?;
-    npd_ipc::quiet_iceoryx();
+    npd_nodes::shell::quiet_iceoryx();
     let stop = StopSignal::install().context("installing signal handlers")?;
     let result = publish_into(args, from.count, &run, &stop);
     services::leave_run(&run);
@@ -616,7 +616,7 @@ fn publish_into(args: &ReplayArgs, steps: u64, run: &RunId, stop: &StopSignal) -
             break;
         }
         if stop.raised() {
-            return Ok(crate::commands::run::EXIT_INTERRUPTED);
+            return Ok(npd_protocol::names::exit::INTERRUPTED);
         }
         if mono_ns() > deadline {
             bail!(
@@ -689,7 +689,7 @@ fn publish_into(args: &ReplayArgs, steps: u64, run: &RunId, stop: &StopSignal) -
         );
     }
     Ok(if stop.raised() {
-        crate::commands::run::EXIT_INTERRUPTED
+        npd_protocol::names::exit::INTERRUPTED
     } else {
         0
     })

@@ -3,11 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::report::{
-    LATENCY_NAMES, MetricsReport, Run, error_figure, gains_figure, latency_figure,
-    step_response_figure, torque_figure,
-};
 use anyhow::Result;
+use npd_protocol::names::hist;
+use npd_protocol::run_dir::hlog_attachment;
+use npd_report::report::{
+    MetricsReport, Run, error_figure, gains_figure, latency_figure, step_response_figure,
+    torque_figure,
+};
 
 /// Arguments of `npd report`.
 #[derive(Debug, clap::Args)]
@@ -61,14 +63,19 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         }
         let name = label(path, kind, several);
         hists.extend(
-            LATENCY_NAMES
+            hist::ALL
                 .iter()
                 .filter(|n| {
-                    ["plant_wake_late", "plant_round_trip", "controller_compute"].contains(n)
+                    [
+                        hist::PLANT_WAKE_LATE,
+                        hist::PLANT_ROUND_TRIP,
+                        hist::CONTROLLER_COMPUTE,
+                    ]
+                    .contains(n)
                 })
                 .filter_map(|n| {
-                    let bytes = log.attachments.get(&format!("latency/{n}.hlog"))?;
-                    let h = npd_ipc::latency::read_hlog(bytes).ok()?;
+                    let bytes = log.attachments.get(&hlog_attachment(n))?;
+                    let h = npd_realtime::latency::read_hlog(bytes).ok()?;
                     (!h.is_empty()).then(|| (format!("{name} {n}"), h))
                 }),
         );

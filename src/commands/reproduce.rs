@@ -7,12 +7,12 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use npd_common::Trajectory;
-use npd_common::metrics::JointMetrics;
+use npd_model::Trajectory;
+use npd_model::metrics::JointMetrics;
 use serde::Serialize;
 
-use crate::report::{Run, error_figure, opt_s, step_response_figure, torque_figure};
-use crate::sim::simulate;
+use npd_report::report::{Run, error_figure, opt_s, step_response_figure, torque_figure};
+use npd_sim::simulate;
 
 /// Arguments of `npd reproduce`.
 #[derive(Debug, clap::Args)]
@@ -109,7 +109,7 @@ fn faster(a: Option<f64>, b: Option<f64>) -> bool {
     }
 }
 
-fn load(dir: &Path, name: &str) -> Result<(npd_common::Config, Trajectory)> {
+fn load(dir: &Path, name: &str) -> Result<(npd_model::Config, Trajectory)> {
     let path = dir.join(name);
     let cfg = super::load_config(&path)?;
     let traj = simulate(&cfg).with_context(|| format!("simulating {}", path.display()))?;

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use crate::report::{MetricsReport, Run, write_run_figures};
-use crate::sim::simulate;
+use npd_report::report::{MetricsReport, Run, write_run_figures};
+use npd_sim::simulate;
 
 /// Arguments of `npd sim`.
 #[derive(Debug, clap::Args)]

@@ -10,16 +10,16 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use npd_common::config::{ControlLawConfig, RawConfig, RawController};
-use npd_common::{Config, JOINTS};
+use npd_model::config::{ControlLawConfig, RawConfig, RawController};
+use npd_model::{Config, JOINTS};
 use serde::Serialize;
 
-use crate::report::{Run, opt_s, step_response_figure};
-use crate::sim::simulate;
-use crate::tune::{
+use npd_analysis::tune::{
     Aggregate, Constraints, Evaluation, Law, Objective, Robustness, TuneSettings, evaluate,
     robustness, sample_plants, tune, tune_on,
 };
+use npd_report::report::{Run, opt_s, step_response_figure};
+use npd_sim::simulate;
 
 /// Arguments of `npd tune`.
 #[derive(Debug, clap::Args)]
@@ -108,9 +108,9 @@ struct RobustInfo {
     budget: usize,
 }
 
-/// A bad command-line value: a [`npd_common::ConfigError`], so `main` exits 2.
+/// A bad command-line value: a [`npd_model::ConfigError`], so `main` exits 2.
 pub(crate) fn bad_arg(flag: &str, message: String) -> anyhow::Error {
-    npd_common::ConfigError::Invalid {
+    npd_model::ConfigError::Invalid {
         path: PathBuf::from("command line"),
         field: flag.to_owned(),
         message,

@@ -74,7 +74,7 @@ pub fn npd_run(config: &Path, out: &Path, extra: &[&str]) -> (i32, serde_json::V
 /// `NPD_RUNS_ROOT` must use [`assert_run_left_nothing_in`]: this one would
 /// look for the iceoryx2 root in the wrong place and could not fail.
 pub fn assert_run_left_nothing(run_id: &str) {
-    assert_left_nothing(run_id, Path::new(npd_ipc::services::RUNS_ROOT));
+    assert_left_nothing(run_id, Path::new(npd_protocol::services::RUNS_ROOT));
 }
 
 /// Like [`assert_run_left_nothing`], for a run made with
@@ -142,19 +142,19 @@ pub fn processes_with(needle: &str) -> Vec<u32> {
 pub fn recorded(
     out: &Path,
 ) -> (
-    npd_recorder::log::RunLog,
-    npd_common::Trajectory,
-    npd_common::Config,
+    npd_log::log::RunLog,
+    npd_model::Trajectory,
+    npd_model::Config,
 ) {
     let path = out.join("run.mcap");
-    let log = npd_recorder::log::read_log(&path).unwrap();
+    let log = npd_log::log::read_log(&path).unwrap();
     let cfg = log.config(&path).unwrap();
     let traj = log.trajectory(&cfg);
     (log, traj, cfg)
 }
 
 /// Asserts two trajectories are equal bit for bit in q, q̇, τ_cmd and τ.
-pub fn assert_bitwise_equal(a: &npd_common::Trajectory, b: &npd_common::Trajectory) {
+pub fn assert_bitwise_equal(a: &npd_model::Trajectory, b: &npd_model::Trajectory) {
     assert_eq!(a.steps.len(), b.steps.len(), "number of steps");
     for (x, y) in a.steps.iter().zip(&b.steps) {
         let bits = |v: [f64; 2]| v.map(f64::to_bits);
@@ -206,7 +206,7 @@ pub fn spawn_run(config: &Path, run_id: &str, out: &Path, extra: &[&str]) -> std
 /// recorder completes a chunk every 256 KiB (about 400 steps) or second.
 pub fn wait_for_logged_steps(run_id: &str, out: &Path) -> u64 {
     let start = std::time::Instant::now();
-    let mut tail = npd_recorder::log::LogTail::new(&out.join("run.mcap"));
+    let mut tail = npd_log::log::LogTail::new(&out.join("run.mcap"));
     let (mut seen, mut plant_seen) = (0u64, false);
     loop {
         let plant = role_pid("plant", run_id).is_some();

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::mem::{offset_of, size_of};
 
 use iceoryx2::prelude::ZeroCopySend;
-use npd_ipc::wire::{Event, JointState, StepReport, Torque};
+use npd_protocol::wire::{Event, JointState, StepReport, Torque};
 
 /// (field, offset, size) of every field, in declaration order.
 pub type Layout = Vec<(&'static str, usize, usize)>;

@@ -10,14 +10,14 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use npd_common::Config;
-use npd_common::causes::{self, LateAnswer, MissRecord};
-use npd_common::config::WakeMechanism;
-use npd_ipc::latency::Latency;
-use npd_ipc::rt::{self, RealtimeRequest, mono_ns};
-use npd_ipc::services::{self, LOOP_QUEUE, LoopServices, RunId};
-use npd_ipc::wake::{NoMessage, Waiter, wake_peer};
-use npd_ipc::wire::{JointState, STATE_LAST, Torque};
+use npd_analysis::causes::{self, LateAnswer, MissRecord};
+use npd_model::Config;
+use npd_model::config::WakeMechanism;
+use npd_protocol::services::{self, LOOP_QUEUE, LoopServices, RunId};
+use npd_protocol::wire::{JointState, STATE_LAST, Torque};
+use npd_realtime::latency::Latency;
+use npd_realtime::rt::{self, RealtimeRequest, mono_ns};
+use npd_realtime::wake::{NoMessage, Waiter, wake_peer};
 
 use super::BenchArgs;
 
@@ -120,7 +120,7 @@ pub struct PongArgs {
 pub fn pong(args: &PongArgs) -> Result<()> {
     let cfg = crate::commands::load_config(&args.config)?;
     let run = RunId::new(&args.run_id)?;
-    npd_ipc::quiet_iceoryx();
+    npd_nodes::shell::quiet_iceoryx();
     let result = (|| -> Result<f64> {
         let node = services::create_node(&run, "pong")?;
         let s = LoopServices::open(&node, &run)?;
@@ -172,7 +172,7 @@ pub(super) struct PingResult {
     pub round_trip: Latency,
     pub one_way: Latency,
     pub misses: u64,
-    /// One cause per miss, counted by name (`npd_common::causes`, the ping
+    /// One cause per miss, counted by name (`npd_analysis::causes`, the ping
     /// in the plant's place, the pong in the controller's).
     pub miss_causes: BTreeMap<String, u64>,
     pub cpu_pct: f64,
@@ -207,7 +207,7 @@ pub(super) fn ipc_baseline(
     let cfg = *cfg;
     let w = mechanism(wake, &cfg);
     let run2 = run.clone();
-    let sampler = crate::machine::Sampler::start(
+    let sampler = npd_analysis::machine::Sampler::start(
         &std::env::temp_dir(),
         cfg.runtime.plant_cpu,
         cfg.runtime.controller_cpu,

@@ -17,7 +17,7 @@
 use std::path::Path;
 
 use anyhow::Result;
-use npd_common::ConfigError;
+use npd_model::ConfigError;
 use serde::Serialize;
 
 use super::BenchReport;

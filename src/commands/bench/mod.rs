@@ -34,14 +34,14 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime};
 
 use anyhow::{Context, Result};
-use npd_ipc::latency::{Latency, Percentiles};
+use npd_realtime::latency::{Latency, Percentiles};
 use serde::{Deserialize, Serialize};
 
 pub use baselines::{PongArgs, pong};
 use rounds::{Collected, RoundsData, Sets};
 use stats::Interval;
 
-use crate::report::latency_figure;
+use npd_report::report::latency_figure;
 
 /// Arguments of `npd bench`.
 #[derive(Debug, clap::Args)]
@@ -89,7 +89,7 @@ pub struct BenchArgs {
     pub live: bool,
     /// With --live: the live view's rate per topic, as `npd run --live-rate`.
     #[arg(long, value_name = "HZ", requires = "live",
-          default_value_t = npd_recorder::live::DEFAULT_RATE_HZ,
+          default_value_t = npd_nodes::live::DEFAULT_RATE_HZ,
           value_parser = crate::commands::run::parse_live_rate)]
     pub live_rate: f64,
     /// Condition B: also run the loop (and lockstep) with this config in
@@ -335,7 +335,7 @@ fn limits(c: &Collected, sets: &Sets, w: &str, seed: u64) -> Limits {
     }
 }
 
-fn controller(cmd: &Option<String>, cfg: &npd_common::Config) -> String {
+fn controller(cmd: &Option<String>, cfg: &npd_model::Config) -> String {
     match cmd {
         Some(c) => format!("external: {c}"),
         None => format!("npd's own ({})", cfg.controller.law.kind()),
@@ -346,8 +346,8 @@ fn controller(cmd: &Option<String>, cfg: &npd_common::Config) -> String {
 /// `--vs` or `--vs-controller-cmd`.
 fn report(
     args: &BenchArgs,
-    cfg: &npd_common::Config,
-    vs_b: Option<&npd_common::Config>,
+    cfg: &npd_model::Config,
+    vs_b: Option<&npd_model::Config>,
     seed: u64,
     c: &Collected,
 ) -> Result<BenchReport> {
@@ -560,7 +560,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 
 /// The config at `path` as a round runs it, `--rate` applied; validates the
 /// whole measurement and each round's share of it.
-fn checked_config(args: &BenchArgs, path: &std::path::Path) -> Result<npd_common::Config> {
+fn checked_config(args: &BenchArgs, path: &std::path::Path) -> Result<npd_model::Config> {
     let mut cfg = super::load_config(path)?;
     if let Some(r) = args.rate {
         cfg = cfg.with_rate(r, "--rate")?;
@@ -574,8 +574,8 @@ fn checked_config(args: &BenchArgs, path: &std::path::Path) -> Result<npd_common
 fn check_controller(line: &Option<String>, flag: &str) -> Result<()> {
     if let Some(line) = line {
         let cmd = super::run::split_command(line).map_err(|e| match e {
-            npd_common::ConfigError::Invalid { field, message, .. } => {
-                npd_common::ConfigError::Invalid {
+            npd_model::ConfigError::Invalid { field, message, .. } => {
+                npd_model::ConfigError::Invalid {
                     path: flag.into(),
                     field,
                     message,
@@ -583,7 +583,7 @@ fn check_controller(line: &Option<String>, flag: &str) -> Result<()> {
             }
             e => e,
         })?;
-        super::run::find_program(&cmd[0]).map_err(|message| npd_common::ConfigError::Invalid {
+        super::run::find_program(&cmd[0]).map_err(|message| npd_model::ConfigError::Invalid {
             path: flag.into(),
             field: "program".into(),
             message,

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use super::{BenchReport, Judged};
-use crate::report::{percentile_header, percentile_row};
+use npd_report::report::{percentile_header, percentile_row};
 
 fn est(j: &Option<Judged>, d: usize) -> String {
     j.as_ref().map_or_else(

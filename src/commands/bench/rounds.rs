@@ -10,8 +10,9 @@ use std::time::{Duration, SystemTime};
 
 use anyhow::{Result, bail};
 use hdrhistogram::Histogram;
-use npd_common::Config;
-use npd_ipc::latency::{Latency, read_hlog, write_hlog};
+use npd_model::Config;
+use npd_protocol::run_dir::{Process, RunDir};
+use npd_realtime::latency::{Latency, read_hlog, write_hlog};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -372,7 +373,7 @@ fn put_run_latencies(
     round: usize,
 ) {
     for l in &s.latency {
-        let h = std::fs::read(dir.join("latency").join(format!("{}.hlog", l.name)))
+        let h = std::fs::read(RunDir::new(dir).hlog(&l.name))
             .ok()
             .and_then(|b| read_hlog(&b).ok());
         if let Some(h) = h {
@@ -418,11 +419,12 @@ fn realtime_loop(
         into.miss_causes.entry(wake.clone()).or_default(),
         &s.miss_causes,
     );
-    let plant: Option<npd_plant::process::PlantSummary> =
-        serde_json::from_slice(&std::fs::read(dir.join("plant-summary.json")).unwrap_or_default())
-            .ok();
-    let ctl: Option<npd_controller::process::ControllerSummary> = serde_json::from_slice(
-        &std::fs::read(dir.join("controller-summary.json")).unwrap_or_default(),
+    let plant: Option<npd_nodes::plant::PlantSummary> = serde_json::from_slice(
+        &std::fs::read(RunDir::new(&dir).summary(Process::Plant)).unwrap_or_default(),
+    )
+    .ok();
+    let ctl: Option<npd_nodes::controller::ControllerSummary> = serde_json::from_slice(
+        &std::fs::read(RunDir::new(&dir).summary(Process::Controller)).unwrap_or_default(),
     )
     .ok();
     if let (Some(p), Some(c)) = (plant, ctl)

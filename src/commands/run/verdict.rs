@@ -7,11 +7,10 @@
 //! failed. One line per kind, so a controller-fault run has exactly one. A
 //! watchdog trip that was the machine's is a plain line with its causes.
 
+use npd_protocol::names::exit;
 use serde::Serialize;
 
-use super::{
-    EXIT_CONTROLLER_FAULT, EXIT_INTERRUPTED, EXIT_RECORDING_INCOMPLETE, EXIT_UNSTABLE, RunSummary,
-};
+use super::RunSummary;
 
 /// How a run ended; [`Outcome::exit_status`] is `npd run`'s exit status.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
@@ -38,12 +37,12 @@ impl Outcome {
     /// The exit status of `npd run` (README, docs/loop.md).
     pub fn exit_status(self) -> u8 {
         match self {
-            Outcome::Ok => 0,
-            Outcome::Interrupted => EXIT_INTERRUPTED,
-            Outcome::Failed => 1,
-            Outcome::Unstable => EXIT_UNSTABLE,
-            Outcome::RecordingIncomplete => EXIT_RECORDING_INCOMPLETE,
-            Outcome::ControllerFault => EXIT_CONTROLLER_FAULT,
+            Outcome::Ok => exit::OK,
+            Outcome::Interrupted => exit::INTERRUPTED,
+            Outcome::Failed => exit::FAILURE,
+            Outcome::Unstable => exit::UNSTABLE,
+            Outcome::RecordingIncomplete => exit::RECORDING_INCOMPLETE,
+            Outcome::ControllerFault => exit::CONTROLLER_FAULT,
         }
     }
 }

@@ -1,0 +1,337 @@
+//! Validation of a [`RawConfig`] into a [`Config`]: positive containment
+//! checks, so NaN fails, and one line naming the field and the value.
+
+use std::path::Path;
+
+use super::*;
+
+impl RawConfig {
+    /// Parses TOML text without validating values.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<RawConfig, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_owned(),
+            message: one_line_toml_error(&e, text),
+        })
+    }
+
+    /// Checks every value and produces the typed [`Config`].
+    pub fn validate(&self, path: &Path) -> Result<Config, ConfigError> {
+        let v = Validator { path };
+        let r = &self.robot;
+        let arm = ArmParams {
+            masses_kg: v.array("robot.masses_kg", &r.masses_kg, Check::Positive)?,
+            lengths_m: v.array("robot.lengths_m", &r.lengths_m, Check::Positive)?,
+            gravity_mps2: v.scalar("robot.gravity_mps2", r.gravity_mps2, Check::NonNegative)?,
+        };
+        let robot = Robot {
+            arm,
+            torque_limits_nm: v.array(
+                "robot.torque_limits_nm",
+                &r.torque_limits_nm,
+                Check::Positive,
+            )?,
+            viscous_friction: v.array(
+                "robot.viscous_friction",
+                &r.viscous_friction,
+                Check::NonNegative,
+            )?,
+            coulomb_friction_nm: v.array(
+                "robot.coulomb_friction_nm",
+                &r.coulomb_friction_nm,
+                Check::NonNegative,
+            )?,
+            disturbance_amplitude_nm: v.array(
+                "robot.disturbance_amplitude_nm",
+                &r.disturbance_amplitude_nm,
+                Check::Finite,
+            )?,
+        };
+        let initial_q = v.array("initial.q_rad", &self.initial.q_rad, Check::Finite)?;
+        let initial_dq = v.array("initial.dq_radps", &self.initial.dq_radps, Check::Finite)?;
+        let target_q = v.array("target.q_rad", &self.target.q_rad, Check::Finite)?;
+
+        let (law, model) = match &self.controller {
+            RawController::Npd {
+                ap,
+                bp,
+                ad,
+                epsilon,
+                gravity_model,
+            } => (
+                ControlLawConfig::Npd {
+                    ap: v.array("controller.ap", ap, Check::NonNegative)?,
+                    bp: v.array("controller.bp", bp, Check::NonNegative)?,
+                    ad: v.array("controller.ad", ad, Check::NonNegative)?,
+                    epsilon: v.scalar("controller.epsilon", *epsilon, Check::Positive)?,
+                },
+                gravity_model,
+            ),
+            RawController::Pd {
+                kp,
+                kd,
+                gravity_model,
+            } => (
+                ControlLawConfig::Pd {
+                    kp: v.array("controller.kp", kp, Check::NonNegative)?,
+                    kd: v.array("controller.kd", kd, Check::NonNegative)?,
+                },
+                gravity_model,
+            ),
+            RawController::External {
+                command,
+                gravity_model,
+            } => {
+                if command.first().is_none_or(|p| p.trim().is_empty()) {
+                    return Err(ConfigError::Invalid {
+                        path: path.to_owned(),
+                        field: "controller.command".into(),
+                        message: format!(
+                            "must name a program and its arguments, e.g. [\"python3\", \"controller.py\"], got {command:?}"
+                        ),
+                    });
+                }
+                (ControlLawConfig::External, gravity_model)
+            }
+        };
+        let gravity_model = match model {
+            None => arm,
+            Some(m) => ArmParams {
+                masses_kg: v.array(
+                    "controller.gravity_model.masses_kg",
+                    &m.masses_kg,
+                    Check::Positive,
+                )?,
+                lengths_m: v.array(
+                    "controller.gravity_model.lengths_m",
+                    &m.lengths_m,
+                    Check::Positive,
+                )?,
+                gravity_mps2: v.scalar(
+                    "controller.gravity_model.gravity_mps2",
+                    m.gravity_mps2,
+                    Check::NonNegative,
+                )?,
+            },
+        };
+
+        let l = &self.loop_;
+        let rate_hz = v.scalar("loop.rate_hz", l.rate_hz, Check::Positive)?;
+        let duration_s = v.scalar("loop.duration_s", l.duration_s, Check::Positive)?;
+        if l.integrator_substeps == 0 {
+            return Err(v.invalid("loop.integrator_substeps", "must be at least 1, got 0"));
+        }
+        if rate_hz > 100_000.0 {
+            return Err(v.invalid(
+                "loop.rate_hz",
+                format!("{rate_hz} is above the supported 100000 Hz"),
+            ));
+        }
+        let steps = duration_s * rate_hz;
+        if !(0.5..=1e9).contains(&steps) {
+            return Err(v.invalid(
+                "loop.duration_s",
+                format!(
+                    "{duration_s} s at {rate_hz} Hz gives {steps} steps; must be between 1 and 1e9"
+                ),
+            ));
+        }
+        let rt = &self.runtime;
+        let fraction = rt.torque_deadline_fraction;
+        if !(fraction > 0.0 && fraction < 1.0) {
+            return Err(v.invalid(
+                "runtime.torque_deadline_fraction",
+                format!("must be between 0 and 1 (exclusive), got {fraction}"),
+            ));
+        }
+        for (field, p) in [
+            ("runtime.fifo_priority", rt.fifo_priority),
+            ("runtime.external_fifo_priority", rt.external_fifo_priority),
+        ] {
+            if p > 99 {
+                return Err(v.invalid(field, format!("must be 0 (do not ask) or 1-99, got {p}")));
+            }
+        }
+        let cpu = |field: &str, c: i64| -> Result<Option<usize>, ConfigError> {
+            match c {
+                -1 => Ok(None),
+                c if (0..1024).contains(&c) => Ok(Some(c as usize)),
+                c => Err(v.invalid(field, format!("must be a CPU number 0-1023 or -1, got {c}"))),
+            }
+        };
+        for (field, ms) in [
+            ("runtime.liveness_timeout_ms", rt.liveness_timeout_ms),
+            ("runtime.startup_timeout_ms", rt.startup_timeout_ms),
+        ] {
+            // An hour at most: the processes count in ns.
+            if !(1..=3_600_000).contains(&ms) {
+                return Err(v.invalid(field, format!("must be 1 to 3600000 ms, got {ms}")));
+            }
+        }
+        if rt.spin_us > 1_000_000 {
+            return Err(v.invalid(
+                "runtime.spin_us",
+                format!("must be at most 1000000 µs, got {}", rt.spin_us),
+            ));
+        }
+        let absurd = rt.absurd_torque_multiple;
+        if !(absurd.is_finite() && absurd >= 1.0) {
+            return Err(v.invalid(
+                "runtime.absurd_torque_multiple",
+                format!("must be finite and at least 1, got {absurd}"),
+            ));
+        }
+        if rt.watchdog_periods == 0 {
+            return Err(v.invalid("runtime.watchdog_periods", "must be at least 1, got 0"));
+        }
+        if rt.warmup_answers > 100_000 {
+            return Err(v.invalid(
+                "runtime.warmup_answers",
+                format!("must be at most 100000, got {}", rt.warmup_answers),
+            ));
+        }
+        let runtime = RuntimeConfig {
+            watchdog_periods: rt.watchdog_periods,
+            warmup_answers: rt.warmup_answers,
+            safe_action: rt.safe_action,
+            safe_damping: v.array("runtime.safe_damping", &rt.safe_damping, Check::NonNegative)?,
+            absurd_torque_multiple: absurd,
+            mode: rt.mode,
+            wake: match rt.wake {
+                RawWake::Event => WakeMechanism::Event,
+                RawWake::Spin => WakeMechanism::Spin,
+                RawWake::SpinThenBlock => WakeMechanism::SpinThenBlock {
+                    spin_us: rt.spin_us,
+                },
+            },
+            torque_deadline_fraction: fraction,
+            fifo_priority: (rt.fifo_priority > 0).then_some(rt.fifo_priority),
+            external_fifo_priority: (rt.external_fifo_priority > 0)
+                .then_some(rt.external_fifo_priority),
+            plant_cpu: cpu("runtime.plant_cpu", rt.plant_cpu)?,
+            controller_cpu: cpu("runtime.controller_cpu", rt.controller_cpu)?,
+            lock_memory: rt.lock_memory,
+            cpu_latency_zero: rt.cpu_latency_zero,
+            liveness_timeout_ms: rt.liveness_timeout_ms,
+            startup_timeout_ms: rt.startup_timeout_ms,
+        };
+        Ok(Config {
+            fault_injection: match self.fault_injection {
+                Some(f) if f.delay_us > 1_000_000 => {
+                    return Err(v.invalid(
+                        "fault_injection.delay_us",
+                        format!("must be at most 1000000 µs, got {}", f.delay_us),
+                    ));
+                }
+                f => f,
+            },
+            runtime,
+            robot,
+            initial_q,
+            initial_dq,
+            target_q,
+            controller: ControllerConfig { law, gravity_model },
+            loop_: LoopConfig {
+                rate_hz,
+                duration_s,
+                integrator_substeps: l.integrator_substeps,
+            },
+        })
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Check {
+    Finite,
+    NonNegative,
+    Positive,
+}
+
+impl Check {
+    fn holds(self, x: f64) -> bool {
+        match self {
+            Check::Finite => x.is_finite(),
+            Check::NonNegative => x.is_finite() && x >= 0.0,
+            Check::Positive => x.is_finite() && x > 0.0,
+        }
+    }
+
+    fn requirement(self) -> &'static str {
+        match self {
+            Check::Finite => "must be a finite number",
+            Check::NonNegative => "must be finite and non-negative",
+            Check::Positive => "must be finite and positive",
+        }
+    }
+}
+
+struct Validator<'a> {
+    path: &'a Path,
+}
+
+impl Validator<'_> {
+    fn invalid(&self, field: &str, message: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid {
+            path: self.path.to_owned(),
+            field: field.to_owned(),
+            message: message.into(),
+        }
+    }
+
+    fn scalar(&self, field: &str, x: f64, check: Check) -> Result<f64, ConfigError> {
+        if check.holds(x) {
+            Ok(x)
+        } else {
+            Err(self.invalid(field, format!("{}, got {x}", check.requirement())))
+        }
+    }
+
+    fn array(&self, field: &str, xs: &[f64], check: Check) -> Result<[f64; JOINTS], ConfigError> {
+        let out: [f64; JOINTS] = xs.try_into().map_err(|_| {
+            self.invalid(
+                field,
+                format!(
+                    "expected {JOINTS} values (one per joint), got {} ({xs:?})",
+                    xs.len()
+                ),
+            )
+        })?;
+        for (j, &x) in out.iter().enumerate() {
+            self.scalar(&format!("{field}[{j}]"), x, check)?;
+        }
+        Ok(out)
+    }
+}
+
+/// toml's own messages span several lines with a source snippet; a user's
+/// terminal wants one line with the line number and, where the span points
+/// into a `key = value` line, the dotted field name.
+fn one_line_toml_error(e: &toml::de::Error, text: &str) -> String {
+    let msg = e.message().trim().replace('\n', " ");
+    let Some(span) = e.span() else {
+        return msg;
+    };
+    let start = span.start.min(text.len());
+    let line_no = text[..start].matches('\n').count() + 1;
+    let line = text.lines().nth(line_no - 1).unwrap_or("");
+    let field = line
+        .split_once('=')
+        .map(|(k, _)| k.trim())
+        .filter(|k| !k.is_empty() && !k.starts_with('[') && !k.starts_with('#'));
+    match field {
+        Some(key) => {
+            let table = text
+                .lines()
+                .take(line_no)
+                .filter_map(|l| {
+                    let l = l.trim();
+                    l.strip_prefix('[')
+                        .and_then(|l| l.strip_suffix(']'))
+                        .map(str::trim)
+                })
+                .last();
+            let dotted = table.map_or_else(|| key.to_owned(), |t| format!("{t}.{key}"));
+            format!("line {line_no}: {dotted}: {msg}")
+        }
+        None => format!("line {line_no}: {msg}"),
+    }
+}

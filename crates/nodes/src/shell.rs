@@ -1,0 +1,73 @@
+//! The frame of a loop process binary: arguments, quiet iceoryx2 logging,
+//! the signal latch, the run's files removed by the last one out, and the
+//! error chain printed as one line with its documented exit status.
+
+use npd_protocol::RunId;
+use npd_protocol::names::exit;
+use npd_protocol::services;
+use npd_realtime::StopSignal;
+
+use crate::args;
+
+/// `main` of a loop process binary: parses [`args::ProcessArgs`], runs `body`,
+/// prints an error chain as one line and maps it to the exit status
+/// (0 success, 1 failure at run time, 2 bad input).
+pub fn process_main(
+    name: &str,
+    body: impl FnOnce(&args::ProcessArgs) -> anyhow::Result<()>,
+) -> std::process::ExitCode {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: args::ProcessArgs,
+    }
+    let cli = Cli::parse();
+    exit_code(name, body(&cli.args))
+}
+
+/// Prints `result`'s error, if any, and gives the documented exit status.
+pub fn exit_code(name: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: error: {e:#}");
+            std::process::ExitCode::from(failure_status(&e))
+        }
+    }
+}
+
+/// The exit status of an error: bad input (a [`npd_model::ConfigError`] or
+/// an [`args::ArgsError`] anywhere in its chain) or a failure at run time.
+pub fn failure_status(e: &anyhow::Error) -> u8 {
+    let bad_input = e
+        .chain()
+        .any(|c| c.is::<npd_model::ConfigError>() || c.is::<args::ArgsError>());
+    if bad_input {
+        exit::BAD_INPUT
+    } else {
+        exit::FAILURE
+    }
+}
+
+/// Sets iceoryx2's log level so that only its errors reach the terminal.
+pub fn quiet_iceoryx() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+}
+
+/// The frame every loop process runs in: validated settings, quiet
+/// iceoryx2 logging, the SIGINT/SIGTERM latch, then `body`, and afterwards
+/// (whatever `body` returned) the run's files removed if this process was
+/// the last one out.
+pub fn run_process<T>(
+    args: &args::ProcessArgs,
+    body: impl FnOnce(npd_model::Config, &RunId, &StopSignal) -> anyhow::Result<T>,
+) -> anyhow::Result<T> {
+    use anyhow::Context as _;
+    let (cfg, run) = args.settings()?;
+    quiet_iceoryx();
+    let stop = StopSignal::install().context("installing signal handlers")?;
+    let result = body(cfg, &run, &stop);
+    services::leave_run(&run);
+    result
+}

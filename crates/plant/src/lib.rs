@@ -1,0 +1,14 @@
+//! The paper's two-link direct-drive arm (section 4) as a pure simulator.
+//!
+//! Dynamics of eq. (1) with the unmodelled friction and disturbance of
+//! section 4, actuator saturation, and fixed-step RK4 under a zero-order hold
+//! of the commanded torque. No IPC, no clock, no I/O, no allocation: the
+//! plant process (`npd-nodes`) calls [`Plant::step`] once per control
+//! period, and `npd sim` (`npd-sim`) does the same in one process.
+//!
+//! Depends on `npd-model` only.
+#![warn(missing_docs)]
+
+pub mod dynamics;
+
+pub use dynamics::{Arm, Plant, PlantModel, StepOutcome};

@@ -1,0 +1,197 @@
+//! The experiment in one process: controller and plant in lock step, no IPC.
+//!
+//! This is the reference every other path is checked against: the
+//! three-process loop must reproduce it bit for bit.
+
+use nalgebra::Vector2;
+use npd_control::Controller;
+use npd_model::{Config, JOINTS, StepRecord, Trajectory};
+use npd_plant::Plant;
+use rand::Rng;
+
+/// Why a simulation stopped early.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// q or q̇ became NaN or infinite (gains too high for the rate, say).
+    #[error(
+        "the state became non-finite at step {step} (t = {t_s} s): the closed loop is unstable with these gains at this rate"
+    )]
+    Diverged {
+        /// First step whose state is not finite.
+        step: u64,
+        /// Its simulated time.
+        t_s: f64,
+    },
+    /// `[controller] kind = "external"`: no built-in law to simulate.
+    #[error(
+        "[controller] kind = \"external\" names a program of yours, not a built-in law: only `npd run` can run it"
+    )]
+    External,
+}
+
+/// One step of the closed loop: the controller answers state x_k, the plant
+/// holds that torque over the period. Returns the record of step k.
+pub fn closed_loop_step(controller: &Controller, plant: &mut Plant, k: u64, t: f64) -> StepRecord {
+    let (q, dq) = (plant.q(), plant.dq());
+    let out = controller.compute(&q, &dq);
+    let applied = plant.step(&out.tau_cmd);
+    StepRecord {
+        k,
+        t,
+        q: q.into(),
+        dq: dq.into(),
+        tau_cmd: out.tau_cmd.into(),
+        tau: applied.tau_applied.into(),
+        kp: out.kp.into(),
+        kd: out.kd.into(),
+        e: out.e.into(),
+    }
+}
+
+/// Runs the configured experiment and returns every step.
+pub fn simulate(cfg: &Config) -> Result<Trajectory, SimError> {
+    let controller = Controller::from_config(cfg).map_err(|_| SimError::External)?;
+    simulate_with(cfg, controller, Plant::from_config(cfg))
+}
+
+/// Runs `controller` against `plant` for the steps of `cfg.loop_`.
+pub fn simulate_with(
+    cfg: &Config,
+    controller: Controller,
+    plant: Plant,
+) -> Result<Trajectory, SimError> {
+    let steps = ClosedLoop::with(cfg, controller, plant).collect::<Result<Vec<_>, _>>()?;
+    Ok(Trajectory {
+        steps,
+        target: cfg.target_q,
+        torque_limits: cfg.robot.torque_limits_nm,
+        period_s: cfg.loop_.period_s(),
+    })
+}
+
+/// The configured experiment one step at a time, for a caller that holds
+/// no trajectory (`npd replay --resim` beside a streaming log): the steps
+/// of [`simulate`], then `None`; or the error, then `None`.
+pub struct ClosedLoop {
+    loop_: npd_model::config::LoopConfig,
+    controller: Controller,
+    plant: Plant,
+    k: u64,
+    n: u64,
+}
+
+impl ClosedLoop {
+    /// The experiment of `cfg` with its own controller and plant.
+    pub fn new(cfg: &Config) -> Result<ClosedLoop, SimError> {
+        let controller = Controller::from_config(cfg).map_err(|_| SimError::External)?;
+        Ok(ClosedLoop::with(cfg, controller, Plant::from_config(cfg)))
+    }
+
+    /// `controller` against `plant` for the steps of `cfg.loop_`.
+    pub fn with(cfg: &Config, controller: Controller, plant: Plant) -> ClosedLoop {
+        ClosedLoop {
+            loop_: cfg.loop_,
+            controller,
+            plant,
+            k: 0,
+            n: cfg.loop_.steps(),
+        }
+    }
+}
+
+impl Iterator for ClosedLoop {
+    type Item = Result<StepRecord, SimError>;
+
+    fn next(&mut self) -> Option<Result<StepRecord, SimError>> {
+        if self.k >= self.n {
+            return None;
+        }
+        let k = self.k;
+        let t = self.loop_.time_of_step(k);
+        if !self.plant.state_is_finite() {
+            self.k = self.n;
+            return Some(Err(SimError::Diverged { step: k, t_s: t }));
+        }
+        self.k += 1;
+        Some(Ok(closed_loop_step(
+            &self.controller,
+            &mut self.plant,
+            k,
+            t,
+        )))
+    }
+}
+
+/// The controller's commanded torque for a given state, for callers that
+/// only have recorded states (replay, verification).
+pub fn torque_for_state(controller: &Controller, q: [f64; 2], dq: [f64; 2]) -> [f64; 2] {
+    controller
+        .compute(&Vector2::from(q), &Vector2::from(dq))
+        .tau_cmd
+        .into()
+}
+
+/// `cfg`'s plant with masses, lengths, friction and disturbance amplitudes
+/// scaled by independent uniform factors in [1 − p, 1 + p]; the controller
+/// keeps its own (nominal) model of G(q).
+pub fn perturbed(cfg: &Config, p: f64, rng: &mut impl Rng) -> Config {
+    let mut c = *cfg;
+    let mut f = |x: &mut f64| *x *= 1.0 + rng.gen_range(-p..=p);
+    for j in 0..JOINTS {
+        f(&mut c.robot.arm.masses_kg[j]);
+        f(&mut c.robot.arm.lengths_m[j]);
+        f(&mut c.robot.viscous_friction[j]);
+        f(&mut c.robot.coulomb_friction_nm[j]);
+        f(&mut c.robot.disturbance_amplitude_nm[j]);
+    }
+    c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn paper(name: &str) -> Config {
+        Config::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../..")
+                .join("configs")
+                .join(name),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn paper_npd_approaches_the_target() {
+        // With Table 1's gains joint 1 creeps in the last 8 % (k_d(e) grows to
+        // a_d/ε near the target while T_d is uncompensated): it rises but does
+        // not settle within 2 s. That is the measured behaviour, kept as is.
+        let traj = simulate(&paper("paper-npd.toml")).unwrap();
+        assert_eq!(traj.steps.len(), 2000);
+        let m = traj.metrics();
+        for (j, m) in m.iter().enumerate() {
+            assert!(m.rise_time_s.is_some(), "joint {j} rises: {m:?}");
+            assert!(m.final_error_rad.abs() < 0.1, "joint {j}: {m:?}");
+        }
+        assert!(m[1].settling_time_s.is_some(), "{m:?}");
+    }
+
+    #[test]
+    fn simulation_is_deterministic() {
+        let c = paper("paper-pd.toml");
+        assert_eq!(simulate(&c).unwrap(), simulate(&c).unwrap());
+    }
+
+    #[test]
+    fn absurd_gains_diverge_with_an_error_not_a_panic() {
+        let mut c = paper("paper-pd.toml");
+        c.controller.law = npd_model::config::ControlLawConfig::Pd {
+            kp: [1e9, 1e9],
+            kd: [1e9, 1e9],
+        };
+        c.robot.torque_limits_nm = [1e300, 1e300];
+        let e = simulate(&c).unwrap_err();
+        assert!(matches!(e, SimError::Diverged { .. }), "{e}");
+    }
+}
