@@ -32,7 +32,9 @@ pub const KI: [f64; 2] = [300.0, 60.0];
 /// and overshoot.
 pub const INTEGRAL_BAND_RAD: f64 = 0.05;
 
-struct PidGravity {
+/// The law: per-joint PID with integral separation, plus G(q) of the
+/// controller's own model.
+pub struct PidGravity {
     kp: Vector2<f64>,
     ki: Vector2<f64>,
     kd: Vector2<f64>,
@@ -67,7 +69,9 @@ impl ControlLaw for PidGravity {
     }
 }
 
-fn law(cfg: &Config) -> anyhow::Result<PidGravity> {
+/// The law for a run's validated config (a PD config: K_p, K_d, target,
+/// gravity model); also what `npd_sim::simulate_law` takes offline.
+pub fn law(cfg: &Config) -> anyhow::Result<PidGravity> {
     let ControlLawConfig::Pd { kp, kd } = cfg.controller.law else {
         bail!("pid_gravity takes K_p and K_d from a PD config ([controller] kind = \"pd\")");
     };

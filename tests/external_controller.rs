@@ -97,6 +97,49 @@ fn python_wire_types_have_the_rust_layouts() {
 }
 
 #[test]
+fn python_names_are_the_rust_ones() {
+    use npd_protocol::names::env;
+    use npd_protocol::services;
+    let o = Command::new(python_venv_bin().join("python3"))
+        .args([
+            "-c",
+            "import json, npd_rt.names as n; print(json.dumps(n._names()))",
+        ])
+        .current_dir(root().join("python"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let py: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    // Every variable the package reads is one npd run sets, under the same name.
+    let py_env = py["env"].as_object().unwrap();
+    assert!(py_env.len() >= 9, "{py}");
+    for (key, value) in py_env {
+        let name = value.as_str().unwrap();
+        assert!(
+            env::ALL.contains(&name),
+            "npd_rt.names.ENV_{key} = {name} is not in names::env"
+        );
+        assert_eq!(name, format!("NPD_{key}"), "ENV_{key}");
+    }
+    assert_eq!(py["runs_root"], services::RUNS_ROOT);
+    let run = npd_protocol::RunId::new("RUN").unwrap();
+    assert_eq!(py["shm_prefix"], services::shm_prefix(&run));
+    let n = services::ServiceNames::of(&run).unwrap();
+    let rust: Vec<&str> = [
+        &n.state,
+        &n.torque,
+        &n.step,
+        &n.events,
+        &n.state_ready,
+        &n.torque_ready,
+    ]
+    .iter()
+    .map(|s| s.as_str())
+    .collect();
+    assert_eq!(py["services"], serde_json::json!(rust));
+}
+
+#[test]
 fn python_pd_in_lockstep_reproduces_npd_sim_and_the_log_knows_it_was_external() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
@@ -484,6 +527,11 @@ fn an_external_controller_that_never_connects_stops_the_plant_with_one_line() {
     assert_nothing_left(&run_id);
 }
 
+/// The example's law itself, for `npd_sim::simulate_law` (its `main` is unused here).
+#[allow(dead_code)]
+#[path = "../examples/pid_gravity.rs"]
+mod pid_gravity;
+
 #[test]
 fn rust_pid_example_in_lockstep_matches_an_independent_simulation() {
     let exe = pid_example();
@@ -549,6 +597,19 @@ fn rust_pid_example_in_lockstep_matches_an_independent_simulation() {
         integrated > 1000 && integral[0].abs() > 1e-5,
         "{integral:?}"
     );
+
+    // The same law simulated offline, through the `ControlLaw` trait, is
+    // the loop run bit for bit.
+    let offline = npd_sim::simulate_law(&cfg, pid_gravity::law(&cfg).unwrap()).unwrap();
+    assert_eq!(offline.steps.len(), traj.steps.len());
+    for (o, s) in offline.steps.iter().zip(&traj.steps) {
+        assert_eq!(
+            (o.q, o.dq, o.tau_cmd),
+            (s.q, s.dq, s.tau_cmd),
+            "step {}",
+            s.k
+        );
+    }
 }
 
 #[test]

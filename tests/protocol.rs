@@ -127,11 +127,27 @@ fn the_controller_side_does_not_link_the_simulator() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         String::from_utf8(o.stdout).unwrap()
     };
-    let controller = tree("npd-controller");
-    // The walk is real: it finds the crates the controller does use.
-    assert!(controller.contains("npd-common v") && controller.contains("iceoryx2 v"));
-    assert!(!controller.contains("npd-plant v"), "{controller}");
-    assert!(tree("npd-plant").contains("npd-common v"));
+    let control = tree("npd-control");
+    // The walk is real: it finds the crates the laws do use.
+    assert!(control.contains("npd-model v") && control.contains("nalgebra v"));
+    for other in ["npd-plant v", "iceoryx2 v", "npd-nodes v"] {
+        assert!(
+            !control.contains(other),
+            "npd-control links {other}:\n{control}"
+        );
+    }
+    assert!(tree("npd-plant").contains("npd-model v"));
+    // The controller's process shell shares a crate with the plant's, but
+    // never reaches into the simulator.
+    let shell = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("crates/nodes/src/controller.rs"),
+    )
+    .unwrap();
+    assert!(
+        shell.contains("npd_control::"),
+        "the check reads the right file"
+    );
+    assert!(!shell.contains("npd_plant") && !shell.contains("crate::plant"));
 }
 
 /// Opens a service that the plant or recorder creates, retrying until it exists.

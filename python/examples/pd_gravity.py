@@ -49,7 +49,7 @@ def main():
             q, dq = s.q, s.dq
             e = (target[0] - q[0], target[1] - q[1])
             gq = gravity(q, masses, lengths, g)
-            # The order of operations of docs/laws.md (pd_torque in controller/src/laws.rs).
+            # The order of operations of docs/laws.md (pd_torque in crates/control/src/laws.rs).
             tau = tuple(kp[j] * e[j] - kd[j] * dq[j] + gq[j] for j in range(2))
             loop.send(tau, kp=kp, kd=kd, e=e)
     print(f"pd_gravity: answered {loop.answered} states, skipped {loop.skipped}, ended by {loop.ended_by}")

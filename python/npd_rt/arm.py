@@ -3,7 +3,7 @@
 Point masses at the link ends, angles from the horizontal:
 G1 = m2 l2 g cos(q1+q2) + (m1+m2) l1 g cos q1, G2 = m2 l2 g cos(q1+q2),
 which with the paper's parameters is eqs. (7)-(8)'s 23.52 and 140.14.
-Written term for term in the order of common/src/arm.rs (docs/laws.md), so
+Written term for term in the order of crates/model/src/arm.rs (docs/laws.md), so
 with the same C library cos the results are the same doubles.
 """
 

@@ -23,6 +23,7 @@ import tomllib
 
 import iceoryx2 as iox
 
+from . import names
 from .wire import PROTOCOL_VERSION, STATE_LAST, STATE_WARMUP, JointState, Torque
 
 
@@ -37,7 +38,7 @@ class Loop:
     def __init__(
         self,
         run_id,
-        runs_root="/tmp/npd-rt",
+        runs_root=names.RUNS_ROOT,
         config=None,
         mode="realtime",
         wake="event",
@@ -64,7 +65,7 @@ class Loop:
 
         iox.set_log_level(iox.LogLevel.Error)
         cfg = iox.config.default()
-        cfg.global_cfg.prefix = iox.FileName.new(f"npd_{run_id}_")
+        cfg.global_cfg.prefix = iox.FileName.new(names.shm_prefix(run_id))
         cfg.global_cfg.root_path = iox.Path.new(f"{runs_root.rstrip('/')}/{run_id}/")
         self._cfg = cfg
         self._node = (
@@ -77,7 +78,7 @@ class Loop:
         deadline = time.monotonic() + startup_timeout_s
 
         def name(s):
-            return iox.ServiceName.new(f"npd/{run_id}/{s}")
+            return iox.ServiceName.new(names.service_name(run_id, s))
 
         def pubsub(s, t):
             return self._open(
@@ -250,19 +251,19 @@ def settings_from_env(env):
     whose value cannot be used. `config` is the run's config file with
     `[loop] rate_hz` and `duration_s` as the run uses them (after
     `npd run --rate/--duration`, from NPD_RATE_HZ and NPD_DURATION_S)."""
-    if "NPD_RUN_ID" not in env:
+    if names.ENV_RUN_ID not in env:
         raise LoopError(
             "NPD_RUN_ID is not set: start this controller with "
             "`npd run CONFIG --controller-cmd \"...\"`"
         )
-    raw = env.get("NPD_PROTOCOL_VERSION", str(PROTOCOL_VERSION))
+    raw = env.get(names.ENV_PROTOCOL_VERSION, str(PROTOCOL_VERSION))
     try:
         version = int(raw)
     except ValueError:
         raise LoopError(f"NPD_PROTOCOL_VERSION={raw!r}: expected a protocol version number") from None
     for var, allowed in (
-        ("NPD_MODE", ("realtime", "lockstep")),
-        ("NPD_WAKE", ("event", "spin", "spin-then-block")),
+        (names.ENV_MODE, ("realtime", "lockstep")),
+        (names.ENV_WAKE, ("event", "spin", "spin-then-block")),
     ):
         if env.get(var, allowed[0]) not in allowed:
             choices = ", ".join(allowed[:-1]) + " or " + allowed[-1]
@@ -270,14 +271,14 @@ def settings_from_env(env):
     if version != PROTOCOL_VERSION:
         raise LoopError(f"npd speaks protocol {version}; npd_rt speaks {PROTOCOL_VERSION}")
     config = {}
-    if env.get("NPD_CONFIG"):
-        with open(env["NPD_CONFIG"], "rb") as f:
+    if env.get(names.ENV_CONFIG):
+        with open(env[names.ENV_CONFIG], "rb") as f:
             config = tomllib.load(f)
     # `npd run --rate/--duration` override the config's [loop]; the
     # environment says what this run uses, never the file in silence.
     for var, key, what in (
-        ("NPD_RATE_HZ", "rate_hz", "a rate in Hz"),
-        ("NPD_DURATION_S", "duration_s", "a duration in s"),
+        (names.ENV_RATE_HZ, "rate_hz", "a rate in Hz"),
+        (names.ENV_DURATION_S, "duration_s", "a duration in s"),
     ):
         if var in env:
             try:
@@ -289,11 +290,11 @@ def settings_from_env(env):
             config.setdefault("loop", {})[key] = value
     runtime = config.get("runtime", {})
     return dict(
-        run_id=env["NPD_RUN_ID"],
-        runs_root=env.get("NPD_RUNS_ROOT", "/tmp/npd-rt"),
+        run_id=env[names.ENV_RUN_ID],
+        runs_root=env.get(names.ENV_RUNS_ROOT, names.RUNS_ROOT),
         config=config,
-        mode=env.get("NPD_MODE", "realtime"),
-        wake=env.get("NPD_WAKE", "event"),
+        mode=env.get(names.ENV_MODE, "realtime"),
+        wake=env.get(names.ENV_WAKE, "event"),
         startup_timeout_s=runtime.get("startup_timeout_ms", 10000) / 1000.0,
         liveness_timeout_s=runtime.get("liveness_timeout_ms", 1000) / 1000.0,
     )

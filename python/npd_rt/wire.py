@@ -1,6 +1,6 @@
 """The payloads of protocol v1 (docs/protocol.md) as ctypes structures.
 
-They mirror the `#[repr(C)]` types of ipc/src/wire.rs field by field; the
+They mirror the `#[repr(C)]` types of crates/protocol/src/wire.rs field by field; the
 test suite checks that their offsets and sizes equal the Rust ones.
 `type_name()` is the name iceoryx2 matches when a service is opened, so a
 structure that drifted from the Rust one fails to open instead of reading

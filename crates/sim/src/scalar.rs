@@ -1,10 +1,12 @@
 //! The experiment in one process: controller and plant in lock step, no IPC.
 //!
 //! This is the reference every other path is checked against: the
-//! three-process loop must reproduce it bit for bit.
+//! three-process loop must reproduce it bit for bit. Any [`ControlLaw`]
+//! runs here, npd's NPD and PD as well as a law of your own
+//! ([`simulate_law`]).
 
 use nalgebra::Vector2;
-use npd_control::Controller;
+use npd_control::{ControlLaw, Controller};
 use npd_model::{Config, JOINTS, StepRecord, Trajectory};
 use npd_plant::Plant;
 use rand::Rng;
@@ -29,11 +31,17 @@ pub enum SimError {
     External,
 }
 
-/// One step of the closed loop: the controller answers state x_k, the plant
-/// holds that torque over the period. Returns the record of step k.
-pub fn closed_loop_step(controller: &Controller, plant: &mut Plant, k: u64, t: f64) -> StepRecord {
+/// One step of the closed loop: the law answers state x_k at simulated
+/// time t, the plant holds that torque over the period. Returns the record
+/// of step k.
+pub fn closed_loop_step(
+    law: &mut impl ControlLaw,
+    plant: &mut Plant,
+    k: u64,
+    t: f64,
+) -> StepRecord {
     let (q, dq) = (plant.q(), plant.dq());
-    let out = controller.compute(&q, &dq);
+    let out = law.compute(t, &q, &dq);
     let applied = plant.step(&out.tau_cmd);
     StepRecord {
         k,
@@ -54,13 +62,20 @@ pub fn simulate(cfg: &Config) -> Result<Trajectory, SimError> {
     simulate_with(cfg, controller, Plant::from_config(cfg))
 }
 
-/// Runs `controller` against `plant` for the steps of `cfg.loop_`.
-pub fn simulate_with(
+/// Runs `law` (a law of your own, say) against the configured plant: the
+/// trajectory the three-process loop gives in lockstep with that law as
+/// its controller.
+pub fn simulate_law<L: ControlLaw>(cfg: &Config, law: L) -> Result<Trajectory, SimError> {
+    simulate_with(cfg, law, Plant::from_config(cfg))
+}
+
+/// Runs `law` against `plant` for the steps of `cfg.loop_`.
+pub fn simulate_with<L: ControlLaw>(
     cfg: &Config,
-    controller: Controller,
+    law: L,
     plant: Plant,
 ) -> Result<Trajectory, SimError> {
-    let steps = ClosedLoop::with(cfg, controller, plant).collect::<Result<Vec<_>, _>>()?;
+    let steps = ClosedLoop::with(cfg, law, plant).collect::<Result<Vec<_>, _>>()?;
     Ok(Trajectory {
         steps,
         target: cfg.target_q,
@@ -72,26 +87,28 @@ pub fn simulate_with(
 /// The configured experiment one step at a time, for a caller that holds
 /// no trajectory (`npd replay --resim` beside a streaming log): the steps
 /// of [`simulate`], then `None`; or the error, then `None`.
-pub struct ClosedLoop {
+pub struct ClosedLoop<L: ControlLaw = Controller> {
     loop_: npd_model::config::LoopConfig,
-    controller: Controller,
+    law: L,
     plant: Plant,
     k: u64,
     n: u64,
 }
 
 impl ClosedLoop {
-    /// The experiment of `cfg` with its own controller and plant.
+    /// The experiment of `cfg` with its own (built-in) controller and plant.
     pub fn new(cfg: &Config) -> Result<ClosedLoop, SimError> {
         let controller = Controller::from_config(cfg).map_err(|_| SimError::External)?;
         Ok(ClosedLoop::with(cfg, controller, Plant::from_config(cfg)))
     }
+}
 
-    /// `controller` against `plant` for the steps of `cfg.loop_`.
-    pub fn with(cfg: &Config, controller: Controller, plant: Plant) -> ClosedLoop {
+impl<L: ControlLaw> ClosedLoop<L> {
+    /// `law` against `plant` for the steps of `cfg.loop_`.
+    pub fn with(cfg: &Config, law: L, plant: Plant) -> ClosedLoop<L> {
         ClosedLoop {
             loop_: cfg.loop_,
-            controller,
+            law,
             plant,
             k: 0,
             n: cfg.loop_.steps(),
@@ -99,7 +116,7 @@ impl ClosedLoop {
     }
 }
 
-impl Iterator for ClosedLoop {
+impl<L: ControlLaw> Iterator for ClosedLoop<L> {
     type Item = Result<StepRecord, SimError>;
 
     fn next(&mut self) -> Option<Result<StepRecord, SimError>> {
@@ -113,12 +130,7 @@ impl Iterator for ClosedLoop {
             return Some(Err(SimError::Diverged { step: k, t_s: t }));
         }
         self.k += 1;
-        Some(Ok(closed_loop_step(
-            &self.controller,
-            &mut self.plant,
-            k,
-            t,
-        )))
+        Some(Ok(closed_loop_step(&mut self.law, &mut self.plant, k, t)))
     }
 }
 

@@ -13,7 +13,7 @@ use npd_protocol::names::env;
 use npd_protocol::run_dir::RunDir;
 use npd_protocol::services;
 
-use super::RunArgs;
+use super::args::RunArgs;
 
 pub(super) fn spawn(role: &str, pargs: &ProcessArgs) -> Result<Child> {
     let exe = std::env::current_exe().context("locating the npd binary")?;

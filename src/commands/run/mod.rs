@@ -6,197 +6,28 @@
 //! `recorder`, `controller` and `plant` binaries), waits for them, removes
 //! the run's shared-memory files, and summarises from what was recorded.
 
-use std::path::PathBuf;
-
 use anyhow::{Context, Result};
 use npd_nodes::args::ProcessArgs;
 use npd_protocol::services::{self, RunId};
 use npd_realtime::StopSignal;
-use serde::Serialize;
 
-use npd_report::report::{LatencyLine, MetricsReport};
-
+mod args;
 mod children;
 mod render;
 mod summarise;
+mod summary;
 mod supervise;
 mod verdict;
+
+pub use args::{RunArgs, parse_live_rate};
+pub use summary::{FaultKinds, Outcome, RunSummary};
 
 use children::OutDirLock;
 pub use children::{ExternalController, find_program, group_members, split_command};
 use render::render;
-use summarise::{describe, summarise};
+use summarise::summarise;
 use supervise::Supervisor;
-pub use verdict::{FaultKinds, Outcome};
 use verdict::{Findings, RunFacts};
-
-/// Arguments of `npd run`.
-#[derive(Debug, clap::Args)]
-pub struct RunArgs {
-    /// Experiment config (TOML), e.g. configs/paper-npd.toml.
-    pub config: PathBuf,
-    /// Loop mode (default: `[runtime] mode` of the config, else realtime).
-    #[arg(long, value_parser = ["realtime", "lockstep"])]
-    pub mode: Option<String>,
-    /// Run length in seconds (default: `[loop] duration_s`).
-    #[arg(long, value_name = "S")]
-    pub duration: Option<f64>,
-    /// Directory for run.mcap, histograms and summaries.
-    #[arg(long, value_name = "DIR", default_value = "out/run")]
-    pub out: PathBuf,
-    /// Print the summary as one JSON object.
-    #[arg(long)]
-    pub json: bool,
-    /// Restart the controller if it dies; the plant resumes closed-loop control.
-    #[arg(long)]
-    pub restart_controller: bool,
-    /// Use this run id (default: a fresh one), e.g. to attach `npd replay` or a viewer.
-    #[arg(long, value_name = "ID")]
-    pub run_id: Option<String>,
-    /// Override `[runtime] wake`.
-    #[arg(long, value_parser = ["event", "spin", "spin-then-block"])]
-    pub wake: Option<String>,
-    /// Override `[loop] rate_hz`.
-    #[arg(long, value_name = "HZ")]
-    pub rate: Option<f64>,
-    /// Honour the config's `[fault_injection]` (for tests of the fault
-    /// handling); without it such a config is refused with exit 2.
-    #[arg(long)]
-    pub allow_fault_injection: bool,
-    /// Run this program as the controller instead of npd's own (protocol v1,
-    /// docs/protocol.md), e.g. "python3 python/examples/pd_gravity.py".
-    /// Overrides `[controller] command`. A program that cannot be found or
-    /// started: exit status 2, before any process starts.
-    #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
-    pub controller_cmd: Option<String>,
-    /// Serve the log's topics (the arm in 3D, plots, events) over the Foxglove WebSocket
-    /// protocol while the loop runs, from the recorder process [default ADDR: 127.0.0.1:8765].
-    #[arg(long, value_name = "ADDR", num_args = 0..=1,
-          default_missing_value = npd_nodes::live::DEFAULT_ADDR, value_parser = parse_live_addr)]
-    pub live: Option<String>,
-    /// With --live: send each topic at most HZ times a second of log time (the first message of
-    /// each 1/HZ); every /events and /log record is sent. The log holds every step whatever HZ.
-    #[arg(long, value_name = "HZ", requires = "live",
-          default_value_t = npd_nodes::live::DEFAULT_RATE_HZ, value_parser = parse_live_rate)]
-    pub live_rate: f64,
-    /// Whether the recorder says where it serves the live view (`npd bench`
-    /// runs many loops and says it once).
-    #[arg(skip = true)]
-    pub announce_live: bool,
-}
-
-/// A positive, finite rate in Hz (`--live-rate`).
-pub fn parse_live_rate(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(r) if r.is_finite() && r > 0.0 => Ok(r),
-        _ => Err(format!(
-            "expected a positive number of Hz such as 100, got {s}"
-        )),
-    }
-}
-
-fn parse_live_addr(s: &str) -> Result<String, String> {
-    s.parse::<std::net::SocketAddr>()
-        .map(|_| s.to_owned())
-        .map_err(|e| format!("expected HOST:PORT such as 127.0.0.1:8765 ({e})"))
-}
-
-/// How often `--restart-controller` restarts a dead controller.
-const MAX_RESTARTS: u32 = 10;
-
-/// The summary `npd run` prints.
-#[derive(Debug, Default, Serialize)]
-pub struct RunSummary {
-    /// The run id (iceoryx2 namespace).
-    pub run_id: String,
-    /// `realtime` or `lockstep`.
-    pub mode: String,
-    /// The log.
-    pub mcap: PathBuf,
-    /// Steps stepped by the plant.
-    pub steps_run: u64,
-    /// Steps planned.
-    pub steps_planned: u64,
-    /// Deadline misses.
-    pub deadline_misses: u64,
-    /// One cause per deadline miss (see `npd_analysis::causes`), counted by
-    /// name; the counts sum to `deadline_misses`.
-    pub miss_causes: std::collections::BTreeMap<String, u64>,
-    /// Timer wake-ups of the plant later than the torque budget.
-    pub late_wakeups: u64,
-    /// One cause per late wake-up (`machine`, `preempted`, `timer`), counted
-    /// by name; the counts sum to `late_wakeups`.
-    pub wakeup_causes: std::collections::BTreeMap<String, u64>,
-    /// Watchdog trips none of whose misses was the controller's doing (the
-    /// machine's, the plant's, or a late wake-up): these do not make the run
-    /// a controller fault.
-    pub watchdog_trips_not_controllers: u64,
-    /// Torques rejected by the plant.
-    pub torques_rejected: u64,
-    /// The rejected torques by cause: `controller_bad_value` (NaN, ±∞, or
-    /// beyond `absurd_torque_multiple` × the limit), `controller_wrong_seq`
-    /// (the seq of a state not yet published); the counts sum to
-    /// `torques_rejected`.
-    pub rejection_causes: std::collections::BTreeMap<String, u64>,
-    /// Answers to a state already answered, dropped by the plant.
-    pub duplicate_answers: u64,
-    /// Steps in the log (`/joint_state` messages).
-    pub recorded_steps: u64,
-    /// Missing seqs in the log.
-    pub recorder_gaps: u64,
-    /// Stopped by a signal.
-    pub interrupted: bool,
-    /// Lockstep steps per second (wall time of the plant's loop).
-    pub steps_per_second: f64,
-    /// Peak RSS per process, bytes.
-    pub peak_rss_bytes: std::collections::BTreeMap<String, u64>,
-    /// Peak RSS minus the RSS at the loop's start, per process, bytes.
-    pub rss_growth_bytes: std::collections::BTreeMap<String, u64>,
-    /// SCHED_FIFO granted (plant, controller).
-    pub fifo: [bool; 2],
-    /// Step metrics from the recorded trajectory.
-    pub metrics: MetricsReport,
-    /// Latency percentiles, ns.
-    pub latency: Vec<LatencyLine>,
-    /// Exit status of plant, controller, recorder.
-    pub process_status: [Option<i32>; 3],
-    /// Steps at which the plant's watchdog took the controller for lost.
-    pub controller_lost_at: Vec<u64>,
-    /// Steps at which closed-loop control resumed.
-    pub controller_resumed_at: Vec<u64>,
-    /// Steps under the safe action.
-    pub safe_action_steps: u64,
-    /// Times the controller was restarted.
-    pub controller_restarts: u32,
-    /// The controller processes whose CPU time, run delay and switches the
-    /// miss-cause sampler read: npd's controller, or for an external one the
-    /// process holding its iceoryx2 node (not a wrapper such as `sh -c`).
-    #[serde(default)]
-    pub controller_sampled_pids: Vec<u32>,
-    /// Step at which the state became non-finite.
-    pub non_finite_at: Option<u64>,
-    /// Every step run is in the log.
-    pub recording_complete: bool,
-    /// Watchdog trips with at least one of the controller's own misses
-    /// (all of them when its process died): these make a controller fault.
-    pub watchdog_trips_controllers: u64,
-    /// The causes of the misses that tripped the watchdog in the trips that
-    /// were not the controller's, counted by name.
-    pub watchdog_trip_causes: std::collections::BTreeMap<String, u64>,
-    /// How the run ended, which decides the exit status.
-    pub outcome: Outcome,
-    /// Which kinds of fault the run had (the `faults` lines say what).
-    pub fault_kinds: FaultKinds,
-    /// One line per kind of fault, in words: the `FAULT:` lines of the
-    /// summary. Empty for a run without a fault.
-    pub faults: Vec<String>,
-    /// What else happened that a user should know, in words (a watchdog
-    /// trip that was the machine's, a restart): not faults.
-    pub notes: Vec<String>,
-    /// The external controller's command line, when one ran.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub controller_command: Option<Vec<String>>,
-}
 
 /// Runs `npd run`; returns the exit status to use.
 pub fn run(args: &RunArgs) -> Result<u8> {

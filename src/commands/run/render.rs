@@ -2,7 +2,7 @@
 
 use npd_report::report::latency_table;
 
-use super::RunSummary;
+use super::summary::RunSummary;
 
 pub fn render(s: &RunSummary) -> String {
     let mut o = format!(

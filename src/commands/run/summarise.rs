@@ -15,7 +15,8 @@ use npd_protocol::RunId;
 use npd_protocol::run_dir::{Process, RunDir};
 use npd_report::report::{LatencyLine, MetricsReport};
 
-use super::{FaultKinds, Outcome, RunArgs, RunSummary};
+use super::args::RunArgs;
+use super::summary::{FaultKinds, Outcome, RunSummary};
 
 pub fn summarise(
     args: &RunArgs,
@@ -41,7 +42,7 @@ pub fn summarise(
     if !mcap.exists() {
         bail!("the recorder wrote no log ({} is missing)", mcap.display());
     }
-    let (log, steps) = super::super::stream_steps(&mcap, cfg)?;
+    let (log, steps) = crate::commands::stream_steps(&mcap, cfg)?;
     let metrics = MetricsReport::of_score(
         &mcap.display().to_string(),
         cfg.controller.law.kind(),

@@ -19,12 +19,13 @@ use npd_protocol::services::{self, RunId};
 use npd_realtime::StopSignal;
 use npd_realtime::rt::mono_ns;
 
+use super::args::{MAX_RESTARTS, RunArgs};
 use super::children::{
     ExternalController, LiveView, end_group, signal_child, signal_group, spawn, spawn_controller,
     spawn_recorder, wait_with_timeout,
 };
+use super::summarise::describe;
 use super::verdict::Findings;
-use super::{MAX_RESTARTS, RunArgs, describe};
 
 /// The exit statuses of the three processes, in the order plant,
 /// controller, recorder.
@@ -126,8 +127,8 @@ impl<'a> Supervisor<'a> {
     /// keeps the arm safe, and the loop goes on unrecorded). Returns the
     /// plant's exit status and the machine samples.
     pub fn watch(&mut self, cfg: &Config) -> Result<(ExitStatus, SampleFile)> {
-        let mut live = super::super::progress::LiveProgress::new(
-            super::super::progress::wanted(self.args.json),
+        let mut live = crate::commands::progress::LiveProgress::new(
+            crate::commands::progress::wanted(self.args.json),
             &RunDir::new(&self.args.out).log(),
             cfg.loop_.steps(),
             cfg.loop_.rate_hz,
@@ -294,7 +295,9 @@ impl<'a> Supervisor<'a> {
         // A recorder that died left a log without its end: rebuild it.
         self.found
             .recording
-            .extend(super::super::recover::after_recorder_died(&self.args.out));
+            .extend(crate::commands::recover::after_recorder_died(
+                &self.args.out,
+            ));
         self.drain_outputs();
         if let Some(e) = &self.external
             && !controller_status.success()

@@ -7,60 +7,7 @@
 //! failed. One line per kind, so a controller-fault run has exactly one. A
 //! watchdog trip that was the machine's is a plain line with its causes.
 
-use npd_protocol::names::exit;
-use serde::Serialize;
-
-use super::RunSummary;
-
-/// How a run ended; [`Outcome::exit_status`] is `npd run`'s exit status.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Outcome {
-    /// Every step run and recorded, no fault: 0.
-    #[default]
-    Ok,
-    /// Stopped by a signal: 130.
-    Interrupted,
-    /// The plant failed or a process ended badly without a fault of the
-    /// kinds below: 1.
-    Failed,
-    /// The state became non-finite: 5.
-    Unstable,
-    /// The log misses steps, or the recorder failed: 4.
-    RecordingIncomplete,
-    /// The controller's own doing put the arm under the safe action, or
-    /// the plant rejected its torques: 3.
-    ControllerFault,
-}
-
-impl Outcome {
-    /// The exit status of `npd run` (README, docs/loop.md).
-    pub fn exit_status(self) -> u8 {
-        match self {
-            Outcome::Ok => exit::OK,
-            Outcome::Interrupted => exit::INTERRUPTED,
-            Outcome::Failed => exit::FAILURE,
-            Outcome::Unstable => exit::UNSTABLE,
-            Outcome::RecordingIncomplete => exit::RECORDING_INCOMPLETE,
-            Outcome::ControllerFault => exit::CONTROLLER_FAULT,
-        }
-    }
-}
-
-/// Which kinds of fault a run had, as fields for `--json`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
-pub struct FaultKinds {
-    /// The controller's: a trip of its own, a rejected torque, a failure.
-    pub controller: bool,
-    /// The log misses steps or the recorder failed.
-    pub recording_incomplete: bool,
-    /// The state became non-finite.
-    pub unstable: bool,
-    /// The plant failed (for another reason than an unstable state).
-    pub plant_failed: bool,
-    /// Most steps ran under the safe action, whoever's doing that was.
-    pub mostly_safe_action: bool,
-}
+use super::summary::{Outcome, RunSummary};
 
 /// The facts that decide a run's outcome.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -17,6 +17,35 @@ impl RawConfig {
     /// Checks every value and produces the typed [`Config`].
     pub fn validate(&self, path: &Path) -> Result<Config, ConfigError> {
         let v = Validator { path };
+        let robot = self.robot(&v)?;
+        let initial_q = v.array("initial.q_rad", &self.initial.q_rad, Check::Finite)?;
+        let initial_dq = v.array("initial.dq_radps", &self.initial.dq_radps, Check::Finite)?;
+        let target_q = v.array("target.q_rad", &self.target.q_rad, Check::Finite)?;
+        let controller = self.controller(&v, robot.arm)?;
+        let loop_ = self.loop_config(&v)?;
+        let runtime = self.runtime(&v)?;
+        Ok(Config {
+            fault_injection: match self.fault_injection {
+                Some(f) if f.delay_us > 1_000_000 => {
+                    return Err(v.invalid(
+                        "fault_injection.delay_us",
+                        format!("must be at most 1000000 µs, got {}", f.delay_us),
+                    ));
+                }
+                f => f,
+            },
+            runtime,
+            robot,
+            initial_q,
+            initial_dq,
+            target_q,
+            controller,
+            loop_,
+        })
+    }
+
+    /// `[robot]`: the arm of section 4, its limits, friction and disturbance.
+    fn robot(&self, v: &Validator) -> Result<Robot, ConfigError> {
         let r = &self.robot;
         let arm = ArmParams {
             masses_kg: v.array("robot.masses_kg", &r.masses_kg, Check::Positive)?,
@@ -46,10 +75,13 @@ impl RawConfig {
                 Check::Finite,
             )?,
         };
-        let initial_q = v.array("initial.q_rad", &self.initial.q_rad, Check::Finite)?;
-        let initial_dq = v.array("initial.dq_radps", &self.initial.dq_radps, Check::Finite)?;
-        let target_q = v.array("target.q_rad", &self.target.q_rad, Check::Finite)?;
+        Ok(robot)
+    }
 
+    /// `[controller]`: the law's gains and the controller's model of G(q)
+    /// (the plant's arm when not given).
+    fn controller(&self, v: &Validator, arm: ArmParams) -> Result<ControllerConfig, ConfigError> {
+        let path = v.path;
         let (law, model) = match &self.controller {
             RawController::Npd {
                 ap,
@@ -113,7 +145,11 @@ impl RawConfig {
                 )?,
             },
         };
+        Ok(ControllerConfig { law, gravity_model })
+    }
 
+    /// `[loop]`: rate, duration and RK4 substeps.
+    fn loop_config(&self, v: &Validator) -> Result<LoopConfig, ConfigError> {
         let l = &self.loop_;
         let rate_hz = v.scalar("loop.rate_hz", l.rate_hz, Check::Positive)?;
         let duration_s = v.scalar("loop.duration_s", l.duration_s, Check::Positive)?;
@@ -135,6 +171,15 @@ impl RawConfig {
                 ),
             ));
         }
+        Ok(LoopConfig {
+            rate_hz,
+            duration_s,
+            integrator_substeps: l.integrator_substeps,
+        })
+    }
+
+    /// `[runtime]`: deadlines, watchdog, safe action, priorities, CPUs.
+    fn runtime(&self, v: &Validator) -> Result<RuntimeConfig, ConfigError> {
         let rt = &self.runtime;
         let fraction = rt.torque_deadline_fraction;
         if !(fraction > 0.0 && fraction < 1.0) {
@@ -214,28 +259,7 @@ impl RawConfig {
             liveness_timeout_ms: rt.liveness_timeout_ms,
             startup_timeout_ms: rt.startup_timeout_ms,
         };
-        Ok(Config {
-            fault_injection: match self.fault_injection {
-                Some(f) if f.delay_us > 1_000_000 => {
-                    return Err(v.invalid(
-                        "fault_injection.delay_us",
-                        format!("must be at most 1000000 µs, got {}", f.delay_us),
-                    ));
-                }
-                f => f,
-            },
-            runtime,
-            robot,
-            initial_q,
-            initial_dq,
-            target_q,
-            controller: ControllerConfig { law, gravity_model },
-            loop_: LoopConfig {
-                rate_hz,
-                duration_s,
-                integrator_substeps: l.integrator_substeps,
-            },
-        })
+        Ok(runtime)
     }
 }
 

@@ -108,7 +108,18 @@ pub struct PlantSummary {
 mod step;
 mod warm_up;
 
-pub use warm_up::WarmUp;
+/// What the warm-up before step 0 saw (docs/protocol.md, "Warm-up").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WarmUp {
+    /// Warm-up states published, one per period.
+    pub sent: u64,
+    /// Of them, answered with their own seq within the torque budget.
+    pub answered: u64,
+    /// Answers in time asked for, the last `watchdog_periods` in a row (`[runtime] warmup_answers`).
+    pub needed: u32,
+    /// From the first warm-up state to the end of the warm-up, ns.
+    pub duration_ns: u64,
+}
 
 /// Watchdog trips and resumptions the plant keeps the steps of.
 pub const MAX_TRIP_RECORDS: usize = 4096;

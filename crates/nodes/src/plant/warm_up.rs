@@ -5,22 +5,8 @@ use nalgebra::Vector2;
 use npd_protocol::wire::*;
 use npd_realtime::rt::{self, mono_ns};
 use npd_realtime::wake::Waiter;
-use serde::{Deserialize, Serialize};
 
-use super::PlantLoop;
-
-/// What the warm-up before step 0 saw (docs/protocol.md, "Warm-up").
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct WarmUp {
-    /// Warm-up states published, one per period.
-    pub sent: u64,
-    /// Of them, answered with their own seq within the torque budget.
-    pub answered: u64,
-    /// Answers in time asked for, the last `watchdog_periods` in a row (`[runtime] warmup_answers`).
-    pub needed: u32,
-    /// From the first warm-up state to the end of the warm-up, ns.
-    pub duration_ns: u64,
-}
+use super::{PlantLoop, WarmUp};
 
 impl PlantLoop {
     /// Exchanges warm-up states with the controller before step 0, one per

@@ -1,0 +1,277 @@
+//! The layout's rules, read from the source (docs/testing.md): no source
+//! file over 800 lines, no function over 150, no two files that import each
+//! other (a cycle of `use` between the files of a crate), and a run
+//! directory's file names spelled in one place.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+const MAX_FILE_LINES: usize = 800;
+const MAX_FN_LINES: usize = 150;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn rs_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            rs_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// Every crate's `src/` (the root package's included).
+fn crate_srcs() -> Vec<PathBuf> {
+    let mut v = vec![root().join("src")];
+    for e in std::fs::read_dir(root().join("crates")).unwrap().flatten() {
+        v.push(e.path().join("src"));
+    }
+    v.sort();
+    v
+}
+
+/// The source files that are not tests: every crate's `src/`, the benches
+/// and the examples.
+fn sources() -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for d in crate_srcs() {
+        rs_files(&d, &mut files);
+    }
+    rs_files(&root().join("benches"), &mut files);
+    rs_files(&root().join("examples"), &mut files);
+    files.sort();
+    files
+}
+
+/// The lines of a file before its unit tests (`#[cfg(test)]` at the start
+/// of a line: the tests module, or a `mod tests;` declaration).
+fn code_lines(text: &str) -> Vec<&str> {
+    text.lines()
+        .take_while(|l| !l.starts_with("#[cfg(test)]"))
+        .collect()
+}
+
+/// Each function's name and length in lines, from its `fn` line to the
+/// closing brace at the same indentation.
+fn functions(lines: &[&str]) -> Vec<(String, usize, usize)> {
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        let t = l.trim_start();
+        let Some(rest) = [
+            "fn ",
+            "pub fn ",
+            "pub(crate) fn ",
+            "pub(super) fn ",
+            "const fn ",
+        ]
+        .iter()
+        .find_map(|p| t.strip_prefix(p)) else {
+            continue;
+        };
+        if l.ends_with(';') {
+            continue; // a trait's declaration
+        }
+        let indent = l.len() - t.len();
+        let close = format!("{}}}", " ".repeat(indent));
+        let end = lines[i..].iter().position(|m| *m == close).unwrap_or(0);
+        let name = rest.split(['(', '<']).next().unwrap_or("").to_owned();
+        out.push((name, i + 1, end + 1));
+    }
+    out
+}
+
+#[test]
+fn no_source_file_is_over_800_lines_and_no_function_over_150() {
+    let mut long = Vec::new();
+    for f in sources() {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let n = text.lines().count();
+        let rel = f.strip_prefix(root()).unwrap().display().to_string();
+        if n > MAX_FILE_LINES {
+            long.push(format!("{rel}: {n} lines"));
+        }
+        for (name, at, len) in functions(&code_lines(&text)) {
+            if len > MAX_FN_LINES {
+                long.push(format!("{rel}:{at}: fn {name} is {len} lines"));
+            }
+        }
+    }
+    assert!(long.is_empty(), "too long:\n{}", long.join("\n"));
+}
+
+#[test]
+fn the_function_counter_counts() {
+    // A hand count: the counter is what the rule above trusts.
+    let src =
+        "fn a() {\n    x();\n}\n\n    pub fn b(\n        y: u8,\n    ) -> u8 {\n        y\n    }\n";
+    let lines: Vec<&str> = src.lines().collect();
+    assert_eq!(
+        functions(&lines),
+        [("a".to_owned(), 1, 3), ("b".to_owned(), 5, 5)]
+    );
+}
+
+/// The module path of a file under a crate's `src/` (`a/b.rs`, `a/b/mod.rs`
+/// → `a::b`; `lib.rs`, `main.rs` → the root).
+fn module_of(src: &Path, file: &Path) -> String {
+    let rel = file.strip_prefix(src).unwrap().with_extension("");
+    let mut parts: Vec<String> = rel
+        .iter()
+        .map(|p| p.to_string_lossy().into_owned())
+        .collect();
+    if matches!(
+        parts.last().map(String::as_str),
+        Some("mod" | "lib" | "main")
+    ) {
+        parts.pop();
+    }
+    parts.join("::")
+}
+
+/// The modules a file's code names through `crate::` or `super::` paths
+/// (its own unit tests left out), resolved to the longest known module.
+fn imports(module: &str, code: &str, known: &BTreeSet<String>) -> BTreeSet<String> {
+    let parent = |m: &str| {
+        m.rsplit_once("::")
+            .map_or(String::new(), |(p, _)| p.to_owned())
+    };
+    let mut out = BTreeSet::new();
+    for (prefix, base) in [("crate::", String::new()), ("super::", parent(module))] {
+        let mut rest = code;
+        while let Some(i) = rest.find(prefix) {
+            let before = rest[..i].chars().last();
+            rest = &rest[i + prefix.len()..];
+            if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
+                continue;
+            }
+            let path: Vec<&str> = rest
+                .split(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
+                .next()
+                .unwrap_or("")
+                .split("::")
+                .filter(|s| !s.is_empty())
+                .collect();
+            let mut best = base.clone();
+            for n in 1..=path.len() {
+                let cand = [base.as_str()]
+                    .into_iter()
+                    .chain(path[..n].iter().copied())
+                    .filter(|s| !s.is_empty())
+                    .collect::<Vec<_>>()
+                    .join("::");
+                if known.contains(&cand) {
+                    best = cand;
+                }
+            }
+            if best != module {
+                out.insert(best);
+            }
+        }
+    }
+    out
+}
+
+/// A cycle in `graph`, if there is one.
+fn cycle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
+    fn visit(
+        n: &str,
+        g: &BTreeMap<String, BTreeSet<String>>,
+        path: &mut Vec<String>,
+        done: &mut BTreeSet<String>,
+    ) -> Option<Vec<String>> {
+        if let Some(i) = path.iter().position(|p| p == n) {
+            return Some(path[i..].to_vec());
+        }
+        if done.contains(n) {
+            return None;
+        }
+        path.push(n.to_owned());
+        for m in g.get(n).into_iter().flatten() {
+            if let Some(c) = visit(m, g, path, done) {
+                return Some(c);
+            }
+        }
+        path.pop();
+        done.insert(n.to_owned());
+        None
+    }
+    let mut done = BTreeSet::new();
+    graph
+        .keys()
+        .find_map(|n| visit(n, graph, &mut Vec::new(), &mut done))
+}
+
+#[test]
+fn no_two_source_files_import_each_other() {
+    let mut found = Vec::new();
+    for src in crate_srcs() {
+        let mut files = Vec::new();
+        rs_files(&src, &mut files);
+        let known: BTreeSet<String> = files.iter().map(|f| module_of(&src, f)).collect();
+        let mut graph = BTreeMap::new();
+        for f in &files {
+            let m = module_of(&src, f);
+            let text = std::fs::read_to_string(f).unwrap();
+            // Doc links name modules without importing them.
+            let code: Vec<&str> = code_lines(&text)
+                .into_iter()
+                .filter(|l| !l.trim_start().starts_with("//"))
+                .collect();
+            let code = code.join("\n");
+            graph.insert(m.clone(), imports(&m, &code, &known));
+        }
+        if let Some(c) = cycle(&graph) {
+            found.push(format!("{}: {}", src.display(), c.join(" → ")));
+        }
+    }
+    assert!(found.is_empty(), "import cycles:\n{}", found.join("\n"));
+}
+
+#[test]
+fn the_cycle_finder_finds_a_cycle_of_two() {
+    let known: BTreeSet<String> = ["", "a", "a::b", "c"].map(String::from).into();
+    assert_eq!(
+        imports("a::b", "use super::X; use crate::c::Y;", &known),
+        ["a", "c"].map(String::from).into()
+    );
+    let mut g = BTreeMap::new();
+    g.insert("a".to_owned(), ["a::b".to_owned()].into());
+    g.insert("a::b".to_owned(), BTreeSet::new());
+    assert_eq!(cycle(&g), None);
+    g.insert("a::b".to_owned(), ["a".to_owned()].into());
+    assert_eq!(cycle(&g), Some(vec!["a".to_owned(), "a::b".to_owned()]));
+}
+
+#[test]
+fn a_run_directorys_file_names_are_spelled_in_one_place() {
+    let owner = root().join("crates/protocol/src/run_dir.rs");
+    for name in [
+        "\"run.mcap\"",
+        "\"run.unfinished.mcap\"",
+        "-summary.json",
+        "\"misses.json\"",
+        "\"controller.log\"",
+        ".hgrm\"",
+        ".hlog\"",
+    ] {
+        let spelled: Vec<String> = sources()
+            .into_iter()
+            .filter(|f| {
+                let text = std::fs::read_to_string(f).unwrap();
+                code_lines(&text)
+                    .iter()
+                    .any(|l| l.contains(name) && !l.trim_start().starts_with("//"))
+            })
+            .map(|f| f.strip_prefix(root()).unwrap().display().to_string())
+            .collect();
+        assert_eq!(
+            spelled,
+            [owner.strip_prefix(root()).unwrap().display().to_string()],
+            "{name}"
+        );
+    }
+}
