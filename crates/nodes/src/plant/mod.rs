@@ -3,7 +3,9 @@
 //! Each period k it publishes x_k, wakes the controller, waits for τ_k until
 //! the deadline, applies it under a zero-order hold (the same
 //! [`npd_plant::Plant::step`] as `npd sim`) and publishes a step report. After
-//! start-up nothing in [`PlantLoop::step`] allocates.
+//! start-up [`PlantLoop::step`]'s own code does not allocate; iceoryx2 0.10
+//! allocates one small block per published sample, freed when it is sent
+//! (three per step; `tests/no_alloc.rs` counts them).
 
 use std::path::Path;
 use std::time::{Duration, SystemTime};
@@ -280,7 +282,7 @@ impl PlantLoop {
                 late_wakeups: Vec::with_capacity(
                     (cfg.loop_.steps() as usize).min(MAX_MISS_RECORDS),
                 ),
-                // Allocated here, so that the step never allocates.
+                // Allocated here, so that the step itself does not allocate.
                 controller_lost_at: Vec::with_capacity(MAX_TRIP_RECORDS),
                 controller_resumed_at: Vec::with_capacity(MAX_TRIP_RECORDS),
                 steps_planned: cfg.loop_.steps(),
