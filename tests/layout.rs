@@ -275,3 +275,54 @@ fn a_run_directorys_file_names_are_spelled_in_one_place() {
         );
     }
 }
+
+/// The crate folders in the order of the README's layout table.
+fn readme_crates() -> Vec<String> {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let table = readme
+        .split("## Layout")
+        .nth(1)
+        .expect("README has a Layout section");
+    table
+        .lines()
+        .take_while(|l| !l.starts_with("## "))
+        .filter_map(|l| l.strip_prefix("| `crates/"))
+        .map(|l| l.split('/').next().unwrap().to_owned())
+        .collect()
+}
+
+#[test]
+fn the_readmes_layout_table_lists_every_crate_and_dependencies_point_up_it() {
+    let listed = readme_crates();
+    let mut folders: Vec<String> = std::fs::read_dir(root().join("crates"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    folders.sort();
+    let mut sorted = listed.clone();
+    sorted.sort();
+    assert_eq!(
+        sorted, folders,
+        "the README's layout table and crates/ differ"
+    );
+    for (i, c) in listed.iter().enumerate() {
+        let toml =
+            std::fs::read_to_string(root().join("crates").join(c).join("Cargo.toml")).unwrap();
+        let deps = toml
+            .split("[dependencies]")
+            .nth(1)
+            .unwrap_or("")
+            .split("\n[")
+            .next()
+            .unwrap();
+        for d in deps.lines().filter_map(|l| l.strip_prefix("npd-")) {
+            let d = d.split(['.', ' ', '=']).next().unwrap();
+            let j = listed.iter().position(|x| x == d);
+            assert!(
+                j.is_some_and(|j| j < i),
+                "npd-{c} depends on npd-{d}, which is not above it in the README's table"
+            );
+        }
+    }
+}
