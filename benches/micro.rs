@@ -8,7 +8,8 @@ use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector2;
-use npd_log::log::{McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
+use npd_log::records::{StateRecord, TimingRecord, TorqueRecord};
+use npd_log::write::{McapLog, Timeline};
 use npd_model::Config;
 use npd_plant::Plant;
 use npd_protocol::services::{self, LoopServices, RunId};
@@ -79,7 +80,7 @@ fn mcap_write_with(c: &mut Criterion, arm: bool) {
     let mut log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
     if arm {
         let cfg = Config::load(std::path::Path::new("configs/paper-npd.toml")).unwrap();
-        log = log.with_arm(npd_log::log::ArmView::of(&cfg));
+        log = log.with_arm(npd_log::foxglove::ArmView::of(&cfg));
     }
     let mut g = c.benchmark_group("mcap");
     g.throughput(Throughput::Elements(1));

@@ -592,7 +592,7 @@ fn bench_measures_an_external_controller_beside_the_baselines() {
         "{rtt}"
     );
     // Its own log says which controller ran.
-    let log = npd_log::log::read_log(&out.join("loop-event/round-0/run.mcap")).unwrap();
+    let log = npd_log::run_log::read_log(&out.join("loop-event/round-0/run.mcap")).unwrap();
     assert_eq!(
         log.metadata["controller_command"],
         "python3 python/examples/pd_gravity.py"

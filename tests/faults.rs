@@ -270,7 +270,7 @@ fn injected(
 ) -> (
     i32,
     serde_json::Value,
-    npd_log::log::RunLog,
+    npd_log::run_log::RunLog,
     npd_model::Trajectory,
     npd_model::Config,
     tempfile::TempDir,
@@ -478,7 +478,7 @@ fn runs_of(v: &[u64]) -> String {
 }
 
 /// The longest run of consecutive steps that applied the safe action.
-fn longest_safe_run(log: &npd_log::log::RunLog) -> std::ops::Range<usize> {
+fn longest_safe_run(log: &npd_log::run_log::RunLog) -> std::ops::Range<usize> {
     let mut best = 0..0;
     let mut start = None;
     for (k, t) in log.timings.iter().enumerate() {
@@ -670,7 +670,7 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     // The recorder lived on, saw the gap, and finished the log.
     let (log, _, _) = recorded(&out);
     assert!(log.finished, "the recorder finished the log");
-    let gaps: Vec<&npd_log::log::EventRecord> = log
+    let gaps: Vec<&npd_log::records::EventRecord> = log
         .events
         .iter()
         .filter(|e| e.kind == "recorder_gap")

@@ -13,7 +13,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use npd_log::log::{EventRecord, McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord};
+use npd_log::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
+use npd_log::write::{McapLog, Timeline};
 
 /// Writes a lockstep log of `steps` steps of the paper's PD config.
 fn write_log(path: &Path, steps: u64) {

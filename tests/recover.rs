@@ -76,8 +76,8 @@ fn a_killed_recorder_leaves_a_log_that_opens_indexed_and_info_and_report_agree()
         "{n} steps survived, {seen} logged before the kill"
     );
     assert_eq!(seqs, (0..n).collect::<Vec<_>>());
-    let torn = npd_log::log::read_log(&kept).unwrap();
-    let rebuilt = npd_log::log::read_log(&log).unwrap();
+    let torn = npd_log::run_log::read_log(&kept).unwrap();
+    let rebuilt = npd_log::run_log::read_log(&log).unwrap();
     assert_eq!(torn.states, rebuilt.states);
     assert_eq!(torn.torques, rebuilt.torques);
     assert_eq!(torn.metadata, rebuilt.metadata);

@@ -215,7 +215,7 @@ fn publish_at_rate_zero_delivers_every_message_in_order() {
     use npd_protocol::services::{self, LoopServices, RunId};
     let dir = tempfile::tempdir().unwrap();
     let log_path = make_log(dir.path(), "paper-npd.toml", "0.3");
-    let log = npd_log::log::read_log(&log_path).unwrap();
+    let log = npd_log::run_log::read_log(&log_path).unwrap();
 
     let run = RunId::new(&format!("replaytest{}", std::process::id())).unwrap();
     let node = services::create_node(&run, "viewer").unwrap();
@@ -434,7 +434,7 @@ fn a_bad_attachment_crc_is_a_one_line_error_and_recover_skips_that_attachment() 
             .contains("Attachment CRC failed"),
         "{r}"
     );
-    let fixed = npd_log::log::read_log(&out).unwrap();
+    let fixed = npd_log::run_log::read_log(&out).unwrap();
     assert!(!fixed.attachments.contains_key(&a.name));
     assert_eq!(
         fixed.attachments.len() as u64,

@@ -225,7 +225,7 @@ fn a_second_run_into_the_same_directory_is_refused_and_the_first_log_is_kept() {
     // The first run's log is whole: the second removed and wrote nothing.
     let (code, v, e) = finish_run(first);
     assert_eq!(code, 0, "{e}\n{v}");
-    let log = npd_log::log::read_log(&dir.path().join("run.mcap")).unwrap();
+    let log = npd_log::run_log::read_log(&dir.path().join("run.mcap")).unwrap();
     assert!(log.finished);
     assert_eq!(log.states.len(), 2000);
     assert_run_left_nothing(&run_id);

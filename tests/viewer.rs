@@ -268,7 +268,8 @@ fn a_realtime_log_is_on_the_wall_clock_and_reads_like_a_viewer() {
 
 #[test]
 fn a_step_without_a_controller_message_leaves_its_fields_out_not_null() {
-    use npd_log::log::{McapLog, Timeline, TorqueRecord};
+    use npd_log::records::TorqueRecord;
+    use npd_log::write::{McapLog, Timeline};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("safe.mcap");
     let mut log = McapLog::create(&path, Timeline::Simulated).unwrap();
@@ -323,7 +324,7 @@ fn a_step_without_a_controller_message_leaves_its_fields_out_not_null() {
         ]
     );
     // And the library reads both back as they were.
-    let back = npd_log::log::read_log(&path).unwrap();
+    let back = npd_log::run_log::read_log(&path).unwrap();
     assert_eq!(back.torques, vec![safe, closed]);
 }
 
@@ -480,7 +481,9 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
 
 #[test]
 fn log_levels_a_miss_warns_a_lost_controller_is_an_error() {
-    use npd_log::log::{ArmView, EventRecord, McapLog, Timeline};
+    use npd_log::foxglove::ArmView;
+    use npd_log::records::EventRecord;
+    use npd_log::write::{McapLog, Timeline};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("events.mcap");
     let cfg = npd_model::Config::load(&config("paper-pd.toml")).unwrap();
@@ -537,7 +540,7 @@ fn the_shipped_layout_shows_topics_and_fields_the_log_has() {
         .unwrap(),
     )
     .unwrap();
-    let schemas: BTreeMap<&str, Value> = npd_log::log::SCHEMAS
+    let schemas: BTreeMap<&str, Value> = npd_log::format::SCHEMAS
         .iter()
         .map(|(topic, _, s)| (*topic, serde_json::from_str(s).unwrap()))
         .collect();

@@ -4,6 +4,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Result;
+use npd_log::format::meta;
 use npd_protocol::run_dir::hlog_attachment;
 use serde::Serialize;
 
@@ -83,7 +84,7 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         .filter_map(|n| LatencyLine::from_hlog(n, log.attachments.get(&hlog_attachment(n))?))
         .collect();
     let mut metadata = log.metadata.clone();
-    metadata.remove("config");
+    metadata.remove(meta::CONFIG);
     let info = Info {
         path: args.log.clone(),
         finished: log.finished,
@@ -116,18 +117,18 @@ pub fn run(args: &InfoArgs) -> Result<()> {
     }
     println!(
         "run {}: {} mode, {} controller, wake {}, host {}, npd-rt {}",
-        m("run_id"),
-        m("mode"),
-        m("controller"),
-        m("wake"),
-        m("host"),
-        m("version")
+        m(meta::RUN_ID),
+        m(meta::MODE),
+        m(meta::CONTROLLER),
+        m(meta::WAKE),
+        m(meta::HOST),
+        m(meta::VERSION)
     );
     println!(
         "config: {} ({} Hz, {} s planned = {} steps)",
-        m("config_path"),
-        m("rate_hz"),
-        m("duration_s"),
+        m(meta::CONFIG_PATH),
+        m(meta::RATE_HZ),
+        m(meta::DURATION_S),
         info.steps_planned
     );
     println!("duration: {:.3} s of log time", info.duration_s);

@@ -16,7 +16,9 @@ pub mod tune;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use npd_log::read::{LogOverview, LogReader, Message, StepJoin};
+use npd_log::format::meta;
+use npd_log::join::StepJoin;
+use npd_log::read::{LogOverview, LogReader, Message};
 use npd_model::Config;
 
 /// Loads and validates a config; a [`npd_model::ConfigError`] stays at the
@@ -127,7 +129,7 @@ fn run_config(o: &LogOverview, path: &Path) -> Result<Config> {
     Ok(
         match o
             .metadata
-            .get("duration_s")
+            .get(meta::DURATION_S)
             .and_then(|d| d.parse::<f64>().ok())
         {
             Some(d) => cfg.with_duration(d, &path.display().to_string())?,
@@ -188,12 +190,12 @@ pub fn scan_log<C: LogConsumer>(
 pub fn recovery_note(log: &LogOverview) -> Option<String> {
     if let Some(r) = &log.recovery {
         let get = |k: &str| r.get(k).map_or("?", String::as_str);
-        let skipped = get("skipped");
+        let skipped = get(meta::recovery::SKIPPED);
         return Some(format!(
             "rebuilt by npd recover from {} (its recorder stopped without closing it): {} steps in {} complete chunks{}",
-            get("source"),
+            get(meta::recovery::SOURCE),
             log.states,
-            get("chunks"),
+            get(meta::recovery::CHUNKS),
             if skipped.is_empty() {
                 String::new()
             } else {

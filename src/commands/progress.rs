@@ -11,7 +11,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use npd_log::log::{LogTail, TimingRecord};
+use npd_log::records::TimingRecord;
+use npd_log::tail::LogTail;
 
 /// How often the log is read.
 const POLL: Duration = Duration::from_millis(250);

@@ -8,8 +8,10 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use nalgebra::Vector2;
 use npd_control::Controller;
-use npd_log::log::{StateRecord, TorqueRecord};
-use npd_log::read::{LogOverview, LogReader, Message, SeqJoin, StepJoin};
+use npd_log::format::meta;
+use npd_log::join::{SeqJoin, StepJoin};
+use npd_log::read::{LogOverview, LogReader, Message};
+use npd_log::records::{StateRecord, TorqueRecord};
 use npd_model::StepRecord;
 use npd_plant::Plant;
 use npd_protocol::services::{self, LoopServices, RunId};
@@ -131,7 +133,9 @@ struct Difference {
 /// The command line of the external controller that produced the log, if
 /// one did (`npd run --controller-cmd` or `kind = "external"`).
 fn external_controller(log: &LogOverview) -> Option<&str> {
-    log.metadata.get("controller_command").map(String::as_str)
+    log.metadata
+        .get(meta::CONTROLLER_COMMAND)
+        .map(String::as_str)
 }
 
 /// `--verify` as the log streams by: each controller torque recomputed

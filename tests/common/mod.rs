@@ -142,12 +142,12 @@ pub fn processes_with(needle: &str) -> Vec<u32> {
 pub fn recorded(
     out: &Path,
 ) -> (
-    npd_log::log::RunLog,
+    npd_log::run_log::RunLog,
     npd_model::Trajectory,
     npd_model::Config,
 ) {
     let path = out.join("run.mcap");
-    let log = npd_log::log::read_log(&path).unwrap();
+    let log = npd_log::run_log::read_log(&path).unwrap();
     let cfg = log.config(&path).unwrap();
     let traj = log.trajectory(&cfg);
     (log, traj, cfg)
@@ -206,7 +206,7 @@ pub fn spawn_run(config: &Path, run_id: &str, out: &Path, extra: &[&str]) -> std
 /// recorder completes a chunk every 256 KiB (about 400 steps) or second.
 pub fn wait_for_logged_steps(run_id: &str, out: &Path) -> u64 {
     let start = std::time::Instant::now();
-    let mut tail = npd_log::log::LogTail::new(&out.join("run.mcap"));
+    let mut tail = npd_log::tail::LogTail::new(&out.join("run.mcap"));
     let (mut seen, mut plant_seen) = (0u64, false);
     loop {
         let plant = role_pid("plant", run_id).is_some();

@@ -5,8 +5,10 @@
 //! The schemas are the JSON schemas Foxglove publishes (npm package
 //! `@foxglove/schemas` 2.1.0, MIT licence), kept unchanged in
 //! `recorder/schemas/`; timestamps are `{sec, nsec}` on the log's timeline.
-//! This module only builds messages (pure: no I/O, no clock); [`crate::log`]
-//! writes them, and a live view must use the same builders.
+//! This module only builds messages (pure: no I/O, no clock); the topics
+//! and schemas are named in [`crate::format`], [`crate::write`] writes the
+//! messages, and a live view must use the same builders. Depends on
+//! [`crate::records`] only: never on the writer or the reader.
 //!
 //! Geometry: the arm moves in a vertical plane; q is measured from the
 //! horizontal (the plant's G(q), eqs. (7) and (8)), so in the viewer's
@@ -15,15 +17,10 @@
 //! link 1) → `tip`; the same chain at the target is `target_link1` …
 //! `target_tip`. Masses are spheres at the link ends, as in the model.
 
-use npd_model::JOINTS;
+use npd_model::{Config, JOINTS};
 use serde::Serialize;
 
-/// Topic of the frame transforms.
-pub const TOPIC_TF: &str = "/tf";
-/// Topic of the 3D scene (links, masses, the target arm).
-pub const TOPIC_ARM: &str = "/arm";
-/// Topic of the events as log lines.
-pub const TOPIC_LOG: &str = "/log";
+use crate::records::EventRecord;
 
 /// `foxglove.FrameTransforms`, as Foxglove publishes it.
 pub const FRAME_TRANSFORMS_SCHEMA: &str = include_str!("../schemas/foxglove.FrameTransforms.json");
@@ -128,6 +125,30 @@ pub struct ArmGeometry {
     pub masses_kg: [f64; JOINTS],
     /// The target q, rad (drawn as a faded second arm).
     pub target_q: [f64; JOINTS],
+}
+
+/// The arm as the log draws it, and how often its scene is written.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmView {
+    /// Links, masses, target.
+    pub geometry: ArmGeometry,
+    /// `/arm` (the scene, which moves with `/tf`) every this many steps;
+    /// `/tf` is written every step.
+    pub scene_every: u64,
+}
+
+impl ArmView {
+    /// The arm of a config, its scene written ten times a second.
+    pub fn of(cfg: &Config) -> ArmView {
+        ArmView {
+            geometry: ArmGeometry {
+                lengths_m: cfg.robot.arm.lengths_m,
+                masses_kg: cfg.robot.arm.masses_kg,
+                target_q: cfg.target_q,
+            },
+            scene_every: ((0.1 * cfg.loop_.rate_hz).round() as u64).max(1),
+        }
+    }
 }
 
 const ZERO: Vector3 = Vector3 {
@@ -388,7 +409,7 @@ pub fn log_level(kind: &str) -> u8 {
 }
 
 /// The log line of an event.
-pub fn log_line(stamp_ns: u64, e: &crate::log::EventRecord) -> Log {
+pub fn log_line(stamp_ns: u64, e: &EventRecord) -> Log {
     Log {
         timestamp: Time::from_ns(stamp_ns),
         level: log_level(&e.kind),

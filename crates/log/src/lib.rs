@@ -1,15 +1,67 @@
-//! The MCAP log of every control step.
+//! The MCAP log of every control step: its format, the writer the recorder
+//! uses, the streaming reader every command uses, and recovery of a log
+//! whose recorder died.
 //!
-//! [`log`] owns the log format (topics, JSON records and schemas, writer),
-//! with [`foxglove`] its 3D view and log lines; [`read`] reads a log in one
-//! streaming pass, in memory that does not grow with its length;
-//! [`recover`] rebuilds a finished log from one whose recorder died.
+//! Messages are `json` with `jsonschema` schemas, so Foxglove opens and
+//! plots a log with no plugin.
+//!
+//! ```no_run
+//! # fn main() -> Result<(), npd_log::error::LogError> {
+//! use std::path::Path;
+//! use npd_log::read::{LogReader, Message};
+//! use npd_log::records::StateRecord;
+//! use npd_log::write::{McapLog, Timeline};
+//!
+//! let mut log = McapLog::create(Path::new("run.mcap"), Timeline::Simulated)?;
+//! let s = StateRecord { seq: 0, t: 0.0, q: [0.0; 2], dq: [0.0; 2], q_target: [1.0, 1.5] };
+//! log.state(1_700_000_000_000_000_000, &s)?;
+//! log.finish()?;
+//!
+//! let mut r = LogReader::open(Path::new("run.mcap"))?;
+//! while let Some(m) = r.next_message()? {
+//!     if let Message::State { record, .. } = m {
+//!         println!("step {}: q = {:?}", record.seq, record.q);
+//!     }
+//! }
+//! # Ok(()) }
+//! ```
+//!
+//! The modules, and what each may depend on (dependencies point one way,
+//! from the bottom of this list to the top; no two modules import each
+//! other):
+//!
+//! - the format, which depends on no writer or reader code:
+//!   - [`records`]: the JSON records of the loop's topics (nothing else);
+//!   - [`foxglove`]: the 3D view of the arm and the events as log lines
+//!     (the records);
+//!   - [`format`]: topic names, channel indices, schemas, metadata record
+//!     names and keys (the Foxglove schemas);
+//! - [`error`]: the one error type (nothing else);
+//! - [`write`]: the writer, [`write::McapLog`], with its [`write::Timeline`]
+//!   and the [`write::MessageSink`] that feeds the live view (the format);
+//! - the readers, which never depend on the writer:
+//!   - `scan` (private): the walk over an MCAP file's records, finished or
+//!     torn (nothing else);
+//!   - [`read`]: [`read::LogReader`], one streaming pass in memory that does
+//!     not grow with the log (the format, `scan`);
+//!   - [`join`]: topics joined by seq as they stream by (`read`);
+//!   - [`run_log`]: a whole short log in memory, for tests and tools
+//!     (`read`, `join`);
+//!   - [`tail`]: a log followed while it is written (the format, `scan`);
+//! - [`recover`]: a finished log rebuilt from one whose recorder died (the
+//!   format, `scan`, and the write options of [`write`]).
 //!
 //! Depends on `npd-model` only: no IPC, no clock.
 #![warn(missing_docs)]
 
+pub mod error;
+pub mod format;
 pub mod foxglove;
-pub mod log;
+pub mod join;
 pub mod read;
+pub mod records;
 pub mod recover;
+pub mod run_log;
 mod scan;
+pub mod tail;
+pub mod write;

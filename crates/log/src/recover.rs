@@ -4,18 +4,22 @@
 //!
 //! Every complete chunk is decompressed, checked against its CRC and its
 //! messages are written again, in file order and with their log times, into
-//! a new file with the options of [`crate::log::McapLog`]; metadata and
+//! a new file with the options of [`crate::write::McapLog`]; metadata and
 //! attachments are copied. What cannot be read is skipped and named in the
 //! [`Recovery`]; nothing is skipped silently. The new file carries an
 //! `npd-recovery` metadata record saying what was done.
 //!
 //! ```no_run
-//! # fn main() -> Result<(), npd_log::log::LogError> {
+//! # fn main() -> Result<(), npd_log::error::LogError> {
 //! use std::path::Path;
 //! let r = npd_log::recover::recover(Path::new("run.unfinished.mcap"), Path::new("run.mcap"))?;
 //! println!("{} steps in {} chunks; skipped: {:?}", r.states, r.chunks, r.skipped);
 //! # Ok(()) }
 //! ```
+//!
+//! Depends on the format, the error type, the record walk of
+//! [`crate::scan`] and the write options of [`crate::write`]; the reader
+//! and the writer never depend on it.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::fs::File;
@@ -26,8 +30,10 @@ use mcap::records::{Channel, MessageHeader, Metadata, Record};
 use mcap::{Attachment, McapError};
 use serde::Serialize;
 
-use crate::log::{CHUNK_BYTES, LogError, RECOVERY_METADATA_NAME, TOPIC_STATE, write_options};
-use crate::scan::Item;
+use crate::error::LogError;
+use crate::format::{RECOVERY_METADATA_NAME, TOPIC_STATE, meta};
+use crate::scan::{self, Item};
+use crate::write::{CHUNK_BYTES, write_options};
 
 /// What [`recover`] did.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -148,11 +154,6 @@ impl Rebuild {
     }
 }
 
-/// Whether `bytes` end with the MCAP magic (a file its writer finished).
-pub fn is_finished(bytes: &[u8]) -> bool {
-    bytes.len() >= 16 && &bytes[bytes.len() - 8..] == mcap::MAGIC
-}
-
 /// Whether the file at `path` is MCAP (`None`: it does not start with the
 /// magic) and, if so, finished; reads its first and last 8 bytes only.
 pub fn finished_file(path: &Path) -> Result<Option<bool>, LogError> {
@@ -161,7 +162,7 @@ pub fn finished_file(path: &Path) -> Result<Option<bool>, LogError> {
         source,
     };
     let file = File::open(path).map_err(io)?;
-    Ok(crate::scan::open(file).map_err(io)?.map(|o| o.finished))
+    Ok(scan::open(file).map_err(io)?.map(|o| o.finished))
 }
 
 /// Rewrites every readable chunk of `input` into a finished, indexed MCAP
@@ -174,37 +175,50 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, LogError> {
         source,
     };
     let file = File::open(input).map_err(iio)?;
-    let Some(opened) = crate::scan::open(file).map_err(iio)? else {
+    let Some(opened) = scan::open(file).map_err(iio)? else {
         return Err(LogError::Mcap {
             path: input.to_owned(),
             source: McapError::BadMagic,
         });
     };
-    let file = File::create(output).map_err(|source| LogError::Io {
-        path: output.to_owned(),
-        source,
-    })?;
-    let writer = write_options(CHUNK_BYTES)
-        .create(BufWriter::new(file))
-        .map_err(|source| LogError::Mcap {
-            path: output.to_owned(),
-            source,
-        })?;
-    let mut rb = Rebuild {
-        path: output.to_owned(),
-        writer,
-        schemas: HashMap::new(),
-        channels: HashMap::new(),
-        registered_schemas: BTreeSet::new(),
-        registered_channels: BTreeSet::new(),
-    };
+    let mut rb = Rebuild::create(output)?;
     let mut r = Recovery {
         input: input.to_owned(),
         output: output.to_owned(),
         ..Recovery::default()
     };
     for item in opened.walk {
-        match item.map_err(iio)? {
+        rb.item(item.map_err(iio)?, &mut r)?;
+    }
+    rb.finish(&r)?;
+    Ok(r)
+}
+
+impl Rebuild {
+    fn create(output: &Path) -> Result<Rebuild, LogError> {
+        let file = File::create(output).map_err(|source| LogError::Io {
+            path: output.to_owned(),
+            source,
+        })?;
+        let writer = write_options(CHUNK_BYTES)
+            .create(BufWriter::new(file))
+            .map_err(|source| LogError::Mcap {
+                path: output.to_owned(),
+                source,
+            })?;
+        Ok(Rebuild {
+            path: output.to_owned(),
+            writer,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            registered_schemas: BTreeSet::new(),
+            registered_channels: BTreeSet::new(),
+        })
+    }
+
+    /// Rewrites one top-level item of the walk, or names what it skipped.
+    fn item(&mut self, item: Item, r: &mut Recovery) -> Result<(), LogError> {
+        match item {
             Item::TornEnd => r.torn_end = true,
             Item::Bad(e) => r
                 .skipped
@@ -218,11 +232,11 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, LogError> {
                 Ok(records) => {
                     r.chunks += 1;
                     for rec in &records {
-                        rb.learn(rec);
+                        self.learn(rec);
                     }
                     for rec in records {
                         if let Record::Message { header, data } = rec {
-                            rb.message(&header, &data, &mut r)?;
+                            self.message(&header, &data, r)?;
                         }
                     }
                 }
@@ -230,52 +244,66 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, LogError> {
                     "chunk {number} (log time {start_ns}..{end_ns} ns): {e}"
                 )),
             },
-            Item::Record(rec) => match rec {
-                rec @ (Record::Schema { .. } | Record::Channel(_)) => rb.learn(&rec),
-                Record::Message { header, data } => rb.message(&header, &data, &mut r)?,
-                Record::Metadata(m) if m.name != RECOVERY_METADATA_NAME => {
-                    let e = rb.mc();
-                    rb.writer.write_metadata(&m).map_err(e)?;
-                }
-                Record::Attachment { header, data, .. } => {
-                    let e = rb.mc();
-                    rb.writer
-                        .attach(&Attachment {
-                            log_time: header.log_time,
-                            create_time: header.create_time,
-                            name: header.name,
-                            media_type: header.media_type,
-                            data,
-                        })
-                        .map_err(e)?;
-                    r.attachments += 1;
-                }
-                _ => {}
-            },
+            Item::Record(rec) => self.record(rec, r)?,
         }
+        Ok(())
     }
-    let note = BTreeMap::from([
-        ("source".to_owned(), input.display().to_string()),
-        ("chunks".to_owned(), r.chunks.to_string()),
-        ("steps".to_owned(), r.states.to_string()),
-        ("torn_end".to_owned(), r.torn_end.to_string()),
-        ("skipped".to_owned(), r.skipped.join("; ")),
-        ("program".to_owned(), "npd recover".to_owned()),
-        ("version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
-    ]);
-    let e = rb.mc();
-    rb.writer
-        .write_metadata(&Metadata {
-            name: RECOVERY_METADATA_NAME.into(),
-            metadata: note,
+
+    /// A top-level record outside the chunks.
+    fn record(&mut self, rec: Record<'_>, r: &mut Recovery) -> Result<(), LogError> {
+        match rec {
+            rec @ (Record::Schema { .. } | Record::Channel(_)) => self.learn(&rec),
+            Record::Message { header, data } => self.message(&header, &data, r)?,
+            Record::Metadata(m) if m.name != RECOVERY_METADATA_NAME => {
+                let e = self.mc();
+                self.writer.write_metadata(&m).map_err(e)?;
+            }
+            Record::Attachment { header, data, .. } => {
+                let e = self.mc();
+                self.writer
+                    .attach(&Attachment {
+                        log_time: header.log_time,
+                        create_time: header.create_time,
+                        name: header.name,
+                        media_type: header.media_type,
+                        data,
+                    })
+                    .map_err(e)?;
+                r.attachments += 1;
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Writes the recovery note, the summary and the footer.
+    fn finish(mut self, r: &Recovery) -> Result<(), LogError> {
+        use meta::recovery as key;
+        let note = BTreeMap::from([
+            (key::SOURCE.to_owned(), r.input.display().to_string()),
+            (key::CHUNKS.to_owned(), r.chunks.to_string()),
+            (key::STEPS.to_owned(), r.states.to_string()),
+            (key::TORN_END.to_owned(), r.torn_end.to_string()),
+            (key::SKIPPED.to_owned(), r.skipped.join("; ")),
+            (key::PROGRAM.to_owned(), "npd recover".to_owned()),
+            (
+                key::VERSION.to_owned(),
+                env!("CARGO_PKG_VERSION").to_owned(),
+            ),
+        ]);
+        let e = self.mc();
+        self.writer
+            .write_metadata(&Metadata {
+                name: RECOVERY_METADATA_NAME.into(),
+                metadata: note,
+            })
+            .map_err(e)?;
+        let e = self.mc();
+        self.writer.finish().map_err(e)?;
+        let mut inner = self.writer.into_inner();
+        inner.flush().map_err(|source| LogError::Io {
+            path: self.path.clone(),
+            source,
         })
-        .map_err(e)?;
-    let e = rb.mc();
-    rb.writer.finish().map_err(e)?;
-    let mut inner = rb.writer.into_inner();
-    inner.flush().map_err(|source| LogError::Io {
-        path: output.to_owned(),
-        source,
-    })?;
-    Ok(r)
+    }
 }

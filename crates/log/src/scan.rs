@@ -8,6 +8,9 @@
 //! by the crate's sans-io reader before any of its records is handed out. A
 //! damaged chunk is reported and the walk goes on with the next record, so
 //! a caller can both refuse it (`read_log`) and skip it (`recover`).
+//!
+//! Knows MCAP framing only: depends on nothing else in the crate (not even
+//! the format), and the reader, the tail and recovery depend on it.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
@@ -141,6 +144,11 @@ impl<R: Read> Iterator for Walk<R> {
         }
         item.transpose()
     }
+}
+
+/// Whether `bytes` end with the MCAP magic (a file its writer finished).
+pub(crate) fn is_finished(bytes: &[u8]) -> bool {
+    bytes.len() >= 16 && &bytes[bytes.len() - 8..] == mcap::MAGIC
 }
 
 /// An MCAP file opened for a walk: whether it is finished (ends with the

@@ -21,7 +21,8 @@ use std::sync::Arc;
 
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 
-use npd_log::log::{EVERY_RECORD_LIVE, MessageSink, SCHEMAS};
+use npd_log::format::{EVERY_RECORD_LIVE, SCHEMAS};
+use npd_log::write::MessageSink;
 use npd_protocol::names::env;
 
 /// Environment variable through which `npd run --live ADDR` tells the

@@ -13,30 +13,34 @@ use std::time::{Duration, SystemTime};
 
 use crate::args::ProcessArgs;
 use anyhow::{Context, Result, bail};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::ipc;
 use npd_model::Config;
 use npd_protocol::names::{self, hist};
 use npd_protocol::run_dir::{self, Process, RunDir};
 use npd_protocol::services::{self, LoopServices, RECORDER_QUEUE, RunId};
 use npd_protocol::wire::{
-    self, EventKind, STEP_DEADLINE_MISS, STEP_LAST, STEP_TORQUE_REJECTED, StepReport, Torque,
+    self, EventKind, JointState, STEP_DEADLINE_MISS, STEP_LAST, STEP_TORQUE_REJECTED, StepReport,
+    Torque,
 };
 use npd_realtime::StopSignal;
 use npd_realtime::latency::{Latency, Percentiles};
 use npd_realtime::rt::{self, mono_ns, wall_ns};
 use serde::{Deserialize, Serialize};
 
-use npd_log::log::{
-    ArmView, EventRecord, McapLog, StateRecord, Timeline, TimingRecord, TorqueRecord,
-};
+use npd_log::format::{TOPIC_STATE, TOPIC_TIMING, meta};
+use npd_log::foxglove::ArmView;
+use npd_log::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
+use npd_log::write::{CHUNK_BYTES, McapLog, Timeline};
 
 /// Environment variable that sets the chunk size of the log in bytes
-/// (default [`npd_log::log::CHUNK_BYTES`]). Large values leave the timed flush
+/// (default [`CHUNK_BYTES`]). Large values leave the timed flush
 /// alone to end chunks, which the tests use to see that it does.
 pub const CHUNK_BYTES_ENV: &str = names::env::LOG_CHUNK_BYTES;
 
 fn chunk_bytes() -> Result<u64> {
     match std::env::var(CHUNK_BYTES_ENV) {
-        Err(_) => Ok(npd_log::log::CHUNK_BYTES),
+        Err(_) => Ok(CHUNK_BYTES),
         Ok(v) => match v.parse::<u64>() {
             Ok(n) if n >= 1024 => Ok(n),
             // Bad input (exit status 2), like a bad config.
@@ -54,6 +58,21 @@ fn chunk_bytes() -> Result<u64> {
 /// every millisecond or faster): far more than the plant makes meanwhile, so
 /// a backlog is caught up on in a few turns, topic by topic.
 const DRAIN_BATCH: usize = 256;
+
+/// The log is flushed (a chunk ended) at least this often, so that a crash
+/// loses at most this much.
+const FLUSH_EVERY_NS: u64 = 1_000_000_000;
+
+/// How long a step report waits for the controller torque it applied
+/// before it is written without it (the controller never sent it).
+const TORQUE_PATIENCE_NS: u64 = 50_000_000;
+
+/// After a stop signal, how long the recorder goes on taking what is left.
+const SIGNAL_GRACE_NS: u64 = 2_000_000_000;
+
+/// After a complete run, how long the recorder waits for the controller's
+/// summary (its histograms) before it attaches what is there.
+const CONTROLLER_GRACE_NS: u64 = 2_000_000_000;
 
 /// A run of missing sequence numbers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -116,6 +135,11 @@ struct SeqCheck {
 }
 
 impl SeqCheck {
+    fn new(topic: &'static str) -> SeqCheck {
+        SeqCheck { topic, next: 0 }
+    }
+
+    /// The seqs skipped before `seq`, if any.
     fn see(&mut self, seq: u64) -> Option<Gap> {
         let gap = (seq > self.next).then(|| Gap {
             topic: self.topic,
@@ -124,6 +148,15 @@ impl SeqCheck {
         });
         self.next = self.next.max(seq + 1);
         gap
+    }
+
+    /// The seqs missing at the end of a run of `steps` steps, if any.
+    fn missing_before(&self, steps: u64) -> Option<Gap> {
+        (self.next < steps).then(|| Gap {
+            topic: self.topic,
+            first: self.next,
+            count: steps - self.next,
+        })
     }
 }
 
@@ -146,380 +179,584 @@ fn run_loop(
     stop_signal: &StopSignal,
 ) -> Result<RecorderSummary> {
     let node = services::create_node(run, "recorder")?;
-    let s = LoopServices::open(&node, run)?;
-    let state_sub = services::subscriber(&s.state, RECORDER_QUEUE)?;
-    let torque_sub = services::subscriber(&s.torque, RECORDER_QUEUE)?;
-    let step_sub = services::subscriber(&s.step, RECORDER_QUEUE)?;
-    let events_sub = services::subscriber(&s.events, RECORDER_QUEUE)?;
-
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating output directory {}", args.out.display()))?;
-    let path = RunDir::new(&args.out).log();
-    let timeline = Timeline::for_mode(cfg.runtime.mode);
-    let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?
-        .with_arm(ArmView::of(&cfg));
-    if let Ok(addr) = std::env::var(crate::live::LIVE_ENV) {
-        let rate = match std::env::var(crate::live::LIVE_RATE_ENV) {
-            Ok(r) => r
-                .parse::<f64>()
-                .with_context(|| format!("{}={r} is not a number", crate::live::LIVE_RATE_ENV))?,
-            Err(_) => crate::live::DEFAULT_RATE_HZ,
-        };
-        let live = crate::live::LiveServer::start(&addr, rate)?;
-        if std::env::var_os(crate::live::LIVE_QUIET_ENV).is_none() {
-            eprintln!(
-                "recorder: live view on ws://{addr} at {rate} Hz per topic (Foxglove or Lichtblick: Open connection)"
+    let services = LoopServices::open(&node, run)?;
+    let inputs = Inputs::subscribe(&services)?;
+    let mut rec = Recorder::open(args, &cfg, run)?;
+    match rec.follow(&inputs, run, stop_signal)? {
+        End::NoPlant => {
+            rec.log.finish()?;
+            bail!(
+                "no message from the plant of run {run} within {} ms",
+                cfg.runtime.startup_timeout_ms
             );
         }
-        log = log.with_live(live);
+        end => rec.close(args, end),
     }
-    let config_text = std::fs::read_to_string(&args.config)
-        .with_context(|| format!("reading {}", args.config.display()))?;
-    let mut metadata = BTreeMap::from([
-        ("config".into(), config_text),
-        ("config_path".into(), args.config.display().to_string()),
-        ("mode".into(), cfg.runtime.mode.name().into()),
-        ("log_time".into(), timeline.name().into()),
-        ("wake".into(), cfg.runtime.wake.name().into()),
-        ("duration_s".into(), format!("{}", cfg.loop_.duration_s)),
-        ("rate_hz".into(), format!("{}", cfg.loop_.rate_hz)),
-        ("steps".into(), cfg.loop_.steps().to_string()),
-        ("controller".into(), cfg.controller.law.kind().into()),
-        ("run_id".into(), run.to_string()),
-        ("host".into(), hostname()),
-        ("program".into(), "npd-rt".into()),
-        ("version".into(), env!("CARGO_PKG_VERSION").into()),
-        (
-            "protocol_version".into(),
-            wire::PROTOCOL_VERSION.to_string(),
-        ),
-    ]);
-    if let Ok(cmd) = std::env::var(CONTROLLER_COMMAND_ENV) {
-        metadata.insert("controller_command".into(), cmd);
-        metadata.insert("controller".into(), "external".into());
+}
+
+type Sub<T> = Subscriber<ipc::Service, T, ()>;
+
+/// The recorder's subscriptions, each [`RECORDER_QUEUE`] deep.
+struct Inputs {
+    state: Sub<JointState>,
+    torque: Sub<Torque>,
+    step: Sub<StepReport>,
+    events: Sub<wire::Event>,
+}
+
+impl Inputs {
+    fn subscribe(s: &LoopServices) -> Result<Inputs> {
+        Ok(Inputs {
+            state: services::subscriber(&s.state, RECORDER_QUEUE)?,
+            torque: services::subscriber(&s.torque, RECORDER_QUEUE)?,
+            step: services::subscriber(&s.step, RECORDER_QUEUE)?,
+            events: services::subscriber(&s.events, RECORDER_QUEUE)?,
+        })
     }
-    log.metadata(metadata)?;
+}
 
-    let mut summary = RecorderSummary {
-        path: path.clone(),
-        ..RecorderSummary::default()
-    };
-    let mut lag = Latency::new(hist::RECORDER_LAG);
-    let mut state_seq = SeqCheck {
-        topic: npd_log::log::TOPIC_STATE,
-        next: 0,
-    };
-    let mut step_seq = SeqCheck {
-        topic: npd_log::log::TOPIC_TIMING,
-        next: 0,
-    };
-    let mut torques: BTreeMap<u64, Torque> = BTreeMap::new();
-    let mut pending: VecDeque<(StepReport, u64)> = VecDeque::new();
-    let started = SystemTime::now();
-    let start_mono = mono_ns();
-    let mut last_message = None::<u64>;
-    let mut last_flush = mono_ns();
-    let mut stop_seen = false;
-    let mut steps_run = None::<u64>;
-    let mut signal_at = None::<u64>;
-    let liveness = cfg.runtime.liveness_timeout_ms * 1_000_000;
+/// Why the recording ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum End {
+    /// The plant's stop event came, and everything before it was written.
+    Complete,
+    /// Nothing came for a liveness timeout and the plant's node is gone.
+    PlantSilent,
+    /// A stop signal, and its grace period is over.
+    Signal,
+    /// Nothing at all came within the startup timeout: an error.
+    NoPlant,
+}
 
-    let ended_by = loop {
-        let stop_was_seen = stop_seen;
-        let mut got = false;
-        // At most DRAIN_BATCH messages of each topic per turn: a recorder
-        // that writes slower than the plant steps for a while (a debug
-        // build, a loaded machine) must still write torques and timings and
-        // flush, not stay in the state drain while states keep coming. After
-        // the plant's stop a turn takes everything that is left.
-        let batch = if stop_was_seen {
-            usize::MAX
-        } else {
-            DRAIN_BATCH
-        };
+impl End {
+    /// Its name in [`RecorderSummary::ended_by`].
+    fn name(self) -> &'static str {
+        match self {
+            End::Complete => "complete",
+            End::PlantSilent => "plant_silent",
+            End::Signal => "signal",
+            End::NoPlant => "no_plant",
+        }
+    }
+}
+
+/// Pairs each step report with the controller torque it applied (by the
+/// report's `command_seq`), so that a step is written once, whole.
+#[derive(Default)]
+struct StepJoiner {
+    /// Controller torques by the seq of the state they answer.
+    torques: BTreeMap<u64, Torque>,
+    /// Step reports not yet written, with the monotonic time each came.
+    pending: VecDeque<(StepReport, u64)>,
+}
+
+/// A step ready to be written: its report, the seq of the controller
+/// message it applied (`None`: none yet, or the safe action) and that
+/// message, if it came.
+type ReadyStep = (StepReport, Option<u64>, Option<Torque>);
+
+impl StepJoiner {
+    fn keep(&mut self, t: Torque) {
+        // Answers to warm-up states belong to no step.
+        if !wire::is_warmup_seq(t.seq) {
+            self.torques.insert(t.seq, t);
+        }
+    }
+
+    /// Takes up to `batch` torques; whether any came.
+    fn take_torques(&mut self, sub: &Sub<Torque>, batch: usize) -> bool {
         let mut taken = 0;
         while taken < batch
-            && let Ok(Some(m)) = state_sub.receive()
+            && let Ok(Some(m)) = sub.receive()
         {
             taken += 1;
-            let m = *m.payload();
-            got = true;
-            if m.flags & wire::STATE_WARMUP != 0 {
-                summary.warm_up_states += 1;
-                continue;
-            }
-            if let Some(g) = state_seq.see(m.seq) {
-                report_gap(&mut log, &mut summary, &cfg, g)?;
-            }
-            log.state(
-                m.publish_wall_ns,
-                &StateRecord {
-                    seq: m.seq,
-                    t: m.t,
-                    q: m.q,
-                    dq: m.dq,
-                    q_target: cfg.target_q,
-                },
-            )?;
-            summary.states += 1;
-            lag.record(mono_ns().saturating_sub(m.publish_mono_ns));
+            self.keep(*m.payload());
         }
+        taken > 0
+    }
+
+    /// Takes up to `batch` step reports; whether any came.
+    fn take_reports(&mut self, sub: &Sub<StepReport>, batch: usize) -> bool {
         let mut taken = 0;
         while taken < batch
-            && let Ok(Some(m)) = torque_sub.receive()
+            && let Ok(Some(m)) = sub.receive()
         {
             taken += 1;
-            got = true;
-            // Answers to warm-up states belong to no step.
-            if !wire::is_warmup_seq(m.seq) {
-                torques.insert(m.seq, *m.payload());
-            }
+            self.pending.push_back((*m.payload(), mono_ns()));
         }
-        let mut taken = 0;
-        while taken < batch
-            && let Ok(Some(m)) = step_sub.receive()
-        {
-            taken += 1;
-            got = true;
-            pending.push_back((*m.payload(), mono_ns()));
-        }
-        // Write each step once its torque message is here (it always is,
-        // unless the controller never sent it: then after 50 ms without).
-        while let Some((r, seen)) = pending.front().copied() {
-            let applied = (r.command_seq != u64::MAX).then_some(r.command_seq);
-            let t = match applied {
-                Some(c) => {
-                    if !torques.contains_key(&c) {
-                        while let Ok(Some(m)) = torque_sub.receive() {
-                            if !wire::is_warmup_seq(m.seq) {
-                                torques.insert(m.seq, *m.payload());
-                            }
-                        }
-                    }
-                    match torques.get(&c) {
-                        Some(t) => Some(*t),
-                        None if mono_ns() < seen + 50_000_000 => break,
-                        None => None,
+        taken > 0
+    }
+
+    /// The oldest step, once its torque message is here (it always is,
+    /// unless the controller never sent it: then after
+    /// [`TORQUE_PATIENCE_NS`] without). `None`: none, or it must wait.
+    fn next_ready(&mut self, torque_sub: &Sub<Torque>) -> Option<ReadyStep> {
+        let (r, seen) = self.pending.front().copied()?;
+        let applied = (r.command_seq != u64::MAX).then_some(r.command_seq);
+        let torque = match applied {
+            Some(c) => {
+                if !self.torques.contains_key(&c) {
+                    while let Ok(Some(m)) = torque_sub.receive() {
+                        self.keep(*m.payload());
                     }
                 }
-                None => None,
-            };
-            pending.pop_front();
-            if let Some(g) = step_seq.see(r.seq) {
-                report_gap(&mut log, &mut summary, &cfg, g)?;
+                match self.torques.get(&c) {
+                    Some(t) => Some(*t),
+                    None if mono_ns() < seen + TORQUE_PATIENCE_NS => return None,
+                    None => None,
+                }
             }
-            log.torque(
-                r.step_wall_ns,
-                &TorqueRecord {
-                    seq: r.seq,
-                    t: cfg.loop_.time_of_step(r.seq),
-                    tau_cmd: r.tau_cmd,
-                    tau: r.tau,
-                    tau_max: cfg.robot.torque_limits_nm,
-                    kp: t.map(|t| t.kp),
-                    kd: t.map(|t| t.kd),
-                    e: t.map(|t| t.e),
-                    command_seq: applied,
-                },
-            )?;
-            let miss = r.flags & STEP_DEADLINE_MISS != 0;
-            log.timing(
-                r.step_wall_ns,
-                &TimingRecord {
-                    seq: r.seq,
-                    t: cfg.loop_.time_of_step(r.seq),
-                    wake_late_ns: r.wake_late_ns,
-                    round_trip_ns: r.round_trip_ns,
-                    compute_ns: r.compute_ns,
-                    physics_ns: r.physics_ns,
-                    state_latency_ns: r.state_latency_ns,
-                    deadline_miss: miss,
-                    torque_rejected: r.flags & STEP_TORQUE_REJECTED != 0,
-                    safe_action: r.flags & wire::STEP_SAFE_ACTION != 0,
-                },
-            )?;
-            summary.torques += 1;
-            summary.timings += 1;
-            summary.deadline_misses += u64::from(miss);
-            if r.flags & STEP_LAST != 0 {
-                // The last step: nothing older can still come.
-                torques.clear();
-            }
-            if let Some(c) = applied {
-                // Keep a few older torques for steps that held one.
-                let keep = torques.split_off(&c.saturating_sub(64));
-                torques = keep;
-            }
-        }
-        while let Ok(Some(m)) = events_sub.receive() {
-            let e = *m.payload();
-            got = true;
-            if e.source == wire::SOURCE_PLANT && e.kind == EventKind::Stop as u32 {
-                stop_seen = true;
-                steps_run = Some(e.a.max(0) as u64);
-            }
-            write_event(&mut log, &mut summary, &cfg, &e)?;
-        }
+            None => None,
+        };
+        self.pending.pop_front();
+        Some((r, applied, torque))
+    }
 
-        let now = mono_ns();
-        if got {
-            last_message = Some(now);
+    /// Forgets the torques no later step can apply, once step `r` is written.
+    fn retire(&mut self, r: &StepReport, applied: Option<u64>) {
+        if r.flags & STEP_LAST != 0 {
+            // The last step: nothing older can still come.
+            self.torques.clear();
         }
-        if now - last_flush >= 1_000_000_000 {
-            log.flush()?;
-            last_flush = now;
-            if summary.start_rss_bytes.is_none() {
-                summary.start_rss_bytes = rt::rss_bytes();
-            }
+        if let Some(c) = applied {
+            // Keep a few older torques for steps that held one.
+            let keep = self.torques.split_off(&c.saturating_sub(64));
+            self.torques = keep;
         }
-        // One full pass after the plant's stop event, so nothing published
-        // before it is left behind.
-        if stop_was_seen && pending.is_empty() {
-            break "complete";
+    }
+}
+
+/// When the recorder last heard from the loop, last flushed, and saw the
+/// stop signal: what decides when to flush and when to stop.
+struct Watch {
+    start_mono: u64,
+    last_message: Option<u64>,
+    last_flush: u64,
+    signal_at: Option<u64>,
+}
+
+impl Watch {
+    fn new(now: u64) -> Watch {
+        Watch {
+            start_mono: now,
+            last_message: None,
+            last_flush: now,
+            signal_at: None,
         }
+    }
+
+    /// Whether the log is due a flush at `now` (then it counts as flushed).
+    fn flush_due(&mut self, now: u64) -> bool {
+        let due = now - self.last_flush >= FLUSH_EVERY_NS;
+        if due {
+            self.last_flush = now;
+        }
+        due
+    }
+
+    /// Whether to stop at `now` for want of messages or because of a signal.
+    fn end(
+        &mut self,
+        now: u64,
+        cfg: &Config,
+        run: &RunId,
+        stop_signal: &StopSignal,
+    ) -> Option<End> {
         if stop_signal.raised() {
-            let at = *signal_at.get_or_insert(now);
-            if now - at > 2_000_000_000 {
-                break "signal";
+            let at = *self.signal_at.get_or_insert(now);
+            if now - at > SIGNAL_GRACE_NS {
+                return Some(End::Signal);
             }
         }
-        match last_message {
+        let liveness = cfg.runtime.liveness_timeout_ms * 1_000_000;
+        match self.last_message {
             // Silent but alive is slow or stopped, not gone: look again
             // after another liveness timeout.
             Some(t) if now - t > liveness && services::node_alive(run, "plant") => {
-                last_message = Some(now);
+                self.last_message = Some(now);
+                None
             }
             Some(t) if now - t > liveness => {
                 eprintln!(
                     "recorder: nothing from the plant for {} ms and its node is gone; finishing the log",
                     cfg.runtime.liveness_timeout_ms
                 );
-                break "plant_silent";
+                Some(End::PlantSilent)
             }
-            None if now - start_mono > cfg.runtime.startup_timeout_ms * 1_000_000 => {
-                if stop_signal.raised() {
-                    break "signal";
-                }
-                log.finish()?;
-                bail!(
-                    "no message from the plant of run {run} within {} ms",
-                    cfg.runtime.startup_timeout_ms
-                );
+            None if now - self.start_mono > cfg.runtime.startup_timeout_ms * 1_000_000 => {
+                Some(if stop_signal.raised() {
+                    End::Signal
+                } else {
+                    End::NoPlant
+                })
             }
-            _ => {}
+            _ => None,
         }
-        std::thread::sleep(Duration::from_millis(1));
-    };
-    summary.ended_by = ended_by.into();
-    // Messages lost at the very end show no later seq: compare with the
-    // number of steps the plant says it ran.
-    if let Some(n) = steps_run {
-        for check in [&state_seq, &step_seq] {
-            if check.next < n {
-                let g = Gap {
-                    topic: check.topic,
-                    first: check.next,
-                    count: n - check.next,
-                };
-                report_gap(&mut log, &mut summary, &cfg, g)?;
+    }
+}
+
+/// The recorder's state: the log being written and what it has seen.
+struct Recorder<'a> {
+    cfg: &'a Config,
+    log: McapLog,
+    summary: RecorderSummary,
+    lag: Latency,
+    state_seq: SeqCheck,
+    step_seq: SeqCheck,
+    steps: StepJoiner,
+    /// The plant's stop event came.
+    stop_seen: bool,
+    /// The steps the plant says it ran (in its stop event).
+    steps_run: Option<u64>,
+    started: SystemTime,
+}
+
+impl<'a> Recorder<'a> {
+    /// Creates the log in `args.out` and writes its metadata.
+    fn open(args: &ProcessArgs, cfg: &'a Config, run: &RunId) -> Result<Recorder<'a>> {
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("creating output directory {}", args.out.display()))?;
+        let path = RunDir::new(&args.out).log();
+        let timeline = Timeline::for_mode(cfg.runtime.mode);
+        let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?
+            .with_arm(ArmView::of(cfg));
+        if let Some(live) = live_view()? {
+            log = log.with_live(live);
+        }
+        log.metadata(run_metadata(args, cfg, run, timeline)?)?;
+        Ok(Recorder {
+            cfg,
+            log,
+            summary: RecorderSummary {
+                path,
+                ..RecorderSummary::default()
+            },
+            lag: Latency::new(hist::RECORDER_LAG),
+            state_seq: SeqCheck::new(TOPIC_STATE),
+            step_seq: SeqCheck::new(TOPIC_TIMING),
+            steps: StepJoiner::default(),
+            stop_seen: false,
+            steps_run: None,
+            started: SystemTime::now(),
+        })
+    }
+
+    /// Writes what comes until the run ends; says why it ended.
+    fn follow(&mut self, inputs: &Inputs, run: &RunId, stop_signal: &StopSignal) -> Result<End> {
+        let mut watch = Watch::new(mono_ns());
+        loop {
+            let stop_was_seen = self.stop_seen;
+            // At most DRAIN_BATCH messages of each topic per turn: a recorder
+            // that writes slower than the plant steps for a while (a debug
+            // build, a loaded machine) must still write torques and timings and
+            // flush, not stay in the state drain while states keep coming. After
+            // the plant's stop a turn takes everything that is left.
+            let batch = if stop_was_seen {
+                usize::MAX
+            } else {
+                DRAIN_BATCH
+            };
+            let got = self.turn(inputs, batch)?;
+            let now = mono_ns();
+            if got {
+                watch.last_message = Some(now);
             }
+            if watch.flush_due(now) {
+                self.flush()?;
+            }
+            // One full pass after the plant's stop event, so nothing published
+            // before it is left behind.
+            if stop_was_seen && self.steps.pending.is_empty() {
+                return Ok(End::Complete);
+            }
+            if let Some(end) = watch.end(now, self.cfg, run, stop_signal) {
+                return Ok(end);
+            }
+            std::thread::sleep(Duration::from_millis(1));
         }
     }
 
-    // The plant and the controller write their histograms as they exit;
-    // attach what is there (waiting briefly for the controller's).
-    if ended_by == "complete" {
-        let deadline = mono_ns() + 2_000_000_000;
-        while !RunDir::new(&args.out).summary(Process::Controller).exists() && mono_ns() < deadline
-        {
-            std::thread::sleep(Duration::from_millis(5));
-        }
+    /// One turn of the loop: takes what came on each topic and writes it;
+    /// whether anything came.
+    fn turn(&mut self, inputs: &Inputs, batch: usize) -> Result<bool> {
+        let mut got = self.write_states(&inputs.state, batch)?;
+        got |= self.steps.take_torques(&inputs.torque, batch);
+        got |= self.steps.take_reports(&inputs.step, batch);
+        self.write_ready_steps(&inputs.torque)?;
+        got |= self.write_events(&inputs.events)?;
+        Ok(got)
     }
-    summary.lag = lag.percentiles();
-    let run_dir = RunDir::new(&args.out);
-    lag.write_files(
-        &run_dir.latency(),
-        started,
-        started.elapsed().unwrap_or_default(),
-    )
-    .with_context(|| {
-        format!(
-            "writing recorder histograms to {}",
-            run_dir.latency().display()
-        )
-    })?;
-    summary.attachments = attach_histograms(&mut log, &run_dir.latency())?;
-    summary.peak_rss_bytes = rt::peak_rss_bytes();
-    log.finish()?;
-    let spath = run_dir.summary(Process::Recorder);
-    std::fs::write(&spath, serde_json::to_vec_pretty(&summary)?)
-        .with_context(|| format!("writing {}", spath.display()))?;
-    if !summary.gaps.is_empty() {
-        bail!(
-            "the log misses messages: {}",
-            summary
-                .gaps
-                .iter()
-                .map(|g| format!("{} seq {}..{}", g.topic, g.first, g.first + g.count - 1))
-                .collect::<Vec<_>>()
-                .join(", ")
+
+    /// Writes up to `batch` states (warm-up states are counted, not
+    /// written); whether any came.
+    fn write_states(&mut self, sub: &Sub<JointState>, batch: usize) -> Result<bool> {
+        let mut taken = 0;
+        while taken < batch
+            && let Ok(Some(m)) = sub.receive()
+        {
+            taken += 1;
+            let m = *m.payload();
+            if m.flags & wire::STATE_WARMUP != 0 {
+                self.summary.warm_up_states += 1;
+                continue;
+            }
+            if let Some(g) = self.state_seq.see(m.seq) {
+                self.report_gap(g)?;
+            }
+            self.log.state(
+                m.publish_wall_ns,
+                &StateRecord {
+                    seq: m.seq,
+                    t: m.t,
+                    q: m.q,
+                    dq: m.dq,
+                    q_target: self.cfg.target_q,
+                },
+            )?;
+            self.summary.states += 1;
+            self.lag.record(mono_ns().saturating_sub(m.publish_mono_ns));
+        }
+        Ok(taken > 0)
+    }
+
+    /// Writes each step whose torque message is here, in order.
+    fn write_ready_steps(&mut self, torque_sub: &Sub<Torque>) -> Result<()> {
+        while let Some((r, applied, torque)) = self.steps.next_ready(torque_sub) {
+            if let Some(g) = self.step_seq.see(r.seq) {
+                self.report_gap(g)?;
+            }
+            self.write_step(&r, applied, torque)?;
+            self.steps.retire(&r, applied);
+        }
+        Ok(())
+    }
+
+    /// Writes a step's `/torque` and `/timing`.
+    fn write_step(
+        &mut self,
+        r: &StepReport,
+        applied: Option<u64>,
+        t: Option<Torque>,
+    ) -> Result<()> {
+        let time = self.cfg.loop_.time_of_step(r.seq);
+        self.log.torque(
+            r.step_wall_ns,
+            &TorqueRecord {
+                seq: r.seq,
+                t: time,
+                tau_cmd: r.tau_cmd,
+                tau: r.tau,
+                tau_max: self.cfg.robot.torque_limits_nm,
+                kp: t.map(|t| t.kp),
+                kd: t.map(|t| t.kd),
+                e: t.map(|t| t.e),
+                command_seq: applied,
+            },
+        )?;
+        let miss = r.flags & STEP_DEADLINE_MISS != 0;
+        self.log.timing(
+            r.step_wall_ns,
+            &TimingRecord {
+                seq: r.seq,
+                t: time,
+                wake_late_ns: r.wake_late_ns,
+                round_trip_ns: r.round_trip_ns,
+                compute_ns: r.compute_ns,
+                physics_ns: r.physics_ns,
+                state_latency_ns: r.state_latency_ns,
+                deadline_miss: miss,
+                torque_rejected: r.flags & STEP_TORQUE_REJECTED != 0,
+                safe_action: r.flags & wire::STEP_SAFE_ACTION != 0,
+            },
+        )?;
+        self.summary.torques += 1;
+        self.summary.timings += 1;
+        self.summary.deadline_misses += u64::from(miss);
+        Ok(())
+    }
+
+    /// Writes every event that came (noting the plant's stop); whether any came.
+    fn write_events(&mut self, sub: &Sub<wire::Event>) -> Result<bool> {
+        let mut got = false;
+        while let Ok(Some(m)) = sub.receive() {
+            let e = *m.payload();
+            got = true;
+            if e.source == wire::SOURCE_PLANT && e.kind == EventKind::Stop as u32 {
+                self.stop_seen = true;
+                self.steps_run = Some(e.a.max(0) as u64);
+            }
+            self.write_event(&e)?;
+        }
+        Ok(got)
+    }
+
+    /// Ends the current chunk (and notes the RSS after the first flush).
+    fn flush(&mut self) -> Result<()> {
+        self.log.flush()?;
+        if self.summary.start_rss_bytes.is_none() {
+            self.summary.start_rss_bytes = rt::rss_bytes();
+        }
+        Ok(())
+    }
+
+    /// A gap is an error, never a silent loss: an `/events` record, a line
+    /// on stderr and an entry in the summary.
+    fn report_gap(&mut self, g: Gap) -> Result<()> {
+        eprintln!(
+            "recorder: error: {} missed {} message(s) from seq {}",
+            g.topic, g.count, g.first
+        );
+        let e = wire::Event {
+            kind: EventKind::RecorderGap as u32,
+            source: wire::SOURCE_RECORDER,
+            seq: g.first,
+            wall_ns: wall_ns(),
+            a: g.first as i64,
+            b: g.count as i64,
+        };
+        self.write_event(&e)?;
+        self.summary.gaps.push(GapOwned {
+            topic: g.topic.into(),
+            first: g.first,
+            count: g.count,
+        });
+        Ok(())
+    }
+
+    fn write_event(&mut self, e: &wire::Event) -> Result<()> {
+        let kind = EventKind::from_code(e.kind).map_or("unknown", EventKind::name);
+        let source = match e.source {
+            wire::SOURCE_PLANT => "plant",
+            wire::SOURCE_CONTROLLER => "controller",
+            wire::SOURCE_RECORDER => "recorder",
+            _ => "unknown",
+        };
+        self.log.event(
+            e.wall_ns,
+            &EventRecord {
+                seq: e.seq,
+                t: self.cfg.loop_.time_of_step(e.seq),
+                kind: kind.into(),
+                source: source.into(),
+                message: e.message(),
+            },
+        )?;
+        self.summary.events += 1;
+        Ok(())
+    }
+
+    /// The end of the run: the gaps at the very end, the histograms, the
+    /// log finished and the summary written. Fails if the log misses
+    /// messages.
+    fn close(mut self, args: &ProcessArgs, end: End) -> Result<RecorderSummary> {
+        self.summary.ended_by = end.name().into();
+        // Messages lost at the very end show no later seq: compare with the
+        // number of steps the plant says it ran.
+        if let Some(n) = self.steps_run {
+            let lost = [
+                self.state_seq.missing_before(n),
+                self.step_seq.missing_before(n),
+            ];
+            for g in lost.into_iter().flatten() {
+                self.report_gap(g)?;
+            }
+        }
+        let run_dir = RunDir::new(&args.out);
+        // The plant and the controller write their histograms as they exit;
+        // attach what is there (waiting briefly for the controller's).
+        if end == End::Complete {
+            let deadline = mono_ns() + CONTROLLER_GRACE_NS;
+            while !run_dir.summary(Process::Controller).exists() && mono_ns() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        self.summary.lag = self.lag.percentiles();
+        let elapsed = self.started.elapsed().unwrap_or_default();
+        self.lag
+            .write_files(&run_dir.latency(), self.started, elapsed)
+            .with_context(|| {
+                format!(
+                    "writing recorder histograms to {}",
+                    run_dir.latency().display()
+                )
+            })?;
+        self.summary.attachments = attach_histograms(&mut self.log, &run_dir.latency())?;
+        self.summary.peak_rss_bytes = rt::peak_rss_bytes();
+        self.log.finish()?;
+        let summary = self.summary;
+        let spath = run_dir.summary(Process::Recorder);
+        std::fs::write(&spath, serde_json::to_vec_pretty(&summary)?)
+            .with_context(|| format!("writing {}", spath.display()))?;
+        if !summary.gaps.is_empty() {
+            bail!("the log misses messages: {}", gap_list(&summary.gaps));
+        }
+        Ok(summary)
+    }
+}
+
+/// `/joint_state seq 3..5, /timing seq 3..5`.
+fn gap_list(gaps: &[GapOwned]) -> String {
+    gaps.iter()
+        .map(|g| format!("{} seq {}..{}", g.topic, g.first, g.first + g.count - 1))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The live view, if `npd run --live` asked for one.
+fn live_view() -> Result<Option<crate::live::LiveServer>> {
+    use crate::live::{DEFAULT_RATE_HZ, LIVE_ENV, LIVE_QUIET_ENV, LIVE_RATE_ENV, LiveServer};
+    let Ok(addr) = std::env::var(LIVE_ENV) else {
+        return Ok(None);
+    };
+    let rate = match std::env::var(LIVE_RATE_ENV) {
+        Ok(r) => r
+            .parse::<f64>()
+            .with_context(|| format!("{LIVE_RATE_ENV}={r} is not a number"))?,
+        Err(_) => DEFAULT_RATE_HZ,
+    };
+    let live = LiveServer::start(&addr, rate)?;
+    if std::env::var_os(LIVE_QUIET_ENV).is_none() {
+        eprintln!(
+            "recorder: live view on ws://{addr} at {rate} Hz per topic (Foxglove or Lichtblick: Open connection)"
         );
     }
-    Ok(summary)
+    Ok(Some(live))
 }
 
-fn report_gap(
-    log: &mut McapLog,
-    summary: &mut RecorderSummary,
+/// The run's metadata record: the config and how the run was made.
+fn run_metadata(
+    args: &ProcessArgs,
     cfg: &Config,
-    g: Gap,
-) -> Result<()> {
-    eprintln!(
-        "recorder: error: {} missed {} message(s) from seq {}",
-        g.topic, g.count, g.first
-    );
-    let e = wire::Event {
-        kind: EventKind::RecorderGap as u32,
-        source: wire::SOURCE_RECORDER,
-        seq: g.first,
-        wall_ns: wall_ns(),
-        a: g.first as i64,
-        b: g.count as i64,
-    };
-    write_event(log, summary, cfg, &e)?;
-    summary.gaps.push(GapOwned {
-        topic: g.topic.into(),
-        first: g.first,
-        count: g.count,
-    });
-    Ok(())
-}
-
-fn write_event(
-    log: &mut McapLog,
-    summary: &mut RecorderSummary,
-    cfg: &Config,
-    e: &wire::Event,
-) -> Result<()> {
-    let kind = EventKind::from_code(e.kind).map_or("unknown", EventKind::name);
-    let source = match e.source {
-        wire::SOURCE_PLANT => "plant",
-        wire::SOURCE_CONTROLLER => "controller",
-        wire::SOURCE_RECORDER => "recorder",
-        _ => "unknown",
-    };
-    log.event(
-        e.wall_ns,
-        &EventRecord {
-            seq: e.seq,
-            t: cfg.loop_.time_of_step(e.seq),
-            kind: kind.into(),
-            source: source.into(),
-            message: e.message(),
-        },
-    )?;
-    summary.events += 1;
-    Ok(())
+    run: &RunId,
+    timeline: Timeline,
+) -> Result<BTreeMap<String, String>> {
+    let config_text = std::fs::read_to_string(&args.config)
+        .with_context(|| format!("reading {}", args.config.display()))?;
+    let entries: [(&str, String); 14] = [
+        (meta::CONFIG, config_text),
+        (meta::CONFIG_PATH, args.config.display().to_string()),
+        (meta::MODE, cfg.runtime.mode.name().into()),
+        (meta::LOG_TIME, timeline.name().into()),
+        (meta::WAKE, cfg.runtime.wake.name().into()),
+        (meta::DURATION_S, format!("{}", cfg.loop_.duration_s)),
+        (meta::RATE_HZ, format!("{}", cfg.loop_.rate_hz)),
+        (meta::STEPS, cfg.loop_.steps().to_string()),
+        (meta::CONTROLLER, cfg.controller.law.kind().into()),
+        (meta::RUN_ID, run.to_string()),
+        (meta::HOST, hostname()),
+        (meta::PROGRAM, "npd-rt".into()),
+        (meta::VERSION, env!("CARGO_PKG_VERSION").into()),
+        (meta::PROTOCOL_VERSION, wire::PROTOCOL_VERSION.to_string()),
+    ];
+    let mut metadata: BTreeMap<String, String> = entries
+        .into_iter()
+        .map(|(k, v)| (k.to_owned(), v))
+        .collect();
+    if let Ok(cmd) = std::env::var(CONTROLLER_COMMAND_ENV) {
+        metadata.insert(meta::CONTROLLER_COMMAND.into(), cmd);
+        metadata.insert(meta::CONTROLLER.into(), "external".into());
+    }
+    Ok(metadata)
 }
 
 fn attach_histograms(log: &mut McapLog, dir: &Path) -> Result<Vec<String>> {
