@@ -8,7 +8,7 @@
 //! ```no_run
 //! use nalgebra::Vector2;
 //! use npd_control::{ControlLaw, ControlOutput};
-//! use crate::control::main_with;
+//! use npd_nodes::control::main_with;
 //!
 //! struct Hold;
 //! impl ControlLaw for Hold {

@@ -6,8 +6,20 @@
 //! Its queues hold [`RECORDER_QUEUE`] messages (4 s at 1 kHz); the log is
 //! flushed (a chunk ended) at least once a second, so a crash loses at most
 //! the last second.
+//!
+//! Here is the process shell (its inputs, the loop, the end of the run);
+//! the parts with no IPC are beside it: [`seq`] (gaps), [`steps`] (the step
+//! joiner), [`watch`] (flush and stop), [`metadata`] (the metadata record).
+//! None of them imports this module.
 
-use std::collections::{BTreeMap, VecDeque};
+mod metadata;
+mod seq;
+mod steps;
+mod watch;
+
+pub use metadata::CONTROLLER_COMMAND_ENV;
+pub use seq::Gap;
+
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
@@ -20,15 +32,19 @@ use npd_protocol::names::{self, hist};
 use npd_protocol::run_dir::{self, Process, RunDir};
 use npd_protocol::services::{self, LoopServices, RECORDER_QUEUE, RunId};
 use npd_protocol::wire::{
-    self, EventKind, JointState, STEP_DEADLINE_MISS, STEP_LAST, STEP_TORQUE_REJECTED, StepReport,
-    Torque,
+    self, EventKind, JointState, STEP_DEADLINE_MISS, STEP_TORQUE_REJECTED, StepReport, Torque,
 };
 use npd_realtime::StopSignal;
 use npd_realtime::latency::{Latency, Percentiles};
 use npd_realtime::rt::{self, mono_ns, wall_ns};
 use serde::{Deserialize, Serialize};
 
-use npd_log::format::{TOPIC_STATE, TOPIC_TIMING, meta};
+use metadata::run_metadata;
+use seq::SeqCheck;
+use steps::StepJoiner;
+use watch::{End, Watch};
+
+use npd_log::format::{TOPIC_STATE, TOPIC_TIMING};
 use npd_log::foxglove::ArmView;
 use npd_log::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
 use npd_log::write::{CHUNK_BYTES, McapLog, Timeline};
@@ -59,31 +75,9 @@ fn chunk_bytes() -> Result<u64> {
 /// a backlog is caught up on in a few turns, topic by topic.
 const DRAIN_BATCH: usize = 256;
 
-/// The log is flushed (a chunk ended) at least this often, so that a crash
-/// loses at most this much.
-const FLUSH_EVERY_NS: u64 = 1_000_000_000;
-
-/// How long a step report waits for the controller torque it applied
-/// before it is written without it (the controller never sent it).
-const TORQUE_PATIENCE_NS: u64 = 50_000_000;
-
-/// After a stop signal, how long the recorder goes on taking what is left.
-const SIGNAL_GRACE_NS: u64 = 2_000_000_000;
-
 /// After a complete run, how long the recorder waits for the controller's
 /// summary (its histograms) before it attaches what is there.
 const CONTROLLER_GRACE_NS: u64 = 2_000_000_000;
-
-/// A run of missing sequence numbers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Gap {
-    /// Topic.
-    pub topic: &'static str,
-    /// First missing seq.
-    pub first: u64,
-    /// How many.
-    pub count: u64,
-}
 
 /// What the recorder writes to `DIR/recorder-summary.json` at exit.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -129,48 +123,12 @@ pub struct GapOwned {
     pub count: u64,
 }
 
-struct SeqCheck {
-    topic: &'static str,
-    next: u64,
-}
-
-impl SeqCheck {
-    fn new(topic: &'static str) -> SeqCheck {
-        SeqCheck { topic, next: 0 }
-    }
-
-    /// The seqs skipped before `seq`, if any.
-    fn see(&mut self, seq: u64) -> Option<Gap> {
-        let gap = (seq > self.next).then(|| Gap {
-            topic: self.topic,
-            first: self.next,
-            count: seq - self.next,
-        });
-        self.next = self.next.max(seq + 1);
-        gap
-    }
-
-    /// The seqs missing at the end of a run of `steps` steps, if any.
-    fn missing_before(&self, steps: u64) -> Option<Gap> {
-        (self.next < steps).then(|| Gap {
-            topic: self.topic,
-            first: self.next,
-            count: steps - self.next,
-        })
-    }
-}
-
 /// Runs the recorder process until the run ends.
 pub fn run(args: &ProcessArgs) -> Result<RecorderSummary> {
     crate::shell::run_process(args, |cfg, run, stop_signal| {
         run_loop(args, cfg, run, stop_signal)
     })
 }
-
-/// Set by `npd run` to the command line of an external controller; the
-/// recorder writes it into the metadata as `controller_command` (and
-/// `controller = "external"`).
-pub const CONTROLLER_COMMAND_ENV: &str = names::env::CONTROLLER_COMMAND;
 
 fn run_loop(
     args: &ProcessArgs,
@@ -212,186 +170,6 @@ impl Inputs {
             step: services::subscriber(&s.step, RECORDER_QUEUE)?,
             events: services::subscriber(&s.events, RECORDER_QUEUE)?,
         })
-    }
-}
-
-/// Why the recording ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum End {
-    /// The plant's stop event came, and everything before it was written.
-    Complete,
-    /// Nothing came for a liveness timeout and the plant's node is gone.
-    PlantSilent,
-    /// A stop signal, and its grace period is over.
-    Signal,
-    /// Nothing at all came within the startup timeout: an error.
-    NoPlant,
-}
-
-impl End {
-    /// Its name in [`RecorderSummary::ended_by`].
-    fn name(self) -> &'static str {
-        match self {
-            End::Complete => "complete",
-            End::PlantSilent => "plant_silent",
-            End::Signal => "signal",
-            End::NoPlant => "no_plant",
-        }
-    }
-}
-
-/// Pairs each step report with the controller torque it applied (by the
-/// report's `command_seq`), so that a step is written once, whole.
-#[derive(Default)]
-struct StepJoiner {
-    /// Controller torques by the seq of the state they answer.
-    torques: BTreeMap<u64, Torque>,
-    /// Step reports not yet written, with the monotonic time each came.
-    pending: VecDeque<(StepReport, u64)>,
-}
-
-/// A step ready to be written: its report, the seq of the controller
-/// message it applied (`None`: none yet, or the safe action) and that
-/// message, if it came.
-type ReadyStep = (StepReport, Option<u64>, Option<Torque>);
-
-impl StepJoiner {
-    fn keep(&mut self, t: Torque) {
-        // Answers to warm-up states belong to no step.
-        if !wire::is_warmup_seq(t.seq) {
-            self.torques.insert(t.seq, t);
-        }
-    }
-
-    /// Takes up to `batch` torques; whether any came.
-    fn take_torques(&mut self, sub: &Sub<Torque>, batch: usize) -> bool {
-        let mut taken = 0;
-        while taken < batch
-            && let Ok(Some(m)) = sub.receive()
-        {
-            taken += 1;
-            self.keep(*m.payload());
-        }
-        taken > 0
-    }
-
-    /// Takes up to `batch` step reports; whether any came.
-    fn take_reports(&mut self, sub: &Sub<StepReport>, batch: usize) -> bool {
-        let mut taken = 0;
-        while taken < batch
-            && let Ok(Some(m)) = sub.receive()
-        {
-            taken += 1;
-            self.pending.push_back((*m.payload(), mono_ns()));
-        }
-        taken > 0
-    }
-
-    /// The oldest step, once its torque message is here (it always is,
-    /// unless the controller never sent it: then after
-    /// [`TORQUE_PATIENCE_NS`] without). `None`: none, or it must wait.
-    fn next_ready(&mut self, torque_sub: &Sub<Torque>) -> Option<ReadyStep> {
-        let (r, seen) = self.pending.front().copied()?;
-        let applied = (r.command_seq != u64::MAX).then_some(r.command_seq);
-        let torque = match applied {
-            Some(c) => {
-                if !self.torques.contains_key(&c) {
-                    while let Ok(Some(m)) = torque_sub.receive() {
-                        self.keep(*m.payload());
-                    }
-                }
-                match self.torques.get(&c) {
-                    Some(t) => Some(*t),
-                    None if mono_ns() < seen + TORQUE_PATIENCE_NS => return None,
-                    None => None,
-                }
-            }
-            None => None,
-        };
-        self.pending.pop_front();
-        Some((r, applied, torque))
-    }
-
-    /// Forgets the torques no later step can apply, once step `r` is written.
-    fn retire(&mut self, r: &StepReport, applied: Option<u64>) {
-        if r.flags & STEP_LAST != 0 {
-            // The last step: nothing older can still come.
-            self.torques.clear();
-        }
-        if let Some(c) = applied {
-            // Keep a few older torques for steps that held one.
-            let keep = self.torques.split_off(&c.saturating_sub(64));
-            self.torques = keep;
-        }
-    }
-}
-
-/// When the recorder last heard from the loop, last flushed, and saw the
-/// stop signal: what decides when to flush and when to stop.
-struct Watch {
-    start_mono: u64,
-    last_message: Option<u64>,
-    last_flush: u64,
-    signal_at: Option<u64>,
-}
-
-impl Watch {
-    fn new(now: u64) -> Watch {
-        Watch {
-            start_mono: now,
-            last_message: None,
-            last_flush: now,
-            signal_at: None,
-        }
-    }
-
-    /// Whether the log is due a flush at `now` (then it counts as flushed).
-    fn flush_due(&mut self, now: u64) -> bool {
-        let due = now - self.last_flush >= FLUSH_EVERY_NS;
-        if due {
-            self.last_flush = now;
-        }
-        due
-    }
-
-    /// Whether to stop at `now` for want of messages or because of a signal.
-    fn end(
-        &mut self,
-        now: u64,
-        cfg: &Config,
-        run: &RunId,
-        stop_signal: &StopSignal,
-    ) -> Option<End> {
-        if stop_signal.raised() {
-            let at = *self.signal_at.get_or_insert(now);
-            if now - at > SIGNAL_GRACE_NS {
-                return Some(End::Signal);
-            }
-        }
-        let liveness = cfg.runtime.liveness_timeout_ms * 1_000_000;
-        match self.last_message {
-            // Silent but alive is slow or stopped, not gone: look again
-            // after another liveness timeout.
-            Some(t) if now - t > liveness && services::node_alive(run, "plant") => {
-                self.last_message = Some(now);
-                None
-            }
-            Some(t) if now - t > liveness => {
-                eprintln!(
-                    "recorder: nothing from the plant for {} ms and its node is gone; finishing the log",
-                    cfg.runtime.liveness_timeout_ms
-                );
-                Some(End::PlantSilent)
-            }
-            None if now - self.start_mono > cfg.runtime.startup_timeout_ms * 1_000_000 => {
-                Some(if stop_signal.raised() {
-                    End::Signal
-                } else {
-                    End::NoPlant
-                })
-            }
-            _ => None,
-        }
     }
 }
 
@@ -466,7 +244,7 @@ impl<'a> Recorder<'a> {
             }
             // One full pass after the plant's stop event, so nothing published
             // before it is left behind.
-            if stop_was_seen && self.steps.pending.is_empty() {
+            if stop_was_seen && self.steps.is_empty() {
                 return Ok(End::Complete);
             }
             if let Some(end) = watch.end(now, self.cfg, run, stop_signal) {
@@ -480,8 +258,8 @@ impl<'a> Recorder<'a> {
     /// whether anything came.
     fn turn(&mut self, inputs: &Inputs, batch: usize) -> Result<bool> {
         let mut got = self.write_states(&inputs.state, batch)?;
-        got |= self.steps.take_torques(&inputs.torque, batch);
-        got |= self.steps.take_reports(&inputs.step, batch);
+        got |= self.take_torques(&inputs.torque, batch);
+        got |= self.take_reports(&inputs.step, batch);
         self.write_ready_steps(&inputs.torque)?;
         got |= self.write_events(&inputs.events)?;
         Ok(got)
@@ -519,9 +297,34 @@ impl<'a> Recorder<'a> {
         Ok(taken > 0)
     }
 
+    /// Takes up to `batch` torques; whether any came.
+    fn take_torques(&mut self, sub: &Sub<Torque>, batch: usize) -> bool {
+        let mut taken = 0;
+        while taken < batch
+            && let Ok(Some(m)) = sub.receive()
+        {
+            taken += 1;
+            self.steps.keep(*m.payload());
+        }
+        taken > 0
+    }
+
+    /// Takes up to `batch` step reports; whether any came.
+    fn take_reports(&mut self, sub: &Sub<StepReport>, batch: usize) -> bool {
+        let mut taken = 0;
+        while taken < batch
+            && let Ok(Some(m)) = sub.receive()
+        {
+            taken += 1;
+            self.steps.push_report(*m.payload(), mono_ns());
+        }
+        taken > 0
+    }
+
     /// Writes each step whose torque message is here, in order.
     fn write_ready_steps(&mut self, torque_sub: &Sub<Torque>) -> Result<()> {
-        while let Some((r, applied, torque)) = self.steps.next_ready(torque_sub) {
+        let more = || torque_sub.receive().ok().flatten().map(|m| *m.payload());
+        while let Some((r, applied, torque)) = self.steps.next_ready(more, mono_ns) {
             if let Some(g) = self.step_seq.see(r.seq) {
                 self.report_gap(g)?;
             }
@@ -723,42 +526,6 @@ fn live_view() -> Result<Option<crate::live::LiveServer>> {
     Ok(Some(live))
 }
 
-/// The run's metadata record: the config and how the run was made.
-fn run_metadata(
-    args: &ProcessArgs,
-    cfg: &Config,
-    run: &RunId,
-    timeline: Timeline,
-) -> Result<BTreeMap<String, String>> {
-    let config_text = std::fs::read_to_string(&args.config)
-        .with_context(|| format!("reading {}", args.config.display()))?;
-    let entries: [(&str, String); 14] = [
-        (meta::CONFIG, config_text),
-        (meta::CONFIG_PATH, args.config.display().to_string()),
-        (meta::MODE, cfg.runtime.mode.name().into()),
-        (meta::LOG_TIME, timeline.name().into()),
-        (meta::WAKE, cfg.runtime.wake.name().into()),
-        (meta::DURATION_S, format!("{}", cfg.loop_.duration_s)),
-        (meta::RATE_HZ, format!("{}", cfg.loop_.rate_hz)),
-        (meta::STEPS, cfg.loop_.steps().to_string()),
-        (meta::CONTROLLER, cfg.controller.law.kind().into()),
-        (meta::RUN_ID, run.to_string()),
-        (meta::HOST, hostname()),
-        (meta::PROGRAM, "npd-rt".into()),
-        (meta::VERSION, env!("CARGO_PKG_VERSION").into()),
-        (meta::PROTOCOL_VERSION, wire::PROTOCOL_VERSION.to_string()),
-    ];
-    let mut metadata: BTreeMap<String, String> = entries
-        .into_iter()
-        .map(|(k, v)| (k.to_owned(), v))
-        .collect();
-    if let Ok(cmd) = std::env::var(CONTROLLER_COMMAND_ENV) {
-        metadata.insert(meta::CONTROLLER_COMMAND.into(), cmd);
-        metadata.insert(meta::CONTROLLER.into(), "external".into());
-    }
-    Ok(metadata)
-}
-
 fn attach_histograms(log: &mut McapLog, dir: &Path) -> Result<Vec<String>> {
     let mut names = Vec::new();
     let Ok(entries) = std::fs::read_dir(dir) else {
@@ -781,15 +548,4 @@ fn attach_histograms(log: &mut McapLog, dir: &Path) -> Result<Vec<String>> {
         names.push(name);
     }
     Ok(names)
-}
-
-fn hostname() -> String {
-    let mut buf = [0u8; 256];
-    // SAFETY: buf is writable for its length; gethostname NUL-terminates or truncates.
-    let r = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
-    if r != 0 {
-        return "unknown".into();
-    }
-    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
-    String::from_utf8_lossy(&buf[..end]).into_owned()
 }
