@@ -34,10 +34,10 @@
 //!   - [`records`]: the JSON records of the loop's topics (nothing else);
 //!   - [`foxglove`]: the 3D view of the arm and the events as log lines
 //!     (the records);
-//!   - [`format`]: topic names, channel indices, schemas, metadata record
+//!   - [`format`](mod@format): topic names, channel indices, schemas, metadata record
 //!     names and keys (the Foxglove schemas);
 //! - [`error`]: the one error type (nothing else);
-//! - [`write`]: the writer, [`write::McapLog`], with its [`write::Timeline`]
+//! - [`write`](mod@write): the writer, [`write::McapLog`], with its [`write::Timeline`]
 //!   and the [`write::MessageSink`] that feeds the live view (the format);
 //! - the readers, which never depend on the writer:
 //!   - `scan` (private): the walk over an MCAP file's records, finished or
@@ -49,7 +49,7 @@
 //!     (`read`, `join`);
 //!   - [`tail`]: a log followed while it is written (the format, `scan`);
 //! - [`recover`]: a finished log rebuilt from one whose recorder died (the
-//!   format, `scan`, and the write options of [`write`]).
+//!   format, `scan`, and the write options of [`write`](mod@write)).
 //!
 //! Depends on `npd-model` only: no IPC, no clock.
 #![warn(missing_docs)]

@@ -23,7 +23,7 @@
 //! ```
 //!
 //! Depends on the format, the records, the error type and the record walk
-//! of [`crate::scan`]; never on the writer or recovery.
+//! of `scan`; never on the writer or recovery.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;

@@ -18,7 +18,7 @@
 //! ```
 //!
 //! Depends on the format, the error type, the record walk of
-//! [`crate::scan`] and the write options of [`crate::write`]; the reader
+//! `scan` and the write options of [`crate::write`]; the reader
 //! and the writer never depend on it.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};

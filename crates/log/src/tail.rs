@@ -2,7 +2,7 @@
 //! of a run that touches nothing of the loop (`npd run`'s progress line).
 //!
 //! A reader: depends on the format, the records, the error type and the
-//! record walk of [`crate::scan`]; never on the writer.
+//! record walk of `scan`; never on the writer.
 
 use std::collections::HashMap;
 use std::fs::File;

@@ -8,8 +8,8 @@
 //! the last second.
 //!
 //! Here is the process shell (its inputs, the loop, the end of the run);
-//! the parts with no IPC are beside it: [`seq`] (gaps), [`steps`] (the step
-//! joiner), [`watch`] (flush and stop), [`metadata`] (the metadata record).
+//! the parts with no IPC are beside it: `seq` (gaps), `steps` (the step
+//! joiner), `watch` (flush and stop), `metadata` (the metadata record).
 //! None of them imports this module.
 
 mod metadata;
