@@ -1,0 +1,551 @@
+//! The recorder process: subscribes to states, torques, step reports and
+//! events, and writes every step into the MCAP log.
+//!
+//! It checks sequence numbers and reports every gap as an `/events` record,
+//! on stderr and in its summary: a gap is an error, never a silent loss.
+//! Its queues hold [`RECORDER_QUEUE`] messages (4 s at 1 kHz); the log is
+//! flushed (a chunk ended) at least once a second, so a crash loses at most
+//! the last second.
+//!
+//! Here is the process shell (its inputs, the loop, the end of the run);
+//! the parts with no IPC are beside it: `seq` (gaps), `steps` (the step
+//! joiner), `watch` (flush and stop), `metadata` (the metadata record).
+//! None of them imports this module.
+
+mod metadata;
+mod seq;
+mod steps;
+mod watch;
+
+pub use metadata::CONTROLLER_COMMAND_ENV;
+pub use seq::Gap;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+use crate::args::ProcessArgs;
+use anyhow::{Context, Result, bail};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::ipc;
+use npd_model::Config;
+use npd_protocol::names::{self, hist};
+use npd_protocol::run_dir::{self, Process, RunDir};
+use npd_protocol::services::{self, LoopServices, RECORDER_QUEUE, RunId};
+use npd_protocol::wire::{
+    self, EventKind, JointState, STEP_DEADLINE_MISS, STEP_TORQUE_REJECTED, StepReport, Torque,
+};
+use npd_realtime::StopSignal;
+use npd_realtime::latency::{Latency, Percentiles};
+use npd_realtime::rt::{self, mono_ns, wall_ns};
+use serde::{Deserialize, Serialize};
+
+use metadata::run_metadata;
+use seq::SeqCheck;
+use steps::StepJoiner;
+use watch::{End, Watch};
+
+use npd_log::format::{TOPIC_STATE, TOPIC_TIMING};
+use npd_log::foxglove::ArmView;
+use npd_log::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
+use npd_log::write::{CHUNK_BYTES, McapLog, Timeline};
+
+/// Environment variable that sets the chunk size of the log in bytes
+/// (default [`CHUNK_BYTES`]). Large values leave the timed flush
+/// alone to end chunks, which the tests use to see that it does.
+pub const CHUNK_BYTES_ENV: &str = names::env::LOG_CHUNK_BYTES;
+
+fn chunk_bytes() -> Result<u64> {
+    match std::env::var(CHUNK_BYTES_ENV) {
+        Err(_) => Ok(CHUNK_BYTES),
+        Ok(v) => match v.parse::<u64>() {
+            Ok(n) if n >= 1024 => Ok(n),
+            // Bad input (exit status 2), like a bad config.
+            _ => Err(crate::args::ArgsError::Environment {
+                var: CHUNK_BYTES_ENV.into(),
+                value: v,
+                expected: "expected a number of bytes >= 1024",
+            }
+            .into()),
+        },
+    }
+}
+
+/// Messages of one topic the recorder takes per turn of its loop (it turns
+/// every millisecond or faster): far more than the plant makes meanwhile, so
+/// a backlog is caught up on in a few turns, topic by topic.
+const DRAIN_BATCH: usize = 256;
+
+/// After a complete run, how long the recorder waits for the controller's
+/// summary (its histograms) before it attaches what is there.
+const CONTROLLER_GRACE_NS: u64 = 2_000_000_000;
+
+/// What the recorder writes to `DIR/recorder-summary.json` at exit.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct RecorderSummary {
+    /// The log.
+    pub path: PathBuf,
+    /// `/joint_state` messages written.
+    pub states: u64,
+    /// `/torque` messages written.
+    pub torques: u64,
+    /// `/timing` messages written.
+    pub timings: u64,
+    /// `/events` messages written.
+    pub events: u64,
+    /// Warm-up states seen before step 0 (not steps: not logged; the
+    /// plant's `warm_up` event says how the warm-up went).
+    #[serde(default)]
+    pub warm_up_states: u64,
+    /// Steps whose torque missed the deadline (from the step reports).
+    pub deadline_misses: u64,
+    /// Missing sequence numbers.
+    pub gaps: Vec<GapOwned>,
+    /// Why it stopped: `complete`, `plant_silent`, `signal`.
+    pub ended_by: String,
+    /// Attachments written (histograms).
+    pub attachments: Vec<String>,
+    /// Peak RSS, bytes.
+    pub peak_rss_bytes: Option<u64>,
+    /// RSS after the first second of recording, bytes.
+    pub start_rss_bytes: Option<u64>,
+    /// Lag from state publication to its write into the log, ns.
+    pub lag: Percentiles,
+}
+
+/// [`Gap`] with an owned topic, for JSON.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GapOwned {
+    /// Topic.
+    pub topic: String,
+    /// First missing seq.
+    pub first: u64,
+    /// How many.
+    pub count: u64,
+}
+
+/// Runs the recorder process until the run ends.
+pub fn run(args: &ProcessArgs) -> Result<RecorderSummary> {
+    crate::shell::run_process(args, |cfg, run, stop_signal| {
+        run_loop(args, cfg, run, stop_signal)
+    })
+}
+
+fn run_loop(
+    args: &ProcessArgs,
+    cfg: Config,
+    run: &RunId,
+    stop_signal: &StopSignal,
+) -> Result<RecorderSummary> {
+    let node = services::create_node(run, "recorder")?;
+    let services = LoopServices::open(&node, run)?;
+    let inputs = Inputs::subscribe(&services)?;
+    let mut rec = Recorder::open(args, &cfg, run)?;
+    match rec.follow(&inputs, run, stop_signal)? {
+        End::NoPlant => {
+            rec.log.finish()?;
+            bail!(
+                "no message from the plant of run {run} within {} ms",
+                cfg.runtime.startup_timeout_ms
+            );
+        }
+        end => rec.close(args, end),
+    }
+}
+
+type Sub<T> = Subscriber<ipc::Service, T, ()>;
+
+/// The recorder's subscriptions, each [`RECORDER_QUEUE`] deep.
+struct Inputs {
+    state: Sub<JointState>,
+    torque: Sub<Torque>,
+    step: Sub<StepReport>,
+    events: Sub<wire::Event>,
+}
+
+impl Inputs {
+    fn subscribe(s: &LoopServices) -> Result<Inputs> {
+        Ok(Inputs {
+            state: services::subscriber(&s.state, RECORDER_QUEUE)?,
+            torque: services::subscriber(&s.torque, RECORDER_QUEUE)?,
+            step: services::subscriber(&s.step, RECORDER_QUEUE)?,
+            events: services::subscriber(&s.events, RECORDER_QUEUE)?,
+        })
+    }
+}
+
+/// The recorder's state: the log being written and what it has seen.
+struct Recorder<'a> {
+    cfg: &'a Config,
+    log: McapLog,
+    summary: RecorderSummary,
+    lag: Latency,
+    state_seq: SeqCheck,
+    step_seq: SeqCheck,
+    steps: StepJoiner,
+    /// The plant's stop event came.
+    stop_seen: bool,
+    /// The steps the plant says it ran (in its stop event).
+    steps_run: Option<u64>,
+    started: SystemTime,
+}
+
+impl<'a> Recorder<'a> {
+    /// Creates the log in `args.out` and writes its metadata.
+    fn open(args: &ProcessArgs, cfg: &'a Config, run: &RunId) -> Result<Recorder<'a>> {
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("creating output directory {}", args.out.display()))?;
+        let path = RunDir::new(&args.out).log();
+        let timeline = Timeline::for_mode(cfg.runtime.mode);
+        let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?
+            .with_arm(ArmView::of(cfg));
+        if let Some(live) = live_view()? {
+            log = log.with_live(live);
+        }
+        log.metadata(run_metadata(args, cfg, run, timeline)?)?;
+        Ok(Recorder {
+            cfg,
+            log,
+            summary: RecorderSummary {
+                path,
+                ..RecorderSummary::default()
+            },
+            lag: Latency::new(hist::RECORDER_LAG),
+            state_seq: SeqCheck::new(TOPIC_STATE),
+            step_seq: SeqCheck::new(TOPIC_TIMING),
+            steps: StepJoiner::default(),
+            stop_seen: false,
+            steps_run: None,
+            started: SystemTime::now(),
+        })
+    }
+
+    /// Writes what comes until the run ends; says why it ended.
+    fn follow(&mut self, inputs: &Inputs, run: &RunId, stop_signal: &StopSignal) -> Result<End> {
+        let mut watch = Watch::new(mono_ns());
+        loop {
+            let stop_was_seen = self.stop_seen;
+            // At most DRAIN_BATCH messages of each topic per turn: a recorder
+            // that writes slower than the plant steps for a while (a debug
+            // build, a loaded machine) must still write torques and timings and
+            // flush, not stay in the state drain while states keep coming. After
+            // the plant's stop a turn takes everything that is left.
+            let batch = if stop_was_seen {
+                usize::MAX
+            } else {
+                DRAIN_BATCH
+            };
+            let got = self.turn(inputs, batch)?;
+            let now = mono_ns();
+            if got {
+                watch.last_message = Some(now);
+            }
+            if watch.flush_due(now) {
+                self.flush()?;
+            }
+            // One full pass after the plant's stop event, so nothing published
+            // before it is left behind.
+            if stop_was_seen && self.steps.is_empty() {
+                return Ok(End::Complete);
+            }
+            if let Some(end) = watch.end(now, self.cfg, run, stop_signal) {
+                return Ok(end);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// One turn of the loop: takes what came on each topic and writes it;
+    /// whether anything came.
+    fn turn(&mut self, inputs: &Inputs, batch: usize) -> Result<bool> {
+        let mut got = self.write_states(&inputs.state, batch)?;
+        got |= self.take_torques(&inputs.torque, batch);
+        got |= self.take_reports(&inputs.step, batch);
+        self.write_ready_steps(&inputs.torque)?;
+        got |= self.write_events(&inputs.events)?;
+        Ok(got)
+    }
+
+    /// Writes up to `batch` states (warm-up states are counted, not
+    /// written); whether any came.
+    fn write_states(&mut self, sub: &Sub<JointState>, batch: usize) -> Result<bool> {
+        let mut taken = 0;
+        while taken < batch
+            && let Ok(Some(m)) = sub.receive()
+        {
+            taken += 1;
+            let m = *m.payload();
+            if m.flags & wire::STATE_WARMUP != 0 {
+                self.summary.warm_up_states += 1;
+                continue;
+            }
+            if let Some(g) = self.state_seq.see(m.seq) {
+                self.report_gap(g)?;
+            }
+            self.log.state(
+                m.publish_wall_ns,
+                &StateRecord {
+                    seq: m.seq,
+                    t: m.t,
+                    q: m.q,
+                    dq: m.dq,
+                    q_target: self.cfg.target_q,
+                },
+            )?;
+            self.summary.states += 1;
+            self.lag.record(mono_ns().saturating_sub(m.publish_mono_ns));
+        }
+        Ok(taken > 0)
+    }
+
+    /// Takes up to `batch` torques; whether any came.
+    fn take_torques(&mut self, sub: &Sub<Torque>, batch: usize) -> bool {
+        let mut taken = 0;
+        while taken < batch
+            && let Ok(Some(m)) = sub.receive()
+        {
+            taken += 1;
+            self.steps.keep(*m.payload());
+        }
+        taken > 0
+    }
+
+    /// Takes up to `batch` step reports; whether any came.
+    fn take_reports(&mut self, sub: &Sub<StepReport>, batch: usize) -> bool {
+        let mut taken = 0;
+        while taken < batch
+            && let Ok(Some(m)) = sub.receive()
+        {
+            taken += 1;
+            self.steps.push_report(*m.payload(), mono_ns());
+        }
+        taken > 0
+    }
+
+    /// Writes each step whose torque message is here, in order.
+    fn write_ready_steps(&mut self, torque_sub: &Sub<Torque>) -> Result<()> {
+        let more = || torque_sub.receive().ok().flatten().map(|m| *m.payload());
+        while let Some((r, applied, torque)) = self.steps.next_ready(more, mono_ns) {
+            if let Some(g) = self.step_seq.see(r.seq) {
+                self.report_gap(g)?;
+            }
+            self.write_step(&r, applied, torque)?;
+            self.steps.retire(&r, applied);
+        }
+        Ok(())
+    }
+
+    /// Writes a step's `/torque` and `/timing`.
+    fn write_step(
+        &mut self,
+        r: &StepReport,
+        applied: Option<u64>,
+        t: Option<Torque>,
+    ) -> Result<()> {
+        let time = self.cfg.loop_.time_of_step(r.seq);
+        self.log.torque(
+            r.step_wall_ns,
+            &TorqueRecord {
+                seq: r.seq,
+                t: time,
+                tau_cmd: r.tau_cmd,
+                tau: r.tau,
+                tau_max: self.cfg.robot.torque_limits_nm,
+                kp: t.map(|t| t.kp),
+                kd: t.map(|t| t.kd),
+                e: t.map(|t| t.e),
+                command_seq: applied,
+            },
+        )?;
+        let miss = r.flags & STEP_DEADLINE_MISS != 0;
+        self.log.timing(
+            r.step_wall_ns,
+            &TimingRecord {
+                seq: r.seq,
+                t: time,
+                wake_late_ns: r.wake_late_ns,
+                round_trip_ns: r.round_trip_ns,
+                compute_ns: r.compute_ns,
+                physics_ns: r.physics_ns,
+                state_latency_ns: r.state_latency_ns,
+                deadline_miss: miss,
+                torque_rejected: r.flags & STEP_TORQUE_REJECTED != 0,
+                safe_action: r.flags & wire::STEP_SAFE_ACTION != 0,
+            },
+        )?;
+        self.summary.torques += 1;
+        self.summary.timings += 1;
+        self.summary.deadline_misses += u64::from(miss);
+        Ok(())
+    }
+
+    /// Writes every event that came (noting the plant's stop); whether any came.
+    fn write_events(&mut self, sub: &Sub<wire::Event>) -> Result<bool> {
+        let mut got = false;
+        while let Ok(Some(m)) = sub.receive() {
+            let e = *m.payload();
+            got = true;
+            if e.source == wire::SOURCE_PLANT && e.kind == EventKind::Stop as u32 {
+                self.stop_seen = true;
+                self.steps_run = Some(e.a.max(0) as u64);
+            }
+            self.write_event(&e)?;
+        }
+        Ok(got)
+    }
+
+    /// Ends the current chunk (and notes the RSS after the first flush).
+    fn flush(&mut self) -> Result<()> {
+        self.log.flush()?;
+        if self.summary.start_rss_bytes.is_none() {
+            self.summary.start_rss_bytes = rt::rss_bytes();
+        }
+        Ok(())
+    }
+
+    /// A gap is an error, never a silent loss: an `/events` record, a line
+    /// on stderr and an entry in the summary.
+    fn report_gap(&mut self, g: Gap) -> Result<()> {
+        eprintln!(
+            "recorder: error: {} missed {} message(s) from seq {}",
+            g.topic, g.count, g.first
+        );
+        let e = wire::Event {
+            kind: EventKind::RecorderGap as u32,
+            source: wire::SOURCE_RECORDER,
+            seq: g.first,
+            wall_ns: wall_ns(),
+            a: g.first as i64,
+            b: g.count as i64,
+        };
+        self.write_event(&e)?;
+        self.summary.gaps.push(GapOwned {
+            topic: g.topic.into(),
+            first: g.first,
+            count: g.count,
+        });
+        Ok(())
+    }
+
+    fn write_event(&mut self, e: &wire::Event) -> Result<()> {
+        let kind = EventKind::from_code(e.kind).map_or("unknown", EventKind::name);
+        let source = match e.source {
+            wire::SOURCE_PLANT => "plant",
+            wire::SOURCE_CONTROLLER => "controller",
+            wire::SOURCE_RECORDER => "recorder",
+            _ => "unknown",
+        };
+        self.log.event(
+            e.wall_ns,
+            &EventRecord {
+                seq: e.seq,
+                t: self.cfg.loop_.time_of_step(e.seq),
+                kind: kind.into(),
+                source: source.into(),
+                message: e.message(),
+            },
+        )?;
+        self.summary.events += 1;
+        Ok(())
+    }
+
+    /// The end of the run: the gaps at the very end, the histograms, the
+    /// log finished and the summary written. Fails if the log misses
+    /// messages.
+    fn close(mut self, args: &ProcessArgs, end: End) -> Result<RecorderSummary> {
+        self.summary.ended_by = end.name().into();
+        // Messages lost at the very end show no later seq: compare with the
+        // number of steps the plant says it ran.
+        if let Some(n) = self.steps_run {
+            let lost = [
+                self.state_seq.missing_before(n),
+                self.step_seq.missing_before(n),
+            ];
+            for g in lost.into_iter().flatten() {
+                self.report_gap(g)?;
+            }
+        }
+        let run_dir = RunDir::new(&args.out);
+        // The plant and the controller write their histograms as they exit;
+        // attach what is there (waiting briefly for the controller's).
+        if end == End::Complete {
+            let deadline = mono_ns() + CONTROLLER_GRACE_NS;
+            while !run_dir.summary(Process::Controller).exists() && mono_ns() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        self.summary.lag = self.lag.percentiles();
+        let elapsed = self.started.elapsed().unwrap_or_default();
+        self.lag
+            .write_files(&run_dir.latency(), self.started, elapsed)
+            .with_context(|| {
+                format!(
+                    "writing recorder histograms to {}",
+                    run_dir.latency().display()
+                )
+            })?;
+        self.summary.attachments = attach_histograms(&mut self.log, &run_dir.latency())?;
+        self.summary.peak_rss_bytes = rt::peak_rss_bytes();
+        self.log.finish()?;
+        let summary = self.summary;
+        let spath = run_dir.summary(Process::Recorder);
+        std::fs::write(&spath, serde_json::to_vec_pretty(&summary)?)
+            .with_context(|| format!("writing {}", spath.display()))?;
+        if !summary.gaps.is_empty() {
+            bail!("the log misses messages: {}", gap_list(&summary.gaps));
+        }
+        Ok(summary)
+    }
+}
+
+/// `/joint_state seq 3..5, /timing seq 3..5`.
+fn gap_list(gaps: &[GapOwned]) -> String {
+    gaps.iter()
+        .map(|g| format!("{} seq {}..{}", g.topic, g.first, g.first + g.count - 1))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The live view, if `npd run --live` asked for one.
+fn live_view() -> Result<Option<crate::live::LiveServer>> {
+    use crate::live::{DEFAULT_RATE_HZ, LIVE_ENV, LIVE_QUIET_ENV, LIVE_RATE_ENV, LiveServer};
+    let Ok(addr) = std::env::var(LIVE_ENV) else {
+        return Ok(None);
+    };
+    let rate = match std::env::var(LIVE_RATE_ENV) {
+        Ok(r) => r
+            .parse::<f64>()
+            .with_context(|| format!("{LIVE_RATE_ENV}={r} is not a number"))?,
+        Err(_) => DEFAULT_RATE_HZ,
+    };
+    let live = LiveServer::start(&addr, rate)?;
+    if std::env::var_os(LIVE_QUIET_ENV).is_none() {
+        eprintln!(
+            "recorder: live view on ws://{addr} at {rate} Hz per topic (Foxglove or Lichtblick: Open connection)"
+        );
+    }
+    Ok(Some(live))
+}
+
+fn attach_histograms(log: &mut McapLog, dir: &Path) -> Result<Vec<String>> {
+    let mut names = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(names);
+    };
+    let mut files: Vec<PathBuf> = entries.flatten().map(|e| e.path()).collect();
+    files.sort();
+    for f in files {
+        let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if ext != "hgrm" && ext != "hlog" {
+            continue;
+        }
+        let data = std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?;
+        let name = format!(
+            "{}/{}",
+            run_dir::LATENCY,
+            f.file_name().unwrap_or_default().to_string_lossy()
+        );
+        log.attach(&name, "text/plain", &data, wall_ns())?;
+        names.push(name);
+    }
+    Ok(names)
+}
