@@ -10,17 +10,38 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use npd_model::Config;
 use npd_model::config::ControlLawConfig;
-use npd_model::metrics::JointMetrics;
-use plotters::prelude::*;
 use serde::Serialize;
 
-use npd_analysis::campaign::{
-    Task, Wilcoxon, bootstrap_median_ci, draw_tasks, median, wilcoxon_signed_rank,
-};
+use npd_analysis::campaign::{Comparison, Side, Task, draw_tasks};
 use npd_analysis::tune::{
     Aggregate, Constraints, Law, Objective, TuneSettings, sample_plants, tune_on,
 };
-use npd_sim::batch::{Exact, simulate_many};
+use npd_report::scatter::paired_scatter;
+use npd_sim::SimError;
+use npd_sim::batch::{Exact, Outcome, simulate_many};
+
+use super::{bad_arg, progress_bar};
+
+/// How the gains of a campaign are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Tuning {
+    /// Each controller tuned on each task.
+    PerTask,
+    /// One set of gains per controller, tuned for the worst case over the
+    /// first --train-tasks tasks.
+    Once,
+}
+
+impl Tuning {
+    /// The command-line spelling.
+    fn name(self) -> &'static str {
+        match self {
+            Tuning::PerTask => "per-task",
+            Tuning::Once => "once",
+        }
+    }
+}
 
 /// Arguments of `npd campaign`.
 #[derive(Debug, clap::Args)]
@@ -35,8 +56,8 @@ pub struct CampaignArgs {
     pub seed: u64,
     /// `per-task`: each controller tuned on each task; `once`: one set of gains per
     /// controller, tuned for the worst case over the first --train-tasks tasks.
-    #[arg(long, default_value = "per-task", value_parser = ["per-task", "once"])]
-    pub tuning: String,
+    #[arg(long, value_enum, default_value_t = Tuning::PerTask)]
+    pub tuning: Tuning,
     /// With --tuning once: the first K tasks are the ones tuned on.
     #[arg(long, default_value_t = 8, value_name = "K")]
     pub train_tasks: usize,
@@ -69,26 +90,6 @@ pub struct CampaignArgs {
     pub json: bool,
 }
 
-/// One controller on one task.
-#[derive(Debug, Clone, Serialize)]
-struct Side {
-    /// The gains run (`None`: the search found none meeting the constraints).
-    gains: Option<ControlLawConfig>,
-    /// Nominal plant: the later joint's settling time (`None`: not settled).
-    settling_s: Option<f64>,
-    /// Nominal plant: per joint metrics.
-    joints: Vec<JointMetrics>,
-    /// Nominal plant: overshoot beyond the tolerance or a saturated step.
-    violates: bool,
-    /// Perturbed plants: 90th percentile (nearest rank) of the later
-    /// joint's settling time (`None`: more than 10 % do not settle).
-    p90_settling_s: Option<f64>,
-    /// Perturbed plants on which a joint does not settle.
-    unsettled_plants: usize,
-    /// Perturbed plants violating a constraint (or diverging).
-    violating_plants: usize,
-}
-
 #[derive(Debug, Clone, Serialize)]
 struct TaskRow {
     index: usize,
@@ -96,23 +97,6 @@ struct TaskRow {
     training: bool,
     npd: Side,
     pd: Side,
-}
-
-/// The paired comparison of one figure over the tasks.
-#[derive(Debug, Clone, Serialize)]
-struct Comparison {
-    /// What is compared.
-    figure: &'static str,
-    tasks: usize,
-    npd_faster: usize,
-    pd_faster: usize,
-    ties: usize,
-    /// Median over the tasks of NPD's / PD's time.
-    median_ratio: f64,
-    /// 95 % percentile-bootstrap interval of that median.
-    ratio_ci95: (f64, f64),
-    /// Wilcoxon signed-rank test of PD − NPD.
-    wilcoxon: Wilcoxon,
 }
 
 #[derive(Debug, Serialize)]
@@ -127,7 +111,7 @@ struct CampaignReport {
     /// Times of unsettled runs are counted as the run length.
     censored_at_s: f64,
     /// `per-task` or `once`.
-    tuning: String,
+    tuning: Tuning,
     /// Where each controller's gains come from (NPD, PD); the gains are in the rows.
     gains_from: Vec<String>,
     /// Gains shared by every task (once or given), NPD and PD.
@@ -147,71 +131,15 @@ struct CampaignReport {
 }
 
 fn validate(args: &CampaignArgs) -> Result<()> {
-    use super::tune::bad_arg;
-    for (flag, n) in [
+    super::check_counts(&[
         ("--tasks", args.tasks),
         ("--train-tasks", args.train_tasks),
         ("--budget", args.budget.unwrap_or(1)),
         ("--samples", args.samples),
         ("--resamples", args.resamples),
-    ] {
-        if n == 0 {
-            return Err(bad_arg(flag, "must be at least 1, got 0".into()));
-        }
-    }
-    if !(args.uncertainty.is_finite() && (0.0..100.0).contains(&args.uncertainty)) {
-        return Err(bad_arg(
-            "--uncertainty",
-            format!("must be between 0 and 100 %, got {}", args.uncertainty),
-        ));
-    }
-    if !(args.max_overshoot.is_finite() && args.max_overshoot >= 0.0) {
-        return Err(bad_arg(
-            "--max-overshoot",
-            format!("must be a non-negative number, got {}", args.max_overshoot),
-        ));
-    }
-    Ok(())
-}
-
-fn bar(label: &str, len: usize, unit: &str) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new(len as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(&format!(
-            "{label} {{bar:40}} {{pos}}/{{len}} {unit} {{eta}}"
-        ))
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar
-}
-
-fn later_settling(m: &[JointMetrics]) -> Option<f64> {
-    m.iter()
-        .map(|j| j.settling_time_s)
-        .try_fold(0.0_f64, |acc, s| s.map(|s| acc.max(s)))
-}
-
-fn violates(m: &[JointMetrics], tol: f64) -> bool {
-    m.iter().any(|j| {
-        // A NaN overshoot counts as a violation.
-        let within = j.overshoot_pct <= tol;
-        !within || j.saturated_steps > 0
-    })
-}
-
-fn compare(figure: &'static str, pairs: &[(f64, f64)], resamples: usize, seed: u64) -> Comparison {
-    let ratios: Vec<f64> = pairs.iter().map(|(n, p)| n / p).collect();
-    let diffs: Vec<f64> = pairs.iter().map(|(n, p)| p - n).collect();
-    Comparison {
-        figure,
-        tasks: pairs.len(),
-        npd_faster: pairs.iter().filter(|(n, p)| n < p).count(),
-        pd_faster: pairs.iter().filter(|(n, p)| p < n).count(),
-        ties: pairs.iter().filter(|(n, p)| n == p).count(),
-        median_ratio: median(&ratios),
-        ratio_ci95: bootstrap_median_ci(&ratios, resamples, 0.95, seed),
-        wilcoxon: wilcoxon_signed_rank(&diffs),
-    }
+    ])?;
+    super::check_uncertainty(args.uncertainty)?;
+    super::check_max_overshoot(args.max_overshoot)
 }
 
 /// Runs `npd campaign`.
@@ -221,20 +149,80 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
     let started = Instant::now();
     super::create_dir(&args.out)?;
     let tasks = draw_tasks(&cfg, args.tasks, args.seed);
-    let train: Vec<Config> = tasks
-        .iter()
-        .take(args.train_tasks)
-        .map(|t| t.apply(&cfg))
-        .collect();
-    let constraints = Constraints {
-        max_overshoot_pct: args.max_overshoot,
+    let budget = args.budget.unwrap_or(match args.tuning {
+        Tuning::PerTask => 400,
+        Tuning::Once => 1500,
+    });
+    let chosen = choose_gains(args, &cfg, &tasks, budget)?;
+    let outcomes = evaluate(args, &cfg, &tasks, &chosen.per_task);
+    let rows = task_rows(args, &tasks, &chosen.per_task, &outcomes);
+    let cens = cfg.loop_.duration_s;
+    let figures = Figures::new(args, &rows, cens);
+    let mut files = chosen.files;
+    files.extend(write_outputs(
+        args,
+        &rows,
+        &figures.nominal_pairs,
+        &figures.robust_pairs,
+    )?);
+    let gains = &chosen.per_task;
+    let report = CampaignReport {
+        config: args.config.clone(),
+        seed: args.seed,
+        tasks: tasks.len(),
+        train_tasks: args.train_tasks.min(tasks.len()),
+        budget,
+        uncertainty_pct: args.uncertainty,
+        samples: args.samples,
+        censored_at_s: cens,
+        tuning: args.tuning,
+        shared_gains: [0, 1].map(|l| {
+            let g = gains[0][l];
+            gains.iter().all(|t| t[l] == g).then_some(g).flatten()
+        }),
+        gains_from: chosen.from,
+        verdict: verdict_text(&figures.nominal, &figures.robust_p90, &figures.nominal_iae),
+        nominal_iae: figures.nominal_iae,
+        npd_violating_tasks: rows.iter().filter(|r| r.npd.violates).count(),
+        pd_violating_tasks: rows.iter().filter(|r| r.pd.violates).count(),
+        nominal: figures.nominal,
+        nominal_held_out: figures.nominal_held_out,
+        robust_p90: figures.robust_p90,
+        rows,
+        files,
+        wall_time_s: started.elapsed().as_secs_f64(),
     };
-    let per_task = args.tuning == "per-task";
-    let budget = args.budget.unwrap_or(if per_task { 400 } else { 1500 });
-    let mut files = Vec::new();
-    let mut gains_from = Vec::new();
-    // The gains of each controller on each task.
-    let mut gains: Vec<[Option<ControlLawConfig>; 2]> = vec![[None, None]; tasks.len()];
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", render(&report));
+    }
+    Ok(())
+}
+
+/// The gains of each controller on each task, where they come from, and the
+/// tuned configs written.
+struct Chosen {
+    /// Per task: NPD's and PD's gains (`None`: no feasible gains found).
+    per_task: Vec<[Option<ControlLawConfig>; 2]>,
+    /// NPD's and PD's source, in words.
+    from: Vec<String>,
+    files: Vec<PathBuf>,
+}
+
+/// Takes each controller's gains from --npd-gains / --pd-gains, or tunes
+/// them on each task or once on the training tasks.
+fn choose_gains(
+    args: &CampaignArgs,
+    cfg: &Config,
+    tasks: &[Task],
+    budget: usize,
+) -> Result<Chosen> {
+    let mut chosen = Chosen {
+        per_task: vec![[None, None]; tasks.len()],
+        from: Vec::new(),
+        files: Vec::new(),
+    };
     for (l, (law, given)) in [(Law::Npd, &args.npd_gains), (Law::Pd, &args.pd_gains)]
         .into_iter()
         .enumerate()
@@ -242,81 +230,139 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
         let settings = TuneSettings {
             law,
             objective: Objective::Settling,
-            constraints,
+            constraints: Constraints {
+                max_overshoot_pct: args.max_overshoot,
+            },
             budget,
             seed: args.seed,
         };
-        let name = law.name().to_uppercase();
-        if let Some(path) = given {
-            let g = super::load_config(path)?.controller.law;
-            if g.kind() != law.name() {
-                return Err(super::tune::bad_arg(
-                    &format!("--{}-gains", law.name()),
-                    format!(
-                        "{} holds {} gains, not {}",
-                        path.display(),
-                        g.kind(),
-                        law.name()
-                    ),
-                ));
+        let shared = match (given, args.tuning) {
+            (Some(path), _) => {
+                chosen.from.push(path.display().to_string());
+                Some(given_gains(path, law)?)
             }
-            gains.iter_mut().for_each(|t| t[l] = Some(g));
-            gains_from.push(path.display().to_string());
-        } else if per_task {
-            gains_from.push("tuned on each task".into());
-            let b = bar(
-                &format!("tuning {name} on each of {} tasks", tasks.len()),
-                budget * tasks.len(),
-                "candidates",
-            );
-            for (i, t) in tasks.iter().enumerate() {
-                let s = TuneSettings {
-                    seed: args.seed.wrapping_add(i as u64),
-                    ..settings
-                };
-                // A task on which nothing feasible is found counts as not
-                // settled and violating for that controller.
-                let task = t.apply(&cfg);
-                gains[i][l] = tune_on(&task, &[task], Aggregate::Worst, &s, &|| b.inc(1))
-                    .ok()
-                    .map(|x| x.best.gains);
+            (None, Tuning::PerTask) => {
+                chosen.from.push("tuned on each task".into());
+                for (i, g) in tune_per_task(cfg, tasks, &settings).into_iter().enumerate() {
+                    chosen.per_task[i][l] = g;
+                }
+                None
             }
-            b.finish_and_clear();
-        } else {
-            gains_from.push(format!("tuned once on tasks 0-{}", train.len() - 1));
-            let b = bar(
-                &format!("tuning {name} on {} tasks", train.len()),
-                budget,
-                "candidates",
-            );
-            let tuned = tune_on(&cfg, &train, Aggregate::Worst, &settings, &|| b.inc(1));
-            b.finish_and_clear();
-            let tuned = tuned.with_context(|| {
-                format!("tuning {name} once for the {} training tasks", train.len())
-            })?;
-            files.push(super::tune::write_config_with(
-                &args.config,
-                &args.out.join(format!("campaign-{}.toml", law.name())),
-                &format!(
-                    "# Gains tuned by `npd campaign` from {} for the worst case over its first {} tasks (seed {}, budget {}, overshoot <= {} %, no saturation).\n\n",
-                    args.config.display(),
-                    train.len(),
-                    args.seed,
-                    budget,
-                    args.max_overshoot
-                ),
-                &tuned.best.gains,
-            )?);
-            gains.iter_mut().for_each(|t| t[l] = Some(tuned.best.gains));
+            (None, Tuning::Once) => {
+                let train = &tasks[..args.train_tasks.min(tasks.len())];
+                chosen
+                    .from
+                    .push(format!("tuned once on tasks 0-{}", train.len() - 1));
+                let (g, file) = tune_once(args, cfg, train, &settings)?;
+                chosen.files.push(file);
+                Some(g)
+            }
+        };
+        if let Some(g) = shared {
+            chosen.per_task.iter_mut().for_each(|t| t[l] = Some(g));
         }
     }
+    Ok(chosen)
+}
 
-    // Every run of the evaluation: per task and controller the nominal plant
-    // and `samples` perturbed ones (the same plants for both controllers).
+/// The gains of `path`'s config, which must be `law`'s.
+fn given_gains(path: &Path, law: Law) -> Result<ControlLawConfig> {
+    let g = super::load_config(path)?.controller.law;
+    if g.kind() != law.name() {
+        return Err(bad_arg(
+            &format!("--{}-gains", law.name()),
+            format!(
+                "{} holds {} gains, not {}",
+                path.display(),
+                g.kind(),
+                law.name()
+            ),
+        ));
+    }
+    Ok(g)
+}
+
+/// `settings.law` tuned on each task on its own (seed + task index); a task
+/// on which nothing feasible is found counts as not settled and violating
+/// for that controller (`None`).
+fn tune_per_task(
+    cfg: &Config,
+    tasks: &[Task],
+    settings: &TuneSettings,
+) -> Vec<Option<ControlLawConfig>> {
+    let name = settings.law.name().to_uppercase();
+    let b = progress_bar(
+        &format!("tuning {name} on each of {} tasks", tasks.len()),
+        settings.budget * tasks.len(),
+        "candidates",
+    );
+    let gains = tasks
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let s = TuneSettings {
+                seed: settings.seed.wrapping_add(i as u64),
+                ..*settings
+            };
+            let task = t.apply(cfg);
+            tune_on(&task, &[task], Aggregate::Worst, &s, &|| b.inc(1))
+                .ok()
+                .map(|x| x.best.gains)
+        })
+        .collect();
+    b.finish_and_clear();
+    gains
+}
+
+/// `settings.law` tuned once for the worst case over the `train` tasks; the
+/// gains and the config written with them.
+fn tune_once(
+    args: &CampaignArgs,
+    cfg: &Config,
+    train: &[Task],
+    settings: &TuneSettings,
+) -> Result<(ControlLawConfig, PathBuf)> {
+    let law = settings.law;
+    let name = law.name().to_uppercase();
+    let train_cfgs: Vec<Config> = train.iter().map(|t| t.apply(cfg)).collect();
+    let b = progress_bar(
+        &format!("tuning {name} on {} tasks", train.len()),
+        settings.budget,
+        "candidates",
+    );
+    let tuned = tune_on(cfg, &train_cfgs, Aggregate::Worst, settings, &|| b.inc(1));
+    b.finish_and_clear();
+    let tuned = tuned
+        .with_context(|| format!("tuning {name} once for the {} training tasks", train.len()))?;
+    let file = super::write_config_with(
+        &args.config,
+        &args.out.join(format!("campaign-{}.toml", law.name())),
+        &format!(
+            "# Gains tuned by `npd campaign` from {} for the worst case over its first {} tasks (seed {}, budget {}, overshoot <= {} %, no saturation).\n\n",
+            args.config.display(),
+            train.len(),
+            args.seed,
+            settings.budget,
+            args.max_overshoot
+        ),
+        &tuned.best.gains,
+    )?;
+    Ok((tuned.best.gains, file))
+}
+
+/// Every run of the evaluation, simulated: per task and controller the
+/// nominal plant and `samples` perturbed ones (the same plants for both
+/// controllers), in that order.
+fn evaluate(
+    args: &CampaignArgs,
+    cfg: &Config,
+    tasks: &[Task],
+    gains: &[[Option<ControlLawConfig>; 2]],
+) -> Vec<Result<Outcome, SimError>> {
     let per = 1 + args.samples;
     let mut runs = Vec::with_capacity(tasks.len() * 2 * per);
     for (i, t) in tasks.iter().enumerate() {
-        let base = t.apply(&cfg);
+        let base = t.apply(cfg);
         let seed = args
             .seed
             .wrapping_add(1_000_000)
@@ -325,63 +371,32 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
         for g in gains[i] {
             for c in std::iter::once(&base).chain(&plants) {
                 let mut c = *c;
-                // Without gains the runs are placeholders, replaced below.
+                // Without gains the runs are placeholders (see `Side::new`).
                 c.controller.law = g.unwrap_or(c.controller.law);
                 runs.push(c);
             }
         }
     }
-    let b = bar("evaluating", tasks.len(), "tasks");
+    let b = progress_bar("evaluating", tasks.len(), "tasks");
     let mut outcomes = Vec::with_capacity(runs.len());
     for chunk in runs.chunks(2 * per) {
         outcomes.extend(simulate_many::<Exact>(chunk));
         b.inc(1);
     }
     b.finish_and_clear();
+    outcomes
+}
+
+/// One row per task from the outcomes of [`evaluate`].
+fn task_rows(
+    args: &CampaignArgs,
+    tasks: &[Task],
+    gains: &[[Option<ControlLawConfig>; 2]],
+    outcomes: &[Result<Outcome, SimError>],
+) -> Vec<TaskRow> {
+    let per = 1 + args.samples;
     let tol = args.max_overshoot;
-    let side = |o: &[Result<npd_sim::batch::Outcome, npd_sim::SimError>],
-                gains: Option<ControlLawConfig>|
-     -> Side {
-        if gains.is_none() {
-            return Side {
-                gains,
-                settling_s: None,
-                joints: Vec::new(),
-                violates: true,
-                p90_settling_s: None,
-                unsettled_plants: o.len() - 1,
-                violating_plants: o.len() - 1,
-            };
-        }
-        let nominal = o[0].as_ref().ok();
-        let joints = nominal.map(|n| n.joints.to_vec()).unwrap_or_default();
-        let mut both: Vec<f64> = o[1..]
-            .iter()
-            .map(|r| {
-                r.as_ref()
-                    .ok()
-                    .and_then(|x| later_settling(&x.joints))
-                    .unwrap_or(f64::INFINITY)
-            })
-            .collect();
-        both.sort_by(f64::total_cmp);
-        let rank = ((0.9 * both.len() as f64).ceil() as usize).clamp(1, both.len()) - 1;
-        Side {
-            gains,
-            settling_s: nominal.and_then(|n| later_settling(&n.joints)),
-            violates: nominal.is_none_or(|n| violates(&n.joints, tol)),
-            joints,
-            p90_settling_s: both.get(rank).copied().filter(|x| x.is_finite()),
-            unsettled_plants: both.iter().filter(|x| x.is_infinite()).count(),
-            violating_plants: o[1..]
-                .iter()
-                .filter(|r| {
-                    r.as_ref().is_err() || r.as_ref().is_ok_and(|x| violates(&x.joints, tol))
-                })
-                .count(),
-        }
-    };
-    let rows: Vec<TaskRow> = tasks
+    tasks
         .iter()
         .enumerate()
         .map(|(i, t)| {
@@ -389,94 +404,55 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
             TaskRow {
                 index: i,
                 task: *t,
-                training: per_task || i < args.train_tasks,
-                npd: side(&o[..per], gains[i][0]),
-                pd: side(&o[per..], gains[i][1]),
+                training: args.tuning == Tuning::PerTask || i < args.train_tasks,
+                npd: Side::new(&o[..per], gains[i][0], tol),
+                pd: Side::new(&o[per..], gains[i][1], tol),
             }
         })
-        .collect();
-    let cens = cfg.loop_.duration_s;
-    let pair = |r: &TaskRow, f: &dyn Fn(&Side) -> Option<f64>| {
-        (f(&r.npd).unwrap_or(cens), f(&r.pd).unwrap_or(cens))
-    };
-    let nominal_pairs: Vec<(f64, f64)> = rows.iter().map(|r| pair(r, &|s| s.settling_s)).collect();
-    let held_out: Vec<(f64, f64)> = rows
-        .iter()
-        .filter(|r| !r.training)
-        .map(|r| pair(r, &|s| s.settling_s))
-        .collect();
-    let robust_pairs: Vec<(f64, f64)> = rows
-        .iter()
-        .map(|r| pair(r, &|s| s.p90_settling_s))
-        .collect();
-    let nominal = compare(
-        "nominal settling time",
-        &nominal_pairs,
-        args.resamples,
-        args.seed,
-    );
-    let nominal_held_out = (!per_task).then(|| {
-        compare(
-            "nominal settling time, held-out tasks",
-            &held_out,
-            args.resamples,
-            args.seed,
-        )
-    });
-    let iae = |s: &Side| -> f64 {
-        if s.joints.is_empty() {
-            f64::INFINITY
-        } else {
-            s.joints.iter().map(|j| j.iae).sum()
+        .collect()
+}
+
+/// The paired comparisons of the campaign, and the pairs plotted.
+struct Figures {
+    nominal: Comparison,
+    nominal_held_out: Option<Comparison>,
+    robust_p90: Comparison,
+    nominal_iae: Comparison,
+    nominal_pairs: Vec<(f64, f64)>,
+    robust_pairs: Vec<(f64, f64)>,
+}
+
+impl Figures {
+    /// Times of unsettled runs count as `cens`, the run length.
+    fn new(args: &CampaignArgs, rows: &[TaskRow], cens: f64) -> Figures {
+        let pair = |r: &TaskRow, f: &dyn Fn(&Side) -> Option<f64>| {
+            (f(&r.npd).unwrap_or(cens), f(&r.pd).unwrap_or(cens))
+        };
+        let nominal_pairs: Vec<(f64, f64)> =
+            rows.iter().map(|r| pair(r, &|s| s.settling_s)).collect();
+        let held_out: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| !r.training)
+            .map(|r| pair(r, &|s| s.settling_s))
+            .collect();
+        let robust_pairs: Vec<(f64, f64)> = rows
+            .iter()
+            .map(|r| pair(r, &|s| s.p90_settling_s))
+            .collect();
+        let iae_pairs: Vec<(f64, f64)> = rows.iter().map(|r| (r.npd.iae(), r.pd.iae())).collect();
+        let compare = |figure, pairs: &[(f64, f64)]| {
+            Comparison::new(figure, pairs, args.resamples, args.seed)
+        };
+        Figures {
+            nominal: compare("nominal settling time", &nominal_pairs),
+            nominal_held_out: (args.tuning == Tuning::Once)
+                .then(|| compare("nominal settling time, held-out tasks", &held_out)),
+            robust_p90: compare("p90 settling time over perturbed plants", &robust_pairs),
+            nominal_iae: compare("nominal IAE (sum of joints)", &iae_pairs),
+            nominal_pairs,
+            robust_pairs,
         }
-    };
-    let iae_pairs: Vec<(f64, f64)> = rows.iter().map(|r| (iae(&r.npd), iae(&r.pd))).collect();
-    let nominal_iae = compare(
-        "nominal IAE (sum of joints)",
-        &iae_pairs,
-        args.resamples,
-        args.seed,
-    );
-    let robust_p90 = compare(
-        "p90 settling time over perturbed plants",
-        &robust_pairs,
-        args.resamples,
-        args.seed,
-    );
-    files.extend(write_outputs(args, &rows, &nominal_pairs, &robust_pairs)?);
-    let verdict = verdict_text(&nominal, &robust_p90, &nominal_iae);
-    let report = CampaignReport {
-        config: args.config.clone(),
-        seed: args.seed,
-        tasks: tasks.len(),
-        train_tasks: train.len(),
-        budget,
-        uncertainty_pct: args.uncertainty,
-        samples: args.samples,
-        censored_at_s: cens,
-        tuning: args.tuning.clone(),
-        shared_gains: [0, 1].map(|l| {
-            let g = gains[0][l];
-            gains.iter().all(|t| t[l] == g).then_some(g).flatten()
-        }),
-        gains_from,
-        nominal_iae,
-        npd_violating_tasks: rows.iter().filter(|r| r.npd.violates).count(),
-        pd_violating_tasks: rows.iter().filter(|r| r.pd.violates).count(),
-        nominal,
-        nominal_held_out,
-        robust_p90,
-        rows,
-        files,
-        wall_time_s: started.elapsed().as_secs_f64(),
-        verdict,
-    };
-    if args.json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        print!("{}", render(&report));
     }
-    Ok(())
 }
 
 fn verdict_text(n: &Comparison, r: &Comparison, iae: &Comparison) -> String {
@@ -533,7 +509,13 @@ fn render(r: &CampaignReport) -> String {
     };
     let mut o = format!(
         "npd campaign: {} tasks (seed {}), tuning {} (budget {} per search), {} perturbed plants per task (±{} %); unsettled times counted as {} s\n",
-        r.tasks, r.seed, r.tuning, r.budget, r.samples, r.uncertainty_pct, r.censored_at_s
+        r.tasks,
+        r.seed,
+        r.tuning.name(),
+        r.budget,
+        r.samples,
+        r.uncertainty_pct,
+        r.censored_at_s
     );
     for (l, name) in ["NPD", "PD "].iter().enumerate() {
         o += &format!(
@@ -623,7 +605,7 @@ fn write_outputs(
     let mut files = vec![csv];
     // Task 0 (the config's step) is marked apart.
     let train = 1.min(rows.len());
-    files.extend(scatter(
+    files.extend(paired_scatter(
         &args.out,
         "campaign-settling",
         "Settling time per task, nominal plant (below the diagonal: NPD faster)",
@@ -632,7 +614,7 @@ fn write_outputs(
         nominal,
         train,
     )?);
-    files.extend(scatter(
+    files.extend(paired_scatter(
         &args.out,
         "campaign-robustness",
         "90th-percentile settling time over perturbed plants, per task",
@@ -642,127 +624,4 @@ fn write_outputs(
         train,
     )?);
     Ok(files)
-}
-
-/// A scatter of (PD, NPD) pairs with the diagonal, the first `train`
-/// tasks marked apart, as PNG and SVG.
-fn scatter(
-    dir: &Path,
-    stem: &str,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    pairs: &[(f64, f64)],
-    train: usize,
-) -> Result<[PathBuf; 2]> {
-    static FONTS: std::sync::Once = std::sync::Once::new();
-    FONTS.call_once(|| {
-        // The embedded font is valid; a failure here would only lose text.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
-    let hi = pairs
-        .iter()
-        .flat_map(|(n, p)| [*n, *p])
-        .filter(|v| v.is_finite())
-        .fold(0.0, f64::max)
-        * 1.05;
-    let hi = if hi > 0.0 { hi } else { 1.0 };
-    fn draw<DB: DrawingBackend>(
-        root: DrawingArea<DB, plotters::coord::Shift>,
-        title: &str,
-        x_label: &str,
-        y_label: &str,
-        pairs: &[(f64, f64)],
-        train: usize,
-        hi: f64,
-    ) -> Result<()>
-    where
-        DB::ErrorType: 'static,
-    {
-        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("{e:?}");
-        root.fill(&WHITE).map_err(err)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..hi, 0.0..hi)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(y_label)
-            .label_style(("sans-serif", 15))
-            .draw()
-            .map_err(err)?;
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(0.0, 0.0), (hi, hi)],
-                8,
-                5,
-                BLACK.stroke_width(1),
-            ))
-            .map_err(err)?
-            .label("equal")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-        let blue = RGBColor(31, 119, 180);
-        let red = RGBColor(214, 39, 40);
-        chart
-            .draw_series(
-                pairs
-                    .iter()
-                    .skip(train)
-                    .map(|&(n, p)| Circle::new((p, n), 4, blue.filled())),
-            )
-            .map_err(err)?
-            .label("task")
-            .legend(move |(x, y)| Circle::new((x + 10, y), 4, blue.filled()));
-        chart
-            .draw_series(
-                pairs
-                    .iter()
-                    .take(train)
-                    .map(|&(n, p)| TriangleMarker::new((p, n), 6, red.filled())),
-            )
-            .map_err(err)?
-            .label("task 0: the config's own step")
-            .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, red.filled()));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 15))
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
-        Ok(())
-    }
-    let png = dir.join(format!("{stem}.png"));
-    let svg = dir.join(format!("{stem}.svg"));
-    draw(
-        BitMapBackend::new(&png, (800, 760)).into_drawing_area(),
-        title,
-        x_label,
-        y_label,
-        pairs,
-        train,
-        hi,
-    )
-    .with_context(|| format!("drawing {}", png.display()))?;
-    draw(
-        SVGBackend::new(&svg, (800, 760)).into_drawing_area(),
-        title,
-        x_label,
-        y_label,
-        pairs,
-        train,
-        hi,
-    )
-    .with_context(|| format!("drawing {}", svg.display()))?;
-    Ok([png, svg])
 }

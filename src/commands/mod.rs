@@ -13,11 +13,12 @@ pub mod run;
 pub mod sim;
 pub mod tune;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use npd_log::read::{LogOverview, LogReader, Message, StepJoin};
 use npd_model::Config;
+use npd_model::config::{ControlLawConfig, RawConfig, RawController};
 
 /// Loads and validates a config; a [`npd_model::ConfigError`] stays at the
 /// root of the chain, so `main` can give it exit status 2.
@@ -45,6 +46,103 @@ pub fn require_builtin_law(cfg: &Config, path: &Path, command: &str) -> Result<(
 pub fn create_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("cannot create output directory {}", dir.display()))
+}
+
+/// A bad command-line value: a [`npd_model::ConfigError`], so `main` exits 2.
+pub fn bad_arg(flag: &str, message: String) -> anyhow::Error {
+    npd_model::ConfigError::Invalid {
+        path: PathBuf::from("command line"),
+        field: flag.to_owned(),
+        message,
+    }
+    .into()
+}
+
+/// Fails with [`bad_arg`] for the first `(flag, count)` that is 0.
+pub fn check_counts(counts: &[(&str, usize)]) -> Result<()> {
+    match counts.iter().find(|(_, n)| *n == 0) {
+        Some((flag, _)) => Err(bad_arg(flag, "must be at least 1, got 0".into())),
+        None => Ok(()),
+    }
+}
+
+/// `--uncertainty P` must lie in [0, 100) %.
+pub fn check_uncertainty(p: f64) -> Result<()> {
+    if p.is_finite() && (0.0..100.0).contains(&p) {
+        Ok(())
+    } else {
+        Err(bad_arg(
+            "--uncertainty",
+            format!("must be between 0 and 100 %, got {p}"),
+        ))
+    }
+}
+
+/// `--max-overshoot PCT` must be a non-negative number.
+pub fn check_max_overshoot(pct: f64) -> Result<()> {
+    if pct.is_finite() && pct >= 0.0 {
+        Ok(())
+    } else {
+        Err(bad_arg(
+            "--max-overshoot",
+            format!("must be a non-negative number, got {pct}"),
+        ))
+    }
+}
+
+/// A progress bar of `len` items on stderr: "LABEL [bar] POS/LEN UNIT ETA"
+/// (`unit` may hold further template keys such as `{per_sec}`).
+pub fn progress_bar(label: &str, len: usize, unit: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{label} {{bar:40}} {{pos}}/{{len}} {unit} {{eta}}"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// Writes the config file `source` with its controller's gains replaced by
+/// `gains` (kind included, gravity model kept) to `path`, after `header`.
+pub fn write_config_with(
+    source: &Path,
+    path: &Path,
+    header: &str,
+    gains: &ControlLawConfig,
+) -> Result<PathBuf> {
+    let text =
+        std::fs::read_to_string(source).with_context(|| format!("reading {}", source.display()))?;
+    let mut raw = RawConfig::from_toml_str(&text, source)?;
+    let model = match &raw.controller {
+        RawController::Npd { gravity_model, .. }
+        | RawController::Pd { gravity_model, .. }
+        | RawController::External { gravity_model, .. } => gravity_model.clone(),
+    };
+    raw.controller = match *gains {
+        ControlLawConfig::Npd {
+            ap,
+            bp,
+            ad,
+            epsilon,
+        } => RawController::Npd {
+            ap: ap.to_vec(),
+            bp: bp.to_vec(),
+            ad: ad.to_vec(),
+            epsilon,
+            gravity_model: model,
+        },
+        ControlLawConfig::Pd { kp, kd } => RawController::Pd {
+            kp: kp.to_vec(),
+            kd: kd.to_vec(),
+            gravity_model: model,
+        },
+        ControlLawConfig::External => anyhow::bail!("npd tune tunes the built-in laws only"),
+    };
+    let body = toml::to_string(&raw).context("writing the tuned config")?;
+    std::fs::write(path, header.to_owned() + &body)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(path.to_owned())
 }
 
 /// What takes a log's messages as they stream by (see [`scan_log`]).

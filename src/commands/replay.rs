@@ -21,6 +21,15 @@ use serde::Serialize;
 use super::LogConsumer;
 use npd_sim::ClosedLoop;
 
+/// A topic `npd replay --publish` can publish.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Topic {
+    /// The plant's joint states.
+    State,
+    /// The controller's torques.
+    Torque,
+}
+
 /// Arguments of `npd replay`.
 #[derive(Debug, clap::Args)]
 #[command(group(clap::ArgGroup::new("action").required(true).args(["publish", "verify", "resim"])))]
@@ -49,8 +58,13 @@ pub struct ReplayArgs {
     #[arg(long, default_value_t = 0.0, value_name = "S")]
     pub start: f64,
     /// With --publish: which topics (state, torque).
-    #[arg(long, value_delimiter = ',', default_value = "state,torque", value_parser = ["state", "torque"])]
-    pub topics: Vec<String>,
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "state,torque"
+    )]
+    pub topics: Vec<Topic>,
     /// With --publish: the run id whose services receive the messages.
     #[arg(long, default_value = "replay")]
     pub run_id: String,
@@ -590,8 +604,8 @@ fn publish(args: &ReplayArgs) -> Result<u8> {
 fn publish_into(args: &ReplayArgs, steps: u64, run: &RunId, stop: &StopSignal) -> Result<u8> {
     let node = services::create_node(run, "replay")?;
     let s = LoopServices::open(&node, run)?;
-    let want_state = args.topics.iter().any(|t| t == "state");
-    let want_torque = args.topics.iter().any(|t| t == "torque");
+    let want_state = args.topics.contains(&Topic::State);
+    let want_torque = args.topics.contains(&Topic::Torque);
     // A consumer that keeps up gets every message: publishers wait for room.
     let patience = Duration::from_secs(1);
     let state_pub = want_state
@@ -685,7 +699,11 @@ fn publish_into(args: &ReplayArgs, steps: u64, run: &RunId, stop: &StopSignal) -
     } else {
         println!(
             "published {sent} steps to npd/{run}/{{{}}}",
-            args.topics.join(",")
+            args.topics
+                .iter()
+                .map(|t| npd_nodes::args::value_name(*t))
+                .collect::<Vec<_>>()
+                .join(",")
         );
     }
     Ok(if stop.raised() {

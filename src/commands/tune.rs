@@ -9,17 +9,69 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
-use npd_model::config::{ControlLawConfig, RawConfig, RawController};
+use anyhow::Result;
+use npd_model::config::ControlLawConfig;
 use npd_model::{Config, JOINTS};
 use serde::Serialize;
 
 use npd_analysis::tune::{
-    Aggregate, Constraints, Evaluation, Law, Objective, Robustness, TuneSettings, evaluate,
-    robustness, sample_plants, tune, tune_on,
+    Aggregate, Constraints, Evaluation, Law, Objective, Robustness, TuneSettings, Tuned, evaluate,
+    later_settling, robustness, sample_plants, tune, tune_on,
 };
 use npd_report::report::{Run, opt_s, step_response_figure};
 use npd_sim::simulate;
+
+use super::bad_arg;
+
+/// `--controller`: which law to tune.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LawArg {
+    /// NPD, eq. (6).
+    Npd,
+    /// PD, eqs. (9)-(10).
+    Pd,
+}
+
+impl From<LawArg> for Law {
+    fn from(l: LawArg) -> Law {
+        match l {
+            LawArg::Npd => Law::Npd,
+            LawArg::Pd => Law::Pd,
+        }
+    }
+}
+
+/// `--objective`: what "best" means among the feasible gains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ObjectiveArg {
+    /// The later joint's settling time.
+    Settling,
+    /// Σ_j ∫ t |e_j| dt.
+    Itae,
+    /// Σ_j ∫ |e_j| dt.
+    Iae,
+}
+
+impl ObjectiveArg {
+    /// The command-line spelling.
+    fn name(self) -> &'static str {
+        match self {
+            ObjectiveArg::Settling => "settling",
+            ObjectiveArg::Itae => "itae",
+            ObjectiveArg::Iae => "iae",
+        }
+    }
+}
+
+impl From<ObjectiveArg> for Objective {
+    fn from(o: ObjectiveArg) -> Objective {
+        match o {
+            ObjectiveArg::Settling => Objective::Settling,
+            ObjectiveArg::Itae => Objective::Itae,
+            ObjectiveArg::Iae => Objective::Iae,
+        }
+    }
+}
 
 /// Arguments of `npd tune`.
 #[derive(Debug, clap::Args)]
@@ -27,11 +79,11 @@ pub struct TuneArgs {
     /// Experiment config (TOML); its plant, target, rate and duration are used.
     pub config: PathBuf,
     /// Controller to tune (default: the config's).
-    #[arg(long, value_parser = ["npd", "pd"])]
-    pub controller: Option<String>,
+    #[arg(long, value_enum)]
+    pub controller: Option<LawArg>,
     /// What to minimise among the feasible gains.
-    #[arg(long, default_value = "settling", value_parser = ["settling", "itae", "iae"])]
-    pub objective: String,
+    #[arg(long, value_enum, default_value_t = ObjectiveArg::Settling)]
+    pub objective: ObjectiveArg,
     /// Candidate evaluations per controller (default 10000; with --robust,
     /// 1500 per search, each candidate simulated on every sampled plant).
     #[arg(long, value_name = "N")]
@@ -108,16 +160,6 @@ struct RobustInfo {
     budget: usize,
 }
 
-/// A bad command-line value: a [`npd_model::ConfigError`], so `main` exits 2.
-pub(crate) fn bad_arg(flag: &str, message: String) -> anyhow::Error {
-    npd_model::ConfigError::Invalid {
-        path: PathBuf::from("command line"),
-        field: flag.to_owned(),
-        message,
-    }
-    .into()
-}
-
 #[derive(Debug, Serialize)]
 struct TuneReport {
     config: PathBuf,
@@ -160,72 +202,62 @@ fn write_tuned(
     let header = format!(
         "# Gains tuned by `npd tune` from {} ({how}objective {}, seed {}, budget {budget}, overshoot <= {} %, no saturation).\n\n",
         args.config.display(),
-        args.objective,
+        args.objective.name(),
         args.seed,
         args.max_overshoot
     );
-    write_config_with(&args.config, &args.out.join(file), &header, gains)
+    super::write_config_with(&args.config, &args.out.join(file), &header, gains)
 }
 
-/// Writes the config file `source` with its controller's gains replaced by
-/// `gains` (kind included, gravity model kept) to `path`, after `header`.
-pub(crate) fn write_config_with(
-    source: &Path,
-    path: &Path,
-    header: &str,
-    gains: &ControlLawConfig,
-) -> Result<PathBuf> {
-    let text =
-        std::fs::read_to_string(source).with_context(|| format!("reading {}", source.display()))?;
-    let mut raw = RawConfig::from_toml_str(&text, source)?;
-    let model = match &raw.controller {
-        RawController::Npd { gravity_model, .. }
-        | RawController::Pd { gravity_model, .. }
-        | RawController::External { gravity_model, .. } => gravity_model.clone(),
-    };
-    raw.controller = match *gains {
-        ControlLawConfig::Npd {
-            ap,
-            bp,
-            ad,
-            epsilon,
-        } => RawController::Npd {
-            ap: ap.to_vec(),
-            bp: bp.to_vec(),
-            ad: ad.to_vec(),
-            epsilon,
-            gravity_model: model,
-        },
-        ControlLawConfig::Pd { kp, kd } => RawController::Pd {
-            kp: kp.to_vec(),
-            kd: kd.to_vec(),
-            gravity_model: model,
-        },
-        ControlLawConfig::External => anyhow::bail!("npd tune tunes the built-in laws only"),
-    };
-    let body = toml::to_string(&raw).context("writing the tuned config")?;
-    std::fs::write(path, header.to_owned() + &body)
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(path.to_owned())
+/// What `npd tune` will do, from its validated arguments.
+struct Plan {
+    objective: Objective,
+    constraints: Constraints,
+    /// Evaluations per nominal search.
+    budget: usize,
+    /// The config's own law (its gains are the reference; the other's are Table 1's).
+    own: Law,
+    laws: Vec<Law>,
+    robust: Option<RobustInfo>,
 }
 
-/// Runs `npd tune`.
-pub fn run(args: &TuneArgs) -> Result<()> {
-    let cfg = super::load_config(&args.config)?;
-    super::require_builtin_law(&cfg, &args.config, "npd tune")?;
-    if !(args.max_overshoot.is_finite() && args.max_overshoot >= 0.0) {
-        return Err(bad_arg(
-            "--max-overshoot",
-            format!("must be a non-negative number, got {}", args.max_overshoot),
-        ));
+impl Plan {
+    fn new(args: &TuneArgs, cfg: &Config) -> Plan {
+        let own = if cfg.controller.law.kind() == "npd" {
+            Law::Npd
+        } else {
+            Law::Pd
+        };
+        let laws = match (args.compare, args.controller) {
+            (true, _) => vec![Law::Npd, Law::Pd],
+            (false, Some(l)) => vec![l.into()],
+            (false, None) => vec![own],
+        };
+        Plan {
+            objective: args.objective.into(),
+            constraints: Constraints {
+                max_overshoot_pct: args.max_overshoot,
+            },
+            budget: args.budget.unwrap_or(10_000),
+            own,
+            laws,
+            robust: args.robust.then(|| RobustInfo {
+                uncertainty_pct: args.uncertainty.unwrap_or(10.0),
+                samples: args.samples.unwrap_or(16),
+                seed: args.seed,
+                aggregate: args.quantile.map_or(Aggregate::Worst, Aggregate::Quantile),
+                test_samples: args.test_samples,
+                test_seed: args.test_seed.unwrap_or(args.seed.wrapping_add(1_000_000)),
+                budget: args.budget.unwrap_or(1_500),
+            }),
+        }
     }
-    if let Some(p) = args.uncertainty
-        && !(p.is_finite() && (0.0..100.0).contains(&p))
-    {
-        return Err(bad_arg(
-            "--uncertainty",
-            format!("must be between 0 and 100 %, got {p}"),
-        ));
+}
+
+fn validate(args: &TuneArgs) -> Result<()> {
+    super::check_max_overshoot(args.max_overshoot)?;
+    if let Some(p) = args.uncertainty {
+        super::check_uncertainty(p)?;
     }
     if let Some(q) = args.quantile
         && !(q.is_finite() && (0.5..=1.0).contains(&q))
@@ -238,152 +270,124 @@ pub fn run(args: &TuneArgs) -> Result<()> {
     if args.quantile.is_some() && !args.robust {
         return Err(bad_arg("--quantile", "needs --robust".into()));
     }
-    for (flag, n) in [
+    super::check_counts(&[
         ("--budget", args.budget.unwrap_or(1)),
         ("--samples", args.samples.unwrap_or(1)),
         ("--test-samples", args.test_samples),
-    ] {
-        if n == 0 {
-            return Err(bad_arg(flag, "must be at least 1, got 0".into()));
-        }
-    }
-    let budget = args.budget.unwrap_or(10_000);
-    let robust = args.robust.then(|| RobustInfo {
-        uncertainty_pct: args.uncertainty.unwrap_or(10.0),
-        samples: args.samples.unwrap_or(16),
-        seed: args.seed,
-        aggregate: args.quantile.map_or(Aggregate::Worst, Aggregate::Quantile),
-        test_samples: args.test_samples,
-        test_seed: args.test_seed.unwrap_or(args.seed.wrapping_add(1_000_000)),
-        budget: args.budget.unwrap_or(1_500),
-    });
-    let objective = match args.objective.as_str() {
-        "itae" => Objective::Itae,
-        "iae" => Objective::Iae,
-        _ => Objective::Settling,
-    };
-    let own = if cfg.controller.law.kind() == "npd" {
-        Law::Npd
-    } else {
-        Law::Pd
-    };
-    let laws: Vec<Law> = if args.compare {
-        vec![Law::Npd, Law::Pd]
-    } else {
-        match args.controller.as_deref() {
-            Some("npd") => vec![Law::Npd],
-            Some("pd") => vec![Law::Pd],
-            _ => vec![own],
-        }
-    };
-    let constraints = Constraints {
-        max_overshoot_pct: args.max_overshoot,
-    };
+    ])
+}
+
+/// Everything the searches produced.
+#[derive(Default)]
+struct Results {
+    rows: Vec<Row>,
+    tuned_configs: Vec<PathBuf>,
+    /// Per law, the run of the gains written to tuned-LAW.toml.
+    trajectories: Vec<(Law, npd_model::Trajectory)>,
+    /// Candidate simulations in all.
+    evaluations: u64,
+}
+
+/// Runs `npd tune`.
+pub fn run(args: &TuneArgs) -> Result<()> {
+    let cfg = super::load_config(&args.config)?;
+    super::require_builtin_law(&cfg, &args.config, "npd tune")?;
+    validate(args)?;
+    let plan = Plan::new(args, &cfg);
     super::create_dir(&args.out)?;
-    let mut rows = Vec::new();
-    let mut tuned_configs = Vec::new();
-    let mut tuned_trajs = Vec::new();
     let started = Instant::now();
-    let mut evaluations = 0u64;
-    let with_law = |g: ControlLawConfig| -> Config {
-        let mut c = cfg;
-        c.controller.law = g;
-        c
+    let mut results = Results::default();
+    for &law in &plan.laws {
+        tune_law(args, &cfg, &plan, law, &mut results)?;
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let verdict = args
+        .compare
+        .then(|| verdict(&results.rows, plan.robust.is_some()));
+    if results.trajectories.len() > 1 {
+        tuned_figure(&results.trajectories, &args.out)?;
+    }
+    let report = TuneReport {
+        config: args.config.clone(),
+        objective: args.objective.name().to_owned(),
+        budget: plan.budget,
+        seed: args.seed,
+        max_overshoot_pct: args.max_overshoot,
+        robust: plan.robust,
+        rows: results.rows,
+        tuned_configs: results.tuned_configs,
+        candidates_per_second: results.evaluations as f64 / elapsed.max(1e-9),
+        verdict,
     };
-    // In sample: the plants tuned on (or those of --uncertainty); out of
-    // sample: fresh ones. Both through the scalar simulator of `npd sim`.
-    let rob = |g: ControlLawConfig| -> (Option<Robustness>, Option<Robustness>) {
-        match robust {
-            Some(r) => (
-                Some(robustness(
-                    &with_law(g),
-                    r.uncertainty_pct,
-                    r.samples,
-                    r.seed,
-                    args.max_overshoot,
-                )),
-                Some(robustness(
-                    &with_law(g),
-                    r.uncertainty_pct,
-                    r.test_samples,
-                    r.test_seed,
-                    args.max_overshoot,
-                )),
-            ),
-            None => (
-                args.uncertainty.map(|p| {
-                    robustness(
-                        &with_law(g),
-                        p,
-                        args.samples.unwrap_or(200),
-                        args.seed,
-                        args.max_overshoot,
-                    )
-                }),
-                None,
-            ),
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", render(&report, &args.out));
+    }
+    Ok(())
+}
+
+/// `cfg` with the gains `g`.
+fn with_law(cfg: &Config, g: ControlLawConfig) -> Config {
+    let mut c = *cfg;
+    c.controller.law = g;
+    c
+}
+
+/// The rows of one law: its reference gains, tuned on the nominal plant and,
+/// with --robust, on the sampled plants; writes tuned-LAW.toml (and
+/// tuned-LAW-nominal.toml with --robust).
+fn tune_law(
+    args: &TuneArgs,
+    cfg: &Config,
+    plan: &Plan,
+    law: Law,
+    results: &mut Results,
+) -> Result<()> {
+    let (reference, from) = match (law == plan.own, law) {
+        (true, _) => (cfg.controller.law, "config"),
+        (false, Law::Npd) => (TABLE_1_NPD, "Table 1"),
+        (false, Law::Pd) => (TABLE_1_PD, "Table 1"),
+    };
+    let settings = TuneSettings {
+        law,
+        objective: plan.objective,
+        constraints: plan.constraints,
+        budget: plan.budget,
+        seed: args.seed,
+    };
+    let tuned = with_bar(
+        &format!("tuning {}", law.name().to_uppercase()),
+        plan.budget,
+        |p| tune(cfg, &settings, p),
+    )?;
+    results.evaluations += tuned.evaluations;
+    let row = |from: &'static str, evaluation: Evaluation| {
+        let (robustness, out_of_sample) =
+            robustness_of(args, plan, &with_law(cfg, evaluation.gains));
+        Row {
+            controller: law.name(),
+            gains_from: from,
+            evaluation,
+            robustness,
+            out_of_sample,
         }
     };
-    for &law in &laws {
-        let reference = if law == own {
-            cfg.controller.law
-        } else if law == Law::Npd {
-            TABLE_1_NPD
-        } else {
-            TABLE_1_PD
-        };
-        let settings = TuneSettings {
-            law,
-            objective,
-            constraints,
-            budget,
-            seed: args.seed,
-        };
-        let tuned = with_bar(
-            &format!("tuning {}", law.name().to_uppercase()),
-            budget,
-            |p| tune(&cfg, &settings, p),
-        )?;
-        evaluations += tuned.evaluations;
-        let from = if law == own { "config" } else { "Table 1" };
-        let push = |rows: &mut Vec<Row>, from: &'static str, evaluation: Evaluation| {
-            let (robustness, out_of_sample) = rob(evaluation.gains);
-            rows.push(Row {
-                controller: law.name(),
-                gains_from: from,
-                evaluation,
-                robustness,
-                out_of_sample,
-            });
-        };
-        push(
-            &mut rows,
-            from,
-            evaluate(&cfg, reference, objective, &constraints),
-        );
-        push(&mut rows, "tuned", tuned.best.clone());
-        let mut chosen = tuned.best.gains;
-        if let Some(r) = robust {
-            let plants = sample_plants(&cfg, r.uncertainty_pct, r.samples, r.seed);
-            let settings = TuneSettings {
-                budget: r.budget,
-                ..settings
-            };
-            let label = format!(
-                "robust {} ({} plants)",
-                law.name().to_uppercase(),
-                r.samples
-            );
-            let rt = with_bar(&label, r.budget, |p| {
-                tune_on(&cfg, &plants, r.aggregate, &settings, p)
-            })?;
-            evaluations += rt.evaluations * r.samples as u64;
-            push(&mut rows, "robust", rt.best.clone());
-            tuned_configs.push(write_tuned(
+    results.rows.push(row(
+        from,
+        evaluate(cfg, reference, plan.objective, &plan.constraints),
+    ));
+    results.rows.push(row("tuned", tuned.best.clone()));
+    let chosen = match plan.robust {
+        Some(r) => {
+            let robust = tune_robust(cfg, &settings, r)?;
+            results.evaluations += robust.evaluations * r.samples as u64;
+            results.rows.push(row("robust", robust.best.clone()));
+            results.tuned_configs.push(write_tuned(
                 args,
                 &format!("tuned-{}-nominal.toml", law.name()),
                 "nominal plant, ",
-                budget,
+                plan.budget,
                 &tuned.best.gains,
             )?);
             let how = format!(
@@ -396,80 +400,100 @@ pub fn run(args: &TuneArgs) -> Result<()> {
                 r.uncertainty_pct,
                 r.seed
             );
-            tuned_configs.push(write_tuned(
+            results.tuned_configs.push(write_tuned(
                 args,
                 &format!("tuned-{}.toml", law.name()),
                 &how,
                 r.budget,
-                &rt.best.gains,
+                &robust.best.gains,
             )?);
-            chosen = rt.best.gains;
-        } else {
-            tuned_configs.push(write_tuned(
+            robust.best.gains
+        }
+        None => {
+            results.tuned_configs.push(write_tuned(
                 args,
                 &format!("tuned-{}.toml", law.name()),
                 "",
-                budget,
+                plan.budget,
                 &tuned.best.gains,
             )?);
+            tuned.best.gains
         }
-        tuned_trajs.push((law, simulate(&with_law(chosen))?));
-    }
-    let elapsed = started.elapsed().as_secs_f64();
-    let verdict = args.compare.then(|| verdict(&rows, robust.is_some()));
-    if tuned_trajs.len() > 1 {
-        let names: Vec<String> = tuned_trajs
-            .iter()
-            .map(|(l, _)| format!("tuned {}", l.name().to_uppercase()))
-            .collect();
-        let runs: Vec<Run<'_>> = tuned_trajs
-            .iter()
-            .zip(&names)
-            .map(|((_, t), n)| Run::of(n, t))
-            .collect();
-        step_response_figure("Step responses of the tuned NPD and PD controllers", &runs)
-            .save(&args.out, "tuned-position")?;
-    }
-    let report = TuneReport {
-        config: args.config.clone(),
-        objective: args.objective.clone(),
-        budget,
-        seed: args.seed,
-        max_overshoot_pct: args.max_overshoot,
-        robust,
-        rows,
-        tuned_configs,
-        candidates_per_second: evaluations as f64 / elapsed.max(1e-9),
-        verdict,
     };
-    if args.json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        print!("{}", render(&report, &args.out));
+    results
+        .trajectories
+        .push((law, simulate(&with_law(cfg, chosen))?));
+    Ok(())
+}
+
+/// `settings.law` tuned for the aggregate over the --robust plants.
+fn tune_robust(cfg: &Config, settings: &TuneSettings, r: RobustInfo) -> Result<Tuned> {
+    let plants = sample_plants(cfg, r.uncertainty_pct, r.samples, r.seed);
+    let settings = TuneSettings {
+        budget: r.budget,
+        ..*settings
+    };
+    let label = format!(
+        "robust {} ({} plants)",
+        settings.law.name().to_uppercase(),
+        r.samples
+    );
+    Ok(with_bar(&label, r.budget, |p| {
+        tune_on(cfg, &plants, r.aggregate, &settings, p)
+    })?)
+}
+
+/// `run`'s figures over perturbed plants: in sample, the plants tuned on
+/// (or those of --uncertainty); out of sample, fresh ones. Both through the
+/// scalar simulator of `npd sim`.
+fn robustness_of(
+    args: &TuneArgs,
+    plan: &Plan,
+    run: &Config,
+) -> (Option<Robustness>, Option<Robustness>) {
+    let tol = args.max_overshoot;
+    match plan.robust {
+        Some(r) => (
+            Some(robustness(run, r.uncertainty_pct, r.samples, r.seed, tol)),
+            Some(robustness(
+                run,
+                r.uncertainty_pct,
+                r.test_samples,
+                r.test_seed,
+                tol,
+            )),
+        ),
+        None => (
+            args.uncertainty
+                .map(|p| robustness(run, p, args.samples.unwrap_or(200), args.seed, tol)),
+            None,
+        ),
     }
+}
+
+/// tuned-position.png: the step responses of the tuned laws.
+fn tuned_figure(trajectories: &[(Law, npd_model::Trajectory)], out: &Path) -> Result<()> {
+    let names: Vec<String> = trajectories
+        .iter()
+        .map(|(l, _)| format!("tuned {}", l.name().to_uppercase()))
+        .collect();
+    let runs: Vec<Run<'_>> = trajectories
+        .iter()
+        .zip(&names)
+        .map(|((_, t), n)| Run::of(n, t))
+        .collect();
+    step_response_figure("Step responses of the tuned NPD and PD controllers", &runs)
+        .save(out, "tuned-position")?;
     Ok(())
 }
 
 /// Runs `f` with a progress bar of `len` candidates on stderr.
 fn with_bar<T>(label: &str, len: usize, f: impl FnOnce(&(dyn Fn() + Sync)) -> T) -> T {
-    let bar = indicatif::ProgressBar::new(len as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(&format!(
-            "{label} {{bar:40}} {{pos}}/{{len}} candidates {{per_sec}} {{eta}}"
-        ))
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = super::progress_bar(label, len, "candidates {per_sec}");
     let progress = || bar.inc(1);
     let out = f(&progress);
     bar.finish_and_clear();
     out
-}
-
-fn worst_settling(e: &Evaluation) -> Option<f64> {
-    e.joints
-        .iter()
-        .map(|j| j.settling_time_s)
-        .try_fold(0.0_f64, |acc, s| s.map(|s| acc.max(s)))
 }
 
 fn verdict(rows: &[Row], robust: bool) -> String {
@@ -481,8 +505,8 @@ fn verdict(rows: &[Row], robust: bool) -> String {
             .find(|r| r.controller == c && r.gains_from == "tuned")
     };
     match (
-        tuned("npd").and_then(|r| worst_settling(&r.evaluation)),
-        tuned("pd").and_then(|r| worst_settling(&r.evaluation)),
+        tuned("npd").and_then(|r| later_settling(&r.evaluation.joints)),
+        tuned("pd").and_then(|r| later_settling(&r.evaluation.joints)),
     ) {
         (Some(n), Some(p)) => {
             let (fast, slow, a, b) = if n <= p {

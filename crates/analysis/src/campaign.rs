@@ -3,16 +3,20 @@
 //!
 //! The paper compares NPD and PD on one step (q = 0 → q_d = [1, 1.5] rad).
 //! [`draw_tasks`] draws further start and target poses over the workspace
-//! (the paper's step is task 0); [`wilcoxon_signed_rank`],
-//! [`bootstrap_median_ci`] and [`median`] turn per-task settling times into
-//! a verdict. Pure computation: no I/O, no clock; randomness only from
-//! explicit seeds.
+//! (the paper's step is task 0); [`crate::stats`] turns per-task settling
+//! times into a verdict. Pure computation: no I/O, no clock; randomness only
+//! from explicit seeds.
 
+use npd_model::config::ControlLawConfig;
+use npd_model::metrics::JointMetrics;
 use npd_model::{Config, JOINTS};
+use npd_sim::SimError;
+use npd_sim::batch::Outcome;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
-use crate::tune::{check_holdable, quantile_sorted};
+use crate::stats::{self, Wilcoxon};
+use crate::tune::{check_holdable, later_settling, violates};
 
 /// Joint ranges the tasks are drawn from, rad: joint 1 from below the
 /// horizontal to near the vertical, joint 2 folded either way. The paper's
@@ -73,198 +77,130 @@ pub fn draw_tasks(cfg: &Config, n: usize, seed: u64) -> Vec<Task> {
     tasks
 }
 
-/// The sample median (mean of the two middle values for an even count);
-/// NaN for no values.
-pub fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    match n {
-        0 => f64::NAN,
-        _ if n % 2 == 1 => v[n / 2],
-        _ => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
+/// One controller on one task: its nominal run and its runs on perturbed plants.
+#[derive(Debug, Clone, Serialize)]
+pub struct Side {
+    /// The gains run (`None`: the search found none meeting the constraints).
+    pub gains: Option<ControlLawConfig>,
+    /// Nominal plant: the later joint's settling time (`None`: not settled).
+    pub settling_s: Option<f64>,
+    /// Nominal plant: per joint metrics.
+    pub joints: Vec<JointMetrics>,
+    /// Nominal plant: overshoot beyond the tolerance or a saturated step.
+    pub violates: bool,
+    /// Perturbed plants: 90th percentile (nearest rank) of the later
+    /// joint's settling time (`None`: more than 10 % do not settle).
+    pub p90_settling_s: Option<f64>,
+    /// Perturbed plants on which a joint does not settle.
+    pub unsettled_plants: usize,
+    /// Perturbed plants violating a constraint (or diverging).
+    pub violating_plants: usize,
 }
 
-/// Percentile-bootstrap confidence interval of the median: `resamples`
-/// resamples with replacement (seeded), the interval between the
-/// (1 − level)/2 and (1 + level)/2 quantiles of their medians.
-pub fn bootstrap_median_ci(values: &[f64], resamples: usize, level: f64, seed: u64) -> (f64, f64) {
-    if values.is_empty() {
-        return (f64::NAN, f64::NAN);
+impl Side {
+    /// From the outcomes of one controller on one task, the nominal plant
+    /// first; `gains` `None` when there were none to run (then the outcomes
+    /// are placeholders and the side counts as not settled and violating
+    /// everywhere). Overshoot beyond `max_overshoot_pct` is a violation.
+    pub fn new(
+        outcomes: &[Result<Outcome, SimError>],
+        gains: Option<ControlLawConfig>,
+        max_overshoot_pct: f64,
+    ) -> Side {
+        let plants = &outcomes[1..];
+        if gains.is_none() {
+            return Side {
+                gains,
+                settling_s: None,
+                joints: Vec::new(),
+                violates: true,
+                p90_settling_s: None,
+                unsettled_plants: plants.len(),
+                violating_plants: plants.len(),
+            };
+        }
+        let nominal = outcomes[0].as_ref().ok();
+        let both = stats::sorted(
+            &plants
+                .iter()
+                .map(|r| {
+                    r.as_ref()
+                        .ok()
+                        .and_then(|x| later_settling(&x.joints))
+                        .unwrap_or(f64::INFINITY)
+                })
+                .collect::<Vec<_>>(),
+        );
+        Side {
+            gains,
+            settling_s: nominal.and_then(|n| later_settling(&n.joints)),
+            violates: nominal.is_none_or(|n| violates(&n.joints, max_overshoot_pct)),
+            joints: nominal.map(|n| n.joints.to_vec()).unwrap_or_default(),
+            p90_settling_s: stats::nearest_rank(&both, 0.9).filter(|x| x.is_finite()),
+            unsettled_plants: both.iter().filter(|x| x.is_infinite()).count(),
+            violating_plants: plants
+                .iter()
+                .filter(|r| match r {
+                    Ok(x) => violates(&x.joints, max_overshoot_pct),
+                    Err(_) => true,
+                })
+                .count(),
+        }
     }
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let mut buf = vec![0.0; values.len()];
-    let mut medians: Vec<f64> = (0..resamples.max(1))
-        .map(|_| {
-            for b in buf.iter_mut() {
-                *b = values[rng.gen_range(0..values.len())];
-            }
-            median(&buf)
-        })
-        .collect();
-    medians.sort_by(f64::total_cmp);
-    let tail = (1.0 - level) / 2.0;
-    (
-        quantile_sorted(&medians, tail),
-        quantile_sorted(&medians, 1.0 - tail),
-    )
-}
 
-/// A paired Wilcoxon signed-rank test.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Wilcoxon {
-    /// Pairs with a non-zero difference (zeros are dropped, Wilcoxon's method).
-    pub n: usize,
-    /// Sum of the ranks of the positive differences.
-    pub w_plus: f64,
-    /// Sum of the ranks of the negative differences.
-    pub w_minus: f64,
-    /// Two-sided p-value of "the differences are symmetric about 0".
-    pub p_two_sided: f64,
-}
-
-/// Wilcoxon signed-rank test of the differences `d` (e.g. PD − NPD
-/// settling times). Tied |d| get their average rank. The p-value is exact:
-/// the distribution of W+ under the null (each sign + or − with
-/// probability ½, given the ranks) is counted by dynamic programming over
-/// the doubled ranks, which are integers even with ties; two-sided p =
-/// min(1, 2 · min(P(W+ ≤ w), P(W+ ≥ w))).
-pub fn wilcoxon_signed_rank(d: &[f64]) -> Wilcoxon {
-    let mut nz: Vec<f64> = d.iter().copied().filter(|x| *x != 0.0).collect();
-    nz.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
-    let n = nz.len();
-    // Doubled average ranks: a tie group occupying positions i..k (0-based)
-    // has rank (i + 1 + k) / 2, doubled i + 1 + k.
-    let mut rank2 = vec![0usize; n];
-    let mut i = 0;
-    while i < n {
-        let mut k = i;
-        while k + 1 < n && nz[k + 1].abs() == nz[i].abs() {
-            k += 1;
-        }
-        for r in &mut rank2[i..=k] {
-            *r = i + 1 + k + 1;
-        }
-        i = k + 1;
-    }
-    let w_plus2: usize = (0..n).filter(|&i| nz[i] > 0.0).map(|i| rank2[i]).sum();
-    let total2: usize = rank2.iter().sum();
-    // prob[s] = P(sum of the doubled ranks given a + sign = s).
-    let mut prob = vec![0.0f64; total2 + 1];
-    prob[0] = 1.0;
-    let mut reach = 0;
-    for &r in &rank2 {
-        reach += r;
-        for s in (0..=reach).rev() {
-            let with = if s >= r { prob[s - r] } else { 0.0 };
-            prob[s] = 0.5 * (prob[s] + with);
-        }
-    }
-    let lower: f64 = prob[..=w_plus2].iter().sum();
-    let upper: f64 = prob[w_plus2..].iter().sum();
-    Wilcoxon {
-        n,
-        w_plus: w_plus2 as f64 / 2.0,
-        w_minus: (total2 - w_plus2) as f64 / 2.0,
-        p_two_sided: if n == 0 {
-            1.0
+    /// Σ_j IAE_j on the nominal plant (∞ without a nominal run).
+    pub fn iae(&self) -> f64 {
+        if self.joints.is_empty() {
+            f64::INFINITY
         } else {
-            (2.0 * lower.min(upper)).min(1.0)
-        },
+            self.joints.iter().map(|j| j.iae).sum()
+        }
+    }
+}
+
+/// The paired comparison of one figure over the tasks.
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    /// What is compared.
+    pub figure: &'static str,
+    /// Tasks compared.
+    pub tasks: usize,
+    /// Tasks on which NPD's figure is lower.
+    pub npd_faster: usize,
+    /// Tasks on which PD's figure is lower.
+    pub pd_faster: usize,
+    /// Tasks with equal figures.
+    pub ties: usize,
+    /// Median over the tasks of NPD's / PD's figure.
+    pub median_ratio: f64,
+    /// 95 % percentile-bootstrap interval of that median.
+    pub ratio_ci95: (f64, f64),
+    /// Wilcoxon signed-rank test of PD − NPD.
+    pub wilcoxon: Wilcoxon,
+}
+
+impl Comparison {
+    /// Compares the (NPD, PD) `pairs`, the interval from `resamples`
+    /// bootstrap resamples seeded `seed`.
+    pub fn new(figure: &'static str, pairs: &[(f64, f64)], resamples: usize, seed: u64) -> Self {
+        let ratios: Vec<f64> = pairs.iter().map(|(n, p)| n / p).collect();
+        let diffs: Vec<f64> = pairs.iter().map(|(n, p)| p - n).collect();
+        Comparison {
+            figure,
+            tasks: pairs.len(),
+            npd_faster: pairs.iter().filter(|(n, p)| n < p).count(),
+            pd_faster: pairs.iter().filter(|(n, p)| p < n).count(),
+            ties: pairs.iter().filter(|(n, p)| n == p).count(),
+            median_ratio: stats::median(&ratios),
+            ratio_ci95: stats::bootstrap_median_ci(&ratios, resamples, 0.95, seed),
+            wilcoxon: stats::wilcoxon_signed_rank(&diffs),
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use approx::assert_relative_eq;
-
-    /// P-value by enumerating all 2^n sign patterns (independent of the DP).
-    fn brute_force(d: &[f64]) -> f64 {
-        let abs: Vec<f64> = d.iter().map(|x| x.abs()).collect();
-        // Average ranks, computed directly: 1 + #smaller + (#equal − 1)/2.
-        let rank = |i: usize| {
-            let smaller = abs.iter().filter(|&&a| a < abs[i]).count() as f64;
-            let equal = abs.iter().filter(|&&a| a == abs[i]).count() as f64;
-            1.0 + smaller + (equal - 1.0) / 2.0
-        };
-        let ranks: Vec<f64> = (0..d.len()).map(rank).collect();
-        let w: f64 = (0..d.len()).filter(|&i| d[i] > 0.0).map(|i| ranks[i]).sum();
-        let n = d.len();
-        let (mut le, mut ge) = (0u64, 0u64);
-        for mask in 0u64..(1 << n) {
-            let s: f64 = (0..n)
-                .filter(|i| mask >> i & 1 == 1)
-                .map(|i| ranks[i])
-                .sum();
-            le += u64::from(s <= w + 1e-9);
-            ge += u64::from(s >= w - 1e-9);
-        }
-        let total = (1u64 << n) as f64;
-        (2.0 * (le as f64 / total).min(ge as f64 / total)).min(1.0)
-    }
-
-    #[test]
-    fn wilcoxon_hand_values() {
-        // n = 5, all positive: W+ = 15, P(W+ = 15) = 1/32, two-sided 1/16
-        // (the smallest p-value five pairs can give, as in the tables).
-        let w = wilcoxon_signed_rank(&[0.1, 0.2, 0.3, 0.4, 0.5]);
-        assert_eq!((w.n, w.w_plus, w.w_minus), (5, 15.0, 0.0));
-        assert_relative_eq!(w.p_two_sided, 0.0625, epsilon = 1e-15);
-        // One negative of rank 1: W− = 1, P(W− ≤ 1) = 2/32, two-sided 4/32.
-        let w = wilcoxon_signed_rank(&[-1.0, 2.0, 3.0, 4.0, 5.0]);
-        assert_eq!((w.w_plus, w.w_minus), (14.0, 1.0));
-        assert_relative_eq!(w.p_two_sided, 0.125, epsilon = 1e-15);
-        // Ties and a zero: the zero is dropped; |d| = 1, 1, 2, 3 get ranks
-        // 1.5, 1.5, 3, 4; W+ = 7. Of the 16 sign patterns 5 give W+ ≥ 7
-        // ({1.5, 1.5, 4}, {3, 4}, {1.5, 3, 4} twice, all), so p = 10/16.
-        let w = wilcoxon_signed_rank(&[1.0, 1.0, -2.0, 3.0, 0.0]);
-        assert_eq!((w.n, w.w_plus, w.w_minus), (4, 7.0, 3.0));
-        assert_relative_eq!(w.p_two_sided, 0.625, epsilon = 1e-15);
-        // n = 10, W− = 8: P(W ≤ 8) = 25/1024 (table value 0.0244), two-sided 0.0488,
-        // just under the table's two-sided 5 % critical value T = 8.
-        let w = wilcoxon_signed_rank(&[-1.0, -3.0, -4.0, 2.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0]);
-        assert_eq!(w.w_minus, 8.0);
-        assert_relative_eq!(w.p_two_sided, 50.0 / 1024.0, epsilon = 1e-15);
-        assert_eq!(wilcoxon_signed_rank(&[0.0, 0.0]).p_two_sided, 1.0);
-    }
-
-    #[test]
-    fn wilcoxon_matches_enumeration_of_every_sign_pattern() {
-        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
-        for n in 1..=12 {
-            // Values on a coarse grid, so ties happen.
-            let d: Vec<f64> = (0..n)
-                .map(|_| {
-                    let x = f64::from(rng.gen_range(-6i32..=6)).max(0.5) * 0.1;
-                    if rng.gen_bool(0.5) { -x } else { x }
-                })
-                .collect();
-            let w = wilcoxon_signed_rank(&d);
-            assert_relative_eq!(w.p_two_sided, brute_force(&d), epsilon = 1e-12);
-        }
-    }
-
-    #[test]
-    fn median_and_bootstrap_interval() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
-        assert!(median(&[]).is_nan());
-        assert_eq!(bootstrap_median_ci(&[2.0; 7], 500, 0.95, 1), (2.0, 2.0));
-        // For n = 50 the distribution-free 95 % interval of the median is
-        // [x(18), x(33)] (binomial(50, ½) order statistics, 1-based); the
-        // percentile bootstrap of the median lands within a rank or two of it.
-        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
-        let mut x: Vec<f64> = (0..50)
-            .map(|_| rng.gen_range(0.0..1.0f64).powi(2))
-            .collect();
-        let (lo, hi) = bootstrap_median_ci(&x, 4000, 0.95, 11);
-        assert_eq!(bootstrap_median_ci(&x, 4000, 0.95, 11), (lo, hi), "seeded");
-        x.sort_by(f64::total_cmp);
-        assert!(lo >= x[15] && lo <= x[19], "{lo} vs {:?}", &x[15..20]);
-        assert!(hi >= x[30] && hi <= x[34], "{hi} vs {:?}", &x[30..35]);
-    }
 
     #[test]
     fn tasks_start_with_the_configs_step_and_respect_the_workspace() {

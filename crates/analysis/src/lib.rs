@@ -1,6 +1,7 @@
 //! What the runs mean: the cause of every deadline miss ([`causes`]) and the
 //! machine sampler that gathers its evidence ([`machine`]), gain tuning
-//! ([`tune`]) and the campaign of many moves ([`campaign`]).
+//! ([`tune`]), the campaign of many moves ([`campaign`]), and the statistics
+//! all their verdicts use ([`stats`]).
 //!
 //! Depends on `npd-model`, `npd-realtime` (the clock) and `npd-sim`; never on
 //! a process shell, the log or the command line.
@@ -11,4 +12,5 @@
 pub mod campaign;
 pub mod causes;
 pub mod machine;
+pub mod stats;
 pub mod tune;

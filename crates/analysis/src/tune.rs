@@ -22,6 +22,8 @@ use npd_sim::batch::{
 };
 use npd_sim::{SimError, perturbed, simulate};
 
+use crate::stats;
+
 /// Which controller to tune.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Law {
@@ -281,7 +283,7 @@ fn set_cost(
     base.sort_by(f64::total_cmp);
     let agg = match aggregate {
         Aggregate::Worst => base.last().copied().unwrap_or(f64::NAN),
-        Aggregate::Quantile(q) => quantile_sorted(&base, q),
+        Aggregate::Quantile(q) => stats::quantile(&base, q),
     };
     let max_pen = evals.iter().map(|e| e.penalty).fold(0.0, f64::max);
     let mean_pen = evals.iter().map(|e| e.penalty).sum::<f64>() / evals.len().max(1) as f64;
@@ -316,18 +318,6 @@ fn simulate_chunks(cfgs: &[Config]) -> Vec<Result<Outcome, SimError>> {
     cfgs.chunks(LANES)
         .flat_map(simulate_chunk::<Fast>)
         .collect()
-}
-
-/// The q-quantile (0-1) of sorted values, by linear interpolation between
-/// order statistics (type 7 of Hyndman and Fan, numpy's default).
-pub fn quantile_sorted(v: &[f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let h = (v.len() - 1) as f64 * q.clamp(0.0, 1.0);
-    let lo = h.floor() as usize;
-    let hi = h.ceil() as usize;
-    v[lo] + (h - lo as f64) * (v[hi] - v[lo])
 }
 
 /// Settings of a search.
@@ -541,7 +531,8 @@ pub struct Robustness {
     pub uncertainty_pct: f64,
     /// Plants simulated.
     pub samples: usize,
-    /// Per joint: median and worst settling time (`None` = not settled), s.
+    /// Per joint: median (nearest rank, as every order statistic here) and
+    /// worst settling time (`None` = not settled), s.
     pub settling_median_s: [Option<f64>; JOINTS],
     /// Worst settling time per joint.
     pub settling_worst_s: [Option<f64>; JOINTS],
@@ -583,13 +574,20 @@ pub fn sample_plants(cfg: &Config, uncertainty_pct: f64, samples: usize, seed: u
         .collect()
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        f64::NAN
-    } else {
-        v[v.len() / 2]
-    }
+/// The later joint's settling time (`None` when a joint does not settle).
+pub fn later_settling(m: &[JointMetrics]) -> Option<f64> {
+    m.iter()
+        .map(|j| j.settling_time_s)
+        .try_fold(0.0_f64, |acc, s| s.map(|s| acc.max(s)))
+}
+
+/// Does a run break a constraint: overshoot beyond `max_overshoot_pct` on a
+/// joint (a NaN overshoot counts) or a saturated step?
+pub fn violates(m: &[JointMetrics], max_overshoot_pct: f64) -> bool {
+    m.iter().any(|j| {
+        let within = j.overshoot_pct <= max_overshoot_pct;
+        !within || j.saturated_steps > 0
+    })
 }
 
 /// Evaluates `cfg`'s controller over `samples` perturbed plants (in
@@ -611,58 +609,46 @@ pub fn robustness(
             .map(|c| simulate(&c).ok().map(|t| t.metrics()))
             .collect();
     let ok: Vec<&[JointMetrics; JOINTS]> = runs.iter().flatten().collect();
+    // Every median, p90 and worst value is a nearest rank: a plant's own
+    // figure, and defined when some plants do not settle (∞).
+    let rank = |v: &[f64], q: f64| stats::nearest_rank(v, q);
     let per = |f: &dyn Fn(&JointMetrics) -> f64| -> ([f64; JOINTS], [f64; JOINTS]) {
-        let med = std::array::from_fn(|j| median(ok.iter().map(|m| f(&m[j])).collect()));
+        let med = std::array::from_fn(|j| {
+            let v = stats::sorted(&ok.iter().map(|m| f(&m[j])).collect::<Vec<_>>());
+            rank(&v, 0.5).unwrap_or(f64::NAN)
+        });
         let worst = std::array::from_fn(|j| ok.iter().map(|m| f(&m[j])).fold(f64::NAN, f64::max));
         (med, worst)
     };
     let (om, ow) = per(&|m| m.overshoot_pct);
     let (em, ew) = per(&|m| m.final_error_rad.abs());
+    let fin = |x: Option<f64>| x.filter(|x| x.is_finite());
     let settle = |j: usize| -> (Option<f64>, Option<f64>, usize) {
         let ns = ok.iter().filter(|m| m[j].settling_time_s.is_none()).count();
         // Not settled counts as worse than any settling time.
-        let mut v: Vec<f64> = ok
-            .iter()
-            .map(|m| m[j].settling_time_s.unwrap_or(f64::INFINITY))
-            .collect();
-        v.sort_by(f64::total_cmp);
-        let fin = |x: f64| x.is_finite().then_some(x);
-        let med = v.get(v.len() / 2).copied().and_then(fin);
-        let worst = v.last().copied().and_then(fin);
-        (med, worst, ns)
+        let v = stats::sorted(
+            &ok.iter()
+                .map(|m| m[j].settling_time_s.unwrap_or(f64::INFINITY))
+                .collect::<Vec<_>>(),
+        );
+        (fin(rank(&v, 0.5)), fin(rank(&v, 1.0)), ns)
     };
     let s: [(Option<f64>, Option<f64>, usize); JOINTS] = std::array::from_fn(settle);
-    let mut both: Vec<f64> = ok
-        .iter()
-        .map(|m| {
-            m.iter()
-                .map(|j| j.settling_time_s.unwrap_or(f64::INFINITY))
-                .fold(0.0, f64::max)
-        })
-        .collect();
-    both.sort_by(f64::total_cmp);
-    let rank = |q: f64| -> Option<f64> {
-        // Nearest rank: the smallest value with at least q of the plants at or below it.
-        let i = ((q * both.len() as f64).ceil() as usize).clamp(1, both.len().max(1)) - 1;
-        both.get(i).copied().filter(|x| x.is_finite())
-    };
+    let both = stats::sorted(
+        &ok.iter()
+            .map(|m| later_settling(*m).unwrap_or(f64::INFINITY))
+            .collect::<Vec<_>>(),
+    );
     let violating = runs
         .iter()
-        .filter(|r| match r {
-            None => true,
-            Some(m) => m.iter().any(|j| {
-                // A NaN overshoot counts as a violation.
-                let within = j.overshoot_pct <= max_overshoot_pct;
-                !within || j.saturated_steps > 0
-            }),
-        })
+        .filter(|r| r.as_ref().is_none_or(|m| violates(m, max_overshoot_pct)))
         .count();
     Robustness {
         unsettled_plants: both.iter().filter(|x| !x.is_finite()).count(),
         violating_plants: violating,
-        settling_both_median_s: rank(0.5),
-        settling_both_p90_s: rank(0.9),
-        settling_both_worst_s: rank(1.0),
+        settling_both_median_s: fin(rank(&both, 0.5)),
+        settling_both_p90_s: fin(rank(&both, 0.9)),
+        settling_both_worst_s: fin(rank(&both, 1.0)),
         uncertainty_pct,
         samples,
         settling_median_s: s.map(|x| x.0),

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use npd_model::Config;
-use npd_model::config::{Mode, WakeMechanism};
+use npd_model::config::{Mode, RawWake, WakeMechanism};
 
 use npd_protocol::services::{RunId, ServiceError};
 
@@ -17,14 +17,14 @@ pub struct ProcessArgs {
     #[arg(long, default_value = "manual")]
     pub run_id: String,
     /// Override `[runtime] mode`.
-    #[arg(long, value_parser = ["realtime", "lockstep"])]
-    pub mode: Option<String>,
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
     /// Override `[loop] duration_s`, seconds.
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
     /// Override `[runtime] wake`.
-    #[arg(long, value_parser = ["event", "spin", "spin-then-block"])]
-    pub wake: Option<String>,
+    #[arg(long, value_enum)]
+    pub wake: Option<RawWake>,
     /// Override `[loop] rate_hz`.
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
@@ -79,22 +79,21 @@ impl ProcessArgs {
         if let Some(d) = self.duration {
             cfg = cfg.with_duration(d, "--duration")?;
         }
-        match self.wake.as_deref() {
-            Some("event") => cfg.runtime.wake = WakeMechanism::Event,
-            Some("spin") => cfg.runtime.wake = WakeMechanism::Spin,
-            Some("spin-then-block") => {
-                let spin_us = match cfg.runtime.wake {
-                    WakeMechanism::SpinThenBlock { spin_us } => spin_us,
-                    _ => 50,
-                };
-                cfg.runtime.wake = WakeMechanism::SpinThenBlock { spin_us };
-            }
-            _ => {}
+        if let Some(w) = self.wake {
+            cfg.runtime.wake = match w {
+                RawWake::Event => WakeMechanism::Event,
+                RawWake::Spin => WakeMechanism::Spin,
+                // The config's spin budget when it spins already, else 50 µs.
+                RawWake::SpinThenBlock => WakeMechanism::SpinThenBlock {
+                    spin_us: match cfg.runtime.wake {
+                        WakeMechanism::SpinThenBlock { spin_us } => spin_us,
+                        WakeMechanism::Event | WakeMechanism::Spin => 50,
+                    },
+                },
+            };
         }
-        match self.mode.as_deref() {
-            Some("lockstep") => cfg.runtime.mode = Mode::Lockstep,
-            Some("realtime") => cfg.runtime.mode = Mode::Realtime,
-            _ => {}
+        if let Some(m) = self.mode {
+            cfg.runtime.mode = m;
         }
         Ok((cfg, RunId::new(&self.run_id)?))
     }
@@ -108,14 +107,14 @@ impl ProcessArgs {
             "--out".into(),
             self.out.display().to_string(),
         ];
-        if let Some(m) = &self.mode {
-            v.extend(["--mode".into(), m.clone()]);
+        if let Some(m) = self.mode {
+            v.extend(["--mode".into(), m.name().into()]);
         }
         if let Some(d) = self.duration {
             v.extend(["--duration".into(), format!("{d}")]);
         }
-        if let Some(w) = &self.wake {
-            v.extend(["--wake".into(), w.clone()]);
+        if let Some(w) = self.wake {
+            v.extend(["--wake".into(), value_name(w)]);
         }
         if let Some(r) = self.rate {
             v.extend(["--rate".into(), format!("{r}")]);
@@ -124,5 +123,58 @@ impl ProcessArgs {
             v.push("--allow-fault-injection".into());
         }
         v
+    }
+}
+
+/// The command-line spelling of a value of a closed set.
+pub fn value_name<T: clap::ValueEnum>(v: T) -> String {
+    v.to_possible_value()
+        .expect("no value is skipped")
+        .get_name()
+        .to_owned()
+}
+
+/// The value of a closed set spelled `s` as on the command line, if any.
+pub fn parse_value<T: clap::ValueEnum>(s: &str) -> Option<T> {
+    T::from_str(s, false).ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    #[test]
+    fn closed_sets_are_spelled_as_in_configs() {
+        for m in Mode::value_variants() {
+            assert_eq!(value_name(*m), m.name());
+            assert_eq!(parse_value::<Mode>(m.name()), Some(*m));
+        }
+        let names: Vec<String> = RawWake::value_variants()
+            .iter()
+            .map(|w| value_name(*w))
+            .collect();
+        assert_eq!(names, ["event", "spin", "spin-then-block"]);
+        assert_eq!(parse_value::<RawWake>("poll"), None);
+    }
+
+    #[test]
+    fn overrides_go_to_the_child_as_written() {
+        let a = ProcessArgs {
+            config: "c.toml".into(),
+            run_id: "r".into(),
+            mode: Some(Mode::Lockstep),
+            duration: None,
+            wake: Some(RawWake::SpinThenBlock),
+            rate: None,
+            out: "o".into(),
+            allow_fault_injection: false,
+        };
+        let v = a.to_args();
+        assert!(v.windows(2).any(|w| w == ["--mode", "lockstep"]), "{v:?}");
+        assert!(
+            v.windows(2).any(|w| w == ["--wake", "spin-then-block"]),
+            "{v:?}"
+        );
     }
 }

@@ -57,34 +57,26 @@ fn args_from(get: impl Fn(&str) -> Option<String>) -> Result<Option<ProcessArgs>
             .map(|v| v.trim().parse::<f64>().map_err(|_| bad(k, v, expected)))
             .transpose()
     };
-    let one_of = |k: &str, allowed: &[&str], expected| -> Result<Option<String>, ArgsError> {
-        var(k)
-            .map(|v| {
-                if allowed.contains(&v.as_str()) {
-                    Ok(v)
-                } else {
-                    Err(bad(k, v, expected))
-                }
-            })
+    fn one_of<T: clap::ValueEnum>(
+        v: Option<String>,
+        bad: impl Fn(String) -> ArgsError,
+    ) -> Result<Option<T>, ArgsError> {
+        v.map(|v| crate::args::parse_value(&v).ok_or_else(|| bad(v)))
             .transpose()
-    };
+    }
     let (Some(config), Some(run_id)) = (var(env::CONFIG), var(env::RUN_ID)) else {
         return Ok(None);
     };
     Ok(Some(ProcessArgs {
         config: PathBuf::from(config),
         run_id,
-        mode: one_of(
-            env::MODE,
-            &["realtime", "lockstep"],
-            "expected realtime or lockstep",
-        )?,
+        mode: one_of(var(env::MODE), |v| {
+            bad(env::MODE, v, "expected realtime or lockstep")
+        })?,
         duration: number(env::DURATION_S, "expected a duration in seconds")?,
-        wake: one_of(
-            env::WAKE,
-            &["event", "spin", "spin-then-block"],
-            "expected event, spin or spin-then-block",
-        )?,
+        wake: one_of(var(env::WAKE), |v| {
+            bad(env::WAKE, v, "expected event, spin or spin-then-block")
+        })?,
         rate: number(env::RATE_HZ, "expected a rate in Hz")?,
         out: PathBuf::from(var(env::OUT).unwrap_or_else(|| "out/manual".into())),
         // `npd run` refused a config with `[fault_injection]` already,
@@ -152,8 +144,8 @@ mod tests {
         let a = env(&vars).unwrap().unwrap();
         assert_eq!(a.rate, Some(500.0));
         assert_eq!(a.duration, Some(0.25));
-        assert_eq!(a.mode.as_deref(), Some("lockstep"));
-        assert_eq!(a.wake.as_deref(), Some("spin"));
+        assert_eq!(a.mode, Some(npd_model::config::Mode::Lockstep));
+        assert_eq!(a.wake, Some(npd_model::config::RawWake::Spin));
         assert_eq!(a.out, PathBuf::from("/o"));
         assert_eq!(
             (a.config, a.run_id),

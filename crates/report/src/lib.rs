@@ -1,5 +1,6 @@
 //! Plots ([`plot`]) and reports ([`report`]) of runs: step responses with the
-//! settling bands, metrics tables, latency percentiles.
+//! settling bands, metrics tables, latency percentiles; the scatter of a
+//! paired comparison ([`scatter`]).
 //!
 //! Depends on `npd-model` and `npd-realtime` (histograms) only.
 #![warn(missing_docs)]
@@ -8,3 +9,4 @@
 
 pub mod plot;
 pub mod report;
+pub mod scatter;

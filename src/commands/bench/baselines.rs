@@ -12,7 +12,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use npd_analysis::causes::{self, LateAnswer, MissRecord};
 use npd_model::Config;
-use npd_model::config::WakeMechanism;
+use npd_model::config::{RawWake, WakeMechanism};
 use npd_protocol::services::{self, LOOP_QUEUE, LoopServices, RunId};
 use npd_protocol::wire::{JointState, STATE_LAST, Torque};
 use npd_realtime::latency::Latency;
@@ -21,14 +21,15 @@ use npd_realtime::wake::{NoMessage, Waiter, wake_peer};
 
 use super::BenchArgs;
 
-pub(super) fn mechanism(name: &str, cfg: &Config) -> WakeMechanism {
-    match name {
-        "event" => WakeMechanism::Event,
-        "spin" => WakeMechanism::Spin,
-        _ => WakeMechanism::SpinThenBlock {
+/// The mechanism `w` with `cfg`'s spin budget (50 µs when it does not spin).
+pub(super) fn mechanism(w: RawWake, cfg: &Config) -> WakeMechanism {
+    match w {
+        RawWake::Event => WakeMechanism::Event,
+        RawWake::Spin => WakeMechanism::Spin,
+        RawWake::SpinThenBlock => WakeMechanism::SpinThenBlock {
             spin_us: match cfg.runtime.wake {
                 WakeMechanism::SpinThenBlock { spin_us } => spin_us,
-                _ => 50,
+                WakeMechanism::Event | WakeMechanism::Spin => 50,
             },
         },
     }
@@ -109,8 +110,8 @@ pub struct PongArgs {
     #[arg(long)]
     pub run_id: String,
     /// Wake-up mechanism.
-    #[arg(long, value_parser = ["event", "spin", "spin-then-block"])]
-    pub wake: String,
+    #[arg(long, value_enum)]
+    pub wake: RawWake,
     /// Rate override, Hz.
     #[arg(long)]
     pub rate: Option<f64>,
@@ -136,7 +137,7 @@ pub fn pong(args: &PongArgs) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         let publisher = services::publisher(&s.torque, Duration::ZERO)?;
         let subscriber = services::subscriber(&s.state, LOOP_QUEUE)?;
-        let wake = mechanism(&args.wake, &cfg);
+        let wake = mechanism(args.wake, &cfg);
         let _ = rt::setup_realtime(&realtime_request(&cfg, cfg.runtime.controller_cpu));
         let waiter = Waiter::new(&subscriber, &listener, wake);
         let cpu0 = rt::cpu_seconds();
@@ -182,31 +183,13 @@ pub(super) struct PingResult {
 pub(super) fn ipc_baseline(
     args: &BenchArgs,
     cfg: &Config,
-    wake: &str,
+    wake: RawWake,
     steps: u64,
 ) -> Result<PingResult> {
     let run = RunId::unique();
-    let exe = std::env::current_exe()?;
-    let child = std::process::Command::new(exe)
-        .args([
-            "bench-pong",
-            &args.config.display().to_string(),
-            "--run-id",
-            run.as_str(),
-            "--wake",
-            wake,
-        ])
-        .args(
-            args.rate
-                .map(|r| vec!["--rate".to_owned(), r.to_string()])
-                .unwrap_or_default(),
-        )
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .context("starting the pong process")?;
+    let child = spawn_pong(args, &run, wake)?;
     let cfg = *cfg;
     let w = mechanism(wake, &cfg);
-    let run2 = run.clone();
     let sampler = npd_analysis::machine::Sampler::start(
         &std::env::temp_dir(),
         cfg.runtime.plant_cpu,
@@ -215,128 +198,8 @@ pub(super) fn ipc_baseline(
         Arc::new(AtomicU32::new(0)),
     )
     .context("starting the machine sampler")?;
-    let ping = std::thread::spawn(
-        move || -> Result<(Latency, Latency, Vec<MissRecord>, f64)> {
-            let node = services::create_node(&run2, "ping")?;
-            let s = LoopServices::open(&node, &run2)?;
-            let publisher = services::publisher(&s.state, Duration::ZERO)?;
-            let subscriber = services::subscriber(&s.torque, LOOP_QUEUE)?;
-            let notifier = s
-                .state_ready
-                .notifier_builder()
-                .create()
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            let listener = s
-                .torque_ready
-                .listener_builder()
-                .create()
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            let start = mono_ns();
-            while services::publishers_of(&s.torque) == 0 || services::subscribers_of(&s.state) == 0
-            {
-                if mono_ns() - start > 10_000_000_000 {
-                    bail!("the pong process did not connect within 10 s");
-                }
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            let _ = rt::setup_realtime(&realtime_request(&cfg, cfg.runtime.plant_cpu));
-            let waiter = Waiter::new(&subscriber, &listener, w);
-            let (mut rtt, mut one_way) =
-                (Latency::new("ipc_round_trip"), Latency::new("ipc_one_way"));
-            let mut sent_at = vec![0u64; steps as usize];
-            let mut misses: Vec<MissRecord> = Vec::with_capacity(steps as usize);
-            let rate = cfg.loop_.rate_hz;
-            let budget = (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64;
-            let cpu0 = rt::thread_cpu_seconds();
-            let t0 = mono_ns() + 2_000_000;
-            let never = || false;
-            for k in 0..steps {
-                let scheduled = t0 + (k as f64 * 1e9 / rate) as u64;
-                rt::sleep_until(scheduled, never);
-                let sent = mono_ns();
-                sent_at[k as usize] = sent;
-                let _ = publisher.send_copy(JointState {
-                    seq: k,
-                    publish_mono_ns: sent,
-                    flags: if k + 1 == steps { STATE_LAST } else { 0 },
-                    ..JointState::default()
-                });
-                wake_peer(&notifier, w);
-                loop {
-                    match waiter.wait_until(sent + budget, &never) {
-                        Ok(pong) if pong.seq == k => {
-                            let now = mono_ns();
-                            rtt.record(now - sent);
-                            one_way.record(pong.state_received_mono_ns.saturating_sub(sent));
-                            break;
-                        }
-                        Ok(pong) => {
-                            // A late answer to an earlier ping: its timestamps
-                            // tell why that one missed.
-                            let now = mono_ns();
-                            if let Some(m) = misses
-                                .iter_mut()
-                                .rev()
-                                .take(16)
-                                .find(|m| m.step == pong.seq && m.answer.is_none())
-                            {
-                                let s0 = sent_at[pong.seq as usize];
-                                let round_trip_ns = now.saturating_sub(s0);
-                                m.answer = Some(LateAnswer {
-                                    state_latency_ns: pong
-                                        .state_received_mono_ns
-                                        .checked_sub(s0)
-                                        .filter(|&l| l <= round_trip_ns),
-                                    compute_ns: pong
-                                        .publish_mono_ns
-                                        .saturating_sub(pong.state_received_mono_ns),
-                                    round_trip_ns,
-                                    answer_published_ns: pong
-                                        .publish_mono_ns
-                                        .checked_sub(s0)
-                                        .filter(|&p| p <= round_trip_ns),
-                                });
-                            }
-                            continue;
-                        }
-                        Err(_) => {
-                            misses.push(MissRecord {
-                                step: k,
-                                publish_mono_ns: sent,
-                                plant_late_ns: sent as i64 - scheduled as i64,
-                                answer: None,
-                                wrong_answers: 0,
-                                earlier_answers: 0,
-                            });
-                            break;
-                        }
-                    }
-                }
-            }
-            let wall = (mono_ns() - t0) as f64 / 1e9;
-            // The last ping can go unseen by a pong that fell far behind on a
-            // loaded machine; it would then wait 10 s for more. Repeat the end
-            // until the pong has gone (its torque publisher with it).
-            let end = mono_ns();
-            while services::publishers_of(&s.torque) > 0 && mono_ns() - end < 2_000_000_000 {
-                let _ = publisher.send_copy(JointState {
-                    seq: steps,
-                    publish_mono_ns: mono_ns(),
-                    flags: STATE_LAST,
-                    ..JointState::default()
-                });
-                wake_peer(&notifier, w);
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            Ok((
-                rtt,
-                one_way,
-                misses,
-                (rt::thread_cpu_seconds() - cpu0) / wall,
-            ))
-        },
-    );
-    let result = ping
+    let run2 = run.clone();
+    let result = std::thread::spawn(move || ping(&run2, &cfg, w, steps))
         .join()
         .map_err(|_| anyhow::anyhow!("the ping thread panicked"));
     let samples = sampler
@@ -346,16 +209,13 @@ pub(super) fn ipc_baseline(
     let out = child.wait_with_output()?;
     services::leave_run(&run);
     let _ = services::remove_run_files(&run);
-    let (rtt, one_way, misses, ping_cpu) = result?;
-    let rate = cfg.loop_.rate_hz;
-    let timing = causes::Timing {
-        period_ns: (1e9 / rate) as u64,
-        budget_ns: (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64,
-        steal_resolution_ns: 10_000_000,
-        last_step: steps.saturating_sub(1),
-    };
-    let samples = causes::evidence(samples.samples(), &causes::windows(&misses, &[], timing));
-    let miss_causes = causes::count(&causes::classify(&misses, &samples, timing));
+    let side = result?;
+    let timing = ping_timing(&cfg, steps);
+    let samples = causes::evidence(
+        samples.samples(),
+        &causes::windows(&side.misses, &[], timing),
+    );
+    let miss_causes = causes::count(&causes::classify(&side.misses, &samples, timing));
     let pong_cpu: f64 = String::from_utf8_lossy(&out.stdout)
         .trim()
         .parse()
@@ -363,10 +223,174 @@ pub(super) fn ipc_baseline(
     let wall = steps as f64 / cfg.loop_.rate_hz;
     Ok(PingResult {
         run_id: run.to_string(),
-        round_trip: rtt,
-        one_way,
-        misses: misses.len() as u64,
+        round_trip: side.round_trip,
+        one_way: side.one_way,
+        misses: side.misses.len() as u64,
         miss_causes,
-        cpu_pct: 100.0 * (ping_cpu + pong_cpu / wall),
+        cpu_pct: 100.0 * (side.cpu + pong_cpu / wall),
     })
+}
+
+/// Starts `npd bench-pong` for run `run`.
+fn spawn_pong(args: &BenchArgs, run: &RunId, wake: RawWake) -> Result<std::process::Child> {
+    let exe = std::env::current_exe()?;
+    std::process::Command::new(exe)
+        .args([
+            "bench-pong",
+            &args.config.display().to_string(),
+            "--run-id",
+            run.as_str(),
+            "--wake",
+            &super::wake_name(wake),
+        ])
+        .args(
+            args.rate
+                .map(|r| vec!["--rate".to_owned(), r.to_string()])
+                .unwrap_or_default(),
+        )
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .context("starting the pong process")
+}
+
+/// The loop's timing for the classification of the ping's misses (the ping
+/// in the plant's place, the pong in the controller's).
+fn ping_timing(cfg: &Config, steps: u64) -> causes::Timing {
+    let rate = cfg.loop_.rate_hz;
+    causes::Timing {
+        period_ns: (1e9 / rate) as u64,
+        budget_ns: (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64,
+        steal_resolution_ns: 10_000_000,
+        last_step: steps.saturating_sub(1),
+    }
+}
+
+/// What the ping side measured.
+struct PingSide {
+    round_trip: Latency,
+    one_way: Latency,
+    misses: Vec<MissRecord>,
+    /// CPU time of the ping thread over its wall time.
+    cpu: f64,
+}
+
+/// The ping side: `steps` pings at the loop's rate, each answered within
+/// the torque budget or a miss.
+fn ping(run: &RunId, cfg: &Config, w: WakeMechanism, steps: u64) -> Result<PingSide> {
+    let node = services::create_node(run, "ping")?;
+    let s = LoopServices::open(&node, run)?;
+    let publisher = services::publisher(&s.state, Duration::ZERO)?;
+    let subscriber = services::subscriber(&s.torque, LOOP_QUEUE)?;
+    let notifier = s
+        .state_ready
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let listener = s
+        .torque_ready
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let start = mono_ns();
+    while services::publishers_of(&s.torque) == 0 || services::subscribers_of(&s.state) == 0 {
+        if mono_ns() - start > 10_000_000_000 {
+            bail!("the pong process did not connect within 10 s");
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let _ = rt::setup_realtime(&realtime_request(cfg, cfg.runtime.plant_cpu));
+    let waiter = Waiter::new(&subscriber, &listener, w);
+    let mut side = PingSide {
+        round_trip: Latency::new("ipc_round_trip"),
+        one_way: Latency::new("ipc_one_way"),
+        misses: Vec::with_capacity(steps as usize),
+        cpu: 0.0,
+    };
+    let mut sent_at = vec![0u64; steps as usize];
+    let rate = cfg.loop_.rate_hz;
+    let budget = (cfg.runtime.torque_deadline_fraction * 1e9 / rate) as u64;
+    let cpu0 = rt::thread_cpu_seconds();
+    let t0 = mono_ns() + 2_000_000;
+    let never = || false;
+    for k in 0..steps {
+        let scheduled = t0 + (k as f64 * 1e9 / rate) as u64;
+        rt::sleep_until(scheduled, never);
+        let sent = mono_ns();
+        sent_at[k as usize] = sent;
+        let _ = publisher.send_copy(JointState {
+            seq: k,
+            publish_mono_ns: sent,
+            flags: if k + 1 == steps { STATE_LAST } else { 0 },
+            ..JointState::default()
+        });
+        wake_peer(&notifier, w);
+        loop {
+            match waiter.wait_until(sent + budget, &never) {
+                Ok(pong) if pong.seq == k => {
+                    side.round_trip.record(mono_ns() - sent);
+                    side.one_way
+                        .record(pong.state_received_mono_ns.saturating_sub(sent));
+                    break;
+                }
+                Ok(pong) => note_late_answer(&mut side.misses, &sent_at, &pong, mono_ns()),
+                Err(_) => {
+                    side.misses.push(MissRecord {
+                        step: k,
+                        publish_mono_ns: sent,
+                        plant_late_ns: sent as i64 - scheduled as i64,
+                        answer: None,
+                        wrong_answers: 0,
+                        earlier_answers: 0,
+                    });
+                    break;
+                }
+            }
+        }
+    }
+    let wall = (mono_ns() - t0) as f64 / 1e9;
+    // The last ping can go unseen by a pong that fell far behind on a
+    // loaded machine; it would then wait 10 s for more. Repeat the end
+    // until the pong has gone (its torque publisher with it).
+    let end = mono_ns();
+    while services::publishers_of(&s.torque) > 0 && mono_ns() - end < 2_000_000_000 {
+        let _ = publisher.send_copy(JointState {
+            seq: steps,
+            publish_mono_ns: mono_ns(),
+            flags: STATE_LAST,
+            ..JointState::default()
+        });
+        wake_peer(&notifier, w);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    side.cpu = (rt::thread_cpu_seconds() - cpu0) / wall;
+    Ok(side)
+}
+
+/// A late answer (at `now`) to an earlier ping: its timestamps tell why
+/// that one missed.
+fn note_late_answer(misses: &mut [MissRecord], sent_at: &[u64], pong: &Torque, now: u64) {
+    let Some(m) = misses
+        .iter_mut()
+        .rev()
+        .take(16)
+        .find(|m| m.step == pong.seq && m.answer.is_none())
+    else {
+        return;
+    };
+    let s0 = sent_at[pong.seq as usize];
+    let round_trip_ns = now.saturating_sub(s0);
+    m.answer = Some(LateAnswer {
+        state_latency_ns: pong
+            .state_received_mono_ns
+            .checked_sub(s0)
+            .filter(|&l| l <= round_trip_ns),
+        compute_ns: pong
+            .publish_mono_ns
+            .saturating_sub(pong.state_received_mono_ns),
+        round_trip_ns,
+        answer_published_ns: pong
+            .publish_mono_ns
+            .checked_sub(s0)
+            .filter(|&p| p <= round_trip_ns),
+    });
 }

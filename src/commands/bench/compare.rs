@@ -23,7 +23,8 @@ use serde::Serialize;
 use super::BenchReport;
 use super::figures::Figure;
 use super::rounds::Sets;
-use super::stats::{self, Interval};
+use super::verdict::significant;
+use npd_analysis::stats::{self, Interval};
 
 /// One figure of both results.
 #[derive(Debug, Clone, Serialize)]
@@ -121,7 +122,7 @@ pub fn compare(a: &(BenchReport, Sets), b: &(BenchReport, Sets), names: [&str; 2
                 let x = sa.eval(&f, wa)?;
                 (x > 0.0).then_some(sb.eval(&f, wb)? / x)
             })?;
-            let significant = stats::significant(&d);
+            let significant = significant(&d);
             let within_run = f.is_ratio();
             let direction = significant.then(|| better(&f, d.estimate));
             Some(Row {

@@ -4,7 +4,7 @@
 //! quantiles, the lockstep rate.
 
 use super::rounds::Sets;
-use super::stats;
+use npd_analysis::stats;
 
 /// One figure of a bench result.
 #[derive(Debug, Clone, PartialEq)]
@@ -182,7 +182,7 @@ mod tests {
     use std::collections::BTreeMap;
 
     use super::*;
-    use crate::commands::bench::stats::RoundSet;
+    use npd_analysis::stats::RoundSet;
 
     fn sets() -> Sets {
         // Two rounds; every value of a distribution the same, so every

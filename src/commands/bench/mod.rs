@@ -24,7 +24,7 @@ pub mod compare;
 pub mod figures;
 pub mod render;
 pub mod rounds;
-pub mod stats;
+pub mod verdict;
 pub mod viewer;
 pub mod vs;
 
@@ -34,14 +34,32 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime};
 
 use anyhow::{Context, Result};
+use npd_analysis::stats::{self, Interval};
+use npd_model::config::RawWake;
 use npd_realtime::latency::{Latency, Percentiles};
 use serde::{Deserialize, Serialize};
 
 pub use baselines::{PongArgs, pong};
 use rounds::{Collected, RoundsData, Sets};
-use stats::Interval;
 
 use npd_report::report::latency_figure;
+
+/// `--mode`: which measurements run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchMode {
+    /// The timer and IPC baselines and the realtime loop (1-3).
+    Realtime,
+    /// The lockstep throughput (4).
+    Lockstep,
+    /// Both.
+    All,
+}
+
+/// The spelling of a wake-up mechanism in configs, on the command line and
+/// in the names of the bench's distributions (`loop_plant_wake_late/spin`).
+pub fn wake_name(w: RawWake) -> String {
+    npd_nodes::args::value_name(w)
+}
 
 /// Arguments of `npd bench`.
 #[derive(Debug, clap::Args)]
@@ -64,11 +82,16 @@ pub struct BenchArgs {
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
     /// Which measurements: realtime (1-3), lockstep (4) or all.
-    #[arg(long, default_value = "all", value_parser = ["realtime", "lockstep", "all"])]
-    pub mode: String,
+    #[arg(long, value_enum, default_value_t = BenchMode::All)]
+    pub mode: BenchMode,
     /// Wake-up mechanisms to compare (default: all three).
-    #[arg(long, value_delimiter = ',', default_value = "event,spin,spin-then-block", value_parser = ["event", "spin", "spin-then-block"])]
-    pub wake: Vec<String>,
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "event,spin,spin-then-block"
+    )]
+    pub wake: Vec<RawWake>,
     /// Run this many CPU-hog threads during every measurement.
     #[arg(long, default_value_t = 0, value_name = "N")]
     pub load: usize,
@@ -107,6 +130,13 @@ pub struct BenchArgs {
     pub compare: Option<Vec<PathBuf>>,
 }
 
+impl BenchArgs {
+    /// `--wake` as spelled, in the order given.
+    fn wake_names(&self) -> Vec<String> {
+        self.wake.iter().map(|w| wake_name(*w)).collect()
+    }
+}
+
 /// One measured distribution, merged over the rounds.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Measurement {
@@ -135,7 +165,7 @@ impl Judged {
         Judged {
             estimate: i.estimate,
             ci95: i.ci95,
-            verdict: stats::ratio_verdict(&i),
+            verdict: verdict::ratio_verdict(&i),
         }
     }
 
@@ -352,7 +382,8 @@ fn report(
     c: &Collected,
 ) -> Result<BenchReport> {
     let sets = Sets::of(c);
-    let measurements = table_order(c, &args.wake)
+    let wakes = args.wake_names();
+    let measurements = table_order(c, &wakes)
         .iter()
         .map(|n| Measurement {
             name: n.clone(),
@@ -360,8 +391,7 @@ fn report(
             deadline_misses: c.misses.get(n).copied().unwrap_or(0),
         })
         .collect();
-    let mechanisms = args
-        .wake
+    let mechanisms = wakes
         .iter()
         .map(|w| {
             let mut r: BTreeMap<&str, Option<Judged>> = figures::ratios(w)
@@ -434,7 +464,7 @@ fn report(
                 args.vs.as_ref().unwrap_or(&args.config).display(),
                 controller(&b_cmd.cloned(), cfg_b)
             );
-            vs::report(&sets, &args.wake, seed, [a, b])
+            vs::report(&sets, &wakes, seed, [a, b])
         }),
     })
 }
@@ -468,8 +498,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             .map_or(0, |d| d.as_nanos() as u64)
     });
     let conds = rounds::conditions(
-        args.mode != "lockstep",
-        args.mode != "realtime",
+        args.mode != BenchMode::Lockstep,
+        args.mode != BenchMode::Realtime,
         args.live,
         vs_b.is_some(),
         &args.wake,
@@ -506,7 +536,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 
     let hg = args.out.join("hgrm");
     let mut plot = Vec::new();
-    for name in &table_order(&collected, &args.wake) {
+    for name in &table_order(&collected, &args.wake_names()) {
         let mut l = collected.merged(name);
         l.name = name.replace('/', "-");
         write_hgrm(&hg, &l)?;

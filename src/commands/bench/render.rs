@@ -47,6 +47,26 @@ fn ratios_row(wake: &str, cells: [String; 4]) -> String {
 
 /// The table `npd bench` prints.
 pub fn render(r: &BenchReport, out: &Path) -> String {
+    let mut o = distributions(r);
+    o += &ratios(r);
+    o += &live(r);
+    o += &verdicts(r);
+    if let Some(vs) = &r.vs {
+        o += "\n";
+        o += &super::vs::render(vs);
+    }
+    o += &miss_causes(r);
+    o += &limits(r);
+    o += &targets(r);
+    o += &format!(
+        "\nmethod: docs/bench.md\nfiles: {0}/bench.json, {0}/hgrm/*.hgrm, {0}/percentiles.png, runs in {0}/loop-*/round-*/ and {0}/lockstep-*/round-*/\n",
+        out.display()
+    );
+    o
+}
+
+/// The heading and the merged distributions, with their misses.
+fn distributions(r: &BenchReport) -> String {
     let mut o = format!(
         "npd bench on {}: {} Hz, {} s per measurement in {} interleaved rounds (seed {}), load {}, SCHED_FIFO {}\ncontroller in the loop runs: {}\n\n{}{:>7}\n",
         r.machine,
@@ -67,6 +87,12 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
             m.deadline_misses
         );
     }
+    o
+}
+
+/// Each mechanism's loop / baseline ratios, its lockstep rate and CPU use.
+fn ratios(r: &BenchReport) -> String {
+    let mut o = String::new();
     let f = |x: Option<f64>| x.map_or_else(|| "-".into(), |v| format!("{v:.1}"));
     o += "\nloop / baseline, estimate [95 % CI] over rounds\n";
     o += &ratios_row("wake", RATIO_HEADS.map(String::from));
@@ -97,6 +123,12 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
             f(m.loop_cpu_pct),
         );
     }
+    o
+}
+
+/// With `--live`: the loop with a viewer over the loop without.
+fn live(r: &BenchReport) -> String {
+    let mut o = String::new();
     if r.mechanisms.iter().any(|m| m.live.is_some()) {
         o += "\nloop --live / loop, estimate [95 % CI] over rounds (a viewer subscribed to every topic)\n";
         o += &ratios_row("wake", RATIO_HEADS.map(String::from));
@@ -121,6 +153,12 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
             }
         }
     }
+    o
+}
+
+/// Every ratio's verdict in words.
+fn verdicts(r: &BenchReport) -> String {
+    let mut o = String::new();
     o += "\nverdicts (an interval containing 1: no measurable difference)\n";
     for m in &r.mechanisms {
         for (name, j) in [
@@ -144,10 +182,12 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
             }
         }
     }
-    if let Some(vs) = &r.vs {
-        o += "\n";
-        o += &super::vs::render(vs);
-    }
+    o
+}
+
+/// The causes of the deadline misses, per mechanism.
+fn miss_causes(r: &BenchReport) -> String {
+    let mut o = String::new();
     o += "\ncauses of the deadline misses, all rounds\n";
     for m in &r.mechanisms {
         o += &format!("  {:<17}realtime: {}", m.wake, causes(&m.miss_causes));
@@ -157,6 +197,12 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
         }
         o += "\n";
     }
+    o
+}
+
+/// Where the limits are: the loop against its parts.
+fn limits(r: &BenchReport) -> String {
+    let mut o = String::new();
     o += "\nwhere the limits are (medians; compute and physics p50 / p99.9)\n";
     let j = |x: &Option<Judged>| x.as_ref().map_or_else(|| "-".into(), |j| j.verdict.clone());
     let pair =
@@ -180,6 +226,12 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
             );
         }
     }
+    o
+}
+
+/// The targets of issue 11, met or not.
+fn targets(r: &BenchReport) -> String {
+    let mut o = String::new();
     o += "\ntargets (issue 11, checked here, not in tests)\n";
     for m in &r.mechanisms {
         if let Some(x) = &m.wake_late_p99_ratio {
@@ -213,9 +265,5 @@ pub fn render(r: &BenchReport, out: &Path) -> String {
             }
         }
     }
-    o += &format!(
-        "\nmethod: docs/bench.md\nfiles: {0}/bench.json, {0}/hgrm/*.hgrm, {0}/percentiles.png, runs in {0}/loop-*/round-*/ and {0}/lockstep-*/round-*/\n",
-        out.display()
-    );
     o
 }

@@ -10,16 +10,18 @@ use std::time::{Duration, SystemTime};
 
 use anyhow::{Result, bail};
 use hdrhistogram::Histogram;
+use npd_analysis::stats::RoundSet;
 use npd_model::Config;
+use npd_model::config::{Mode, RawWake};
 use npd_protocol::run_dir::{Process, RunDir};
 use npd_realtime::latency::{Latency, read_hlog, write_hlog};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
-use super::BenchArgs;
 use super::baselines::{ipc_baseline, timer_baseline};
-use super::stats;
+use super::{BenchArgs, wake_name};
 use crate::commands::run::{RunArgs, RunSummary, launch};
 
 /// One thing measured once per round.
@@ -28,19 +30,19 @@ pub enum Condition {
     /// The bare periodic thread.
     Timer,
     /// The bare iceoryx2 ping-pong with this wake-up mechanism.
-    Ipc(String),
+    Ipc(RawWake),
     /// The full realtime loop.
-    Loop(String),
+    Loop(RawWake),
     /// The full loop in lockstep.
-    Lockstep(String),
+    Lockstep(RawWake),
     /// The full realtime loop with the live view serving a viewer
     /// (`--live`).
-    Live(String),
+    Live(RawWake),
     /// Condition B of `--vs` / `--vs-controller-cmd`: the full realtime
     /// loop with B's config or controller.
-    VsLoop(String),
+    VsLoop(RawWake),
     /// Condition B in lockstep.
-    VsLockstep(String),
+    VsLockstep(RawWake),
 }
 
 /// Which condition of a `--vs` comparison a loop run measures.
@@ -61,14 +63,24 @@ impl Condition {
     pub fn label(&self) -> String {
         match self {
             Condition::Timer => "timer".into(),
-            Condition::Ipc(w) => format!("ipc/{w}"),
-            Condition::Loop(w) => format!("loop/{w}"),
-            Condition::Lockstep(w) => format!("lockstep/{w}"),
-            Condition::Live(w) => format!("live/{w}"),
-            Condition::VsLoop(w) => format!("{VS}-loop/{w}"),
-            Condition::VsLockstep(w) => format!("{VS}-lockstep/{w}"),
+            Condition::Ipc(w) => format!("ipc/{}", wake_name(*w)),
+            Condition::Loop(w) => loop_label(&wake_name(*w)),
+            Condition::Lockstep(w) => format!("lockstep/{}", wake_name(*w)),
+            Condition::Live(w) => format!("live/{}", wake_name(*w)),
+            Condition::VsLoop(w) => vs_loop_label(&wake_name(*w)),
+            Condition::VsLockstep(w) => format!("{VS}-lockstep/{}", wake_name(*w)),
         }
     }
+}
+
+/// The label of the realtime loop under mechanism `wake`: `loop/WAKE`.
+pub fn loop_label(wake: &str) -> String {
+    format!("loop/{wake}")
+}
+
+/// The label of condition B's realtime loop: `vs-loop/WAKE`.
+pub fn vs_loop_label(wake: &str) -> String {
+    format!("{VS}-loop/{wake}")
 }
 
 /// The conditions of one round, in a fixed order (shuffled per round);
@@ -78,27 +90,27 @@ pub fn conditions(
     lockstep: bool,
     live: bool,
     vs: bool,
-    wakes: &[String],
+    wakes: &[RawWake],
 ) -> Vec<Condition> {
     let mut c = Vec::new();
     if realtime {
         c.push(Condition::Timer);
         for w in wakes {
-            c.push(Condition::Ipc(w.clone()));
-            c.push(Condition::Loop(w.clone()));
+            c.push(Condition::Ipc(*w));
+            c.push(Condition::Loop(*w));
             if live {
-                c.push(Condition::Live(w.clone()));
+                c.push(Condition::Live(*w));
             }
             if vs {
-                c.push(Condition::VsLoop(w.clone()));
+                c.push(Condition::VsLoop(*w));
             }
         }
     }
     if lockstep {
         for w in wakes {
-            c.push(Condition::Lockstep(w.clone()));
+            c.push(Condition::Lockstep(*w));
             if vs {
-                c.push(Condition::VsLockstep(w.clone()));
+                c.push(Condition::VsLockstep(*w));
             }
         }
     }
@@ -109,8 +121,15 @@ pub fn conditions(
 pub fn schedule(n_conditions: usize, rounds: usize, seed: u64) -> Vec<Vec<usize>> {
     let mut rng = StdRng::seed_from_u64(seed);
     (0..rounds)
-        .map(|_| stats::shuffled(n_conditions, &mut rng))
+        .map(|_| shuffled(n_conditions, &mut rng))
         .collect()
+}
+
+/// A seeded shuffle of `0..n`: the order of the conditions in one round.
+fn shuffled(n: usize, rng: &mut StdRng) -> Vec<usize> {
+    let mut v: Vec<usize> = (0..n).collect();
+    v.shuffle(rng);
+    v
 }
 
 /// Everything the rounds measured, round by round, as saved in bench.json:
@@ -234,7 +253,7 @@ impl Collected {
     }
 }
 
-/// Bucket `(value, count)` pairs of a histogram, for [`stats::RoundSet`].
+/// Bucket `(value, count)` pairs of a histogram, for [`RoundSet`].
 pub fn pairs(h: &Histogram<u64>) -> Vec<(u64, u64)> {
     h.iter_recorded()
         .map(|v| (v.value_iterated_to(), v.count_at_value()))
@@ -248,7 +267,7 @@ pub struct Sets {
     /// Rounds.
     pub rounds: usize,
     /// Distribution name → its rounds.
-    pub dist: BTreeMap<String, stats::RoundSet>,
+    pub dist: BTreeMap<String, RoundSet>,
     /// Mechanism → each round's lockstep steps per second.
     pub lockstep: BTreeMap<String, Vec<f64>>,
     /// Realtime loop condition label → each round's deadline misses.
@@ -265,7 +284,7 @@ impl Sets {
                 .iter()
                 .map(|(n, v)| {
                     let p: Vec<_> = v.iter().map(pairs).collect();
-                    (n.clone(), stats::RoundSet::new(&p))
+                    (n.clone(), RoundSet::new(&p))
                 })
                 .collect(),
             lockstep: c.lockstep.clone(),
@@ -285,7 +304,7 @@ impl Sets {
                 .map(|t| read_hlog(t.as_bytes()).map(|h| pairs(&h)))
                 .collect::<Result<Vec<_>, _>>()
                 .map_err(|e| format!("{name}: {e}"))?;
-            dist.insert(name.clone(), stats::RoundSet::new(&p));
+            dist.insert(name.clone(), RoundSet::new(&p));
         }
         for (w, v) in &d.lockstep_steps_per_second {
             if v.len() != rounds {
@@ -312,8 +331,8 @@ impl Sets {
 fn loop_run(
     args: &BenchArgs,
     side: Side,
-    wake: &str,
-    mode: &str,
+    wake: RawWake,
+    mode: Mode,
     duration: f64,
     out: &Path,
     live: Option<String>,
@@ -331,14 +350,14 @@ fn loop_run(
     };
     let (summary, code) = launch(&RunArgs {
         config: config.clone(),
-        mode: Some(mode.into()),
+        mode: Some(mode),
         duration: Some(duration),
         rate: args.rate,
         out: out.to_owned(),
         json: true,
         restart_controller: false,
         run_id: None,
-        wake: Some(wake.into()),
+        wake: Some(wake),
         allow_fault_injection: false,
         controller_cmd: controller_cmd.clone(),
         live,
@@ -351,6 +370,7 @@ fn loop_run(
         } else {
             ""
         };
+        let (mode, wake) = (mode.name(), wake_name(wake));
         bail!("the {mode} loop{which} with {wake} wake-ups failed (status {code})");
     }
     Ok(summary)
@@ -388,23 +408,21 @@ fn put_run_latencies(
 fn realtime_loop(
     args: &BenchArgs,
     side: Side,
-    wake: &String,
+    w: RawWake,
     round: usize,
     round_s: f64,
     into: &mut Collected,
 ) -> Result<()> {
     let (label, prefix) = match side {
-        Side::A => (Condition::Loop(wake.clone()).label(), "loop".to_owned()),
-        Side::B => (
-            Condition::VsLoop(wake.clone()).label(),
-            format!("{VS}_loop"),
-        ),
+        Side::A => (Condition::Loop(w).label(), "loop".to_owned()),
+        Side::B => (Condition::VsLoop(w).label(), format!("{VS}_loop")),
     };
+    let wake = &wake_name(w);
     let dir = args
         .out
         .join(label.replace('/', "-"))
         .join(format!("round-{round}"));
-    let s = loop_run(args, side, wake, "realtime", round_s, &dir, None)?;
+    let s = loop_run(args, side, w, Mode::Realtime, round_s, &dir, None)?;
     into.run_ids.push(s.run_id.clone());
     put_run_latencies(into, &s, &dir, &prefix, wake, round);
     *into
@@ -448,17 +466,15 @@ fn realtime_loop(
 fn lockstep_loop(
     args: &BenchArgs,
     side: Side,
-    wake: &String,
+    w: RawWake,
     round: usize,
     round_s: f64,
     into: &mut Collected,
 ) -> Result<()> {
+    let wake = &wake_name(w);
     let (label, key) = match side {
-        Side::A => (Condition::Lockstep(wake.clone()).label(), wake.clone()),
-        Side::B => (
-            Condition::VsLockstep(wake.clone()).label(),
-            format!("{VS}/{wake}"),
-        ),
+        Side::A => (Condition::Lockstep(w).label(), wake.clone()),
+        Side::B => (Condition::VsLockstep(w).label(), format!("{VS}/{wake}")),
     };
     // Lockstep runs 20x the steps: it is fast, and a short run would be
     // dominated by a single stall of the machine.
@@ -466,7 +482,7 @@ fn lockstep_loop(
         .out
         .join(label.replace('/', "-"))
         .join(format!("round-{round}"));
-    let s = loop_run(args, side, wake, "lockstep", 20.0 * round_s, &dir, None)?;
+    let s = loop_run(args, side, w, Mode::Lockstep, 20.0 * round_s, &dir, None)?;
     into.run_ids.push(s.run_id.clone());
     if side == Side::A {
         add_causes(
@@ -497,8 +513,9 @@ pub fn run_condition(
             into.fifo |= granted;
             into.put("timer_wake_late", round, late.hist);
         }
-        Condition::Ipc(wake) => {
-            let ping = ipc_baseline(args, cfg, wake, steps)?;
+        Condition::Ipc(w) => {
+            let ping = ipc_baseline(args, cfg, *w, steps)?;
+            let wake = &wake_name(*w);
             into.run_ids.push(ping.run_id.clone());
             for (name, h) in [
                 (format!("ipc_round_trip/{wake}"), ping.round_trip.hist),
@@ -516,9 +533,10 @@ pub fn run_condition(
                 &ping.miss_causes,
             );
         }
-        Condition::Loop(wake) => realtime_loop(args, Side::A, wake, round, round_s, into)?,
-        Condition::VsLoop(wake) => realtime_loop(args, Side::B, wake, round, round_s, into)?,
-        Condition::Live(wake) => {
+        Condition::Loop(w) => realtime_loop(args, Side::A, *w, round, round_s, into)?,
+        Condition::VsLoop(w) => realtime_loop(args, Side::B, *w, round, round_s, into)?,
+        Condition::Live(w) => {
+            let wake = &wake_name(*w);
             // The same loop, its recorder serving the live view to a viewer
             // subscribed to every topic.
             let dir = args
@@ -527,7 +545,7 @@ pub fn run_condition(
                 .join(format!("round-{round}"));
             let addr = super::viewer::free_addr()?;
             let viewer = super::viewer::Viewer::start(&addr);
-            let s = loop_run(args, Side::A, wake, "realtime", round_s, &dir, Some(addr));
+            let s = loop_run(args, Side::A, *w, Mode::Realtime, round_s, &dir, Some(addr));
             let received = viewer.finish();
             let s = s?;
             into.run_ids.push(s.run_id.clone());
@@ -535,8 +553,8 @@ pub fn run_condition(
             *into.live_misses.entry(wake.clone()).or_default() += s.deadline_misses;
             put_run_latencies(into, &s, &dir, "live_loop", wake, round);
         }
-        Condition::Lockstep(wake) => lockstep_loop(args, Side::A, wake, round, round_s, into)?,
-        Condition::VsLockstep(wake) => lockstep_loop(args, Side::B, wake, round, round_s, into)?,
+        Condition::Lockstep(w) => lockstep_loop(args, Side::A, *w, round, round_s, into)?,
+        Condition::VsLockstep(w) => lockstep_loop(args, Side::B, *w, round, round_s, into)?,
     }
     Ok(())
 }
@@ -564,4 +582,19 @@ pub fn run_rounds(
     }
     c.finish();
     Ok(c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shuffles_are_seeded_permutations() {
+        let a = shuffled(10, &mut StdRng::seed_from_u64(5));
+        let mut sorted = a.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..10).collect::<Vec<_>>());
+        assert_eq!(a, shuffled(10, &mut StdRng::seed_from_u64(5)));
+        assert_ne!(a, shuffled(10, &mut StdRng::seed_from_u64(6)));
+    }
 }

@@ -18,8 +18,8 @@ use serde::{Deserialize, Serialize};
 
 use super::Judged;
 use super::figures::Figure;
-use super::rounds::{Condition, Sets, VS};
-use super::stats;
+use super::rounds::{Sets, VS, loop_label, vs_loop_label};
+use npd_analysis::stats;
 
 /// What `--vs` compared, figure by figure.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -135,8 +135,8 @@ fn mean(x: &[u64], w: &[u32]) -> Option<f64> {
 }
 
 fn misses_row(sets: &Sets, wake: &str, seed: u64) -> Option<VsRow> {
-    let a = sets.misses.get(&Condition::Loop(wake.into()).label())?;
-    let b = sets.misses.get(&Condition::VsLoop(wake.into()).label())?;
+    let a = sets.misses.get(&loop_label(wake))?;
+    let b = sets.misses.get(&vs_loop_label(wake))?;
     let all = stats::all_rounds(sets.rounds);
     let d = stats::bootstrap(sets.rounds, seed, |w| Some(mean(b, w)? - mean(a, w)?));
     Some(VsRow {
@@ -258,7 +258,7 @@ mod tests {
 
     use super::*;
     use crate::commands::bench::rounds::pairs as hist_pairs;
-    use crate::commands::bench::stats::RoundSet;
+    use npd_analysis::stats::RoundSet;
 
     fn normal(rng: &mut StdRng) -> f64 {
         // Box-Muller.

@@ -36,8 +36,8 @@ pub struct RunArgs {
     /// Experiment config (TOML), e.g. configs/paper-npd.toml.
     pub config: PathBuf,
     /// Loop mode (default: `[runtime] mode` of the config, else realtime).
-    #[arg(long, value_parser = ["realtime", "lockstep"])]
-    pub mode: Option<String>,
+    #[arg(long, value_enum)]
+    pub mode: Option<npd_model::config::Mode>,
     /// Run length in seconds (default: `[loop] duration_s`).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
@@ -54,8 +54,8 @@ pub struct RunArgs {
     #[arg(long, value_name = "ID")]
     pub run_id: Option<String>,
     /// Override `[runtime] wake`.
-    #[arg(long, value_parser = ["event", "spin", "spin-then-block"])]
-    pub wake: Option<String>,
+    #[arg(long, value_enum)]
+    pub wake: Option<npd_model::config::RawWake>,
     /// Override `[loop] rate_hz`.
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
@@ -263,9 +263,9 @@ fn process_args(args: &RunArgs) -> Result<(RunId, ProcessArgs)> {
     let pargs = ProcessArgs {
         config: args.config.clone(),
         run_id: run_id.to_string(),
-        mode: args.mode.clone(),
+        mode: args.mode,
         duration: args.duration,
-        wake: args.wake.clone(),
+        wake: args.wake,
         rate: args.rate,
         out: args.out.clone(),
         allow_fault_injection: args.allow_fault_injection,

@@ -117,6 +117,7 @@ pub struct RawLoop {
 
 /// Mode of the three-process loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// The plant keeps the period with absolute deadlines; late torques are misses.
@@ -138,6 +139,7 @@ impl Mode {
 
 /// How a loop process waits for its next message, as written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum RawWake {
     /// Block on an iceoryx2 event.
