@@ -507,6 +507,30 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let order = rounds::schedule(conds.len(), rounds, seed);
     super::create_dir(&args.out)?;
 
+    let collected = measure(args, &cfg, &conds, &order, seed)?;
+    write_distributions(args, &cfg, &collected)?;
+    let report = report(args, &cfg, vs_b.as_ref(), seed, &collected)?;
+    std::fs::write(
+        args.out.join("bench.json"),
+        serde_json::to_vec_pretty(&report)?,
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", render::render(&report, &args.out));
+    }
+    Ok(())
+}
+
+/// Runs the rounds (under `--load`), with a progress bar on a terminal.
+fn measure(
+    args: &BenchArgs,
+    cfg: &npd_model::Config,
+    conds: &[rounds::Condition],
+    order: &[Vec<usize>],
+    seed: u64,
+) -> Result<Collected> {
+    let rounds = order.len();
     let show = !args.json && std::io::stdout().is_terminal();
     let bar = if show {
         indicatif::ProgressBar::new((conds.len() * rounds) as u64)
@@ -526,43 +550,53 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         );
     }
     let load = baselines::Load::start(args.load);
-    let collected = rounds::run_rounds(args, &cfg, &conds, &order, |done, r, c| {
+    let collected = rounds::run_rounds(args, cfg, conds, order, |done, r, c| {
         bar.set_position(done as u64);
         bar.set_message(format!("round {}/{rounds}: {}", r + 1, c.label()));
     });
     load.stop();
     bar.finish_and_clear();
-    let collected = collected?;
+    collected
+}
 
+/// The legend of a distribution in percentiles.png (`None`: not plotted).
+fn plot_label(name: &str) -> Option<String> {
+    match name {
+        "timer_wake_late" => Some("timer wake-up lateness".to_owned()),
+        n if n.starts_with("ipc_round_trip/") => {
+            Some(format!("IPC round trip, {}", &n["ipc_round_trip/".len()..]))
+        }
+        n if n.starts_with("loop_plant_wake_late/") || n.starts_with("loop_plant_round_trip/") => {
+            let (what, wake) = n.split_once('/').unwrap_or((n, ""));
+            Some(format!("loop {}, {wake}", &what["loop_".len()..]))
+        }
+        n if n.starts_with("live_loop_plant_wake_late/")
+            || n.starts_with("live_loop_plant_round_trip/") =>
+        {
+            let (what, wake) = n.split_once('/').unwrap_or((n, ""));
+            Some(format!(
+                "loop --live {}, {wake}",
+                &what["live_loop_".len()..]
+            ))
+        }
+        _ => None,
+    }
+}
+
+/// Every merged distribution as DIR/hgrm/NAME.hgrm, and the plotted ones
+/// in DIR/percentiles.png.
+fn write_distributions(
+    args: &BenchArgs,
+    cfg: &npd_model::Config,
+    collected: &Collected,
+) -> Result<()> {
     let hg = args.out.join("hgrm");
     let mut plot = Vec::new();
-    for name in &table_order(&collected, &args.wake_names()) {
+    for name in &table_order(collected, &args.wake_names()) {
         let mut l = collected.merged(name);
         l.name = name.replace('/', "-");
         write_hgrm(&hg, &l)?;
-        let label = match name.as_str() {
-            "timer_wake_late" => Some("timer wake-up lateness".to_owned()),
-            n if n.starts_with("ipc_round_trip/") => {
-                Some(format!("IPC round trip, {}", &n["ipc_round_trip/".len()..]))
-            }
-            n if n.starts_with("loop_plant_wake_late/")
-                || n.starts_with("loop_plant_round_trip/") =>
-            {
-                let (what, wake) = n.split_once('/').unwrap_or((n, ""));
-                Some(format!("loop {}, {wake}", &what["loop_".len()..]))
-            }
-            n if n.starts_with("live_loop_plant_wake_late/")
-                || n.starts_with("live_loop_plant_round_trip/") =>
-            {
-                let (what, wake) = n.split_once('/').unwrap_or((n, ""));
-                Some(format!(
-                    "loop --live {}, {wake}",
-                    &what["live_loop_".len()..]
-                ))
-            }
-            _ => None,
-        };
-        if let Some(label) = label
+        if let Some(label) = plot_label(name)
             && !l.hist.is_empty()
         {
             plot.push((label, l.hist));
@@ -574,16 +608,6 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             &plot,
         )
         .save(&args.out, "percentiles")?;
-    }
-    let report = report(args, &cfg, vs_b.as_ref(), seed, &collected)?;
-    std::fs::write(
-        args.out.join("bench.json"),
-        serde_json::to_vec_pretty(&report)?,
-    )?;
-    if args.json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        print!("{}", render::render(&report, &args.out));
     }
     Ok(())
 }
