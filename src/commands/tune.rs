@@ -383,30 +383,7 @@ fn tune_law(
             let robust = tune_robust(cfg, &settings, r)?;
             results.evaluations += robust.evaluations * r.samples as u64;
             results.rows.push(row("robust", robust.best.clone()));
-            results.tuned_configs.push(write_tuned(
-                args,
-                &format!("tuned-{}-nominal.toml", law.name()),
-                "nominal plant, ",
-                plan.budget,
-                &tuned.best.gains,
-            )?);
-            let how = format!(
-                "robust: {} over {} plants ±{} %, plant seeds {}.., ",
-                match r.aggregate {
-                    Aggregate::Worst => "worst case".to_owned(),
-                    Aggregate::Quantile(q) => format!("quantile {q}"),
-                },
-                r.samples,
-                r.uncertainty_pct,
-                r.seed
-            );
-            results.tuned_configs.push(write_tuned(
-                args,
-                &format!("tuned-{}.toml", law.name()),
-                &how,
-                r.budget,
-                &robust.best.gains,
-            )?);
+            write_robust(args, plan.budget, law, r, &tuned, &robust, results)?;
             robust.best.gains
         }
         None => {
@@ -423,6 +400,44 @@ fn tune_law(
     results
         .trajectories
         .push((law, simulate(&with_law(cfg, chosen))?));
+    Ok(())
+}
+
+/// With --robust: tuned-LAW-nominal.toml holds the nominal gains,
+/// tuned-LAW.toml the robust ones.
+fn write_robust(
+    args: &TuneArgs,
+    budget: usize,
+    law: Law,
+    r: RobustInfo,
+    nominal: &Tuned,
+    robust: &Tuned,
+    results: &mut Results,
+) -> Result<()> {
+    results.tuned_configs.push(write_tuned(
+        args,
+        &format!("tuned-{}-nominal.toml", law.name()),
+        "nominal plant, ",
+        budget,
+        &nominal.best.gains,
+    )?);
+    let how = format!(
+        "robust: {} over {} plants ±{} %, plant seeds {}.., ",
+        match r.aggregate {
+            Aggregate::Worst => "worst case".to_owned(),
+            Aggregate::Quantile(q) => format!("quantile {q}"),
+        },
+        r.samples,
+        r.uncertainty_pct,
+        r.seed
+    );
+    results.tuned_configs.push(write_tuned(
+        args,
+        &format!("tuned-{}.toml", law.name()),
+        &how,
+        r.budget,
+        &robust.best.gains,
+    )?);
     Ok(())
 }
 
@@ -578,42 +593,7 @@ fn render(r: &TuneReport, out: &Path) -> String {
         "npd tune: objective {}, overshoot <= {} %, no saturation; {:.0} simulations/s\n\n",
         r.objective, r.max_overshoot_pct, r.candidates_per_second
     );
-    o += &format!(
-        "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}\n",
-        "",
-        "gains",
-        "",
-        "settling [s]",
-        "overshoot [%]",
-        "|final error| [rad]",
-        "max |tau| [N m]",
-        "saturated"
-    );
-    for row in &r.rows {
-        let e = &row.evaluation;
-        let j = |f: &dyn Fn(usize) -> String| {
-            (0..JOINTS.min(e.joints.len()))
-                .map(f)
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        o += &format!(
-            "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}{}\n",
-            row.controller.to_uppercase(),
-            row.gains_from,
-            gains_text(&e.gains),
-            j(&|i| opt_s(e.joints[i].settling_time_s)),
-            j(&|i| format!("{:.2}", e.joints[i].overshoot_pct)),
-            j(&|i| format!("{:.1e}", e.joints[i].final_error_rad.abs())),
-            j(&|i| format!("{:.0}", e.joints[i].max_abs_torque_cmd_nm)),
-            j(&|i| e.joints[i].saturated_steps.to_string()),
-            if e.feasible {
-                String::new()
-            } else {
-                format!("  infeasible: {}", e.violations.join(", "))
-            }
-        );
-    }
+    o += &gains_table(&r.rows);
     if r.rows.iter().any(|x| x.robustness.is_some()) {
         o += &match r.robust {
             Some(x) => format!(
@@ -657,5 +637,47 @@ fn render(r: &TuneReport, out: &Path) -> String {
             String::new()
         }
     );
+    o
+}
+
+/// Each row's gains and its figures on the nominal plant.
+fn gains_table(rows: &[Row]) -> String {
+    let mut o = String::new();
+    o += &format!(
+        "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}\n",
+        "",
+        "gains",
+        "",
+        "settling [s]",
+        "overshoot [%]",
+        "|final error| [rad]",
+        "max |tau| [N m]",
+        "saturated"
+    );
+    for row in rows {
+        let e = &row.evaluation;
+        let j = |f: &dyn Fn(usize) -> String| {
+            (0..JOINTS.min(e.joints.len()))
+                .map(f)
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        o += &format!(
+            "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}{}\n",
+            row.controller.to_uppercase(),
+            row.gains_from,
+            gains_text(&e.gains),
+            j(&|i| opt_s(e.joints[i].settling_time_s)),
+            j(&|i| format!("{:.2}", e.joints[i].overshoot_pct)),
+            j(&|i| format!("{:.1e}", e.joints[i].final_error_rad.abs())),
+            j(&|i| format!("{:.0}", e.joints[i].max_abs_torque_cmd_nm)),
+            j(&|i| e.joints[i].saturated_steps.to_string()),
+            if e.feasible {
+                String::new()
+            } else {
+                format!("  infeasible: {}", e.violations.join(", "))
+            }
+        );
+    }
     o
 }
