@@ -8,8 +8,8 @@ pub struct RunArgs {
     /// Experiment config (TOML), e.g. configs/paper-npd.toml.
     pub config: PathBuf,
     /// Loop mode (default: `[runtime] mode` of the config, else realtime).
-    #[arg(long, value_parser = ["realtime", "lockstep"])]
-    pub mode: Option<String>,
+    #[arg(long, value_enum)]
+    pub mode: Option<npd_model::config::Mode>,
     /// Run length in seconds (default: `[loop] duration_s`).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
@@ -26,8 +26,8 @@ pub struct RunArgs {
     #[arg(long, value_name = "ID")]
     pub run_id: Option<String>,
     /// Override `[runtime] wake`.
-    #[arg(long, value_parser = ["event", "spin", "spin-then-block"])]
-    pub wake: Option<String>,
+    #[arg(long, value_enum)]
+    pub wake: Option<npd_model::config::RawWake>,
     /// Override `[loop] rate_hz`.
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,

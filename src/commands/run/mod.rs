@@ -94,9 +94,9 @@ fn process_args(args: &RunArgs) -> Result<(RunId, ProcessArgs)> {
     let pargs = ProcessArgs {
         config: args.config.clone(),
         run_id: run_id.to_string(),
-        mode: args.mode.clone(),
+        mode: args.mode,
         duration: args.duration,
-        wake: args.wake.clone(),
+        wake: args.wake,
         rate: args.rate,
         out: args.out.clone(),
         allow_fault_injection: args.allow_fault_injection,
