@@ -47,12 +47,30 @@ fn sources() -> Vec<PathBuf> {
     files
 }
 
-/// The lines of a file before its unit tests (`#[cfg(test)]` at the start
-/// of a line: the tests module, or a `mod tests;` declaration).
+/// The lines of a file without its unit tests: an item under
+/// `#[cfg(test)]` (a `mod tests;` declaration, or a `mod tests { … }` block
+/// up to its closing brace at the start of a line) is left out.
 fn code_lines(text: &str) -> Vec<&str> {
-    text.lines()
-        .take_while(|l| !l.starts_with("#[cfg(test)]"))
-        .collect()
+    let mut out = Vec::new();
+    let mut lines = text.lines();
+    while let Some(l) = lines.next() {
+        if !l.starts_with("#[cfg(test)]") {
+            out.push(l);
+            continue;
+        }
+        match lines.next() {
+            Some(item) if item.ends_with(';') => {}
+            Some(_) => {
+                for m in lines.by_ref() {
+                    if m == "}" {
+                        break;
+                    }
+                }
+            }
+            None => {}
+        }
+    }
+    out
 }
 
 /// Each function's name and length in lines, from its `fn` line to the
@@ -140,6 +158,20 @@ fn imports(module: &str, code: &str, known: &BTreeSet<String>) -> BTreeSet<Strin
             .map_or(String::new(), |(p, _)| p.to_owned())
     };
     let mut out = BTreeSet::new();
+    // A child module named by a relative path (`use child::X`, `child::f()`).
+    for child in known.iter().filter(|k| *k != module && parent(k) == module) {
+        let name = child.rsplit("::").next().unwrap();
+        let pat = format!("{name}::");
+        let named = code.match_indices(&pat).any(|(i, _)| {
+            !code[..i]
+                .chars()
+                .last()
+                .is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':')
+        });
+        if named {
+            out.insert(child.clone());
+        }
+    }
     for (prefix, base) in [("crate::", String::new()), ("super::", parent(module))] {
         let mut rest = code;
         while let Some(i) = rest.find(prefix) {

@@ -28,8 +28,8 @@ impl ControlLaw for Controller {
 
     fn name(&self) -> &str {
         match self.law() {
-            crate::BuiltinLaw::Npd(_) => "npd",
-            crate::BuiltinLaw::Pd(_) => "pd",
+            crate::laws::BuiltinLaw::Npd(_) => "npd",
+            crate::laws::BuiltinLaw::Pd(_) => "pd",
         }
     }
 }

@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::JOINTS;
+use crate::config::JOINTS;
 use crate::metrics::{JointMetrics, JointScore};
 
 /// What happened in control step k (state x_k, torque τ_k held over

@@ -19,7 +19,7 @@ use npd_realtime::latency::Latency;
 use npd_realtime::rt::{self, RealtimeRequest, mono_ns};
 use npd_realtime::wake::{NoMessage, Waiter, wake_peer};
 
-use super::BenchArgs;
+use super::args::{BenchArgs, wake_name};
 
 /// The mechanism `w` with `cfg`'s spin budget (50 µs when it does not spin).
 pub(super) fn mechanism(w: RawWake, cfg: &Config) -> WakeMechanism {
@@ -241,7 +241,7 @@ fn spawn_pong(args: &BenchArgs, run: &RunId, wake: RawWake) -> Result<std::proce
             "--run-id",
             run.as_str(),
             "--wake",
-            &super::wake_name(wake),
+            &wake_name(wake),
         ])
         .args(
             args.rate

@@ -20,8 +20,8 @@ use anyhow::Result;
 use npd_model::ConfigError;
 use serde::Serialize;
 
-use super::BenchReport;
 use super::figures::Figure;
+use super::results::BenchReport;
 use super::rounds::Sets;
 use super::verdict::significant;
 use npd_analysis::stats::{self, Interval};

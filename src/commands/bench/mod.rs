@@ -19,10 +19,13 @@
 //! rounds and [`vs`] gives every loop figure's B/A with a paired interval.
 //! docs/bench.md explains the method.
 
+mod args;
 pub mod baselines;
 pub mod compare;
 pub mod figures;
+mod judged;
 pub mod render;
+mod results;
 pub mod rounds;
 pub mod verdict;
 pub mod viewer;
@@ -30,291 +33,20 @@ pub mod vs;
 
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
-use std::path::PathBuf;
 use std::time::{Duration, SystemTime};
 
 use anyhow::{Context, Result};
-use npd_analysis::stats::{self, Interval};
-use npd_model::config::RawWake;
-use npd_realtime::latency::{Latency, Percentiles};
-use serde::{Deserialize, Serialize};
+use npd_analysis::stats;
+use npd_realtime::latency::Latency;
 
 pub use baselines::{PongArgs, pong};
-use rounds::{Collected, RoundsData, Sets};
+use rounds::{Collected, Sets};
 
 use npd_report::report::latency_figure;
 
-/// `--mode`: which measurements run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum BenchMode {
-    /// The timer and IPC baselines and the realtime loop (1-3).
-    Realtime,
-    /// The lockstep throughput (4).
-    Lockstep,
-    /// Both.
-    All,
-}
-
-/// The spelling of a wake-up mechanism in configs, on the command line and
-/// in the names of the bench's distributions (`loop_plant_wake_late/spin`).
-pub fn wake_name(w: RawWake) -> String {
-    npd_nodes::args::value_name(w)
-}
-
-/// Arguments of `npd bench`.
-#[derive(Debug, clap::Args)]
-pub struct BenchArgs {
-    /// The loop under test (its rate, priority, CPUs and deadline are used).
-    #[arg(long, default_value = "configs/paper-npd.toml")]
-    pub config: PathBuf,
-    /// Length of each measurement, seconds, over all rounds.
-    #[arg(long, default_value_t = 10.0, value_name = "S")]
-    pub duration: f64,
-    /// Rounds: every condition runs once per round, in a shuffled order,
-    /// for DURATION / ROUNDS seconds (at least 2, for the intervals).
-    #[arg(long, default_value_t = 10, value_name = "R", value_parser = clap::value_parser!(u32).range(2..=10_000))]
-    pub rounds: u32,
-    /// Seed of the round order and of the bootstrap (default: from the clock,
-    /// printed and saved).
-    #[arg(long, value_name = "N")]
-    pub seed: Option<u64>,
-    /// Loop rate, Hz (default: the config's).
-    #[arg(long, value_name = "HZ")]
-    pub rate: Option<f64>,
-    /// Which measurements: realtime (1-3), lockstep (4) or all.
-    #[arg(long, value_enum, default_value_t = BenchMode::All)]
-    pub mode: BenchMode,
-    /// Wake-up mechanisms to compare (default: all three).
-    #[arg(
-        long,
-        value_enum,
-        value_delimiter = ',',
-        default_value = "event,spin,spin-then-block"
-    )]
-    pub wake: Vec<RawWake>,
-    /// Run this many CPU-hog threads during every measurement.
-    #[arg(long, default_value_t = 0, value_name = "N")]
-    pub load: usize,
-    /// Directory for .hgrm files, the runs' logs and the plot.
-    #[arg(long, default_value = "out/bench", value_name = "DIR")]
-    pub out: PathBuf,
-    /// Print one JSON object.
-    #[arg(long)]
-    pub json: bool,
-    /// Measure this controller program (protocol v1) in the full loop and
-    /// lockstep runs instead of npd's own, beside the same baselines.
-    #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
-    pub controller_cmd: Option<String>,
-    /// Also run every realtime loop with its live view serving a viewer
-    /// (`npd run --live` and a WebSocket client subscribed to every topic),
-    /// and give the live/plain ratios: does the live view change the loop?
-    #[arg(long)]
-    pub live: bool,
-    /// With --live: the live view's rate per topic, as `npd run --live-rate`.
-    #[arg(long, value_name = "HZ", requires = "live",
-          default_value_t = npd_nodes::live::DEFAULT_RATE_HZ,
-          value_parser = crate::commands::run::parse_live_rate)]
-    pub live_rate: f64,
-    /// Condition B: also run the loop (and lockstep) with this config in
-    /// the same rounds, in the same shuffled order, and give every loop
-    /// figure's B/A with a paired interval over rounds (A is `--config`).
-    #[arg(long, value_name = "CONFIG_B")]
-    pub vs: Option<PathBuf>,
-    /// Condition B: also run the loop (and lockstep) with this controller
-    /// program in the same rounds (with `--vs`: B's config and this program).
-    #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
-    pub vs_controller_cmd: Option<String>,
-    /// Measure nothing: set two saved results (bench.json or --json output)
-    /// side by side, each figure's B/A with its interval.
-    #[arg(long, num_args = 2, value_names = ["A.json", "B.json"])]
-    pub compare: Option<Vec<PathBuf>>,
-}
-
-impl BenchArgs {
-    /// `--wake` as spelled, in the order given.
-    fn wake_names(&self) -> Vec<String> {
-        self.wake.iter().map(|w| wake_name(*w)).collect()
-    }
-}
-
-/// One measured distribution, merged over the rounds.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Measurement {
-    /// What was measured, e.g. `timer_wake_late`, `ipc_round_trip/event`.
-    pub name: String,
-    /// Percentiles, ns.
-    #[serde(flatten)]
-    pub p: Percentiles,
-    /// Periods without an answer in time.
-    pub deadline_misses: u64,
-}
-
-/// A figure with its interval and a verdict in words.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Judged {
-    /// The figure on all rounds.
-    pub estimate: f64,
-    /// 95 % percentile bootstrap interval over rounds.
-    pub ci95: [f64; 2],
-    /// "no measurable difference" or the factor and its interval.
-    pub verdict: String,
-}
-
-impl Judged {
-    fn ratio(i: Interval) -> Judged {
-        Judged {
-            estimate: i.estimate,
-            ci95: i.ci95,
-            verdict: verdict::ratio_verdict(&i),
-        }
-    }
-
-    fn rate(i: Interval) -> Judged {
-        Judged {
-            estimate: i.estimate,
-            ci95: i.ci95,
-            verdict: format!(
-                "{:.0} steps/s (95 % CI {:.0}-{:.0})",
-                i.estimate, i.ci95[0], i.ci95[1]
-            ),
-        }
-    }
-
-    /// A difference in ns, given in µs; its verdict against 0.
-    fn excess_us(i: Interval) -> Judged {
-        let [lo, hi] = i.ci95.map(|x| x / 1000.0);
-        let e = i.estimate / 1000.0;
-        Judged {
-            estimate: e,
-            ci95: [lo, hi],
-            verdict: if lo <= 0.0 && 0.0 <= hi {
-                format!("no measurable difference ({e:+.1} us, 95 % CI {lo:+.1} to {hi:+.1})")
-            } else {
-                format!("{e:+.1} us (95 % CI {lo:+.1} to {hi:+.1})")
-            },
-        }
-    }
-
-    /// As an interval again.
-    pub fn interval(&self) -> Interval {
-        Interval {
-            estimate: self.estimate,
-            ci95: self.ci95,
-        }
-    }
-}
-
-/// A wake-up mechanism's figures.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct MechanismResult {
-    /// `event`, `spin` or `spin-then-block`.
-    pub wake: String,
-    /// CPU use of the two ping-pong processes, % of one core, mean of rounds.
-    pub ipc_cpu_pct: Option<f64>,
-    /// CPU use of plant + controller in the realtime loop, % of one core.
-    pub loop_cpu_pct: Option<f64>,
-    /// Loop wake-up lateness p50 / timer baseline p50.
-    pub wake_late_p50_ratio: Option<Judged>,
-    /// Loop wake-up lateness p99 / timer baseline p99.
-    pub wake_late_p99_ratio: Option<Judged>,
-    /// Loop round trip p50 / IPC baseline round trip p50.
-    pub round_trip_p50_ratio: Option<Judged>,
-    /// Loop round trip p99 / IPC baseline round trip p99.
-    pub round_trip_p99_ratio: Option<Judged>,
-    /// Lockstep steps per second (all rounds' steps over their time).
-    pub lockstep_steps_per_second: Option<Judged>,
-    /// Causes of the realtime loop's deadline misses, all rounds
-    /// (`npd run`'s `miss_causes` summed; they sum to the misses).
-    pub miss_causes: BTreeMap<String, u64>,
-    /// Causes of the lockstep loop's deadline misses, all rounds.
-    pub lockstep_miss_causes: BTreeMap<String, u64>,
-    /// Causes of the IPC baseline's deadline misses, all rounds (the same
-    /// rules, the ping in the plant's place and the pong in the controller's).
-    #[serde(default)]
-    pub ipc_miss_causes: BTreeMap<String, u64>,
-    /// Largest peak RSS of each process of the realtime loop, bytes.
-    pub peak_rss_bytes: BTreeMap<String, u64>,
-    /// How far the loop is from the machine's limits.
-    #[serde(default)]
-    pub limits: Limits,
-    /// What the live view changed (`--live`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub live: Option<LiveEffect>,
-}
-
-/// The loop with its live view serving a viewer, over the same loop without
-/// (`npd bench --live`), from the same rounds.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct LiveEffect {
-    /// Wake-up lateness p50, live / plain.
-    pub wake_late_p50_ratio: Option<Judged>,
-    /// Wake-up lateness p99, live / plain.
-    pub wake_late_p99_ratio: Option<Judged>,
-    /// Round trip p50, live / plain.
-    pub round_trip_p50_ratio: Option<Judged>,
-    /// Round trip p99, live / plain.
-    pub round_trip_p99_ratio: Option<Judged>,
-    /// Deadline misses of the live loop, all rounds.
-    pub deadline_misses: u64,
-    /// Deadline misses of the plain loop, all rounds.
-    pub plain_deadline_misses: u64,
-    /// Messages the viewer received, all rounds.
-    pub viewer_messages: u64,
-}
-
-/// How far the loop is from each limit, from the same rounds.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct Limits {
-    /// Loop wake-up lateness p50 minus the timer baseline's, µs.
-    pub wake_late_p50_over_timer_us: Option<Judged>,
-    /// Loop round trip p50 minus two IPC one-way hops p50 and the
-    /// controller's compute p50, µs (target with `spin`: at most 2).
-    pub round_trip_p50_over_hops_and_compute_us: Option<Judged>,
-    /// Controller compute p50 and p99.9 in the loop, µs.
-    pub compute_us: Option<[f64; 2]>,
-    /// Physics step (10 RK4 substeps) p50 and p99.9 in the loop, µs.
-    pub physics_us: Option<[f64; 2]>,
-    /// Lockstep wall time per step, µs.
-    pub lockstep_us_per_step: Option<f64>,
-    /// The IPC baseline's round trip p50 plus the physics p50, µs: what a
-    /// lockstep step cannot go below with this transport (the recorder and
-    /// the loop's bookkeeping come on top).
-    pub lockstep_floor_us_per_step: Option<f64>,
-}
-
-/// The result of `npd bench`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct BenchReport {
-    /// Rounds: every condition once per round.
-    pub rounds: u32,
-    /// Seed of the round order and of the bootstrap.
-    pub seed: u64,
-    /// Machine description.
-    pub machine: String,
-    /// Rate, Hz.
-    pub rate_hz: f64,
-    /// Seconds per measurement, over all rounds.
-    pub duration_s: f64,
-    /// CPU-hog threads.
-    pub load: usize,
-    /// SCHED_FIFO was granted to the baselines.
-    pub fifo: bool,
-    /// Every distribution, merged over the rounds.
-    pub measurements: Vec<Measurement>,
-    /// Per mechanism.
-    pub mechanisms: Vec<MechanismResult>,
-    /// The run ids (iceoryx2 namespaces) the measurements used.
-    pub run_ids: Vec<String>,
-    /// The controller in the loop runs: `npd`'s own law, or the command line
-    /// of an external one.
-    pub controller: String,
-    /// Every round's measurements, for `--compare` and re-analysis.
-    pub rounds_data: RoundsData,
-    /// Condition B against A in the same rounds (`--vs`,
-    /// `--vs-controller-cmd`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub vs: Option<vs::VsReport>,
-}
+pub use args::{BenchArgs, BenchMode, wake_name};
+pub use judged::Judged;
+pub use results::{BenchReport, Limits, LiveEffect, Measurement, MechanismResult};
 
 /// Distribution names in table order: the timer, then per mechanism the IPC
 /// baseline and the loop (whatever order the rounds ran them in).

@@ -5,7 +5,8 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::{BenchReport, Judged};
+use super::judged::Judged;
+use super::results::BenchReport;
 use npd_report::report::{percentile_header, percentile_row};
 
 fn est(j: &Option<Judged>, d: usize) -> String {

@@ -20,8 +20,8 @@ use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
+use super::args::{BenchArgs, wake_name};
 use super::baselines::{ipc_baseline, timer_baseline};
-use super::{BenchArgs, wake_name};
 use crate::commands::run::{RunArgs, RunSummary, launch};
 
 /// One thing measured once per round.

@@ -16,8 +16,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Judged;
 use super::figures::Figure;
+use super::judged::Judged;
 use super::rounds::{Sets, VS, loop_label, vs_loop_label};
 use npd_analysis::stats;
 

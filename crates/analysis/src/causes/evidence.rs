@@ -3,8 +3,9 @@
 
 use serde::Serialize;
 
-use super::misses::episodes;
-use super::{LateWakeup, MachineSample, MissRecord, Timing};
+use npd_model::records::{LateWakeup, MissRecord};
+
+use super::inputs::{MachineSample, Timing};
 
 /// How the sampled counters rose over a window.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -133,4 +134,26 @@ pub fn evidence(
         keep(&mut kept, pi, p);
     }
     kept.into_iter().map(|(_, s)| s).collect()
+}
+
+/// The episodes of `misses` (runs of consecutive steps), as index ranges,
+/// with the window each spans: from a period before its first state to a
+/// budget and a period after its last.
+pub(super) fn episodes(
+    misses: &[MissRecord],
+    t: Timing,
+) -> Vec<(std::ops::Range<usize>, u64, u64)> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < misses.len() {
+        let mut j = i + 1;
+        while j < misses.len() && misses[j].step == misses[j - 1].step + 1 {
+            j += 1;
+        }
+        let from = misses[i].publish_mono_ns.saturating_sub(t.period_ns);
+        let to = misses[j - 1].publish_mono_ns + t.budget_ns + t.period_ns;
+        out.push((i..j, from, to));
+        i = j;
+    }
+    out
 }

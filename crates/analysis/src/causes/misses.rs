@@ -5,8 +5,10 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::evidence::{Rise, rise};
-use super::{MachineSample, MissRecord, SHORT_EPISODE_NS, Timing};
+use npd_model::records::MissRecord;
+
+use super::evidence::{Rise, episodes, rise};
+use super::inputs::{MachineSample, SHORT_EPISODE_NS, Timing};
 
 /// Why a deadline was missed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -81,28 +83,6 @@ struct Episode {
     controller_asleep: bool,
     short_and_resumed: bool,
     rise: Rise,
-}
-
-/// The episodes of `misses` (runs of consecutive steps), as index ranges,
-/// with the window each spans: from a period before its first state to a
-/// budget and a period after its last.
-pub(super) fn episodes(
-    misses: &[MissRecord],
-    t: Timing,
-) -> Vec<(std::ops::Range<usize>, u64, u64)> {
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < misses.len() {
-        let mut j = i + 1;
-        while j < misses.len() && misses[j].step == misses[j - 1].step + 1 {
-            j += 1;
-        }
-        let from = misses[i].publish_mono_ns.saturating_sub(t.period_ns);
-        let to = misses[j - 1].publish_mono_ns + t.budget_ns + t.period_ns;
-        out.push((i..j, from, to));
-        i = j;
-    }
-    out
 }
 
 fn episode(

@@ -5,7 +5,9 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::evidence::rise;
-use super::{LateWakeup, MachineSample, Timing};
+use npd_model::records::LateWakeup;
+
+use super::inputs::{MachineSample, Timing};
 
 /// Why the plant woke late.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
