@@ -57,6 +57,7 @@ fn bench_short(out: &Path, cfg: &Path) -> Value {
 
 #[test]
 fn bench_runs_interleaved_rounds_with_intervals_and_causes_and_compares_with_itself() {
+    let _one = common::one_realtime_run_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config_with_runtime(dir.path(), "paper-npd.toml", "watchdog_periods = 1000000");
     let out = dir.path().join("bench");
@@ -264,6 +265,7 @@ fn bench_runs_interleaved_rounds_with_intervals_and_causes_and_compares_with_its
 
 #[test]
 fn bench_without_json_prints_its_table_and_no_progress_when_not_a_terminal() {
+    let _one = common::one_realtime_run_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("bench");
     let o = run(&[
@@ -448,6 +450,7 @@ fn compare_refuses_files_that_are_not_bench_results_with_one_line_and_status_2()
 
 #[test]
 fn bench_measures_an_external_controller_in_every_round() {
+    let _one = common::one_realtime_run_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("bench");
     let o = npd()
@@ -508,6 +511,7 @@ fn bench_measures_an_external_controller_in_every_round() {
 
 #[test]
 fn bench_live_measures_the_loop_with_a_viewer_beside_the_same_loop_without() {
+    let _one = common::one_realtime_run_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
     let out = dir.path().join("bench");
@@ -603,6 +607,7 @@ fn bench_live_measures_the_loop_with_a_viewer_beside_the_same_loop_without() {
 
 #[test]
 fn bench_vs_gives_every_loop_figure_b_over_a_with_a_paired_interval() {
+    let _one = common::one_realtime_run_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config_with_runtime(dir.path(), "paper-npd.toml", "watchdog_periods = 1000000");
     let out = dir.path().join("bench");

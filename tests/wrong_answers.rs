@@ -20,17 +20,10 @@ fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// One run at a time: each is a realtime loop of four processes on a
-/// 2-core machine, and two at once starve each other's recorders.
-fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 /// `npd run configs/paper-pd.toml` with `misbehave.py MODE 100` for 1 s of
 /// real time → (status, summary, stderr).
 fn run_misbehaving(mode: &str) -> (i32, serde_json::Value, String) {
-    let _one = one_at_a_time();
+    let _one = common::one_realtime_run_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let cmd = format!(
         "python3 {} {mode} 100",
@@ -117,7 +110,7 @@ fn nan_torques_are_rejected_as_the_controllers_bad_values() {
 /// (Rust) controller misbehaving from step 100 as `[fault_injection] torque
 /// = KIND` says → (status, summary, stderr).
 fn run_rust_misbehaving(kind: &str) -> (i32, serde_json::Value, String) {
-    let _one = one_at_a_time();
+    let _one = common::one_realtime_run_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let cfg = write_config(
         dir.path(),

@@ -315,3 +315,12 @@ pub fn pid_example() -> PathBuf {
     let dir = exe.parent().unwrap().parent().unwrap();
     dir.join("examples/pid_gravity")
 }
+
+/// One realtime loop at a time within a test binary: each is four
+/// processes (the spinning wake-ups keep CPUs busy) on a 2-core machine,
+/// and two at once starve each other (a warm-up that never gets its
+/// answers in a row, a recorder that lags).
+pub fn one_realtime_run_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
