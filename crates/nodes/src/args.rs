@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use npd_model::Config;
-use npd_model::config::{Mode, RawWake, WakeMechanism};
+use npd_model::config::{Mode, RawWake};
 
 use npd_protocol::services::{RunId, ServiceError};
 
@@ -80,17 +80,7 @@ impl ProcessArgs {
             cfg = cfg.with_duration(d, "--duration")?;
         }
         if let Some(w) = self.wake {
-            cfg.runtime.wake = match w {
-                RawWake::Event => WakeMechanism::Event,
-                RawWake::Spin => WakeMechanism::Spin,
-                // The config's spin budget when it spins already, else 50 µs.
-                RawWake::SpinThenBlock => WakeMechanism::SpinThenBlock {
-                    spin_us: match cfg.runtime.wake {
-                        WakeMechanism::SpinThenBlock { spin_us } => spin_us,
-                        WakeMechanism::Event | WakeMechanism::Spin => 50,
-                    },
-                },
-            };
+            cfg.runtime.wake = cfg.runtime.wake.overridden_by(w);
         }
         if let Some(m) = self.mode {
             cfg.runtime.mode = m;

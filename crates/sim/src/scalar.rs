@@ -160,11 +160,12 @@ pub fn perturbed(cfg: &Config, p: f64, rng: &mut impl Rng) -> Config {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use std::path::Path;
 
-    fn paper(name: &str) -> Config {
+    /// The paper's config `name` from `configs/`.
+    pub(crate) fn paper(name: &str) -> Config {
         Config::load(
             &Path::new(env!("CARGO_MANIFEST_DIR"))
                 .join("../..")

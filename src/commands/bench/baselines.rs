@@ -21,20 +21,6 @@ use npd_realtime::wake::{NoMessage, Waiter, wake_peer};
 
 use super::args::{BenchArgs, wake_name};
 
-/// The mechanism `w` with `cfg`'s spin budget (50 µs when it does not spin).
-pub(super) fn mechanism(w: RawWake, cfg: &Config) -> WakeMechanism {
-    match w {
-        RawWake::Event => WakeMechanism::Event,
-        RawWake::Spin => WakeMechanism::Spin,
-        RawWake::SpinThenBlock => WakeMechanism::SpinThenBlock {
-            spin_us: match cfg.runtime.wake {
-                WakeMechanism::SpinThenBlock { spin_us } => spin_us,
-                WakeMechanism::Event | WakeMechanism::Spin => 50,
-            },
-        },
-    }
-}
-
 fn realtime_request(cfg: &Config, cpu: Option<usize>) -> RealtimeRequest {
     RealtimeRequest {
         fifo_priority: cfg.runtime.fifo_priority,
@@ -137,7 +123,7 @@ pub fn pong(args: &PongArgs) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         let publisher = services::publisher(&s.torque, Duration::ZERO)?;
         let subscriber = services::subscriber(&s.state, LOOP_QUEUE)?;
-        let wake = mechanism(args.wake, &cfg);
+        let wake = cfg.runtime.wake.overridden_by(args.wake);
         let _ = rt::setup_realtime(&realtime_request(&cfg, cfg.runtime.controller_cpu));
         let waiter = Waiter::new(&subscriber, &listener, wake);
         let cpu0 = rt::cpu_seconds();
@@ -189,7 +175,7 @@ pub(super) fn ipc_baseline(
     let run = RunId::unique();
     let child = spawn_pong(args, &run, wake)?;
     let cfg = *cfg;
-    let w = mechanism(wake, &cfg);
+    let w = cfg.runtime.wake.overridden_by(wake);
     let sampler = npd_analysis::machine::Sampler::start(
         &std::env::temp_dir(),
         cfg.runtime.plant_cpu,

@@ -199,6 +199,21 @@ impl WakeMechanism {
             WakeMechanism::SpinThenBlock { .. } => "spin-then-block",
         }
     }
+
+    /// `w` in place of this mechanism (`--wake`), keeping this one's spin
+    /// budget when it spins already, else 50 µs.
+    pub fn overridden_by(self, w: RawWake) -> WakeMechanism {
+        match w {
+            RawWake::Event => WakeMechanism::Event,
+            RawWake::Spin => WakeMechanism::Spin,
+            RawWake::SpinThenBlock => WakeMechanism::SpinThenBlock {
+                spin_us: match self {
+                    WakeMechanism::SpinThenBlock { spin_us } => spin_us,
+                    WakeMechanism::Event | WakeMechanism::Spin => 50,
+                },
+            },
+        }
+    }
 }
 
 /// Validated `[runtime]`.

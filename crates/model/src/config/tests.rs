@@ -78,3 +78,16 @@ fn custom_gravity_model_is_used() {
     assert_eq!(c.controller.gravity_model.masses_kg, [11.0, 3.0]);
     assert_eq!(c.robot.arm.masses_kg, [10.0, 3.0]);
 }
+
+#[test]
+fn wake_overridden_keeps_the_spin_budget_only_when_it_spins_already() {
+    let spinning = WakeMechanism::SpinThenBlock { spin_us: 7 };
+    let st = RawWake::SpinThenBlock;
+    assert_eq!(spinning.overridden_by(st), spinning);
+    assert_eq!(
+        WakeMechanism::Event.overridden_by(st),
+        WakeMechanism::SpinThenBlock { spin_us: 50 }
+    );
+    assert_eq!(spinning.overridden_by(RawWake::Spin), WakeMechanism::Spin);
+    assert_eq!(spinning.overridden_by(RawWake::Event), WakeMechanism::Event);
+}

@@ -2,18 +2,8 @@
 
 use super::*;
 use crate::scalar::simulate;
+use crate::scalar::tests::paper;
 use rand::{Rng, SeedableRng};
-use std::path::Path;
-
-fn paper(name: &str) -> Config {
-    Config::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../..")
-            .join("configs")
-            .join(name),
-    )
-    .unwrap()
-}
 
 /// Configs that differ in every per-lane quantity: law, gains, plant,
 /// the controller's model, start and target; one diverges.
