@@ -1,7 +1,7 @@
 //! Microbenchmarks of the pieces of one control step: the physics period
 //! alone, a message publish + receive over iceoryx2, and the MCAP write of
-//! one step (three messages). Target: the recorder sustains at least 100×
-//! the 1 kHz message rate, i.e. one step written in under 10 µs.
+//! one step (four messages, CDR, zstd). Target (issue 21): one step
+//! written in at most 2 µs for the paper's arm.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -73,69 +73,78 @@ fn mcap_write(c: &mut Criterion) {
     mcap_write_with(c, true);
 }
 
-/// One step into the log: without or with the 3D arm (`/tf` every step,
-/// `/arm` every 100).
-fn mcap_write_with(c: &mut Criterion, arm: bool) {
+/// The records of one step of the paper's NPD run (`npd sim`), so that the
+/// writer compresses what a run writes, not a constant; the timing varies
+/// as a loop's does (a fixed pseudo-random sequence).
+fn step_records(
+    s: &npd_model::StepRecord,
+    cfg: &Config,
+    jitter: u64,
+) -> (StateRecord, TorqueRecord, TimingRecord) {
+    let state = StateRecord {
+        seq: s.k,
+        t: s.t,
+        q: s.q,
+        dq: s.dq,
+        q_target: cfg.target_q,
+    };
+    let torque = TorqueRecord {
+        seq: s.k,
+        t: s.t,
+        tau_cmd: s.tau_cmd,
+        tau: s.tau,
+        tau_max: cfg.robot.torque_limits_nm,
+        kp: Some(s.kp),
+        kd: Some(s.kd),
+        e: Some(s.e),
+        command_seq: Some(s.k),
+    };
+    let timing = TimingRecord {
+        seq: s.k,
+        t: s.t,
+        wake_late_ns: 40_000 + (jitter % 30_000) as i64,
+        round_trip_ns: 90_000 + jitter % 70_000,
+        compute_ns: 600 + jitter % 400,
+        physics_ns: 2_000 + jitter % 900,
+        state_latency_ns: 50_000 + jitter % 40_000,
+        deadline_miss: false,
+        torque_rejected: false,
+        safe_action: false,
+    };
+    (state, torque, timing)
+}
+
+/// One step into the log, as the recorder writes it: `/npd/state`,
+/// `/npd/torque`, `/npd/timing`, and the step's `/joint_states`; with the
+/// URDF on `/robot_description` (written once) or without. Target
+/// (issue 21): at most 2 µs per step for the paper's arm.
+fn mcap_write_with(c: &mut Criterion, robot: bool) {
+    let cfg = config();
+    let traj = npd_sim::simulate(&cfg).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let mut log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
-    if arm {
-        let cfg = Config::load(std::path::Path::new("configs/paper-npd.toml")).unwrap();
-        log = log.with_arm(npd_log::foxglove::ArmView::of(&cfg));
+    if robot {
+        log = log.with_robot(npd_log::robot::ArmGeometry::of(&cfg).urdf());
     }
     let mut g = c.benchmark_group("mcap");
     g.throughput(Throughput::Elements(1));
-    let name = if arm {
-        "write_one_step_3_messages_and_3d_arm"
+    let name = if robot {
+        "write_one_step_with_joint_states_and_urdf"
     } else {
-        "write_one_step_3_messages"
+        "write_one_step_with_joint_states"
     };
     g.bench_function(name, |b| {
-        let mut seq = 0u64;
+        let mut n = 0u64;
+        let mut jitter = 0x9e37_79b9_7f4a_7c15u64;
         b.iter(|| {
-            seq += 1;
-            let t = 1_700_000_000_000_000_000 + seq * 1_000_000;
-            log.state(
-                t,
-                &StateRecord {
-                    seq,
-                    t: seq as f64 * 1e-3,
-                    q: [0.123456789, 1.23456789],
-                    dq: [-0.5, 0.25],
-                    q_target: [1.0, 1.5],
-                },
-            )
-            .unwrap();
-            log.torque(
-                t,
-                &TorqueRecord {
-                    seq,
-                    t: seq as f64 * 1e-3,
-                    tau_cmd: [123.456, -7.89],
-                    tau: [123.456, -7.89],
-                    tau_max: [600.0, 200.0],
-                    kp: Some([90.5, 20.25]),
-                    kd: Some([14000.0, 600.0]),
-                    e: Some([0.001, -0.002]),
-                    command_seq: Some(seq),
-                },
-            )
-            .unwrap();
-            log.timing(
-                t,
-                &TimingRecord {
-                    seq,
-                    t: seq as f64 * 1e-3,
-                    wake_late_ns: 54_000,
-                    round_trip_ns: 120_000,
-                    compute_ns: 700,
-                    physics_ns: 2_200,
-                    state_latency_ns: 80_000,
-                    deadline_miss: false,
-                    torque_rejected: false,
-                    safe_action: false,
-                },
-            )
-            .unwrap();
+            let s = &traj.steps[(n % traj.steps.len() as u64) as usize];
+            jitter = jitter.wrapping_mul(6364136223846793005).wrapping_add(1);
+            let (state, torque, timing) = step_records(s, &cfg, jitter >> 33);
+            let t = 1_700_000_000_000_000_000 + n * 1_000_000;
+            n += 1;
+            log.state(t, &state).unwrap();
+            log.torque(t, &torque).unwrap();
+            log.timing(t, &timing).unwrap();
         })
     });
     g.finish();

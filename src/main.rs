@@ -30,6 +30,8 @@ enum Command {
     Run(commands::run::RunArgs),
     /// What is in a log: config, topics, steps, misses, gaps, latency.
     Info(commands::info::InfoArgs),
+    /// Every record of a log as JSON lines (for jq, pandas, scripts).
+    Export(commands::export::ExportArgs),
     /// Step metrics and plots from one or more logs (several overlay).
     Report(commands::report::ReportArgs),
     /// Rebuild a finished, indexed log from one whose recorder died.
@@ -63,6 +65,7 @@ fn main() -> ExitCode {
             Err(e) => Err(e),
         },
         Command::Info(a) => commands::info::run(a),
+        Command::Export(a) => commands::export::run(a),
         Command::Recover(a) => match commands::recover::run(a) {
             Ok(code) => return ExitCode::from(code),
             Err(e) => Err(e),

@@ -165,30 +165,39 @@ fn a_websocket_viewer_receives_the_joint_states_live_at_the_live_rate_and_every_
     }
     // The server advertises the log's topics with their schemas.
     let mut ids = std::collections::BTreeMap::new();
-    while !(["/joint_state", "/tf", "/log"]
-        .iter()
-        .all(|t| ids.contains_key(*t)))
-    {
+    let mut schemas = std::collections::BTreeMap::new();
+    let topics = [
+        "/npd/state",
+        "/joint_states",
+        "/rosout",
+        "/robot_description",
+    ];
+    while !topics.iter().all(|t| ids.contains_key(*t)) {
         if let Message::Text(t) = ws.read().unwrap() {
             let v: serde_json::Value = serde_json::from_str(&t).unwrap();
             if v["op"] == "advertise" {
                 for c in v["channels"].as_array().unwrap() {
-                    assert_eq!(c["encoding"], "json");
-                    assert_eq!(c["schemaEncoding"], "jsonschema");
-                    ids.insert(
-                        c["topic"].as_str().unwrap().to_owned(),
-                        c["id"].as_u64().unwrap(),
+                    assert_eq!(c["encoding"], "cdr");
+                    assert_eq!(c["schemaEncoding"], "ros2msg");
+                    let topic = c["topic"].as_str().unwrap().to_owned();
+                    schemas.insert(
+                        topic.clone(),
+                        common::cdr::Schema::parse(c["schema"].as_str().unwrap()),
                     );
+                    ids.insert(topic, c["id"].as_u64().unwrap());
                 }
             }
         }
     }
-    let sub = serde_json::json!({"op": "subscribe", "subscriptions": [
-        {"id": 1, "channelId": ids["/joint_state"]}, {"id": 2, "channelId": ids["/tf"]},
-        {"id": 3, "channelId": ids["/log"]}]});
+    let subs: Vec<serde_json::Value> = topics
+        .iter()
+        .enumerate()
+        .map(|(i, t)| serde_json::json!({"id": i + 1, "channelId": ids[*t]}))
+        .collect();
+    let sub = serde_json::json!({"op": "subscribe", "subscriptions": subs});
     ws.send(Message::Text(sub.to_string().into())).unwrap();
     // Everything until the run ends and the server closes the connection.
-    let (mut states, mut tfs, mut logs) = (Vec::new(), 0, Vec::new());
+    let (mut states, mut joint_states, mut logs, mut urdfs) = (Vec::new(), 0, Vec::new(), 0);
     while let Ok(m) = ws.read() {
         let Message::Binary(b) = m else {
             continue;
@@ -197,18 +206,22 @@ fn a_websocket_viewer_receives_the_joint_states_live_at_the_live_rate_and_every_
         assert_eq!(b[0], 1);
         let sub_id = u32::from_le_bytes(b[1..5].try_into().unwrap());
         let time = u64::from_le_bytes(b[5..13].try_into().unwrap());
-        let v: serde_json::Value = serde_json::from_slice(&b[13..]).unwrap();
-        match sub_id {
-            1 => {
+        let topic = topics[sub_id as usize - 1];
+        let v = schemas[topic].decode(&b[13..]);
+        match topic {
+            "/npd/state" => {
                 assert_eq!(v["q"].as_array().unwrap().len(), 2);
                 states.push((time, v["seq"].as_u64().unwrap()));
             }
-            2 => {
-                assert_eq!(v["transforms"].as_array().unwrap().len(), 6);
-                tfs += 1;
+            "/joint_states" => {
+                assert_eq!(v["position"].as_array().unwrap().len(), 2);
+                joint_states += 1;
             }
-            3 => logs.push((time, v["message"].as_str().unwrap().to_owned())),
-            other => panic!("subscription {other}"),
+            "/rosout" => logs.push((time, v["msg"].as_str().unwrap().to_owned())),
+            _ => {
+                assert!(v["data"].as_str().unwrap().contains("<robot"));
+                urdfs += 1;
+            }
         }
     }
     drop(ws);
@@ -219,27 +232,29 @@ fn a_websocket_viewer_receives_the_joint_states_live_at_the_live_rate_and_every_
         "{err}"
     );
     assert!(states.len() >= 50, "a second or more of states: {states:?}");
-    assert!(tfs > 0, "the 3D arm's transforms arrive too");
+    assert!(joint_states > 0, "the 3D arm's joint states arrive too");
+    assert!(
+        urdfs > 0,
+        "the URDF, written once before the viewer came, is sent again to it"
+    );
 
     // What the log holds, read with the mcap crate: from the first state the
     // viewer received to the last, the viewer got exactly the first
-    // /joint_state of every 20 ms of log time; and every /log record from
+    // /npd/state of every 20 ms of log time; and every /rosout record from
     // the first it got (its subscription's start) to the end of the run.
     let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
     let (first, last) = (states[0].0, states.last().unwrap().0);
     let (mut want_states, mut want_logs, mut slot) = (Vec::new(), Vec::new(), None);
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-        match m.channel.topic.as_str() {
-            "/joint_state" => {
-                let s = m.log_time / 20_000_000;
-                if slot != Some(s) && (first..=last).contains(&m.log_time) {
-                    want_states.push((m.log_time, v["seq"].as_u64().unwrap()));
+    for (topic, log_time, v) in common::cdr::messages(&bytes) {
+        match topic.as_str() {
+            "/npd/state" => {
+                let s = log_time / 20_000_000;
+                if slot != Some(s) && (first..=last).contains(&log_time) {
+                    want_states.push((log_time, v["seq"].as_u64().unwrap()));
                 }
                 slot = Some(s);
             }
-            "/log" => want_logs.push((m.log_time, v["message"].as_str().unwrap().to_owned())),
+            "/rosout" => want_logs.push((log_time, v["msg"].as_str().unwrap().to_owned())),
             _ => {}
         }
     }
@@ -251,12 +266,12 @@ fn a_websocket_viewer_receives_the_joint_states_live_at_the_live_rate_and_every_
     let from = want_logs
         .iter()
         .position(|l| Some(l) == logs.first())
-        .unwrap_or_else(|| panic!("the viewer's first /log record is in the log: {logs:?}"));
+        .unwrap_or_else(|| panic!("the viewer's first /rosout record is in the log: {logs:?}"));
     assert!(
         want_logs[..from].iter().all(|l| l.0 < first),
         "none missed since the first state: {logs:?}"
     );
-    assert_eq!(logs, want_logs[from..], "every /log record");
+    assert_eq!(logs, want_logs[from..], "every /rosout record");
     assert_run_left_nothing(&run_id);
 }
 

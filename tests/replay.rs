@@ -87,8 +87,9 @@ fn info_summarises_the_log() {
     let v = json(&o);
     assert_eq!(v["finished"], true);
     assert_eq!(v["steps_recorded"], 500);
-    assert_eq!(v["topics"]["/joint_state"]["count"], 500);
-    assert_eq!(v["topics"]["/torque"]["count"], 500);
+    assert_eq!(v["topics"]["/npd/state"]["count"], 500);
+    assert_eq!(v["topics"]["/npd/torque"]["count"], 500);
+    assert_eq!(v["topics"]["/joint_states"]["count"], 500);
     assert_eq!(v["metadata"]["mode"], "lockstep");
     assert_eq!(v["missing"].as_array().unwrap().len(), 0);
     let names: Vec<&str> = v["latency"]
@@ -102,10 +103,11 @@ fn info_summarises_the_log() {
         "{names:?}"
     );
     let text = run(&["info", log.to_str().unwrap()]);
-    assert!(stdout(&text).contains("/joint_state") && stdout(&text).contains("latency [us]"));
+    assert!(stdout(&text).contains("/npd/state") && stdout(&text).contains("latency [us]"));
 }
 
-/// Copies a log, changing one `/torque` message's `tau_cmd[0]` by one ULP.
+/// Copies a log, changing one `/npd/torque` message's `tau_cmd[0]` by one
+/// ULP (in its CDR bytes, found and checked with the tests' own reader).
 fn alter_one_torque(src: &Path, dst: &Path, seq: u64) {
     let bytes = std::fs::read(src).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
@@ -130,12 +132,18 @@ fn alter_one_torque(src: &Path, dst: &Path, seq: u64) {
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let mut data = m.data.to_vec();
-        if m.channel.topic == "/torque" {
-            let mut v: Value = serde_json::from_slice(&data).unwrap();
+        if m.channel.topic == "/npd/torque" {
+            let schema = common::cdr::Schema::parse(
+                std::str::from_utf8(&m.channel.schema.as_ref().unwrap().data).unwrap(),
+            );
+            let v = schema.decode(&data);
             if v["seq"] == seq {
+                // 4 bytes of header; seq, t, the count of tau_cmd, padding.
+                let at = 4 + 24;
                 let x = v["tau_cmd"][0].as_f64().unwrap();
-                v["tau_cmd"][0] = serde_json::json!(f64::from_bits(x.to_bits() + 1));
-                data = serde_json::to_vec(&v).unwrap();
+                let bumped = f64::from_bits(x.to_bits() + 1);
+                data[at..at + 8].copy_from_slice(&bumped.to_le_bytes());
+                assert_eq!(schema.decode(&data)["tau_cmd"][0], bumped);
             }
         }
         let header = mcap::records::MessageHeader {
@@ -356,13 +364,22 @@ fn a_corrupted_chunk_is_a_one_line_error() {
 }
 
 fn write_mcap(path: &Path, topic: &str, payload: &[u8]) {
+    write_mcap_as(path, topic, ("jsonschema", "json"), payload);
+}
+
+fn write_cdr_mcap(path: &Path, topic: &str, payload: &[u8]) {
+    write_mcap_as(path, topic, ("ros2msg", "cdr"), payload);
+}
+
+/// A log of one message on `topic`, with (schema, message) encodings.
+fn write_mcap_as(path: &Path, topic: &str, encodings: (&str, &str), payload: &[u8]) {
     let mut w = mcap::Writer::new(std::io::BufWriter::new(
         std::fs::File::create(path).unwrap(),
     ))
     .unwrap();
-    let sid = w.add_schema("x", "jsonschema", b"{}").unwrap();
+    let sid = w.add_schema("x", encodings.0, b"uint64 seq\n").unwrap();
     let ch = w
-        .add_channel(sid, topic, "json", &Default::default())
+        .add_channel(sid, topic, encodings.1, &Default::default())
         .unwrap();
     let header = mcap::records::MessageHeader {
         channel_id: ch,
@@ -380,6 +397,7 @@ fn a_log_without_the_loop_topics_or_with_foreign_messages_is_refused() {
     let other = dir.path().join("other.mcap");
     write_mcap(&other, "/camera", b"{}");
     assert_one_line_error(&["info", other.to_str().unwrap()], "not a log of npd run");
+    // A format-1 (JSON) state that is not one, and a CDR state cut short.
     let wrong = dir.path().join("wrong.mcap");
     write_mcap(
         &wrong,
@@ -389,6 +407,12 @@ fn a_log_without_the_loop_topics_or_with_foreign_messages_is_refused() {
     assert_one_line_error(
         &["info", wrong.to_str().unwrap()],
         "does not match its schema",
+    );
+    let short = dir.path().join("short.mcap");
+    write_cdr_mcap(&short, "/npd/state", &[0, 1, 0, 0, 7, 0, 0, 0]);
+    assert_one_line_error(
+        &["info", short.to_str().unwrap()],
+        "message 0 on /npd/state does not match its schema",
     );
 }
 

@@ -56,11 +56,11 @@ fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed(
     assert_eq!(log.metadata["duration_s"], "0.5");
     for (topic, seqs) in [
         (
-            "/joint_state",
+            "/npd/state",
             log.states.iter().map(|m| m.seq).collect::<Vec<_>>(),
         ),
-        ("/torque", log.torques.iter().map(|m| m.seq).collect()),
-        ("/timing", log.timings.iter().map(|m| m.seq).collect()),
+        ("/npd/torque", log.torques.iter().map(|m| m.seq).collect()),
+        ("/npd/timing", log.timings.iter().map(|m| m.seq).collect()),
     ] {
         assert_eq!(
             seqs,
@@ -276,7 +276,7 @@ fn every_wake_mechanism_runs_the_loop_end_to_end() {
 }
 
 #[test]
-fn every_message_validates_against_its_schema_with_the_mcap_crates_own_reader() {
+fn every_message_decodes_by_its_ros2msg_schema_with_the_mcap_crates_own_reader() {
     let dir = tempfile::tempdir().unwrap();
     let (code, v, err) = npd_run(
         &config("paper-npd.toml"),
@@ -296,36 +296,22 @@ fn every_message_validates_against_its_schema_with_the_mcap_crates_own_reader() 
         "histograms attached: {}",
         stats.attachment_count
     );
-    let mut validators = std::collections::HashMap::new();
+    // Every message decodes by its channel's ros2msg schema with no byte
+    // left over (the tests' own CDR reader; it asserts the encodings).
     let mut per_topic = std::collections::BTreeMap::<String, usize>::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        let schema = m
-            .channel
-            .schema
-            .as_ref()
-            .expect("every channel has a schema");
-        assert_eq!(schema.encoding, "jsonschema");
-        assert_eq!(m.channel.message_encoding, "json");
-        let validator = validators.entry(schema.name.clone()).or_insert_with(|| {
-            let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
-            jsonschema::validator_for(&s).unwrap()
-        });
-        let msg: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+    for (topic, log_time, _) in common::cdr::messages(&bytes) {
         assert!(
-            validator.is_valid(&msg),
-            "{} message does not validate: {msg}",
-            m.channel.topic
-        );
-        assert!(
-            m.log_time > 1_600_000_000_000_000_000,
+            log_time > 1_600_000_000_000_000_000,
             "log time is wall-clock ns since the epoch"
         );
-        *per_topic.entry(m.channel.topic.clone()).or_default() += 1;
+        *per_topic.entry(topic).or_default() += 1;
     }
-    assert_eq!(per_topic["/joint_state"], 200);
-    assert_eq!(per_topic["/torque"], 200);
-    assert_eq!(per_topic["/timing"], 200);
+    assert_eq!(per_topic["/npd/state"], 200);
+    assert_eq!(per_topic["/npd/torque"], 200);
+    assert_eq!(per_topic["/npd/timing"], 200);
+    assert_eq!(per_topic["/joint_states"], 200);
+    assert_eq!(per_topic["/robot_description"], 1);
+    assert_eq!(per_topic["/rosout"], per_topic["/npd/events"]);
     // The summary's statistics count what the file holds.
     assert_eq!(
         stats.message_count as usize,

@@ -1,102 +1,26 @@
 //! Logs read the way Foxglove and Lichtblick read them: the timeline from the
-//! summary's chunk indexes, each channel's JSON schema through the rules of
-//! the viewers' JSON-schema parser, and every message against its schema.
+//! summary's chunk indexes, each channel's `ros2msg` schema with every
+//! nested type it names, and every message decoded by it with no byte left
+//! over (the tests' own CDR reader, `common::cdr`). The 3D view is checked
+//! through the URDF on `/robot_description`, read with the urdf-rs crate,
+//! and forward kinematics written out here.
 
 mod common;
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use common::cdr::Schema;
 use common::*;
 use serde_json::Value;
 
-/// The rules of the JSON-schema parser of Foxglove and Lichtblick
-/// (`parseJsonSchema` of their mcap-support package), written out here
-/// independently: the root and every nested object has `"type": "object"`;
-/// a field is one of boolean, string (optionally base64), number, integer,
-/// object or array, or an enum written as `oneOf` of numeric `const`s; array
-/// items are boolean, string, number, integer or object. Anything else (a
-/// list of types, `null`, a field without `type` such as a `$ref`, a `oneOf`
-/// of other things) makes the viewer drop the topic.
-fn viewer_accepts(schema: &Value, at: &str) -> Result<(), String> {
-    if schema.get("type") != Some(&Value::from("object")) {
-        return Err(format!(
-            "{at}: expected \"type\": \"object\", got {:?}",
-            schema.get("type")
-        ));
-    }
-    let Some(props) = schema.get("properties").and_then(Value::as_object) else {
-        return Err(format!("{at}: an object without properties"));
-    };
-    for (name, field) in props {
-        let at = format!("{at}.{name}");
-        if let Some(alts) = field.get("oneOf") {
-            let ok = alts.as_array().is_some_and(|a| {
-                a.iter()
-                    .all(|x| x.get("const").is_some_and(Value::is_number))
-            });
-            if !ok {
-                return Err(format!("{at}: oneOf alternatives must have number values"));
-            }
-            continue;
-        }
-        match field.get("type").and_then(Value::as_str) {
-            Some("boolean" | "number" | "integer") => {}
-            Some("string") => match field.get("contentEncoding") {
-                None => {}
-                Some(e) if e == "base64" => {}
-                Some(e) => return Err(format!("{at}: unsupported contentEncoding {e}")),
-            },
-            Some("object") => viewer_accepts(field, &at)?,
-            Some("array") => {
-                let items = field.get("items").cloned().unwrap_or(Value::Null);
-                match items.get("type").and_then(Value::as_str) {
-                    Some("boolean" | "number" | "integer") => {}
-                    Some("string") if items.get("contentEncoding").is_none() => {}
-                    Some("object") => viewer_accepts(&items, &format!("{at}[]"))?,
-                    _ => {
-                        return Err(format!(
-                            "{at}: unsupported type {:?} for array item",
-                            items.get("type")
-                        ));
-                    }
-                }
-            }
-            _ => return Err(format!("{at}: unsupported type {:?}", field.get("type"))),
-        }
-    }
-    Ok(())
-}
-
-#[test]
-fn the_viewer_rules_refuse_what_the_viewers_refuse() {
-    let ok = serde_json::json!({"type": "object", "properties": {
-        "a": {"type": "number"}, "b": {"type": "array", "items": {"type": "integer"}},
-        "c": {"type": "object", "properties": {"d": {"type": "string"}}},
-        "e": {"oneOf": [{"title": "X", "const": 0}, {"title": "Y", "const": 1}]}}});
-    viewer_accepts(&ok, "ok").unwrap();
-    for bad in [
-        serde_json::json!({"type": "object", "properties": {"kp": {"type": ["array", "null"], "items": {"type": "number"}}}}),
-        serde_json::json!({"type": "object", "properties": {"n": {"type": ["integer", "null"]}}}),
-        serde_json::json!({"type": "object", "properties": {"n": {"type": "null"}}}),
-        serde_json::json!({"type": "object", "properties": {"p": {"$ref": "other.json#/Pose"}}}),
-        serde_json::json!({"type": "object", "properties": {"p": {"oneOf": [{"type": "string"}, {"type": "number"}]}}}),
-        serde_json::json!({"type": "object", "properties": {"a": {"type": "array", "items": {"type": "array"}}}}),
-    ] {
-        assert!(viewer_accepts(&bad, "bad").is_err(), "{bad}");
-    }
-}
-
-/// Every value in a message is of one JSON type: no `null` anywhere.
-fn assert_no_null(v: &Value, at: &str) {
-    match v {
-        Value::Null => panic!("null at {at}"),
-        Value::Array(a) => a.iter().for_each(|x| assert_no_null(x, at)),
-        Value::Object(o) => o
-            .iter()
-            .for_each(|(k, x)| assert_no_null(x, &format!("{at}.{k}"))),
-        _ => {}
-    }
+/// The profile in the header record of an MCAP file (written out from the
+/// spec: magic, opcode 0x01, u64 length, then the profile as a u32-prefixed
+/// string).
+fn profile(bytes: &[u8]) -> String {
+    assert_eq!(bytes[8], 0x01, "the header record comes first");
+    let n = u32::from_le_bytes(bytes[17..21].try_into().unwrap()) as usize;
+    String::from_utf8(bytes[21..21 + n].to_vec()).unwrap()
 }
 
 struct Msg {
@@ -116,15 +40,21 @@ fn read_like_a_viewer(path: &Path) -> (Vec<Msg>, BTreeMap<String, String>) {
         .expect("a finished log has a summary");
     assert!(!summary.chunk_indexes.is_empty());
     let stats = summary.stats.as_ref().expect("statistics");
-    let mut validators = BTreeMap::new();
+    assert_eq!(profile(&bytes), "ros2", "rosbag2's profile");
+    let mut schemas = BTreeMap::new();
     for ch in summary.channels.values() {
         let schema = ch.schema.as_ref().expect("every channel has a schema");
-        assert_eq!(schema.encoding, "jsonschema");
-        assert_eq!(ch.message_encoding, "json");
-        let s: Value = serde_json::from_slice(&schema.data).unwrap();
-        viewer_accepts(&s, &schema.name)
-            .unwrap_or_else(|e| panic!("the viewers would drop {}: {e}", ch.topic));
-        validators.insert(ch.id, jsonschema::validator_for(&s).unwrap());
+        assert_eq!(schema.encoding, "ros2msg", "{}", ch.topic);
+        assert_eq!(ch.message_encoding, "cdr", "{}", ch.topic);
+        assert!(
+            ch.metadata.contains_key("offered_qos_profiles"),
+            "{}: rosbag2 writes the QoS of each topic",
+            ch.topic
+        );
+        schemas.insert(
+            ch.id,
+            Schema::parse(std::str::from_utf8(&schema.data).unwrap()),
+        );
     }
     let mut msgs = Vec::new();
     let (mut first, mut last) = (u64::MAX, 0);
@@ -136,14 +66,8 @@ fn read_like_a_viewer(path: &Path) -> (Vec<Msg>, BTreeMap<String, String>) {
             n += 1;
             lo = lo.min(m.log_time);
             hi = hi.max(m.log_time);
-            let body: Value = serde_json::from_slice(&m.data).unwrap();
-            let v = &validators[&m.channel.id];
-            assert!(
-                v.is_valid(&body),
-                "{} does not validate: {body}",
-                m.channel.topic
-            );
-            assert_no_null(&body, &m.channel.topic);
+            // Panics on a type the schema does not define, or bytes left.
+            let body = schemas[&m.channel.id].decode(&m.data);
             msgs.push(Msg {
                 topic: m.channel.topic.clone(),
                 log_time: m.log_time,
@@ -181,24 +105,26 @@ fn read_like_a_viewer(path: &Path) -> (Vec<Msg>, BTreeMap<String, String>) {
 }
 
 /// Every message of the loop's topics carries its step and simulated time
-/// (the Foxglove topics carry Foxglove's timestamps instead).
+/// (the ROS topics carry header stamps instead).
 fn assert_seq_and_t(msgs: &[Msg], steps: u64) {
     let mut per_topic = BTreeMap::<&str, u64>::new();
-    let npd = ["/joint_state", "/torque", "/timing", "/events"];
+    let npd = ["/npd/state", "/npd/torque", "/npd/timing", "/npd/events"];
     for m in msgs.iter().filter(|m| npd.contains(&m.topic.as_str())) {
         let seq = m.body["seq"].as_u64();
         let t = m.body["t"].as_f64();
         assert!(seq.is_some() && t.is_some(), "{}: {}", m.topic, m.body);
-        if m.topic != "/events" {
+        if m.topic != "/npd/events" {
             let seq = seq.unwrap();
             assert!(seq < steps);
             assert_eq!(t.unwrap(), seq as f64 / 1000.0, "{}: {}", m.topic, m.body);
         }
         *per_topic.entry(&m.topic).or_default() += 1;
     }
-    for topic in ["/joint_state", "/torque", "/timing"] {
+    for topic in ["/npd/state", "/npd/torque", "/npd/timing"] {
         assert_eq!(per_topic[topic], steps, "{topic}");
     }
+    let joint_states = msgs.iter().filter(|m| m.topic == "/joint_states").count();
+    assert_eq!(joint_states as u64, steps, "one /joint_states per step");
 }
 
 #[test]
@@ -220,11 +146,11 @@ fn a_lockstep_log_plays_back_in_simulated_time() {
     let after = wall();
     let (msgs, meta) = read_like_a_viewer(&dir.path().join("run.mcap"));
     assert_seq_and_t(&msgs, 500);
-    let states: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/joint_state").collect();
+    let states: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/npd/state").collect();
     let t0 = states[0].log_time;
     for m in msgs
         .iter()
-        .filter(|m| m.body.get("t").is_some() && m.topic != "/events")
+        .filter(|m| m.body.get("t").is_some() && m.topic != "/npd/events")
     {
         let t = m.body["t"].as_f64().unwrap();
         assert_eq!(m.log_time, t0 + (t * 1e9).round() as u64, "{}", m.body);
@@ -241,11 +167,10 @@ fn a_lockstep_log_plays_back_in_simulated_time() {
             m.publish_time
         );
     }
-    // Steps without a controller message leave the gain fields out, not null.
-    assert!(
-        msgs.iter()
-            .any(|m| m.topic == "/torque" && m.body.get("kp").is_some())
-    );
+    // Closed-loop steps carry the controller's gains.
+    assert!(msgs.iter().any(|m| m.topic == "/npd/torque"
+        && m.body["has_command"] == true
+        && m.body["kp"].as_array().unwrap().len() == 2));
     assert_eq!(meta["log_time"], "simulated");
     assert_run_left_nothing(v["run_id"].as_str().unwrap());
 }
@@ -267,7 +192,7 @@ fn a_realtime_log_is_on_the_wall_clock_and_reads_like_a_viewer() {
 }
 
 #[test]
-fn a_step_without_a_controller_message_leaves_its_fields_out_not_null() {
+fn a_step_without_a_controller_message_has_empty_gains_and_no_command() {
     use npd_log::records::TorqueRecord;
     use npd_log::write::{McapLog, Timeline};
     let dir = tempfile::tempdir().unwrap();
@@ -300,97 +225,92 @@ fn a_step_without_a_controller_message_leaves_its_fields_out_not_null() {
     log.torque(1_700_000_000_000_000_100, &closed).unwrap();
     log.finish().unwrap();
     let (msgs, _) = read_like_a_viewer(&path);
-    let keys = |m: &Msg| {
-        m.body
-            .as_object()
-            .unwrap()
-            .keys()
-            .cloned()
-            .collect::<Vec<_>>()
-    };
-    assert_eq!(keys(&msgs[0]), ["seq", "t", "tau", "tau_cmd", "tau_max"]);
+    let empty: Vec<Value> = Vec::new();
+    for f in ["kp", "kd", "e"] {
+        assert_eq!(msgs[0].body[f].as_array().unwrap(), &empty, "{f}");
+        assert_eq!(msgs[1].body[f].as_array().unwrap().len(), 2, "{f}");
+    }
     assert_eq!(
-        keys(&msgs[1]),
-        [
-            "command_seq",
-            "e",
-            "kd",
-            "kp",
-            "seq",
-            "t",
-            "tau",
-            "tau_cmd",
-            "tau_max"
-        ]
+        (&msgs[0].body["has_command"], &msgs[0].body["command_seq"]),
+        (&Value::from(false), &Value::from(0))
+    );
+    assert_eq!(
+        (&msgs[1].body["has_command"], &msgs[1].body["command_seq"]),
+        (&Value::from(true), &Value::from(1))
     );
     // And the library reads both back as they were.
     let back = npd_log::run_log::read_log(&path).unwrap();
     assert_eq!(back.torques, vec![safe, closed]);
 }
 
-/// q ∘ v for a unit quaternion (x, y, z, w), written out independently of
-/// the code under test.
-fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
-    let [x, y, z, w] = q;
-    // v' = v + 2w (u × v) + 2 u × (u × v), u = (x, y, z).
-    let u = [x, y, z];
-    let cross = |a: [f64; 3], b: [f64; 3]| {
-        [
-            a[1] * b[2] - a[2] * b[1],
-            a[2] * b[0] - a[0] * b[2],
-            a[0] * b[1] - a[1] * b[0],
-        ]
-    };
-    let c = cross(u, v);
-    let cc = cross(u, c);
+/// A 3×3 rotation and a translation.
+#[derive(Clone, Copy)]
+struct Frame {
+    r: [[f64; 3]; 3],
+    p: [f64; 3],
+}
+
+fn matmul(a: [[f64; 3]; 3], b: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut c = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            c[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    c
+}
+
+fn apply(r: [[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|i| (0..3).map(|k| r[i][k] * v[k]).sum())
+}
+
+/// Rotation by `angle` about the unit `axis` (Rodrigues).
+fn axis_angle(axis: [f64; 3], angle: f64) -> [[f64; 3]; 3] {
+    let [x, y, z] = axis;
+    let (s, c) = angle.sin_cos();
+    let t = 1.0 - c;
     [
-        v[0] + 2.0 * w * c[0] + 2.0 * cc[0],
-        v[1] + 2.0 * w * c[1] + 2.0 * cc[1],
-        v[2] + 2.0 * w * c[2] + 2.0 * cc[2],
+        [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
+        [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
+        [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
     ]
 }
 
-fn mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    let [ax, ay, az, aw] = a;
-    let [bx, by, bz, bw] = b;
-    [
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    ]
+/// URDF's fixed-axis roll, pitch, yaw: Rz(yaw) Ry(pitch) Rx(roll).
+fn rpy(r: [f64; 3]) -> [[f64; 3]; 3] {
+    let rz = axis_angle([0.0, 0.0, 1.0], r[2]);
+    let ry = axis_angle([0.0, 1.0, 0.0], r[1]);
+    let rx = axis_angle([1.0, 0.0, 0.0], r[0]);
+    matmul(rz, matmul(ry, rx))
 }
 
-/// The position of `frame` in `world`, composing the transforms of one
-/// `foxglove.FrameTransforms` message.
-fn position_in_world(tf: &Value, frame: &str) -> [f64; 3] {
-    let list = tf["transforms"].as_array().unwrap();
+/// Where `link` is in the URDF's root frame, its moving joints at the
+/// positions named in `q` (a viewer's forward kinematics).
+fn link_in_world(robot: &urdf_rs::Robot, link: &str, q: &BTreeMap<String, f64>) -> [f64; 3] {
     let mut chain = Vec::new();
-    let mut f = frame.to_owned();
-    while f != "world" {
-        let t = list
-            .iter()
-            .find(|t| t["child_frame_id"] == f.as_str())
-            .unwrap_or_else(|| panic!("no transform to {f}"));
-        chain.push(t);
-        f = t["parent_frame_id"].as_str().unwrap().to_owned();
+    let mut at = link.to_owned();
+    while let Some(j) = robot.joints.iter().find(|j| j.child.link == at) {
+        chain.push(j);
+        at = j.parent.link.clone();
     }
-    let (mut p, mut r) = ([0.0; 3], [0.0, 0.0, 0.0, 1.0]);
-    for t in chain.iter().rev() {
-        let tr = &t["translation"];
-        let ro = &t["rotation"];
-        let d = rotate(
-            r,
-            [
-                tr["x"].as_f64().unwrap(),
-                tr["y"].as_f64().unwrap(),
-                tr["z"].as_f64().unwrap(),
-            ],
-        );
-        p = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
-        r = mul(r, ["x", "y", "z", "w"].map(|k| ro[k].as_f64().unwrap()));
+    assert_eq!(at, "world", "the chain of {link} ends at the root");
+    let mut f = Frame {
+        r: axis_angle([1.0, 0.0, 0.0], 0.0),
+        p: [0.0; 3],
+    };
+    for j in chain.iter().rev() {
+        let d = apply(f.r, *j.origin.xyz);
+        f.p = [f.p[0] + d[0], f.p[1] + d[1], f.p[2] + d[2]];
+        f.r = matmul(f.r, rpy(*j.origin.rpy));
+        if matches!(
+            j.joint_type,
+            urdf_rs::JointType::Continuous | urdf_rs::JointType::Revolute
+        ) {
+            let angle = q[&j.name];
+            f.r = matmul(f.r, axis_angle(*j.axis.xyz, angle));
+        }
     }
-    p
+    f.p
 }
 
 /// Forward kinematics of the planar arm, q from the horizontal, in the
@@ -404,7 +324,15 @@ fn tip(l: [f64; 2], q: [f64; 2]) -> [f64; 3] {
 }
 
 fn stamp_ns(v: &Value) -> u64 {
-    v["sec"].as_u64().unwrap() * 1_000_000_000 + v["nsec"].as_u64().unwrap()
+    v["sec"].as_u64().unwrap() * 1_000_000_000 + v["nanosec"].as_u64().unwrap()
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 #[test]
@@ -416,60 +344,71 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
         &["--mode", "lockstep", "--duration", "0.5"],
     );
     assert_eq!(code, 0, "{err}");
-    // Every message, the Foxglove ones included, validated against the
-    // schema in the log (Foxglove's own) and the viewers' parser rules.
     let (msgs, _) = read_like_a_viewer(&dir.path().join("run.mcap"));
     let cfg = npd_model::Config::load(&config("paper-npd.toml")).unwrap();
     let l = cfg.robot.arm.lengths_m;
-    let states: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/joint_state").collect();
-    let tfs: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/tf").collect();
-    assert_eq!(tfs.len(), states.len());
+    // The URDF comes first, once, and parses as a URDF.
+    assert_eq!(msgs[0].topic, "/robot_description");
+    let descriptions = msgs.iter().filter(|m| m.topic == "/robot_description");
+    assert_eq!(descriptions.count(), 1);
+    let robot = urdf_rs::read_from_string(msgs[0].body["data"].as_str().unwrap()).unwrap();
+    let states: BTreeMap<u64, &Msg> = msgs
+        .iter()
+        .filter(|m| m.topic == "/npd/state")
+        .map(|m| (m.log_time, m))
+        .collect();
+    let torques: BTreeMap<u64, &Msg> = msgs
+        .iter()
+        .filter(|m| m.topic == "/npd/torque")
+        .map(|m| (m.body["seq"].as_u64().unwrap(), m))
+        .collect();
     let mut far = 0.0f64;
-    for (s, t) in states.iter().zip(&tfs) {
-        assert_eq!(t.log_time, s.log_time);
-        let q = [0, 1].map(|j| s.body["q"][j].as_f64().unwrap());
-        let want = tip(l, q);
-        let got = position_in_world(&t.body, "tip");
+    let mut n = 0;
+    for js in msgs.iter().filter(|m| m.topic == "/joint_states") {
+        // Stamped at its state's time, with its values and its step's torque.
+        assert_eq!(stamp_ns(&js.body["header"]["stamp"]), js.log_time);
+        let s = states[&js.log_time];
+        assert_eq!(floats(&js.body["position"]), floats(&s.body["q"]));
+        assert_eq!(floats(&js.body["velocity"]), floats(&s.body["dq"]));
+        let torque = torques[&s.body["seq"].as_u64().unwrap()];
+        assert_eq!(floats(&js.body["effort"]), floats(&torque.body["tau"]));
+        let names: Vec<String> = js.body["name"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_str().unwrap().to_owned())
+            .collect();
+        let qv = floats(&js.body["position"]);
+        let q: BTreeMap<String, f64> = names.into_iter().zip(qv.iter().copied()).collect();
+        let got = link_in_world(&robot, "tip", &q);
+        let want = tip(l, [qv[0], qv[1]]);
         for k in 0..3 {
             assert!(
                 (got[k] - want[k]).abs() < 1e-12,
-                "tip {got:?} vs {want:?} at q {q:?}"
+                "tip {got:?} vs {want:?} at q {qv:?}"
             );
         }
         far = far.max((got[0] - tip(l, [0.0, 0.0])[0]).abs());
-        let target = position_in_world(&t.body, "target_tip");
-        let want = tip(l, cfg.target_q);
-        assert!((0..3).all(|k| (target[k] - want[k]).abs() < 1e-12));
-        for tr in t.body["transforms"].as_array().unwrap() {
-            assert_eq!(stamp_ns(&tr["timestamp"]), t.log_time);
-        }
+        n += 1;
     }
+    assert_eq!(n, 500);
     assert!(far > 0.1, "the arm moved ({far} m)");
-    // The scene ten times a second, locked to the link frames.
-    let scenes: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/arm").collect();
-    assert_eq!(scenes.len(), 5);
-    let frames: Vec<&str> = scenes[0].body["entities"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| {
-            assert_eq!(e["frame_locked"], true);
-            assert_eq!(e["spheres"].as_array().unwrap().len(), 1);
-            assert_eq!(e["cylinders"].as_array().unwrap().len(), 1);
-            e["frame_id"].as_str().unwrap()
-        })
-        .collect();
-    assert_eq!(frames, ["link1", "link2", "target_link1", "target_link2"]);
-    // Every /events record is also a /log line at the same time.
-    let events: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/events").collect();
-    let logs: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/log").collect();
+    let target = link_in_world(&robot, "target_tip", &BTreeMap::new());
+    let want = tip(l, cfg.target_q);
+    assert!(
+        (0..3).all(|k| (target[k] - want[k]).abs() < 1e-12),
+        "{target:?} {want:?}"
+    );
+    // Every /npd/events record is also a /rosout line at the same time.
+    let events: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/npd/events").collect();
+    let logs: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/rosout").collect();
     assert_eq!(events.len(), logs.len());
     assert!(!events.is_empty());
     for (e, g) in events.iter().zip(&logs) {
         assert_eq!(e.log_time, g.log_time);
-        assert_eq!(stamp_ns(&g.body["timestamp"]), g.log_time);
+        assert_eq!(stamp_ns(&g.body["stamp"]), g.log_time);
         assert!(
-            g.body["message"]
+            g.body["msg"]
                 .as_str()
                 .unwrap()
                 .starts_with(e.body["kind"].as_str().unwrap())
@@ -481,26 +420,22 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
 
 #[test]
 fn log_levels_a_miss_warns_a_lost_controller_is_an_error() {
-    use npd_log::foxglove::ArmView;
     use npd_log::records::EventRecord;
     use npd_log::write::{McapLog, Timeline};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("events.mcap");
-    let cfg = npd_model::Config::load(&config("paper-pd.toml")).unwrap();
-    let mut log = McapLog::create(&path, Timeline::WallClock)
-        .unwrap()
-        .with_arm(ArmView::of(&cfg));
+    let mut log = McapLog::create(&path, Timeline::WallClock).unwrap();
     log.metadata(BTreeMap::new()).unwrap();
-    // Foxglove's levels: 2 info, 3 warning, 4 error, 5 fatal.
+    // rcl_interfaces/msg/Log's levels: 20 info, 30 warn, 40 error, 50 fatal.
     let kinds = [
-        ("start", 2),
-        ("deadline_miss", 3),
-        ("torque_rejected", 3),
-        ("controller_lost", 4),
-        ("recorder_gap", 4),
-        ("controller_resumed", 2),
-        ("state_non_finite", 5),
-        ("stop", 2),
+        ("start", 20),
+        ("deadline_miss", 30),
+        ("torque_rejected", 30),
+        ("controller_lost", 40),
+        ("recorder_gap", 40),
+        ("controller_resumed", 20),
+        ("state_non_finite", 50),
+        ("stop", 20),
     ];
     for (i, (kind, _)) in kinds.iter().enumerate() {
         let e = EventRecord {
@@ -516,9 +451,9 @@ fn log_levels_a_miss_warns_a_lost_controller_is_an_error() {
     let (msgs, _) = read_like_a_viewer(&path);
     let levels: Vec<(String, u64)> = msgs
         .iter()
-        .filter(|m| m.topic == "/log")
+        .filter(|m| m.topic == "/rosout")
         .map(|m| {
-            let text = m.body["message"].as_str().unwrap();
+            let text = m.body["msg"].as_str().unwrap();
             (
                 text.split(' ').next().unwrap().to_owned(),
                 m.body["level"].as_u64().unwrap(),
@@ -530,7 +465,7 @@ fn log_levels_a_miss_warns_a_lost_controller_is_an_error() {
 }
 
 /// Every panel of docs/foxglove-layout.json shows a topic the log has, and
-/// every plotted path names a field of that topic's schema.
+/// every plotted path names a field of that topic's definition.
 #[test]
 fn the_shipped_layout_shows_topics_and_fields_the_log_has() {
     let layout: Value = serde_json::from_str(
@@ -540,23 +475,22 @@ fn the_shipped_layout_shows_topics_and_fields_the_log_has() {
         .unwrap(),
     )
     .unwrap();
-    let schemas: BTreeMap<&str, Value> = npd_log::format::SCHEMAS
+    let schemas: BTreeMap<&str, Schema> = npd_log::format::TOPICS
         .iter()
-        .map(|(topic, _, s)| (*topic, serde_json::from_str(s).unwrap()))
+        .map(|d| (d.topic, Schema::parse(&(d.schema)())))
         .collect();
     let panels = layout["configById"].as_object().unwrap();
     let mut plotted = 0;
     for (id, panel) in panels {
         for p in panel["paths"].as_array().into_iter().flatten() {
             let path = p["value"].as_str().unwrap();
-            let (topic, field) = path[1..].split_once('.').unwrap();
-            let topic = format!("/{topic}");
+            let (topic, field) = path.rsplit_once('.').unwrap();
             let field = field.split('[').next().unwrap();
             let schema = schemas
-                .get(topic.as_str())
+                .get(topic)
                 .unwrap_or_else(|| panic!("{id}: no topic {topic}"));
             assert!(
-                schema["properties"].get(field).is_some(),
+                schema.fields("").iter().any(|f| f == field),
                 "{id}: {topic} has no {field}"
             );
             plotted += 1;

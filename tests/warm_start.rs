@@ -13,11 +13,11 @@ fn root() -> &'static Path {
 }
 
 /// What the log of `DIR/run.mcap` holds, read through the mcap crate and
-/// serde_json, not npd's reader.
+/// the tests' own CDR reader (`common::cdr`), not npd's reader.
 struct Logged {
-    /// (log time, message) of every `/events` record.
+    /// (log time, message) of every `/npd/events` record.
     events: Vec<(u64, serde_json::Value)>,
-    /// (log time, message) of every `/joint_state` record.
+    /// (log time, message) of every `/npd/state` record.
     states: Vec<(u64, serde_json::Value)>,
 }
 
@@ -27,12 +27,10 @@ fn logged(out: &Path) -> Logged {
         events: Vec::new(),
         states: Vec::new(),
     };
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-        match m.channel.topic.as_str() {
-            "/events" => l.events.push((m.log_time, v)),
-            "/joint_state" => l.states.push((m.log_time, v)),
+    for (topic, log_time, v) in common::cdr::messages(&bytes) {
+        match topic.as_str() {
+            "/npd/events" => l.events.push((log_time, v)),
+            "/npd/state" => l.states.push((log_time, v)),
             _ => {}
         }
     }

@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod campaign;
+pub mod export;
 pub mod info;
 pub mod progress;
 pub mod recover;

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+pub mod cdr;
 pub mod wire;
 
 /// The `npd` binary under test.

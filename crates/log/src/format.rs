@@ -1,31 +1,123 @@
 //! The log format, one owner for every name a log carries: its topics and
-//! the channel index of each, the JSON schema of each topic, the names of
-//! its metadata records and the keys of their entries.
+//! the channel index of each, the type and `.msg` definition of each topic,
+//! the names of its metadata records and the keys of their entries.
 //!
-//! Messages are `json` with `jsonschema` schemas, so Foxglove opens and
-//! plots the file with no plugin. The records themselves are in
-//! [`crate::records`] (the loop's topics) and [`crate::foxglove`] (the 3D
-//! view and log lines).
+//! Format 2 (the one written): ROS 2's conventions, as rosbag2 writes
+//! MCAP ([`crate::ros2`]): `cdr` messages, `ros2msg` schemas, profile
+//! `ros2`. npd-rt's own records are `npd_msgs/msg/*` ([`crate::npd_msgs`]);
+//! the viewers' topics are the standard `sensor_msgs/msg/JointState`,
+//! `std_msgs/msg/String` (the URDF, [`crate::robot`]) and
+//! `rcl_interfaces/msg/Log`. Format 1 (JSON messages with JSON schemas,
+//! before 0.2) is still read: its topic names are in [`v1`].
 //!
-//! Depends on [`crate::foxglove`] (for its schemas) only: never on the
-//! writer, the reader or recovery, which all depend on this.
+//! Depends on the message definitions only: never on the writer, the
+//! reader or recovery, which all depend on this.
 
-use crate::foxglove;
+use crate::{npd_msgs, ros2};
 
-/// Topic of the joint states ([`crate::records::StateRecord`]).
-pub const TOPIC_STATE: &str = "/joint_state";
-/// Topic of the torques ([`crate::records::TorqueRecord`]).
-pub const TOPIC_TORQUE: &str = "/torque";
-/// Topic of the loop timing ([`crate::records::TimingRecord`]).
-pub const TOPIC_TIMING: &str = "/timing";
-/// Topic of the events ([`crate::records::EventRecord`]).
-pub const TOPIC_EVENTS: &str = "/events";
-/// Topic of the frame transforms ([`foxglove::FrameTransforms`]).
-pub const TOPIC_TF: &str = "/tf";
-/// Topic of the 3D scene: links, masses, the target arm ([`foxglove::SceneUpdate`]).
-pub const TOPIC_ARM: &str = "/arm";
-/// Topic of the events as log lines ([`foxglove::Log`]).
-pub const TOPIC_LOG: &str = "/log";
+/// The format version written (metadata [`meta::LOG_FORMAT`]).
+pub const LOG_FORMAT: &str = "2";
+
+/// Topic of the joint states ([`crate::records::StateRecord`], `npd_msgs/msg/State`).
+pub const TOPIC_STATE: &str = "/npd/state";
+/// Topic of the torques ([`crate::records::TorqueRecord`], `npd_msgs/msg/Torque`).
+pub const TOPIC_TORQUE: &str = "/npd/torque";
+/// Topic of the loop timing ([`crate::records::TimingRecord`], `npd_msgs/msg/StepTiming`).
+pub const TOPIC_TIMING: &str = "/npd/timing";
+/// Topic of the events ([`crate::records::EventRecord`], `npd_msgs/msg/Event`).
+pub const TOPIC_EVENTS: &str = "/npd/events";
+/// Topic of each step's joint state with its applied torque, for viewers
+/// and ROS 2 tools (`sensor_msgs/msg/JointState`).
+pub const TOPIC_JOINT_STATES: &str = "/joint_states";
+/// Topic of the arm's URDF, written once at the start (`std_msgs/msg/String`).
+pub const TOPIC_ROBOT_DESCRIPTION: &str = "/robot_description";
+/// Topic of the events as log lines (`rcl_interfaces/msg/Log`).
+pub const TOPIC_ROSOUT: &str = "/rosout";
+
+/// The topic names of format 1 (JSON), which the reader still takes.
+pub mod v1 {
+    /// `/joint_state` (`npd.JointState`).
+    pub const TOPIC_STATE: &str = "/joint_state";
+    /// `/torque` (`npd.Torque`).
+    pub const TOPIC_TORQUE: &str = "/torque";
+    /// `/timing` (`npd.Timing`).
+    pub const TOPIC_TIMING: &str = "/timing";
+    /// `/events` (`npd.Event`).
+    pub const TOPIC_EVENTS: &str = "/events";
+}
+
+/// A topic of the log: its name, its type, its definition.
+#[derive(Debug, Clone, Copy)]
+pub struct TopicDef {
+    /// The topic.
+    pub topic: &'static str,
+    /// The ROS 2 type (the MCAP schema name).
+    pub schema_name: &'static str,
+    /// The `.msg` definition, with nested types (the schema data).
+    pub schema: fn() -> String,
+    /// The message is the state of the run rather than a stream: a viewer
+    /// joining late needs the last one (ROS 2's transient-local durability).
+    pub latched: bool,
+}
+
+/// Every topic of the log, in channel order ([`channel`]).
+pub const TOPICS: [TopicDef; 7] = [
+    TopicDef {
+        topic: TOPIC_STATE,
+        schema_name: "npd_msgs/msg/State",
+        schema: || npd_msgs::STATE_SCHEMA.to_owned(),
+        latched: false,
+    },
+    TopicDef {
+        topic: TOPIC_TORQUE,
+        schema_name: "npd_msgs/msg/Torque",
+        schema: || npd_msgs::TORQUE_SCHEMA.to_owned(),
+        latched: false,
+    },
+    TopicDef {
+        topic: TOPIC_TIMING,
+        schema_name: "npd_msgs/msg/StepTiming",
+        schema: || npd_msgs::TIMING_SCHEMA.to_owned(),
+        latched: false,
+    },
+    TopicDef {
+        topic: TOPIC_EVENTS,
+        schema_name: "npd_msgs/msg/Event",
+        schema: || npd_msgs::EVENT_SCHEMA.to_owned(),
+        latched: false,
+    },
+    TopicDef {
+        topic: TOPIC_JOINT_STATES,
+        schema_name: "sensor_msgs/msg/JointState",
+        schema: ros2::joint_state_schema,
+        latched: false,
+    },
+    TopicDef {
+        topic: TOPIC_ROBOT_DESCRIPTION,
+        schema_name: "std_msgs/msg/String",
+        schema: || ros2::STRING_SCHEMA.to_owned(),
+        latched: true,
+    },
+    TopicDef {
+        topic: TOPIC_ROSOUT,
+        schema_name: "rcl_interfaces/msg/Log",
+        schema: ros2::log_schema,
+        latched: false,
+    },
+];
+
+/// The `offered_qos_profiles` channel metadata rosbag2 writes, so that
+/// `ros2 bag play` offers each topic as it was: reliable, keep-last;
+/// transient-local for a latched topic (its late subscribers get it).
+pub fn offered_qos_profiles(latched: bool) -> String {
+    let (depth, durability) = if latched { (1, 1) } else { (1000, 2) };
+    let forever = "\n    sec: 2147483647\n    nsec: 4294967295";
+    format!(
+        "- history: 1\n  depth: {depth}\n  reliability: 1\n  durability: {durability}\n  \
+         deadline:{forever}\n  lifespan:{forever}\n  liveliness: 1\n  \
+         liveliness_lease_duration:{forever}\n  avoid_ros_namespace_conventions: false\n"
+    )
+}
 
 /// Name of the metadata record of a run (its entries: [`meta`]).
 pub const METADATA_NAME: &str = "npd-run";
@@ -66,6 +158,8 @@ pub mod meta {
     pub const VERSION: &str = "version";
     /// The wire protocol's version.
     pub const PROTOCOL_VERSION: &str = "protocol_version";
+    /// The log format's version ([`super::LOG_FORMAT`]; absent: format 1).
+    pub const LOG_FORMAT: &str = "log_format";
 
     /// The keys of the entries of the recovery record
     /// ([`super::RECOVERY_METADATA_NAME`]), which `npd recover` writes.
@@ -87,56 +181,29 @@ pub mod meta {
     }
 }
 
-// One JSON type per field, no `null`, no `oneOf`, no `$ref`: the JSON-schema
-// parser of Foxglove and Lichtblick accepts nothing else. A field that can be
-// absent is left out of `required`.
-const STATE_SCHEMA: &str = r#"{"title":"npd.JointState","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"q":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint positions [rad]"},"dq":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"joint velocities [rad/s]"},"q_target":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"target joint positions q_d [rad]"}},"required":["seq","t","q","dq","q_target"],"additionalProperties":false}"#;
-const TORQUE_SCHEMA: &str = r#"{"title":"npd.Torque","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"tau_cmd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"commanded torque before saturation [N m]"},"tau":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"applied torque [N m]"},"tau_max":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"saturation limit: applied torques lie in [-tau_max, tau_max] [N m]"},"kp":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"proportional gain in force, eq. (3); absent without a controller message"},"kd":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"derivative gain in force, eq. (4)"},"e":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2,"description":"position error [rad]"},"command_seq":{"type":"integer","minimum":0,"description":"seq of the controller message applied"}},"required":["seq","t","tau_cmd","tau","tau_max"],"additionalProperties":false}"#;
-const TIMING_SCHEMA: &str = r#"{"title":"npd.Timing","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step k"},"t":{"type":"number","description":"simulated time [s]"},"wake_late_ns":{"type":"integer"},"round_trip_ns":{"type":"integer","minimum":0},"compute_ns":{"type":"integer","minimum":0},"physics_ns":{"type":"integer","minimum":0},"state_latency_ns":{"type":"integer","minimum":0},"deadline_miss":{"type":"boolean"},"torque_rejected":{"type":"boolean"},"safe_action":{"type":"boolean"}},"required":["seq","t","wake_late_ns","round_trip_ns","compute_ns","physics_ns","state_latency_ns","deadline_miss","torque_rejected","safe_action"],"additionalProperties":false}"#;
-const EVENT_SCHEMA: &str = r#"{"title":"npd.Event","type":"object","properties":{"seq":{"type":"integer","minimum":0,"description":"step the event belongs to"},"t":{"type":"number","description":"simulated time [s]"},"kind":{"type":"string"},"source":{"type":"string"},"message":{"type":"string"}},"required":["seq","t","kind","source","message"],"additionalProperties":false}"#;
-
-/// The JSON schema of each topic, as written into the log: the loop's
-/// records, then the Foxglove view of them ([`crate::foxglove`]).
-pub const SCHEMAS: [(&str, &str, &str); 7] = [
-    (TOPIC_STATE, "npd.JointState", STATE_SCHEMA),
-    (TOPIC_TORQUE, "npd.Torque", TORQUE_SCHEMA),
-    (TOPIC_TIMING, "npd.Timing", TIMING_SCHEMA),
-    (TOPIC_EVENTS, "npd.Event", EVENT_SCHEMA),
-    (
-        TOPIC_TF,
-        "foxglove.FrameTransforms",
-        foxglove::FRAME_TRANSFORMS_SCHEMA,
-    ),
-    (
-        TOPIC_ARM,
-        "foxglove.SceneUpdate",
-        foxglove::SCENE_UPDATE_SCHEMA,
-    ),
-    (TOPIC_LOG, "foxglove.Log", foxglove::LOG_SCHEMA),
-];
-
-/// The index into [`SCHEMAS`] of each topic (the writer's channel, and the
+/// The index into [`TOPICS`] of each topic (the writer's channel, and the
 /// live view's).
 pub mod channel {
-    /// `/joint_state`.
+    /// `/npd/state`.
     pub const STATE: usize = 0;
-    /// `/torque`.
+    /// `/npd/torque`.
     pub const TORQUE: usize = 1;
-    /// `/timing`.
+    /// `/npd/timing`.
     pub const TIMING: usize = 2;
-    /// `/events`.
+    /// `/npd/events`.
     pub const EVENTS: usize = 3;
-    /// `/tf`.
-    pub const TF: usize = 4;
-    /// `/arm`.
-    pub const ARM: usize = 5;
-    /// `/log`.
-    pub const LOG: usize = 6;
+    /// `/joint_states`.
+    pub const JOINT_STATES: usize = 4;
+    /// `/robot_description`.
+    pub const ROBOT_DESCRIPTION: usize = 5;
+    /// `/rosout`.
+    pub const ROSOUT: usize = 6;
 }
 
 /// The topics of which the live view sends every record, whatever its rate:
-/// `/events` and `/log`.
-pub const EVERY_RECORD_LIVE: [usize; 2] = [channel::EVENTS, channel::LOG];
+/// `/npd/events`, `/robot_description` and `/rosout`.
+pub const EVERY_RECORD_LIVE: [usize; 3] =
+    [channel::EVENTS, channel::ROBOT_DESCRIPTION, channel::ROSOUT];
 
 #[cfg(test)]
 mod tests {
@@ -146,17 +213,17 @@ mod tests {
     /// log all depend on them. Changing one is changing the format.
     #[test]
     fn the_names_are_the_published_ones() {
-        let topics = SCHEMAS.map(|(topic, _, _)| topic);
+        let topics = TOPICS.map(|d| d.topic);
         assert_eq!(
             topics,
             [
-                "/joint_state",
-                "/torque",
-                "/timing",
-                "/events",
-                "/tf",
-                "/arm",
-                "/log"
+                "/npd/state",
+                "/npd/torque",
+                "/npd/timing",
+                "/npd/events",
+                "/joint_states",
+                "/robot_description",
+                "/rosout"
             ]
         );
         let channels = [
@@ -164,13 +231,22 @@ mod tests {
             (channel::TORQUE, TOPIC_TORQUE),
             (channel::TIMING, TOPIC_TIMING),
             (channel::EVENTS, TOPIC_EVENTS),
-            (channel::TF, TOPIC_TF),
-            (channel::ARM, TOPIC_ARM),
-            (channel::LOG, TOPIC_LOG),
+            (channel::JOINT_STATES, TOPIC_JOINT_STATES),
+            (channel::ROBOT_DESCRIPTION, TOPIC_ROBOT_DESCRIPTION),
+            (channel::ROSOUT, TOPIC_ROSOUT),
         ];
         for (c, topic) in channels {
-            assert_eq!(SCHEMAS[c].0, topic);
+            assert_eq!(TOPICS[c].topic, topic);
         }
+        assert_eq!(
+            [
+                v1::TOPIC_STATE,
+                v1::TOPIC_TORQUE,
+                v1::TOPIC_TIMING,
+                v1::TOPIC_EVENTS
+            ],
+            ["/joint_state", "/torque", "/timing", "/events"]
+        );
         assert_eq!(
             (METADATA_NAME, RECOVERY_METADATA_NAME),
             ("npd-run", "npd-recovery")
@@ -191,6 +267,7 @@ mod tests {
             meta::PROGRAM,
             meta::VERSION,
             meta::PROTOCOL_VERSION,
+            meta::LOG_FORMAT,
         ];
         assert_eq!(
             keys,
@@ -210,6 +287,7 @@ mod tests {
                 "program",
                 "version",
                 "protocol_version",
+                "log_format",
             ]
         );
         use meta::recovery as r;

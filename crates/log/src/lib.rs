@@ -2,8 +2,10 @@
 //! uses, the streaming reader every command uses, and recovery of a log
 //! whose recorder died.
 //!
-//! Messages are `json` with `jsonschema` schemas, so Foxglove opens and
-//! plots a log with no plugin.
+//! The log follows ROS 2's conventions, as rosbag2 writes MCAP: CDR
+//! messages with `ros2msg` schemas, so that `ros2 bag play`, the Python
+//! readers `rosbags` and `mcap-ros2-support`, PlotJuggler, Foxglove and
+//! Lichtblick open it as it is. The logs of format 1 (JSON) are still read.
 //!
 //! ```no_run
 //! # fn main() -> Result<(), npd_log::error::LogError> {
@@ -31,11 +33,13 @@
 //! other):
 //!
 //! - the format, which depends on no writer or reader code:
-//!   - [`records`]: the JSON records of the loop's topics (nothing else);
-//!   - [`foxglove`]: the 3D view of the arm and the events as log lines
-//!     (the records);
-//!   - [`format`](mod@format): topic names, channel indices, schemas, metadata record
-//!     names and keys (the Foxglove schemas);
+//!   - [`records`]: the records of the loop's topics (nothing else);
+//!   - [`ros2`]: CDR and the standard ROS 2 messages (nothing else);
+//!   - [`npd_msgs`]: npd-rt's own message types and their CDR forms (the
+//!     records, `ros2`);
+//!   - [`robot`]: the URDF of the arm (nothing else);
+//!   - [`format`](mod@format): topic names, channel indices, types and
+//!     definitions, metadata record names and keys (`ros2`, `npd_msgs`);
 //! - [`error`]: the one error type (nothing else);
 //! - [`write`](mod@write): the writer, [`write::McapLog`], with its [`write::Timeline`]
 //!   and the [`write::MessageSink`] that feeds the live view (the format);
@@ -56,11 +60,13 @@
 
 pub mod error;
 pub mod format;
-pub mod foxglove;
 pub mod join;
+pub mod npd_msgs;
 pub mod read;
 pub mod records;
 pub mod recover;
+pub mod robot;
+pub mod ros2;
 pub mod run_log;
 mod scan;
 pub mod tail;

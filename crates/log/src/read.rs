@@ -37,9 +37,11 @@ use serde::Serialize;
 use crate::error::LogError;
 use crate::format::{
     METADATA_NAME, RECOVERY_METADATA_NAME, TOPIC_EVENTS, TOPIC_STATE, TOPIC_TIMING, TOPIC_TORQUE,
-    meta,
+    meta, v1,
 };
+use crate::npd_msgs::{EventIn, StateIn, TimingMsg, TorqueIn};
 use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
+use crate::ros2;
 use crate::scan::{self, Item, Walk};
 
 /// One message of the loop's topics, in file order.
@@ -58,6 +60,88 @@ pub enum Message {
     Timing(TimingRecord),
     /// `/events`.
     Event(EventRecord),
+}
+
+/// A loop topic of either format, from its channel record: `None` for the
+/// other topics (the viewers'), which the reader skips.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum LoopTopic {
+    /// `/npd/state` (format 2) or `/joint_state` (format 1).
+    State,
+    /// `/npd/torque` or `/torque`.
+    Torque,
+    /// `/npd/timing` or `/timing`.
+    Timing,
+    /// `/npd/events` or `/events`.
+    Events,
+}
+
+/// How a channel's messages are read: which loop topic, in which format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Decoding {
+    topic: LoopTopic,
+    /// CDR (format 2); else JSON (format 1).
+    cdr: bool,
+}
+
+impl Decoding {
+    /// The decoding of a channel, `None` when it is not a loop topic.
+    pub(crate) fn of(topic: &str, message_encoding: &str) -> Option<Decoding> {
+        let cdr = message_encoding == ros2::MESSAGE_ENCODING;
+        let names = if cdr {
+            [TOPIC_STATE, TOPIC_TORQUE, TOPIC_TIMING, TOPIC_EVENTS]
+        } else if message_encoding == "json" {
+            [
+                v1::TOPIC_STATE,
+                v1::TOPIC_TORQUE,
+                v1::TOPIC_TIMING,
+                v1::TOPIC_EVENTS,
+            ]
+        } else {
+            return None;
+        };
+        let topics = [
+            LoopTopic::State,
+            LoopTopic::Torque,
+            LoopTopic::Timing,
+            LoopTopic::Events,
+        ];
+        let i = names.iter().position(|n| *n == topic)?;
+        Some(Decoding {
+            topic: topics[i],
+            cdr,
+        })
+    }
+
+    /// Which loop topic.
+    pub(crate) fn topic(self) -> LoopTopic {
+        self.topic
+    }
+
+    /// Decodes a message of this channel logged at `log_time_ns`.
+    pub(crate) fn decode(self, log_time_ns: u64, data: &[u8]) -> Result<Message, String> {
+        fn json<T: for<'de> serde::Deserialize<'de>>(data: &[u8]) -> Result<T, String> {
+            serde_json::from_slice(data).map_err(|e| e.to_string())
+        }
+        Ok(match (self.topic, self.cdr) {
+            (LoopTopic::State, true) => Message::State {
+                log_time_ns,
+                record: ros2::decode::<StateIn>(data)?.try_into()?,
+            },
+            (LoopTopic::State, false) => Message::State {
+                log_time_ns,
+                record: json(data)?,
+            },
+            (LoopTopic::Torque, true) => {
+                Message::Torque(ros2::decode::<TorqueIn>(data)?.try_into()?)
+            }
+            (LoopTopic::Torque, false) => Message::Torque(json(data)?),
+            (LoopTopic::Timing, true) => Message::Timing(ros2::decode::<TimingMsg>(data)?.into()),
+            (LoopTopic::Timing, false) => Message::Timing(json(data)?),
+            (LoopTopic::Events, true) => Message::Event(ros2::decode::<EventIn>(data)?.into()),
+            (LoopTopic::Events, false) => Message::Event(json(data)?),
+        })
+    }
 }
 
 /// Messages of one topic.
@@ -85,6 +169,9 @@ pub struct LogOverview {
     pub recovery: Option<BTreeMap<String, String>>,
     /// Per topic: message count and first and last log time (ns).
     pub topics: BTreeMap<String, TopicStats>,
+    /// The format's version: 2 (ROS 2's CDR) or 1 (JSON, before 0.2), from
+    /// the channels; 0 before the first loop channel.
+    pub format: u8,
     /// `/joint_state` messages.
     pub states: u64,
     /// `/torque` messages.
@@ -139,8 +226,11 @@ pub(crate) fn require_loop_topics(
     topics: &BTreeMap<String, TopicStats>,
     path: &Path,
 ) -> Result<(), LogError> {
-    for topic in [TOPIC_STATE, TOPIC_TORQUE] {
-        if !topics.contains_key(topic) {
+    for (topic, old) in [
+        (TOPIC_STATE, v1::TOPIC_STATE),
+        (TOPIC_TORQUE, v1::TOPIC_TORQUE),
+    ] {
+        if !topics.contains_key(topic) && !topics.contains_key(old) {
             return Err(LogError::Incomplete {
                 path: path.to_owned(),
                 message: format!("has no {topic} messages: not a log of npd run"),
@@ -181,7 +271,8 @@ pub struct LogReader<R> {
     /// Number of the chunk being read.
     chunk: u64,
     pending: std::vec::IntoIter<Record<'static>>,
-    channels: HashMap<u16, String>,
+    /// Topic and decoding of each channel.
+    channels: HashMap<u16, (String, Option<Decoding>)>,
     /// Index of the next message in the file.
     index: usize,
     overview: LogOverview,
@@ -325,7 +416,11 @@ impl<R: Read> LogReader<R> {
         let o = &mut self.overview;
         match r {
             Record::Channel(c) => {
-                self.channels.insert(c.id, c.topic);
+                let decoding = Decoding::of(&c.topic, &c.message_encoding);
+                if let Some(d) = decoding {
+                    o.format = if d.cdr { 2 } else { 1 };
+                }
+                self.channels.insert(c.id, (c.topic, decoding));
             }
             Record::Metadata(m) if m.name == METADATA_NAME => o.metadata = m.metadata,
             Record::Metadata(m) if m.name == RECOVERY_METADATA_NAME => {
@@ -338,7 +433,7 @@ impl<R: Read> LogReader<R> {
             Record::Message { header, data } => {
                 let index = self.index;
                 self.index += 1;
-                let Some(topic) = self.channels.get(&header.channel_id) else {
+                let Some((topic, decoding)) = self.channels.get(&header.channel_id) else {
                     return Err(LogError::Mcap {
                         path: self.path.clone(),
                         source: mcap::McapError::UnknownChannel(index as u32, header.channel_id),
@@ -350,28 +445,17 @@ impl<R: Read> LogReader<R> {
                 }
                 st.count += 1;
                 st.last_ns = st.last_ns.max(header.log_time);
-                let schema_err = |e: serde_json::Error| LogError::Schema {
-                    path: self.path.clone(),
-                    topic: topic.clone(),
-                    index,
-                    message: e.to_string(),
+                let Some(decoding) = decoding else {
+                    return Ok(None);
                 };
-                let m = match topic.as_str() {
-                    TOPIC_STATE => Message::State {
-                        log_time_ns: header.log_time,
-                        record: serde_json::from_slice(&data).map_err(schema_err)?,
-                    },
-                    TOPIC_TORQUE => {
-                        Message::Torque(serde_json::from_slice(&data).map_err(schema_err)?)
+                let m = decoding.decode(header.log_time, &data).map_err(|message| {
+                    LogError::Schema {
+                        path: self.path.clone(),
+                        topic: topic.clone(),
+                        index,
+                        message,
                     }
-                    TOPIC_TIMING => {
-                        Message::Timing(serde_json::from_slice(&data).map_err(schema_err)?)
-                    }
-                    TOPIC_EVENTS => {
-                        Message::Event(serde_json::from_slice(&data).map_err(schema_err)?)
-                    }
-                    _ => return Ok(None),
-                };
+                })?;
                 o.see(&m);
                 return Ok(Some(m));
             }

@@ -31,7 +31,7 @@ use mcap::{Attachment, McapError};
 use serde::Serialize;
 
 use crate::error::LogError;
-use crate::format::{RECOVERY_METADATA_NAME, TOPIC_STATE, meta};
+use crate::format::{RECOVERY_METADATA_NAME, TOPIC_STATE, meta, v1};
 use crate::scan::{self, Item};
 use crate::write::{CHUNK_BYTES, write_options};
 
@@ -147,7 +147,8 @@ impl Rebuild {
             .write_to_known_channel(header, data)
             .map_err(e)?;
         r.messages += 1;
-        if self.channels[&header.channel_id].topic == TOPIC_STATE {
+        let topic = &self.channels[&header.channel_id].topic;
+        if topic == TOPIC_STATE || topic == v1::TOPIC_STATE {
             r.states += 1;
         }
         Ok(())

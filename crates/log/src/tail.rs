@@ -1,8 +1,8 @@
 //! Following a log while its recorder writes it ([`LogTail`]), for a view
 //! of a run that touches nothing of the loop (`npd run`'s progress line).
 //!
-//! A reader: depends on the format, the records, the error type and the
-//! record walk of `scan`; never on the writer.
+//! A reader: depends on the records, the error type, the record walk of
+//! `scan` and the decoding of [`crate::read`]; never on the writer.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -12,8 +12,8 @@ use std::path::{Path, PathBuf};
 use mcap::records::Record;
 
 use crate::error::LogError;
-use crate::format::{TOPIC_STATE, TOPIC_TIMING};
-use crate::records::{StateRecord, TimingRecord};
+use crate::read::{Decoding, LoopTopic, Message};
+use crate::records::TimingRecord;
 use crate::scan::{Item, Walk};
 
 /// Follows a log while its recorder writes it: each [`LogTail::poll`] reads
@@ -24,7 +24,7 @@ use crate::scan::{Item, Walk};
 pub struct LogTail {
     path: PathBuf,
     offset: u64,
-    topics: HashMap<u16, String>,
+    topics: HashMap<u16, Decoding>,
 }
 
 /// What [`LogTail::poll`] found.
@@ -103,20 +103,22 @@ impl LogTail {
     fn see(&mut self, r: Record<'_>, update: &mut TailUpdate) {
         match r {
             Record::Channel(c) => {
-                self.topics.insert(c.id, c.topic);
+                if let Some(d) = Decoding::of(&c.topic, &c.message_encoding) {
+                    self.topics.insert(c.id, d);
+                }
             }
             Record::Message { header, data } => {
-                match self.topics.get(&header.channel_id).map(String::as_str) {
-                    Some(TOPIC_TIMING) => {
-                        if let Ok(t) = serde_json::from_slice(&data) {
-                            update.timings.push(t);
-                        }
-                    }
-                    Some(TOPIC_STATE) => {
-                        if let Ok(s) = serde_json::from_slice::<StateRecord>(&data) {
-                            update.last_state_seq =
-                                Some(update.last_state_seq.map_or(s.seq, |m| m.max(s.seq)));
-                        }
+                let Some(d) = self.topics.get(&header.channel_id) else {
+                    return;
+                };
+                if !matches!(d.topic(), LoopTopic::State | LoopTopic::Timing) {
+                    return;
+                }
+                match d.decode(header.log_time, &data) {
+                    Ok(Message::Timing(t)) => update.timings.push(t),
+                    Ok(Message::State { record: s, .. }) => {
+                        update.last_state_seq =
+                            Some(update.last_state_seq.map_or(s.seq, |m| m.max(s.seq)));
                     }
                     _ => {}
                 }

@@ -1,8 +1,10 @@
 //! The writer the recorder uses: [`McapLog`] writes the records of
-//! [`crate::records`] on the topics of [`crate::format`], chunked and zstd
-//! compressed, on the log's [`Timeline`], with the Foxglove view of them
-//! ([`crate::foxglove`]) when asked, and hands every message as written to
-//! a [`MessageSink`] (the live view), serialised once for both.
+//! [`crate::records`] on the topics of [`crate::format`] in CDR
+//! ([`crate::npd_msgs`], [`crate::ros2`]), chunked and zstd compressed, on
+//! the log's [`Timeline`]; with them each step's `sensor_msgs/JointState`,
+//! each event as a `/rosout` line and, when given, the robot's URDF; and
+//! hands every message as written to a [`MessageSink`] (the live view),
+//! serialised once for both.
 //!
 //! ```no_run
 //! # fn main() -> Result<(), npd_log::error::LogError> {
@@ -26,12 +28,15 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
+use npd_model::JOINTS;
 use serde::Serialize;
 
 use crate::error::LogError;
-use crate::format::{METADATA_NAME, SCHEMAS, channel};
-use crate::foxglove::{self, ArmView};
+use crate::format::{METADATA_NAME, TOPICS, channel, offered_qos_profiles};
+use crate::npd_msgs::{EventOut, StateOut, TimingMsg, TorqueOut};
 use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
+use crate::robot::JOINT_NAMES;
+use crate::ros2::{self, Header, JointState, Time};
 
 /// Where a log places its messages in time (the MCAP log time).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -66,7 +71,7 @@ impl Timeline {
 /// What takes every message as written, besides the file: the live view.
 /// Each message is serialised once, for both.
 pub trait MessageSink: Send {
-    /// The message of the topic at `channel` (an index into [`SCHEMAS`]),
+    /// The message of the topic at `channel` (an index into [`TOPICS`]),
     /// logged at `log_time_ns`, serialised as in the file.
     fn log(&mut self, channel: usize, log_time_ns: u64, bytes: &[u8]);
 }
@@ -80,15 +85,47 @@ pub trait MessageSink: Send {
 pub struct McapLog {
     path: PathBuf,
     writer: Writer<BufWriter<File>>,
-    channels: Option<[u16; SCHEMAS.len()]>,
+    channels: Option<[u16; TOPICS.len()]>,
     timeline: Timeline,
-    arm: Option<ArmView>,
+    /// The URDF for `/robot_description`, written with the first message.
+    robot: Option<String>,
+    /// The last states and applied torques not yet paired, by seq modulo
+    /// their length, for `/joint_states`.
+    recent: Box<Recent>,
     live: Option<Box<dyn MessageSink>>,
     /// Wall-clock ns of simulated time 0 (set by the first message).
     origin_ns: Option<u64>,
     sequence: u32,
     unflushed: bool,
     buf: Vec<u8>,
+}
+
+/// How many of the last states, and of the last applied torques, are kept
+/// to pair each state with its step's torque in `/joint_states`: the
+/// recorder writes the two of a step within a few batches of each other,
+/// in either order. A state or torque that waits longer has no
+/// `/joint_states` (its `/npd/state` and `/npd/torque` have it all).
+const RECENT: usize = 4096;
+
+/// A state kept for its step's `/joint_states`.
+#[derive(Debug, Clone, Copy)]
+struct RecentState {
+    seq: u64,
+    log_time: u64,
+    wall_ns: u64,
+    q: [f64; JOINTS],
+    dq: [f64; JOINTS],
+}
+
+/// The halves of `/joint_states` messages waiting for each other.
+struct Recent {
+    states: [Option<RecentState>; RECENT],
+    /// (seq, applied torque).
+    torques: [Option<(u64, [f64; JOINTS])>; RECENT],
+}
+
+fn slot(seq: u64) -> usize {
+    (seq % RECENT as u64) as usize
 }
 
 /// Bytes of uncompressed records after which a chunk is ended (besides the
@@ -102,7 +139,7 @@ pub(crate) fn write_options(chunk_bytes: u64) -> WriteOptions {
         .chunk_size(Some(chunk_bytes))
         // Compress in the recorder's thread; no zstd worker threads.
         .compression_threads(0)
-        .profile("npd-rt")
+        .profile(ros2::PROFILE)
 }
 
 impl McapLog {
@@ -132,7 +169,11 @@ impl McapLog {
             writer,
             channels: None,
             timeline,
-            arm: None,
+            robot: None,
+            recent: Box::new(Recent {
+                states: [None; RECENT],
+                torques: [None; RECENT],
+            }),
             live: None,
             origin_ns: None,
             sequence: 0,
@@ -146,35 +187,41 @@ impl McapLog {
         move |source| LogError::Mcap { path, source }
     }
 
-    /// Also writes the arm in 3D: `/tf` with every state, `/arm` every
-    /// [`ArmView::scene_every`] steps, and every event as a `/log` line.
-    pub fn with_arm(mut self, arm: ArmView) -> McapLog {
-        self.arm = Some(arm);
+    /// Also writes `urdf` on `/robot_description`, once, with the first
+    /// message (viewers draw the robot from it and move it with
+    /// `/joint_states`).
+    pub fn with_robot(mut self, urdf: String) -> McapLog {
+        self.robot = Some(urdf);
         self
     }
 
     /// Also sends the messages, as written, to the viewers of `live` (at
-    /// its rate; every `/events` and `/log` record).
+    /// its rate; every `/npd/events`, `/robot_description` and `/rosout` record).
     pub fn with_live(mut self, live: impl MessageSink + 'static) -> McapLog {
         self.live = Some(Box::new(live));
         self
     }
 
-    fn channels(&mut self) -> Result<[u16; SCHEMAS.len()], LogError> {
+    fn channels(&mut self) -> Result<[u16; TOPICS.len()], LogError> {
         if let Some(c) = self.channels {
             return Ok(c);
         }
-        let mut channels = [0u16; SCHEMAS.len()];
-        for (i, (topic, name, schema)) in SCHEMAS.iter().enumerate() {
+        let mut channels = [0u16; TOPICS.len()];
+        for (i, def) in TOPICS.iter().enumerate() {
             let e = self.mc();
+            let schema = (def.schema)();
             let sid = self
                 .writer
-                .add_schema(name, "jsonschema", schema.as_bytes())
+                .add_schema(def.schema_name, ros2::SCHEMA_ENCODING, schema.as_bytes())
                 .map_err(e)?;
+            let qos = BTreeMap::from([(
+                "offered_qos_profiles".to_owned(),
+                offered_qos_profiles(def.latched),
+            )]);
             let e = self.mc();
             channels[i] = self
                 .writer
-                .add_channel(sid, topic, "json", &BTreeMap::new())
+                .add_channel(sid, def.topic, ros2::MESSAGE_ENCODING, &qos)
                 .map_err(e)?;
         }
         self.channels = Some(channels);
@@ -219,9 +266,20 @@ impl McapLog {
         wall_ns: u64,
         msg: &T,
     ) -> Result<(), LogError> {
+        if self.channels.is_none() {
+            self.channels()?;
+            if let Some(urdf) = self.robot.take() {
+                let description = ros2::StringMsg { data: urdf };
+                self.write_at(channel::ROBOT_DESCRIPTION, log_time, wall_ns, &description)?;
+            }
+        }
         let channels = self.channels()?;
-        self.buf.clear();
-        serde_json::to_writer(&mut self.buf, msg).expect("records serialise");
+        ros2::encode(&mut self.buf, msg).map_err(|message| LogError::Schema {
+            path: self.path.clone(),
+            topic: TOPICS[channel].topic.to_owned(),
+            index: self.sequence as usize,
+            message,
+        })?;
         self.sequence = self.sequence.wrapping_add(1);
         let header = MessageHeader {
             channel_id: channels[channel],
@@ -239,42 +297,69 @@ impl McapLog {
             .map_err(|source| LogError::Mcap { path, source })
     }
 
-    /// Writes a `/joint_state` message published at wall time `wall_ns`
-    /// (the publish time; the log time follows the [`Timeline`]).
-    /// With [`McapLog::with_arm`], also `/tf` (and `/arm` every
-    /// [`ArmView::scene_every`] steps) at the same log time.
+    /// Writes a `/npd/state` message published at wall time `wall_ns`
+    /// (the publish time; the log time follows the [`Timeline`]), and its
+    /// step's `/joint_states` once its torque is written too.
     pub fn state(&mut self, wall_ns: u64, r: &StateRecord) -> Result<(), LogError> {
-        let log_time = self.write(channel::STATE, wall_ns, r.t, r)?;
-        if let Some(arm) = self.arm {
-            if r.seq.is_multiple_of(arm.scene_every) {
-                let scene = arm.geometry.scene(log_time);
-                self.write_at(channel::ARM, log_time, wall_ns, &scene)?;
+        let log_time = self.write(channel::STATE, wall_ns, r.t, &StateOut::from(r))?;
+        let s = RecentState {
+            seq: r.seq,
+            log_time,
+            wall_ns,
+            q: r.q,
+            dq: r.dq,
+        };
+        let i = slot(r.seq);
+        match self.recent.torques[i].take() {
+            Some((seq, tau)) if seq == r.seq => self.joint_states(&s, &tau),
+            _ => {
+                self.recent.states[i] = Some(s);
+                Ok(())
             }
-            let tf = arm.geometry.transforms(log_time, r.q);
-            self.write_at(channel::TF, log_time, wall_ns, &tf)?;
         }
-        Ok(())
     }
 
-    /// Writes a `/torque` message.
+    /// Writes a `/npd/torque` message, and its step's `/joint_states` once
+    /// its state is written too.
     pub fn torque(&mut self, wall_ns: u64, r: &TorqueRecord) -> Result<(), LogError> {
-        self.write(channel::TORQUE, wall_ns, r.t, r).map(drop)
-    }
-
-    /// Writes a `/timing` message.
-    pub fn timing(&mut self, wall_ns: u64, r: &TimingRecord) -> Result<(), LogError> {
-        self.write(channel::TIMING, wall_ns, r.t, r).map(drop)
-    }
-
-    /// Writes an `/events` message (and, with [`McapLog::with_arm`], the
-    /// same as a `/log` line).
-    pub fn event(&mut self, wall_ns: u64, r: &EventRecord) -> Result<(), LogError> {
-        let log_time = self.write(channel::EVENTS, wall_ns, r.t, r)?;
-        if self.arm.is_some() {
-            let line = foxglove::log_line(log_time, r);
-            self.write_at(channel::LOG, log_time, wall_ns, &line)?;
+        self.write(channel::TORQUE, wall_ns, r.t, &TorqueOut::from(r))?;
+        let i = slot(r.seq);
+        match self.recent.states[i].take() {
+            Some(s) if s.seq == r.seq => self.joint_states(&s, &r.tau),
+            _ => {
+                self.recent.torques[i] = Some((r.seq, r.tau));
+                Ok(())
+            }
         }
-        Ok(())
+    }
+
+    /// The `/joint_states` of a step: its state, at the state's time, with
+    /// the torque applied in the step as the effort.
+    fn joint_states(&mut self, s: &RecentState, tau: &[f64; JOINTS]) -> Result<(), LogError> {
+        let js = JointState {
+            header: Header {
+                stamp: Time::from_ns(s.log_time),
+                frame_id: "",
+            },
+            name: &JOINT_NAMES,
+            position: &s.q,
+            velocity: &s.dq,
+            effort: tau,
+        };
+        self.write_at(channel::JOINT_STATES, s.log_time, s.wall_ns, &js)
+    }
+
+    /// Writes a `/npd/timing` message.
+    pub fn timing(&mut self, wall_ns: u64, r: &TimingRecord) -> Result<(), LogError> {
+        self.write(channel::TIMING, wall_ns, r.t, &TimingMsg::from(r))
+            .map(drop)
+    }
+
+    /// Writes an `/npd/events` message and the same as a `/rosout` line.
+    pub fn event(&mut self, wall_ns: u64, r: &EventRecord) -> Result<(), LogError> {
+        let log_time = self.write(channel::EVENTS, wall_ns, r.t, &EventOut::from(r))?;
+        let line = log_line(log_time, r);
+        self.write_at(channel::ROSOUT, log_time, wall_ns, &line)
     }
 
     /// Ends the current chunk and pushes it to the file, so that a crash
@@ -330,5 +415,34 @@ impl McapLog {
         inner
             .flush()
             .map_err(|source| LogError::Io { path, source })
+    }
+}
+
+/// The `/rosout` level of an `/npd/events` kind: a miss or a rejected
+/// torque a warning, a lost controller or missing log messages an error, a
+/// non-finite state fatal, the rest information.
+pub fn log_level(kind: &str) -> u8 {
+    use ros2::level;
+    match kind {
+        "deadline_miss" | "torque_rejected" | "realtime_refused" | "interrupted" => level::WARN,
+        "controller_lost" | "recorder_gap" => level::ERROR,
+        "state_non_finite" => level::FATAL,
+        _ => level::INFO,
+    }
+}
+
+/// The `/rosout` line of an event.
+pub fn log_line(stamp_ns: u64, e: &EventRecord) -> ros2::Log {
+    ros2::Log {
+        stamp: Time::from_ns(stamp_ns),
+        level: log_level(&e.kind),
+        name: e.source.clone(),
+        msg: format!(
+            "{} at step {} (t = {:.3} s): {}",
+            e.kind, e.seq, e.t, e.message
+        ),
+        file: String::new(),
+        function: String::new(),
+        line: 0,
     }
 }

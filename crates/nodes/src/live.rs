@@ -5,14 +5,16 @@
 //!
 //! It runs in the recorder process, never in the plant or the controller:
 //! the recorder hands it each message exactly as it writes it into the log
-//! (same topics, schemas, JSON bytes and log time), and the server's own
+//! (same topics, schemas, CDR bytes and log time), and the server's own
 //! threads send it on; a slow or absent viewer costs the recorder a queue
 //! push and nothing else.
 //!
 //! A viewer draws at screen rate, not at 1 kHz: the live view sends at most
 //! one message per topic in each 1/`rate_hz` of log time (the first of
-//! each such interval), except `/events` and `/log`, of which it sends
-//! every record. A viewer on a small machine falls behind a 1 kHz feed of
+//! each such interval), except `/npd/events`, `/rosout` and
+//! `/robot_description`, of which it sends
+//! every record; `/robot_description` (latched: written once) is sent
+//! again every second, for a viewer that connects later. A viewer on a small machine falls behind a 1 kHz feed of
 //! seven topics, and once starved the recorder (docs/foxglove.md, "Rate").
 //! The log itself always holds every message.
 
@@ -21,7 +23,8 @@ use std::sync::Arc;
 
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 
-use npd_log::format::{EVERY_RECORD_LIVE, SCHEMAS};
+use npd_log::format::{EVERY_RECORD_LIVE, TOPICS};
+use npd_log::ros2;
 use npd_log::write::MessageSink;
 use npd_protocol::names::env;
 
@@ -90,6 +93,10 @@ pub struct LiveServer {
     channels: Vec<Arc<RawChannel>>,
     /// Per channel; `None` for the topics of which every record is sent.
     decimators: Vec<Option<Decimator>>,
+    /// The last message of each latched topic, sent again every second.
+    latched: Vec<(usize, Vec<u8>)>,
+    /// Log time of the last sending of the latched messages, ns.
+    latched_sent_ns: u64,
     port: u16,
     _server: foxglove::WebSocketServerHandle,
     // The channels reach the server through the context: keep it.
@@ -107,7 +114,7 @@ impl std::fmt::Debug for LiveServer {
 impl LiveServer {
     /// Listens on `addr` (`HOST:PORT`; port 0 picks a free one), advertises
     /// every topic of the log and sends each at most `rate_hz` times a
-    /// second of log time ([`Decimator`]; `/events` and `/log` in full).
+    /// second of log time ([`Decimator`]; `/npd/events`, `/rosout` and `/robot_description` in full).
     pub fn start(addr: &str, rate_hz: f64) -> Result<LiveServer, LiveError> {
         let err = |message: String| LiveError {
             addr: addr.to_owned(),
@@ -128,23 +135,30 @@ impl LiveServer {
             .context(&ctx)
             .start_blocking()
             .map_err(|e| err(e.to_string()))?;
-        let channels = SCHEMAS
+        let channels = TOPICS
             .iter()
-            .map(|(topic, name, schema)| {
-                ChannelBuilder::new(*topic)
-                    .message_encoding("json")
-                    .schema(Schema::new(*name, "jsonschema", schema.as_bytes()))
+            .map(|def| {
+                let schema = (def.schema)();
+                ChannelBuilder::new(def.topic)
+                    .message_encoding(ros2::MESSAGE_ENCODING)
+                    .schema(Schema::new(
+                        def.schema_name,
+                        ros2::SCHEMA_ENCODING,
+                        schema.into_bytes(),
+                    ))
                     .context(&ctx)
                     .build_raw()
                     .map_err(|e| err(e.to_string()))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let decimators = (0..SCHEMAS.len())
+        let decimators = (0..TOPICS.len())
             .map(|c| (!EVERY_RECORD_LIVE.contains(&c)).then(|| Decimator::new(rate_hz)))
             .collect();
         Ok(LiveServer {
             channels,
             decimators,
+            latched: Vec::new(),
+            latched_sent_ns: 0,
             port: server.port(),
             _server: server,
             _context: ctx,
@@ -159,15 +173,25 @@ impl LiveServer {
 
 impl MessageSink for LiveServer {
     /// Sends a message of the topic at `channel` (an index into
-    /// [`SCHEMAS`]) to the subscribed viewers, if its [`Decimator`] passes it.
-    fn log(&mut self, channel: usize, log_time_ns: u64, json: &[u8]) {
+    /// [`TOPICS`]) to the subscribed viewers, if its [`Decimator`] passes it.
+    fn log(&mut self, channel: usize, log_time_ns: u64, bytes: &[u8]) {
+        if TOPICS.get(channel).is_some_and(|d| d.latched) {
+            self.latched.retain(|(c, _)| *c != channel);
+            self.latched.push((channel, bytes.to_vec()));
+            self.latched_sent_ns = log_time_ns;
+        } else if log_time_ns.saturating_sub(self.latched_sent_ns) >= 1_000_000_000 {
+            self.latched_sent_ns = log_time_ns;
+            for (c, b) in &self.latched {
+                self.channels[*c].log_with_meta(b, PartialMetadata::with_log_time(log_time_ns));
+            }
+        }
         if let Some(Some(d)) = self.decimators.get_mut(channel)
             && !d.pass(log_time_ns)
         {
             return;
         }
         if let Some(c) = self.channels.get(channel) {
-            c.log_with_meta(json, PartialMetadata::with_log_time(log_time_ns));
+            c.log_with_meta(bytes, PartialMetadata::with_log_time(log_time_ns));
         }
     }
 }

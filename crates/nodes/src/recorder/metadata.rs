@@ -27,7 +27,7 @@ pub(super) fn run_metadata(
 ) -> Result<BTreeMap<String, String>> {
     let config_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("reading {}", args.config.display()))?;
-    let entries: [(&str, String); 14] = [
+    let entries: [(&str, String); 15] = [
         (meta::CONFIG, config_text),
         (meta::CONFIG_PATH, args.config.display().to_string()),
         (meta::MODE, cfg.runtime.mode.name().into()),
@@ -42,6 +42,7 @@ pub(super) fn run_metadata(
         (meta::PROGRAM, "npd-rt".into()),
         (meta::VERSION, env!("CARGO_PKG_VERSION").into()),
         (meta::PROTOCOL_VERSION, wire::PROTOCOL_VERSION.to_string()),
+        (meta::LOG_FORMAT, npd_log::format::LOG_FORMAT.into()),
     ];
     let mut metadata: BTreeMap<String, String> = entries
         .into_iter()

@@ -45,8 +45,8 @@ use steps::StepJoiner;
 use watch::{End, Watch};
 
 use npd_log::format::{TOPIC_STATE, TOPIC_TIMING};
-use npd_log::foxglove::ArmView;
 use npd_log::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
+use npd_log::robot::ArmGeometry;
 use npd_log::write::{CHUNK_BYTES, McapLog, Timeline};
 
 /// Environment variable that sets the chunk size of the log in bytes
@@ -197,7 +197,7 @@ impl<'a> Recorder<'a> {
         let path = RunDir::new(&args.out).log();
         let timeline = Timeline::for_mode(cfg.runtime.mode);
         let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?
-            .with_arm(ArmView::of(cfg));
+            .with_robot(ArmGeometry::of(cfg).urdf());
         if let Some(live) = live_view()? {
             log = log.with_live(live);
         }

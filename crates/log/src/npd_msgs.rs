@@ -1,0 +1,351 @@
+//! npd-rt's own message types, `npd_msgs/msg/*`, in ROS 2's conventions:
+//! their `.msg` definitions and their CDR forms, to and from the records
+//! of [`crate::records`]. Every field of a record is kept. A field that a
+//! record may lack has no optional in `.msg`: `kp`, `kd` and `e` are empty
+//! arrays, and `command_seq` comes with `has_command`.
+//!
+//! Arrays are unbounded (`float64[]`), one element per joint, in the
+//! chain's order. Pure; depends on the records and [`crate::ros2`].
+
+use npd_model::JOINTS;
+use serde::{Deserialize, Serialize};
+
+use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
+
+/// `npd_msgs/msg/State`'s definition.
+pub const STATE_SCHEMA: &str = "\
+# A joint state the plant published: step k, before its torque.
+uint64 seq          # step k
+float64 t           # simulated time [s]
+float64[] q         # joint positions [rad]
+float64[] dq        # joint velocities [rad/s]
+float64[] q_target  # target joint positions q_d [rad]
+";
+
+/// `npd_msgs/msg/Torque`'s definition.
+pub const TORQUE_SCHEMA: &str = "\
+# The torque of step k: commanded, applied, and the controller's gains.
+uint64 seq          # step k
+float64 t           # simulated time [s]
+float64[] tau_cmd   # commanded torque before saturation [N m]
+float64[] tau       # applied torque [N m], in [-tau_max, tau_max]
+float64[] tau_max   # saturation limit [N m]
+float64[] kp        # proportional gain in force, eq. (3); empty without a controller message
+float64[] kd        # derivative gain in force, eq. (4); empty likewise
+float64[] e         # position error [rad]; empty likewise
+bool has_command    # a controller message was applied (false: none yet, or the safe action)
+uint64 command_seq  # seq of the controller message applied (0 when has_command is false)
+";
+
+/// `npd_msgs/msg/StepTiming`'s definition.
+pub const TIMING_SCHEMA: &str = "\
+# How step k went, as the plant measured it.
+uint64 seq              # step k
+float64 t               # simulated time [s]
+int64 wake_late_ns      # plant wake-up lateness
+uint64 round_trip_ns    # state -> torque round trip seen by the plant
+uint64 compute_ns       # controller compute time (its claim)
+uint64 physics_ns       # plant physics step
+uint64 state_latency_ns # one-way state latency seen by the controller
+bool deadline_miss      # the torque missed its deadline
+bool torque_rejected    # the plant rejected the torque
+bool safe_action        # the plant applied its safe action
+";
+
+/// `npd_msgs/msg/Event`'s definition.
+pub const EVENT_SCHEMA: &str = "\
+# Something that happened in the run (start, stop, deadline_miss, ...).
+uint64 seq      # step the event belongs to
+float64 t       # simulated time [s]
+string kind     # machine-readable kind
+string source   # plant, controller or recorder
+string message  # human-readable
+";
+
+/// `npd_msgs/msg/State` as written.
+#[derive(Serialize)]
+pub struct StateOut<'a> {
+    seq: u64,
+    t: f64,
+    q: &'a [f64],
+    dq: &'a [f64],
+    q_target: &'a [f64],
+}
+
+impl<'a> From<&'a StateRecord> for StateOut<'a> {
+    fn from(r: &'a StateRecord) -> StateOut<'a> {
+        StateOut {
+            seq: r.seq,
+            t: r.t,
+            q: &r.q,
+            dq: &r.dq,
+            q_target: &r.q_target,
+        }
+    }
+}
+
+/// `npd_msgs/msg/Torque` as written.
+#[derive(Serialize)]
+pub struct TorqueOut<'a> {
+    seq: u64,
+    t: f64,
+    tau_cmd: &'a [f64],
+    tau: &'a [f64],
+    tau_max: &'a [f64],
+    kp: &'a [f64],
+    kd: &'a [f64],
+    e: &'a [f64],
+    has_command: bool,
+    command_seq: u64,
+}
+
+fn or_empty(a: &Option<[f64; JOINTS]>) -> &[f64] {
+    a.as_ref().map_or(&[], |a| &a[..])
+}
+
+impl<'a> From<&'a TorqueRecord> for TorqueOut<'a> {
+    fn from(r: &'a TorqueRecord) -> TorqueOut<'a> {
+        TorqueOut {
+            seq: r.seq,
+            t: r.t,
+            tau_cmd: &r.tau_cmd,
+            tau: &r.tau,
+            tau_max: &r.tau_max,
+            kp: or_empty(&r.kp),
+            kd: or_empty(&r.kd),
+            e: or_empty(&r.e),
+            has_command: r.command_seq.is_some(),
+            command_seq: r.command_seq.unwrap_or(0),
+        }
+    }
+}
+
+/// `npd_msgs/msg/StepTiming` (written and read: it has no arrays).
+#[derive(Serialize, Deserialize)]
+pub struct TimingMsg {
+    seq: u64,
+    t: f64,
+    wake_late_ns: i64,
+    round_trip_ns: u64,
+    compute_ns: u64,
+    physics_ns: u64,
+    state_latency_ns: u64,
+    deadline_miss: bool,
+    torque_rejected: bool,
+    safe_action: bool,
+}
+
+impl From<&TimingRecord> for TimingMsg {
+    fn from(r: &TimingRecord) -> TimingMsg {
+        TimingMsg {
+            seq: r.seq,
+            t: r.t,
+            wake_late_ns: r.wake_late_ns,
+            round_trip_ns: r.round_trip_ns,
+            compute_ns: r.compute_ns,
+            physics_ns: r.physics_ns,
+            state_latency_ns: r.state_latency_ns,
+            deadline_miss: r.deadline_miss,
+            torque_rejected: r.torque_rejected,
+            safe_action: r.safe_action,
+        }
+    }
+}
+
+impl From<TimingMsg> for TimingRecord {
+    fn from(m: TimingMsg) -> TimingRecord {
+        TimingRecord {
+            seq: m.seq,
+            t: m.t,
+            wake_late_ns: m.wake_late_ns,
+            round_trip_ns: m.round_trip_ns,
+            compute_ns: m.compute_ns,
+            physics_ns: m.physics_ns,
+            state_latency_ns: m.state_latency_ns,
+            deadline_miss: m.deadline_miss,
+            torque_rejected: m.torque_rejected,
+            safe_action: m.safe_action,
+        }
+    }
+}
+
+/// `npd_msgs/msg/Event` as written.
+#[derive(Serialize)]
+pub struct EventOut<'a> {
+    seq: u64,
+    t: f64,
+    kind: &'a str,
+    source: &'a str,
+    message: &'a str,
+}
+
+impl<'a> From<&'a EventRecord> for EventOut<'a> {
+    fn from(r: &'a EventRecord) -> EventOut<'a> {
+        EventOut {
+            seq: r.seq,
+            t: r.t,
+            kind: &r.kind,
+            source: &r.source,
+            message: &r.message,
+        }
+    }
+}
+
+/// `npd_msgs/msg/State` as read.
+#[derive(Deserialize)]
+pub struct StateIn {
+    seq: u64,
+    t: f64,
+    q: Vec<f64>,
+    dq: Vec<f64>,
+    q_target: Vec<f64>,
+}
+
+/// An array of the log as one of the records' (`JOINTS` long).
+fn joints(field: &str, v: Vec<f64>) -> Result<[f64; JOINTS], String> {
+    let n = v.len();
+    v.try_into()
+        .map_err(|_| format!("{field} has {n} elements, not {JOINTS}"))
+}
+
+/// An array that may be empty (no controller message).
+fn maybe_joints(field: &str, v: Vec<f64>) -> Result<Option<[f64; JOINTS]>, String> {
+    if v.is_empty() {
+        Ok(None)
+    } else {
+        joints(field, v).map(Some)
+    }
+}
+
+impl TryFrom<StateIn> for StateRecord {
+    type Error = String;
+    fn try_from(m: StateIn) -> Result<StateRecord, String> {
+        Ok(StateRecord {
+            seq: m.seq,
+            t: m.t,
+            q: joints("q", m.q)?,
+            dq: joints("dq", m.dq)?,
+            q_target: joints("q_target", m.q_target)?,
+        })
+    }
+}
+
+/// `npd_msgs/msg/Torque` as read.
+#[derive(Deserialize)]
+pub struct TorqueIn {
+    seq: u64,
+    t: f64,
+    tau_cmd: Vec<f64>,
+    tau: Vec<f64>,
+    tau_max: Vec<f64>,
+    kp: Vec<f64>,
+    kd: Vec<f64>,
+    e: Vec<f64>,
+    has_command: bool,
+    command_seq: u64,
+}
+
+impl TryFrom<TorqueIn> for TorqueRecord {
+    type Error = String;
+    fn try_from(m: TorqueIn) -> Result<TorqueRecord, String> {
+        Ok(TorqueRecord {
+            seq: m.seq,
+            t: m.t,
+            tau_cmd: joints("tau_cmd", m.tau_cmd)?,
+            tau: joints("tau", m.tau)?,
+            tau_max: joints("tau_max", m.tau_max)?,
+            kp: maybe_joints("kp", m.kp)?,
+            kd: maybe_joints("kd", m.kd)?,
+            e: maybe_joints("e", m.e)?,
+            command_seq: m.has_command.then_some(m.command_seq),
+        })
+    }
+}
+
+/// `npd_msgs/msg/Event` as read.
+#[derive(Deserialize)]
+pub struct EventIn {
+    seq: u64,
+    t: f64,
+    kind: String,
+    source: String,
+    message: String,
+}
+
+impl From<EventIn> for EventRecord {
+    fn from(m: EventIn) -> EventRecord {
+        EventRecord {
+            seq: m.seq,
+            t: m.t,
+            kind: m.kind,
+            source: m.source,
+            message: m.message,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ros2::{decode, encode};
+
+    fn torque(command: bool) -> TorqueRecord {
+        TorqueRecord {
+            seq: 7,
+            t: 0.007,
+            tau_cmd: [1.5, -300.25],
+            tau: [1.5, -150.0],
+            tau_max: [150.0, 15.0],
+            kp: command.then_some([30.0, 0.1]),
+            kd: command.then_some([2.0, 0.3]),
+            e: command.then_some([1e-300, -0.0]),
+            command_seq: command.then_some(6),
+        }
+    }
+
+    #[test]
+    fn every_record_round_trips_bit_for_bit() {
+        let mut buf = Vec::new();
+        for r in [torque(true), torque(false)] {
+            encode(&mut buf, &TorqueOut::from(&r)).unwrap();
+            let back = TorqueRecord::try_from(decode::<TorqueIn>(&buf).unwrap()).unwrap();
+            assert_eq!(back, r);
+            assert_eq!(back.e.map(|e| e[1].to_bits()), r.e.map(|e| e[1].to_bits()));
+        }
+        let s = StateRecord {
+            seq: u64::MAX,
+            t: f64::MIN_POSITIVE,
+            q: [f64::NAN, 1.0],
+            dq: [f64::INFINITY, -2.5],
+            q_target: [0.785, 1.57],
+        };
+        encode(&mut buf, &StateOut::from(&s)).unwrap();
+        let back = StateRecord::try_from(decode::<StateIn>(&buf).unwrap()).unwrap();
+        assert_eq!(back.q[0].to_bits(), s.q[0].to_bits());
+        assert_eq!((back.seq, back.q[1], back.dq), (s.seq, s.q[1], s.dq));
+        let ev = EventRecord {
+            seq: 3,
+            t: 0.003,
+            kind: "deadline_miss".into(),
+            source: "plant".into(),
+            message: "late by 1.2 ms: ü".into(),
+        };
+        encode(&mut buf, &EventOut::from(&ev)).unwrap();
+        assert_eq!(EventRecord::from(decode::<EventIn>(&buf).unwrap()), ev);
+    }
+
+    #[test]
+    fn a_state_of_another_arm_is_refused_with_the_field() {
+        let mut buf = Vec::new();
+        let three = StateOut {
+            seq: 0,
+            t: 0.0,
+            q: &[0.0; 3],
+            dq: &[0.0; 3],
+            q_target: &[0.0; 3],
+        };
+        encode(&mut buf, &three).unwrap();
+        let e = StateRecord::try_from(decode::<StateIn>(&buf).unwrap()).unwrap_err();
+        assert_eq!(e, format!("q has 3 elements, not {JOINTS}"));
+    }
+}
