@@ -86,6 +86,8 @@ fn info_summarises_the_log() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v = json(&o);
     assert_eq!(v["finished"], true);
+    assert_eq!(v["format"], 2);
+    assert_eq!(v["metadata"]["log_format"], "2");
     assert_eq!(v["steps_recorded"], 500);
     assert_eq!(v["topics"]["/npd/state"]["count"], 500);
     assert_eq!(v["topics"]["/npd/torque"]["count"], 500);
@@ -465,4 +467,50 @@ fn a_bad_attachment_crc_is_a_one_line_error_and_recover_skips_that_attachment() 
         r["attachments"].as_u64().unwrap()
     );
     assert_eq!(fixed.states.len(), 300);
+}
+
+/// A log of format 1 (JSON messages, written by the build of commit
+/// 6caa4d7: `npd run configs/paper-npd.toml --mode lockstep --duration
+/// 0.2`), kept as it was written: every command still reads it.
+#[test]
+fn a_format_1_json_log_still_reads_in_info_export_and_replay() {
+    let log =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/format1-paper-npd-lockstep.mcap");
+    let log = log.to_str().unwrap();
+    let o = run(&["info", log, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["format"], 1);
+    assert_eq!(v["steps_recorded"], 200);
+    assert_eq!(v["topics"]["/joint_state"]["count"], 200);
+    assert_eq!(v["topics"]["/tf"]["count"], 200);
+    let o = run(&["export", log]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<Value> = stdout(&o)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let count = |topic: &str| lines.iter().filter(|l| l["topic"] == topic).count();
+    assert_eq!(
+        [
+            count("/npd/state"),
+            count("/npd/torque"),
+            count("/npd/timing"),
+            count("/npd/events")
+        ],
+        [200, 200, 200, 2]
+    );
+    assert_eq!(lines[0]["record"]["q"], serde_json::json!([0.0, 0.0]));
+    for args in [["replay", log, "--resim"], ["replay", log, "--verify"]] {
+        let o = run(&args);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{args:?}: {}{}",
+            stdout(&o),
+            stderr(&o)
+        );
+    }
+    let o = run(&["info", log]);
+    assert!(stdout(&o).contains("format: 1 (JSON"), "{}", stdout(&o));
 }

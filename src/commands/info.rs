@@ -31,6 +31,8 @@ struct TopicInfo {
 struct Info {
     path: PathBuf,
     finished: bool,
+    /// The log format: 2 (ROS 2's CDR and ros2msg) or 1 (JSON, before 0.2).
+    format: u8,
     recovery: Option<String>,
     metadata: BTreeMap<String, String>,
     /// Log time of the first message [ns since the Unix epoch]: where a
@@ -88,6 +90,7 @@ pub fn run(args: &InfoArgs) -> Result<()> {
     let info = Info {
         path: args.log.clone(),
         finished: log.finished,
+        format: log.format,
         recovery: super::recovery_note(&log),
         metadata,
         start_ns: first,
@@ -131,10 +134,18 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         m(meta::DURATION_S),
         info.steps_planned
     );
-    println!("duration: {:.3} s of log time", info.duration_s);
-    println!("{:<16}{:>10}{:>12}", "topic", "messages", "rate [Hz]");
+    println!(
+        "format: {}; duration: {:.3} s of log time",
+        match info.format {
+            2 => "2 (ROS 2: cdr messages, ros2msg schemas)",
+            1 => "1 (JSON, written before npd-rt 0.2)",
+            _ => "unknown",
+        },
+        info.duration_s
+    );
+    println!("{:<20}{:>10}{:>12}", "topic", "messages", "rate [Hz]");
     for (k, t) in &info.topics {
-        println!("{:<16}{:>10}{:>12.1}", k, t.count, t.rate_hz);
+        println!("{:<20}{:>10}{:>12.1}", k, t.count, t.rate_hz);
     }
     let missing: u64 = info.missing.iter().map(|g| g.1).sum();
     println!(
