@@ -91,7 +91,9 @@ fn info_summarises_the_log() {
     assert_eq!(v["steps_recorded"], 500);
     assert_eq!(v["topics"]["/npd/state"]["count"], 500);
     assert_eq!(v["topics"]["/npd/torque"]["count"], 500);
-    assert_eq!(v["topics"]["/joint_states"]["count"], 500);
+    // 100 Hz over 0.5 s of log time: 50, or 51 when the steps straddle.
+    let js = v["topics"]["/joint_states"]["count"].as_u64().unwrap();
+    assert!((50..=51).contains(&js), "{js}");
     assert_eq!(v["metadata"]["mode"], "lockstep");
     assert_eq!(v["missing"].as_array().unwrap().len(), 0);
     let names: Vec<&str> = v["latency"]

@@ -379,17 +379,16 @@ fn bits(v: &Value) -> Option<Vec<u64>> {
 }
 
 /// /joint_states: each message is an unused /npd/state's (q, dq) with the
-/// tau of that step's /npd/torque; one per step that has both (a recovered
-/// log may end between a step's torque and its joint state: one fewer).
+/// tau of that step's /npd/torque; one per 10 ms of log time with a step
+/// that has both (a recovered log may end between a step's torque and its
+/// joint state: one fewer).
 fn check_joint_states(r: &Reading, recovered: bool, f: &mut Failures) {
     let who = &r.reader;
     let mut states: HashMap<(Vec<u64>, Vec<u64>), VecDeque<u64>> = HashMap::new();
-    let mut state_seqs = BTreeSet::new();
     for (i, s) in r.of("/npd/state").iter().enumerate() {
         match (s["seq"].as_u64(), bits(&s["q"]), bits(&s["dq"])) {
             (Some(seq), Some(q), Some(dq)) => {
                 states.entry((q, dq)).or_default().push_back(seq);
-                state_seqs.insert(seq);
             }
             _ => f.add(format!(
                 "{who} /npd/state[{i}]: seq, q or dq not numbers: {s}"
@@ -452,7 +451,15 @@ fn check_joint_states(r: &Reading, recovered: bool, f: &mut Failures) {
             )),
         }
     }
-    let both = state_seqs.iter().filter(|s| taus.contains_key(s)).count();
+    // One per 10 ms slot of log time (100 Hz) of the states that have
+    // both halves.
+    let mut slots = BTreeSet::new();
+    for (s, t) in r.of("/npd/state").iter().zip(r.times("/npd/state")) {
+        if s["seq"].as_u64().is_some_and(|q| taus.contains_key(&q)) {
+            slots.insert(t / 10_000_000);
+        }
+    }
+    let both = slots.len();
     let ok = js.len() == both || (recovered && js.len() + 1 == both);
     f.check(ok, || {
         let n = js.len();

@@ -299,7 +299,11 @@ fn every_message_decodes_by_its_ros2msg_schema_with_the_mcap_crates_own_reader()
     // Every message decodes by its channel's ros2msg schema with no byte
     // left over (the tests' own CDR reader; it asserts the encodings).
     let mut per_topic = std::collections::BTreeMap::<String, usize>::new();
+    let mut slots = std::collections::BTreeSet::new();
     for (topic, log_time, _) in common::cdr::messages(&bytes) {
+        if topic == "/npd/state" {
+            slots.insert(log_time / 10_000_000);
+        }
         assert!(
             log_time > 1_600_000_000_000_000_000,
             "log time is wall-clock ns since the epoch"
@@ -309,7 +313,8 @@ fn every_message_decodes_by_its_ros2msg_schema_with_the_mcap_crates_own_reader()
     assert_eq!(per_topic["/npd/state"], 200);
     assert_eq!(per_topic["/npd/torque"], 200);
     assert_eq!(per_topic["/npd/timing"], 200);
-    assert_eq!(per_topic["/joint_states"], 200);
+    // For viewers, at 100 Hz: one in each 10 ms of log time with a state.
+    assert_eq!(per_topic["/joint_states"], slots.len());
     assert_eq!(per_topic["/robot_description"], 1);
     assert_eq!(per_topic["/rosout"], per_topic["/npd/events"]);
     // The summary's statistics count what the file holds.

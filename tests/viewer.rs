@@ -124,7 +124,22 @@ fn assert_seq_and_t(msgs: &[Msg], steps: u64) {
         assert_eq!(per_topic[topic], steps, "{topic}");
     }
     let joint_states = msgs.iter().filter(|m| m.topic == "/joint_states").count();
-    assert_eq!(joint_states as u64, steps, "one /joint_states per step");
+    assert_eq!(
+        joint_states,
+        slots_of_10_ms(msgs),
+        "one /joint_states in each 10 ms with a state"
+    );
+}
+
+/// The number of 10 ms slots of log time that hold a `/npd/state`: the
+/// `/joint_states` the viewers get, at 100 Hz.
+fn slots_of_10_ms(msgs: &[Msg]) -> usize {
+    let slots: std::collections::BTreeSet<u64> = msgs
+        .iter()
+        .filter(|m| m.topic == "/npd/state")
+        .map(|m| m.log_time / 10_000_000)
+        .collect();
+    slots.len()
 }
 
 #[test]
@@ -347,11 +362,15 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
     let (msgs, _) = read_like_a_viewer(&dir.path().join("run.mcap"));
     let cfg = npd_model::Config::load(&config("paper-npd.toml")).unwrap();
     let l = cfg.robot.arm.lengths_m;
-    // The URDF comes first, once, and parses as a URDF.
-    assert_eq!(msgs[0].topic, "/robot_description");
-    let descriptions = msgs.iter().filter(|m| m.topic == "/robot_description");
-    assert_eq!(descriptions.count(), 1);
-    let robot = urdf_rs::read_from_string(msgs[0].body["data"].as_str().unwrap()).unwrap();
+    // The URDF comes once, first in log time, and parses as a URDF.
+    let descriptions: Vec<&Msg> = msgs
+        .iter()
+        .filter(|m| m.topic == "/robot_description")
+        .collect();
+    assert_eq!(descriptions.len(), 1);
+    let first = msgs.iter().map(|m| m.log_time).min().unwrap();
+    assert_eq!(descriptions[0].log_time, first);
+    let robot = urdf_rs::read_from_string(descriptions[0].body["data"].as_str().unwrap()).unwrap();
     let states: BTreeMap<u64, &Msg> = msgs
         .iter()
         .filter(|m| m.topic == "/npd/state")
@@ -391,7 +410,8 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
         far = far.max((got[0] - tip(l, [0.0, 0.0])[0]).abs());
         n += 1;
     }
-    assert_eq!(n, 500);
+    assert_eq!(n, slots_of_10_ms(&msgs));
+    assert!((50..=51).contains(&n), "{n} in 0.5 s at 100 Hz");
     assert!(far > 0.1, "the arm moved ({far} m)");
     let target = link_in_world(&robot, "target_tip", &BTreeMap::new());
     let want = tip(l, cfg.target_q);

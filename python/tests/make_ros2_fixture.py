@@ -15,7 +15,7 @@ every channel ``cdr`` with a ``ros2msg`` schema, the metadata record
     /npd/torque         npd_msgs/msg/Torque       every step
     /npd/timing         npd_msgs/msg/StepTiming   every step
     /npd/events         npd_msgs/msg/Event        every event
-    /joint_states       sensor_msgs/msg/JointState every step: q, dq, tau
+    /joint_states       sensor_msgs/msg/JointState 100 Hz (first step of each 10 ms): q, dq, tau
     /robot_description  std_msgs/msg/String       once, first: the URDF
     /rosout             rcl_interfaces/msg/Log    every event, as a log line
 
@@ -273,6 +273,7 @@ def main():
 
         w.write_message("/robot_description", schemas["/robot_description"], {"data": URDF}, log_time=base - 2)
         event(0, 0.0, "warm_up", "plant", "answered 50 of 50 warm-up states ü", "info", base - 1)
+        last_slot = None
         for state, torque, timing in steps(args.steps):
             k = state["seq"]
             t_state = base + k * period
@@ -288,18 +289,23 @@ def main():
             w.write_message("/npd/torque", schemas["/npd/torque"], msg, log_time=t_step)
             expected.append({"topic": "/npd/torque", "record": torque})
             write("/npd/timing", timing, t_step)
-            w.write_message(
-                "/joint_states",
-                schemas["/joint_states"],
-                {
-                    "header": {"stamp": stamp(t_step), "frame_id": ""},
-                    "name": JOINTS,
-                    "position": state["q"],
-                    "velocity": state["dq"],
-                    "effort": torque["tau"],
-                },
-                log_time=t_step,
-            )
+            # For viewers at 100 Hz: the first step of each 10 ms of log
+            # time, stamped at its state's time.
+            slot = t_state // 10_000_000
+            if slot != last_slot:
+                last_slot = slot
+                w.write_message(
+                    "/joint_states",
+                    schemas["/joint_states"],
+                    {
+                        "header": {"stamp": stamp(t_state), "frame_id": ""},
+                        "name": JOINTS,
+                        "position": state["q"],
+                        "velocity": state["dq"],
+                        "effort": torque["tau"],
+                    },
+                    log_time=t_state,
+                )
             if timing["deadline_miss"]:
                 level = "error" if timing["safe_action"] else "warn"
                 event(k, state["t"], "deadline_miss", "plant", f"late at step {k}", level, t_step + 1)

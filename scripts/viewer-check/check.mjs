@@ -1,6 +1,8 @@
 // Opens npd-rt logs in a viewer in headless Chromium, with npd-rt's layout,
 // and checks what the viewer shows against `npd info --json` of the same log
-// and the log's own messages (read with @mcap/core's streaming reader). The
+// and the log's own messages (read with @mcap/core's streaming reader and
+// decoded by the log's own ros2msg schemas from CDR with @foxglove/rosmsg and
+// @foxglove/rosmsg2-serialization, as Foxglove decodes them). The
 // viewer is Foxglove Studio 1.48 (the app bundle of the npm package
 // @foxglove/studio-base, mounted by index.html), or with --app DIR a web
 // build of Lichtblick (scripts/lichtblick-check.sh makes one):
@@ -15,11 +17,13 @@
 //              for any 1 kHz log ("High frequency topics detected",
 //              "Transform topics detected") are reported, not failed
 //   3D         the 3D panel changes from the start of the log to its end
-//              (the arm moved)
+//              (the arm, drawn from the URDF on /robot_description and
+//              posed by the log, moved)
 //   plots      every series of every Plot panel (as the panel exports it)
 //              is the log's messages: same log times, same values
-//   log        the Log panel, played to the end, has every /log record
-//              with its level and text
+//   log        the Log panel, played to the end, has every /rosout line
+//              with its level (rcl_interfaces/msg/Log's 10/20/30/40/50 as
+//              the panel's DEBUG/INFO/WARN/ERROR/FATAL), source and text
 //
 // Usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] LOG...
 //        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] --self-test LOG
@@ -29,17 +33,17 @@
 // the 3D arm moving, every Plot panel filling; after the run, every plotted
 // value is one of the log's, in the log's order (a live viewer stamps
 // messages with its own clock, so values, not times, are compared).
-// --self-test writes broken copies of LOG (variants.mjs: a type list in a
-// schema, a message at time 0, wall-clock time squeezed 50x, an arm that
-// never moves, a torn tail), checks that each fails a check it breaks, and
-// that LOG itself passes.
+// --self-test writes broken copies of LOG (variants.mjs: a schema missing a
+// nested type, a schema with an unknown type, a message at time 0,
+// wall-clock time squeezed 50x, an arm that never moves, a torn tail),
+// checks that each fails a check it breaks, and that LOG itself passes.
 // Exit status: 0 all passed, 1 a check failed, 2 bad usage.
 import { execFileSync } from "node:child_process";
 import { mkdirSync, readFileSync, writeFileSync } from "node:fs";
 import { basename, dirname, join, resolve } from "node:path";
 import { chromium } from "playwright-core";
 import { serve } from "./server.mjs";
-import { readLog, writeVariant, VARIANTS } from "./variants.mjs";
+import { decoderOf, readLog, writeVariant, VARIANTS } from "./variants.mjs";
 
 const CHROMIUM_ARGS = [
   "--no-sandbox",
@@ -183,12 +187,13 @@ function sourceTimes(text) {
 
 /// Topic rows: Studio "/topic\nschema\ncount", Lichtblick
 /// "/topic\nschema\n1000.00 Hz\ncount"; live, Lichtblick lists
-/// "/topic\nschema" and maybe a rate.
+/// "/topic\nschema" and maybe a rate. Schemas are ROS 2 type names
+/// (npd_msgs/msg/State).
 function topicRows(text, live = false) {
   const topics = {};
   const re = live
-    ? /^(\/[\w/]+)\n((?:npd|foxglove)\.\w+)$/gm
-    : /^(\/[\w/]+)\n([\w.]+)\n(?:[\d.,]+ Hz\n)?([\d,]+)$/gm;
+    ? /^(\/[\w/]+)\n(\w+\/msg\/\w+)$/gm
+    : /^(\/[\w/]+)\n([\w./]+)\n(?:[\d.,]+ Hz\n)?([\d,]+)$/gm;
   for (const m of text.matchAll(re)) {
     topics[m[1]] = { schema: m[2], count: m[3] === undefined ? undefined : Number(m[3].replaceAll(",", "")) };
   }
@@ -244,16 +249,54 @@ const VIEWERS = {
       return { problems, advisories: [] };
     },
     /// The Log panel's records as "Copy log to clipboard" gives them (its
-    /// list only renders the rows in view): [{level, message}].
+    /// list only renders the rows in view): the message events it holds,
+    /// as read from the log, with their schema. The level is the one the
+    /// panel shows: Studio maps rcl_interfaces/msg/Log's levels (and ROS
+    /// 1's) to its own (panels/Log/conversion.js) and prints their names
+    /// (LevelToString.js); foxglove.Log's levels are its own.
     async logRecords(page) {
       await page.getByTitle("Copy log to clipboard").click();
       const records = JSON.parse(await page.evaluate(() => navigator.clipboard.readText()));
-      return records.map((r) => ({ level: LEVELS[r.message.level] ?? r.message.level, message: r.message.message }));
+      return records.map((r) => ({
+        level: (/^(rcl_interfaces\/msg|rosgraph_msgs)\/Log$/.test(r.schemaName) ? ROS_LEVELS : LEVELS)[r.message.level] ?? "?????",
+        name: r.message.name,
+        message: r.message.msg ?? r.message.message,
+      }));
     },
     /// Plot panel → its "Download plot data as CSV" button.
     async plotDownloads(page, w) {
       const button = w.getByTitle("Download plot data as CSV");
       return (await button.count()) === 0 ? undefined : () => button.click();
+    },
+    /// The 3D panel with and without what /robot_description draws: the
+    /// panel's settings (its gear) list the topic with a visibility toggle;
+    /// screenshots of the panel with it on and off, then it is on again.
+    async withAndWithoutUrdf(page) {
+      const arm = threeD(page);
+      await arm.hover();
+      await arm.locator("button").filter({ has: page.locator("[data-testid=SettingsIcon]") }).first().click();
+      const label = page.getByText("/robot_description", { exact: true });
+      await label.waitFor({ timeout: 10_000 });
+      // The row's toggle shows when the row is hovered.
+      const toggle = page
+        .locator("div")
+        .filter({ has: label })
+        .filter({ has: page.getByTitle("Toggle visibility") })
+        .last()
+        .getByTitle("Toggle visibility");
+      const flip = async () => {
+        await label.hover();
+        await toggle.click();
+        await page.mouse.move(800, 5);
+        await page.waitForTimeout(1000);
+      };
+      await page.mouse.move(800, 5);
+      await page.waitForTimeout(500);
+      const shown = await arm.screenshot();
+      await flip();
+      const hidden = await arm.screenshot();
+      await flip();
+      return { shown, hidden };
     },
   },
   lichtblick: {
@@ -298,7 +341,8 @@ const VIEWERS = {
       }
       return { problems: rest, advisories };
     },
-    /// "Copy Logs": "[LEVEL] [time] [name] message" per line. Seeking back
+    /// "Copy Logs": "[LEVEL] [time] [name] message" per line (the level as
+    /// the panel shows it). Seeking back
     /// to the log's first instant and playing shows the records of that
     /// instant twice (once from the seek, once played); a line equal to the
     /// one before it, stamp and all, is counted once.
@@ -309,8 +353,8 @@ const VIEWERS = {
       return lines
         .filter((l, i) => i === 0 || l !== lines[i - 1])
         .map((l) => {
-          const m = /^\[(\w+)\] \[[^\]]*\] \[[^\]]*\] (.*)$/.exec(l);
-          return m ? { level: m[1] === "WARN" ? "WARNING" : m[1], message: m[2] } : { level: "?", message: l };
+          const m = /^\[(\w+)\] \[[^\]]*\] \[([^\]]*)\] (.*)$/.exec(l);
+          return m ? { level: m[1] === "WARNING" ? "WARN" : m[1], name: m[2], message: m[3] } : { level: "?", message: l };
         });
     },
     /// Plot panel → its context menu's "Download plot data as CSV".
@@ -430,8 +474,22 @@ async function view(browser, opts, log, info, shot) {
           await page.getByTitle("Play", { exact: true }).waitFor({ timeout: 300_000 });
           await page.waitForTimeout(1000);
           // The arm moved in the 3D panel between the start and the end.
-          seen.armMoved = await changed(page, before, await arm.screenshot());
+          const after = await arm.screenshot();
+          writeFileSync(shot.replace(/\.png$/, "-3d-start.png"), before);
+          writeFileSync(shot.replace(/\.png$/, "-3d-end.png"), after);
+          seen.armMoved = await changed(page, before, after);
           seen.logRecords = await viewer.logRecords(page);
+          // What the URDF draws at the end: the panel with /robot_description
+          // shown against hidden (measured in Studio).
+          if (viewer.withAndWithoutUrdf) {
+            try {
+              const { shown, hidden } = await viewer.withAndWithoutUrdf(page);
+              writeFileSync(shot.replace(/\.png$/, "-3d-no-urdf.png"), hidden);
+              seen.urdfDrawn = await changed(page, shown, hidden);
+            } catch (err) {
+              seen.urdfError = String(err.message ?? err).split("\n")[0];
+            }
+          }
         } catch (err) {
           seen.playError = String(err.message ?? err).split("\n")[0];
         }
@@ -449,25 +507,29 @@ async function view(browser, opts, log, info, shot) {
   return seen;
 }
 
-/// What the viewer should show, computed from the log's own messages: the
-/// series of every Plot panel of the layout (title -> label -> [[log time ns,
-/// value]]), the /log records and the largest wake-up lateness [s].
+/// What the viewer should show, computed from the log's own messages
+/// (decoded by its schemas): the series of every Plot panel of the layout
+/// (title -> label -> [[log time ns, value]]), the /rosout lines and the
+/// largest wake-up lateness [s].
 function expectedView(layout, log) {
   const byTopic = new Map();
   for (const c of log.channels.values()) byTopic.set(c.topic, c.id);
+  const decode = decoderOf(log);
   const decoded = new Map();
   const messagesOf = (topic) => {
     if (!decoded.has(topic)) {
+      if (!byTopic.has(topic)) throw new Error(`no topic ${topic}`);
       const id = byTopic.get(topic);
       decoded.set(
         topic,
-        log.messages
-          .filter((m) => m.channelId === id)
-          .map((m) => [m.logTime, JSON.parse(new TextDecoder().decode(m.data))]),
+        log.messages.filter((m) => m.channelId === id).map((m) => [m.logTime, decode(m)]),
       );
     }
     return decoded.get(topic);
   };
+  // A plotted number: float64 as it is, (u)int64 (BigInt) as the viewer
+  // plots it, a Number; anything else (an empty array's [0]) is no point.
+  const number = (v) => (typeof v === "bigint" ? Number(v) : typeof v === "number" ? v : undefined);
   const plots = {};
   const paths = {};
   for (const [id, config] of Object.entries(layout.configById)) {
@@ -481,15 +543,19 @@ function expectedView(layout, log) {
       const [, topic, field, index] = m;
       paths[config.title][path.label] = path.value;
       plots[config.title][path.label] = messagesOf(topic)
-        .map(([t, msg]) => [t, index === undefined ? msg[field] : msg[field]?.[Number(index)]])
-        .filter(([, v]) => typeof v === "number");
+        .map(([t, msg]) => [t, number(index === undefined ? msg[field] : msg[field]?.[Number(index)])])
+        .filter(([, v]) => v !== undefined);
     }
   }
-  const lateness = messagesOf("/timing").map(([, m]) => m.wake_late_ns ?? 0);
+  const lateness = messagesOf("/npd/timing").map(([, m]) => Number(m.wake_late_ns ?? 0));
   return {
     plots,
     paths,
-    logRecords: messagesOf("/log").map(([, m]) => m),
+    logRecords: messagesOf("/rosout").map(([, m]) => ({
+      level: RCL_LEVELS[m.level] ?? `level ${m.level}`,
+      name: m.name,
+      message: m.msg,
+    })),
     maxLateS: lateness.reduce((a, b) => Math.max(a, b), 0) / 1e9,
   };
 }
@@ -589,16 +655,26 @@ function judge(seen, info, expected) {
     wrong.join("; ") || `${Object.keys(info.topics).length} topics, counts equal`,
   );
   add(...problemsCheck(seen));
+  // The arm is drawn from the URDF (Studio: the panel differs with
+  // /robot_description hidden), and it moved (the panel differs between
+  // the start and the end of the log).
+  const drawn =
+    seen.urdfDrawn !== undefined
+      ? `; the URDF draws ${(100 * seen.urdfDrawn).toFixed(2)} % of it at the end`
+      : seen.urdfError
+        ? `; what the URDF draws not measured: ${seen.urdfError}`
+        : "";
   add(
     "3D",
-    (seen.armMoved ?? 0) >= 0.002,
+    (seen.armMoved ?? 0) >= 0.002 && (seen.urdfDrawn === undefined ? !seen.urdfError : seen.urdfDrawn >= 0.002),
     seen.armMoved === undefined
       ? seen.playError ?? "not played"
-      : `${(100 * seen.armMoved).toFixed(2)} % of the 3D panel's pixels changed from the start to the end`,
+      : `${(100 * seen.armMoved).toFixed(2)} % of the 3D panel's pixels changed from the start to the end${drawn}`,
   );
   add("plots", ...plotsMatch(seen.plots, expected.plots, expected.paths));
-  const shown = (seen.logRecords ?? []).map((r) => `${r.level} ${r.message}`);
-  const want = expected.logRecords.map((r) => `${LEVELS[r.level] ?? r.level} ${r.message}`);
+  const line = (r) => `${r.level} [${r.name}] ${r.message}`;
+  const shown = (seen.logRecords ?? []).map(line);
+  const want = expected.logRecords.map(line);
   const firstDiff = want.findIndex((w, i) => shown[i] !== w);
   add(
     "log",
@@ -606,16 +682,23 @@ function judge(seen, info, expected) {
     seen.playError
       ? seen.playError
       : shown.length !== want.length
-      ? `Log panel ${shown.length} records, /log ${want.length}`
+      ? `Log panel ${shown.length} records, /rosout ${want.length}`
       : firstDiff >= 0
         ? `record ${firstDiff}: panel "${shown[firstDiff]}", log "${want[firstDiff]}"`
-        : `${want.length} records with their levels (${[...new Set(expected.logRecords.map((r) => LEVELS[r.level] ?? r.level))].join(", ")})`,
+        : `${want.length} records with their levels (${[...new Set(expected.logRecords.map((r) => r.level))].join(", ")}), sources and text`,
   );
   return checks;
 }
 
-/// foxglove.Log levels.
-const LEVELS = { 1: "DEBUG", 2: "INFO", 3: "WARNING", 4: "ERROR", 5: "FATAL" };
+/// The level names a Log panel shows (Studio's LevelToString, Lichtblick's).
+/// foxglove.Log's levels are these.
+const LEVELS = { 1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "FATAL" };
+/// rcl_interfaces/msg/Log's levels (DEBUG=10 ... FATAL=50), as the log
+/// writes them: what the panel must show for each.
+const RCL_LEVELS = { 10: "DEBUG", 20: "INFO", 30: "WARN", 40: "ERROR", 50: "FATAL" };
+/// How Studio 1.48 maps a ROS log level (ROS 1's 1/2/4/8/16, ROS 2's
+/// 10/20/30/40/50) to its own (panels/Log/conversion.js, rosLevelToLogLevel).
+const ROS_LEVELS = { 1: "DEBUG", 10: "DEBUG", 2: "INFO", 20: "INFO", 4: "WARN", 30: "WARN", 8: "ERROR", 40: "ERROR", 16: "FATAL", 50: "FATAL" };
 
 function print(name, checks, errors) {
   const failed = checks.filter(([, ok]) => !ok).length;

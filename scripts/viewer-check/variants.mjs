@@ -1,21 +1,39 @@
 // Broken copies of a good npd-rt log, each with one fault a viewer shows,
 // for the viewer check's self-test: the check must fail on each of them (in
 // one of the checks it `breaks`), so a passing check means something.
+// Also the reading of a log: its records (@mcap/core's streaming reader) and
+// its messages, decoded by the file's own schemas (format 2: CDR by ros2msg
+// schemas, with @foxglove/rosmsg and @foxglove/rosmsg2-serialization, the
+// parser and reader Foxglove itself uses).
 import { readFileSync, writeFileSync } from "node:fs";
 import { McapStreamReader, McapWriter } from "@mcap/core";
+import { parse } from "@foxglove/rosmsg";
+import { MessageReader } from "@foxglove/rosmsg2-serialization";
 import { decompress } from "fzstd";
+
+/// The line between a ros2msg schema's own definition and each nested type.
+const SEPARATOR = "=".repeat(80);
 
 export const VARIANTS = [
   {
-    name: "type-list",
-    what: "a JSON type list in /torque's schema (what Studio rejected before)",
+    name: "missing-type",
+    what: "/joint_states' schema without its nested std_msgs/Header (a ros2msg schema the viewer cannot resolve)",
+    breaks: ["problems", "3D"],
+    schema: (topic, schema) => {
+      if (topic !== "/joint_states") return schema;
+      const header = new RegExp(`${SEPARATOR}\\nMSG: std_msgs/(?:msg/)?Header\\n[^=]*`);
+      if (!header.test(schema)) throw new Error("/joint_states' schema has no std_msgs/Header to drop");
+      return schema.replace(header, "");
+    },
+  },
+  {
+    name: "unknown-type",
+    what: "an unknown field type in /npd/torque's schema (float65[] kp)",
     breaks: ["problems", "plots"],
     schema: (topic, schema) => {
-      if (topic !== "/torque") return schema;
-      const s = JSON.parse(schema);
-      const field = "kp" in s.properties ? "kp" : Object.keys(s.properties)[0];
-      s.properties[field] = { type: [s.properties[field].type, "null"] };
-      return JSON.stringify(s);
+      if (topic !== "/npd/torque") return schema;
+      if (!/^float64\[\] kp\b/m.test(schema)) throw new Error("/npd/torque's schema has no float64[] kp");
+      return schema.replace(/^float64\[\] kp\b/m, "float65[] kp");
     },
   },
   {
@@ -32,9 +50,9 @@ export const VARIANTS = [
   },
   {
     name: "still",
-    what: "every /tf message replaced by the first one (an arm that never moves in 3D)",
+    what: "every message that poses the arm (/joint_states, and /tf if the log has it) replaced by its topic's first (an arm that never moves in 3D)",
     breaks: ["3D"],
-    data: (topic, data, firstOfTopic) => (topic === "/tf" ? firstOfTopic : data),
+    data: (topic, data, firstOfTopic) => (ARM_TOPICS.has(topic) ? firstOfTopic : data),
   },
   {
     name: "torn",
@@ -43,6 +61,9 @@ export const VARIANTS = [
     tear: 0.7,
   },
 ];
+
+/// The topics whose messages pose the arm in a 3D panel.
+const ARM_TOPICS = new Set(["/joint_states", "/tf"]);
 
 class FileWritable {
   constructor() {
@@ -74,6 +95,44 @@ export function readLog(bytes) {
     else if (record.type === "Metadata") log.metadata.push(record);
   }
   return log;
+}
+
+/// A decoder of `log`'s messages: message record -> object, by the schema
+/// of its channel. CDR with a ros2msg schema is read by Foxglove's own
+/// parser and reader (uint64/int64 come as BigInt, float64[] as
+/// Float64Array); every byte of a message must be read. A schema that does
+/// not parse, or a message that does not read, throws with its topic.
+export function decoderOf(log) {
+  const readers = new Map();
+  const readerOf = (channelId) => {
+    if (!readers.has(channelId)) {
+      const c = log.channels.get(channelId);
+      const s = log.schemas.get(c?.schemaId);
+      if (!c || !s) throw new Error(`channel ${channelId}: no channel or schema`);
+      if (c.messageEncoding !== "cdr" || s.encoding !== "ros2msg") {
+        throw new Error(`${c.topic}: message encoding ${c.messageEncoding} with a ${s.encoding} schema, not cdr with ros2msg`);
+      }
+      try {
+        readers.set(channelId, { topic: c.topic, reader: new MessageReader(parse(new TextDecoder().decode(s.data), { ros2: true })) });
+      } catch (err) {
+        throw new Error(`${c.topic}: schema ${s.name} does not parse: ${err.message ?? err}`);
+      }
+    }
+    return readers.get(channelId);
+  };
+  return (m) => {
+    const { topic, reader } = readerOf(m.channelId);
+    let msg;
+    try {
+      msg = reader.readMessage(m.data);
+    } catch (err) {
+      throw new Error(`${topic}: a message at ${m.logTime} does not read: ${err.message ?? err}`);
+    }
+    if (reader.lastReadHadTrailingBytes()) {
+      throw new Error(`${topic}: a message at ${m.logTime} has ${m.data.length - reader.lastReadByteLength()} bytes after its fields`);
+    }
+    return msg;
+  };
 }
 
 /// Reads `input`, applies `variant`, writes `output`.

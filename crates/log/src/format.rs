@@ -26,8 +26,9 @@ pub const TOPIC_TORQUE: &str = "/npd/torque";
 pub const TOPIC_TIMING: &str = "/npd/timing";
 /// Topic of the events ([`crate::records::EventRecord`], `npd_msgs/msg/Event`).
 pub const TOPIC_EVENTS: &str = "/npd/events";
-/// Topic of each step's joint state with its applied torque, for viewers
-/// and ROS 2 tools (`sensor_msgs/msg/JointState`).
+/// Topic of a step's joint state with its applied torque, for viewers and
+/// ROS 2 tools, at 100 Hz (`sensor_msgs/msg/JointState`,
+/// [`crate::write::JOINT_STATES_PERIOD_NS`]).
 pub const TOPIC_JOINT_STATES: &str = "/joint_states";
 /// Topic of the arm's URDF, written once at the start (`std_msgs/msg/String`).
 pub const TOPIC_ROBOT_DESCRIPTION: &str = "/robot_description";

@@ -33,7 +33,7 @@ use serde::Serialize;
 use crate::error::LogError;
 use crate::format::{RECOVERY_METADATA_NAME, TOPIC_STATE, meta, v1};
 use crate::scan::{self, Item};
-use crate::write::{CHUNK_BYTES, write_options};
+use crate::write::{CHUNK_BYTES, ZSTD_LEVEL, write_options};
 
 /// What [`recover`] did.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -201,7 +201,7 @@ impl Rebuild {
             path: output.to_owned(),
             source,
         })?;
-        let writer = write_options(CHUNK_BYTES)
+        let writer = write_options(CHUNK_BYTES, ZSTD_LEVEL)
             .create(BufWriter::new(file))
             .map_err(|source| LogError::Mcap {
                 path: output.to_owned(),

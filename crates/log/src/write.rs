@@ -1,7 +1,8 @@
 //! The writer the recorder uses: [`McapLog`] writes the records of
 //! [`crate::records`] on the topics of [`crate::format`] in CDR
 //! ([`crate::npd_msgs`], [`crate::ros2`]), chunked and zstd compressed, on
-//! the log's [`Timeline`]; with them each step's `sensor_msgs/JointState`,
+//! the log's [`Timeline`]; with them a step's `sensor_msgs/JointState`
+//! every 10 ms,
 //! each event as a `/rosout` line and, when given, the robot's URDF; and
 //! hands every message as written to a [`MessageSink`] (the live view),
 //! serialised once for both.
@@ -87,11 +88,20 @@ pub struct McapLog {
     writer: Writer<BufWriter<File>>,
     channels: Option<[u16; TOPICS.len()]>,
     timeline: Timeline,
-    /// The URDF for `/robot_description`, written with the first message.
+    /// The URDF for `/robot_description`, until written (in the first
+    /// chunk, at the earliest log time in it: [`McapLog::with_robot`]).
     robot: Option<String>,
+    /// The earliest (log time, wall time) written so far, while the URDF waits.
+    earliest: Option<(u64, u64)>,
+    /// Bytes of messages written so far, while the URDF waits.
+    written: u64,
+    chunk_bytes: u64,
     /// The last states and applied torques not yet paired, by seq modulo
     /// their length, for `/joint_states`.
     recent: Box<Recent>,
+    /// The `JOINT_STATES_PERIOD_NS` slot of log time of the last
+    /// `/joint_states` written.
+    joint_states_slot: Option<u64>,
     live: Option<Box<dyn MessageSink>>,
     /// Wall-clock ns of simulated time 0 (set by the first message).
     origin_ns: Option<u64>,
@@ -128,14 +138,24 @@ fn slot(seq: u64) -> usize {
     (seq % RECENT as u64) as usize
 }
 
+/// `/joint_states` is for viewers (the 3D panel, ROS tools): it is
+/// written for the first step of each 10 ms of log time, 100 Hz; every
+/// step's state and torque are in `/npd/state` and `/npd/torque`.
+pub const JOINT_STATES_PERIOD_NS: u64 = 10_000_000;
+
 /// Bytes of uncompressed records after which a chunk is ended (besides the
 /// timed flush of the recorder).
 pub const CHUNK_BYTES: u64 = 256 * 1024;
 
+/// The zstd level of every chunk (chosen by measurement: docs/logs.md,
+/// "Size and speed").
+pub const ZSTD_LEVEL: u32 = 3;
+
 /// The write options of every log this crate writes (also of recovered ones).
-pub(crate) fn write_options(chunk_bytes: u64) -> WriteOptions {
+pub(crate) fn write_options(chunk_bytes: u64, zstd_level: u32) -> WriteOptions {
     WriteOptions::new()
         .compression(Some(Compression::Zstd))
+        .compression_level(zstd_level)
         .chunk_size(Some(chunk_bytes))
         // Compress in the recorder's thread; no zstd worker threads.
         .compression_threads(0)
@@ -154,11 +174,22 @@ impl McapLog {
         timeline: Timeline,
         chunk_bytes: u64,
     ) -> Result<McapLog, LogError> {
+        McapLog::create_with(path, timeline, chunk_bytes, ZSTD_LEVEL)
+    }
+
+    /// [`McapLog::create`] with chunks of `chunk_bytes` (uncompressed),
+    /// compressed at zstd level `zstd_level` (1..=22; 0: zstd's default).
+    pub fn create_with(
+        path: &Path,
+        timeline: Timeline,
+        chunk_bytes: u64,
+        zstd_level: u32,
+    ) -> Result<McapLog, LogError> {
         let file = File::create(path).map_err(|source| LogError::Io {
             path: path.to_owned(),
             source,
         })?;
-        let writer = write_options(chunk_bytes)
+        let writer = write_options(chunk_bytes, zstd_level)
             .create(BufWriter::new(file))
             .map_err(|source| LogError::Mcap {
                 path: path.to_owned(),
@@ -170,10 +201,14 @@ impl McapLog {
             channels: None,
             timeline,
             robot: None,
+            earliest: None,
+            written: 0,
+            chunk_bytes,
             recent: Box::new(Recent {
                 states: [None; RECENT],
                 torques: [None; RECENT],
             }),
+            joint_states_slot: None,
             live: None,
             origin_ns: None,
             sequence: 0,
@@ -187,8 +222,11 @@ impl McapLog {
         move |source| LogError::Mcap { path, source }
     }
 
-    /// Also writes `urdf` on `/robot_description`, once, with the first
-    /// message (viewers draw the robot from it and move it with
+    /// Also writes `urdf` on `/robot_description`, once, in the first chunk
+    /// at the earliest log time of that chunk's messages (so that it comes
+    /// first in log time, although a plant's event may carry an earlier
+    /// time than the first state written; viewers draw the robot from it
+    /// and move it with
     /// `/joint_states`).
     pub fn with_robot(mut self, urdf: String) -> McapLog {
         self.robot = Some(urdf);
@@ -266,13 +304,6 @@ impl McapLog {
         wall_ns: u64,
         msg: &T,
     ) -> Result<(), LogError> {
-        if self.channels.is_none() {
-            self.channels()?;
-            if let Some(urdf) = self.robot.take() {
-                let description = ros2::StringMsg { data: urdf };
-                self.write_at(channel::ROBOT_DESCRIPTION, log_time, wall_ns, &description)?;
-            }
-        }
         let channels = self.channels()?;
         ros2::encode(&mut self.buf, msg).map_err(|message| LogError::Schema {
             path: self.path.clone(),
@@ -294,12 +325,37 @@ impl McapLog {
         let path = self.path.clone();
         self.writer
             .write_to_known_channel(&header, &self.buf)
-            .map_err(|source| LogError::Mcap { path, source })
+            .map_err(|source| LogError::Mcap { path, source })?;
+        if self.robot.is_some() {
+            let e = self.earliest.get_or_insert((log_time, wall_ns));
+            if log_time < e.0 {
+                *e = (log_time, wall_ns);
+            }
+            self.written += self.buf.len() as u64;
+            // Well inside the first chunk, which ends at `chunk_bytes`.
+            if self.written >= self.chunk_bytes / 2 {
+                self.write_robot()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the URDF that waits, at the earliest time written so far.
+    fn write_robot(&mut self) -> Result<(), LogError> {
+        let Some((log_time, wall_ns)) = self.earliest else {
+            return Ok(());
+        };
+        let Some(urdf) = self.robot.take() else {
+            return Ok(());
+        };
+        let description = ros2::StringMsg { data: urdf };
+        self.write_at(channel::ROBOT_DESCRIPTION, log_time, wall_ns, &description)
     }
 
     /// Writes a `/npd/state` message published at wall time `wall_ns`
     /// (the publish time; the log time follows the [`Timeline`]), and its
-    /// step's `/joint_states` once its torque is written too.
+    /// step's `/joint_states` once its torque is written too (at 100 Hz:
+    /// [`JOINT_STATES_PERIOD_NS`]).
     pub fn state(&mut self, wall_ns: u64, r: &StateRecord) -> Result<(), LogError> {
         let log_time = self.write(channel::STATE, wall_ns, r.t, &StateOut::from(r))?;
         let s = RecentState {
@@ -334,8 +390,14 @@ impl McapLog {
     }
 
     /// The `/joint_states` of a step: its state, at the state's time, with
-    /// the torque applied in the step as the effort.
+    /// the torque applied in the step as the effort; only the first step of
+    /// each [`JOINT_STATES_PERIOD_NS`] of log time.
     fn joint_states(&mut self, s: &RecentState, tau: &[f64; JOINTS]) -> Result<(), LogError> {
+        let slot = s.log_time / JOINT_STATES_PERIOD_NS;
+        if self.joint_states_slot.is_some_and(|last| slot <= last) {
+            return Ok(());
+        }
+        self.joint_states_slot = Some(slot);
         let js = JointState {
             header: Header {
                 stamp: Time::from_ns(s.log_time),
@@ -369,6 +431,7 @@ impl McapLog {
         if !self.unflushed {
             return Ok(());
         }
+        self.write_robot()?;
         self.unflushed = false;
         let e = self.mc();
         let r = self.writer.flush();
@@ -393,6 +456,8 @@ impl McapLog {
         data: &[u8],
         time_ns: u64,
     ) -> Result<(), LogError> {
+        // Before the attachment, in the chunk the messages are in.
+        self.write_robot()?;
         let e = self.mc();
         let r = self.writer.attach(&Attachment {
             log_time: time_ns,
@@ -406,6 +471,7 @@ impl McapLog {
 
     /// Writes the summary and footer and flushes the file to the OS.
     pub fn finish(mut self) -> Result<(), LogError> {
+        self.write_robot()?;
         let path = self.path.clone();
         self.writer.finish().map_err(|source| LogError::Mcap {
             path: path.clone(),
