@@ -546,3 +546,22 @@ fn the_shipped_layout_shows_topics_and_fields_the_log_has() {
     ids.sort();
     assert_eq!(placed, ids);
 }
+
+/// docs/logs.md lists every topic with its type, and holds the definition
+/// of each of npd-rt's own types as the log carries it.
+#[test]
+fn the_docs_list_every_topic_with_its_type_and_definition() {
+    let docs = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/logs.md"))
+        .unwrap();
+    for d in npd_log::format::TOPICS {
+        let row = format!("| `{}` | `{}` |", d.topic, d.schema_name);
+        assert!(docs.contains(&row), "docs/logs.md lacks the row {row}");
+        if d.schema_name.starts_with("npd_msgs/") {
+            let def = format!("# {}\n{}", d.schema_name, (d.schema)());
+            assert!(
+                docs.contains(&def),
+                "docs/logs.md lacks the definition:\n{def}"
+            );
+        }
+    }
+}
