@@ -25,7 +25,7 @@ fn root() -> &'static Path {
 }
 
 /// The topics of format 2 and their types (the spec's table).
-const TOPICS: [(&str, &str); 7] = [
+const TOPICS: [(&str, &str); 8] = [
     ("/npd/state", "npd_msgs/msg/State"),
     ("/npd/torque", "npd_msgs/msg/Torque"),
     ("/npd/timing", "npd_msgs/msg/StepTiming"),
@@ -33,6 +33,7 @@ const TOPICS: [(&str, &str); 7] = [
     ("/joint_states", "sensor_msgs/msg/JointState"),
     ("/robot_description", "std_msgs/msg/String"),
     ("/rosout", "rcl_interfaces/msg/Log"),
+    ("/tf", "tf2_msgs/msg/TFMessage"),
 ];
 
 /// The topics `npd export` prints.
@@ -469,6 +470,54 @@ fn check_joint_states(r: &Reading, recovered: bool, f: &mut Failures) {
     });
 }
 
+/// /tf: one message with each /joint_states, at its stamp, world → link1
+/// → link2, each joint a turn by its position about −y (the URDF's axis):
+/// the quaternion (0, −sin(q/2), 0, cos(q/2)), computed here.
+fn check_tf(r: &Reading, f: &mut Failures) {
+    let who = &r.reader;
+    let (tf, js) = (r.of("/tf"), r.of("/joint_states"));
+    f.check(tf.len() == js.len(), || {
+        format!(
+            "{who} /tf: {} messages, /joint_states {}",
+            tf.len(),
+            js.len()
+        )
+    });
+    for (i, (t, j)) in tf.iter().zip(js).enumerate() {
+        let path = format!("{who} /tf[{i}]");
+        let list = t["transforms"].as_array().cloned().unwrap_or_default();
+        let frames: Vec<(&str, &str)> = list
+            .iter()
+            .map(|x| {
+                (
+                    x["header"]["frame_id"].as_str().unwrap_or(""),
+                    x["child_frame_id"].as_str().unwrap_or(""),
+                )
+            })
+            .collect();
+        f.check(frames == [("world", "link1"), ("link1", "link2")], || {
+            format!("{path}: frames {frames:?}")
+        });
+        for (k, x) in list.iter().enumerate() {
+            f.check(x["header"]["stamp"] == j["header"]["stamp"], || {
+                format!(
+                    "{path}.transforms[{k}].header.stamp: {}, not the /joint_states stamp {}",
+                    x["header"]["stamp"], j["header"]["stamp"]
+                )
+            });
+            let q = j["position"][k].as_f64().unwrap_or(f64::NAN);
+            let y = x["transform"]["rotation"]["y"].as_f64().unwrap_or(f64::NAN);
+            let w = x["transform"]["rotation"]["w"].as_f64().unwrap_or(f64::NAN);
+            let ok = (y + (q / 2.0).sin()).abs() < 1e-15 && (w - (q / 2.0).cos()).abs() < 1e-15;
+            f.check(ok, || {
+                format!(
+                    "{path}.transforms[{k}].rotation: y {y}, w {w}, not a turn by q = {q} about -y"
+                )
+            });
+        }
+    }
+}
+
 /// The root tag and the joint names of an XML text, read by Python's
 /// xml.etree (the standard library's parser).
 fn xml_joints(text: &str) -> Result<(String, Vec<String>), String> {
@@ -643,6 +692,7 @@ fn check_log(name: &str, log: &Path, finished: bool) -> Vec<(String, Value)> {
     check_against_export(&readings, &exported, &mut f);
     for r in &readings {
         check_joint_states(r, !finished, &mut f);
+        check_tf(r, &mut f);
         check_description_and_rosout(r, &mut f);
         check_info(r, &info, finished, &mut f);
     }

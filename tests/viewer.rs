@@ -328,6 +328,50 @@ fn link_in_world(robot: &urdf_rs::Robot, link: &str, q: &BTreeMap<String, f64>) 
     f.p
 }
 
+/// The rotation of a unit quaternion (x, y, z, w).
+fn quaternion(q: &Value) -> [[f64; 3]; 3] {
+    let [x, y, z, w] = ["x", "y", "z", "w"].map(|k| q[k].as_f64().unwrap());
+    [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - z * w),
+            2.0 * (x * z + y * w),
+        ],
+        [
+            2.0 * (x * y + z * w),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - x * w),
+        ],
+        [
+            2.0 * (x * z - y * w),
+            2.0 * (y * z + x * w),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ]
+}
+
+/// Where the tip is by a `/tf` message (world → link1 → link2) and the
+/// URDF's fixed joint from link2 to the tip, as a viewer composes them.
+fn tip_by_tf(tf: &Value, robot: &urdf_rs::Robot) -> [f64; 3] {
+    let mut f = Frame {
+        r: axis_angle([1.0, 0.0, 0.0], 0.0),
+        p: [0.0; 3],
+    };
+    let mut at = "world".to_owned();
+    for t in tf["transforms"].as_array().unwrap() {
+        assert_eq!(t["header"]["frame_id"], at.as_str(), "a chain from world");
+        let tr = &t["transform"]["translation"];
+        let d = apply(f.r, ["x", "y", "z"].map(|k| tr[k].as_f64().unwrap()));
+        f.p = [f.p[0] + d[0], f.p[1] + d[1], f.p[2] + d[2]];
+        f.r = matmul(f.r, quaternion(&t["transform"]["rotation"]));
+        at = t["child_frame_id"].as_str().unwrap().to_owned();
+    }
+    let fixed = robot.joints.iter().find(|j| j.parent.link == at).unwrap();
+    assert_eq!(fixed.child.link, "tip");
+    let d = apply(f.r, *fixed.origin.xyz);
+    [f.p[0] + d[0], f.p[1] + d[1], f.p[2] + d[2]]
+}
+
 /// Forward kinematics of the planar arm, q from the horizontal, in the
 /// viewer's z-up world (the arm's plane is x–z).
 fn tip(l: [f64; 2], q: [f64; 2]) -> [f64; 3] {
@@ -381,6 +425,11 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
         .filter(|m| m.topic == "/npd/torque")
         .map(|m| (m.body["seq"].as_u64().unwrap(), m))
         .collect();
+    let tfs: BTreeMap<u64, &Msg> = msgs
+        .iter()
+        .filter(|m| m.topic == "/tf")
+        .map(|m| (m.log_time, m))
+        .collect();
     let mut far = 0.0f64;
     let mut n = 0;
     for js in msgs.iter().filter(|m| m.topic == "/joint_states") {
@@ -407,10 +456,22 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
                 "tip {got:?} vs {want:?} at q {qv:?}"
             );
         }
+        // The same by /tf, at the same time (the viewers move links by it).
+        let tf = tfs[&js.log_time];
+        assert_eq!(
+            stamp_ns(&tf.body["transforms"][0]["header"]["stamp"]),
+            js.log_time
+        );
+        let by_tf = tip_by_tf(&tf.body, &robot);
+        assert!(
+            (0..3).all(|k| (by_tf[k] - want[k]).abs() < 1e-12),
+            "tip by /tf {by_tf:?} vs {want:?} at q {qv:?}"
+        );
         far = far.max((got[0] - tip(l, [0.0, 0.0])[0]).abs());
         n += 1;
     }
     assert_eq!(n, slots_of_10_ms(&msgs));
+    assert_eq!(tfs.len(), n, "one /tf with each /joint_states");
     assert!((50..=51).contains(&n), "{n} in 0.5 s at 100 Hz");
     assert!(far > 0.1, "the arm moved ({far} m)");
     let target = link_in_world(&robot, "target_tip", &BTreeMap::new());

@@ -35,6 +35,7 @@ Standard library and mcap-ros2-support only.
 """
 
 import argparse
+import math
 import json
 import sys
 from pathlib import Path
@@ -115,6 +116,25 @@ LOG_MSG = with_nested(
     [("builtin_interfaces/Time", TIME_MSG)],
 )
 
+TF_MSG = with_nested(
+    "geometry_msgs/TransformStamped[] transforms\n",
+    [
+        (
+            "geometry_msgs/TransformStamped",
+            "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n",
+        ),
+        ("std_msgs/Header", HEADER_MSG),
+        ("builtin_interfaces/Time", TIME_MSG),
+        (
+            "geometry_msgs/Transform",
+            "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n",
+        ),
+        ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
+        ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"),
+    ],
+)
+LINK1_M = 0.45
+
 TOPICS = [
     # (topic, schema name, schema text, latched)
     ("/npd/state", "npd_msgs/msg/State", STATE_MSG, False),
@@ -124,6 +144,7 @@ TOPICS = [
     ("/joint_states", "sensor_msgs/msg/JointState", JOINT_STATE_MSG, False),
     ("/robot_description", "std_msgs/msg/String", STRING_MSG, True),
     ("/rosout", "rcl_interfaces/msg/Log", LOG_MSG, False),
+    ("/tf", "tf2_msgs/msg/TFMessage", TF_MSG, False),
 ]
 
 JOINTS = ["joint1", "joint2"]
@@ -306,6 +327,22 @@ def main():
                     },
                     log_time=t_state,
                 )
+                # The moving joints' frames, as the writer gives them with
+                # each /joint_states: a turn by q about -y.
+                transforms = []
+                for j, (parent, child) in enumerate([("world", "link1"), ("link1", "link2")]):
+                    q = state["q"][j]
+                    transforms.append(
+                        {
+                            "header": {"stamp": stamp(t_state), "frame_id": parent},
+                            "child_frame_id": child,
+                            "transform": {
+                                "translation": {"x": 0.0 if j == 0 else LINK1_M, "y": 0.0, "z": 0.0},
+                                "rotation": {"x": 0.0, "y": -math.sin(q / 2), "z": 0.0, "w": math.cos(q / 2)},
+                            },
+                        }
+                    )
+                w.write_message("/tf", schemas["/tf"], {"transforms": transforms}, log_time=t_state)
             if timing["deadline_miss"]:
                 level = "error" if timing["safe_action"] else "warn"
                 event(k, state["t"], "deadline_miss", "plant", f"late at step {k}", level, t_step + 1)

@@ -18,12 +18,16 @@
 //              "Transform topics detected") are reported, not failed
 //   3D         the 3D panel changes from the start of the log to its end
 //              (the arm, drawn from the URDF on /robot_description and
-//              posed by the log, moved)
+//              posed by the log, moved); in Studio, the panel at the end
+//              also differs with /robot_description hidden (the URDF is
+//              drawn). The panel is saved as NAME-3d-start.png,
+//              NAME-3d-end.png and NAME-3d-no-urdf.png
 //   plots      every series of every Plot panel (as the panel exports it)
 //              is the log's messages: same log times, same values
 //   log        the Log panel, played to the end, has every /rosout line
 //              with its level (rcl_interfaces/msg/Log's 10/20/30/40/50 as
-//              the panel's DEBUG/INFO/WARN/ERROR/FATAL), source and text
+//              the panel's DEBUG/INFO/WARN/ERROR/FATAL), source and text;
+//              in Studio, the rows in view print lines of /rosout
 //
 // Usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] LOG...
 //        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] --self-test LOG
@@ -263,6 +267,17 @@ const VIEWERS = {
         message: r.message.msg ?? r.message.message,
       }));
     },
+    /// The rows the Log panel renders (those in view), as it prints them:
+    /// "[ INFO][time][name]: message".
+    async renderedLogRows(page) {
+      const panel = page.locator(".mosaic-window").filter({ has: page.getByTitle("Copy log to clipboard") }).first();
+      const text = await panel.innerText();
+      return [...text.matchAll(/^\[\s*(\w+)\]\[[^\]]*\]\[([^\]]*)\]:\s*(.*)$/gm)].map((m) => ({
+        level: m[1],
+        name: m[2],
+        message: m[3].trim(),
+      }));
+    },
     /// Plot panel → its "Download plot data as CSV" button.
     async plotDownloads(page, w) {
       const button = w.getByTitle("Download plot data as CSV");
@@ -479,6 +494,7 @@ async function view(browser, opts, log, info, shot) {
           writeFileSync(shot.replace(/\.png$/, "-3d-end.png"), after);
           seen.armMoved = await changed(page, before, after);
           seen.logRecords = await viewer.logRecords(page);
+          if (viewer.renderedLogRows) seen.logRendered = await viewer.renderedLogRows(page);
           // What the URDF draws at the end: the panel with /robot_description
           // shown against hidden (measured in Studio).
           if (viewer.withAndWithoutUrdf) {
@@ -676,16 +692,27 @@ function judge(seen, info, expected) {
   const shown = (seen.logRecords ?? []).map(line);
   const want = expected.logRecords.map(line);
   const firstDiff = want.findIndex((w, i) => shown[i] !== w);
+  // Studio: the rows in view, as the panel prints them, are lines of the
+  // log (the level's name printed from the rcl level).
+  const rendered = seen.logRendered?.map(line);
+  const strange = rendered?.find((r) => !want.includes(r));
   add(
     "log",
-    !seen.playError && shown.length === want.length && firstDiff < 0,
+    !seen.playError &&
+      shown.length === want.length &&
+      firstDiff < 0 &&
+      (rendered === undefined || (rendered.length > 0 && strange === undefined)),
     seen.playError
       ? seen.playError
       : shown.length !== want.length
       ? `Log panel ${shown.length} records, /rosout ${want.length}`
       : firstDiff >= 0
         ? `record ${firstDiff}: panel "${shown[firstDiff]}", log "${want[firstDiff]}"`
-        : `${want.length} records with their levels (${[...new Set(expected.logRecords.map((r) => r.level))].join(", ")}), sources and text`,
+        : rendered !== undefined && rendered.length === 0
+          ? "the Log panel renders no row"
+          : strange !== undefined
+            ? `the Log panel renders "${strange}", not a line of /rosout`
+            : `${want.length} records with their levels (${[...new Set(expected.logRecords.map((r) => r.level))].join(", ")}), sources and text${rendered ? `; the ${rendered.length} rows in view print the same` : ""}`,
   );
   return checks;
 }

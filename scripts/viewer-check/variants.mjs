@@ -18,7 +18,7 @@ export const VARIANTS = [
   {
     name: "missing-type",
     what: "/joint_states' schema without its nested std_msgs/Header (a ros2msg schema the viewer cannot resolve)",
-    breaks: ["problems", "3D"],
+    breaks: ["problems", "topics", "3D"],
     schema: (topic, schema) => {
       if (topic !== "/joint_states") return schema;
       const header = new RegExp(`${SEPARATOR}\\nMSG: std_msgs/(?:msg/)?Header\\n[^=]*`);
@@ -29,7 +29,7 @@ export const VARIANTS = [
   {
     name: "unknown-type",
     what: "an unknown field type in /npd/torque's schema (float65[] kp)",
-    breaks: ["problems", "plots"],
+    breaks: ["problems", "topics", "plots"],
     schema: (topic, schema) => {
       if (topic !== "/npd/torque") return schema;
       if (!/^float64\[\] kp\b/m.test(schema)) throw new Error("/npd/torque's schema has no float64[] kp");

@@ -34,6 +34,10 @@ pub const TOPIC_JOINT_STATES: &str = "/joint_states";
 pub const TOPIC_ROBOT_DESCRIPTION: &str = "/robot_description";
 /// Topic of the events as log lines (`rcl_interfaces/msg/Log`).
 pub const TOPIC_ROSOUT: &str = "/rosout";
+/// Topic of the moving joints' frames, with `/joint_states` (`tf2_msgs/msg/TFMessage`):
+/// Foxglove Studio's and Lichtblick's URDF layers move the links by `/tf`
+/// only, as ROS's robot_state_publisher would give it.
+pub const TOPIC_TF: &str = "/tf";
 
 /// The topic names of format 1 (JSON), which the reader still takes.
 pub mod v1 {
@@ -62,7 +66,7 @@ pub struct TopicDef {
 }
 
 /// Every topic of the log, in channel order ([`channel`]).
-pub const TOPICS: [TopicDef; 7] = [
+pub const TOPICS: [TopicDef; 8] = [
     TopicDef {
         topic: TOPIC_STATE,
         schema_name: "npd_msgs/msg/State",
@@ -103,6 +107,12 @@ pub const TOPICS: [TopicDef; 7] = [
         topic: TOPIC_ROSOUT,
         schema_name: "rcl_interfaces/msg/Log",
         schema: ros2::log_schema,
+        latched: false,
+    },
+    TopicDef {
+        topic: TOPIC_TF,
+        schema_name: "tf2_msgs/msg/TFMessage",
+        schema: ros2::tf_message_schema,
         latched: false,
     },
 ];
@@ -199,6 +209,8 @@ pub mod channel {
     pub const ROBOT_DESCRIPTION: usize = 5;
     /// `/rosout`.
     pub const ROSOUT: usize = 6;
+    /// `/tf`.
+    pub const TF: usize = 7;
 }
 
 /// The topics of which the live view sends every record, whatever its rate:
@@ -224,7 +236,8 @@ mod tests {
                 "/npd/events",
                 "/joint_states",
                 "/robot_description",
-                "/rosout"
+                "/rosout",
+                "/tf"
             ]
         );
         let channels = [
@@ -235,6 +248,7 @@ mod tests {
             (channel::JOINT_STATES, TOPIC_JOINT_STATES),
             (channel::ROBOT_DESCRIPTION, TOPIC_ROBOT_DESCRIPTION),
             (channel::ROSOUT, TOPIC_ROSOUT),
+            (channel::TF, TOPIC_TF),
         ];
         for (c, topic) in channels {
             assert_eq!(TOPICS[c].topic, topic);

@@ -14,6 +14,8 @@ use std::fmt::Write;
 
 use npd_model::{Config, JOINTS};
 
+use crate::ros2::{Quaternion, Transform, Vector3};
+
 /// The joint names of the paper's arm, in the chain's order (the names of
 /// `/joint_states`).
 pub const JOINT_NAMES: [&str; JOINTS] = ["joint1", "joint2"];
@@ -37,6 +39,37 @@ impl ArmGeometry {
             masses_kg: cfg.robot.arm.masses_kg,
             target_q: cfg.target_q,
         }
+    }
+
+    /// The frames of the moving joints at `q`, as the URDF places them:
+    /// (parent link, child link, parent → child), for `/tf` (a viewer's
+    /// URDF layer that does not move joints from `/joint_states` moves the
+    /// links by these).
+    pub fn transforms(
+        &self,
+        q: [f64; JOINTS],
+    ) -> [(&'static str, &'static str, Transform); JOINTS] {
+        let parents = ["world", "link1"];
+        let children = ["link1", "link2"];
+        std::array::from_fn(|j| {
+            let offset = if j == 0 { 0.0 } else { self.lengths_m[j - 1] };
+            // A turn by q about −y: (x, y, z, w) = (0, −sin(q/2), 0, cos(q/2)).
+            let (s, c) = (0.5 * q[j]).sin_cos();
+            let transform = Transform {
+                translation: Vector3 {
+                    x: offset,
+                    y: 0.0,
+                    z: 0.0,
+                },
+                rotation: Quaternion {
+                    x: 0.0,
+                    y: -s,
+                    z: 0.0,
+                    w: c,
+                },
+            };
+            (parents[j], children[j], transform)
+        })
     }
 
     /// The URDF: the moving arm (continuous joints named [`JOINT_NAMES`])

@@ -121,6 +121,84 @@ pub fn joint_state_schema() -> String {
     )
 }
 
+/// `geometry_msgs/msg/Vector3`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Vector3 {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+/// `geometry_msgs/msg/Quaternion`, (x, y, z, w).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Quaternion {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+    /// w.
+    pub w: f64,
+}
+
+/// `geometry_msgs/msg/Transform`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Transform {
+    /// The child's origin in the parent frame.
+    pub translation: Vector3,
+    /// The child's orientation in the parent frame.
+    pub rotation: Quaternion,
+}
+
+/// `geometry_msgs/msg/TransformStamped`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TransformStamped<'a> {
+    /// Time, and the parent frame.
+    pub header: Header<'a>,
+    /// The child frame.
+    pub child_frame_id: &'a str,
+    /// Parent to child.
+    pub transform: Transform,
+}
+
+/// `tf2_msgs/msg/TFMessage`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TfMessage<'a> {
+    /// The transforms.
+    pub transforms: &'a [TransformStamped<'a>],
+}
+
+/// `tf2_msgs/msg/TFMessage`'s definition, with its nested types.
+pub fn tf_message_schema() -> String {
+    schema_text(
+        "geometry_msgs/TransformStamped[] transforms\n",
+        &[
+            (
+                "geometry_msgs/TransformStamped",
+                "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n",
+            ),
+            (
+                "std_msgs/Header",
+                "builtin_interfaces/Time stamp\nstring frame_id\n",
+            ),
+            ("builtin_interfaces/Time", TIME_MSG),
+            (
+                "geometry_msgs/Transform",
+                "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n",
+            ),
+            ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
+            (
+                "geometry_msgs/Quaternion",
+                "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+            ),
+        ],
+    )
+}
+
 /// `std_msgs/msg/String`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StringMsg {

@@ -36,8 +36,8 @@ use crate::error::LogError;
 use crate::format::{METADATA_NAME, TOPICS, channel, offered_qos_profiles};
 use crate::npd_msgs::{EventOut, StateOut, TimingMsg, TorqueOut};
 use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
-use crate::robot::JOINT_NAMES;
-use crate::ros2::{self, Header, JointState, Time};
+use crate::robot::{ArmGeometry, JOINT_NAMES};
+use crate::ros2::{self, Header, JointState, TfMessage, Time, TransformStamped};
 
 /// Where a log places its messages in time (the MCAP log time).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,6 +91,8 @@ pub struct McapLog {
     /// The URDF for `/robot_description`, until written (in the first
     /// chunk, at the earliest log time in it: [`McapLog::with_robot`]).
     robot: Option<String>,
+    /// The arm, for `/tf` with each `/joint_states`.
+    arm: Option<ArmGeometry>,
     /// The earliest (log time, wall time) written so far, while the URDF waits.
     earliest: Option<(u64, u64)>,
     /// Bytes of messages written so far, while the URDF waits.
@@ -201,6 +203,7 @@ impl McapLog {
             channels: None,
             timeline,
             robot: None,
+            arm: None,
             earliest: None,
             written: 0,
             chunk_bytes,
@@ -226,10 +229,10 @@ impl McapLog {
     /// at the earliest log time of that chunk's messages (so that it comes
     /// first in log time, although a plant's event may carry an earlier
     /// time than the first state written; viewers draw the robot from it
-    /// and move it with
-    /// `/joint_states`).
-    pub fn with_robot(mut self, urdf: String) -> McapLog {
-        self.robot = Some(urdf);
+    /// and move it with `/tf`, written with each `/joint_states`).
+    pub fn with_robot(mut self, arm: ArmGeometry) -> McapLog {
+        self.robot = Some(arm.urdf());
+        self.arm = Some(arm);
         self
     }
 
@@ -322,10 +325,13 @@ impl McapLog {
         if let Some(live) = &mut self.live {
             live.log(channel, log_time, &self.buf);
         }
-        let path = self.path.clone();
-        self.writer
-            .write_to_known_channel(&header, &self.buf)
-            .map_err(|source| LogError::Mcap { path, source })?;
+        // The path is cloned on an error only: a message costs no allocation.
+        if let Err(source) = self.writer.write_to_known_channel(&header, &self.buf) {
+            return Err(LogError::Mcap {
+                path: self.path.clone(),
+                source,
+            });
+        }
         if self.robot.is_some() {
             let e = self.earliest.get_or_insert((log_time, wall_ns));
             if log_time < e.0 {
@@ -408,7 +414,24 @@ impl McapLog {
             velocity: &s.dq,
             effort: tau,
         };
-        self.write_at(channel::JOINT_STATES, s.log_time, s.wall_ns, &js)
+        self.write_at(channel::JOINT_STATES, s.log_time, s.wall_ns, &js)?;
+        let Some(arm) = self.arm else {
+            return Ok(());
+        };
+        let transforms = arm
+            .transforms(s.q)
+            .map(|(parent, child, transform)| TransformStamped {
+                header: Header {
+                    stamp: Time::from_ns(s.log_time),
+                    frame_id: parent,
+                },
+                child_frame_id: child,
+                transform,
+            });
+        let tf = TfMessage {
+            transforms: &transforms,
+        };
+        self.write_at(channel::TF, s.log_time, s.wall_ns, &tf)
     }
 
     /// Writes a `/npd/timing` message.

@@ -197,7 +197,7 @@ impl<'a> Recorder<'a> {
         let path = RunDir::new(&args.out).log();
         let timeline = Timeline::for_mode(cfg.runtime.mode);
         let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?
-            .with_robot(ArmGeometry::of(cfg).urdf());
+            .with_robot(ArmGeometry::of(cfg));
         if let Some(live) = live_view()? {
             log = log.with_live(live);
         }
