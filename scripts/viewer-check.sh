@@ -49,7 +49,17 @@ rm -rf "$out"
 mkdir -p "$out"
 id=viewercheck$$
 
-"$npd" run configs/paper-npd.toml --run-id "${id}a" --out "$out/npd-realtime" >/dev/null
+# A realtime run on a shared machine may miss deadlines, and a miss the
+# evidence lays on the controller makes `npd run` exit 3 (docs/faults.md);
+# its log is whole all the same, and the log is what this script checks.
+# Any other status (a bad config, a recording that is not complete) fails.
+status=0
+"$npd" run configs/paper-npd.toml --run-id "${id}a" --out "$out/npd-realtime" >/dev/null || status=$?
+case $status in
+  0) ;;
+  3) echo "viewer check: the realtime run exited 3 (misses laid on the controller); its log is checked" >&2 ;;
+  *) echo "viewer check: npd run (realtime) exited $status" >&2; exit 1 ;;
+esac
 "$npd" run configs/paper-pd.toml --mode lockstep --run-id "${id}b" --out "$out/pd-lockstep" >/dev/null
 
 # A recorder killed 1.3 s into the run: npd run keeps the torn file as
