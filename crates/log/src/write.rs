@@ -151,7 +151,7 @@ pub const CHUNK_BYTES: u64 = 256 * 1024;
 
 /// The zstd level of every chunk (chosen by measurement: docs/logs.md,
 /// "Size and speed").
-pub const ZSTD_LEVEL: u32 = 3;
+pub const ZSTD_LEVEL: u32 = 1;
 
 /// The write options of every log this crate writes (also of recovered ones).
 pub(crate) fn write_options(chunk_bytes: u64, zstd_level: u32) -> WriteOptions {
