@@ -11,6 +11,9 @@
 //!
 //! `cargo bench --bench log_size` (`NPD_BENCH_ROUNDS`, default 5).
 
+#[path = "step_records.rs"]
+mod step_records;
+
 use std::path::Path;
 use std::time::Instant;
 
@@ -53,50 +56,17 @@ fn messages(cfg: &mut Config) -> Vec<(u64, Message)> {
     let mut out = Vec::new();
     for s in &traj.steps {
         x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
-        let j = x >> 40;
-        let wall = 1_700_000_000_000_000_000 + s.k * 1_000_000 + j % 50_000;
+        let (state, torque, timing) = step_records::of(s, cfg, x >> 33);
+        let wall = 1_700_000_000_000_000_000 + s.k * 1_000_000 + (x >> 40) % 50_000;
         out.push((
             wall,
             Message::State {
                 log_time_ns: wall,
-                record: npd_log::records::StateRecord {
-                    seq: s.k,
-                    t: s.t,
-                    q: s.q,
-                    dq: s.dq,
-                    q_target: cfg.target_q,
-                },
+                record: state,
             },
         ));
-        out.push((
-            wall,
-            Message::Torque(npd_log::records::TorqueRecord {
-                seq: s.k,
-                t: s.t,
-                tau_cmd: s.tau_cmd,
-                tau: s.tau,
-                tau_max: cfg.robot.torque_limits_nm,
-                kp: Some(s.kp),
-                kd: Some(s.kd),
-                e: Some(s.e),
-                command_seq: Some(s.k),
-            }),
-        ));
-        out.push((
-            wall,
-            Message::Timing(npd_log::records::TimingRecord {
-                seq: s.k,
-                t: s.t,
-                wake_late_ns: (j % 60_000) as i64,
-                round_trip_ns: 80_000 + j % 90_000,
-                compute_ns: 500 + j % 700,
-                physics_ns: 2_000 + j % 1_500,
-                state_latency_ns: 40_000 + j % 60_000,
-                deadline_miss: false,
-                torque_rejected: false,
-                safe_action: false,
-            }),
-        ));
+        out.push((wall, Message::Torque(torque)));
+        out.push((wall, Message::Timing(timing)));
     }
     out
 }

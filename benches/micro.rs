@@ -3,12 +3,14 @@
 //! one step (four messages, CDR, zstd). Target (issue 21): one step
 //! written in at most 2 µs for the paper's arm.
 
+#[path = "step_records.rs"]
+mod step_records;
+
 use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector2;
-use npd_log::records::{StateRecord, TimingRecord, TorqueRecord};
 use npd_log::write::{McapLog, Timeline};
 use npd_model::Config;
 use npd_plant::Plant;
@@ -73,47 +75,6 @@ fn mcap_write(c: &mut Criterion) {
     mcap_write_with(c, true);
 }
 
-/// The records of one step of the paper's NPD run (`npd sim`), so that the
-/// writer compresses what a run writes, not a constant; the timing varies
-/// as a loop's does (a fixed pseudo-random sequence).
-fn step_records(
-    s: &npd_model::StepRecord,
-    cfg: &Config,
-    jitter: u64,
-) -> (StateRecord, TorqueRecord, TimingRecord) {
-    let state = StateRecord {
-        seq: s.k,
-        t: s.t,
-        q: s.q,
-        dq: s.dq,
-        q_target: cfg.target_q,
-    };
-    let torque = TorqueRecord {
-        seq: s.k,
-        t: s.t,
-        tau_cmd: s.tau_cmd,
-        tau: s.tau,
-        tau_max: cfg.robot.torque_limits_nm,
-        kp: Some(s.kp),
-        kd: Some(s.kd),
-        e: Some(s.e),
-        command_seq: Some(s.k),
-    };
-    let timing = TimingRecord {
-        seq: s.k,
-        t: s.t,
-        wake_late_ns: 40_000 + (jitter % 30_000) as i64,
-        round_trip_ns: 90_000 + jitter % 70_000,
-        compute_ns: 600 + jitter % 400,
-        physics_ns: 2_000 + jitter % 900,
-        state_latency_ns: 50_000 + jitter % 40_000,
-        deadline_miss: false,
-        torque_rejected: false,
-        safe_action: false,
-    };
-    (state, torque, timing)
-}
-
 /// One step into the log, as the recorder writes it: `/npd/state`,
 /// `/npd/torque`, `/npd/timing`, and the step's `/joint_states`; with the
 /// URDF on `/robot_description` (written once) or without. Target
@@ -139,7 +100,7 @@ fn mcap_write_with(c: &mut Criterion, robot: bool) {
         b.iter(|| {
             let s = &traj.steps[(n % traj.steps.len() as u64) as usize];
             jitter = jitter.wrapping_mul(6364136223846793005).wrapping_add(1);
-            let (state, torque, timing) = step_records(s, &cfg, jitter >> 33);
+            let (state, torque, timing) = step_records::of(s, &cfg, jitter >> 33);
             let t = 1_700_000_000_000_000_000 + n * 1_000_000;
             n += 1;
             log.state(t, &state).unwrap();

@@ -164,18 +164,6 @@ fn make_log(dir: &Path) -> PathBuf {
     dir.join("run.mcap")
 }
 
-/// The chunks of a finished log up to the start of chunk `keep`, then the
-/// placeholder header of a chunk never finished: what a killed recorder leaves.
-fn tear(bytes: &[u8], keep: usize) -> Vec<u8> {
-    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
-    let end = summary.chunk_indexes[keep].chunk_start_offset as usize;
-    let mut out = bytes[..end].to_vec();
-    out.push(0x06);
-    out.extend_from_slice(&[0xff; 8]);
-    out.extend_from_slice(&[0u8; 40]);
-    out
-}
-
 #[test]
 fn recover_rebuilds_a_torn_log_and_names_a_damaged_chunk_it_skips() {
     let dir = tempfile::tempdir().unwrap();

@@ -758,19 +758,6 @@ fn a_realtime_log_reads_the_same_in_rosbags_mcap_ros2_and_npd() {
     assert!(exported.iter().any(|(t, _)| t == "/npd/state"));
 }
 
-/// The chunks of a finished log before chunk `keep`, then the placeholder
-/// header of a chunk never finished: what a killed recorder leaves (as in
-/// tests/recover.rs).
-fn tear(bytes: &[u8], keep: usize) -> Vec<u8> {
-    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
-    let end = summary.chunk_indexes[keep].chunk_start_offset as usize;
-    let mut out = bytes[..end].to_vec();
-    out.push(0x06);
-    out.extend_from_slice(&[0xff; 8]);
-    out.extend_from_slice(&[0u8; 40]);
-    out
-}
-
 #[test]
 fn a_recovered_log_reads_the_same_in_rosbags_mcap_ros2_and_npd() {
     let dir = tempfile::tempdir().unwrap();

@@ -325,3 +325,15 @@ pub fn one_realtime_run_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// The chunks of a finished log up to the start of chunk `keep`, then the
+/// placeholder header of a chunk never finished: what a killed recorder leaves.
+pub fn tear(bytes: &[u8], keep: usize) -> Vec<u8> {
+    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+    let end = summary.chunk_indexes[keep].chunk_start_offset as usize;
+    let mut out = bytes[..end].to_vec();
+    out.push(0x06);
+    out.extend_from_slice(&[0xff; 8]);
+    out.extend_from_slice(&[0u8; 40]);
+    out
+}
