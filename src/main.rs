@@ -55,8 +55,23 @@ enum Command {
     Recorder(npd_nodes::args::ProcessArgs),
 }
 
+/// The commands that only print what they read or compute: piped into
+/// `head`, they end quietly when the pipe closes (SIGPIPE's default, as a
+/// Unix tool does) rather than panic in `println!`. Not the loop's
+/// commands, whose processes must end on their own terms.
+fn quiet_on_closed_pipe(c: &Command) -> bool {
+    matches!(
+        c,
+        Command::Info(_) | Command::Export(_) | Command::Report(_) | Command::Sim(_)
+    )
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if quiet_on_closed_pipe(&cli.command) {
+        // SAFETY: before any thread starts; resets one signal's disposition.
+        unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    }
     let result = match &cli.command {
         Command::Sim(a) => commands::sim::run(a),
         Command::Reproduce(a) => commands::reproduce::run(a),

@@ -516,3 +516,34 @@ fn a_format_1_json_log_still_reads_in_info_export_and_replay() {
     let o = run(&["info", log]);
     assert!(stdout(&o).contains("format: 1 (JSON"), "{}", stdout(&o));
 }
+
+/// `npd export LOG | head -1`: the command ends when the pipe closes (by
+/// SIGPIPE, as a Unix tool does, or quietly by itself), without a panic or
+/// an error. The export (120 KB) overfills the pipe, so the closing is met.
+#[test]
+fn export_into_a_closed_pipe_ends_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::os::unix::process::ExitStatusExt;
+    let log =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/format1-paper-npd-lockstep.mcap");
+    let mut child = npd()
+        .args(["export", log.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    // The reader is dropped here: the pipe is closed with most lines unread.
+    assert!(first.starts_with("{\"topic\""), "{first}");
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.is_empty(), "{err}");
+    assert!(
+        o.status.success() || o.status.signal() == Some(libc::SIGPIPE),
+        "{:?}: {err}",
+        o.status
+    );
+}
