@@ -20,6 +20,13 @@ use crate::ros2::{Quaternion, Transform, Vector3};
 /// `/joint_states`).
 pub const JOINT_NAMES: [&str; JOINTS] = ["joint1", "joint2"];
 
+/// The URDF's root link.
+pub const ROOT_LINK: &str = "world";
+
+/// The moving links, in the chain's order: joint j moves `LINK_NAMES[j]`
+/// (the frames of `/tf`; the target arm's are these with `target_`).
+pub const LINK_NAMES: [&str; JOINTS] = ["link1", "link2"];
+
 /// What the URDF draws of the arm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmGeometry {
@@ -49,9 +56,8 @@ impl ArmGeometry {
         &self,
         q: [f64; JOINTS],
     ) -> [(&'static str, &'static str, Transform); JOINTS] {
-        let parents = ["world", "link1"];
-        let children = ["link1", "link2"];
         std::array::from_fn(|j| {
+            let parent = if j == 0 { ROOT_LINK } else { LINK_NAMES[j - 1] };
             let offset = if j == 0 { 0.0 } else { self.lengths_m[j - 1] };
             // A turn by q about −y: (x, y, z, w) = (0, −sin(q/2), 0, cos(q/2)).
             let (s, c) = (0.5 * q[j]).sin_cos();
@@ -68,7 +74,7 @@ impl ArmGeometry {
                     w: c,
                 },
             };
-            (parents[j], children[j], transform)
+            (parent, LINK_NAMES[j], transform)
         })
     }
 
@@ -76,14 +82,13 @@ impl ArmGeometry {
     /// and the target arm (fixed joints at the target q).
     pub fn urdf(&self) -> String {
         let mut u = String::from("<?xml version=\"1.0\"?>\n<robot name=\"npd_paper_arm\">\n");
-        for (j, rgb) in ["0.12 0.47 0.71", "0.84 0.15 0.16"].iter().enumerate() {
+        for (link, rgb) in LINK_NAMES.iter().zip(["0.12 0.47 0.71", "0.84 0.15 0.16"]) {
             let _ = writeln!(
                 u,
-                "  <material name=\"link{n}\"><color rgba=\"{rgb} 1\"/></material>\n  <material name=\"target_link{n}\"><color rgba=\"{rgb} 0.25\"/></material>",
-                n = j + 1
+                "  <material name=\"{link}\"><color rgba=\"{rgb} 1\"/></material>\n  <material name=\"target_{link}\"><color rgba=\"{rgb} 0.25\"/></material>",
             );
         }
-        u.push_str("  <link name=\"world\"/>\n");
+        let _ = writeln!(u, "  <link name=\"{ROOT_LINK}\"/>");
         self.chain(&mut u, "", None);
         self.chain(&mut u, "target_", Some(self.target_q));
         u.push_str("</robot>\n");
@@ -93,19 +98,19 @@ impl ArmGeometry {
     /// One chain: continuous joints (`at` = None) or fixed at `at`.
     fn chain(&self, u: &mut String, prefix: &str, at: Option<[f64; JOINTS]>) {
         let heaviest = self.masses_kg.iter().copied().fold(f64::MIN, f64::max);
-        let mut parent = "world".to_owned();
+        let mut parent = ROOT_LINK.to_owned();
         let mut offset = 0.0;
         for j in 0..JOINTS {
             let (l, m) = (self.lengths_m[j], self.masses_kg[j]);
-            let link = format!("{prefix}link{}", j + 1);
+            let link = format!("{prefix}{}", LINK_NAMES[j]);
             let (kind, pitch, axis) = match at {
                 None => ("continuous", 0.0, "  <axis xyz=\"0 -1 0\"/>"),
                 Some(q) => ("fixed", -q[j], ""),
             };
             let _ = writeln!(
                 u,
-                "  <joint name=\"{prefix}joint{n}\" type=\"{kind}\"><parent link=\"{parent}\"/><child link=\"{link}\"/><origin xyz=\"{offset} 0 0\" rpy=\"0 {pitch} 0\"/>{axis}</joint>",
-                n = j + 1
+                "  <joint name=\"{prefix}{joint}\" type=\"{kind}\"><parent link=\"{parent}\"/><child link=\"{link}\"/><origin xyz=\"{offset} 0 0\" rpy=\"0 {pitch} 0\"/>{axis}</joint>",
+                joint = JOINT_NAMES[j]
             );
             let radius = 0.5 * (0.08 + 0.12 * (m / heaviest).cbrt());
             let _ = writeln!(
