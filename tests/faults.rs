@@ -539,8 +539,12 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
     );
     // The plant kept its period through the outage: 300 ms of it are ~300
     // steps (a plant that waited on its controller made one every ~8 ms),
-    // and the typical step started on time (the median ignores the VM's own
-    // stalls, which the plant catches up on).
+    // and the typical step was not held back by the silence. A plant that
+    // blocked for the 300 ms and then caught up would have a median
+    // lateness near 150 ms; 50 ms leaves room for a loaded CI machine
+    // (a 4.2 ms median was seen there, beside other tests' loops) and still
+    // fails for a waiting plant. The lateness figures themselves are
+    // `npd bench`'s, not a test's.
     assert!(outage.len() >= 250, "outage of {} steps", outage.len());
     let mut late: Vec<i64> = log.timings[outage.clone()]
         .iter()
@@ -554,7 +558,7 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
         late[late.len() - 1]
     );
     assert!(
-        median < 2_000_000,
+        median < 50_000_000,
         "median start lateness {median} ns during the outage"
     );
 

@@ -472,11 +472,15 @@ fn check_joint_states(r: &Reading, recovered: bool, f: &mut Failures) {
 
 /// /tf: one message with each /joint_states, at its stamp, world → link1
 /// → link2, each joint a turn by its position about −y (the URDF's axis):
-/// the quaternion (0, −sin(q/2), 0, cos(q/2)), computed here.
-fn check_tf(r: &Reading, f: &mut Failures) {
+/// the quaternion (0, −sin(q/2), 0, cos(q/2)), computed here. In a torn
+/// log (`torn`) the last /joint_states may have lost its /tf: the two are
+/// written one after the other, a chunk can close between them, and
+/// recovery keeps only complete chunks (seen once in CI: 97 and 98).
+fn check_tf(r: &Reading, torn: bool, f: &mut Failures) {
     let who = &r.reader;
     let (tf, js) = (r.of("/tf"), r.of("/joint_states"));
-    f.check(tf.len() == js.len(), || {
+    let paired = tf.len() == js.len() || (torn && tf.len() + 1 == js.len());
+    f.check(paired, || {
         format!(
             "{who} /tf: {} messages, /joint_states {}",
             tf.len(),
@@ -692,7 +696,7 @@ fn check_log(name: &str, log: &Path, finished: bool) -> Vec<(String, Value)> {
     check_against_export(&readings, &exported, &mut f);
     for r in &readings {
         check_joint_states(r, !finished, &mut f);
-        check_tf(r, &mut f);
+        check_tf(r, !finished, &mut f);
         check_description_and_rosout(r, &mut f);
         check_info(r, &info, finished, &mut f);
     }
