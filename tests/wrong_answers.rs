@@ -4,7 +4,10 @@
 //! misbehaviour by a Python controller (tests/controllers/misbehave.py) and
 //! by npd's Rust controller (`[fault_injection]`).
 //!
-//! Ignored by default: on the shared 2-core CI machine, with the debug
+//! In lockstep the machine cannot make a step late (the plant waits for
+//! each answer), so a miss or a rejection there is the answer's own doing:
+//! those tests are deterministic and run in CI. The realtime ones are
+//! ignored by default: on the shared 2-core CI machine, with the debug
 //! build's slow plant, every one of them was seen to fail now and then
 //! (the plant falls behind and catches up, and a stale seq then looks like
 //! the machine's stall). `cargo test --test wrong_answers -- --ignored` on
@@ -24,6 +27,11 @@ fn root() -> &'static Path {
 /// real time → (status, summary, stderr).
 fn run_misbehaving(mode: &str) -> (i32, serde_json::Value, String) {
     let _one = common::one_realtime_run_at_a_time();
+    run_misbehaving_with(mode, &[])
+}
+
+/// The same, with more `npd run` arguments (`--mode lockstep`).
+fn run_misbehaving_with(mode: &str, extra: &[&str]) -> (i32, serde_json::Value, String) {
     let dir = tempfile::tempdir().unwrap();
     let cmd = format!(
         "python3 {} {mode} 100",
@@ -36,6 +44,7 @@ fn run_misbehaving(mode: &str) -> (i32, serde_json::Value, String) {
         .args(["--duration", "1", "--json", "--out"])
         .arg(dir.path())
         .args(["--controller-cmd", &cmd])
+        .args(extra)
         .output()
         .unwrap();
     let v = serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null);
@@ -111,6 +120,11 @@ fn nan_torques_are_rejected_as_the_controllers_bad_values() {
 /// = KIND` says → (status, summary, stderr).
 fn run_rust_misbehaving(kind: &str) -> (i32, serde_json::Value, String) {
     let _one = common::one_realtime_run_at_a_time();
+    run_rust_misbehaving_with(kind, &[])
+}
+
+/// The same, with more `npd run` arguments (`--mode lockstep`).
+fn run_rust_misbehaving_with(kind: &str, extra: &[&str]) -> (i32, serde_json::Value, String) {
     let dir = tempfile::tempdir().unwrap();
     let cfg = write_config(
         dir.path(),
@@ -120,11 +134,9 @@ fn run_rust_misbehaving(kind: &str) -> (i32, serde_json::Value, String) {
             std::fs::read_to_string(config("paper-pd.toml")).unwrap()
         ),
     );
-    npd_run(
-        &cfg,
-        &dir.path().join("out"),
-        &["--duration", "1", "--allow-fault-injection"],
-    )
+    let mut args = vec!["--duration", "1", "--allow-fault-injection"];
+    args.extend_from_slice(extra);
+    npd_run(&cfg, &dir.path().join("out"), &args)
 }
 
 /// Exit 3, most steps missed, and at least 90 % of the misses the
@@ -212,4 +224,68 @@ fn a_rust_controller_that_sends_duplicates_or_future_seqs_or_nan_is_at_fault() {
         assert!(rejected > 0, "{kind}: {v}");
         assert_eq!(v["rejection_causes"][cause], rejected, "{kind}: {v}");
     }
+}
+
+const LOCKSTEP: &[&str] = &["--mode", "lockstep"];
+
+/// A stale controller in lockstep: every step from 100 on misses, each
+/// for its wrong seq, and the run is the controller's fault.
+fn assert_stale_in_lockstep(what: &str, (code, v, err): (i32, serde_json::Value, String)) {
+    assert_eq!(code, 3, "{what}: {err}\n{v}");
+    let misses = v["deadline_misses"].as_u64().unwrap();
+    assert!(misses >= 850, "{what}: {v}");
+    let wrong = v["miss_causes"]["controller_wrong_seq"].as_u64().unwrap();
+    assert!(10 * wrong >= 9 * misses, "{what}: {}", v["miss_causes"]);
+    assert_eq!(v["outcome"], "controller_fault", "{what}: {v}");
+}
+
+#[test]
+fn in_lockstep_a_controller_answering_the_previous_seq_is_given_controller_wrong_seq() {
+    assert_stale_in_lockstep("python stale", run_misbehaving_with("stale", LOCKSTEP));
+    assert_stale_in_lockstep(
+        "rust stale_seq",
+        run_rust_misbehaving_with("stale_seq", LOCKSTEP),
+    );
+}
+
+/// Torques rejected for `cause`, all of them, and exit 3.
+fn assert_rejected_in_lockstep(
+    what: &str,
+    cause: &str,
+    (code, v, err): (i32, serde_json::Value, String),
+) {
+    assert_eq!(code, 3, "{what}: {err}\n{v}");
+    let rejected = v["torques_rejected"].as_u64().unwrap();
+    assert!(rejected > 0, "{what}: {v}");
+    assert_eq!(v["rejection_causes"][cause], rejected, "{what}: {v}");
+    assert_eq!(v["outcome"], "controller_fault", "{what}: {v}");
+}
+
+#[test]
+fn in_lockstep_future_seqs_and_nan_are_rejected_as_the_controllers() {
+    let flood = run_misbehaving_with("flood", LOCKSTEP);
+    assert!(
+        flood.1["duplicate_answers"].as_u64().unwrap() > 0,
+        "{}",
+        flood.1
+    );
+    assert_rejected_in_lockstep("python flood", "controller_wrong_seq", flood);
+    assert_rejected_in_lockstep(
+        "rust future_seq",
+        "controller_wrong_seq",
+        run_rust_misbehaving_with("future_seq", LOCKSTEP),
+    );
+    let nan = run_misbehaving_with("nan", LOCKSTEP);
+    // Every state from 100 on got a NaN, and every one was rejected.
+    assert!(
+        nan.1["torques_rejected"].as_u64().unwrap() >= 900,
+        "{}",
+        nan.1
+    );
+    assert_rejected_in_lockstep("python nan", "controller_bad_value", nan);
+    assert_rejected_in_lockstep(
+        "rust nan",
+        "controller_bad_value",
+        run_rust_misbehaving_with("nan", LOCKSTEP),
+    );
 }

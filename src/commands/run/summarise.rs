@@ -187,16 +187,7 @@ fn explain_misses(
     causes::dead_controller(&mut explained, controller_dead, timing);
     let lockstep = cfg.runtime.mode == npd_model::config::Mode::Lockstep;
     if lockstep {
-        // In lockstep a miss is a whole liveness timeout of silence: no stall
-        // of the machine or late wake-up explains that, so it is the
-        // controller's.
-        for e in &mut explained {
-            e.cause = if e.miss.answer.is_some() {
-                MissCause::ControllerLate
-            } else {
-                MissCause::ControllerSilent
-            };
-        }
+        causes::lockstep(&mut explained, timing);
     }
     let miss_cause: Vec<MissCause> = explained.iter().map(|e| e.cause).collect();
     // Every miss with its cause and evidence, for a user who doubts a verdict.

@@ -129,7 +129,54 @@ pub fn classify(misses: &[MissRecord], samples: &[MachineSample], t: Timing) -> 
         .collect()
 }
 
-fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> MissCause {
+/// Rule 3b: torques that answered nothing came while the plant waited, or
+/// the late answer says its state was taken after the next one was out.
+fn answered_wrongly(m: &MissRecord, next_publish: Option<u64>, t: Timing) -> bool {
+    let took_after_next = m.answer.is_some_and(|a| {
+        a.state_latency_ns.is_some_and(|l| {
+            l >= t.period_ns || next_publish.is_some_and(|p| m.publish_mono_ns + l >= p)
+        })
+    });
+    m.wrong_answers > 0 || took_after_next
+}
+
+/// When the plant published the state after `misses[i]`'s, if that step
+/// missed too.
+fn next_publish(misses: &[MissRecord], i: usize) -> Option<u64> {
+    misses
+        .get(i + 1)
+        .filter(|n| n.step == misses[i].step + 1)
+        .map(|n| n.publish_mono_ns)
+}
+
+/// The causes of a lockstep run's misses. There the plant waits for every
+/// answer, a whole liveness timeout before the first miss of a silence:
+/// no stall of the machine or late wake-up explains that, so each miss is
+/// the controller's: its wrong seq where the evidence of rule 3b says so,
+/// else late (an answer came after all) or silent.
+pub fn lockstep(explained: &mut [Explained], t: Timing) {
+    let misses: Vec<MissRecord> = explained.iter().map(|e| e.miss).collect();
+    for (i, e) in explained.iter_mut().enumerate() {
+        e.cause = if answered_wrongly(&e.miss, next_publish(&misses, i), t) {
+            MissCause::ControllerWrongSeq
+        } else if e.miss.answer.is_some() {
+            MissCause::ControllerLate
+        } else {
+            MissCause::ControllerSilent
+        };
+    }
+}
+
+/// `next_publish`: when the plant published the next step's state, if that
+/// step missed too (its record is the evidence; in lockstep the states are
+/// not a period apart).
+fn one(
+    m: &MissRecord,
+    next_publish: Option<u64>,
+    samples: &[MachineSample],
+    t: Timing,
+    e: &Episode,
+) -> MissCause {
     let plant_jumped = m.plant_late_ns >= t.budget_ns as i64;
     let state_late = m
         .answer
@@ -154,13 +201,12 @@ fn one(m: &MissRecord, samples: &[MachineSample], t: Timing, e: &Episode) -> Mis
         return MissCause::Preempted;
     }
     // The plant saw the controller answer while it waited, wrongly; or the
-    // answer says the controller took this state a period or more after
-    // its publication, when the next one was out: a controller that
-    // answers the newest state, as it must, never answers this one then.
-    let took_after_next = m
-        .answer
-        .is_some_and(|a| a.state_latency_ns.is_some_and(|l| l >= t.period_ns));
-    if m.wrong_answers > 0 || took_after_next {
+    // answer says the controller took this state after the next one was
+    // out (a period or more after its publication, or after the next
+    // state's publication, which in lockstep comes sooner): a controller
+    // that answers the newest state, as it must, never answers this one
+    // then. A claim against itself, so believed.
+    if answered_wrongly(m, next_publish, t) {
         return MissCause::ControllerWrongSeq;
     }
     match m.answer {
@@ -229,10 +275,11 @@ pub fn explain(misses: &[MissRecord], samples: &[MachineSample], t: Timing) -> V
     for (range, from, to) in episodes(misses, t) {
         let e = episode(samples, &misses[range.clone()], from, to, t);
         let first = out.len();
-        for m in &misses[range] {
+        for i in range {
+            let m = &misses[i];
             out.push(Explained {
                 miss: *m,
-                cause: one(m, samples, t, &e),
+                cause: one(m, next_publish(misses, i), samples, t, &e),
                 episode: e.rise,
             });
         }

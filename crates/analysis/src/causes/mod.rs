@@ -43,10 +43,11 @@
 //! 3b. [`MissCause::ControllerWrongSeq`]: while the plant waited for this
 //!    step's answer, torques came that answered nothing in need of an
 //!    answer (duplicates of answers already given, seqs of states not yet
-//!    published), or the late answer says the controller took this state a
-//!    period or more after its publication: the next state was out by then,
-//!    and a controller that answers the newest state, as it must, would
-//!    have answered that one (a stale seq).
+//!    published), or the late answer says the controller took this state
+//!    after the next one was out (a period or more after its publication,
+//!    or, in lockstep, after the next state's own publication, which comes
+//!    as soon as the plant stops waiting): a controller that answers the
+//!    newest state, as it must, would have answered that one (a stale seq).
 //!
 //! 3c. [`MissCause::ControllerLate`]: an answer to an earlier state came
 //!    after this state's publication: the controller was still busy with
@@ -98,5 +99,5 @@ mod wakeups;
 
 pub use evidence::{Rise, evidence, windows};
 pub use inputs::{MachineSample, SHORT_EPISODE_NS, Timing};
-pub use misses::{Explained, MissCause, classify, count, dead_controller, explain};
+pub use misses::{Explained, MissCause, classify, count, dead_controller, explain, lockstep};
 pub use wakeups::{WakeupCause, classify_wakeups, count_wakeups};

@@ -139,6 +139,21 @@ fn answers_with_the_wrong_seq_are_the_controllers() {
         classify(&[miss(30, answer(MS + 50_000, 2_000))], &quiet_samples(), T),
         vec![MissCause::ControllerWrongSeq]
     );
+    // In lockstep the next state goes out as soon as the plant gives up
+    // waiting, well within a period: an answer whose state was taken after
+    // that (the controller answered state 31 with seq 30) is stale too.
+    let mut lockstep = [miss(30, answer(80_000, 2_000)), miss(31, None)];
+    lockstep[1].publish_mono_ns = lockstep[0].publish_mono_ns + 60_000;
+    assert_eq!(
+        classify(&lockstep, &quiet_samples(), T)[0],
+        MissCause::ControllerWrongSeq
+    );
+    // Taken before the next state was out, and answered late: not stale.
+    lockstep[0].answer = answer(40_000, 2_000);
+    assert_ne!(
+        classify(&lockstep, &quiet_samples(), T)[0],
+        MissCause::ControllerWrongSeq
+    );
     // Taken late but within the period: the state's way there.
     assert_eq!(
         classify(&[miss(30, answer(MS - 50_000, 2_000))], &quiet_samples(), T),
@@ -476,4 +491,33 @@ proptest::proptest! {
             classify_wakeups(&late, &kept, T)
         );
     }
+}
+
+#[test]
+fn in_lockstep_every_miss_is_the_controllers_and_a_stale_answer_its_wrong_seq() {
+    // Whatever the machine did: steal all along.
+    let mut stolen = quiet_samples();
+    for (i, s) in stolen.iter_mut().enumerate() {
+        s.controller_cpu_steal_ns = i as u64 * MS;
+    }
+    // Step 40 answered (late) with its state taken after state 41 was out;
+    // step 41 answered late, taken in time; step 42 never answered.
+    let mut m = [
+        miss(40, answer(80_000, 2_000)),
+        miss(41, answer(10_000, 2_000)),
+        miss(42, None),
+    ];
+    m[1].publish_mono_ns = m[0].publish_mono_ns + 60_000;
+    m[2].publish_mono_ns = m[1].publish_mono_ns + 60_000;
+    let mut explained = explain(&m, &stolen, T);
+    lockstep(&mut explained, T);
+    let causes: Vec<MissCause> = explained.iter().map(|e| e.cause).collect();
+    assert_eq!(
+        causes,
+        [
+            MissCause::ControllerWrongSeq,
+            MissCause::ControllerLate,
+            MissCause::ControllerSilent
+        ]
+    );
 }
