@@ -36,6 +36,8 @@ enum Command {
     Report(commands::report::ReportArgs),
     /// Rebuild a finished, indexed log from one whose recorder died.
     Recover(commands::recover::RecoverArgs),
+    /// The serial chain npd-rt reads from a URDF: joints, limits, friction, masses, G(q).
+    Robot(commands::robot::RobotArgs),
     /// Republish a log over iceoryx2, or verify it by re-running controller or closed loop.
     Replay(commands::replay::ReplayArgs),
     /// Tune NPD or PD gains under the paper's constraints; compare both fairly; test robustness.
@@ -62,7 +64,11 @@ enum Command {
 fn quiet_on_closed_pipe(c: &Command) -> bool {
     matches!(
         c,
-        Command::Info(_) | Command::Export(_) | Command::Report(_) | Command::Sim(_)
+        Command::Info(_)
+            | Command::Export(_)
+            | Command::Report(_)
+            | Command::Sim(_)
+            | Command::Robot(_)
     )
 }
 
@@ -80,6 +86,7 @@ fn main() -> ExitCode {
             Err(e) => Err(e),
         },
         Command::Info(a) => commands::info::run(a),
+        Command::Robot(a) => commands::robot::run(a),
         Command::Export(a) => commands::export::run(a),
         Command::Recover(a) => match commands::recover::run(a) {
             Ok(code) => return ExitCode::from(code),

@@ -151,3 +151,62 @@ fn bad_runtime_and_fault_sections() {
         &["at_step"],
     );
 }
+
+/// `npd robot` on URDFs it cannot take: one line naming the file and the
+/// element, exit 2 (the refusals themselves are tested in npd-robot).
+#[test]
+fn npd_robot_refuses_a_bad_urdf_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let panda = config("robots/panda.urdf");
+    let branchy = std::fs::read_to_string(&panda).unwrap().replace(
+        r#"<joint name="panda_finger_joint2" type="prismatic">"#,
+        r#"<joint name="panda_finger_joint2" type="floating">"#,
+    );
+    let floating = write_config(dir.path(), "floating.urdf", &branchy);
+    let not_xml = write_config(dir.path(), "broken.urdf", "<robot name=\"x\"><link name=");
+    let cases: Vec<(Vec<String>, &str, &str)> = vec![
+        (
+            vec![panda.display().to_string()],
+            "panda.urdf",
+            "joint `panda_finger_joint2` mimics another joint",
+        ),
+        (
+            vec![floating.display().to_string()],
+            "floating.urdf",
+            "joint `panda_finger_joint2` is floating",
+        ),
+        (
+            vec![not_xml.display().to_string()],
+            "broken.urdf",
+            "does not parse as URDF",
+        ),
+        (
+            vec![
+                panda.display().to_string(),
+                "--fix".into(),
+                "panda_joint9=0".into(),
+            ],
+            "panda.urdf",
+            "fixed_joints names `panda_joint9`",
+        ),
+        (
+            vec![
+                config("robots/ur5.urdf").display().to_string(),
+                "--at".into(),
+                "1,2".into(),
+            ],
+            "--at",
+            "gives 2 positions for 6 joints",
+        ),
+    ];
+    for (args, file, needle) in cases {
+        let o = npd().arg("robot").args(&args).output().unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+        assert!(
+            err.contains(file) && err.contains(needle),
+            "{args:?}: {err}"
+        );
+    }
+}

@@ -10,6 +10,7 @@ pub mod recover;
 pub mod replay;
 pub mod report;
 pub mod reproduce;
+pub mod robot;
 pub mod run;
 pub mod sim;
 pub mod tune;

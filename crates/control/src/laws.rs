@@ -49,18 +49,19 @@ pub fn npd_torque<const N: usize>(
     dq: &SVector<f64, N>,
     gravity: &SVector<f64, N>,
 ) -> ControlOutput<N> {
-    let e2 = e.component_mul(e);
-    // eq. (3): k_p(e) = a_p + b_p e².
-    let kp = gains.ap + gains.bp.component_mul(&e2);
-    // eq. (4): k_d(e) = a_d / (ε + e²).
-    let kd = gains.ad.zip_map(&e2, |ad, e2| ad / (gains.epsilon + e2));
-    let tau_cmd = kp.component_mul(e) - kd.component_mul(dq) + gravity;
-    ControlOutput {
-        tau_cmd,
-        kp,
-        kd,
+    let mut out = ControlOutput {
+        tau_cmd: SVector::zeros(),
+        kp: SVector::zeros(),
+        kd: SVector::zeros(),
         e: *e,
+    };
+    for j in 0..N {
+        let g = gains;
+        (out.tau_cmd[j], out.kp[j], out.kd[j]) = crate::serial::npd_joint(
+            g.ap[j], g.bp[j], g.ad[j], g.epsilon, e[j], dq[j], gravity[j],
+        );
     }
+    out
 }
 
 /// PD with gravity compensation, eqs. (9)-(10): τ_j = k_pj e_j − k_dj q̇_j + g_j(q).

@@ -6,11 +6,16 @@
 //! each received state; `npd sim` feeds it the simulated one, so both
 //! compute the same bits.
 //!
-//! Depends on `npd-model` only.
+//! [`SerialController`] runs the same laws on an arm of n joints, with
+//! G(q) from the arm's URDF model.
+//!
+//! Depends on `npd-model` and `npd-robot` only.
 #![warn(missing_docs)]
 
 mod law;
 pub mod laws;
+pub mod serial;
 
 pub use law::ControlLaw;
 pub use laws::{BuiltinLaw, ControlOutput, Controller, NpdGains, PdGains, npd_torque, pd_torque};
+pub use serial::{SerialController, SerialLaw, SerialOutput, npd_joint};

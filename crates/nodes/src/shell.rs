@@ -40,9 +40,11 @@ pub fn exit_code(name: &str, result: anyhow::Result<()>) -> std::process::ExitCo
 /// The exit status of an error: bad input (a [`npd_model::ConfigError`] or
 /// an [`args::ArgsError`] anywhere in its chain) or a failure at run time.
 pub fn failure_status(e: &anyhow::Error) -> u8 {
-    let bad_input = e
-        .chain()
-        .any(|c| c.is::<npd_model::ConfigError>() || c.is::<args::ArgsError>());
+    let bad_input = e.chain().any(|c| {
+        c.is::<npd_model::ConfigError>()
+            || c.is::<args::ArgsError>()
+            || c.is::<npd_robot::UrdfFileError>()
+    });
     if bad_input {
         exit::BAD_INPUT
     } else {

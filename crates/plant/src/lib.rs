@@ -6,9 +6,14 @@
 //! plant process (`npd-nodes`) calls [`Plant::step`] once per control
 //! period, and `npd sim` (`npd-sim`) does the same in one process.
 //!
-//! Depends on `npd-model` only.
+//! [`SerialPlant`] does the same for any serial arm (a URDF's), with the
+//! dynamics of `npd-robot`.
+//!
+//! Depends on `npd-model` and `npd-robot` only.
 #![warn(missing_docs)]
 
 pub mod dynamics;
+pub mod serial;
 
 pub use dynamics::{Arm, Plant, PlantModel, StepOutcome};
+pub use serial::{SerialModel, SerialPlant};

@@ -1,0 +1,583 @@
+//! A URDF reduced to the [`Chain`] the dynamics run on.
+//!
+//! - The chain runs from `base_link` (default: the URDF's root) through
+//!   every moving joint (`revolute`, `continuous`, `prismatic`) to
+//!   `tip_link` (default: below the last moving joint).
+//! - Fixed joints, and the joints a config fixes at a value (a gripper's
+//!   fingers), are folded in: their links' inertias join the body of the
+//!   nearest moving joint above them, and their placements join the next
+//!   joint's origin. A branch that is fixed throughout (a hand) is folded
+//!   in the same way.
+//! - `<limit effort velocity>` and `<dynamics damping friction>` become the
+//!   joint's limits and friction.
+//!
+//! What the chain cannot take is refused with one line naming the element:
+//! a file that does not parse, branches that both move, a floating, planar
+//! or spherical joint, a mimic joint, an inertia that is not positive
+//! semi-definite, a link with geometry but no mass, a joint that moves no
+//! mass.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use nalgebra::{Matrix3, Vector3};
+use urdf_rs::JointType;
+
+use crate::chain::{Chain, Joint, JointKind, JointLimits};
+use crate::spatial::{Inertia, Pose};
+
+/// What of a URDF makes the chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainSpec {
+    /// The link fixed to the world; the URDF's root if `None`.
+    pub base_link: Option<String>,
+    /// The last link of the chain; below the last moving joint if `None`.
+    pub tip_link: Option<String>,
+    /// Moving joints held at a position, folded into the bodies.
+    pub fixed_joints: Vec<(String, f64)>,
+    /// |g|, m/s², along the base frame's −z.
+    pub gravity_mps2: f64,
+}
+
+impl Default for ChainSpec {
+    fn default() -> ChainSpec {
+        ChainSpec {
+            base_link: None,
+            tip_link: None,
+            fixed_joints: Vec::new(),
+            gravity_mps2: 9.81,
+        }
+    }
+}
+
+/// Why a URDF gives no chain. Each names the element at fault.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum UrdfError {
+    /// The file could not be read.
+    #[error("cannot read it: {0}")]
+    Io(String),
+    /// Not URDF (XML or schema error).
+    #[error("does not parse as URDF: {0}")]
+    Parse(String),
+    /// No link, or several, without a parent joint.
+    #[error("has {0} root links ({1}); a URDF is one tree")]
+    Roots(usize, String),
+    /// A link is the child of two joints.
+    #[error("link `{0}` is the child of more than one joint")]
+    TwoParents(String),
+    /// A joint names a link the file does not have.
+    #[error("joint `{joint}` names link `{link}`, which has no <link>")]
+    MissingLink {
+        /// The joint.
+        joint: String,
+        /// The link it names.
+        link: String,
+    },
+    /// `base_link` or `tip_link` is not in the file.
+    #[error("{what} `{name}` is not a link of this URDF")]
+    UnknownLink {
+        /// `base_link` or `tip_link`.
+        what: &'static str,
+        /// The name given.
+        name: String,
+    },
+    /// `tip_link` is not below `base_link`.
+    #[error("tip_link `{tip}` is not below base_link `{base}`")]
+    TipNotBelowBase {
+        /// The tip.
+        tip: String,
+        /// The base.
+        base: String,
+    },
+    /// `fixed_joints` names a joint that is not there, or not a moving one.
+    #[error(
+        "fixed_joints names `{0}`, which is not a revolute, continuous or prismatic joint of this URDF"
+    )]
+    UnknownFixedJoint(String),
+    /// A joint type a fixed-base serial chain cannot have.
+    #[error(
+        "joint `{joint}` is {kind}: npd-rt takes fixed-base serial arms (revolute, continuous, prismatic and fixed joints)"
+    )]
+    Unsupported {
+        /// The joint.
+        joint: String,
+        /// Its type.
+        kind: &'static str,
+    },
+    /// A moving joint that mimics another.
+    #[error(
+        "joint `{0}` mimics another joint, which npd-rt does not model; hold it with [robot] fixed_joints (npd robot --fix)"
+    )]
+    Mimic(String),
+    /// Two moving joints on different branches.
+    #[error(
+        "the tree branches: joints `{0}` and `{1}` both move and neither is above the other; set [robot] tip_link (--tip-link) or hold one with [robot] fixed_joints (--fix)"
+    )]
+    Branches(String, String),
+    /// A moving joint off the base → tip path.
+    #[error(
+        "joint `{0}` moves but is not between base_link and tip_link; hold it with [robot] fixed_joints (npd robot --fix)"
+    )]
+    OffChain(String),
+    /// No moving joint at all.
+    #[error("has no revolute, continuous or prismatic joint below the base")]
+    NoJoints,
+    /// A `<inertial>` that is not a body's.
+    #[error("link `{link}`: {why}")]
+    BadInertia {
+        /// The link.
+        link: String,
+        /// What is wrong.
+        why: String,
+    },
+    /// Geometry with no `<inertial>`, on a moving part.
+    #[error("link `{0}` has geometry but no <inertial> mass, and it moves; give it one")]
+    Massless(String),
+    /// A limit that cannot be used.
+    #[error("joint `{joint}`: {why}")]
+    BadJoint {
+        /// The joint.
+        joint: String,
+        /// What is wrong.
+        why: String,
+    },
+    /// A joint whose subtree has no inertia about its axis.
+    #[error("joint `{0}` moves no mass (the mass matrix is singular at q = 0)")]
+    Singular(String),
+}
+
+/// A [`UrdfError`] with the file it is in: "FILE: what, naming the element".
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("{}: {error}", path.display())]
+pub struct UrdfFileError {
+    /// The URDF file.
+    pub path: std::path::PathBuf,
+    /// What is wrong in it.
+    pub error: UrdfError,
+}
+
+/// The chain of the URDF file at `path`; errors say the file and the element.
+pub fn read_file(path: &Path, spec: &ChainSpec) -> Result<Chain, UrdfFileError> {
+    std::fs::read_to_string(path)
+        .map_err(|e| UrdfError::Io(e.to_string()))
+        .and_then(|t| chain_from_str(&t, spec))
+        .map_err(|error| UrdfFileError {
+            path: path.to_owned(),
+            error,
+        })
+}
+
+/// The chain of a URDF document.
+pub fn chain_from_str(text: &str, spec: &ChainSpec) -> Result<Chain, UrdfError> {
+    let robot = urdf_rs::read_from_string(text)
+        .map_err(|e| UrdfError::Parse(first_line(&e.to_string())))?;
+    let tree = Tree::new(&robot, spec)?;
+    let path = tree.path(spec)?;
+    let chain = tree.fold(&path, spec)?;
+    check_mass(&chain)?;
+    Ok(chain)
+}
+
+fn first_line(s: &str) -> String {
+    s.lines().next().unwrap_or("").trim().to_owned()
+}
+
+/// The URDF as a tree of links, with each joint's role.
+struct Tree<'r> {
+    robot: &'r urdf_rs::Robot,
+    links: HashMap<&'r str, &'r urdf_rs::Link>,
+    /// The joint whose child each link is.
+    parent: HashMap<&'r str, &'r urdf_rs::Joint>,
+    /// The joints under each link.
+    children: HashMap<&'r str, Vec<&'r urdf_rs::Joint>>,
+    base: &'r str,
+    /// Joints held at a value by the config.
+    held: HashMap<&'r str, f64>,
+}
+
+impl<'r> Tree<'r> {
+    fn new(robot: &'r urdf_rs::Robot, spec: &ChainSpec) -> Result<Tree<'r>, UrdfError> {
+        let links: HashMap<_, _> = robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
+        let mut parent = HashMap::new();
+        let mut children: HashMap<&str, Vec<_>> = HashMap::new();
+        for j in &robot.joints {
+            for link in [&j.parent.link, &j.child.link] {
+                if !links.contains_key(link.as_str()) {
+                    return Err(UrdfError::MissingLink {
+                        joint: j.name.clone(),
+                        link: link.clone(),
+                    });
+                }
+            }
+            if parent.insert(j.child.link.as_str(), j).is_some() {
+                return Err(UrdfError::TwoParents(j.child.link.clone()));
+            }
+            children.entry(j.parent.link.as_str()).or_default().push(j);
+        }
+        let roots: Vec<&str> = robot
+            .links
+            .iter()
+            .map(|l| l.name.as_str())
+            .filter(|l| !parent.contains_key(l))
+            .collect();
+        if roots.len() != 1 {
+            return Err(UrdfError::Roots(roots.len(), roots.join(", ")));
+        }
+        let base = match &spec.base_link {
+            None => roots[0],
+            Some(b) => links
+                .get_key_value(b.as_str())
+                .map(|(k, _)| *k)
+                .ok_or_else(|| UrdfError::UnknownLink {
+                    what: "base_link",
+                    name: b.clone(),
+                })?,
+        };
+        let mut held = HashMap::new();
+        for (name, value) in &spec.fixed_joints {
+            let j = robot
+                .joints
+                .iter()
+                .find(|j| &j.name == name && moves(&j.joint_type))
+                .ok_or_else(|| UrdfError::UnknownFixedJoint(name.clone()))?;
+            held.insert(j.name.as_str(), *value);
+        }
+        Ok(Tree {
+            robot,
+            links,
+            parent,
+            children,
+            base,
+            held,
+        })
+    }
+
+    /// True for a joint the chain turns or slides.
+    fn is_moving(&self, j: &urdf_rs::Joint) -> bool {
+        moves(&j.joint_type) && !self.held.contains_key(j.name.as_str())
+    }
+
+    /// The joints from the base down to `link`, base first; `None` if
+    /// `link` is not below the base.
+    fn joints_to(&self, link: &str) -> Option<Vec<&'r urdf_rs::Joint>> {
+        let mut out = Vec::new();
+        let mut at = link;
+        while at != self.base {
+            let j = self.parent.get(at)?;
+            out.push(*j);
+            at = j.parent.link.as_str();
+        }
+        out.reverse();
+        Some(out)
+    }
+
+    /// Every joint below the base, checked for what a chain can hold.
+    fn below_base(&self) -> Result<Vec<&'r urdf_rs::Joint>, UrdfError> {
+        let mut out = Vec::new();
+        let mut stack = vec![self.base];
+        while let Some(link) = stack.pop() {
+            for j in self.children.get(link).into_iter().flatten() {
+                check_joint(j, self.is_moving(j))?;
+                out.push(*j);
+                stack.push(j.child.link.as_str());
+            }
+        }
+        Ok(out)
+    }
+
+    /// The joints from the base to the tip (given, or found).
+    fn path(&self, spec: &ChainSpec) -> Result<Vec<&'r urdf_rs::Joint>, UrdfError> {
+        let all = self.below_base()?;
+        let moving: Vec<_> = all.iter().filter(|j| self.is_moving(j)).collect();
+        let path = match &spec.tip_link {
+            Some(tip) => {
+                if !self.links.contains_key(tip.as_str()) {
+                    return Err(UrdfError::UnknownLink {
+                        what: "tip_link",
+                        name: tip.clone(),
+                    });
+                }
+                self.joints_to(tip)
+                    .ok_or_else(|| UrdfError::TipNotBelowBase {
+                        tip: tip.clone(),
+                        base: self.base.to_owned(),
+                    })?
+            }
+            None => {
+                let deepest = moving
+                    .iter()
+                    .max_by_key(|j| self.joints_to(&j.child.link).map_or(0, |p| p.len()))
+                    .ok_or(UrdfError::NoJoints)?;
+                self.joints_to(&deepest.child.link).unwrap_or_default()
+            }
+        };
+        for j in &moving {
+            if !path.iter().any(|p| p.name == j.name) {
+                return Err(match &spec.tip_link {
+                    Some(_) => UrdfError::OffChain(j.name.clone()),
+                    None => UrdfError::Branches(
+                        path.iter()
+                            .rev()
+                            .find(|p| self.is_moving(p))
+                            .map_or_else(String::new, |p| p.name.clone()),
+                        j.name.clone(),
+                    ),
+                });
+            }
+        }
+        if moving.is_empty() {
+            return Err(UrdfError::NoJoints);
+        }
+        Ok(path)
+    }
+
+    /// The chain along `path`: moving joints kept, everything else folded.
+    fn fold(&self, path: &[&'r urdf_rs::Joint], spec: &ChainSpec) -> Result<Chain, UrdfError> {
+        let mut joints: Vec<Joint> = Vec::new();
+        // What each joint moves, after what is fixed to the world; `at` is
+        // the pose of the current link in the frame of the last moving joint
+        // (or of the base).
+        let mut bodies = vec![Gathered::default()];
+        let mut at = Pose::identity();
+        let next = |k: usize| path.get(k).map(|j| j.name.as_str());
+        self.absorb(self.base, &at, &mut bodies[0], next(0))?;
+        for (k, j) in path.iter().enumerate() {
+            let placed = at.then(&origin(j));
+            if self.is_moving(j) {
+                joints.push(new_joint(j, placed)?);
+                bodies.push(Gathered::default());
+                at = Pose::identity();
+            } else {
+                at = placed.then(&self.held_motion(j));
+            }
+            let body = bodies.last_mut().expect("the world's is first");
+            self.absorb(&j.child.link, &at, body, next(k + 1))?;
+        }
+        for (joint, body) in joints.iter_mut().zip(&bodies[1..]) {
+            check_massless(body)?;
+            joint.body = body.inertia;
+        }
+        Ok(Chain {
+            name: self.robot.name.clone(),
+            base_link: self.base.to_owned(),
+            joints,
+            gravity: Vector3::new(0.0, 0.0, -spec.gravity_mps2),
+        })
+    }
+
+    /// The turn or slide of a joint held by the config (identity otherwise).
+    fn held_motion(&self, j: &urdf_rs::Joint) -> Pose {
+        match self.held.get(j.name.as_str()) {
+            None => Pose::identity(),
+            Some(&q) => {
+                let axis = Vector3::from(j.axis.xyz.0).normalize();
+                let kind = if j.joint_type == JointType::Prismatic {
+                    JointKind::Prismatic
+                } else {
+                    JointKind::Revolute
+                };
+                let joint = Joint::new(
+                    "",
+                    "",
+                    kind,
+                    Pose::identity(),
+                    axis,
+                    JointLimits::unlimited(),
+                );
+                joint.pose(q)
+            }
+        }
+    }
+
+    /// Adds `link` (at `pose` in the body's frame) and everything fixed
+    /// below it, except the path's next joint, to `body`.
+    fn absorb(
+        &self,
+        link: &str,
+        pose: &Pose,
+        body: &mut Gathered,
+        except: Option<&str>,
+    ) -> Result<(), UrdfError> {
+        let l = self.links[link];
+        body.inertia = body.inertia.plus(&link_inertia(l)?.to_parent(pose));
+        if body.drawn.is_none() && !(l.visual.is_empty() && l.collision.is_empty()) {
+            body.drawn = Some(l.name.clone());
+        }
+        for j in self.children.get(link).into_iter().flatten() {
+            if Some(j.name.as_str()) == except {
+                continue;
+            }
+            let below = pose.then(&origin(j)).then(&self.held_motion(j));
+            self.absorb(&j.child.link, &below, body, None)?;
+        }
+        Ok(())
+    }
+}
+
+/// What a joint moves, while it is being gathered.
+#[derive(Default)]
+struct Gathered {
+    inertia: Inertia,
+    /// The first link with geometry among them.
+    drawn: Option<String>,
+}
+
+/// A joint that moves geometry must move mass: a mesh-only link whose
+/// `<inertial>` was forgotten would otherwise weigh nothing.
+fn check_massless(g: &Gathered) -> Result<(), UrdfError> {
+    match &g.drawn {
+        Some(link) if g.inertia.mass == 0.0 => Err(UrdfError::Massless(link.clone())),
+        _ => Ok(()),
+    }
+}
+
+fn moves(t: &JointType) -> bool {
+    matches!(
+        t,
+        JointType::Revolute | JointType::Continuous | JointType::Prismatic
+    )
+}
+
+fn check_joint(j: &urdf_rs::Joint, moving: bool) -> Result<(), UrdfError> {
+    let kind = match j.joint_type {
+        JointType::Floating => "floating",
+        JointType::Planar => "planar",
+        JointType::Spherical => "spherical",
+        _ => "",
+    };
+    if !kind.is_empty() {
+        return Err(UrdfError::Unsupported {
+            joint: j.name.clone(),
+            kind,
+        });
+    }
+    if moving && j.mimic.is_some() {
+        return Err(UrdfError::Mimic(j.name.clone()));
+    }
+    Ok(())
+}
+
+fn origin(j: &urdf_rs::Joint) -> Pose {
+    Pose::from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0)
+}
+
+/// A moving joint, placed at `origin` in the previous joint's frame.
+fn new_joint(j: &urdf_rs::Joint, origin: Pose) -> Result<Joint, UrdfError> {
+    let bad = |why: String| UrdfError::BadJoint {
+        joint: j.name.clone(),
+        why,
+    };
+    let axis = Vector3::from(j.axis.xyz.0);
+    if !axis.iter().all(|x| x.is_finite()) || axis.norm() <= 1e-12 {
+        return Err(bad(format!(
+            "<axis xyz> is {:?}, not a direction",
+            j.axis.xyz.0
+        )));
+    }
+    let l = &j.limit;
+    let (lower, upper) = match j.joint_type {
+        JointType::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
+        _ => (l.lower, l.upper),
+    };
+    if lower > upper {
+        return Err(bad(format!("<limit> lower {lower} is above upper {upper}")));
+    }
+    for (what, v) in [("effort", l.effort), ("velocity", l.velocity)] {
+        if v.is_nan() || v <= 0.0 {
+            return Err(bad(format!("<limit {what}> is {v}; it must be positive")));
+        }
+    }
+    let (damping, friction) = j
+        .dynamics
+        .as_ref()
+        .map_or((0.0, 0.0), |d| (d.damping, d.friction));
+    if !(damping >= 0.0 && friction >= 0.0) {
+        return Err(bad(format!(
+            "<dynamics> damping {damping} and friction {friction} must not be negative"
+        )));
+    }
+    let kind = if j.joint_type == JointType::Prismatic {
+        JointKind::Prismatic
+    } else {
+        JointKind::Revolute
+    };
+    let limits = JointLimits {
+        lower,
+        upper,
+        effort: l.effort,
+        velocity: l.velocity,
+        damping,
+        friction,
+    };
+    Ok(Joint::new(
+        &j.name,
+        &j.child.link,
+        kind,
+        origin,
+        axis,
+        limits,
+    ))
+}
+
+/// A link's `<inertial>` in the link's frame, checked: mass ≥ 0, and the
+/// rotational inertia symmetric positive semi-definite with the triangle
+/// inequalities of a real body (a point mass, zero inertia, is allowed: the
+/// paper's arm is made of them).
+fn link_inertia(l: &urdf_rs::Link) -> Result<Inertia, UrdfError> {
+    let i = &l.inertial;
+    let bad = |why: String| UrdfError::BadInertia {
+        link: l.name.clone(),
+        why,
+    };
+    let m = i.mass.value;
+    if !m.is_finite() || m < 0.0 {
+        return Err(bad(format!(
+            "<mass value> is {m}; it must be finite and not negative"
+        )));
+    }
+    let t = &i.inertia;
+    let local = Matrix3::new(
+        t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+    );
+    if !local.iter().all(|x| x.is_finite()) {
+        return Err(bad("<inertia> is not finite".into()));
+    }
+    let mut moments: Vec<f64> = local
+        .symmetric_eigen()
+        .eigenvalues
+        .iter()
+        .copied()
+        .collect();
+    moments.sort_by(f64::total_cmp);
+    let tol = 1e-9 * moments[2].abs().max(1e-12);
+    if moments[0] < -tol || moments[0] + moments[1] < moments[2] - tol {
+        return Err(bad(format!(
+            "<inertia> is not a body's: its principal moments {:.6e}, {:.6e}, {:.6e} must be ≥ 0, and no one larger than the other two together",
+            moments[0], moments[1], moments[2]
+        )));
+    }
+    let frame = Pose::from_xyz_rpy(i.origin.xyz.0, i.origin.rpy.0);
+    Ok(Inertia {
+        mass: m,
+        com: frame.pos,
+        rot: frame.rot * local * frame.rot.transpose(),
+    })
+}
+
+/// Every joint must move some inertia: M(q = 0)'s diagonal is positive.
+fn check_mass(chain: &Chain) -> Result<(), UrdfError> {
+    let mut w = crate::dynamics::Workspace::new(chain);
+    let m = chain.mass_matrix(&mut w, &vec![0.0; chain.dof()]);
+    let scale = m.diagonal().amax().max(f64::MIN_POSITIVE);
+    for (i, j) in chain.joints.iter().enumerate() {
+        if m[(i, i)].is_nan() || m[(i, i)] <= 1e-12 * scale {
+            return Err(UrdfError::Singular(j.name.clone()));
+        }
+    }
+    if m.clone().cholesky().is_none() {
+        return Err(UrdfError::Singular(
+            chain.joints[chain.dof() - 1].name.clone(),
+        ));
+    }
+    Ok(())
+}
