@@ -5,10 +5,9 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use nalgebra::Vector2;
 use npd_control::Controller;
 use npd_model::Config;
-use npd_plant::Plant;
+use npd_plant::ArmPlant;
 
 fn config(name: &str) -> Config {
     Config::load(
@@ -24,8 +23,8 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(1));
     for name in ["paper-npd.toml", "paper-pd.toml"] {
         let cfg = config(name);
-        let controller = Controller::from_config(&cfg).unwrap();
-        let start = Plant::from_config(&cfg);
+        let mut controller = Controller::from_config(&cfg).unwrap();
+        let start = ArmPlant::paper(&cfg);
         g.bench_function(name.trim_end_matches(".toml"), |b| {
             let mut plant = start.clone();
             let mut k = 0u32;
@@ -42,14 +41,9 @@ fn bench(c: &mut Criterion) {
         });
     }
     let cfg = config("paper-npd.toml");
-    let controller = Controller::from_config(&cfg).unwrap();
+    let mut controller = Controller::from_config(&cfg).unwrap();
     g.bench_function("npd_law_only", |b| {
-        b.iter(|| {
-            controller.compute(
-                black_box(&Vector2::new(0.3, 0.9)),
-                black_box(&Vector2::new(1.0, -2.0)),
-            )
-        })
+        b.iter(|| controller.compute(black_box(&[0.3, 0.9]), black_box(&[1.0, -2.0])))
     });
     g.finish();
 }

@@ -17,15 +17,16 @@
 //! ```
 
 use anyhow::bail;
-use nalgebra::Vector2;
-use npd_control::ControlLaw;
-use npd_control::ControlOutput;
+use npd_control::{ControlLaw, ControlOutput, GravityModel};
 use npd_model::config::ControlLawConfig;
-use npd_model::{Arm, Config};
+use npd_model::{Arm, Config, JointVec};
 use npd_nodes::control::main_with;
 
-/// Integral gains, N·m/(rad·s).
+/// Integral gains of the paper's arm, N·m/(rad·s).
 pub const KI: [f64; 2] = [300.0, 60.0];
+
+/// Integral gains of any other arm, as a fraction of K_p, 1/s.
+pub const KI_PER_KP: f64 = 0.5;
 
 /// The integral only runs within this error band, rad (integral
 /// separation): integrating the large error of the rise would wind it up
@@ -33,35 +34,34 @@ pub const KI: [f64; 2] = [300.0, 60.0];
 pub const INTEGRAL_BAND_RAD: f64 = 0.05;
 
 /// The law: per-joint PID with integral separation, plus G(q) of the
-/// controller's own model.
+/// controller's own model, for any number of joints.
 pub struct PidGravity {
-    kp: Vector2<f64>,
-    ki: Vector2<f64>,
-    kd: Vector2<f64>,
-    target: Vector2<f64>,
-    model: Arm,
+    kp: JointVec,
+    ki: JointVec,
+    kd: JointVec,
+    target: JointVec,
+    model: GravityModel,
     period_s: f64,
     /// Σ e Δt over the states answered so far inside the band, this one included.
-    integral: Vector2<f64>,
+    integral: JointVec,
 }
 
 impl ControlLaw for PidGravity {
-    fn compute(&mut self, _t: f64, q: &Vector2<f64>, dq: &Vector2<f64>) -> ControlOutput<2> {
-        let e = self.target - q;
-        for j in 0..2 {
-            if e[j].abs() < INTEGRAL_BAND_RAD {
-                self.integral[j] += e[j] * self.period_s;
+    fn compute(&mut self, _t: f64, q: &[f64], dq: &[f64]) -> ControlOutput {
+        let g = self.model.gravity(q);
+        let mut out = ControlOutput::zeros(q.len());
+        for j in 0..q.len() {
+            let e = self.target[j] - q[j];
+            if e.abs() < INTEGRAL_BAND_RAD {
+                self.integral[j] += e * self.period_s;
             }
+            out.tau_cmd[j] =
+                self.kp[j] * e + self.ki[j] * self.integral[j] - self.kd[j] * dq[j] + g[j];
+            out.e[j] = e;
         }
-        let tau_cmd = self.kp.component_mul(&e) + self.ki.component_mul(&self.integral)
-            - self.kd.component_mul(dq)
-            + self.model.gravity(q);
-        ControlOutput {
-            tau_cmd,
-            kp: self.kp,
-            kd: self.kd,
-            e,
-        }
+        out.kp = self.kp;
+        out.kd = self.kd;
+        out
     }
 
     fn name(&self) -> &str {
@@ -75,14 +75,19 @@ pub fn law(cfg: &Config) -> anyhow::Result<PidGravity> {
     let ControlLawConfig::Pd { kp, kd } = cfg.controller.law else {
         bail!("pid_gravity takes K_p and K_d from a PD config ([controller] kind = \"pd\")");
     };
+    let ki = if kp.len() == 2 {
+        JointVec::from(KI)
+    } else {
+        kp.map(|k| k * KI_PER_KP)
+    };
     Ok(PidGravity {
-        kp: kp.into(),
-        ki: KI.into(),
-        kd: kd.into(),
-        target: cfg.target_q.into(),
-        model: Arm::new(&cfg.controller.gravity_model),
+        kp,
+        ki,
+        kd,
+        target: cfg.target_q,
+        model: GravityModel::Paper(Arm::new(&cfg.controller.gravity_model)),
         period_s: cfg.loop_.period_s(),
-        integral: Vector2::zeros(),
+        integral: JointVec::zeros(kp.len()),
     })
 }
 

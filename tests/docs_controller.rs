@@ -89,7 +89,7 @@ fn lockstep_equals_sim(paper: &str, tag: &str) {
     let sim = npd_sim::simulate(&cfg).unwrap();
     // How far apart, said before the bitwise check stops at the first step
     // that differs (docs/laws.md quotes it for an order broken on purpose).
-    let worst = |f: fn(&npd_model::StepRecord) -> [f64; 2]| {
+    let worst = |f: fn(&npd_model::StepRecord) -> npd_model::JointVec| {
         traj.steps
             .iter()
             .zip(&sim.steps)
@@ -104,11 +104,10 @@ fn lockstep_equals_sim(paper: &str, tag: &str) {
         worst(|s| s.tau),
     );
     assert_bitwise_equal(&traj, &sim);
-    let bits = |v: [f64; 2]| v.map(f64::to_bits);
     for (a, b) in traj.steps.iter().zip(&sim.steps) {
-        assert_eq!(bits(a.kp), bits(b.kp), "k_p at step {}", a.k);
-        assert_eq!(bits(a.kd), bits(b.kd), "k_d at step {}", a.k);
-        assert_eq!(bits(a.e), bits(b.e), "e at step {}", a.k);
+        assert_eq!(bits(&a.kp), bits(&b.kp), "k_p at step {}", a.k);
+        assert_eq!(bits(&a.kd), bits(&b.kd), "k_d at step {}", a.k);
+        assert_eq!(bits(&a.e), bits(&b.e), "e at step {}", a.k);
     }
     // The arm moved, and far: agreement is not that of two idle runs.
     let last = traj.steps.last().unwrap();

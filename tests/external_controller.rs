@@ -354,7 +354,7 @@ fn kind_external_runs_its_command_with_the_runs_coordinates() {
     assert_eq!(env["NPD_MODE"], "lockstep");
     assert_eq!(env["NPD_RATE_HZ"], "500");
     assert_eq!(env["NPD_RUNS_ROOT"], "/tmp/npd-rt");
-    assert_eq!(env["NPD_PROTOCOL_VERSION"], "1");
+    assert_eq!(env["NPD_PROTOCOL_VERSION"], "2", "protocol v2");
     assert!(log.contains("answered 100, ended by last_step"), "{log}");
     assert!(
         stderr(&o).contains("[controller] answered 100"),

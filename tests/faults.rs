@@ -6,6 +6,7 @@ mod common;
 use std::time::Duration;
 
 use common::*;
+use npd_model::JointVec;
 
 const CONTROLLER_FAULT: i32 = 3;
 const RECORDING_INCOMPLETE: i32 = 4;
@@ -94,7 +95,7 @@ fn controller_killed_engages_the_safe_action_and_every_step_is_recorded() {
     );
     assert!(log.timings[k0..].iter().all(|t| t.safe_action));
     for s in &traj.steps[k0..] {
-        assert!(s.q.iter().chain(&s.dq).all(|x| x.is_finite()));
+        assert!(s.q.iter().chain(s.dq.iter()).all(|x| x.is_finite()));
         assert!(
             s.dq.iter().all(|w| w.abs() < 1.0),
             "held still: dq = {:?} at {}",
@@ -345,7 +346,7 @@ fn check_rejected(
     assert!(
         log.states
             .iter()
-            .all(|s| s.q.iter().chain(&s.dq).all(|x| x.is_finite()))
+            .all(|s| s.q.iter().chain(s.dq.iter()).all(|x| x.is_finite()))
     );
     // The log replays: the plant re-integrates it bit for bit, `npd sim`
     // parts from it exactly where the safe action ran, and every torque that
@@ -452,14 +453,14 @@ fn paper_gravity(cfg: &npd_model::Config, q: [f64; 2]) -> [f64; 2] {
 }
 
 /// The `hold` safe action, τ = G(q) − D q̇, from the recorded state.
-fn hold_torque(cfg: &npd_model::Config, q: [f64; 2], dq: [f64; 2]) -> [f64; 2] {
-    let g = paper_gravity(cfg, q);
+fn hold_torque(cfg: &npd_model::Config, q: JointVec, dq: JointVec) -> [f64; 2] {
+    let g = paper_gravity(cfg, q.pair());
     let d = cfg.runtime.safe_damping;
     [g[0] - d[0] * dq[0], g[1] - d[1] * dq[1]]
 }
 
-fn bits(v: [f64; 2]) -> [u64; 2] {
-    v.map(f64::to_bits)
+fn bits(v: impl AsRef<[f64]>) -> Vec<u64> {
+    v.as_ref().iter().map(|x| x.to_bits()).collect()
 }
 
 /// `v` (sorted) as ranges of consecutive values, for messages.

@@ -49,8 +49,8 @@ fn write_log(path: &Path, steps: u64) {
             &StateRecord {
                 seq: k,
                 t,
-                q,
-                dq: [3.0 * x, 2.0 * x],
+                q: q.into(),
+                dq: [3.0 * x, 2.0 * x].into(),
                 q_target: cfg.target_q,
             },
         )
@@ -61,12 +61,12 @@ fn write_log(path: &Path, steps: u64) {
             &TorqueRecord {
                 seq: k,
                 t,
-                tau_cmd: [900.0 * e[0], 400.0 * e[1]],
-                tau: [900.0 * e[0], 400.0 * e[1]],
+                tau_cmd: [900.0 * e[0], 400.0 * e[1]].into(),
+                tau: [900.0 * e[0], 400.0 * e[1]].into(),
                 tau_max: cfg.robot.torque_limits_nm,
-                kp: Some([900.0, 400.0]),
-                kd: Some([50.0, 30.0]),
-                e: Some(e),
+                kp: Some([900.0, 400.0].into()),
+                kd: Some([50.0, 30.0].into()),
+                e: Some(e.into()),
                 command_seq: Some(k),
             },
         )

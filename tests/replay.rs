@@ -267,12 +267,12 @@ fn publish_at_rate_zero_delivers_every_message_in_order() {
     assert_eq!(got_t.len(), 300);
     for (i, (m, r)) in got_s.iter().zip(&log.states).enumerate() {
         assert_eq!(m.seq, i as u64, "states in order");
-        assert_eq!(m.q.map(f64::to_bits), r.q.map(f64::to_bits));
-        assert_eq!(m.dq.map(f64::to_bits), r.dq.map(f64::to_bits));
+        assert_eq!(bits(&m.q()), bits(&r.q));
+        assert_eq!(bits(&m.dq()), bits(&r.dq));
     }
     for (m, r) in got_t.iter().zip(&log.torques) {
         assert_eq!(m.seq, r.seq);
-        assert_eq!(m.tau_cmd.map(f64::to_bits), r.tau_cmd.map(f64::to_bits));
+        assert_eq!(bits(&m.tau_cmd()), bits(&r.tau_cmd));
     }
     assert_eq!(got_s.last().unwrap().flags, npd_protocol::wire::STATE_LAST);
     drop((states, torques, s, node));

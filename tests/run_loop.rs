@@ -114,25 +114,15 @@ fn realtime_run_records_every_step_and_matches_sim_where_no_deadline_was_missed(
     // The plant integrated exactly the torques it reports (physics is
     // deterministic), and every torque that arrived in time is the
     // controller's law on the recorded state, bit for bit.
-    let controller = npd_control::Controller::from_config(&cfg).unwrap();
-    let mut plant = npd_plant::Plant::from_config(&cfg);
+    let mut controller = npd_control::Controller::from_config(&cfg).unwrap();
+    let mut plant = npd_plant::ArmPlant::paper(&cfg);
     for (s, t) in traj.steps.iter().zip(&log.timings) {
-        assert_eq!(
-            s.q.map(f64::to_bits),
-            <[f64; 2]>::from(plant.q()).map(f64::to_bits),
-            "q at {}",
-            s.k
-        );
+        assert_eq!(bits(&s.q), bits(&plant.q()), "q at {}", s.k);
         if !t.deadline_miss {
-            let tau = npd_sim::torque_for_state(&controller, s.q, s.dq);
-            assert_eq!(
-                tau.map(f64::to_bits),
-                s.tau_cmd.map(f64::to_bits),
-                "controller at {}",
-                s.k
-            );
+            let tau = npd_sim::torque_for_state(&mut controller, &s.q, &s.dq);
+            assert_eq!(bits(&tau), bits(&s.tau_cmd), "controller at {}", s.k);
         }
-        plant.step(&s.tau_cmd.into());
+        plant.step(&s.tau_cmd);
     }
     let mut short = cfg;
     short.loop_.duration_s = 0.5;

@@ -140,10 +140,13 @@ fn resimulate(tuned: &Path, p: f64, samples: usize, seed: u64) -> (usize, usize,
         for (a, b) in [
             (plant.robot.arm.masses_kg, cfg.robot.arm.masses_kg),
             (plant.robot.arm.lengths_m, cfg.robot.arm.lengths_m),
-            (plant.robot.viscous_friction, cfg.robot.viscous_friction),
             (
-                plant.robot.disturbance_amplitude_nm,
-                cfg.robot.disturbance_amplitude_nm,
+                plant.robot.viscous_friction.pair(),
+                cfg.robot.viscous_friction.pair(),
+            ),
+            (
+                plant.robot.disturbance_amplitude_nm.pair(),
+                cfg.robot.disturbance_amplitude_nm.pair(),
             ),
         ] {
             for j in 0..2 {

@@ -219,9 +219,9 @@ fn a_step_without_a_controller_message_has_empty_gains_and_no_command() {
     let safe = TorqueRecord {
         seq: 0,
         t: 0.0,
-        tau_cmd: [1.0, 2.0],
-        tau: [1.0, 2.0],
-        tau_max: [600.0, 200.0],
+        tau_cmd: [1.0, 2.0].into(),
+        tau: [1.0, 2.0].into(),
+        tau_max: [600.0, 200.0].into(),
         kp: None,
         kd: None,
         e: None,
@@ -230,9 +230,9 @@ fn a_step_without_a_controller_message_has_empty_gains_and_no_command() {
     let closed = TorqueRecord {
         seq: 1,
         t: 0.001,
-        kp: Some([90.0, 20.0]),
-        kd: Some([14000.0, 600.0]),
-        e: Some([0.1, 0.2]),
+        kp: Some([90.0, 20.0].into()),
+        kd: Some([14000.0, 600.0].into()),
+        e: Some([0.1, 0.2].into()),
         command_seq: Some(1),
         ..safe
     };
@@ -475,7 +475,7 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
     assert!((50..=51).contains(&n), "{n} in 0.5 s at 100 Hz");
     assert!(far > 0.1, "the arm moved ({far} m)");
     let target = link_in_world(&robot, "target_tip", &BTreeMap::new());
-    let want = tip(l, cfg.target_q);
+    let want = tip(l, cfg.target_q.pair());
     assert!(
         (0..3).all(|k| (target[k] - want[k]).abs() < 1e-12),
         "{target:?} {want:?}"

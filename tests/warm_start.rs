@@ -115,7 +115,7 @@ fn a_realtime_run_warms_up_before_step_0_without_moving_the_arm() {
             .iter()
             .map(|x| x.as_f64().unwrap().to_bits())
             .collect::<Vec<_>>(),
-        initial.map(f64::to_bits).to_vec(),
+        initial.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
         "q of step 0 is [initial] q_rad bit for bit"
     );
 }

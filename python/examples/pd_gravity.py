@@ -46,11 +46,11 @@ def main():
 
     with loop:
         for s in loop.states():
-            q, dq = s.q, s.dq
-            e = (target[0] - q[0], target[1] - q[1])
+            q, dq, joints = s.q, s.dq, range(s.dof)
+            e = [target[j] - q[j] for j in joints]
             gq = gravity(q, masses, lengths, g)
             # The order of operations of docs/laws.md (pd_torque in crates/control/src/laws.rs).
-            tau = tuple(kp[j] * e[j] - kd[j] * dq[j] + gq[j] for j in range(2))
+            tau = [kp[j] * e[j] - kd[j] * dq[j] + gq[j] for j in joints]
             loop.send(tau, kp=kp, kd=kd, e=e)
     print(f"pd_gravity: answered {loop.answered} states, skipped {loop.skipped}, ended by {loop.ended_by}")
 

@@ -1,4 +1,4 @@
-"""Joining an npd-rt loop as its controller (protocol v1, docs/protocol.md).
+"""Joining an npd-rt loop as its controller (protocol v2, docs/protocol.md).
 
     from npd_rt import Loop
 
@@ -24,11 +24,26 @@ import tomllib
 import iceoryx2 as iox
 
 from . import names
-from .wire import PROTOCOL_VERSION, STATE_LAST, STATE_WARMUP, JointState, Torque
+from .wire import MAX_JOINTS, PROTOCOL_VERSION, STATE_LAST, STATE_WARMUP, JointState, Torque
 
 
 class LoopError(RuntimeError):
-    """The loop could not be joined (bad environment, services never appeared)."""
+    """The loop could not be joined (bad environment, services never appeared),
+    or an answer does not fit the state (one value per joint)."""
+
+
+class State:
+    """A state to answer: seq, t (s), flags, dof, and q (rad) and dq (rad/s)
+    as tuples of `dof` floats. `raw` is the JointState as received."""
+
+    __slots__ = ("seq", "t", "flags", "dof", "q", "dq", "raw")
+
+    def __init__(self, raw):
+        n = min(raw.dof, MAX_JOINTS)
+        self.raw = raw
+        self.seq, self.t, self.flags, self.dof = raw.seq, raw.t, raw.flags, n
+        self.q = tuple(raw.q[:n])
+        self.dq = tuple(raw.dq[:n])
 
 
 class Loop:
@@ -192,8 +207,8 @@ class Loop:
                 self._answer_warm_up(state)
                 continue
             self._received_ns = time.monotonic_ns()
-            self._state = state
-            yield state
+            self._state = State(state)
+            yield self._state
             if state.flags & STATE_LAST:
                 self.ended_by = "last_step"
                 return
@@ -202,27 +217,35 @@ class Loop:
     def _answer_warm_up(self, state):
         """Answers a warm-up state with its seq and zero torque."""
         now = time.monotonic_ns()
-        self._pub.send_copy(Torque(seq=state.seq, state_received_mono_ns=now, publish_mono_ns=now))
+        self._pub.send_copy(
+            Torque(seq=state.seq, dof=state.dof, state_received_mono_ns=now, publish_mono_ns=now)
+        )
         self._notifier.notify()
         self.warm_up_answered += 1
 
-    def send(self, tau_cmd, kp=(0.0, 0.0), kd=(0.0, 0.0), e=(0.0, 0.0)):
-        """Publishes the answer to the state last yielded and wakes the plant."""
+    def send(self, tau_cmd, kp=None, kd=None, e=None):
+        """Publishes the answer to the state last yielded and wakes the plant:
+        one torque per joint (N m, before saturation) and, for the log, k_p,
+        k_d and e (zeros when not given)."""
         s = self._state
         if s is None:
             raise LoopError("send() before any state was received")
         now = time.monotonic_ns()
         t = Torque(
             seq=s.seq,
+            dof=s.dof,
             state_received_mono_ns=self._received_ns,
             publish_mono_ns=now,
             compute_ns=now - self._received_ns,
             skipped_states=self.skipped,
         )
-        t.tau_cmd[0], t.tau_cmd[1] = tau_cmd
-        t.kp[0], t.kp[1] = kp
-        t.kd[0], t.kd[1] = kd
-        t.e[0], t.e[1] = e
+        for name, values in (("tau_cmd", tau_cmd), ("kp", kp), ("kd", kd), ("e", e)):
+            if values is None:
+                continue
+            values = list(values)
+            if len(values) != s.dof:
+                raise LoopError(f"send(): {name} has {len(values)} values, the arm {s.dof} joints")
+            getattr(t, name)[: s.dof] = [float(x) for x in values]
         self._pub.send_copy(t)
         self._notifier.notify()
         self.answered += 1

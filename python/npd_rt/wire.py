@@ -1,4 +1,4 @@
-"""The payloads of protocol v1 (docs/protocol.md) as ctypes structures.
+"""The payloads of protocol v2 (docs/protocol.md) as ctypes structures.
 
 They mirror the `#[repr(C)]` types of crates/protocol/src/wire.rs field by field; the
 test suite checks that their offsets and sizes equal the Rust ones.
@@ -10,10 +10,11 @@ garbage.
 import ctypes
 
 #: Version of the loop protocol these structures implement.
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
-#: Joints of the paper's arm.
-JOINTS = 2
+#: Values in each per-joint array on the wire: the most joints an arm may
+#: have. The first `dof` are the arm's joints, the rest zero.
+MAX_JOINTS = 16
 
 #: Bit in `JointState.flags`: the last step of the run; answer it and stop.
 STATE_LAST = 1
@@ -25,7 +26,7 @@ STATE_WARMUP = 2
 #: Warm-up states have seqs WARMUP_SEQ_BASE, WARMUP_SEQ_BASE + 1, ...
 WARMUP_SEQ_BASE = 1 << 63
 
-_Vec = ctypes.c_double * JOINTS
+_Vec = ctypes.c_double * MAX_JOINTS
 
 
 class JointState(ctypes.Structure):
@@ -39,12 +40,12 @@ class JointState(ctypes.Structure):
         ("publish_mono_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC, ns
         ("publish_wall_ns", ctypes.c_uint64),  # CLOCK_REALTIME, ns
         ("flags", ctypes.c_uint32),  # STATE_LAST, STATE_WARMUP or 0
-        ("_pad", ctypes.c_uint32),
+        ("dof", ctypes.c_uint32),  # joints of the arm
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "npd::JointState"
+        return "npd::v2::JointState"
 
 
 class Torque(ctypes.Structure):
@@ -52,6 +53,8 @@ class Torque(ctypes.Structure):
 
     _fields_ = [
         ("seq", ctypes.c_uint64),  # seq of the state answered
+        ("dof", ctypes.c_uint32),  # the state's dof
+        ("_pad", ctypes.c_uint32),
         ("tau_cmd", _Vec),  # N m, before saturation
         ("kp", _Vec),  # logged
         ("kd", _Vec),  # logged
@@ -64,7 +67,7 @@ class Torque(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "npd::Torque"
+        return "npd::v2::Torque"
 
 
 class StepReport(ctypes.Structure):
@@ -83,12 +86,12 @@ class StepReport(ctypes.Structure):
         ("misses_total", ctypes.c_uint64),
         ("step_wall_ns", ctypes.c_uint64),
         ("flags", ctypes.c_uint32),
-        ("_pad", ctypes.c_uint32),
+        ("dof", ctypes.c_uint32),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "npd::StepReport"
+        return "npd::v2::StepReport"
 
 
 class Event(ctypes.Structure):
@@ -105,7 +108,7 @@ class Event(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "npd::Event"
+        return "npd::v2::Event"
 
 
 def layouts():

@@ -6,14 +6,14 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use nalgebra::Vector2;
 use npd_control::Controller;
 use npd_log::format::meta;
 use npd_log::join::{SeqJoin, StepJoin};
 use npd_log::read::{LogOverview, LogReader, Message};
 use npd_log::records::{StateRecord, TorqueRecord};
+use npd_model::JointVec;
 use npd_model::StepRecord;
-use npd_plant::Plant;
+use npd_plant::ArmPlant;
 use npd_protocol::services::{self, LoopServices, RunId};
 use npd_protocol::wire::{JointState, STATE_LAST, Torque};
 use npd_realtime::StopSignal;
@@ -103,8 +103,9 @@ fn note_recovery(log: &LogOverview) {
     }
 }
 
-fn bits(v: [f64; 2]) -> [u64; 2] {
-    v.map(f64::to_bits)
+/// True when `a` and `b` hold the same numbers, bit for bit.
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 /// Each `/torque` of a log (in file order) with the `/joint_state` its
@@ -140,8 +141,8 @@ struct VerifyResult {
 #[derive(Debug, Serialize)]
 struct Difference {
     seq: u64,
-    recorded: [f64; 2],
-    recomputed: [f64; 2],
+    recorded: JointVec,
+    recomputed: JointVec,
 }
 
 /// The command line of the external controller that produced the log, if
@@ -178,12 +179,9 @@ impl Verify {
             self.held += 1;
         }
         let Some(s) = s else { return };
-        let out = self
-            .controller
-            .compute(&Vector2::from(s.q), &Vector2::from(s.dq));
-        let recomputed: [f64; 2] = out.tau_cmd.into();
+        let recomputed = self.controller.compute(&s.q, &s.dq).tau_cmd;
         self.compared += 1;
-        if bits(recomputed) != bits(t.tau_cmd) {
+        if !same_bits(&recomputed, &t.tau_cmd) {
             self.first = Some(Difference {
                 seq: t.seq,
                 recorded: t.tau_cmd,
@@ -275,8 +273,8 @@ struct ControllerComparison {
     controller: String,
     steps: usize,
     steps_differing: usize,
-    max_abs_difference_nm: [f64; 2],
-    rms_difference_nm: [f64; 2],
+    max_abs_difference_nm: Vec<f64>,
+    rms_difference_nm: Vec<f64>,
 }
 
 /// `--verify --controller` as the log streams by.
@@ -284,23 +282,22 @@ struct Compare {
     controller: Controller,
     answered: Answered,
     r: ControllerComparison,
-    sq: [f64; 2],
+    sq: Vec<f64>,
 }
 
 impl Compare {
     fn take(&mut self, t: TorqueRecord, s: Option<StateRecord>) {
         let Some(s) = s else { return };
-        let out: [f64; 2] = self
-            .controller
-            .compute(&Vector2::from(s.q), &Vector2::from(s.dq))
-            .tau_cmd
-            .into();
+        let out = self.controller.compute(&s.q, &s.dq).tau_cmd;
         let r = &mut self.r;
         r.steps += 1;
-        if bits(out) != bits(t.tau_cmd) {
+        if !same_bits(&out, &t.tau_cmd) {
             r.steps_differing += 1;
         }
-        for j in 0..2 {
+        let n = out.len();
+        r.max_abs_difference_nm.resize(n, 0.0);
+        self.sq.resize(n, 0.0);
+        for j in 0..n {
             let d = out[j] - t.tau_cmd[j];
             r.max_abs_difference_nm[j] = r.max_abs_difference_nm[j].max(d.abs());
             self.sq[j] += d * d;
@@ -335,17 +332,18 @@ fn compare_controller(args: &ReplayArgs, other: &std::path::Path) -> Result<u8> 
                 controller: ocfg.controller.law.kind().into(),
                 steps: 0,
                 steps_differing: 0,
-                max_abs_difference_nm: [0.0; 2],
-                rms_difference_nm: [0.0; 2],
+                max_abs_difference_nm: Vec::new(),
+                rms_difference_nm: Vec::new(),
             },
-            sq: [0.0; 2],
+            sq: Vec::new(),
         })
     })?;
     note_recovery(&log);
     let Compare { mut r, sq, .. } = c;
-    for j in 0..2 {
-        r.rms_difference_nm[j] = (sq[j] / r.steps.max(1) as f64).sqrt();
-    }
+    r.rms_difference_nm = sq
+        .iter()
+        .map(|s| (s / r.steps.max(1) as f64).sqrt())
+        .collect();
     if args.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
@@ -356,7 +354,7 @@ fn compare_controller(args: &ReplayArgs, other: &std::path::Path) -> Result<u8> 
             r.steps,
             r.steps_differing
         );
-        for j in 0..2 {
+        for j in 0..r.rms_difference_nm.len() {
             println!(
                 "joint {}: max |difference| {:.4} N m, RMS {:.4} N m",
                 j + 1,
@@ -415,7 +413,7 @@ fn difference_cause(path: &std::path::Path, k: u64) -> Result<&'static str> {
 struct Resim {
     join: StepJoin,
     steps: usize,
-    plant: Plant,
+    plant: ArmPlant,
     plant_diff: Option<u64>,
     /// `None` for an external controller (not re-run).
     sim: Option<ClosedLoop>,
@@ -431,20 +429,20 @@ impl Resim {
         // Open loop: the plant fed the recorded commands must give the recorded states.
         if self.plant_diff.is_none() {
             let p = &mut self.plant;
-            if bits(p.q().into()) != bits(a.q) || bits(p.dq().into()) != bits(a.dq) {
+            if !same_bits(&p.q(), &a.q) || !same_bits(&p.dq(), &a.dq) {
                 self.plant_diff = Some(a.k);
             } else {
-                p.step(&Vector2::from(a.tau_cmd));
+                p.step(&a.tau_cmd);
             }
         }
         // Closed loop: `npd sim` of the same config, step for step.
         if let Some(b) = self.next_sim() {
             if self.loop_diff.is_none()
-                && (bits(a.q) != bits(b.q) || bits(a.tau_cmd) != bits(b.tau_cmd))
+                && (!same_bits(&a.q, &b.q) || !same_bits(&a.tau_cmd, &b.tau_cmd))
             {
                 self.loop_diff = Some(a.k);
             }
-            for j in 0..2 {
+            for j in 0..a.q.len().min(b.q.len()) {
                 self.max_dq = self.max_dq.max((a.q[j] - b.q[j]).abs());
             }
         }
@@ -485,7 +483,7 @@ fn resim(args: &ReplayArgs) -> Result<u8> {
         Ok(Resim {
             join: StepJoin::default(),
             steps: 0,
-            plant: Plant::from_config(cfg),
+            plant: ArmPlant::paper(cfg),
             plant_diff: None,
             sim: match external_controller(o) {
                 Some(_) => None,
@@ -653,25 +651,27 @@ fn publish_into(args: &ReplayArgs, steps: u64, run: &RunId, stop: &StopSignal) -
             p.send_copy(JointState {
                 seq: st.seq,
                 t: st.t,
-                q: st.q,
-                dq: st.dq,
+                q: st.q.padded(),
+                dq: st.dq.padded(),
                 publish_mono_ns: mono_ns(),
                 publish_wall_ns: wall_ns(),
                 flags: if last { STATE_LAST } else { 0 },
-                _pad: 0,
+                dof: st.q.len() as u32,
             })
             .map_err(|e| anyhow::anyhow!("publishing a state: {e:?}"))?;
             let _ = notifier.notify();
         }
         if let (Some(p), Some(t)) = (&torque_pub, torque) {
+            let none = JointVec::zeros(t.tau_cmd.len());
             p.send_copy(Torque {
-                seq: t.seq,
-                tau_cmd: t.tau_cmd,
-                kp: t.kp.unwrap_or_default(),
-                kd: t.kd.unwrap_or_default(),
-                e: t.e.unwrap_or_default(),
                 publish_mono_ns: mono_ns(),
-                ..Torque::default()
+                ..Torque::answer(
+                    t.seq,
+                    &t.tau_cmd,
+                    &t.kp.unwrap_or(none),
+                    &t.kd.unwrap_or(none),
+                    &t.e.unwrap_or(none),
+                )
             })
             .map_err(|e| anyhow::anyhow!("publishing a torque: {e:?}"))?;
         }

@@ -71,7 +71,7 @@ struct ReproduceReport {
     figures: PathBuf,
 }
 
-fn rows(controller: &'static str, paper: &PaperFigures, m: &[JointMetrics; 2]) -> Vec<Row> {
+fn rows(controller: &'static str, paper: &PaperFigures, m: &[JointMetrics]) -> Vec<Row> {
     let mut out = Vec::new();
     for j in 0..2 {
         for (quantity, p, measured) in [

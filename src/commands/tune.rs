@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use npd_model::config::ControlLawConfig;
-use npd_model::{Config, JOINTS};
+use npd_model::{Config, JOINTS, JointVec};
 use serde::Serialize;
 
 use npd_analysis::tune::{
@@ -125,14 +125,14 @@ pub struct TuneArgs {
 
 /// Table 1 of the paper, the reference for a controller the config does not hold.
 const TABLE_1_NPD: ControlLawConfig = ControlLawConfig::Npd {
-    ap: [90.0, 20.0],
-    bp: [560.0, 950.0],
-    ad: [14.0, 0.6],
+    ap: JointVec::new([90.0, 20.0]),
+    bp: JointVec::new([560.0, 950.0]),
+    ad: JointVec::new([14.0, 0.6]),
     epsilon: 0.001,
 };
 const TABLE_1_PD: ControlLawConfig = ControlLawConfig::Pd {
-    kp: [460.0, 115.0],
-    kd: [160.0, 28.0],
+    kp: JointVec::new([460.0, 115.0]),
+    kd: JointVec::new([160.0, 28.0]),
 };
 
 #[derive(Debug, Serialize)]
@@ -175,7 +175,10 @@ struct TuneReport {
 }
 
 fn gains_text(g: &ControlLawConfig) -> String {
-    let f = |v: [f64; 2]| format!("[{}, {}]", sig(v[0]), sig(v[1]));
+    let f = |v: JointVec| {
+        let each: Vec<String> = v.iter().map(|&x| sig(x)).collect();
+        format!("[{}]", each.join(", "))
+    };
     match g {
         ControlLawConfig::Npd { ap, bp, ad, .. } => {
             format!("ap={} bp={} ad={}", f(*ap), f(*bp), f(*ad))

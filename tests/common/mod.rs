@@ -154,11 +154,16 @@ pub fn recorded(
     (log, traj, cfg)
 }
 
+/// The bits of each value, for comparisons bit for bit.
+pub fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
 /// Asserts two trajectories are equal bit for bit in q, q̇, τ_cmd and τ.
 pub fn assert_bitwise_equal(a: &npd_model::Trajectory, b: &npd_model::Trajectory) {
     assert_eq!(a.steps.len(), b.steps.len(), "number of steps");
     for (x, y) in a.steps.iter().zip(&b.steps) {
-        let bits = |v: [f64; 2]| v.map(f64::to_bits);
+        let bits = |v: npd_model::JointVec| bits(&v);
         assert_eq!(x.k, y.k);
         assert_eq!(bits(x.q), bits(y.q), "q at step {}", x.k);
         assert_eq!(bits(x.dq), bits(y.dq), "dq at step {}", x.k);

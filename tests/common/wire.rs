@@ -33,7 +33,7 @@ pub fn real_layouts() -> BTreeMap<&'static str, (usize, Layout)> {
                     publish_mono_ns,
                     publish_wall_ns,
                     flags,
-                    _pad
+                    dof
                 }),
             ),
         ),
@@ -43,6 +43,8 @@ pub fn real_layouts() -> BTreeMap<&'static str, (usize, Layout)> {
                 size_of::<Torque>(),
                 layout!(Torque {
                     seq,
+                    dof,
+                    _pad,
                     tau_cmd,
                     kp,
                     kd,
@@ -71,7 +73,7 @@ pub fn real_layouts() -> BTreeMap<&'static str, (usize, Layout)> {
                     misses_total,
                     step_wall_ns,
                     flags,
-                    _pad
+                    dof
                 }),
             ),
         ),

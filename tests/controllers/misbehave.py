@@ -23,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "python"))
 
-from npd_rt import JointState, Loop, gravity  # noqa: E402
+from npd_rt import JointState, Loop, State, gravity  # noqa: E402
 
 mode = sys.argv[1]
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 0
@@ -57,7 +57,7 @@ with Loop.from_env() as loop:
             while time.monotonic_ns() < until:
                 pass
         if s.seq >= n and mode in ("stale", "flood"):
-            wrong = JointState.from_buffer_copy(s)
+            wrong = State(JointState.from_buffer_copy(s.raw))
             seqs = [s.seq - 1] if mode == "stale" else [s.seq] * 16 + [s.seq + i for i in range(1, 17)]
             for q in seqs:
                 wrong.seq = q

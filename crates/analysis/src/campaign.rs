@@ -41,9 +41,9 @@ impl Task {
     /// `cfg` with this task's start (at rest) and target.
     pub fn apply(&self, cfg: &Config) -> Config {
         let mut c = *cfg;
-        c.initial_q = self.start;
-        c.initial_dq = [0.0; JOINTS];
-        c.target_q = self.target;
+        c.initial_q = self.start.into();
+        c.initial_dq = [0.0; JOINTS].into();
+        c.target_q = self.target.into();
         c
     }
 }
@@ -54,8 +54,8 @@ impl Task {
 pub fn draw_tasks(cfg: &Config, n: usize, seed: u64) -> Vec<Task> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let mut tasks = vec![Task {
-        start: cfg.initial_q,
-        target: cfg.target_q,
+        start: cfg.initial_q.pair(),
+        target: cfg.target_q.pair(),
     }];
     while tasks.len() < n {
         let pose = |rng: &mut rand::rngs::StdRng| -> [f64; JOINTS] {

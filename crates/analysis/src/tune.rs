@@ -86,14 +86,14 @@ impl Law {
         };
         match self {
             Law::Npd => ControlLawConfig::Npd {
-                ap: [g(0, 0), g(0, 1)],
-                bp: [g(1, 0), g(1, 1)],
-                ad: [g(2, 0), g(2, 1)],
+                ap: [g(0, 0), g(0, 1)].into(),
+                bp: [g(1, 0), g(1, 1)].into(),
+                ad: [g(2, 0), g(2, 1)].into(),
                 epsilon,
             },
             Law::Pd => ControlLawConfig::Pd {
-                kp: [g(0, 0), g(0, 1)],
-                kd: [g(1, 0), g(1, 1)],
+                kp: [g(0, 0), g(0, 1)].into(),
+                kd: [g(1, 0), g(1, 1)].into(),
             },
         }
     }
@@ -606,7 +606,7 @@ pub fn robustness(
     let runs: Vec<Option<[JointMetrics; JOINTS]>> =
         sample_plants(cfg, uncertainty_pct, samples, seed)
             .into_par_iter()
-            .map(|c| simulate(&c).ok().map(|t| t.metrics()))
+            .map(|c| simulate(&c).ok().and_then(|t| t.metrics().try_into().ok()))
             .collect();
     let ok: Vec<&[JointMetrics; JOINTS]> = runs.iter().flatten().collect();
     // Every median, p90 and worst value is a nearest rank: a plant's own

@@ -2,34 +2,46 @@
 //! simulator and the controller process call, for the built-in laws and for
 //! a law of your own alike.
 
-use nalgebra::Vector2;
-use npd_model::config::JOINTS;
+use npd_model::JointVec;
 
-use crate::laws::{ControlOutput, Controller};
+/// A control law's output for one step, one entry per joint in the chain's
+/// order. Only `tau_cmd` drives the arm; `kp`, `kd` and `e` are logged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput {
+    /// Commanded torque before saturation, N·m.
+    pub tau_cmd: JointVec,
+    /// Proportional gain in force, k_p(e) for NPD.
+    pub kp: JointVec,
+    /// Derivative gain in force, k_d(e) for NPD.
+    pub kd: JointVec,
+    /// Position error e = q_d − q, rad.
+    pub e: JointVec,
+}
+
+impl ControlOutput {
+    /// All zeros, for `n` joints.
+    pub fn zeros(n: usize) -> ControlOutput {
+        let z = JointVec::zeros(n);
+        ControlOutput {
+            tau_cmd: z,
+            kp: z,
+            kd: z,
+            e: z,
+        }
+    }
+}
 
 /// A control law: one torque per measured state. Called once per control
 /// period on the loop's hot path, so it must not block, and should not
 /// allocate.
 pub trait ControlLaw {
     /// The torque command (before saturation) for state (q, q̇) at simulated
-    /// time `t` (s); `kp`, `kd` and `e` of the output are only logged.
-    fn compute(&mut self, t: f64, q: &Vector2<f64>, dq: &Vector2<f64>) -> ControlOutput<JOINTS>;
+    /// time `t` (s). `q` and `dq` have one entry per joint; so must the
+    /// output.
+    fn compute(&mut self, t: f64, q: &[f64], dq: &[f64]) -> ControlOutput;
 
     /// Name in the controller's summary.
     fn name(&self) -> &str {
         "custom"
-    }
-}
-
-impl ControlLaw for Controller {
-    fn compute(&mut self, _t: f64, q: &Vector2<f64>, dq: &Vector2<f64>) -> ControlOutput<JOINTS> {
-        Controller::compute(self, q, dq)
-    }
-
-    fn name(&self) -> &str {
-        match self.law() {
-            crate::laws::BuiltinLaw::Npd(_) => "npd",
-            crate::laws::BuiltinLaw::Pd(_) => "pd",
-        }
     }
 }

@@ -8,7 +8,7 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use npd_model::{JOINTS, StepRecord};
+use npd_model::{JointVec, StepRecord};
 
 use crate::read::Message;
 use crate::records::{StateRecord, TorqueRecord};
@@ -123,7 +123,7 @@ pub struct StepJoin {
 }
 
 fn step_record(s: StateRecord, t: TorqueRecord) -> StepRecord {
-    let nan = [f64::NAN; JOINTS];
+    let nan = JointVec::splat(s.q.len(), f64::NAN);
     StepRecord {
         k: s.seq,
         t: s.t,
@@ -171,9 +171,9 @@ mod tests {
         StateRecord {
             seq,
             t: seq as f64 * 1e-3,
-            q: [seq as f64, 1.0],
-            dq: [0.5, -(seq as f64)],
-            q_target: [1.0, 1.5],
+            q: [seq as f64, 1.0].into(),
+            dq: [0.5, -(seq as f64)].into(),
+            q_target: [1.0, 1.5].into(),
         }
     }
 
@@ -181,12 +181,12 @@ mod tests {
         TorqueRecord {
             seq,
             t: seq as f64 * 1e-3,
-            tau_cmd: [seq as f64 * 2.0, 3.0],
-            tau: [1.0, 2.0],
-            tau_max: [600.0, 200.0],
-            kp: (!seq.is_multiple_of(3)).then_some([1.0, 2.0]),
+            tau_cmd: [seq as f64 * 2.0, 3.0].into(),
+            tau: [1.0, 2.0].into(),
+            tau_max: [600.0, 200.0].into(),
+            kp: (!seq.is_multiple_of(3)).then_some([1.0, 2.0].into()),
             kd: None,
-            e: Some([0.1, 0.2]),
+            e: Some([0.1, 0.2].into()),
             command_seq: Some(seq),
         }
     }

@@ -15,7 +15,7 @@
 //! use npd_log::write::{McapLog, Timeline};
 //!
 //! let mut log = McapLog::create(Path::new("run.mcap"), Timeline::Simulated)?;
-//! let s = StateRecord { seq: 0, t: 0.0, q: [0.0; 2], dq: [0.0; 2], q_target: [1.0, 1.5] };
+//! let s = StateRecord { seq: 0, t: 0.0, q: [0.0; 2].into(), dq: [0.0; 2].into(), q_target: [1.0, 1.5].into() };
 //! log.state(1_700_000_000_000_000_000, &s)?;
 //! log.finish()?;
 //!

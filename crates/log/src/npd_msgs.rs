@@ -7,7 +7,7 @@
 //! Arrays are unbounded (`float64[]`), one element per joint, in the
 //! chain's order. Pure; depends on the records and [`crate::ros2`].
 
-use npd_model::JOINTS;
+use npd_model::JointVec;
 use serde::{Deserialize, Serialize};
 
 use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
@@ -99,7 +99,7 @@ pub struct TorqueOut<'a> {
     command_seq: u64,
 }
 
-fn or_empty(a: &Option<[f64; JOINTS]>) -> &[f64] {
+fn or_empty(a: &Option<JointVec>) -> &[f64] {
     a.as_ref().map_or(&[], |a| &a[..])
 }
 
@@ -201,15 +201,25 @@ pub struct StateIn {
     q_target: Vec<f64>,
 }
 
-/// An array of the log as one of the records' (`JOINTS` long).
-fn joints(field: &str, v: Vec<f64>) -> Result<[f64; JOINTS], String> {
-    let n = v.len();
-    v.try_into()
-        .map_err(|_| format!("{field} has {n} elements, not {JOINTS}"))
+/// An array of the log as one of the records' (one value per joint).
+fn joints(field: &str, v: Vec<f64>) -> Result<JointVec, String> {
+    JointVec::try_from_slice(&v).map_err(|e| format!("{field}: {e}"))
+}
+
+/// `v` with as many values as `q`, the message's first array.
+fn joints_like(q: &JointVec, field: &str, v: Vec<f64>) -> Result<JointVec, String> {
+    if v.len() != q.len() {
+        return Err(format!(
+            "{field} has {} elements, the message's first array {}",
+            v.len(),
+            q.len()
+        ));
+    }
+    joints(field, v)
 }
 
 /// An array that may be empty (no controller message).
-fn maybe_joints(field: &str, v: Vec<f64>) -> Result<Option<[f64; JOINTS]>, String> {
+fn maybe_joints(field: &str, v: Vec<f64>) -> Result<Option<JointVec>, String> {
     if v.is_empty() {
         Ok(None)
     } else {
@@ -220,12 +230,13 @@ fn maybe_joints(field: &str, v: Vec<f64>) -> Result<Option<[f64; JOINTS]>, Strin
 impl TryFrom<StateIn> for StateRecord {
     type Error = String;
     fn try_from(m: StateIn) -> Result<StateRecord, String> {
+        let q = joints("q", m.q)?;
         Ok(StateRecord {
             seq: m.seq,
             t: m.t,
-            q: joints("q", m.q)?,
-            dq: joints("dq", m.dq)?,
-            q_target: joints("q_target", m.q_target)?,
+            dq: joints_like(&q, "dq", m.dq)?,
+            q_target: joints_like(&q, "q_target", m.q_target)?,
+            q,
         })
     }
 }
@@ -248,12 +259,13 @@ pub struct TorqueIn {
 impl TryFrom<TorqueIn> for TorqueRecord {
     type Error = String;
     fn try_from(m: TorqueIn) -> Result<TorqueRecord, String> {
+        let tau_cmd = joints("tau_cmd", m.tau_cmd)?;
         Ok(TorqueRecord {
             seq: m.seq,
             t: m.t,
-            tau_cmd: joints("tau_cmd", m.tau_cmd)?,
-            tau: joints("tau", m.tau)?,
-            tau_max: joints("tau_max", m.tau_max)?,
+            tau: joints_like(&tau_cmd, "tau", m.tau)?,
+            tau_max: joints_like(&tau_cmd, "tau_max", m.tau_max)?,
+            tau_cmd,
             kp: maybe_joints("kp", m.kp)?,
             kd: maybe_joints("kd", m.kd)?,
             e: maybe_joints("e", m.e)?,
@@ -293,12 +305,12 @@ mod tests {
         TorqueRecord {
             seq: 7,
             t: 0.007,
-            tau_cmd: [1.5, -300.25],
-            tau: [1.5, -150.0],
-            tau_max: [150.0, 15.0],
-            kp: command.then_some([30.0, 0.1]),
-            kd: command.then_some([2.0, 0.3]),
-            e: command.then_some([1e-300, -0.0]),
+            tau_cmd: [1.5, -300.25].into(),
+            tau: [1.5, -150.0].into(),
+            tau_max: [150.0, 15.0].into(),
+            kp: command.then_some([30.0, 0.1].into()),
+            kd: command.then_some([2.0, 0.3].into()),
+            e: command.then_some([1e-300, -0.0].into()),
             command_seq: command.then_some(6),
         }
     }
@@ -315,9 +327,9 @@ mod tests {
         let s = StateRecord {
             seq: u64::MAX,
             t: f64::MIN_POSITIVE,
-            q: [f64::NAN, 1.0],
-            dq: [f64::INFINITY, -2.5],
-            q_target: [0.785, 1.57],
+            q: [f64::NAN, 1.0].into(),
+            dq: [f64::INFINITY, -2.5].into(),
+            q_target: [0.785, 1.57].into(),
         };
         encode(&mut buf, &StateOut::from(&s)).unwrap();
         let back = StateRecord::try_from(decode::<StateIn>(&buf).unwrap()).unwrap();
@@ -335,17 +347,33 @@ mod tests {
     }
 
     #[test]
-    fn a_state_of_another_arm_is_refused_with_the_field() {
+    fn a_state_of_seven_joints_reads_and_a_torn_one_is_refused_with_the_field() {
         let mut buf = Vec::new();
-        let three = StateOut {
+        let seven = StateOut {
             seq: 0,
             t: 0.0,
-            q: &[0.0; 3],
-            dq: &[0.0; 3],
-            q_target: &[0.0; 3],
+            q: &[0.5; 7],
+            dq: &[0.0; 7],
+            q_target: &[1.0; 7],
         };
-        encode(&mut buf, &three).unwrap();
+        encode(&mut buf, &seven).unwrap();
+        let s = StateRecord::try_from(decode::<StateIn>(&buf).unwrap()).unwrap();
+        assert_eq!(&*s.q, &[0.5; 7]);
+        buf.clear();
+        let torn = StateOut {
+            dq: &[0.0; 6],
+            ..seven
+        };
+        encode(&mut buf, &torn).unwrap();
         let e = StateRecord::try_from(decode::<StateIn>(&buf).unwrap()).unwrap_err();
-        assert_eq!(e, format!("q has 3 elements, not {JOINTS}"));
+        assert_eq!(e, "dq has 6 elements, the message's first array 7");
+        buf.clear();
+        let long = StateOut {
+            q: &[0.0; 17],
+            ..seven
+        };
+        encode(&mut buf, &long).unwrap();
+        let e = StateRecord::try_from(decode::<StateIn>(&buf).unwrap()).unwrap_err();
+        assert_eq!(e, "q: 17 joints, more than the 16 npd-rt takes");
     }
 }

@@ -45,6 +45,10 @@ use crate::ros2;
 use crate::scan::{self, Item, Walk};
 
 /// One message of the loop's topics, in file order.
+// The per-joint records hold 16 joints inline (`JointVec`), so a torque is
+// about 800 bytes and a timing 80: boxed variants would cost an allocation
+// per message read, for a value that lives on the stack until the next.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Message {
     /// `/joint_state`, with its log time (ns since the epoch).

@@ -6,7 +6,7 @@
 //!
 //! Depends on nothing else in the crate: no writer, no reader.
 
-use npd_model::JOINTS;
+use npd_model::JointVec;
 use serde::{Deserialize, Serialize};
 
 /// `/joint_state`.
@@ -17,12 +17,12 @@ pub struct StateRecord {
     /// Simulated time, s.
     pub t: f64,
     /// q, rad.
-    pub q: [f64; JOINTS],
+    pub q: JointVec,
     /// q̇, rad/s.
-    pub dq: [f64; JOINTS],
+    pub dq: JointVec,
     /// The target q_d, rad (constant; here so that a viewer plots q against it).
     #[serde(default)]
-    pub q_target: [f64; JOINTS],
+    pub q_target: JointVec,
 }
 
 /// `/torque`. The fields that only a controller message gives are left out
@@ -35,22 +35,22 @@ pub struct TorqueRecord {
     #[serde(default)]
     pub t: f64,
     /// Command applied in step k, before saturation, N·m.
-    pub tau_cmd: [f64; JOINTS],
+    pub tau_cmd: JointVec,
     /// Torque applied after saturation, N·m.
-    pub tau: [f64; JOINTS],
+    pub tau: JointVec,
     /// The saturation limit τ_max (applied torques lie in ±τ_max), N·m.
     #[serde(default)]
-    pub tau_max: [f64; JOINTS],
+    pub tau_max: JointVec,
     /// Proportional gain in force, k_p(e) of eq. (3) (absent when no
     /// controller message was applied).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub kp: Option<[f64; JOINTS]>,
+    pub kp: Option<JointVec>,
     /// Derivative gain in force, k_d(e) of eq. (4).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub kd: Option<[f64; JOINTS]>,
+    pub kd: Option<JointVec>,
     /// Position error, rad.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub e: Option<[f64; JOINTS]>,
+    pub e: Option<JointVec>,
     /// Seq of the controller message applied (absent: none yet, or the safe action).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub command_seq: Option<u64>,

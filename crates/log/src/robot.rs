@@ -44,7 +44,7 @@ impl ArmGeometry {
         ArmGeometry {
             lengths_m: cfg.robot.arm.lengths_m,
             masses_kg: cfg.robot.arm.masses_kg,
-            target_q: cfg.target_q,
+            target_q: cfg.target_q.pair(),
         }
     }
 

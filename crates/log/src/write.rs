@@ -12,7 +12,7 @@
 //! use npd_log::records::StateRecord;
 //! use npd_log::write::{McapLog, Timeline};
 //! let mut log = McapLog::create(std::path::Path::new("run.mcap"), Timeline::Simulated)?;
-//! let s = StateRecord { seq: 0, t: 0.0, q: [0.0; 2], dq: [0.0; 2], q_target: [1.0, 1.5] };
+//! let s = StateRecord { seq: 0, t: 0.0, q: [0.0; 2].into(), dq: [0.0; 2].into(), q_target: [1.0, 1.5].into() };
 //! log.state(1_700_000_000_000_000_000, &s)?;
 //! log.finish()?;
 //! # Ok(()) }
@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
-use npd_model::JOINTS;
+use npd_model::JointVec;
 use serde::Serialize;
 
 use crate::error::LogError;
@@ -100,7 +100,7 @@ pub struct McapLog {
     chunk_bytes: u64,
     /// The last states and applied torques not yet paired, by seq modulo
     /// their length, for `/joint_states`.
-    recent: Box<Recent>,
+    recent: Recent,
     /// The `JOINT_STATES_PERIOD_NS` slot of log time of the last
     /// `/joint_states` written.
     joint_states_slot: Option<u64>,
@@ -125,15 +125,16 @@ struct RecentState {
     seq: u64,
     log_time: u64,
     wall_ns: u64,
-    q: [f64; JOINTS],
-    dq: [f64; JOINTS],
+    q: JointVec,
+    dq: JointVec,
 }
 
 /// The halves of `/joint_states` messages waiting for each other.
 struct Recent {
-    states: [Option<RecentState>; RECENT],
-    /// (seq, applied torque).
-    torques: [Option<(u64, [f64; JOINTS])>; RECENT],
+    /// [`RECENT`] slots, on the heap (about 1 MB for 16 joints).
+    states: Vec<Option<RecentState>>,
+    /// (seq, applied torque), [`RECENT`] slots.
+    torques: Vec<Option<(u64, JointVec)>>,
 }
 
 fn slot(seq: u64) -> usize {
@@ -207,10 +208,10 @@ impl McapLog {
             earliest: None,
             written: 0,
             chunk_bytes,
-            recent: Box::new(Recent {
-                states: [None; RECENT],
-                torques: [None; RECENT],
-            }),
+            recent: Recent {
+                states: vec![None; RECENT],
+                torques: vec![None; RECENT],
+            },
             joint_states_slot: None,
             live: None,
             origin_ns: None,
@@ -398,7 +399,7 @@ impl McapLog {
     /// The `/joint_states` of a step: its state, at the state's time, with
     /// the torque applied in the step as the effort; only the first step of
     /// each [`JOINT_STATES_PERIOD_NS`] of log time.
-    fn joint_states(&mut self, s: &RecentState, tau: &[f64; JOINTS]) -> Result<(), LogError> {
+    fn joint_states(&mut self, s: &RecentState, tau: &[f64]) -> Result<(), LogError> {
         let slot = s.log_time / JOINT_STATES_PERIOD_NS;
         if self.joint_states_slot.is_some_and(|last| slot <= last) {
             return Ok(());
@@ -419,7 +420,7 @@ impl McapLog {
             return Ok(());
         };
         let transforms = arm
-            .transforms(s.q)
+            .transforms(s.q.pair())
             .map(|(parent, child, transform)| TransformStamped {
                 header: Header {
                     stamp: Time::from_ns(s.log_time),

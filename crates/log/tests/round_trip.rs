@@ -19,20 +19,20 @@ fn write_then_read_round_trips_exactly() {
     let s = StateRecord {
         seq: 0,
         t: 0.0,
-        q: [0.1 + 0.2, std::f64::consts::PI],
-        dq: [1e-300, -0.0],
-        q_target: [1.0, 1.5],
+        q: [0.1 + 0.2, std::f64::consts::PI].into(),
+        dq: [1e-300, -0.0].into(),
+        q_target: [1.0, 1.5].into(),
     };
     log.state(1, &s).unwrap();
     let t = TorqueRecord {
         seq: 0,
         t: 0.0,
-        tau_cmd: [600.000000001, -3.0],
-        tau: [600.0, -3.0],
-        tau_max: [600.0, 200.0],
-        kp: Some([1.0, 2.0]),
+        tau_cmd: [600.000000001, -3.0].into(),
+        tau: [600.0, -3.0].into(),
+        tau_max: [600.0, 200.0].into(),
+        kp: Some([1.0, 2.0].into()),
         kd: None,
-        e: Some([0.7, 0.8]),
+        e: Some([0.7, 0.8].into()),
         command_seq: Some(0),
     };
     log.torque(1, &t).unwrap();
@@ -59,9 +59,9 @@ fn state(seq: u64) -> StateRecord {
     StateRecord {
         seq,
         t: seq as f64 * 1e-3,
-        q: [seq as f64 * 0.25, -1.0],
-        dq: [0.5, seq as f64],
-        q_target: [1.0, 1.5],
+        q: [seq as f64 * 0.25, -1.0].into(),
+        dq: [0.5, seq as f64].into(),
+        q_target: [1.0, 1.5].into(),
     }
 }
 

@@ -9,10 +9,12 @@
 
 pub mod arm;
 pub mod config;
+pub mod joints;
 pub mod metrics;
 pub mod records;
 pub mod trajectory;
 
 pub use arm::Arm;
 pub use config::{Config, ConfigError, JOINTS};
+pub use joints::{JointVec, MAX_JOINTS};
 pub use trajectory::{StepRecord, StepScore, Trajectory};

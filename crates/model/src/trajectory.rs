@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::JOINTS;
+use crate::joints::JointVec;
 use crate::metrics::{JointMetrics, JointScore};
 
 /// What happened in control step k (state x_k, torque τ_k held over
@@ -18,19 +18,19 @@ pub struct StepRecord {
     /// Simulated time t_k = k / rate, s.
     pub t: f64,
     /// q(t_k), rad.
-    pub q: [f64; JOINTS],
+    pub q: JointVec,
     /// q̇(t_k), rad/s.
-    pub dq: [f64; JOINTS],
+    pub dq: JointVec,
     /// Commanded torque before saturation, N·m.
-    pub tau_cmd: [f64; JOINTS],
+    pub tau_cmd: JointVec,
     /// Torque applied over the period, after saturation, N·m.
-    pub tau: [f64; JOINTS],
+    pub tau: JointVec,
     /// Proportional gain in force.
-    pub kp: [f64; JOINTS],
+    pub kp: JointVec,
     /// Derivative gain in force.
-    pub kd: [f64; JOINTS],
+    pub kd: JointVec,
     /// Position error q_d − q(t_k), rad.
-    pub e: [f64; JOINTS],
+    pub e: JointVec,
 }
 
 /// A whole run, in step order.
@@ -39,16 +39,16 @@ pub struct Trajectory {
     /// The steps.
     pub steps: Vec<StepRecord>,
     /// q_d, rad.
-    pub target: [f64; JOINTS],
+    pub target: JointVec,
     /// Actuator limits, N·m.
-    pub torque_limits: [f64; JOINTS],
+    pub torque_limits: JointVec,
     /// Control period, s.
     pub period_s: f64,
 }
 
 impl Trajectory {
     /// The step-response metrics of each joint.
-    pub fn metrics(&self) -> [JointMetrics; JOINTS] {
+    pub fn metrics(&self) -> Vec<JointMetrics> {
         let mut score = StepScore::new(self.target, self.torque_limits, self.period_s);
         for s in &self.steps {
             score.step(s);
@@ -56,53 +56,64 @@ impl Trajectory {
         score.finish()
     }
 
-    /// The header of [`Trajectory::write_csv`].
-    pub const CSV_HEADER: &'static str = "k,t_s,q1_rad,q2_rad,dq1_radps,dq2_radps,tau_cmd1_nm,tau_cmd2_nm,tau1_nm,tau2_nm,kp1,kp2,kd1,kd2,e1_rad,e2_rad";
+    /// The header of [`Trajectory::write_csv`] for `dof` joints: `k,t_s`,
+    /// then each per-joint column for joints 1..=dof
+    /// (`q1_rad,q2_rad,dq1_radps,…`).
+    pub fn csv_header(dof: usize) -> String {
+        let mut h = String::from("k,t_s");
+        for column in CSV_COLUMNS {
+            for j in 1..=dof {
+                let (name, unit) = column.split_once('#').expect("name#unit");
+                h.push_str(&format!(",{name}{j}{unit}"));
+            }
+        }
+        h
+    }
 
     /// Writes one CSV line per step (full `f64` precision, round-trippable).
     pub fn write_csv(&self, mut w: impl std::io::Write) -> std::io::Result<()> {
-        writeln!(w, "{}", Self::CSV_HEADER)?;
+        writeln!(w, "{}", Self::csv_header(self.target.len()))?;
         for s in &self.steps {
-            writeln!(
-                w,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                s.k,
-                s.t,
-                s.q[0],
-                s.q[1],
-                s.dq[0],
-                s.dq[1],
-                s.tau_cmd[0],
-                s.tau_cmd[1],
-                s.tau[0],
-                s.tau[1],
-                s.kp[0],
-                s.kp[1],
-                s.kd[0],
-                s.kd[1],
-                s.e[0],
-                s.e[1]
-            )?;
+            write!(w, "{},{}", s.k, s.t)?;
+            for v in [&s.q, &s.dq, &s.tau_cmd, &s.tau, &s.kp, &s.kd, &s.e] {
+                for x in v.iter() {
+                    write!(w, ",{x}")?;
+                }
+            }
+            writeln!(w)?;
         }
         Ok(())
     }
 }
 
+/// The per-joint columns of the CSV, in order, as `name#unit`.
+const CSV_COLUMNS: [&str; 7] = [
+    "q#_rad",
+    "dq#_radps",
+    "tau_cmd#_nm",
+    "tau#_nm",
+    "kp#",
+    "kd#",
+    "e#_rad",
+];
+
 /// The metrics of a run scored step by step, in memory that does not grow
 /// with the steps: what [`Trajectory::metrics`] computes, for a trajectory
 /// that is never held whole (a log read as it streams by).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct StepScore {
-    joints: [JointScore; JOINTS],
+    joints: Vec<JointScore>,
     steps: u64,
 }
 
 impl StepScore {
     /// Before the first step, for set point `target`, actuator limits
     /// `torque_limits` (N·m) and control period `period_s`.
-    pub fn new(target: [f64; JOINTS], torque_limits: [f64; JOINTS], period_s: f64) -> StepScore {
+    pub fn new(target: JointVec, torque_limits: JointVec, period_s: f64) -> StepScore {
         StepScore {
-            joints: std::array::from_fn(|j| JointScore::new(target[j], torque_limits[j], period_s)),
+            joints: (0..target.len())
+                .map(|j| JointScore::new(target[j], torque_limits[j], period_s))
+                .collect(),
             steps: 0,
         }
     }
@@ -122,7 +133,7 @@ impl StepScore {
     }
 
     /// The metrics of each joint over the steps so far.
-    pub fn finish(&self) -> [JointMetrics; JOINTS] {
-        std::array::from_fn(|j| self.joints[j].finish())
+    pub fn finish(&self) -> Vec<JointMetrics> {
+        self.joints.iter().map(JointScore::finish).collect()
     }
 }

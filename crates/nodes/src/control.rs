@@ -1,24 +1,29 @@
 //! Bring your own control law: implement [`ControlLaw::compute`] and get the
-//! whole controller process of protocol v1 (docs/protocol.md) around it,
+//! whole controller process of protocol v2 (docs/protocol.md) around it,
 //! the same one npd's NPD and PD run in: real-time setup (SCHED_FIFO, CPU
 //! pinning, locked memory), the configured wake-up mechanism, the state
 //! latency and compute-time histograms, the end-of-run summary, and the
 //! plant's faults (a silent plant, signals).
 //!
 //! ```no_run
-//! use nalgebra::Vector2;
 //! use npd_control::{ControlLaw, ControlOutput};
 //! use npd_nodes::control::main_with;
 //!
-//! struct Hold;
-//! impl ControlLaw for Hold {
-//!     fn compute(&mut self, _t: f64, q: &Vector2<f64>, _dq: &Vector2<f64>) -> ControlOutput<2> {
-//!         ControlOutput { tau_cmd: Vector2::zeros(), kp: Vector2::zeros(), kd: Vector2::zeros(), e: -q }
+//! /// Zero torque on every joint; logs e = −q.
+//! struct Limp;
+//! impl ControlLaw for Limp {
+//!     fn compute(&mut self, _t: f64, q: &[f64], _dq: &[f64]) -> ControlOutput {
+//!         let mut out = ControlOutput::zeros(q.len());
+//!         out.e = out.e.map(|_| 0.0);
+//!         for (e, q) in out.e.iter_mut().zip(q) {
+//!             *e = -q;
+//!         }
+//!         out
 //!     }
 //! }
 //!
 //! fn main() -> std::process::ExitCode {
-//!     main_with("hold", |_cfg| Ok(Hold))
+//!     main_with("limp", |_cfg| Ok(Limp))
 //! }
 //! ```
 //!

@@ -15,7 +15,6 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use nalgebra::Vector2;
 use npd_model::Config;
 use npd_model::config::{FaultInjection, InjectedTorque, Mode};
 use npd_protocol::names::hist;
@@ -192,22 +191,15 @@ impl<L: ControlLaw> ControllerLoop<L> {
         self.state_latency
             .record(received.saturating_sub(state.publish_mono_ns));
         let c0 = mono_ns();
-        let out = self
-            .law
-            .compute(state.t, &Vector2::from(state.q), &Vector2::from(state.dq));
+        let out = self.law.compute(state.t, &state.q(), &state.dq());
         let compute_ns = mono_ns().saturating_sub(c0);
         self.compute.record(compute_ns);
         self.summary.skipped += skipped;
         let mut torque = Torque {
-            seq: state.seq,
-            tau_cmd: out.tau_cmd.into(),
-            kp: out.kp.into(),
-            kd: out.kd.into(),
-            e: out.e.into(),
             state_received_mono_ns: received,
-            publish_mono_ns: 0,
             compute_ns,
             skipped_states: self.summary.skipped,
+            ..Torque::answer(state.seq, &out.tau_cmd, &out.kp, &out.kd, &out.e)
         };
         let copies = match self.cfg.fault_injection {
             Some(f) if (f.at_step..f.at_step.saturating_add(f.steps)).contains(&state.seq) => {

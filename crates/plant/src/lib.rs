@@ -7,13 +7,15 @@
 //! period, and `npd sim` (`npd-sim`) does the same in one process.
 //!
 //! [`SerialPlant`] does the same for any serial arm (a URDF's), with the
-//! dynamics of `npd-robot`.
+//! dynamics of `npd-robot`; [`ArmPlant`] is either, as a config asks.
 //!
 //! Depends on `npd-model` and `npd-robot` only.
 #![warn(missing_docs)]
 
+pub mod arm_plant;
 pub mod dynamics;
 pub mod serial;
 
+pub use arm_plant::{Applied, ArmPlant};
 pub use dynamics::{Arm, Plant, PlantModel, StepOutcome};
 pub use serial::{SerialModel, SerialPlant};

@@ -3,60 +3,45 @@
 
 use std::path::Path;
 
-use nalgebra::Vector2;
-use npd_control::Controller;
-use npd_model::Config;
-use npd_plant::{Plant, SerialModel, SerialPlant};
+use npd_control::{BuiltinLaw, Controller, GravityModel, PdGains};
+use npd_model::{Config, JointVec};
+use npd_plant::{ArmPlant, SerialModel, SerialPlant};
 use npd_robot::{Chain, ChainSpec, Workspace, urdf};
 
 fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
 }
 
-/// The paper's arm as a chain, with a config's friction, disturbance and limits.
-fn paper_serial(cfg: &Config) -> SerialModel {
-    let r = &cfg.robot;
-    SerialModel {
-        chain: Chain::planar_two_link(r.arm.masses_kg, r.arm.lengths_m, r.arm.gravity_mps2),
-        viscous: r.viscous_friction.to_vec(),
-        coulomb: r.coulomb_friction_nm.to_vec(),
-        disturbance: r.disturbance_amplitude_nm.to_vec(),
-        torque_limits: r.torque_limits_nm.to_vec(),
-    }
+/// The largest |a_j − b_j|.
+fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
 fn the_paper_run_through_aba_stays_within_1e_12_rad_of_the_closed_form() {
     for name in ["paper-npd.toml", "paper-pd.toml"] {
         let cfg = Config::load(&root().join("configs").join(name)).unwrap();
-        let ctl = Controller::from_config(&cfg).unwrap();
-        let mut closed = Plant::from_config(&cfg);
+        let mut ctl = Controller::from_config(&cfg).unwrap();
+        let mut closed = ArmPlant::paper(&cfg);
+        let a = &cfg.robot.arm;
+        let chain = Chain::planar_two_link(a.masses_kg, a.lengths_m, a.gravity_mps2);
+        let mut serial = ArmPlant::serial(&cfg, chain);
         let l = &cfg.loop_;
-        let mut serial = SerialPlant::new(
-            paper_serial(&cfg),
-            &cfg.initial_q,
-            &cfg.initial_dq,
-            l.period_s(),
-            l.integrator_substeps,
-        );
         let (mut worst_q, mut worst_tau, mut saturated_steps) = (0.0_f64, 0.0_f64, 0);
         let steps = (l.duration_s * l.rate_hz).round() as usize;
         for _ in 0..steps {
             // Each plant is driven by the controller seeing its own state.
             let tau_closed = ctl.compute(&closed.q(), &closed.dq()).tau_cmd;
-            let q = Vector2::from_column_slice(serial.q());
-            let tau_serial = ctl
-                .compute(&q, &Vector2::from_column_slice(serial.dq()))
-                .tau_cmd;
+            let tau_serial = ctl.compute(&serial.q(), &serial.dq()).tau_cmd;
             let out = closed.step(&tau_closed);
-            let bits = serial.step(tau_serial.as_slice());
-            assert_eq!(
-                bits,
-                u32::from(out.saturated[0]) | u32::from(out.saturated[1]) << 1
-            );
+            let bits = serial.step(&tau_serial).saturated;
+            assert_eq!(bits, out.saturated);
             saturated_steps += usize::from(bits != 0);
-            worst_q = worst_q.max((closed.q() - Vector2::from_column_slice(serial.q())).amax());
-            worst_tau = worst_tau.max((tau_closed - tau_serial).amax());
+            worst_q = worst_q.max(max_diff(&closed.q(), &serial.q()));
+            worst_tau = worst_tau.max(max_diff(&tau_closed, &tau_serial));
         }
         eprintln!(
             "{name}: {steps} steps, max |Δq| {worst_q:.2e} rad, max |Δτ| {worst_tau:.2e} N m, {saturated_steps} saturated"
@@ -65,13 +50,11 @@ fn the_paper_run_through_aba_stays_within_1e_12_rad_of_the_closed_form() {
         // The run moved each joint most of the way to its target (the
         // comparison is not of two arms at rest; friction and the
         // disturbance leave the paper's steady-state offsets).
-        let moved = closed.q() - Vector2::from(cfg.initial_q);
-        let asked = Vector2::from(cfg.target_q) - Vector2::from(cfg.initial_q);
-        assert!(
-            moved.component_div(&asked).min() > 0.8,
-            "{name}: {}",
-            closed.q()
-        );
+        let q = closed.q();
+        for j in 0..2 {
+            let moved = (q[j] - cfg.initial_q[j]) / (cfg.target_q[j] - cfg.initial_q[j]);
+            assert!(moved > 0.8, "{name}: {q:?}");
+        }
     }
 }
 
@@ -153,15 +136,16 @@ fn the_panda_under_pd_with_gravity_compensation_settles_at_its_target() {
     let chain = panda();
     let home = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8];
     let target: Vec<f64> = home.iter().map(|q| q + 0.3).collect();
-    let law = npd_control::SerialLaw::Pd {
-        kp: vec![150.0, 150.0, 150.0, 150.0, 30.0, 30.0, 15.0],
-        kd: vec![25.0, 25.0, 20.0, 20.0, 3.0, 3.0, 1.5],
-    };
-    let mut ctl = npd_control::SerialController::new(law, &target, chain.clone());
+    let law = BuiltinLaw::Pd(PdGains {
+        kp: JointVec::new([150.0, 150.0, 150.0, 150.0, 30.0, 30.0, 15.0]),
+        kd: JointVec::new([25.0, 25.0, 20.0, 20.0, 3.0, 3.0, 1.5]),
+    });
+    let target_v = JointVec::try_from_slice(&target).unwrap();
+    let mut ctl = Controller::new(law, target_v, GravityModel::of_chain(chain.clone()));
     let mut plant = SerialPlant::new(SerialModel::of_chain(chain), &home, &[0.0; 7], 0.001, 10);
     let mut saturated = 0;
     for _ in 0..3000 {
-        let tau = ctl.compute(plant.q(), plant.dq()).tau_cmd.clone();
+        let tau = ctl.compute(plant.q(), plant.dq()).tau_cmd;
         saturated += usize::from(plant.step(&tau) != 0);
     }
     let err = plant

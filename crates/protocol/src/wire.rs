@@ -4,16 +4,38 @@
 //! travels through iceoryx2 shared memory without serialisation. Strings
 //! never cross the wire: events carry a code and numbers, and the recorder
 //! renders the text.
+//!
+//! Protocol v2: every per-joint array holds [`MAX_JOINTS`] values, of which
+//! the first `dof` are the arm's joints in the chain's order and the rest
+//! zero. Read them through the accessors (`q()`, `tau_cmd()`, …), which
+//! never index past [`MAX_JOINTS`] whatever `dof` a peer sent.
 
 use iceoryx2::prelude::*;
+use npd_model::JointVec;
 
 /// Version of the loop protocol these types and the services implement
 /// (docs/protocol.md). A breaking change gets a new version and new payload
 /// type names; the recorder writes it into every log's metadata.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
-/// Joints on the wire (the paper's arm).
-pub const JOINTS: usize = npd_model::JOINTS;
+/// Values in each per-joint array on the wire: the most joints an arm may
+/// have.
+pub const MAX_JOINTS: usize = npd_model::MAX_JOINTS;
+
+/// A wire array: `dof` values, then zeros.
+pub type WireJoints = [f64; MAX_JOINTS];
+
+/// The first `dof` values of a wire array (all of them if `dof` is larger).
+fn first(a: &WireJoints, dof: u32) -> JointVec {
+    JointVec::from_padded(a, (dof as usize).min(MAX_JOINTS))
+}
+
+/// A wire array of `v`: its values, then zeros.
+pub fn wire(v: &[f64]) -> WireJoints {
+    let mut a = [0.0; MAX_JOINTS];
+    a[..v.len()].copy_from_slice(v);
+    a
+}
 
 /// Flag in [`JointState::flags`]: this is the last step of the run; the
 /// controller answers it and stops.
@@ -37,42 +59,58 @@ pub fn is_warmup_seq(seq: u64) -> bool {
 
 /// x_k: the plant's state at step k, published at the start of period k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("npd::JointState")]
+#[type_name("npd::v2::JointState")]
 #[repr(C)]
 pub struct JointState {
     /// Step index k.
     pub seq: u64,
     /// Simulated time t_k = k / rate, s.
     pub t: f64,
-    /// q(t_k), rad.
-    pub q: [f64; JOINTS],
-    /// q̇(t_k), rad/s.
-    pub dq: [f64; JOINTS],
+    /// q(t_k), rad (first `dof`).
+    pub q: WireJoints,
+    /// q̇(t_k), rad/s (first `dof`).
+    pub dq: WireJoints,
     /// CLOCK_MONOTONIC at publication, ns.
     pub publish_mono_ns: u64,
     /// CLOCK_REALTIME at publication, ns since the UNIX epoch (the MCAP log time).
     pub publish_wall_ns: u64,
     /// [`STATE_LAST`], [`STATE_WARMUP`] or 0.
     pub flags: u32,
-    /// Reserved, zero.
-    pub _pad: u32,
+    /// Joints of the arm, ≤ [`MAX_JOINTS`].
+    pub dof: u32,
+}
+
+impl JointState {
+    /// q(t_k), one value per joint.
+    pub fn q(&self) -> JointVec {
+        first(&self.q, self.dof)
+    }
+
+    /// q̇(t_k), one value per joint.
+    pub fn dq(&self) -> JointVec {
+        first(&self.dq, self.dof)
+    }
 }
 
 /// τ_k: the controller's answer to state k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("npd::Torque")]
+#[type_name("npd::v2::Torque")]
 #[repr(C)]
 pub struct Torque {
     /// The seq of the state this answers.
     pub seq: u64,
-    /// Commanded torque before saturation, N·m.
-    pub tau_cmd: [f64; JOINTS],
+    /// Joints the arrays hold: the state's `dof` (the plant rejects any other).
+    pub dof: u32,
+    /// Reserved, zero.
+    pub _pad: u32,
+    /// Commanded torque before saturation, N·m (first `dof`).
+    pub tau_cmd: WireJoints,
     /// Proportional gain in force, k_p(e) for NPD.
-    pub kp: [f64; JOINTS],
+    pub kp: WireJoints,
     /// Derivative gain in force, k_d(e) for NPD.
-    pub kd: [f64; JOINTS],
+    pub kd: WireJoints,
     /// Position error e = q_d − q, rad.
-    pub e: [f64; JOINTS],
+    pub e: WireJoints,
     /// CLOCK_MONOTONIC when the state was taken from the subscriber, ns.
     pub state_received_mono_ns: u64,
     /// CLOCK_MONOTONIC at publication of this torque, ns.
@@ -81,6 +119,48 @@ pub struct Torque {
     pub compute_ns: u64,
     /// States the controller skipped because a newer one was already queued.
     pub skipped_states: u64,
+}
+
+impl Torque {
+    /// The commanded torque, one value per joint of `dof`.
+    pub fn tau_cmd(&self) -> JointVec {
+        first(&self.tau_cmd, self.dof)
+    }
+
+    /// k_p, one value per joint.
+    pub fn kp(&self) -> JointVec {
+        first(&self.kp, self.dof)
+    }
+
+    /// k_d, one value per joint.
+    pub fn kd(&self) -> JointVec {
+        first(&self.kd, self.dof)
+    }
+
+    /// e, one value per joint.
+    pub fn e(&self) -> JointVec {
+        first(&self.e, self.dof)
+    }
+
+    /// An answer to state `seq` carrying `tau_cmd`, `kp`, `kd` and `e` (one
+    /// value per joint each); timestamps zero.
+    pub fn answer(
+        seq: u64,
+        tau_cmd: &JointVec,
+        kp: &JointVec,
+        kd: &JointVec,
+        e: &JointVec,
+    ) -> Torque {
+        Torque {
+            seq,
+            dof: tau_cmd.len() as u32,
+            tau_cmd: tau_cmd.padded(),
+            kp: kp.padded(),
+            kd: kd.padded(),
+            e: e.padded(),
+            ..Torque::default()
+        }
+    }
 }
 
 /// Flag in [`StepReport::flags`]: the torque of this step did not arrive by
@@ -97,15 +177,15 @@ pub const STEP_SATURATED_SHIFT: u32 = 8;
 
 /// What the plant did in step k, published after it stepped the physics.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("npd::StepReport")]
+#[type_name("npd::v2::StepReport")]
 #[repr(C)]
 pub struct StepReport {
     /// Step index k.
     pub seq: u64,
-    /// The command the plant applied, before saturation, N·m.
-    pub tau_cmd: [f64; JOINTS],
+    /// The command the plant applied, before saturation, N·m (first `dof`).
+    pub tau_cmd: WireJoints,
     /// The torque applied over [t_k, t_k+1] after saturation, N·m.
-    pub tau: [f64; JOINTS],
+    pub tau: WireJoints,
     /// Seq of the controller message whose command was applied
     /// (`u64::MAX` when none was: the safe action or zero torque at start).
     pub command_seq: u64,
@@ -125,8 +205,20 @@ pub struct StepReport {
     pub step_wall_ns: u64,
     /// `STEP_*` flags.
     pub flags: u32,
-    /// Reserved, zero.
-    pub _pad: u32,
+    /// Joints of the arm.
+    pub dof: u32,
+}
+
+impl StepReport {
+    /// The command applied, one value per joint.
+    pub fn tau_cmd(&self) -> JointVec {
+        first(&self.tau_cmd, self.dof)
+    }
+
+    /// The torque applied after saturation, one value per joint.
+    pub fn tau(&self) -> JointVec {
+        first(&self.tau, self.dof)
+    }
 }
 
 /// What an [`Event`] reports.
@@ -206,7 +298,7 @@ pub const SOURCE_RECORDER: u32 = 3;
 
 /// Something worth a line in `/events`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("npd::Event")]
+#[type_name("npd::v2::Event")]
 #[repr(C)]
 pub struct Event {
     /// [`EventKind`] code.
@@ -283,12 +375,16 @@ pub const REJECT_ABSURD: i64 = 2;
 /// `torque_rejected` reason: the seq is of a state not yet published.
 pub const REJECT_FUTURE_SEQ: i64 = 3;
 
+/// `torque_rejected` reason: the message's `dof` is not the arm's.
+pub const REJECT_WRONG_DOF: i64 = 4;
+
 /// Why the plant rejected a torque message.
 pub fn reject_reason(code: i64) -> &'static str {
     match code {
         REJECT_NOT_FINITE => "not finite",
         REJECT_ABSURD => "beyond the allowed multiple of the torque limit",
         REJECT_FUTURE_SEQ => "sequence number of a state not yet published",
+        REJECT_WRONG_DOF => "dof is not the arm's number of joints",
         _ => "unknown reason",
     }
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use npd_model::metrics::{JointMetrics, SETTLING_BAND};
-use npd_model::{JOINTS, StepScore, Trajectory};
+use npd_model::{JointVec, StepScore, Trajectory};
 use serde::Serialize;
 
 use crate::plot::{Band, Figure, PALETTE, Series};
@@ -307,23 +307,23 @@ impl Decimated {
 /// first state, end time, target and limits.
 #[derive(Debug, Clone)]
 pub struct Curves {
-    q: [Decimated; JOINTS],
-    e: [Decimated; JOINTS],
-    tau_cmd: [Decimated; JOINTS],
-    tau: [Decimated; JOINTS],
-    kp: [Decimated; JOINTS],
-    kd: [Decimated; JOINTS],
-    q0: Option<[f64; JOINTS]>,
+    q: Vec<Decimated>,
+    e: Vec<Decimated>,
+    tau_cmd: Vec<Decimated>,
+    tau: Vec<Decimated>,
+    kp: Vec<Decimated>,
+    kd: Vec<Decimated>,
+    q0: Option<JointVec>,
     t_end: Option<f64>,
-    target: [f64; JOINTS],
-    torque_limits: [f64; JOINTS],
+    target: JointVec,
+    torque_limits: JointVec,
 }
 
 impl Curves {
     /// Before the first step of a run with this target, these limits and
     /// this control period.
-    pub fn new(target: [f64; JOINTS], torque_limits: [f64; JOINTS], period_s: f64) -> Curves {
-        let d = || std::array::from_fn(|_| Decimated::new(period_s));
+    pub fn new(target: JointVec, torque_limits: JointVec, period_s: f64) -> Curves {
+        let d = || vec![Decimated::new(period_s); target.len()];
         Curves {
             q: d(),
             e: d(),
@@ -351,7 +351,7 @@ impl Curves {
     pub fn step(&mut self, s: &npd_model::StepRecord) {
         self.q0.get_or_insert(s.q);
         self.t_end = Some(s.t);
-        for j in 0..JOINTS {
+        for j in 0..self.dof() {
             self.q[j].push(s.t, s.q[j]);
             self.e[j].push(s.t, s.e[j]);
             self.tau_cmd[j].push(s.t, s.tau_cmd[j]);
@@ -359,6 +359,11 @@ impl Curves {
             self.kp[j].push(s.t, s.kp[j]);
             self.kd[j].push(s.t, s.kd[j]);
         }
+    }
+
+    /// Joints of the run.
+    pub fn dof(&self) -> usize {
+        self.target.len()
     }
 
     fn t_end(&self) -> f64 {
@@ -380,7 +385,7 @@ pub fn step_response_figure(title: &str, runs: &[Run<'_>]) -> Figure {
     };
     let mut color = 0;
     for run in runs {
-        for j in 0..JOINTS {
+        for j in 0..run.curves.dof() {
             fig.series.push(Series {
                 label: format!("{} q{}", run.name, j + 1),
                 points: run.curves.q[j].points(),
@@ -392,7 +397,7 @@ pub fn step_response_figure(title: &str, runs: &[Run<'_>]) -> Figure {
     }
     if let Some(first) = runs.first() {
         let t_end = first.curves.t_end();
-        for j in 0..JOINTS {
+        for j in 0..first.curves.dof() {
             let target = first.curves.target[j];
             let q0 = first.curves.q0(j);
             let band = SETTLING_BAND * (target - q0).abs();
@@ -405,7 +410,7 @@ pub fn step_response_figure(title: &str, runs: &[Run<'_>]) -> Figure {
             fig.bands.push(Band {
                 lo: target - band,
                 hi: target + band,
-                color: PALETTE[j],
+                color: PALETTE[j % PALETTE.len()],
             });
         }
     }
@@ -422,7 +427,7 @@ pub fn error_figure(title: &str, runs: &[Run<'_>]) -> Figure {
     };
     let mut color = 0;
     for run in runs {
-        for j in 0..JOINTS {
+        for j in 0..run.curves.dof() {
             fig.series.push(Series {
                 label: format!("{} e{}", run.name, j + 1),
                 points: run.curves.e[j].points(),
@@ -433,13 +438,13 @@ pub fn error_figure(title: &str, runs: &[Run<'_>]) -> Figure {
         }
     }
     if let Some(first) = runs.first() {
-        for j in 0..JOINTS {
+        for j in 0..first.curves.dof() {
             let q0 = first.curves.q0(j);
             let band = SETTLING_BAND * (first.curves.target[j] - q0).abs();
             fig.bands.push(Band {
                 lo: -band,
                 hi: band,
-                color: PALETTE[j],
+                color: PALETTE[j % PALETTE.len()],
             });
         }
     }
@@ -456,7 +461,7 @@ pub fn torque_figure(title: &str, runs: &[Run<'_>]) -> Figure {
     };
     let mut color = 0;
     for run in runs {
-        for j in 0..JOINTS {
+        for j in 0..run.curves.dof() {
             let c = PALETTE[color % PALETTE.len()];
             fig.series.push(Series {
                 label: format!("{} tau_cmd{} commanded", run.name, j + 1),
@@ -475,7 +480,7 @@ pub fn torque_figure(title: &str, runs: &[Run<'_>]) -> Figure {
     }
     if let Some(first) = runs.first() {
         let t_end = first.curves.t_end();
-        for j in 0..JOINTS {
+        for j in 0..first.curves.dof() {
             let lim = first.curves.torque_limits[j];
             for (sign, label) in [
                 (1.0, format!("limit joint {}", j + 1)),
@@ -528,7 +533,7 @@ pub fn gains_figure(title: &str, runs: &[Run<'_>], derivative: bool) -> Figure {
     };
     let mut color = 0;
     for run in runs {
-        for j in 0..JOINTS {
+        for j in 0..run.curves.dof() {
             fig.series.push(Series {
                 label: format!("{} {}{}", run.name, label, j + 1),
                 points: if derivative {

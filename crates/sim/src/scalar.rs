@@ -5,9 +5,8 @@
 //! runs here, npd's NPD and PD as well as a law of your own
 //! ([`simulate_law`]).
 
-use nalgebra::Vector2;
 use npd_control::{ControlLaw, Controller};
-use npd_model::{Config, JOINTS, StepRecord, Trajectory};
+use npd_model::{Config, JOINTS, JointVec, StepRecord, Trajectory};
 use npd_plant::Plant;
 use rand::Rng;
 
@@ -41,18 +40,18 @@ pub fn closed_loop_step(
     t: f64,
 ) -> StepRecord {
     let (q, dq) = (plant.q(), plant.dq());
-    let out = law.compute(t, &q, &dq);
-    let applied = plant.step(&out.tau_cmd);
+    let out = law.compute(t, q.as_slice(), dq.as_slice());
+    let applied = plant.step(&out.tau_cmd.into());
     StepRecord {
         k,
         t,
         q: q.into(),
         dq: dq.into(),
-        tau_cmd: out.tau_cmd.into(),
+        tau_cmd: out.tau_cmd,
         tau: applied.tau_applied.into(),
-        kp: out.kp.into(),
-        kd: out.kd.into(),
-        e: out.e.into(),
+        kp: out.kp,
+        kd: out.kd,
+        e: out.e,
     }
 }
 
@@ -136,11 +135,8 @@ impl<L: ControlLaw> Iterator for ClosedLoop<L> {
 
 /// The controller's commanded torque for a given state, for callers that
 /// only have recorded states (replay, verification).
-pub fn torque_for_state(controller: &Controller, q: [f64; 2], dq: [f64; 2]) -> [f64; 2] {
-    controller
-        .compute(&Vector2::from(q), &Vector2::from(dq))
-        .tau_cmd
-        .into()
+pub fn torque_for_state(controller: &mut Controller, q: &[f64], dq: &[f64]) -> JointVec {
+    controller.compute(q, dq).tau_cmd
 }
 
 /// `cfg`'s plant with masses, lengths, friction and disturbance amplitudes
@@ -200,10 +196,10 @@ pub(crate) mod tests {
     fn absurd_gains_diverge_with_an_error_not_a_panic() {
         let mut c = paper("paper-pd.toml");
         c.controller.law = npd_model::config::ControlLawConfig::Pd {
-            kp: [1e9, 1e9],
-            kd: [1e9, 1e9],
+            kp: [1e9, 1e9].into(),
+            kd: [1e9, 1e9].into(),
         };
-        c.robot.torque_limits_nm = [1e300, 1e300];
+        c.robot.torque_limits_nm = [1e300, 1e300].into();
         let e = simulate(&c).unwrap_err();
         assert!(matches!(e, SimError::Diverged { .. }), "{e}");
     }

@@ -61,7 +61,7 @@ pub struct BenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Measure this controller program (protocol v1) in the full loop and
+    /// Measure this controller program (protocol v2) in the full loop and
     /// lockstep runs instead of npd's own, beside the same baselines.
     #[arg(long, value_name = "\"PROGRAM ARGS...\"")]
     pub controller_cmd: Option<String>,

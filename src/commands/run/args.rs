@@ -35,7 +35,7 @@ pub struct RunArgs {
     /// handling); without it such a config is refused with exit 2.
     #[arg(long)]
     pub allow_fault_injection: bool,
-    /// Run this program as the controller instead of npd's own (protocol v1,
+    /// Run this program as the controller instead of npd's own (protocol v2,
     /// docs/protocol.md), e.g. "python3 python/examples/pd_gravity.py".
     /// Overrides `[controller] command`. A program that cannot be found or
     /// started: exit status 2, before any process starts.

@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::joints::{JointVec, MAX_JOINTS};
+
 /// Number of joints of the paper's arm (section 4, Fig. 3).
 pub const JOINTS: usize = 2;
 
@@ -70,13 +72,13 @@ pub struct Robot {
     /// Rigid-body parameters.
     pub arm: ArmParams,
     /// τ_max per joint, > 0.
-    pub torque_limits_nm: [f64; JOINTS],
+    pub torque_limits_nm: JointVec,
     /// Viscous friction, ≥ 0.
-    pub viscous_friction: [f64; JOINTS],
+    pub viscous_friction: JointVec,
     /// Coulomb friction, ≥ 0.
-    pub coulomb_friction_nm: [f64; JOINTS],
+    pub coulomb_friction_nm: JointVec,
     /// Disturbance amplitudes, finite (sign allowed).
-    pub disturbance_amplitude_nm: [f64; JOINTS],
+    pub disturbance_amplitude_nm: JointVec,
 }
 
 /// Validated control law and gains.
@@ -85,20 +87,20 @@ pub enum ControlLawConfig {
     /// NPD, eq. (6).
     Npd {
         /// a_p ≥ 0.
-        ap: [f64; JOINTS],
+        ap: JointVec,
         /// b_p ≥ 0.
-        bp: [f64; JOINTS],
+        bp: JointVec,
         /// a_d ≥ 0.
-        ad: [f64; JOINTS],
+        ad: JointVec,
         /// ε > 0.
         epsilon: f64,
     },
     /// PD, eqs. (9)-(10).
     Pd {
         /// k_p ≥ 0.
-        kp: [f64; JOINTS],
+        kp: JointVec,
         /// k_d ≥ 0.
-        kd: [f64; JOINTS],
+        kd: JointVec,
     },
     /// A program of the user's (`[controller] kind = "external"`); its
     /// command line is in [`external_command`], since this type is `Copy`.
@@ -250,7 +252,7 @@ pub struct RuntimeConfig {
     /// The safe action.
     pub safe_action: SafeActionKind,
     /// Damping of `hold`, ≥ 0.
-    pub safe_damping: [f64; JOINTS],
+    pub safe_damping: JointVec,
 }
 
 /// A validated experiment: the only form in which configs reach the core.
@@ -259,11 +261,11 @@ pub struct Config {
     /// The plant.
     pub robot: Robot,
     /// q(0).
-    pub initial_q: [f64; JOINTS],
+    pub initial_q: JointVec,
     /// q̇(0).
-    pub initial_dq: [f64; JOINTS],
+    pub initial_dq: JointVec,
     /// q_d.
-    pub target_q: [f64; JOINTS],
+    pub target_q: JointVec,
     /// The controller.
     pub controller: ControllerConfig,
     /// Loop timing.

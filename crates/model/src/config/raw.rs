@@ -82,7 +82,7 @@ pub enum RawController {
         #[serde(default)]
         gravity_model: Option<RawGravityModel>,
     },
-    /// A controller program of the user's, speaking protocol v1
+    /// A controller program of the user's, speaking protocol v2
     /// (docs/protocol.md); `npd run` starts it.
     External {
         /// Program and arguments, e.g. `["python3", "python/examples/pd_gravity.py"]`;

@@ -14,9 +14,9 @@ fn paper_config_loads_with_table_1_gains() {
     assert_eq!(
         c.controller.law,
         ControlLawConfig::Npd {
-            ap: [90.0, 20.0],
-            bp: [560.0, 950.0],
-            ad: [14.0, 0.6],
+            ap: [90.0, 20.0].into(),
+            bp: [560.0, 950.0].into(),
+            ad: [14.0, 0.6].into(),
             epsilon: 0.001
         }
     );

@@ -16,7 +16,7 @@ impl RawConfig {
 
     /// Checks every value and produces the typed [`Config`].
     pub fn validate(&self, path: &Path) -> Result<Config, ConfigError> {
-        let v = Validator { path };
+        let v = Validator { path, dof: JOINTS };
         let robot = self.robot(&v)?;
         let initial_q = v.array("initial.q_rad", &self.initial.q_rad, Check::Finite)?;
         let initial_dq = v.array("initial.dq_radps", &self.initial.dq_radps, Check::Finite)?;
@@ -48,8 +48,8 @@ impl RawConfig {
     fn robot(&self, v: &Validator) -> Result<Robot, ConfigError> {
         let r = &self.robot;
         let arm = ArmParams {
-            masses_kg: v.array("robot.masses_kg", &r.masses_kg, Check::Positive)?,
-            lengths_m: v.array("robot.lengths_m", &r.lengths_m, Check::Positive)?,
+            masses_kg: v.pair("robot.masses_kg", &r.masses_kg, Check::Positive)?,
+            lengths_m: v.pair("robot.lengths_m", &r.lengths_m, Check::Positive)?,
             gravity_mps2: v.scalar("robot.gravity_mps2", r.gravity_mps2, Check::NonNegative)?,
         };
         let robot = Robot {
@@ -128,12 +128,12 @@ impl RawConfig {
         let gravity_model = match model {
             None => arm,
             Some(m) => ArmParams {
-                masses_kg: v.array(
+                masses_kg: v.pair(
                     "controller.gravity_model.masses_kg",
                     &m.masses_kg,
                     Check::Positive,
                 )?,
-                lengths_m: v.array(
+                lengths_m: v.pair(
                     "controller.gravity_model.lengths_m",
                     &m.lengths_m,
                     Check::Positive,
@@ -290,6 +290,8 @@ impl Check {
 
 struct Validator<'a> {
     path: &'a Path,
+    /// Joints of the arm: the length of every per-joint array.
+    dof: usize,
 }
 
 impl Validator<'_> {
@@ -309,20 +311,31 @@ impl Validator<'_> {
         }
     }
 
-    fn array(&self, field: &str, xs: &[f64], check: Check) -> Result<[f64; JOINTS], ConfigError> {
-        let out: [f64; JOINTS] = xs.try_into().map_err(|_| {
-            self.invalid(
+    /// A per-joint array: one value per joint, each passing `check`.
+    fn array(&self, field: &str, xs: &[f64], check: Check) -> Result<JointVec, ConfigError> {
+        let dof = self.dof;
+        if xs.len() != dof {
+            return Err(self.invalid(
                 field,
                 format!(
-                    "expected {JOINTS} values (one per joint), got {} ({xs:?})",
+                    "expected {dof} values (one per joint), got {} ({xs:?})",
                     xs.len()
                 ),
-            )
-        })?;
-        for (j, &x) in out.iter().enumerate() {
+            ));
+        }
+        for (j, &x) in xs.iter().enumerate() {
             self.scalar(&format!("{field}[{j}]"), x, check)?;
         }
-        Ok(out)
+        Ok(JointVec::try_from_slice(xs).expect("dof ≤ MAX_JOINTS"))
+    }
+
+    /// A parameter of the paper's two links (section 4).
+    fn pair(&self, field: &str, xs: &[f64], check: Check) -> Result<[f64; JOINTS], ConfigError> {
+        let two = Validator {
+            path: self.path,
+            dof: JOINTS,
+        };
+        Ok(two.array(field, xs, check)?.pair())
     }
 }
 

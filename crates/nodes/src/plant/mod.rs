@@ -17,7 +17,6 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use nalgebra::Vector2;
 use npd_model::Config;
 use npd_model::config::{Mode, SafeActionKind};
 use npd_model::records::{LateWakeup, MissRecord};
@@ -31,7 +30,9 @@ use npd_realtime::rt::{self, RealtimeRequest, mono_ns, wall_ns};
 use npd_realtime::wake::wake_peer;
 use serde::{Deserialize, Serialize};
 
-use npd_plant::Plant;
+use npd_control::GravityModel;
+use npd_model::JointVec;
+use npd_plant::ArmPlant;
 
 /// What the plant writes to `DIR/plant-summary.json` at exit.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -53,6 +54,10 @@ pub struct PlantSummary {
     /// Of them: the seq of a state not yet published.
     #[serde(default)]
     pub rejected_future_seq: u64,
+    /// Of them: a `dof` that is not the arm's (a controller for another
+    /// arm).
+    #[serde(default)]
+    pub rejected_wrong_dof: u64,
     /// Answers to a state that had already been answered (the controller
     /// sent one answer twice), dropped.
     #[serde(default)]
@@ -131,7 +136,7 @@ pub const MAX_MISS_RECORDS: usize = 20_000;
 
 /// The plant's ports and state, built once before the loop.
 pub struct PlantLoop {
-    plant: Plant,
+    plant: ArmPlant,
     cfg: Config,
     state_pub: Publisher<ipc::Service, JointState, ()>,
     step_pub: Publisher<ipc::Service, StepReport, ()>,
@@ -149,7 +154,8 @@ pub struct PlantLoop {
     answered_mask: u64,
     consecutive_misses: u32,
     lost: bool,
-    gravity_model: npd_plant::Arm,
+    /// The plant's model of G(q), for the `hold` safe action.
+    gravity_model: GravityModel,
     /// Histograms.
     pub wake_late: Latency,
     /// Histograms.
@@ -254,7 +260,7 @@ impl PlantLoop {
             .create()
             .map_err(|e| anyhow::anyhow!("torque_ready listener: {e:?}"))?;
         Ok(PlantLoop {
-            plant: Plant::from_config(cfg),
+            plant: ArmPlant::paper(cfg),
             cfg: *cfg,
             state_pub,
             step_pub,
@@ -272,7 +278,7 @@ impl PlantLoop {
             answered_mask: 0,
             consecutive_misses: 0,
             lost: false,
-            gravity_model: npd_plant::Arm::new(&cfg.controller.gravity_model),
+            gravity_model: GravityModel::Paper(npd_plant::Arm::new(&cfg.controller.gravity_model)),
             wake_late: Latency::new(hist::PLANT_WAKE_LATE),
             start_late: Latency::new(hist::PLANT_START_LATE),
             round_trip: Latency::new(hist::PLANT_ROUND_TRIP),
@@ -354,13 +360,16 @@ impl PlantLoop {
     }
 
     /// The safe action of `[runtime] safe_action` for state (q, q̇).
-    fn safe_torque(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> Vector2<f64> {
+    fn safe_torque(&mut self, q: &[f64], dq: &[f64]) -> JointVec {
         match self.cfg.runtime.safe_action {
             SafeActionKind::Hold => {
-                let damping = Vector2::from(self.cfg.runtime.safe_damping);
-                self.gravity_model.gravity(q) - damping.component_mul(dq)
+                let mut tau = self.gravity_model.gravity(q);
+                for (j, t) in tau.iter_mut().enumerate() {
+                    *t -= self.cfg.runtime.safe_damping[j] * dq[j];
+                }
+                tau
             }
-            SafeActionKind::Zero => Vector2::zeros(),
+            SafeActionKind::Zero => JointVec::zeros(q.len()),
         }
     }
 
@@ -375,12 +384,12 @@ impl PlantLoop {
         let _ = self.state_pub.send_copy(JointState {
             seq,
             t,
-            q: self.plant.q().into(),
-            dq: self.plant.dq().into(),
+            q: self.plant.q().padded(),
+            dq: self.plant.dq().padded(),
             publish_mono_ns,
             publish_wall_ns,
             flags,
-            _pad: 0,
+            dof: self.plant.dof() as u32,
         });
         wake_peer(&self.state_ready, self.cfg.runtime.wake);
         (publish_mono_ns, publish_wall_ns)

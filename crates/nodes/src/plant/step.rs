@@ -1,8 +1,8 @@
 //! One step of the plant: x_k out, τ_k in (or a miss), the physics, the
 //! step report. Nothing here waits on a peer beyond the torque budget.
 
-use nalgebra::Vector2;
-use npd_model::config::{JOINTS, Mode};
+use npd_model::JointVec;
+use npd_model::config::Mode;
 use npd_model::records::{LateAnswer, MissRecord};
 use npd_protocol::wire::*;
 use npd_realtime::rt::mono_ns;
@@ -144,6 +144,7 @@ impl PlantLoop {
                 self.summary.torques_rejected += 1;
                 match reason {
                     REJECT_NOT_FINITE => self.summary.rejected_not_finite += 1,
+                    REJECT_WRONG_DOF => self.summary.rejected_wrong_dof += 1,
                     _ => self.summary.rejected_absurd += 1,
                 }
                 f.flags |= STEP_TORQUE_REJECTED;
@@ -217,20 +218,15 @@ impl PlantLoop {
     /// The torque this step applies and the seq it answered (`u64::MAX`
     /// for none): the last good torque is held through a miss; a rejected
     /// torque or a lost controller gets the safe action instead.
-    fn command(
-        &mut self,
-        q: &Vector2<f64>,
-        dq: &Vector2<f64>,
-        f: &mut StepFacts,
-    ) -> (Vector2<f64>, u64) {
+    fn command(&mut self, q: &[f64], dq: &[f64], f: &mut StepFacts) -> (JointVec, u64) {
         if f.safe {
             f.flags |= STEP_SAFE_ACTION;
             self.summary.safe_action_steps += 1;
             (self.safe_torque(q, dq), u64::MAX)
         } else if self.held_valid {
-            (Vector2::from(self.held.tau_cmd), self.held.seq)
+            (self.held.tau_cmd(), self.held.seq)
         } else {
-            (Vector2::zeros(), u64::MAX)
+            (JointVec::zeros(q.len()), u64::MAX)
         }
     }
 
@@ -239,7 +235,7 @@ impl PlantLoop {
         &mut self,
         k: u64,
         last: bool,
-        (tau_cmd, command_seq): (Vector2<f64>, u64),
+        (tau_cmd, command_seq): (JointVec, u64),
         wake_late_ns: i64,
         publish_wall_ns: u64,
         mut f: StepFacts,
@@ -248,19 +244,15 @@ impl PlantLoop {
         let outcome = self.plant.step(&tau_cmd);
         let physics_ns = mono_ns().saturating_sub(p0);
         self.physics.record(physics_ns);
-        for (j, s) in outcome.saturated.iter().enumerate() {
-            if *s {
-                f.flags |= 1 << (STEP_SATURATED_SHIFT + j as u32);
-            }
-        }
+        f.flags |= outcome.saturated << STEP_SATURATED_SHIFT;
         if last {
             f.flags |= STEP_LAST;
         }
         self.summary.steps_run += 1;
         let report = StepReport {
             seq: k,
-            tau_cmd: tau_cmd.into(),
-            tau: outcome.tau_applied.into(),
+            tau_cmd: tau_cmd.padded(),
+            tau: outcome.tau.padded(),
             command_seq,
             wake_late_ns,
             round_trip_ns: f.round_trip_ns,
@@ -270,7 +262,7 @@ impl PlantLoop {
             misses_total: self.summary.deadline_misses,
             step_wall_ns: publish_wall_ns,
             flags: f.flags,
-            _pad: 0,
+            dof: tau_cmd.len() as u32,
         };
         if self.step_pub.send_copy(report).map_or(true, |n| n == 0) {
             // The recorder is the step reports' subscriber: it is gone or full.
@@ -345,9 +337,11 @@ impl PlantLoop {
 
     /// The plant trusts nothing it receives.
     fn check_torque(&self, t: &Torque) -> Result<(), i64> {
-        let limits = self.plant.model().torque_limits;
-        for j in 0..JOINTS {
-            let x = t.tau_cmd[j];
+        if t.dof as usize != self.plant.dof() {
+            return Err(REJECT_WRONG_DOF);
+        }
+        let limits = &self.cfg.robot.torque_limits_nm;
+        for (j, &x) in t.tau_cmd().iter().enumerate() {
             if !x.is_finite() {
                 return Err(REJECT_NOT_FINITE);
             }

@@ -1,7 +1,7 @@
 //! The warm-up before step 0 (docs/protocol.md, "Warm-up").
 
 use anyhow::{Result, bail};
-use nalgebra::Vector2;
+use npd_model::JointVec;
 use npd_protocol::wire::*;
 use npd_realtime::rt::{self, mono_ns};
 use npd_realtime::wake::Waiter;
@@ -54,7 +54,7 @@ impl PlantLoop {
                 in_a_row = 0;
             }
             scratch.clone_from(&self.plant);
-            let _ = scratch.step(&Vector2::zeros());
+            let _ = scratch.step(&JointVec::zeros(scratch.dof()));
             // The step report's loan, written and dropped unsent: its pages
             // are touched before step 0, and the recorder sees nothing.
             if let Ok(sample) = self.step_pub.loan_uninit() {

@@ -286,8 +286,8 @@ impl<'a> Recorder<'a> {
                 &StateRecord {
                     seq: m.seq,
                     t: m.t,
-                    q: m.q,
-                    dq: m.dq,
+                    q: m.q(),
+                    dq: m.dq(),
                     q_target: self.cfg.target_q,
                 },
             )?;
@@ -347,12 +347,12 @@ impl<'a> Recorder<'a> {
             &TorqueRecord {
                 seq: r.seq,
                 t: time,
-                tau_cmd: r.tau_cmd,
-                tau: r.tau,
+                tau_cmd: r.tau_cmd(),
+                tau: r.tau(),
                 tau_max: self.cfg.robot.torque_limits_nm,
-                kp: t.map(|t| t.kp),
-                kd: t.map(|t| t.kd),
-                e: t.map(|t| t.e),
+                kp: t.map(|t| t.kp()),
+                kd: t.map(|t| t.kd()),
+                e: t.map(|t| t.e()),
                 command_seq: applied,
             },
         )?;

@@ -19,28 +19,28 @@ fn mixed(n: usize) -> Vec<Config> {
             // The tuned gains of the README, which settle on most of these.
             c.controller.law = if i % 2 == 0 {
                 ControlLawConfig::Npd {
-                    ap: [29.0, 33.6],
-                    bp: [191.4, 11.8],
-                    ad: [1.64, 0.167],
+                    ap: [29.0, 33.6].into(),
+                    bp: [191.4, 11.8].into(),
+                    ad: [1.64, 0.167].into(),
                     epsilon: 0.001,
                 }
             } else {
                 ControlLawConfig::Pd {
-                    kp: [436.0, 117.6],
-                    kd: [163.6, 30.5],
+                    kp: [436.0, 117.6].into(),
+                    kd: [163.6, 30.5].into(),
                 }
             };
             c = crate::perturbed(&c, 0.1, &mut rng);
             c.controller.gravity_model.masses_kg[0] *= rng.gen_range(0.9..1.1);
-            c.initial_q = [rng.gen_range(-0.5..0.5), rng.gen_range(-0.5..0.5)];
-            c.initial_dq = [rng.gen_range(-0.2..0.2), 0.0];
-            c.target_q = [rng.gen_range(0.0..1.5), rng.gen_range(-1.0..1.5)];
+            c.initial_q = [rng.gen_range(-0.5..0.5), rng.gen_range(-0.5..0.5)].into();
+            c.initial_dq = [rng.gen_range(-0.2..0.2), 0.0].into();
+            c.target_q = [rng.gen_range(0.0..1.5), rng.gen_range(-1.0..1.5)].into();
             if i == 5 {
                 c.controller.law = ControlLawConfig::Pd {
-                    kp: [1e9, 1e9],
-                    kd: [1e9, 1e9],
+                    kp: [1e9, 1e9].into(),
+                    kd: [1e9, 1e9].into(),
                 };
-                c.robot.torque_limits_nm = [1e300, 1e300];
+                c.robot.torque_limits_nm = [1e300, 1e300].into();
             }
             c
         })
