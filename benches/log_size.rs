@@ -76,7 +76,7 @@ fn write(msgs: &[(u64, Message)], cfg: &Config, level: u32, chunk: u64, path: &P
     let start = Instant::now();
     let mut log = McapLog::create_with(path, Timeline::WallClock, chunk, level)
         .unwrap()
-        .with_robot(ArmGeometry::of(cfg));
+        .with_robot(ArmGeometry::of(cfg).expect("the paper's arm"));
     for (wall, m) in msgs {
         match m {
             Message::State { record, .. } => log.state(*wall, record),

@@ -85,7 +85,7 @@ fn mcap_write_with(c: &mut Criterion, robot: bool) {
     let dir = tempfile::tempdir().unwrap();
     let mut log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
     if robot {
-        log = log.with_robot(npd_log::robot::ArmGeometry::of(&cfg));
+        log = log.with_robot(npd_log::robot::ArmGeometry::of(&cfg).expect("the paper's arm"));
     }
     let mut g = c.benchmark_group("mcap");
     g.throughput(Throughput::Elements(1));

@@ -19,7 +19,7 @@
 use anyhow::bail;
 use npd_control::{ControlLaw, ControlOutput, GravityModel};
 use npd_model::config::ControlLawConfig;
-use npd_model::{Arm, Config, JointVec};
+use npd_model::{Config, JointVec};
 use npd_nodes::control::main_with;
 
 /// Integral gains of the paper's arm, N·m/(rad·s).
@@ -85,7 +85,8 @@ pub fn law(cfg: &Config) -> anyhow::Result<PidGravity> {
         ki,
         kd,
         target: cfg.target_q,
-        model: GravityModel::Paper(Arm::new(&cfg.controller.gravity_model)),
+        // The paper's arm; a URDF arm's chain is not handed to `law` yet.
+        model: GravityModel::of_config(&cfg.controller.gravity_model, None)?,
         period_s: cfg.loop_.period_s(),
         integral: JointVec::zeros(kp.len()),
     })

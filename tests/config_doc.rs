@@ -202,9 +202,24 @@ fn config_md_gives_the_parsers_defaults_and_required_keys() {
             };
             let parsed = serde_json::from_value::<RawConfig>(cut);
             if default.starts_with("required") {
+                // Refused by the parser, or (a key required only of the
+                // paper's arm) by validation.
+                let refused = match &parsed {
+                    Err(_) => true,
+                    Ok(raw) => raw.validate(std::path::Path::new("doc.toml")).is_err(),
+                };
                 assert!(
-                    parsed.is_err(),
-                    "docs/config.md says {key} is required, but a config without it parses"
+                    refused,
+                    "docs/config.md says {key} is required, but a config without it loads"
+                );
+            } else if default == "none" {
+                let parsed = parsed.unwrap_or_else(|e| {
+                    panic!("docs/config.md says {key} may be left out, but without it: {e}")
+                });
+                let got = serde_json::to_value(&parsed).unwrap();
+                assert!(
+                    lookup(&got, &key).is_null(),
+                    "{key} has a value when left out"
                 );
             } else {
                 let parsed = parsed.unwrap_or_else(|e| {

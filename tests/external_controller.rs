@@ -563,7 +563,7 @@ fn rust_pid_example_in_lockstep_matches_an_independent_simulation() {
     // from its definition (K_i = [300, 60], integral separation at 0.05 rad).
     let (_, traj, cfg) = recorded(dir.path());
     let mut plant = npd_plant::Plant::from_config(&cfg);
-    let arm = npd_model::Arm::new(&cfg.controller.gravity_model);
+    let arm = npd_model::Arm::new(cfg.controller.gravity_model.paper().unwrap());
     let (kp, kd, ki) = ([460.0, 115.0], [160.0, 28.0], [300.0, 60.0]);
     let target = [1.0, 1.5];
     let mut integral = [0.0_f64; 2];

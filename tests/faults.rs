@@ -441,7 +441,7 @@ fn a_state_that_goes_non_finite_stops_the_run_cleanly() {
 /// and lengths of the controller's model (the safe action compensates with
 /// it), independently of the plant's code.
 fn paper_gravity(cfg: &npd_model::Config, q: [f64; 2]) -> [f64; 2] {
-    let arm = cfg.controller.gravity_model;
+    let arm = *cfg.controller.gravity_model.paper().unwrap();
     let [m1, m2] = arm.masses_kg;
     let [l1, l2] = arm.lengths_m;
     let g = arm.gravity_mps2;

@@ -86,7 +86,7 @@ fn per_step_heap_use_is_only_iceoryx2s_loan_state() {
     };
 
     let node = services::create_node(&run, "plant").unwrap();
-    let mut plant = PlantLoop::new(&node, &run, &cfg).unwrap();
+    let mut plant = PlantLoop::new(&node, &run, &cfg, None).unwrap();
     ready.wait();
     while !plant.peers_connected(false) {
         std::thread::sleep(std::time::Duration::from_millis(1));

@@ -138,8 +138,14 @@ fn resimulate(tuned: &Path, p: f64, samples: usize, seed: u64) -> (usize, usize,
     for (i, plant) in plants.iter().enumerate() {
         // Each plant is a perturbation of the nominal one within ±p %.
         for (a, b) in [
-            (plant.robot.arm.masses_kg, cfg.robot.arm.masses_kg),
-            (plant.robot.arm.lengths_m, cfg.robot.arm.lengths_m),
+            (
+                plant.robot.arm.paper().unwrap().masses_kg,
+                cfg.robot.arm.paper().unwrap().masses_kg,
+            ),
+            (
+                plant.robot.arm.paper().unwrap().lengths_m,
+                cfg.robot.arm.paper().unwrap().lengths_m,
+            ),
             (
                 plant.robot.viscous_friction.pair(),
                 cfg.robot.viscous_friction.pair(),

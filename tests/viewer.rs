@@ -405,7 +405,7 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
     assert_eq!(code, 0, "{err}");
     let (msgs, _) = read_like_a_viewer(&dir.path().join("run.mcap"));
     let cfg = npd_model::Config::load(&config("paper-npd.toml")).unwrap();
-    let l = cfg.robot.arm.lengths_m;
+    let l = cfg.robot.arm.paper().unwrap().lengths_m;
     // The URDF comes once, first in log time, and parses as a URDF.
     let descriptions: Vec<&Msg> = msgs
         .iter()

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 
 use npd_report::report::{MetricsReport, Run, write_run_figures};
-use npd_sim::simulate;
+use npd_sim::simulate_arm;
 
 /// Arguments of `npd sim`.
 #[derive(Debug, clap::Args)]
@@ -25,7 +25,9 @@ pub struct SimArgs {
 pub fn run(args: &SimArgs) -> Result<()> {
     let cfg = super::load_config(&args.config)?;
     super::require_builtin_law(&cfg, &args.config, "npd sim")?;
-    let traj = simulate(&cfg).with_context(|| format!("simulating {}", args.config.display()))?;
+    let chain = npd_model::config::robot_chain(&args.config)?;
+    let traj = simulate_arm(&cfg, chain)
+        .with_context(|| format!("simulating {}", args.config.display()))?;
     let kind = cfg.controller.law.kind();
     let report = MetricsReport::new(&args.config.display().to_string(), kind, &traj);
     if let Some(dir) = &args.out {

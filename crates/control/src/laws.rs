@@ -3,7 +3,7 @@
 //! of section 4 for the paper's arm, RNEA on a URDF chain for any other.
 
 use nalgebra::Vector2;
-use npd_model::config::{ControlLawConfig, ControllerConfig};
+use npd_model::config::{ArmModel, ControlLawConfig, ControllerConfig};
 use npd_model::{Arm, ConfigError, JointVec};
 use npd_robot::{Chain, Workspace};
 
@@ -122,6 +122,21 @@ pub enum GravityModel {
 }
 
 impl GravityModel {
+    /// The model `[controller] gravity_model` names: the closed form of the
+    /// paper's arm, or RNEA on `chain` (the config's URDF chain).
+    pub fn of_config(model: &ArmModel, chain: Option<Chain>) -> Result<GravityModel, ConfigError> {
+        match (model, chain) {
+            (ArmModel::Paper(a), _) => Ok(GravityModel::Paper(Arm::new(a))),
+            (ArmModel::Urdf { .. }, Some(chain)) => Ok(GravityModel::of_chain(chain)),
+            (ArmModel::Urdf { .. }, None) => Err(ConfigError::Invalid {
+                path: "config".into(),
+                field: "robot.urdf".into(),
+                message: "the URDF arm's chain was not loaded (npd_model::config::robot_chain)"
+                    .into(),
+            }),
+        }
+    }
+
     /// RNEA on `chain`.
     pub fn of_chain(chain: Chain) -> GravityModel {
         let w = Workspace::new(&chain);
@@ -156,19 +171,28 @@ impl Controller {
     }
 
     /// From a validated experiment config of the paper's arm (not
-    /// `kind = "external"`).
+    /// `kind = "external"`; a URDF arm needs [`Controller::for_arm`]).
     pub fn from_config(c: &npd_model::Config) -> Result<Controller, ConfigError> {
-        Controller::from_parts(&c.controller, c.target_q)
+        Controller::for_arm(c, None)
     }
 
-    /// From a validated `[controller]` and a target (not `kind =
-    /// "external"`), compensating with the `[controller] gravity_model`
-    /// of the paper's arm.
-    pub fn from_parts(c: &ControllerConfig, target: JointVec) -> Result<Controller, ConfigError> {
+    /// From a validated experiment config and, for a URDF arm, its chain
+    /// (`npd_model::config::robot_chain`), the controller's model of G(q).
+    pub fn for_arm(c: &npd_model::Config, chain: Option<Chain>) -> Result<Controller, ConfigError> {
+        Controller::from_parts(&c.controller, c.target_q, chain)
+    }
+
+    /// From a validated `[controller]`, a target and, for a URDF arm, its
+    /// chain (not `kind = "external"`).
+    pub fn from_parts(
+        c: &ControllerConfig,
+        target: JointVec,
+        chain: Option<Chain>,
+    ) -> Result<Controller, ConfigError> {
         Ok(Controller::new(
             BuiltinLaw::from_config(&c.law)?,
             target,
-            GravityModel::Paper(Arm::new(&c.gravity_model)),
+            GravityModel::of_config(&c.gravity_model, chain)?,
         ))
     }
 

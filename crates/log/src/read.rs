@@ -254,7 +254,12 @@ pub(crate) fn config_of(
             path: path.to_owned(),
             message: "no config in the metadata".into(),
         })?;
-    Config::from_toml_str(text, path).map_err(|e| LogError::Incomplete {
+    // The config's own path, where recorded: a URDF arm's file is named
+    // relative to it.
+    let config_path = metadata
+        .get(meta::CONFIG_PATH)
+        .map_or_else(|| path.to_owned(), std::path::PathBuf::from);
+    Config::from_toml_str(text, &config_path).map_err(|e| LogError::Incomplete {
         path: path.to_owned(),
         message: format!("config in the metadata does not load: {e}"),
     })

@@ -39,13 +39,15 @@ pub struct ArmGeometry {
 }
 
 impl ArmGeometry {
-    /// The arm of a config.
-    pub fn of(cfg: &Config) -> ArmGeometry {
-        ArmGeometry {
-            lengths_m: cfg.robot.arm.lengths_m,
-            masses_kg: cfg.robot.arm.masses_kg,
+    /// The arm of a config, if it is the paper's (a URDF arm's log
+    /// carries its own URDF).
+    pub fn of(cfg: &Config) -> Option<ArmGeometry> {
+        let arm = cfg.robot.arm.paper()?;
+        Some(ArmGeometry {
+            lengths_m: arm.lengths_m,
+            masses_kg: arm.masses_kg,
             target_q: cfg.target_q.pair(),
-        }
+        })
     }
 
     /// The frames of the moving joints at `q`, as the URDF places them:

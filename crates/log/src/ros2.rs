@@ -98,7 +98,7 @@ pub struct JointState<'a> {
     /// Time of the state, frame `""`.
     pub header: Header<'a>,
     /// Joint names.
-    pub name: &'a [&'a str],
+    pub name: &'a [String],
     /// Positions, rad.
     pub position: &'a [f64],
     /// Velocities, rad/s.
@@ -266,7 +266,7 @@ mod tests {
                 stamp: Time { sec: 1, nanosec: 2 },
                 frame_id: "",
             },
-            name: &["j"],
+            name: &["j".to_owned()],
             position: &[0.5],
             velocity: &[],
             effort: &[],

@@ -93,6 +93,8 @@ pub struct McapLog {
     robot: Option<String>,
     /// The arm, for `/tf` with each `/joint_states`.
     arm: Option<ArmGeometry>,
+    /// The names of `/joint_states`, in the chain's order.
+    joint_names: Vec<String>,
     /// The earliest (log time, wall time) written so far, while the URDF waits.
     earliest: Option<(u64, u64)>,
     /// Bytes of messages written so far, while the URDF waits.
@@ -205,6 +207,7 @@ impl McapLog {
             timeline,
             robot: None,
             arm: None,
+            joint_names: JOINT_NAMES.map(String::from).to_vec(),
             earliest: None,
             written: 0,
             chunk_bytes,
@@ -234,6 +237,16 @@ impl McapLog {
     pub fn with_robot(mut self, arm: ArmGeometry) -> McapLog {
         self.robot = Some(arm.urdf());
         self.arm = Some(arm);
+        self
+    }
+
+    /// Also writes the URDF text `urdf` of a serial arm on
+    /// `/robot_description`, as [`McapLog::with_robot`] does, and names the
+    /// joints of `/joint_states` `joint_names` (the chain's, in its order).
+    /// No `/tf` is written for it.
+    pub fn with_urdf(mut self, urdf: String, joint_names: Vec<String>) -> McapLog {
+        self.robot = Some(urdf);
+        self.joint_names = joint_names;
         self
     }
 
@@ -405,17 +418,20 @@ impl McapLog {
             return Ok(());
         }
         self.joint_states_slot = Some(slot);
+        let names = std::mem::take(&mut self.joint_names);
         let js = JointState {
             header: Header {
                 stamp: Time::from_ns(s.log_time),
                 frame_id: "",
             },
-            name: &JOINT_NAMES,
+            name: &names,
             position: &s.q,
             velocity: &s.dq,
             effort: tau,
         };
-        self.write_at(channel::JOINT_STATES, s.log_time, s.wall_ns, &js)?;
+        let written = self.write_at(channel::JOINT_STATES, s.log_time, s.wall_ns, &js);
+        self.joint_names = names;
+        written?;
         let Some(arm) = self.arm else {
             return Ok(());
         };

@@ -275,7 +275,10 @@ fn misbehave(f: &FaultInjection, t: &mut Torque, limit: f64) -> usize {
 /// Runs the controller process with the config's built-in law until the run
 /// ends or the plant goes silent.
 pub fn run(args: &ProcessArgs) -> Result<ControllerSummary> {
-    run_with(args, |cfg| Ok(Controller::from_config(cfg)?))
+    run_with(args, |cfg| {
+        let chain = npd_model::config::robot_chain(&args.config)?;
+        Ok(Controller::for_arm(cfg, chain)?)
+    })
 }
 
 /// Runs the controller process with the law `make` builds from the run's

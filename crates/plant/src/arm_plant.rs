@@ -95,6 +95,22 @@ impl ArmPlant {
 }
 
 impl ArmPlant {
+    /// The plant a config asks for, at its initial state: `chain` is the
+    /// config's [`npd_model::config::robot_chain`], `None` for the paper's
+    /// arm.
+    ///
+    /// # Panics
+    /// For a URDF config without its chain (a programming error).
+    pub fn of_config(c: &npd_model::Config, chain: Option<npd_robot::Chain>) -> ArmPlant {
+        match (c.robot.arm, chain) {
+            (npd_model::config::ArmModel::Paper(_), _) => ArmPlant::paper(c),
+            (npd_model::config::ArmModel::Urdf { .. }, Some(chain)) => ArmPlant::serial(c, chain),
+            (npd_model::config::ArmModel::Urdf { .. }, None) => {
+                panic!("a URDF config's plant needs its chain")
+            }
+        }
+    }
+
     /// The paper's arm of a config, at its initial state.
     pub fn paper(c: &npd_model::Config) -> ArmPlant {
         ArmPlant::Paper(Plant::from_config(c))

@@ -43,10 +43,17 @@ pub struct PlantModel {
 }
 
 impl PlantModel {
-    /// From a validated `[robot]`.
+    /// From a validated `[robot]` of the paper's arm.
+    ///
+    /// # Panics
+    /// For a URDF arm (use [`crate::ArmPlant::of_config`]).
     pub fn new(r: &Robot) -> PlantModel {
+        let arm = r
+            .arm
+            .paper()
+            .expect("the paper's arm (a URDF arm is an ArmPlant::Serial)");
         PlantModel {
-            arm: Arm::new(&r.arm),
+            arm: Arm::new(arm),
             viscous: r.viscous_friction.into(),
             coulomb: r.coulomb_friction_nm.into(),
             disturbance: r.disturbance_amplitude_nm.into(),

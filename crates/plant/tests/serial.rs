@@ -26,7 +26,7 @@ fn the_paper_run_through_aba_stays_within_1e_12_rad_of_the_closed_form() {
         let cfg = Config::load(&root().join("configs").join(name)).unwrap();
         let mut ctl = Controller::from_config(&cfg).unwrap();
         let mut closed = ArmPlant::paper(&cfg);
-        let a = &cfg.robot.arm;
+        let a = cfg.robot.arm.paper().unwrap();
         let chain = Chain::planar_two_link(a.masses_kg, a.lengths_m, a.gravity_mps2);
         let mut serial = ArmPlant::serial(&cfg, chain);
         let l = &cfg.loop_;

@@ -6,8 +6,10 @@
 //! ([`simulate_law`]).
 
 use npd_control::{ControlLaw, Controller};
+use npd_model::config::ArmModel;
 use npd_model::{Config, JOINTS, JointVec, StepRecord, Trajectory};
-use npd_plant::Plant;
+use npd_plant::ArmPlant;
+use npd_robot::Chain;
 use rand::Rng;
 
 /// Why a simulation stopped early.
@@ -35,44 +37,51 @@ pub enum SimError {
 /// of step k.
 pub fn closed_loop_step(
     law: &mut impl ControlLaw,
-    plant: &mut Plant,
+    plant: &mut ArmPlant,
     k: u64,
     t: f64,
 ) -> StepRecord {
     let (q, dq) = (plant.q(), plant.dq());
-    let out = law.compute(t, q.as_slice(), dq.as_slice());
-    let applied = plant.step(&out.tau_cmd.into());
+    let out = law.compute(t, &q, &dq);
+    let applied = plant.step(&out.tau_cmd);
     StepRecord {
         k,
         t,
-        q: q.into(),
-        dq: dq.into(),
+        q,
+        dq,
         tau_cmd: out.tau_cmd,
-        tau: applied.tau_applied.into(),
+        tau: applied.tau,
         kp: out.kp,
         kd: out.kd,
         e: out.e,
     }
 }
 
-/// Runs the configured experiment and returns every step.
+/// Runs the configured experiment of the paper's arm and returns every step.
 pub fn simulate(cfg: &Config) -> Result<Trajectory, SimError> {
-    let controller = Controller::from_config(cfg).map_err(|_| SimError::External)?;
-    simulate_with(cfg, controller, Plant::from_config(cfg))
+    simulate_arm(cfg, None)
+}
+
+/// Runs the configured experiment and returns every step: `chain` is the
+/// config's URDF chain (`npd_model::config::robot_chain`), `None` for the
+/// paper's arm. The plant and the controller's G(q) both use it.
+pub fn simulate_arm(cfg: &Config, chain: Option<Chain>) -> Result<Trajectory, SimError> {
+    let controller = Controller::for_arm(cfg, chain.clone()).map_err(|_| SimError::External)?;
+    simulate_with(cfg, controller, ArmPlant::of_config(cfg, chain))
 }
 
 /// Runs `law` (a law of your own, say) against the configured plant: the
 /// trajectory the three-process loop gives in lockstep with that law as
 /// its controller.
 pub fn simulate_law<L: ControlLaw>(cfg: &Config, law: L) -> Result<Trajectory, SimError> {
-    simulate_with(cfg, law, Plant::from_config(cfg))
+    simulate_with(cfg, law, ArmPlant::paper(cfg))
 }
 
 /// Runs `law` against `plant` for the steps of `cfg.loop_`.
 pub fn simulate_with<L: ControlLaw>(
     cfg: &Config,
     law: L,
-    plant: Plant,
+    plant: ArmPlant,
 ) -> Result<Trajectory, SimError> {
     let steps = ClosedLoop::with(cfg, law, plant).collect::<Result<Vec<_>, _>>()?;
     Ok(Trajectory {
@@ -89,7 +98,7 @@ pub fn simulate_with<L: ControlLaw>(
 pub struct ClosedLoop<L: ControlLaw = Controller> {
     loop_: npd_model::config::LoopConfig,
     law: L,
-    plant: Plant,
+    plant: ArmPlant,
     k: u64,
     n: u64,
 }
@@ -98,13 +107,13 @@ impl ClosedLoop {
     /// The experiment of `cfg` with its own (built-in) controller and plant.
     pub fn new(cfg: &Config) -> Result<ClosedLoop, SimError> {
         let controller = Controller::from_config(cfg).map_err(|_| SimError::External)?;
-        Ok(ClosedLoop::with(cfg, controller, Plant::from_config(cfg)))
+        Ok(ClosedLoop::with(cfg, controller, ArmPlant::paper(cfg)))
     }
 }
 
 impl<L: ControlLaw> ClosedLoop<L> {
     /// `law` against `plant` for the steps of `cfg.loop_`.
-    pub fn with(cfg: &Config, law: L, plant: Plant) -> ClosedLoop<L> {
+    pub fn with(cfg: &Config, law: L, plant: ArmPlant) -> ClosedLoop<L> {
         ClosedLoop {
             loop_: cfg.loop_,
             law,
@@ -141,13 +150,17 @@ pub fn torque_for_state(controller: &mut Controller, q: &[f64], dq: &[f64]) -> J
 
 /// `cfg`'s plant with masses, lengths, friction and disturbance amplitudes
 /// scaled by independent uniform factors in [1 − p, 1 + p]; the controller
-/// keeps its own (nominal) model of G(q).
+/// keeps its own (nominal) model of G(q). The paper's arm only (a URDF
+/// arm's bodies are its file's): other arms come back unchanged.
 pub fn perturbed(cfg: &Config, p: f64, rng: &mut impl Rng) -> Config {
     let mut c = *cfg;
     let mut f = |x: &mut f64| *x *= 1.0 + rng.gen_range(-p..=p);
+    let ArmModel::Paper(arm) = &mut c.robot.arm else {
+        return c;
+    };
     for j in 0..JOINTS {
-        f(&mut c.robot.arm.masses_kg[j]);
-        f(&mut c.robot.arm.lengths_m[j]);
+        f(&mut arm.masses_kg[j]);
+        f(&mut arm.lengths_m[j]);
         f(&mut c.robot.viscous_friction[j]);
         f(&mut c.robot.coulomb_friction_nm[j]);
         f(&mut c.robot.disturbance_amplitude_nm[j]);

@@ -66,11 +66,36 @@ pub struct ArmParams {
     pub gravity_mps2: f64,
 }
 
+/// Which rigid body the plant is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum ArmModel {
+    /// The paper's point-mass two-link arm, closed form (section 4).
+    Paper(ArmParams),
+    /// A serial arm from `[robot] urdf`: its chain is loaded by
+    /// [`robot_chain`] (this type is `Copy`, a chain is not).
+    Urdf {
+        /// Joints of the chain.
+        dof: usize,
+        /// g, m/s².
+        gravity_mps2: f64,
+    },
+}
+
+impl ArmModel {
+    /// The paper's arm, if this is it.
+    pub fn paper(&self) -> Option<&ArmParams> {
+        match self {
+            ArmModel::Paper(a) => Some(a),
+            ArmModel::Urdf { .. } => None,
+        }
+    }
+}
+
 /// Validated `[robot]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Robot {
-    /// Rigid-body parameters.
-    pub arm: ArmParams,
+    /// Rigid-body model.
+    pub arm: ArmModel,
     /// τ_max per joint, > 0.
     pub torque_limits_nm: JointVec,
     /// Viscous friction, ≥ 0.
@@ -143,8 +168,9 @@ pub fn external_command(path: &Path) -> Result<Option<Vec<String>>, ConfigError>
 pub struct ControllerConfig {
     /// Law and gains.
     pub law: ControlLawConfig,
-    /// The controller's model of the arm for G(q) compensation.
-    pub gravity_model: ArmParams,
+    /// The controller's model of the arm for G(q) compensation (for a URDF
+    /// arm, the same URDF).
+    pub gravity_model: ArmModel,
 }
 
 /// Validated `[loop]`.
@@ -274,6 +300,33 @@ pub struct Config {
     pub runtime: RuntimeConfig,
     /// Fault injection (tests only).
     pub fault_injection: Option<FaultInjection>,
+}
+
+/// The serial chain of `[robot] urdf` in the config file at `path`,
+/// read as `[robot]` says (base and tip link, held joints, g), or `None`
+/// for the paper's arm. The URDF path is taken from the config file's
+/// folder.
+pub fn robot_chain(path: &Path) -> Result<Option<npd_robot::Chain>, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    let raw = RawConfig::from_toml_str(&text, path)?;
+    raw.chain(path)
+}
+
+/// The file `[robot] urdf` of the config file at `path` names (taken from
+/// the config file's folder), or `None` for the paper's arm.
+pub fn robot_urdf(path: &Path) -> Result<Option<PathBuf>, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    let raw = RawConfig::from_toml_str(&text, path)?;
+    Ok(raw
+        .robot
+        .urdf
+        .map(|f| path.parent().unwrap_or(Path::new(".")).join(f)))
 }
 
 impl Config {

@@ -3,24 +3,45 @@
 
 use serde::{Deserialize, Serialize};
 
-/// `[robot]`: the plant of section 4. Masses are point masses at the link ends.
-#[derive(Debug, Clone, Deserialize, Serialize)]
+/// `[robot]`: the plant. Either the point-mass two-link arm of section 4
+/// (`masses_kg`, `lengths_m`) or a serial arm from a URDF (`urdf`), whose
+/// masses, inertias and limits come from the file.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawRobot {
-    /// m1, m2 in kg.
-    pub masses_kg: Vec<f64>,
-    /// l1, l2 in m.
-    pub lengths_m: Vec<f64>,
-    /// g in m/s².
-    pub gravity_mps2: f64,
-    /// Actuator limits |τ_j| ≤ τ_j,max in N·m.
-    pub torque_limits_nm: Vec<f64>,
-    /// Viscous friction coefficients of F(q̇), N·m·s/rad.
-    pub viscous_friction: Vec<f64>,
-    /// Coulomb friction of F(q̇), N·m.
-    pub coulomb_friction_nm: Vec<f64>,
-    /// Amplitudes of the disturbance T_d = [A1 cos q1, A2 cos q2], N·m.
-    pub disturbance_amplitude_nm: Vec<f64>,
+    /// A URDF file, relative to the config file's folder.
+    #[serde(default)]
+    pub urdf: Option<String>,
+    /// With `urdf`: the link fixed to the world (the URDF's root if absent).
+    #[serde(default)]
+    pub base_link: Option<String>,
+    /// With `urdf`: the last link of the chain (below the last moving joint if absent).
+    #[serde(default)]
+    pub tip_link: Option<String>,
+    /// With `urdf`: moving joints held at a position (a gripper's fingers), rad or m.
+    #[serde(default)]
+    pub fixed_joints: std::collections::BTreeMap<String, f64>,
+    /// m1, m2 in kg (the paper's arm).
+    #[serde(default)]
+    pub masses_kg: Option<Vec<f64>>,
+    /// l1, l2 in m (the paper's arm).
+    #[serde(default)]
+    pub lengths_m: Option<Vec<f64>>,
+    /// g in m/s² (9.81 for a URDF arm when absent).
+    #[serde(default)]
+    pub gravity_mps2: Option<f64>,
+    /// Actuator limits |τ_j| ≤ τ_j,max in N·m (a URDF's `<limit effort>` when absent).
+    #[serde(default)]
+    pub torque_limits_nm: Option<Vec<f64>>,
+    /// Viscous friction coefficients of F(q̇), N·m·s/rad (a URDF's `<dynamics damping>`).
+    #[serde(default)]
+    pub viscous_friction: Option<Vec<f64>>,
+    /// Coulomb friction of F(q̇), N·m (a URDF's `<dynamics friction>`).
+    #[serde(default)]
+    pub coulomb_friction_nm: Option<Vec<f64>>,
+    /// Amplitudes of the disturbance T_d,j = A_j cos q_j, N·m (zero for a URDF arm when absent).
+    #[serde(default)]
+    pub disturbance_amplitude_nm: Option<Vec<f64>>,
 }
 
 /// `[initial]`: the state at t = 0.
@@ -207,9 +228,10 @@ pub struct RawRuntime {
     /// What the plant applies without a good torque: `hold` (gravity compensation plus damping, default) or `zero`.
     #[serde(default)]
     pub safe_action: SafeActionKind,
-    /// Damping of the `hold` action per joint, N·m·s/rad (default [20, 5]).
-    #[serde(default = "default_safe_damping")]
-    pub safe_damping: Vec<f64>,
+    /// Damping of the `hold` action per joint, N·m·s/rad (default [20, 5]
+    /// for the paper's arm, a tenth of each joint's torque limit for a URDF's).
+    #[serde(default)]
+    pub safe_damping: Option<Vec<f64>>,
 }
 
 /// The plant's safe action.
@@ -282,9 +304,8 @@ fn default_watchdog() -> u32 {
 fn default_warmup_answers() -> u32 {
     50
 }
-fn default_safe_damping() -> Vec<f64> {
-    vec![20.0, 5.0]
-}
+/// The `hold` damping of the paper's arm, N·m·s/rad.
+pub const PAPER_SAFE_DAMPING: [f64; 2] = [20.0, 5.0];
 
 fn default_wake() -> RawWake {
     RawWake::SpinThenBlock

@@ -75,8 +75,11 @@ fn custom_gravity_model_is_used() {
         "epsilon = 0.001\ngravity_model = { masses_kg = [11.0, 3.0], lengths_m = [1.1, 0.8], gravity_mps2 = 9.81 }",
     );
     let c = load(&text).unwrap();
-    assert_eq!(c.controller.gravity_model.masses_kg, [11.0, 3.0]);
-    assert_eq!(c.robot.arm.masses_kg, [10.0, 3.0]);
+    assert_eq!(
+        c.controller.gravity_model.paper().unwrap().masses_kg,
+        [11.0, 3.0]
+    );
+    assert_eq!(c.robot.arm.paper().unwrap().masses_kg, [10.0, 3.0]);
 }
 
 #[test]

@@ -16,14 +16,14 @@ impl RawConfig {
 
     /// Checks every value and produces the typed [`Config`].
     pub fn validate(&self, path: &Path) -> Result<Config, ConfigError> {
-        let v = Validator { path, dof: JOINTS };
-        let robot = self.robot(&v)?;
+        let (robot, dof) = self.robot(path)?;
+        let v = Validator { path, dof };
         let initial_q = v.array("initial.q_rad", &self.initial.q_rad, Check::Finite)?;
         let initial_dq = v.array("initial.dq_radps", &self.initial.dq_radps, Check::Finite)?;
         let target_q = v.array("target.q_rad", &self.target.q_rad, Check::Finite)?;
         let controller = self.controller(&v, robot.arm)?;
         let loop_ = self.loop_config(&v)?;
-        let runtime = self.runtime(&v)?;
+        let runtime = self.runtime(&v, &robot)?;
         Ok(Config {
             fault_injection: match self.fault_injection {
                 Some(f) if f.delay_us > 1_000_000 => {
@@ -44,43 +44,188 @@ impl RawConfig {
         })
     }
 
-    /// `[robot]`: the arm of section 4, its limits, friction and disturbance.
-    fn robot(&self, v: &Validator) -> Result<Robot, ConfigError> {
+    /// `[robot]` and its number of joints: the paper's arm, or a URDF's.
+    fn robot(&self, path: &Path) -> Result<(Robot, usize), ConfigError> {
+        match self.chain(path)? {
+            None => Ok((self.paper_robot(&Validator { path, dof: JOINTS })?, JOINTS)),
+            Some(chain) => {
+                let v = Validator {
+                    path,
+                    dof: chain.dof(),
+                };
+                Ok((self.urdf_robot(&v, &chain)?, chain.dof()))
+            }
+        }
+    }
+
+    /// The chain of `[robot] urdf` (relative to the config's folder), or
+    /// `None` without one.
+    pub(super) fn chain(&self, path: &Path) -> Result<Option<npd_robot::Chain>, ConfigError> {
         let r = &self.robot;
-        let arm = ArmParams {
-            masses_kg: v.pair("robot.masses_kg", &r.masses_kg, Check::Positive)?,
-            lengths_m: v.pair("robot.lengths_m", &r.lengths_m, Check::Positive)?,
-            gravity_mps2: v.scalar("robot.gravity_mps2", r.gravity_mps2, Check::NonNegative)?,
+        let v = Validator { path, dof: 0 };
+        let Some(file) = &r.urdf else {
+            for (field, given) in [
+                ("robot.base_link", r.base_link.is_some()),
+                ("robot.tip_link", r.tip_link.is_some()),
+                ("robot.fixed_joints", !r.fixed_joints.is_empty()),
+            ] {
+                if given {
+                    return Err(v.invalid(field, "only with robot.urdf"));
+                }
+            }
+            return Ok(None);
         };
-        let robot = Robot {
-            arm,
-            torque_limits_nm: v.array(
+        for (field, given) in [
+            ("robot.masses_kg", r.masses_kg.is_some()),
+            ("robot.lengths_m", r.lengths_m.is_some()),
+        ] {
+            if given {
+                return Err(v.invalid(field, "not with robot.urdf (the URDF gives the bodies)"));
+            }
+        }
+        let gravity = v.scalar(
+            "robot.gravity_mps2",
+            r.gravity_mps2.unwrap_or(9.81),
+            Check::NonNegative,
+        )?;
+        let spec = npd_robot::ChainSpec {
+            base_link: r.base_link.clone(),
+            tip_link: r.tip_link.clone(),
+            fixed_joints: r
+                .fixed_joints
+                .iter()
+                .map(|(k, q)| (k.clone(), *q))
+                .collect(),
+            gravity_mps2: gravity,
+        };
+        let urdf = path.parent().unwrap_or(Path::new(".")).join(file);
+        let chain = npd_robot::urdf::read_file(&urdf, &spec)
+            .map_err(|e| v.invalid("robot.urdf", e.to_string()))?;
+        if chain.dof() > MAX_JOINTS {
+            return Err(v.invalid(
+                "robot.urdf",
+                format!(
+                    "{} moving joints, more than the {MAX_JOINTS} npd-rt takes",
+                    chain.dof()
+                ),
+            ));
+        }
+        Ok(Some(chain))
+    }
+
+    /// `[robot]` of the paper's arm: every field given.
+    fn paper_robot(&self, v: &Validator) -> Result<Robot, ConfigError> {
+        let r = &self.robot;
+        let need = |field: &str, x: &Option<Vec<f64>>| -> Result<Vec<f64>, ConfigError> {
+            x.clone()
+                .ok_or_else(|| v.invalid(field, "missing (or give robot.urdf for an arm of yours)"))
+        };
+        let gravity = r
+            .gravity_mps2
+            .ok_or_else(|| v.invalid("robot.gravity_mps2", "missing"))?;
+        let arm = ArmParams {
+            masses_kg: v.pair(
+                "robot.masses_kg",
+                &need("robot.masses_kg", &r.masses_kg)?,
+                Check::Positive,
+            )?,
+            lengths_m: v.pair(
+                "robot.lengths_m",
+                &need("robot.lengths_m", &r.lengths_m)?,
+                Check::Positive,
+            )?,
+            gravity_mps2: v.scalar("robot.gravity_mps2", gravity, Check::NonNegative)?,
+        };
+        let per_joint =
+            |field: &str, x: &Option<Vec<f64>>, c: Check| v.array(field, &need(field, x)?, c);
+        Ok(Robot {
+            arm: ArmModel::Paper(arm),
+            torque_limits_nm: per_joint(
                 "robot.torque_limits_nm",
                 &r.torque_limits_nm,
                 Check::Positive,
             )?,
-            viscous_friction: v.array(
+            viscous_friction: per_joint(
                 "robot.viscous_friction",
                 &r.viscous_friction,
                 Check::NonNegative,
             )?,
-            coulomb_friction_nm: v.array(
+            coulomb_friction_nm: per_joint(
                 "robot.coulomb_friction_nm",
                 &r.coulomb_friction_nm,
                 Check::NonNegative,
             )?,
-            disturbance_amplitude_nm: v.array(
+            disturbance_amplitude_nm: per_joint(
                 "robot.disturbance_amplitude_nm",
                 &r.disturbance_amplitude_nm,
                 Check::Finite,
             )?,
+        })
+    }
+
+    /// `[robot]` of a URDF arm: limits and friction from the file unless
+    /// the config overrides them, no disturbance unless asked.
+    fn urdf_robot(&self, v: &Validator, chain: &npd_robot::Chain) -> Result<Robot, ConfigError> {
+        let r = &self.robot;
+        let of_urdf = |f: fn(&npd_robot::JointLimits) -> f64| {
+            JointVec::try_from_slice(
+                &chain
+                    .joints
+                    .iter()
+                    .map(|j| f(&j.limits))
+                    .collect::<Vec<_>>(),
+            )
+            .expect("dof ≤ MAX_JOINTS")
         };
-        Ok(robot)
+        let per_joint = |field: &str, x: &Option<Vec<f64>>, c: Check, default: JointVec| match x {
+            Some(x) => v.array(field, x, c),
+            None => Ok(default),
+        };
+        let limits = per_joint(
+            "robot.torque_limits_nm",
+            &r.torque_limits_nm,
+            Check::Positive,
+            of_urdf(|l| l.effort),
+        )?;
+        if let Some(j) = limits.iter().position(|l| !(l.is_finite() && *l > 0.0)) {
+            return Err(v.invalid(
+                &format!("robot.torque_limits_nm[{j}]"),
+                format!(
+                    "joint {} of the URDF has no positive <limit effort>: give the limits here",
+                    chain.joints[j].name
+                ),
+            ));
+        }
+        Ok(Robot {
+            arm: ArmModel::Urdf {
+                dof: chain.dof(),
+                gravity_mps2: r.gravity_mps2.unwrap_or(9.81),
+            },
+            torque_limits_nm: limits,
+            viscous_friction: per_joint(
+                "robot.viscous_friction",
+                &r.viscous_friction,
+                Check::NonNegative,
+                of_urdf(|l| l.damping),
+            )?,
+            coulomb_friction_nm: per_joint(
+                "robot.coulomb_friction_nm",
+                &r.coulomb_friction_nm,
+                Check::NonNegative,
+                of_urdf(|l| l.friction),
+            )?,
+            disturbance_amplitude_nm: per_joint(
+                "robot.disturbance_amplitude_nm",
+                &r.disturbance_amplitude_nm,
+                Check::Finite,
+                JointVec::zeros(chain.dof()),
+            )?,
+        })
     }
 
     /// `[controller]`: the law's gains and the controller's model of G(q)
     /// (the plant's arm when not given).
-    fn controller(&self, v: &Validator, arm: ArmParams) -> Result<ControllerConfig, ConfigError> {
+    fn controller(&self, v: &Validator, arm: ArmModel) -> Result<ControllerConfig, ConfigError> {
         let path = v.path;
         let (law, model) = match &self.controller {
             RawController::Npd {
@@ -125,9 +270,15 @@ impl RawConfig {
                 (ControlLawConfig::External, gravity_model)
             }
         };
-        let gravity_model = match model {
-            None => arm,
-            Some(m) => ArmParams {
+        let gravity_model = match (model, arm) {
+            (None, arm) => arm,
+            (Some(_), ArmModel::Urdf { .. }) => {
+                return Err(v.invalid(
+                    "controller.gravity_model",
+                    "not with robot.urdf: the controller compensates with the robot's URDF",
+                ));
+            }
+            (Some(m), ArmModel::Paper(_)) => ArmModel::Paper(ArmParams {
                 masses_kg: v.pair(
                     "controller.gravity_model.masses_kg",
                     &m.masses_kg,
@@ -143,7 +294,7 @@ impl RawConfig {
                     m.gravity_mps2,
                     Check::NonNegative,
                 )?,
-            },
+            }),
         };
         Ok(ControllerConfig { law, gravity_model })
     }
@@ -179,7 +330,7 @@ impl RawConfig {
     }
 
     /// `[runtime]`: deadlines, watchdog, safe action, priorities, CPUs.
-    fn runtime(&self, v: &Validator) -> Result<RuntimeConfig, ConfigError> {
+    fn runtime(&self, v: &Validator, robot: &Robot) -> Result<RuntimeConfig, ConfigError> {
         let rt = &self.runtime;
         let fraction = rt.torque_deadline_fraction;
         if !(fraction > 0.0 && fraction < 1.0) {
@@ -238,7 +389,11 @@ impl RawConfig {
             watchdog_periods: rt.watchdog_periods,
             warmup_answers: rt.warmup_answers,
             safe_action: rt.safe_action,
-            safe_damping: v.array("runtime.safe_damping", &rt.safe_damping, Check::NonNegative)?,
+            safe_damping: match (&rt.safe_damping, robot.arm) {
+                (Some(d), _) => v.array("runtime.safe_damping", d, Check::NonNegative)?,
+                (None, ArmModel::Paper(_)) => JointVec::from(PAPER_SAFE_DAMPING),
+                (None, ArmModel::Urdf { .. }) => robot.torque_limits_nm.map(|l| 0.1 * l),
+            },
             absurd_torque_multiple: absurd,
             mode: rt.mode,
             wake: match rt.wake {

@@ -225,8 +225,14 @@ pub enum StepEnd {
 }
 
 impl PlantLoop {
-    /// Opens every port of run `run` on `node`.
-    pub fn new(node: &Node<ipc::Service>, run: &RunId, cfg: &Config) -> Result<PlantLoop> {
+    /// Opens every port of run `run` on `node`, for the arm of `cfg` (of
+    /// `chain`, [`npd_model::config::robot_chain`], for a URDF arm).
+    pub fn new(
+        node: &Node<ipc::Service>,
+        run: &RunId,
+        cfg: &Config,
+        chain: Option<npd_robot::Chain>,
+    ) -> Result<PlantLoop> {
         let services = LoopServices::open(node, run)?;
         let patience = match cfg.runtime.mode {
             // In lockstep the plant may wait for a slow recorder; in real time never.
@@ -259,8 +265,9 @@ impl PlantLoop {
             .listener_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("torque_ready listener: {e:?}"))?;
+        let gravity_model = GravityModel::of_config(&cfg.controller.gravity_model, chain.clone())?;
         Ok(PlantLoop {
-            plant: ArmPlant::paper(cfg),
+            plant: ArmPlant::of_config(cfg, chain),
             cfg: *cfg,
             state_pub,
             step_pub,
@@ -278,7 +285,7 @@ impl PlantLoop {
             answered_mask: 0,
             consecutive_misses: 0,
             lost: false,
-            gravity_model: GravityModel::Paper(npd_plant::Arm::new(&cfg.controller.gravity_model)),
+            gravity_model,
             wake_late: Latency::new(hist::PLANT_WAKE_LATE),
             start_late: Latency::new(hist::PLANT_START_LATE),
             round_trip: Latency::new(hist::PLANT_ROUND_TRIP),
@@ -410,7 +417,8 @@ fn run_loop(
     stop_signal: &StopSignal,
 ) -> Result<PlantSummary> {
     let node = services::create_node(run, "plant")?;
-    let mut lp = PlantLoop::new(&node, run, &cfg)?;
+    let chain = npd_model::config::robot_chain(&args.config)?;
+    let mut lp = PlantLoop::new(&node, run, &cfg, chain)?;
 
     let startup = mono_ns() + cfg.runtime.startup_timeout_ms * 1_000_000;
     while !lp.peers_connected(true) {

@@ -189,6 +189,17 @@ struct Recorder<'a> {
     started: SystemTime,
 }
 
+/// A URDF arm's description for the log: the URDF file's text and the
+/// chain's joint names, in order.
+fn urdf_description(config: &std::path::Path) -> Result<(String, Vec<String>)> {
+    let file = npd_model::config::robot_urdf(config)?.context("a URDF arm names its URDF")?;
+    let urdf = std::fs::read_to_string(&file)
+        .with_context(|| format!("reading {} for /robot_description", file.display()))?;
+    let chain = npd_model::config::robot_chain(config)?.context("a URDF arm has a chain")?;
+    let names = chain.joint_names().into_iter().map(String::from).collect();
+    Ok((urdf, names))
+}
+
 impl<'a> Recorder<'a> {
     /// Creates the log in `args.out` and writes its metadata.
     fn open(args: &ProcessArgs, cfg: &'a Config, run: &RunId) -> Result<Recorder<'a>> {
@@ -196,8 +207,14 @@ impl<'a> Recorder<'a> {
             .with_context(|| format!("creating output directory {}", args.out.display()))?;
         let path = RunDir::new(&args.out).log();
         let timeline = Timeline::for_mode(cfg.runtime.mode);
-        let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?
-            .with_robot(ArmGeometry::of(cfg));
+        let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?;
+        log = match ArmGeometry::of(cfg) {
+            Some(arm) => log.with_robot(arm),
+            None => {
+                let (urdf, names) = urdf_description(&args.config)?;
+                log.with_urdf(urdf, names)
+            }
+        };
         if let Some(live) = live_view()? {
             log = log.with_live(live);
         }

@@ -17,7 +17,7 @@
 //! `npd sim` bit for bit (tested). Pure computation: no I/O, no clock, and
 //! no allocation inside the loop.
 
-use npd_model::config::ControlLawConfig;
+use npd_model::config::{ArmModel, ControlLawConfig};
 use npd_model::metrics::{JointMetrics, SETTLING_BAND};
 use npd_model::{Config, JOINTS};
 
@@ -75,7 +75,10 @@ impl<const N: usize> Params<N> {
         let joint = |f: &dyn Fn(&Config, usize) -> f64| -> [[f64; N]; JOINTS] {
             std::array::from_fn(|j| std::array::from_fn(|i| f(&cfgs[i], j)))
         };
-        let arm = |c: &Config| c.robot.arm;
+        // The batched simulator is section 4's closed form; its callers
+        // (npd tune, npd campaign) refuse a URDF arm before they get here.
+        let paper = |m: &ArmModel| *m.paper().expect("the paper's arm");
+        let arm = |c: &Config| paper(&c.robot.arm);
         let gains = |c: &Config, j: usize| match c.controller.law {
             ControlLawConfig::Npd { ap, bp, ad, .. } => (ap[j], bp[j], ad[j]),
             ControlLawConfig::Pd { kp, kd } => (kp[j], 0.0, kd[j]),
@@ -103,11 +106,11 @@ impl<const N: usize> Params<N> {
             dist: joint(&|c, j| c.robot.disturbance_amplitude_nm[j]),
             limit: joint(&|c, j| c.robot.torque_limits_nm[j]),
             c_m2l2g: lane(&|c| {
-                let a = c.controller.gravity_model;
+                let a = paper(&c.controller.gravity_model);
                 a.masses_kg[1] * a.lengths_m[1] * a.gravity_mps2
             }),
             c_m12l1g: lane(&|c| {
-                let a = c.controller.gravity_model;
+                let a = paper(&c.controller.gravity_model);
                 (a.masses_kg[0] + a.masses_kg[1]) * a.lengths_m[0] * a.gravity_mps2
             }),
             a: joint(&|c, j| gains(c, j).0),

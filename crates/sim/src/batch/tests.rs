@@ -31,7 +31,9 @@ fn mixed(n: usize) -> Vec<Config> {
                 }
             };
             c = crate::perturbed(&c, 0.1, &mut rng);
-            c.controller.gravity_model.masses_kg[0] *= rng.gen_range(0.9..1.1);
+            if let npd_model::config::ArmModel::Paper(a) = &mut c.controller.gravity_model {
+                a.masses_kg[0] *= rng.gen_range(0.9..1.1);
+            }
             c.initial_q = [rng.gen_range(-0.5..0.5), rng.gen_range(-0.5..0.5)].into();
             c.initial_dq = [rng.gen_range(-0.2..0.2), 0.0].into();
             c.target_q = [rng.gen_range(0.0..1.5), rng.gen_range(-1.0..1.5)].into();
