@@ -3,9 +3,9 @@
 #
 # The viewer is Foxglove Studio 1.48, the app bundle of the npm package
 # @foxglove/studio-base (the open-source Studio that Lichtblick forked), run
-# in headless Chromium with docs/foxglove-layout.json. Three logs are made:
-# a realtime NPD run, a lockstep PD run, and a PD run whose recorder is
-# killed (npd run rebuilds its log). Each is opened from a local HTTP server,
+# in headless Chromium with docs/foxglove-layout.json. Four logs are made:
+# a realtime NPD run, a lockstep PD run, a PD run whose recorder is killed
+# (npd run rebuilds its log), and a lockstep run of the Panda (a URDF arm). Each is opened from a local HTTP server,
 # the way Studio opens a remote file, and checked against `npd info --json`
 # and the log's own messages (scripts/viewer-check/check.mjs says how). The
 # check is first run on broken copies of a log, each of which it must fail.
@@ -61,6 +61,8 @@ case $status in
   *) echo "viewer check: npd run (realtime) exited $status" >&2; exit 1 ;;
 esac
 "$npd" run configs/paper-pd.toml --mode lockstep --run-id "${id}b" --out "$out/pd-lockstep" >/dev/null
+# A URDF arm: the Panda, drawn from primitives and moved by /tf.
+"$npd" run configs/panda-npd.toml --mode lockstep --duration 1 --run-id "${id}d" --out "$out/panda-lockstep" >/dev/null
 
 # A recorder killed 1.3 s into the run: npd run keeps the torn file as
 # run.unfinished.mcap and rebuilds run.mcap from its complete chunks (exit 4).
@@ -90,5 +92,6 @@ echo "== the check on broken copies of the lockstep log (each must fail)"
 "${check[@]}" --shots "$out/self-test" --self-test "$out/pd-lockstep/run.mcap"
 echo "== npd-rt's logs"
 "${check[@]}" --shots "$out/shots" \
-  "$out/npd-realtime/run.mcap" "$out/pd-lockstep/run.mcap" "$out/pd-recorder-killed/run.mcap"
+  "$out/npd-realtime/run.mcap" "$out/pd-lockstep/run.mcap" "$out/pd-recorder-killed/run.mcap" \
+  "$out/panda-lockstep/run.mcap"
 echo "screenshots and report.json: $out/shots"

@@ -34,21 +34,34 @@ fn the_panda_in_lockstep_is_npd_sim_bit_for_bit() {
     }
 }
 
-/// `/robot_description` is the Panda's URDF file, byte for byte (a CDR
-/// string: 4 bytes of encapsulation, a u32 length with the NUL, the text),
-/// and `/joint_states` names the chain's seven joints.
+/// The Panda's URDF file is attached byte for byte, `/robot_description`
+/// is its copy drawn with primitives (a CDR string: 4 bytes of
+/// encapsulation, a u32 length with the NUL, the text),
+/// `/joint_states` names the chain's seven joints, and a `/tf` with each
+/// places every link of the file (the frames' poses are checked against
+/// the chain's in crates/robot/tests/frames.rs).
 fn check_viewer_topics(log: &std::path::Path) {
     let bytes = std::fs::read(log).unwrap();
-    let urdf = std::fs::read(root().join("configs/robots/panda.urdf")).unwrap();
-    let (mut descriptions, mut joint_states) = (0, 0);
+    let file = std::fs::read_to_string(root().join("configs/robots/panda.urdf")).unwrap();
+    let attached = npd_log::run_log::read_log(log).unwrap().attachments;
+    assert_eq!(
+        attached
+            .get(npd_log::format::ROBOT_URDF_ATTACHMENT)
+            .map(Vec::as_slice),
+        Some(file.as_bytes()),
+        "the URDF as read, attached"
+    );
+    let urdf = npd_robot::viewer::viewer_urdf(&file).unwrap().into_bytes();
+    assert!(!String::from_utf8_lossy(&urdf).contains("package://"));
+    let (mut descriptions, mut joint_states, mut tf) = (0, 0, 0);
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         match m.channel.topic.as_str() {
             "/robot_description" => {
                 descriptions += 1;
                 let len = u32::from_le_bytes(m.data[4..8].try_into().unwrap()) as usize;
-                assert_eq!(len, urdf.len() + 1, "the URDF's length with its NUL");
-                assert_eq!(&m.data[8..8 + urdf.len()], &urdf[..], "the URDF itself");
+                assert_eq!(len, urdf.len() + 1, "the drawn URDF's length with its NUL");
+                assert_eq!(&m.data[8..8 + urdf.len()], &urdf[..], "the drawn URDF");
             }
             "/joint_states" => {
                 joint_states += 1;
@@ -58,10 +71,24 @@ fn check_viewer_topics(log: &std::path::Path) {
                 }
                 assert!(!text.contains("finger"), "the held fingers are not joints");
             }
+            "/tf" => {
+                tf += 1;
+                // A CDR sequence: the u32 count after the encapsulation.
+                let n = u32::from_le_bytes(m.data[4..8].try_into().unwrap());
+                assert_eq!(
+                    n, 13,
+                    "world → base, and one for each of the URDF's 12 joints"
+                );
+                let text = String::from_utf8_lossy(&m.data);
+                for link in ["panda_link7", "panda_hand", "panda_leftfinger"] {
+                    assert!(text.contains(link), "{link} in /tf");
+                }
+            }
             _ => {}
         }
     }
     assert_eq!(descriptions, 1);
+    assert_eq!(tf, joint_states, "a /tf with each /joint_states");
     assert!(joint_states >= 25, "{joint_states} /joint_states in 0.3 s");
 }
 

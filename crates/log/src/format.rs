@@ -136,6 +136,11 @@ pub const METADATA_NAME: &str = "npd-run";
 /// (its entries: [`meta::recovery`]).
 pub const RECOVERY_METADATA_NAME: &str = "npd-recovery";
 
+/// The attachment that holds a URDF arm's file as the run read it
+/// (`/robot_description` carries a copy drawn with primitives instead of
+/// its meshes, which a viewer cannot fetch from a log).
+pub const ROBOT_URDF_ATTACHMENT: &str = "robot.urdf";
+
 /// The keys of the entries of the run's metadata record ([`METADATA_NAME`]),
 /// which the recorder writes and the commands read back.
 pub mod meta {

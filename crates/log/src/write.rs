@@ -36,8 +36,10 @@ use crate::error::LogError;
 use crate::format::{METADATA_NAME, TOPICS, channel, offered_qos_profiles};
 use crate::npd_msgs::{EventOut, StateOut, TimingMsg, TorqueOut};
 use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
-use crate::robot::{ArmGeometry, JOINT_NAMES};
-use crate::ros2::{self, Header, JointState, TfMessage, Time, TransformStamped};
+use crate::robot::{ArmGeometry, JOINT_NAMES, ROOT_LINK};
+use crate::ros2::{
+    self, Header, JointState, Quaternion, TfMessage, Time, Transform, TransformStamped, Vector3,
+};
 
 /// Where a log places its messages in time (the MCAP log time).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -95,6 +97,8 @@ pub struct McapLog {
     arm: Option<ArmGeometry>,
     /// The names of `/joint_states`, in the chain's order.
     joint_names: Vec<String>,
+    /// A URDF arm's frames, for its `/tf`.
+    frames: Option<npd_robot::UrdfFrames>,
     /// The earliest (log time, wall time) written so far, while the URDF waits.
     earliest: Option<(u64, u64)>,
     /// Bytes of messages written so far, while the URDF waits.
@@ -137,6 +141,24 @@ struct Recent {
     states: Vec<Option<RecentState>>,
     /// (seq, applied torque), [`RECENT`] slots.
     torques: Vec<Option<(u64, JointVec)>>,
+}
+
+/// A pose as a ROS transform (the rotation as a unit quaternion).
+fn transform_of(p: &npd_robot::spatial::Pose) -> Transform {
+    let r = nalgebra::UnitQuaternion::from_matrix(&p.rot);
+    Transform {
+        translation: Vector3 {
+            x: p.pos.x,
+            y: p.pos.y,
+            z: p.pos.z,
+        },
+        rotation: Quaternion {
+            x: r.i,
+            y: r.j,
+            z: r.k,
+            w: r.w,
+        },
+    }
 }
 
 fn slot(seq: u64) -> usize {
@@ -208,6 +230,7 @@ impl McapLog {
             robot: None,
             arm: None,
             joint_names: JOINT_NAMES.map(String::from).to_vec(),
+            frames: None,
             earliest: None,
             written: 0,
             chunk_bytes,
@@ -241,12 +264,19 @@ impl McapLog {
     }
 
     /// Also writes the URDF text `urdf` of a serial arm on
-    /// `/robot_description`, as [`McapLog::with_robot`] does, and names the
-    /// joints of `/joint_states` `joint_names` (the chain's, in its order).
-    /// No `/tf` is written for it.
-    pub fn with_urdf(mut self, urdf: String, joint_names: Vec<String>) -> McapLog {
+    /// `/robot_description`, as [`McapLog::with_robot`] does, names the
+    /// joints of `/joint_states` as the chain `frames` was read with (in its
+    /// order), and writes `/tf` of every joint of the file with each
+    /// `/joint_states`, and `world` → the chain's base (identity).
+    pub fn with_urdf(
+        mut self,
+        urdf: String,
+        joint_names: Vec<String>,
+        frames: npd_robot::UrdfFrames,
+    ) -> McapLog {
         self.robot = Some(urdf);
         self.joint_names = joint_names;
+        self.frames = Some(frames);
         self
     }
 
@@ -432,6 +462,9 @@ impl McapLog {
         let written = self.write_at(channel::JOINT_STATES, s.log_time, s.wall_ns, &js);
         self.joint_names = names;
         written?;
+        if self.frames.is_some() {
+            return self.urdf_tf(s);
+        }
         let Some(arm) = self.arm else {
             return Ok(());
         };
@@ -449,6 +482,43 @@ impl McapLog {
             transforms: &transforms,
         };
         self.write_at(channel::TF, s.log_time, s.wall_ns, &tf)
+    }
+
+    /// The `/tf` of a URDF arm at state `s`: every joint of the file, parent
+    /// link → child link (fixed joints too: a viewer's URDF layer places
+    /// each link by its frame).
+    fn urdf_tf(&mut self, s: &RecentState) -> Result<(), LogError> {
+        let frames = self.frames.take().expect("called with frames");
+        let stamp = Time::from_ns(s.log_time);
+        // The viewers' fixed frame (the layout follows `world`, the paper
+        // arm's root) carries the arm's base.
+        let base = (
+            ROOT_LINK,
+            frames.base(),
+            npd_robot::spatial::Pose::identity(),
+        );
+        let transforms: Vec<TransformStamped> = std::iter::once(base)
+            .chain(frames.at(&s.q))
+            .map(|(parent, child, pose)| TransformStamped {
+                header: Header {
+                    stamp,
+                    frame_id: parent,
+                },
+                child_frame_id: child,
+                transform: transform_of(&pose),
+            })
+            .collect();
+        let written = self.write_at(
+            channel::TF,
+            s.log_time,
+            s.wall_ns,
+            &TfMessage {
+                transforms: &transforms,
+            },
+        );
+        drop(transforms);
+        self.frames = Some(frames);
+        written
     }
 
     /// Writes a `/npd/timing` message.

@@ -14,9 +14,12 @@
 
 pub mod chain;
 pub mod dynamics;
+pub mod frames;
 pub mod spatial;
 pub mod urdf;
+pub mod viewer;
 
 pub use chain::{Chain, Joint, JointKind, JointLimits};
 pub use dynamics::Workspace;
+pub use frames::UrdfFrames;
 pub use urdf::{ChainSpec, UrdfError, UrdfFileError};

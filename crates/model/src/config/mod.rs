@@ -316,17 +316,14 @@ pub fn robot_chain(path: &Path) -> Result<Option<npd_robot::Chain>, ConfigError>
 }
 
 /// The file `[robot] urdf` of the config file at `path` names (taken from
-/// the config file's folder), or `None` for the paper's arm.
-pub fn robot_urdf(path: &Path) -> Result<Option<PathBuf>, ConfigError> {
+/// the config file's folder) and how its chain is read, or `None` for the
+/// paper's arm.
+pub fn robot_urdf(path: &Path) -> Result<Option<(PathBuf, npd_robot::ChainSpec)>, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
         path: path.to_owned(),
         source,
     })?;
-    let raw = RawConfig::from_toml_str(&text, path)?;
-    Ok(raw
-        .robot
-        .urdf
-        .map(|f| path.parent().unwrap_or(Path::new(".")).join(f)))
+    RawConfig::from_toml_str(&text, path)?.urdf(path)
 }
 
 impl Config {

@@ -61,6 +61,30 @@ impl RawConfig {
     /// The chain of `[robot] urdf` (relative to the config's folder), or
     /// `None` without one.
     pub(super) fn chain(&self, path: &Path) -> Result<Option<npd_robot::Chain>, ConfigError> {
+        let Some((urdf, spec)) = self.urdf(path)? else {
+            return Ok(None);
+        };
+        let v = Validator { path, dof: 0 };
+        let chain = npd_robot::urdf::read_file(&urdf, &spec)
+            .map_err(|e| v.invalid("robot.urdf", e.to_string()))?;
+        if chain.dof() > MAX_JOINTS {
+            return Err(v.invalid(
+                "robot.urdf",
+                format!(
+                    "{} moving joints, more than the {MAX_JOINTS} npd-rt takes",
+                    chain.dof()
+                ),
+            ));
+        }
+        Ok(Some(chain))
+    }
+
+    /// The file `[robot] urdf` names (from the config's folder) and how
+    /// to read its chain, or `None` without one.
+    pub(super) fn urdf(
+        &self,
+        path: &Path,
+    ) -> Result<Option<(std::path::PathBuf, npd_robot::ChainSpec)>, ConfigError> {
         let r = &self.robot;
         let v = Validator { path, dof: 0 };
         let Some(file) = &r.urdf else {
@@ -99,18 +123,7 @@ impl RawConfig {
             gravity_mps2: gravity,
         };
         let urdf = path.parent().unwrap_or(Path::new(".")).join(file);
-        let chain = npd_robot::urdf::read_file(&urdf, &spec)
-            .map_err(|e| v.invalid("robot.urdf", e.to_string()))?;
-        if chain.dof() > MAX_JOINTS {
-            return Err(v.invalid(
-                "robot.urdf",
-                format!(
-                    "{} moving joints, more than the {MAX_JOINTS} npd-rt takes",
-                    chain.dof()
-                ),
-            ));
-        }
-        Ok(Some(chain))
+        Ok(Some((urdf, spec)))
     }
 
     /// `[robot]` of the paper's arm: every field given.

@@ -29,7 +29,14 @@ pub(super) fn run_metadata(
         .with_context(|| format!("reading {}", args.config.display()))?;
     let entries: [(&str, String); 15] = [
         (meta::CONFIG, config_text),
-        (meta::CONFIG_PATH, args.config.display().to_string()),
+        // Absolute: a URDF arm's file is found from it wherever the log is read.
+        (
+            meta::CONFIG_PATH,
+            std::path::absolute(&args.config)
+                .unwrap_or_else(|_| args.config.clone())
+                .display()
+                .to_string(),
+        ),
         (meta::MODE, cfg.runtime.mode.name().into()),
         (meta::LOG_TIME, timeline.name().into()),
         (meta::WAKE, cfg.runtime.wake.name().into()),

@@ -189,15 +189,20 @@ struct Recorder<'a> {
     started: SystemTime,
 }
 
-/// A URDF arm's description for the log: the URDF file's text and the
-/// chain's joint names, in order.
-fn urdf_description(config: &std::path::Path) -> Result<(String, Vec<String>)> {
-    let file = npd_model::config::robot_urdf(config)?.context("a URDF arm names its URDF")?;
+/// A URDF arm's description for the log: the URDF file's text, the
+/// chain's joint names in order, and every joint's frame for `/tf`.
+fn urdf_description(
+    config: &std::path::Path,
+) -> Result<(String, Vec<String>, npd_robot::UrdfFrames)> {
+    let (file, spec) =
+        npd_model::config::robot_urdf(config)?.context("a URDF arm names its URDF")?;
     let urdf = std::fs::read_to_string(&file)
         .with_context(|| format!("reading {} for /robot_description", file.display()))?;
     let chain = npd_model::config::robot_chain(config)?.context("a URDF arm has a chain")?;
     let names = chain.joint_names().into_iter().map(String::from).collect();
-    Ok((urdf, names))
+    let frames = npd_robot::UrdfFrames::from_str(&urdf, &spec, &chain)
+        .with_context(|| format!("the frames of {}", file.display()))?;
+    Ok((urdf, names, frames))
 }
 
 impl<'a> Recorder<'a> {
@@ -211,8 +216,17 @@ impl<'a> Recorder<'a> {
         log = match ArmGeometry::of(cfg) {
             Some(arm) => log.with_robot(arm),
             None => {
-                let (urdf, names) = urdf_description(&args.config)?;
-                log.with_urdf(urdf, names)
+                let (urdf, names, frames) = urdf_description(&args.config)?;
+                let drawn = npd_robot::viewer::viewer_urdf(&urdf)
+                    .context("the URDF with primitives for /robot_description")?;
+                let mut log = log.with_urdf(drawn, names, frames);
+                log.attach(
+                    npd_log::format::ROBOT_URDF_ATTACHMENT,
+                    "application/xml",
+                    urdf.as_bytes(),
+                    wall_ns(),
+                )?;
+                log
             }
         };
         if let Some(live) = live_view()? {

@@ -81,9 +81,16 @@ impl StepJoiner {
             self.torques.clear();
         }
         if let Some(c) = applied {
-            // Keep a few older torques for steps that held one.
-            let keep = self.torques.split_off(&c.saturating_sub(64));
-            self.torques = keep;
+            // Keep a few older torques for steps that held one. Removed one
+            // at a time from the front, not by `split_off`, which copies
+            // every torque kept (64 × 560 bytes a step).
+            let floor = c.saturating_sub(64);
+            while let Some(oldest) = self.torques.first_entry() {
+                if *oldest.key() >= floor {
+                    break;
+                }
+                oldest.remove();
+            }
         }
     }
 }
