@@ -1,14 +1,20 @@
-//! A URDF arm in the three-process loop: the Panda of configs/robots/
-//! (7 joints, protocol v2) runs in lockstep and equals `npd sim` of the
-//! same config bit for bit; its log carries its URDF and its joint names.
+//! URDF arms in the three-process loop: the Panda (7 joints) and the UR5
+//! (6) of configs/robots/, protocol v2, run in lockstep and equal `npd sim`
+//! of the same config bit for bit; the Panda's log carries its URDF, its
+//! joint names and its frames.
 
 mod common;
 
 use common::*;
 
 #[test]
-fn the_panda_in_lockstep_is_npd_sim_bit_for_bit() {
-    for name in ["panda-pd.toml", "panda-npd.toml"] {
+fn the_panda_and_the_ur5_in_lockstep_are_npd_sim_bit_for_bit() {
+    for (name, dof) in [
+        ("panda-pd.toml", 7),
+        ("panda-npd.toml", 7),
+        ("ur5-pd.toml", 6),
+        ("ur5-npd.toml", 6),
+    ] {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("out");
         let config = config(name);
@@ -18,7 +24,7 @@ fn the_panda_in_lockstep_is_npd_sim_bit_for_bit() {
         assert_eq!(summary["steps_run"], 300, "{name}: {summary}");
         let (_, traj, cfg) = recorded(&out);
         assert_eq!(traj.steps.len(), 300, "{name}: every step recorded");
-        assert_eq!(traj.steps[0].q.len(), 7, "{name}: seven joints");
+        assert_eq!(traj.steps[0].q.len(), dof, "{name}: joints");
         let chain = npd_model::config::robot_chain(&config).unwrap();
         let short = cfg.with_duration(0.3, "test").unwrap();
         let sim = npd_sim::simulate_arm(&short, chain).unwrap();
@@ -26,11 +32,15 @@ fn the_panda_in_lockstep_is_npd_sim_bit_for_bit() {
         // The arm moved towards its target (not a comparison of two arms at rest).
         let last = traj.steps.last().unwrap();
         assert!(
-            (0..7).all(|j| (last.q[j] - cfg.initial_q[j]).abs() > 0.05),
+            (0..dof).all(|j| (last.q[j] - cfg.initial_q[j]).abs() > 0.05),
             "{name}: {:?}",
             last.q
         );
-        check_viewer_topics(&out.join("run.mcap"));
+        if name.starts_with("panda") {
+            check_viewer_topics(&out.join("run.mcap"));
+        } else {
+            check_replay(&out.join("run.mcap"));
+        }
     }
 }
 
@@ -90,6 +100,22 @@ fn check_viewer_topics(log: &std::path::Path) {
     assert_eq!(descriptions, 1);
     assert_eq!(tf, joint_states, "a /tf with each /joint_states");
     assert!(joint_states >= 25, "{joint_states} /joint_states in 0.3 s");
+}
+
+/// `npd replay --resim` and `--verify` of a URDF arm's log rebuild its
+/// plant and controller from the URDF and agree with the log bit for bit.
+fn check_replay(log: &std::path::Path) {
+    for (flag, says) in [
+        (
+            "--resim",
+            "closed loop: npd sim of the recorded config equals the log bit for bit",
+        ),
+        ("--verify", "controller torques in the log equal the"),
+    ] {
+        let o = run(&["replay", log.to_str().unwrap(), flag]);
+        assert_eq!(o.status.code(), Some(0), "{flag}: {}", stderr(&o));
+        assert!(stdout(&o).contains(says), "{flag}: {}", stdout(&o));
+    }
 }
 
 fn root() -> std::path::PathBuf {

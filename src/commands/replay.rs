@@ -214,7 +214,7 @@ fn verify(args: &ReplayArgs) -> Result<u8> {
         Ok(match external_controller(o) {
             Some(_) => None,
             None => Some(Verify {
-                controller: Controller::from_config(cfg)?,
+                controller: Controller::for_arm(cfg, o.chain(&args.log)?)?,
                 answered: Answered::default(),
                 compared: 0,
                 held: 0,
@@ -324,7 +324,7 @@ fn compare_controller(args: &ReplayArgs, other: &std::path::Path) -> Result<u8> 
         let ocfg = super::load_config(other)?;
         super::require_builtin_law(&ocfg, other, "npd replay --verify --controller")?;
         Ok(Compare {
-            controller: Controller::from_config(&ocfg)?,
+            controller: Controller::for_arm(&ocfg, npd_model::config::robot_chain(other)?)?,
             answered: Answered::default(),
             r: ControllerComparison {
                 log: args.log.clone(),
@@ -480,14 +480,17 @@ impl LogConsumer for Resim {
 
 fn resim(args: &ReplayArgs) -> Result<u8> {
     let (log, _, r) = super::scan_log(&args.log, |o, cfg| {
+        let chain = o.chain(&args.log)?;
         Ok(Resim {
             join: StepJoin::default(),
             steps: 0,
-            plant: ArmPlant::paper(cfg),
+            plant: ArmPlant::of_config(cfg, chain.clone()),
             plant_diff: None,
             sim: match external_controller(o) {
                 Some(_) => None,
-                None => Some(ClosedLoop::new(cfg).context("re-simulating the recorded config")?),
+                None => {
+                    Some(ClosedLoop::new(cfg, chain).context("re-simulating the recorded config")?)
+                }
             },
             sim_steps: 0,
             sim_error: None,

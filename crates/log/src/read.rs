@@ -205,6 +205,18 @@ impl LogOverview {
         config_of(&self.metadata, path)
     }
 
+    /// The chain of the run's URDF arm (read again from the config file the
+    /// metadata names), `None` for the paper's arm.
+    pub fn chain(&self, path: &Path) -> Result<Option<npd_robot::Chain>, LogError> {
+        let Some(config) = self.metadata.get(meta::CONFIG_PATH) else {
+            return Ok(None);
+        };
+        npd_model::config::robot_chain(Path::new(config)).map_err(|e| LogError::Incomplete {
+            path: path.to_owned(),
+            message: format!("the arm of the config in the metadata does not load: {e}"),
+        })
+    }
+
     pub(crate) fn see(&mut self, m: &Message) {
         match m {
             Message::State { record, .. } => {

@@ -104,10 +104,15 @@ pub struct ClosedLoop<L: ControlLaw = Controller> {
 }
 
 impl ClosedLoop {
-    /// The experiment of `cfg` with its own (built-in) controller and plant.
-    pub fn new(cfg: &Config) -> Result<ClosedLoop, SimError> {
-        let controller = Controller::from_config(cfg).map_err(|_| SimError::External)?;
-        Ok(ClosedLoop::with(cfg, controller, ArmPlant::paper(cfg)))
+    /// The experiment of `cfg` with its own (built-in) controller and
+    /// plant; `chain` is its URDF arm's chain, `None` for the paper's arm.
+    pub fn new(cfg: &Config, chain: Option<Chain>) -> Result<ClosedLoop, SimError> {
+        let controller = Controller::for_arm(cfg, chain.clone()).map_err(|_| SimError::External)?;
+        Ok(ClosedLoop::with(
+            cfg,
+            controller,
+            ArmPlant::of_config(cfg, chain),
+        ))
     }
 }
 
