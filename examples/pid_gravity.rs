@@ -21,6 +21,7 @@ use npd_control::{ControlLaw, ControlOutput, GravityModel};
 use npd_model::config::ControlLawConfig;
 use npd_model::{Config, JointVec};
 use npd_nodes::control::main_with;
+use npd_robot::Chain;
 
 /// Integral gains of the paper's arm, N·m/(rad·s).
 pub const KI: [f64; 2] = [300.0, 60.0];
@@ -70,8 +71,9 @@ impl ControlLaw for PidGravity {
 }
 
 /// The law for a run's validated config (a PD config: K_p, K_d, target,
-/// gravity model); also what `npd_sim::simulate_law` takes offline.
-pub fn law(cfg: &Config) -> anyhow::Result<PidGravity> {
+/// gravity model) and, for a URDF arm, its chain (G(q) by RNEA on it);
+/// also what `npd_sim::simulate_law` takes offline.
+pub fn law(cfg: &Config, chain: Option<Chain>) -> anyhow::Result<PidGravity> {
     let ControlLawConfig::Pd { kp, kd } = cfg.controller.law else {
         bail!("pid_gravity takes K_p and K_d from a PD config ([controller] kind = \"pd\")");
     };
@@ -85,8 +87,7 @@ pub fn law(cfg: &Config) -> anyhow::Result<PidGravity> {
         ki,
         kd,
         target: cfg.target_q,
-        // The paper's arm; a URDF arm's chain is not handed to `law` yet.
-        model: GravityModel::of_config(&cfg.controller.gravity_model, None)?,
+        model: GravityModel::of_config(&cfg.controller.gravity_model, chain)?,
         period_s: cfg.loop_.period_s(),
         integral: JointVec::zeros(kp.len()),
     })

@@ -600,7 +600,7 @@ fn rust_pid_example_in_lockstep_matches_an_independent_simulation() {
 
     // The same law simulated offline, through the `ControlLaw` trait, is
     // the loop run bit for bit.
-    let offline = npd_sim::simulate_law(&cfg, pid_gravity::law(&cfg).unwrap()).unwrap();
+    let offline = npd_sim::simulate_law(&cfg, None, pid_gravity::law(&cfg, None).unwrap()).unwrap();
     assert_eq!(offline.steps.len(), traj.steps.len());
     for (o, s) in offline.steps.iter().zip(&traj.steps) {
         assert_eq!(

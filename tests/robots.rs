@@ -121,3 +121,77 @@ fn check_replay(log: &std::path::Path) {
 fn root() -> std::path::PathBuf {
     std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
+
+/// The example's law itself, for `npd_sim::simulate_law` (its `main` is unused here).
+#[allow(dead_code)]
+#[path = "../examples/pid_gravity.rs"]
+mod pid_gravity;
+
+/// A Rust law of one's own on a URDF arm: examples/pid_gravity.rs, handed
+/// the Panda's chain by `main_with`, runs the Panda in lockstep, and the
+/// same law simulated offline with the same chain is that run bit for bit.
+#[test]
+fn the_rust_pid_example_runs_the_panda_as_offline() {
+    let exe = pid_example();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let config = config("panda-pd.toml");
+    let (code, summary, err) = npd_run(
+        &config,
+        &out,
+        &[
+            "--mode",
+            "lockstep",
+            "--duration",
+            "0.3",
+            "--controller-cmd",
+            exe.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(summary["steps_run"], 300, "{summary}");
+    let (_, traj, cfg) = recorded(&out);
+    let cfg = cfg.with_duration(0.3, "test").unwrap();
+    let chain = npd_model::config::robot_chain(&config).unwrap();
+    let law = pid_gravity::law(&cfg, chain.clone()).unwrap();
+    let offline = npd_sim::simulate_law(&cfg, chain, law).unwrap();
+    assert_bitwise_equal(&traj, &offline);
+    assert_eq!(traj.steps[0].q.len(), 7);
+}
+
+/// A Python law on a URDF arm: python/examples/pd_gravity.py compensates
+/// the Panda's gravity with Pinocchio's RNEA on its URDF (an implementation
+/// other than npd-rt's), and in lockstep follows `npd sim` with npd's PD to
+/// 1e-9 rad.
+#[test]
+fn the_python_pd_example_runs_the_panda_with_pinocchios_gravity() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let config = config("panda-pd.toml");
+    let o = npd()
+        .env("PATH", path_with_venv())
+        .current_dir(root())
+        .args(["run", config.to_str().unwrap(), "--json", "--out"])
+        .arg(&out)
+        .args(["--mode", "lockstep", "--duration", "0.3"])
+        .args(["--controller-cmd", "python3 python/examples/pd_gravity.py"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let (_, traj, cfg) = recorded(&out);
+    let cfg = cfg.with_duration(0.3, "test").unwrap();
+    let chain = npd_model::config::robot_chain(&config).unwrap();
+    let sim = npd_sim::simulate_arm(&cfg, chain).unwrap();
+    assert_eq!(traj.steps.len(), 300);
+    let mut worst = 0.0_f64;
+    for (a, b) in traj.steps.iter().zip(&sim.steps) {
+        for j in 0..7 {
+            worst = worst.max((a.q[j] - b.q[j]).abs());
+        }
+    }
+    eprintln!("Python + Pinocchio against npd sim: max |Δq| {worst:e} rad");
+    assert!(worst <= 1e-9, "max |Δq| {worst:e} rad");
+    // Not a comparison of two arms at rest.
+    let last = traj.steps.last().unwrap();
+    assert!((last.q[0] - cfg.initial_q[0]).abs() > 0.05);
+}

@@ -6,9 +6,12 @@ controller of an npd-rt loop:
 
 Gains, target and gravity model come from the run's config (NPD_CONFIG):
 `[controller] kp, kd` when it is a PD config, else `--kp/--kd`, else the
-paper's Table 1 PD gains. Run it with
+paper's Table 1 PD gains. G(q) is the paper's closed form, or, for an arm
+given by `[robot] urdf`, Pinocchio's RNEA on that URDF (PyPI `pin`, in the
+tests' virtual environment), with `[robot] fixed_joints` held. Run it with
 
     npd run configs/paper-pd.toml --controller-cmd "python3 python/examples/pd_gravity.py"
+    npd run configs/panda-pd.toml --controller-cmd "python3 python/examples/pd_gravity.py"
 """
 
 import argparse
@@ -40,19 +43,41 @@ def main():
     kp = args.kp or own["kp"]
     kd = args.kd or own["kd"]
     target = cfg["target"]["q_rad"]
-    model = ctl.get("gravity_model") or cfg["robot"]
-    masses, lengths, g = model["masses_kg"], model["lengths_m"], model["gravity_mps2"]
+    if "urdf" in cfg["robot"]:
+        G = urdf_gravity(cfg["robot"], Path(loop.config_path).parent)
+    else:
+        model = ctl.get("gravity_model") or cfg["robot"]
+        masses, lengths, g = model["masses_kg"], model["lengths_m"], model["gravity_mps2"]
+
+        def G(q):
+            return gravity(q, masses, lengths, g)
     print(f"pd_gravity: run {loop.run_id}, {loop.mode}, kp={kp} kd={kd} target={target}")
 
     with loop:
         for s in loop.states():
             q, dq, joints = s.q, s.dq, range(s.dof)
             e = [target[j] - q[j] for j in joints]
-            gq = gravity(q, masses, lengths, g)
+            gq = G(q)
             # The order of operations of docs/laws.md (pd_torque in crates/control/src/laws.rs).
             tau = [kp[j] * e[j] - kd[j] * dq[j] + gq[j] for j in joints]
             loop.send(tau, kp=kp, kd=kd, e=e)
     print(f"pd_gravity: answered {loop.answered} states, skipped {loop.skipped}, ended by {loop.ended_by}")
+
+
+def urdf_gravity(robot, folder):
+    """G(q) by Pinocchio on the URDF of `[robot]`, the held joints locked."""
+    import numpy as np
+    import pinocchio as pin
+
+    full = pin.buildModelFromUrdf(str(folder / robot["urdf"]))
+    held = robot.get("fixed_joints", {})
+    ref = pin.neutral(full)
+    for name, value in held.items():
+        ref[full.joints[full.getJointId(name)].idx_q] = value
+    model = pin.buildReducedModel(full, [full.getJointId(n) for n in held], ref)
+    model.gravity.linear = np.array([0.0, 0.0, -float(robot.get("gravity_mps2", 9.81))])
+    data = model.createData()
+    return lambda q: pin.computeGeneralizedGravity(model, data, np.array(q)).tolist()
 
 
 if __name__ == "__main__":

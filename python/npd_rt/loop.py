@@ -55,6 +55,7 @@ class Loop:
         run_id,
         runs_root=names.RUNS_ROOT,
         config=None,
+        config_path=None,
         mode="realtime",
         wake="event",
         startup_timeout_s=10.0,
@@ -63,6 +64,8 @@ class Loop:
     ):
         self.run_id = run_id
         self.config = config or {}
+        #: The run's config file (a URDF arm's file is named relative to it).
+        self.config_path = config_path
         self.mode = mode
         # With `wake = "spin"` the plant does not notify: poll instead of blocking.
         self.spin = wake == "spin"
@@ -316,6 +319,7 @@ def settings_from_env(env):
         run_id=env[names.ENV_RUN_ID],
         runs_root=env.get(names.ENV_RUNS_ROOT, names.RUNS_ROOT),
         config=config,
+        config_path=env.get(names.ENV_CONFIG),
         mode=env.get(names.ENV_MODE, "realtime"),
         wake=env.get(names.ENV_WAKE, "event"),
         startup_timeout_s=runtime.get("startup_timeout_ms", 10000) / 1000.0,

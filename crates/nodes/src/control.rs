@@ -23,7 +23,7 @@
 //! }
 //!
 //! fn main() -> std::process::ExitCode {
-//!     main_with("limp", |_cfg| Ok(Limp))
+//!     main_with("limp", |_cfg, _chain| Ok(Limp))
 //! }
 //! ```
 //!
@@ -91,13 +91,15 @@ fn args_from(get: impl Fn(&str) -> Option<String>) -> Result<Option<ProcessArgs>
 }
 
 /// `main` of a controller binary around the law that `make` builds from the
-/// run's validated config: arguments from the environment of `npd run
+/// run's validated config and, for a URDF arm, its chain (`None` for the
+/// paper's arm; a law compensates gravity with it through
+/// `npd_control::GravityModel::of_config`): arguments from the environment of `npd run
 /// --controller-cmd` when there are no command-line arguments, else from the
 /// command line as for `npd controller`. Errors are one line; exit status 0
 /// success, 1 failure at run time, 2 bad input.
 pub fn main_with<L: ControlLaw>(
     name: &str,
-    make: impl FnOnce(&Config) -> anyhow::Result<L>,
+    make: impl FnOnce(&Config, Option<npd_robot::Chain>) -> anyhow::Result<L>,
 ) -> std::process::ExitCode {
     use clap::Parser;
     #[derive(Parser)]

@@ -275,20 +275,19 @@ fn misbehave(f: &FaultInjection, t: &mut Torque, limit: f64) -> usize {
 /// Runs the controller process with the config's built-in law until the run
 /// ends or the plant goes silent.
 pub fn run(args: &ProcessArgs) -> Result<ControllerSummary> {
-    run_with(args, |cfg| {
-        let chain = npd_model::config::robot_chain(&args.config)?;
-        Ok(Controller::for_arm(cfg, chain)?)
-    })
+    run_with(args, |cfg, chain| Ok(Controller::for_arm(cfg, chain)?))
 }
 
 /// Runs the controller process with the law `make` builds from the run's
-/// config, until the run ends or the plant goes silent.
+/// config and, for a URDF arm, its chain (`None` for the paper's arm),
+/// until the run ends or the plant goes silent.
 pub fn run_with<L: ControlLaw>(
     args: &ProcessArgs,
-    make: impl FnOnce(&Config) -> Result<L>,
+    make: impl FnOnce(&Config, Option<npd_robot::Chain>) -> Result<L>,
 ) -> Result<ControllerSummary> {
     crate::shell::run_process(args, |cfg, run, stop_signal| {
-        let law = make(&cfg)?;
+        let chain = npd_model::config::robot_chain(&args.config)?;
+        let law = make(&cfg, chain)?;
         run_loop(args, cfg, run, stop_signal, law)
     })
 }

@@ -73,8 +73,13 @@ pub fn simulate_arm(cfg: &Config, chain: Option<Chain>) -> Result<Trajectory, Si
 /// Runs `law` (a law of your own, say) against the configured plant: the
 /// trajectory the three-process loop gives in lockstep with that law as
 /// its controller.
-pub fn simulate_law<L: ControlLaw>(cfg: &Config, law: L) -> Result<Trajectory, SimError> {
-    simulate_with(cfg, law, ArmPlant::paper(cfg))
+/// `chain` is the config's URDF chain, `None` for the paper's arm.
+pub fn simulate_law<L: ControlLaw>(
+    cfg: &Config,
+    chain: Option<Chain>,
+    law: L,
+) -> Result<Trajectory, SimError> {
+    simulate_with(cfg, law, ArmPlant::of_config(cfg, chain))
 }
 
 /// Runs `law` against `plant` for the steps of `cfg.loop_`.
