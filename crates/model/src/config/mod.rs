@@ -151,11 +151,7 @@ impl ControlLawConfig {
 /// The validated `command` of `[controller] kind = "external"` in the file
 /// at `path`, or `None` for a built-in law.
 pub fn external_command(path: &Path) -> Result<Option<Vec<String>>, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        path: path.to_owned(),
-        source,
-    })?;
-    let raw = RawConfig::from_toml_str(&text, path)?;
+    let raw = read_raw(path)?;
     raw.validate(path)?;
     Ok(match raw.controller {
         RawController::External { command, .. } => Some(command),
@@ -302,28 +298,28 @@ pub struct Config {
     pub fault_injection: Option<FaultInjection>,
 }
 
+/// The config file at `path`, parsed but not validated.
+fn read_raw(path: &Path) -> Result<RawConfig, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    RawConfig::from_toml_str(&text, path)
+}
+
 /// The serial chain of `[robot] urdf` in the config file at `path`,
 /// read as `[robot]` says (base and tip link, held joints, g), or `None`
 /// for the paper's arm. The URDF path is taken from the config file's
 /// folder.
 pub fn robot_chain(path: &Path) -> Result<Option<npd_robot::Chain>, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        path: path.to_owned(),
-        source,
-    })?;
-    let raw = RawConfig::from_toml_str(&text, path)?;
-    raw.chain(path)
+    read_raw(path)?.chain(path)
 }
 
 /// The file `[robot] urdf` of the config file at `path` names (taken from
 /// the config file's folder) and how its chain is read, or `None` for the
 /// paper's arm.
 pub fn robot_urdf(path: &Path) -> Result<Option<(PathBuf, npd_robot::ChainSpec)>, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        path: path.to_owned(),
-        source,
-    })?;
-    RawConfig::from_toml_str(&text, path)?.urdf(path)
+    read_raw(path)?.urdf(path)
 }
 
 impl Config {
