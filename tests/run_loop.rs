@@ -425,13 +425,20 @@ fn bad_config_is_refused_before_any_process_starts() {
 
 #[test]
 fn a_peer_that_does_not_start_in_time_fails_the_run_with_status_1() {
-    // The plant gives its peers 1 ms: no process starts that fast.
+    // The controller is a program that starts and never opens its node,
+    // so it cannot be in time however fast the machine is (a 1 ms timeout
+    // with the built-in controller once lost the race the other way).
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "startup_timeout_ms = 1");
-    let (code, v, err) = npd_run(&cfg, &dir.path().join("out"), &["--mode", "lockstep"]);
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "startup_timeout_ms = 300");
+    let (code, v, err) = npd_run(
+        &cfg,
+        &dir.path().join("out"),
+        &["--mode", "lockstep", "--controller-cmd", "sleep 60"],
+    );
     assert_eq!(code, 1, "{err}\n{v}");
     assert_eq!(v["steps_run"], 0, "{v}");
-    assert!(err.contains("within 1 ms of start"), "{err}");
+    assert!(err.contains("within 300 ms of start"), "{err}");
+    assert!(err.contains("controller"), "{err}");
     assert!(
         v["faults"]
             .to_string()
