@@ -287,3 +287,88 @@ fn bad_robust_arguments_exit_2_with_one_line() {
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     }
 }
+
+/// configs/ur5-npd.toml cut to 1.5 s, its URDF named by absolute path.
+fn short_ur5(dir: &Path) -> PathBuf {
+    let urdf = config("robots/ur5.urdf");
+    let text = std::fs::read_to_string(config("ur5-npd.toml"))
+        .unwrap()
+        .replace("duration_s = 3.0", "duration_s = 1.5")
+        .replace(
+            "\"robots/ur5.urdf\"",
+            &format!("{:?}", urdf.to_str().unwrap()),
+        );
+    write_config(dir, "ur5-npd.toml", &text)
+}
+
+#[test]
+fn a_urdf_arm_is_tuned_in_six_joints_and_its_tuned_config_simulates_as_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_ur5(dir.path());
+    let out = dir.path().join("out");
+    let o = tune(&cfg, &out, &["--budget", "200", "--seed", "3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    // No Table 1 for a UR5: the config's gains, then the tuned ones.
+    let from: Vec<&str> = rows
+        .iter()
+        .map(|r| r["gains_from"].as_str().unwrap())
+        .collect();
+    assert_eq!(from, ["config", "tuned"], "{v}");
+    // The config's gains overshoot; the search's do not.
+    assert_eq!(rows[0]["evaluation"]["feasible"], false, "{}", rows[0]);
+    let tuned = &rows[1]["evaluation"];
+    assert_eq!(tuned["feasible"], true, "{tuned}");
+    for p in ["ap", "bp", "ad"] {
+        assert_eq!(
+            tuned["gains"]["Npd"][p].as_array().unwrap().len(),
+            6,
+            "{tuned}"
+        );
+    }
+    // npd sim of the written config (the trajectory's metrics, not the
+    // tuner's streaming score) gives the reported figures.
+    let file = out.join("tuned-npd.toml");
+    let sim = run(&["sim", file.to_str().unwrap(), "--json"]);
+    assert!(sim.status.success(), "{}", stderr(&sim));
+    let s: Value = serde_json::from_str(&stdout(&sim)).unwrap();
+    let joints = s["joints"].as_array().unwrap();
+    assert_eq!(joints.len(), 6);
+    for (j, m) in joints.iter().enumerate() {
+        for f in ["overshoot_pct", "settling_time_s", "saturated_steps"] {
+            assert_eq!(m[f], tuned["joints"][j][f], "joint {} {f}", j + 1);
+        }
+        assert!(m["overshoot_pct"].as_f64().unwrap() <= 0.5, "{m}");
+    }
+}
+
+#[test]
+fn perturbed_plants_and_campaigns_of_a_urdf_arm_are_refused_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_ur5(dir.path());
+    let out = dir.path().join("out");
+    for (args, names) in [
+        (vec!["--robust"], "--robust"),
+        (vec!["--uncertainty", "5"], "--uncertainty"),
+    ] {
+        let o = tune(&cfg, &out, &args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.contains(names) && err.contains("urdf"), "{err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    }
+    let o = run(&[
+        "campaign",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("robot.urdf") && err.contains("campaign"),
+        "{err}"
+    );
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+}

@@ -142,9 +142,24 @@ fn validate(args: &CampaignArgs) -> Result<()> {
     super::check_max_overshoot(args.max_overshoot)
 }
 
+/// Fails with exit status 2 for a `[robot] urdf` arm: the tasks are drawn
+/// over the paper's arm's workspace and simulated by its batched closed form.
+fn refuse_urdf_arm(config: &Path) -> Result<()> {
+    if npd_model::config::robot_urdf(config)?.is_some() {
+        return Err(npd_model::ConfigError::Invalid {
+            path: config.to_owned(),
+            field: "robot.urdf".into(),
+            message: "npd campaign draws its tasks over the paper's two-link arm and cannot run a URDF arm yet (npd tune and npd sim can)".into(),
+        }
+        .into());
+    }
+    Ok(())
+}
+
 /// Runs `npd campaign`.
 pub fn run(args: &CampaignArgs) -> Result<()> {
     let cfg = super::load_config(&args.config)?;
+    refuse_urdf_arm(&args.config)?;
     validate(args)?;
     let started = Instant::now();
     super::create_dir(&args.out)?;

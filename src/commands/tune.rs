@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use npd_model::config::ControlLawConfig;
-use npd_model::{Config, JOINTS, JointVec};
+use npd_model::{Config, JointVec};
 use serde::Serialize;
 
 use npd_analysis::tune::{
@@ -19,7 +19,8 @@ use npd_analysis::tune::{
     later_settling, robustness, sample_plants, tune, tune_on,
 };
 use npd_report::report::{Run, opt_s, step_response_figure};
-use npd_sim::simulate;
+use npd_robot::Chain;
+use npd_sim::simulate_arm;
 
 use super::bad_arg;
 
@@ -84,8 +85,9 @@ pub struct TuneArgs {
     /// What to minimise among the feasible gains.
     #[arg(long, value_enum, default_value_t = ObjectiveArg::Settling)]
     pub objective: ObjectiveArg,
-    /// Candidate evaluations per controller (default 10000; with --robust,
-    /// 1500 per search, each candidate simulated on every sampled plant).
+    /// Candidate evaluations per controller (default 10000, 1500 for a URDF
+    /// arm; with --robust, 1500 per search, each candidate simulated on every
+    /// sampled plant).
     #[arg(long, value_name = "N")]
     pub budget: Option<usize>,
     /// Seed of the search (same seed, same gains).
@@ -222,10 +224,17 @@ struct Plan {
     own: Law,
     laws: Vec<Law>,
     robust: Option<RobustInfo>,
+    /// The config's URDF arm, `None` for the paper's.
+    chain: Option<Chain>,
 }
 
+/// Default candidates per search: a URDF arm's candidate is a scalar run of
+/// ABA (about 0.2 s for the UR5's 3 s), the paper's a batched lane.
+const BUDGET: usize = 10_000;
+const URDF_BUDGET: usize = 1_500;
+
 impl Plan {
-    fn new(args: &TuneArgs, cfg: &Config) -> Plan {
+    fn new(args: &TuneArgs, cfg: &Config, chain: Option<Chain>) -> Plan {
         let own = if cfg.controller.law.kind() == "npd" {
             Law::Npd
         } else {
@@ -241,9 +250,12 @@ impl Plan {
             constraints: Constraints {
                 max_overshoot_pct: args.max_overshoot,
             },
-            budget: args.budget.unwrap_or(10_000),
+            budget: args
+                .budget
+                .unwrap_or(if chain.is_some() { URDF_BUDGET } else { BUDGET }),
             own,
             laws,
+            chain,
             robust: args.robust.then(|| RobustInfo {
                 uncertainty_pct: args.uncertainty.unwrap_or(10.0),
                 samples: args.samples.unwrap_or(16),
@@ -257,8 +269,20 @@ impl Plan {
     }
 }
 
-fn validate(args: &TuneArgs) -> Result<()> {
+fn validate(args: &TuneArgs, urdf: bool) -> Result<()> {
     super::check_max_overshoot(args.max_overshoot)?;
+    // Perturbed plants are section 4's masses and lengths.
+    for (flag, set) in [
+        ("--robust", args.robust),
+        ("--uncertainty", args.uncertainty.is_some()),
+    ] {
+        if urdf && set {
+            return Err(bad_arg(
+                flag,
+                "perturbs the paper's arm (section 4's masses and lengths); a [robot] urdf arm is tuned on its nominal plant only".into(),
+            ));
+        }
+    }
     if let Some(p) = args.uncertainty {
         super::check_uncertainty(p)?;
     }
@@ -295,8 +319,9 @@ struct Results {
 pub fn run(args: &TuneArgs) -> Result<()> {
     let cfg = super::load_config(&args.config)?;
     super::require_builtin_law(&cfg, &args.config, "npd tune")?;
-    validate(args)?;
-    let plan = Plan::new(args, &cfg);
+    let chain = npd_model::config::robot_chain(&args.config)?;
+    validate(args, chain.is_some())?;
+    let plan = Plan::new(args, &cfg, chain);
     super::create_dir(&args.out)?;
     let started = Instant::now();
     let mut results = Results::default();
@@ -347,10 +372,13 @@ fn tune_law(
     law: Law,
     results: &mut Results,
 ) -> Result<()> {
-    let (reference, from) = match (law == plan.own, law) {
-        (true, _) => (cfg.controller.law, "config"),
-        (false, Law::Npd) => (TABLE_1_NPD, "Table 1"),
-        (false, Law::Pd) => (TABLE_1_PD, "Table 1"),
+    let chain = plan.chain.as_ref();
+    // Table 1's gains are the paper's arm's; a URDF arm has only its own.
+    let reference = match (law == plan.own, law, chain) {
+        (true, _, _) => Some((cfg.controller.law, "config")),
+        (false, Law::Npd, None) => Some((TABLE_1_NPD, "Table 1")),
+        (false, Law::Pd, None) => Some((TABLE_1_PD, "Table 1")),
+        (false, _, Some(_)) => None,
     };
     let settings = TuneSettings {
         law,
@@ -362,7 +390,7 @@ fn tune_law(
     let tuned = with_bar(
         &format!("tuning {}", law.name().to_uppercase()),
         plan.budget,
-        |p| tune(cfg, &settings, p),
+        |p| tune(cfg, chain, &settings, p),
     )?;
     results.evaluations += tuned.evaluations;
     let row = |from: &'static str, evaluation: Evaluation| {
@@ -376,10 +404,10 @@ fn tune_law(
             out_of_sample,
         }
     };
-    results.rows.push(row(
-        from,
-        evaluate(cfg, reference, plan.objective, &plan.constraints),
-    ));
+    if let Some((gains, from)) = reference {
+        let e = evaluate(cfg, chain, gains, plan.objective, &plan.constraints);
+        results.rows.push(row(from, e));
+    }
     results.rows.push(row("tuned", tuned.best.clone()));
     let chosen = match plan.robust {
         Some(r) => {
@@ -400,9 +428,10 @@ fn tune_law(
             tuned.best.gains
         }
     };
-    results
-        .trajectories
-        .push((law, simulate(&with_law(cfg, chosen))?));
+    results.trajectories.push((
+        law,
+        simulate_arm(&with_law(cfg, chosen), plan.chain.clone())?,
+    ));
     Ok(())
 }
 
@@ -643,8 +672,13 @@ fn render(r: &TuneReport, out: &Path) -> String {
     o
 }
 
-/// Each row's gains and its figures on the nominal plant.
+/// Each row's gains and its figures on the nominal plant: one line per row
+/// for the paper's two joints, one line per joint under each row's gains
+/// for a longer arm.
 fn gains_table(rows: &[Row]) -> String {
+    if rows.iter().any(|r| r.evaluation.joints.len() > 2) {
+        return rows.iter().map(joint_table).collect();
+    }
     let mut o = String::new();
     o += &format!(
         "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}\n",
@@ -659,12 +693,8 @@ fn gains_table(rows: &[Row]) -> String {
     );
     for row in rows {
         let e = &row.evaluation;
-        let j = |f: &dyn Fn(usize) -> String| {
-            (0..JOINTS.min(e.joints.len()))
-                .map(f)
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
+        let j =
+            |f: &dyn Fn(usize) -> String| (0..e.joints.len()).map(f).collect::<Vec<_>>().join(", ");
         o += &format!(
             "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}{}\n",
             row.controller.to_uppercase(),
@@ -683,4 +713,41 @@ fn gains_table(rows: &[Row]) -> String {
         );
     }
     o
+}
+
+/// One row's gains, then its figures joint by joint.
+fn joint_table(row: &Row) -> String {
+    let e = &row.evaluation;
+    let mut o = format!(
+        "{:<5}{:<9}{}{}\n",
+        row.controller.to_uppercase(),
+        row.gains_from,
+        gains_text(&e.gains),
+        if e.feasible {
+            String::new()
+        } else {
+            format!("\n     infeasible: {}", e.violations.join(", "))
+        }
+    );
+    o += &format!(
+        "     {:>5}{:>14}{:>15}{:>21}{:>17}{:>11}\n",
+        "joint",
+        "settling [s]",
+        "overshoot [%]",
+        "|final error| [rad]",
+        "max |tau| [N m]",
+        "saturated"
+    );
+    for (j, m) in e.joints.iter().enumerate() {
+        o += &format!(
+            "     {:>5}{:>14}{:>15.2}{:>21.1e}{:>17.0}{:>11}\n",
+            j + 1,
+            opt_s(m.settling_time_s),
+            m.overshoot_pct,
+            m.final_error_rad.abs(),
+            m.max_abs_torque_cmd_nm,
+            m.saturated_steps
+        );
+    }
+    o + "\n"
 }

@@ -69,7 +69,7 @@ pub fn draw_tasks(cfg: &Config, n: usize, seed: u64) -> Vec<Task> {
             let d = (t.target[j] - t.start[j]).abs();
             (STEP_RANGE.0..=STEP_RANGE.1).contains(&d)
         });
-        if steps_ok && check_holdable(&t.apply(cfg)).is_ok() {
+        if steps_ok && check_holdable(&t.apply(cfg), None).is_ok() {
             tasks.push(t);
         }
     }

@@ -13,14 +13,15 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use cmaes::{CMAESOptions, DVector};
 use npd_model::config::ControlLawConfig;
 use npd_model::metrics::JointMetrics;
-use npd_model::{Config, JOINTS};
+use npd_model::{Config, JOINTS, JointVec};
+use npd_robot::{Chain, Workspace};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use npd_sim::batch::{
     Exact, Fast, LANES, Outcome, simulate_chunk, simulate_lanes, simulate_lanes_with,
 };
-use npd_sim::{SimError, perturbed, simulate};
+use npd_sim::{SimError, outcome, perturbed, simulate};
 
 use crate::stats;
 
@@ -71,31 +72,52 @@ impl Law {
         }
     }
 
-    /// Number of searched parameters.
-    pub fn dimensions(self) -> usize {
-        self.ranges().len() * JOINTS
+    /// Number of searched parameters for an arm of `dof` joints.
+    pub fn dimensions(self, dof: usize) -> usize {
+        self.ranges().len() * dof
     }
 
-    /// Gains from a point of the unit cube (clamped into it).
-    pub fn gains(self, x: &[f64], epsilon: f64) -> ControlLawConfig {
+    /// Gains for an arm of `dof` joints from a point of the unit cube
+    /// (clamped into it): parameter p of joint j is `x[p · dof + j]`.
+    pub fn gains(self, x: &[f64], epsilon: f64, dof: usize) -> ControlLawConfig {
         let r = self.ranges();
-        let g = |p: usize, j: usize| {
+        let g = |p: usize| {
             let (_, lo, hi) = r[p];
-            let u = x[p * JOINTS + j].clamp(0.0, 1.0);
-            10f64.powf(lo + u * (hi - lo))
+            JointVec::from_fn(dof, |j| {
+                let u = x[p * dof + j].clamp(0.0, 1.0);
+                10f64.powf(lo + u * (hi - lo))
+            })
         };
         match self {
             Law::Npd => ControlLawConfig::Npd {
-                ap: [g(0, 0), g(0, 1)].into(),
-                bp: [g(1, 0), g(1, 1)].into(),
-                ad: [g(2, 0), g(2, 1)].into(),
+                ap: g(0),
+                bp: g(1),
+                ad: g(2),
                 epsilon,
             },
-            Law::Pd => ControlLawConfig::Pd {
-                kp: [g(0, 0), g(0, 1)].into(),
-                kd: [g(1, 0), g(1, 1)].into(),
-            },
+            Law::Pd => ControlLawConfig::Pd { kp: g(0), kd: g(1) },
         }
+    }
+
+    /// The point of the unit cube whose [`Law::gains`] are `gains` (each
+    /// coordinate clamped into the cube), or `None` for another law.
+    pub fn point(self, gains: &ControlLawConfig) -> Option<Vec<f64>> {
+        let params: Vec<JointVec> = match (self, gains) {
+            (Law::Npd, ControlLawConfig::Npd { ap, bp, ad, .. }) => vec![*ap, *bp, *ad],
+            (Law::Pd, ControlLawConfig::Pd { kp, kd }) => vec![*kp, *kd],
+            _ => return None,
+        };
+        let r = self.ranges();
+        Some(
+            params
+                .iter()
+                .zip(r)
+                .flat_map(|(v, &(_, lo, hi))| {
+                    v.iter()
+                        .map(move |g| ((g.log10() - lo) / (hi - lo)).clamp(0.0, 1.0))
+                })
+                .collect(),
+        )
     }
 
     /// `"npd"` or `"pd"`.
@@ -124,17 +146,25 @@ pub struct Evaluation {
     pub penalty: f64,
 }
 
-/// Simulates `cfg` with `gains` and scores the run.
+/// Simulates `cfg` with `gains` and scores the run; `chain` is the config's
+/// URDF arm (`None` for the paper's).
 pub fn evaluate(
     cfg: &Config,
+    chain: Option<&Chain>,
     gains: ControlLawConfig,
     objective: Objective,
     c: &Constraints,
 ) -> Evaluation {
     let mut run = *cfg;
     run.controller.law = gains;
-    let [outcome] = simulate_lanes(&[run]);
-    score(cfg, gains, outcome, objective, c)
+    let result = match chain {
+        None => {
+            let [result] = simulate_lanes(&[run]);
+            result
+        }
+        Some(chain) => outcome(&run, Some(chain.clone())),
+    };
+    score(cfg, gains, result, objective, c)
 }
 
 /// Scores one simulated run of `cfg` with `gains` (metrics from
@@ -236,22 +266,25 @@ pub struct SetEvaluation {
     pub violations: Vec<String>,
 }
 
-/// Scores `gains` on every config of `set` (simulated batched) and
+/// Scores `gains` on every config of `set` (simulated batched for the
+/// paper's arm, one by one on `chain` for a URDF arm) and
 /// aggregates: the chosen aggregate of the per-member objectives, plus 100 ×
 /// (the largest plus the mean penalty), so that a violation on any member
 /// makes the candidate worse than every feasible one.
 pub fn evaluate_set(
     set: &[Config],
+    chain: Option<&Chain>,
     gains: ControlLawConfig,
     objective: Objective,
     c: &Constraints,
     aggregate: Aggregate,
 ) -> SetEvaluation {
-    set_cost(set, gains, objective, c, aggregate, false)
+    set_cost(set, chain, gains, objective, c, aggregate, false)
 }
 
 fn set_cost(
     set: &[Config],
+    chain: Option<&Chain>,
     gains: ControlLawConfig,
     objective: Objective,
     c: &Constraints,
@@ -266,13 +299,19 @@ fn set_cost(
             r
         })
         .collect();
-    let outcomes = match (exact, runs.as_slice()) {
-        (true, [one]) => simulate_lanes(&[*one]).to_vec(),
-        (true, _) => runs
+    let outcomes = match (chain, exact, runs.as_slice()) {
+        // A URDF arm: the scalar path, exact (the search is parallel over
+        // candidates already).
+        (Some(chain), _, _) => runs
+            .iter()
+            .map(|r| outcome(r, Some(chain.clone())))
+            .collect(),
+        (None, true, [one]) => simulate_lanes(&[*one]).to_vec(),
+        (None, true, _) => runs
             .chunks(LANES)
             .flat_map(simulate_chunk::<Exact>)
             .collect(),
-        (false, _) => simulate_chunks(&runs),
+        (None, false, _) => simulate_chunks(&runs),
     };
     let evals: Vec<Evaluation> = set
         .iter()
@@ -374,12 +413,29 @@ pub struct Tuned {
 }
 
 /// Fails early when the torque limits cannot hold the arm at the target
-/// (then no gains can avoid saturation).
-pub fn check_holdable(cfg: &Config) -> Result<(), TuneError> {
-    let model = npd_plant::PlantModel::new(&cfg.robot);
-    let q = nalgebra::Vector2::from(cfg.target_q);
-    let needed = model.arm.gravity(&q) + model.disturbance(&q);
-    for j in 0..JOINTS {
+/// (then no gains can avoid saturation): G(q_d) of eq. (1) and the
+/// disturbance, by the closed form or by RNEA on `chain`.
+pub fn check_holdable(cfg: &Config, chain: Option<&Chain>) -> Result<(), TuneError> {
+    let q = cfg.target_q;
+    let needed: Vec<f64> = match chain {
+        None => {
+            let model = npd_plant::PlantModel::new(&cfg.robot);
+            let q = nalgebra::Vector2::from(q.pair());
+            (model.arm.gravity(&q) + model.disturbance(&q))
+                .iter()
+                .copied()
+                .collect()
+        }
+        Some(chain) => {
+            let g = chain
+                .gravity_torques(&mut Workspace::new(chain), &q)
+                .to_vec();
+            let d = cfg.robot.disturbance_amplitude_nm;
+            // The serial plant's disturbance: d_j cos q_j (npd_plant::serial).
+            (0..q.len()).map(|j| g[j] + d[j] * q[j].cos()).collect()
+        }
+    };
+    for j in 0..q.len() {
         let limit = cfg.robot.torque_limits_nm[j];
         // Coulomb friction can help hold a joint at rest, so it is not added.
         if needed[j].abs() > limit {
@@ -395,8 +451,11 @@ pub fn check_holdable(cfg: &Config) -> Result<(), TuneError> {
 
 /// Searches `settings.law`'s gains for `cfg`. `progress` is called once per
 /// evaluated candidate (from several threads).
+/// `chain` is the config's URDF arm (`None` for the paper's), whose
+/// candidates run on the scalar simulator.
 pub fn tune(
     cfg: &Config,
+    chain: Option<&Chain>,
     settings: &TuneSettings,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Tuned, TuneError> {
@@ -404,6 +463,7 @@ pub fn tune(
     // bit, so its path (and the gains) are those of the scalar simulator.
     search(
         cfg,
+        chain,
         std::slice::from_ref(cfg),
         Aggregate::Worst,
         settings,
@@ -418,7 +478,8 @@ pub fn tune(
 /// ([`evaluate_set`]). `cfg` gives ε and is the config `Tuned::best` is
 /// scored on.
 /// Candidates are simulated with the fast trigonometry of [`Fast`] (metrics
-/// within 1e-9 of `npd sim`); the reported `Tuned::best` is exact.
+/// within 1e-9 of `npd sim`); the reported `Tuned::best` is exact. The
+/// paper's arm only: its plants and tasks are drawn from section 4's model.
 pub fn tune_on(
     cfg: &Config,
     set: &[Config],
@@ -426,21 +487,23 @@ pub fn tune_on(
     settings: &TuneSettings,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Tuned, TuneError> {
-    search(cfg, set, aggregate, settings, progress, false)
+    search(cfg, None, set, aggregate, settings, progress, false)
 }
 
 fn search(
     cfg: &Config,
+    chain: Option<&Chain>,
     set: &[Config],
     aggregate: Aggregate,
     settings: &TuneSettings,
     progress: &(dyn Fn() + Sync),
     exact: bool,
 ) -> Result<Tuned, TuneError> {
-    check_holdable(cfg)?;
+    check_holdable(cfg, chain)?;
     for member in set {
-        check_holdable(member)?;
+        check_holdable(member, chain)?;
     }
+    let dof = cfg.target_q.len();
     let epsilon = match cfg.controller.law {
         ControlLawConfig::Npd { epsilon, .. } => epsilon,
         ControlLawConfig::Pd { .. } | ControlLawConfig::External => 0.001,
@@ -452,7 +515,8 @@ fn search(
         progress();
         let e = set_cost(
             set,
-            law.gains(x.as_slice(), epsilon),
+            chain,
+            law.gains(x.as_slice(), epsilon, dof),
             settings.objective,
             &settings.constraints,
             aggregate,
@@ -467,15 +531,20 @@ fn search(
     // budget, so the total is exact and the result depends on the seed only
     // (candidates of a generation are evaluated in parallel, in any order).
     let mut rng = rand::rngs::StdRng::seed_from_u64(settings.seed);
-    let dims = law.dimensions();
+    let dims = law.dimensions(dof);
     let mut population = 4 + (3.0 * (dims as f64).ln()).floor() as usize;
     let mut best: Option<cmaes::Individual> = None;
+    // A URDF arm has no Table 1 to start from: its first run starts at the
+    // config's own gains (in 3 × n dimensions a random start seldom finds a
+    // feasible corner). The paper's searches start at random, as always.
+    let mut start = chain.and_then(|_| law.point(&cfg.controller.law));
     loop {
         let spent = evals.load(Ordering::Relaxed) as usize;
         if spent + population > settings.budget {
             break;
         }
-        let mean: Vec<f64> = (0..dims).map(|_| rng.gen_range(0.2..0.8)).collect();
+        let random: Vec<f64> = (0..dims).map(|_| rng.gen_range(0.2..0.8)).collect();
+        let mean = start.take().unwrap_or(random);
         let mut cma = CMAESOptions::new(mean, 0.25)
             .population_size(population)
             .max_function_evals(settings.budget - spent)
@@ -493,15 +562,16 @@ fn search(
     let best = best
         .map(|b| b.point)
         .unwrap_or_else(|| DVector::from_element(dims, 0.5));
-    let gains = law.gains(best.as_slice(), epsilon);
+    let gains = law.gains(best.as_slice(), epsilon, dof);
     let on_set = evaluate_set(
         set,
+        chain,
         gains,
         settings.objective,
         &settings.constraints,
         aggregate,
     );
-    let best = evaluate(cfg, gains, settings.objective, &settings.constraints);
+    let best = evaluate(cfg, chain, gains, settings.objective, &settings.constraints);
     if !on_set.feasible {
         return Err(TuneError::Infeasible {
             evaluations: evals.load(Ordering::Relaxed) as usize,
@@ -659,5 +729,48 @@ pub fn robustness(
         final_error_median_rad: em,
         final_error_worst_rad: ew,
         diverged: runs.iter().filter(|r| r.is_none()).count(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_point_of_the_cube_gives_back_the_gains_it_came_from() {
+        let npd = ControlLawConfig::Npd {
+            ap: JointVec::new([300.0, 300.0, 200.0, 40.0, 40.0, 20.0]),
+            bp: JointVec::new([600.0, 600.0, 400.0, 80.0, 80.0, 20.0]),
+            ad: JointVec::new([2.0, 2.0, 1.25, 0.4, 0.25, 0.05]),
+            epsilon: 0.05,
+        };
+        let x = Law::Npd.point(&npd).unwrap();
+        assert_eq!(x.len(), Law::Npd.dimensions(6));
+        // x[p · n + j]: a_p of joint 3 is 200 on a log scale from 10^0 to 10^4.
+        assert!((x[2] - 200f64.log10() / 4.0).abs() < 1e-15, "{x:?}");
+        let ControlLawConfig::Npd { ap, bp, ad, .. } = Law::Npd.gains(&x, 0.05, 6) else {
+            panic!("NPD gains")
+        };
+        let ControlLawConfig::Npd {
+            ap: a0,
+            bp: b0,
+            ad: d0,
+            ..
+        } = npd
+        else {
+            unreachable!()
+        };
+        for (got, want) in [(ap, a0), (bp, b0), (ad, d0)] {
+            for j in 0..6 {
+                assert!((got[j] / want[j] - 1.0).abs() < 1e-12, "{got:?} {want:?}");
+            }
+        }
+        // Another law has no point; gains outside the ranges are clamped.
+        assert!(Law::Pd.point(&npd).is_none());
+        let pd = ControlLawConfig::Pd {
+            kp: JointVec::new([1e9, 1.0]),
+            kd: JointVec::new([1e-9, 10.0]),
+        };
+        assert_eq!(Law::Pd.point(&pd).unwrap(), vec![1.0, 0.0, 0.0, 0.4]);
     }
 }

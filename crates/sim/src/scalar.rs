@@ -7,7 +7,8 @@
 
 use npd_control::{ControlLaw, Controller};
 use npd_model::config::ArmModel;
-use npd_model::{Config, JOINTS, JointVec, StepRecord, Trajectory};
+use npd_model::metrics::JointMetrics;
+use npd_model::{Config, JOINTS, JointVec, StepRecord, StepScore, Trajectory};
 use npd_plant::ArmPlant;
 use npd_robot::Chain;
 use rand::Rng;
@@ -150,6 +151,42 @@ impl<L: ControlLaw> Iterator for ClosedLoop<L> {
         self.k += 1;
         Some(Ok(closed_loop_step(&mut self.law, &mut self.plant, k, t)))
     }
+}
+
+/// What one experiment gives the tuner and the campaign: its metrics and
+/// the ITAE objective.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// Step-response metrics per joint, as `Trajectory::metrics` computes them.
+    pub joints: Vec<JointMetrics>,
+    /// Σ_k Σ_j t_k |e_j(t_k)| · period (the tuner's ITAE).
+    pub itae: f64,
+}
+
+/// The [`Outcome`] of the configured experiment, scored step by step
+/// without holding the trajectory: the scalar path of any arm (`chain` as
+/// for [`simulate_arm`]). Its figures are those of `npd sim`; the ITAE sums
+/// in the order of [`crate::batch`], so both give the same bits.
+pub fn outcome(cfg: &Config, chain: Option<Chain>) -> Result<Outcome, SimError> {
+    let mut score = StepScore::new(
+        cfg.target_q,
+        cfg.robot.torque_limits_nm,
+        cfg.loop_.period_s(),
+    );
+    let mut itae = -0.0;
+    for step in ClosedLoop::new(cfg, chain)? {
+        let step = step?;
+        let mut s = -0.0;
+        for j in 0..cfg.target_q.len() {
+            s += step.t * (cfg.target_q[j] - step.q[j]).abs();
+        }
+        itae += s;
+        score.step(&step);
+    }
+    Ok(Outcome {
+        joints: score.finish(),
+        itae: itae * cfg.loop_.period_s(),
+    })
 }
 
 /// The controller's commanded torque for a given state, for callers that

@@ -21,6 +21,7 @@ use npd_model::config::{ArmModel, ControlLawConfig};
 use npd_model::metrics::{JointMetrics, SETTLING_BAND};
 use npd_model::{Config, JOINTS};
 
+pub use crate::scalar::Outcome;
 use crate::scalar::SimError;
 
 /// Lanes per batch used by [`simulate_many`] and [`simulate_chunk`]: one
@@ -29,15 +30,6 @@ use crate::scalar::SimError;
 /// AVX-512, 3.9 M with AVX2; 4 lanes 3.4 M with AVX2. A chunk of four or
 /// fewer runs as a 4-lane batch, so small sets are not padded to eight.
 pub const LANES: usize = 8;
-
-/// What one experiment gives: its metrics and the ITAE objective.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Outcome {
-    /// Step-response metrics per joint, as `Trajectory::metrics` computes them.
-    pub joints: [JointMetrics; JOINTS],
-    /// Σ_k Σ_j t_k |e_j(t_k)| · period (the tuner's ITAE).
-    pub itae: f64,
-}
 
 /// Per-lane constants of the plant, the controller and the task.
 #[derive(Clone, Copy)]
@@ -484,7 +476,9 @@ fn lanes_loop<T: Trig, const N: usize>(cfgs: &[Config; N]) -> [Result<Outcome, S
             t_s: lp.time_of_step(step),
         }),
         None => Ok(Outcome {
-            joints: std::array::from_fn(|j| acc[i][j].finish(&cfgs[i], steps)),
+            joints: (0..JOINTS)
+                .map(|j| acc[i][j].finish(&cfgs[i], steps))
+                .collect(),
             itae: itae[i] * period,
         }),
     })

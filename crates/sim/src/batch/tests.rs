@@ -62,6 +62,23 @@ fn itae(cfg: &Config, t: &npd_model::Trajectory) -> f64 {
 }
 
 #[test]
+fn the_streaming_scalar_outcome_equals_the_batched_one_bit_for_bit() {
+    // `crate::outcome` (the tuner's path for a URDF arm) scores the steps as
+    // they come; the batch scores its own lanes. Same configs, same bits.
+    let cfgs = mixed(8);
+    for (i, (c, b)) in cfgs.iter().zip(simulate_many::<Exact>(&cfgs)).enumerate() {
+        match (crate::outcome(c, None), b) {
+            (Ok(s), Ok(b)) => {
+                assert_eq!(s.joints, b.joints, "lane {i}");
+                assert_eq!(s.itae.to_bits(), b.itae.to_bits(), "lane {i}");
+            }
+            (Err(e), Err(f)) => assert_eq!(e, f, "lane {i}"),
+            (s, b) => panic!("lane {i}: streaming {s:?}, batched {b:?}"),
+        }
+    }
+}
+
+#[test]
 fn batched_metrics_equal_the_scalar_simulator_bit_for_bit() {
     let cfgs = mixed(11);
     let batched = simulate_many::<Exact>(&cfgs);
