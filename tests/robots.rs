@@ -118,6 +118,56 @@ fn check_replay(log: &std::path::Path) {
     }
 }
 
+#[test]
+fn a_urdf_log_reads_and_replays_after_its_config_and_urdf_are_gone() {
+    // The config and the URDF in a folder of their own, deleted after the
+    // run: the log's metadata holds the config, its attachment the URDF.
+    let dir = tempfile::tempdir().unwrap();
+    let arm = dir.path().join("arm");
+    std::fs::create_dir_all(arm.join("robots")).unwrap();
+    std::fs::copy(config("robots/ur5.urdf"), arm.join("robots/ur5.urdf")).unwrap();
+    let cfg = arm.join("ur5-npd.toml");
+    std::fs::copy(config("ur5-npd.toml"), &cfg).unwrap();
+    let out = dir.path().join("out");
+    let (code, _, err) = npd_run(&cfg, &out, &["--mode", "lockstep", "--duration", "0.2"]);
+    assert_eq!(code, 0, "{err}");
+    std::fs::remove_dir_all(&arm).unwrap();
+    let log = out.join("run.mcap");
+    let o = run(&["info", log.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    check_replay(&log);
+    // Without the attachment the run's URDF is gone with the file, and
+    // the reader says so rather than guessing (the attachment is what
+    // made the replay above work).
+    let bytes = std::fs::read(&log).unwrap();
+    let stripped = dir.path().join("no-urdf.mcap");
+    strip_attachment(&bytes, npd_log::format::ROBOT_URDF_ATTACHMENT, &stripped);
+    let o = run(&["replay", stripped.to_str().unwrap(), "--resim"]);
+    assert_ne!(o.status.code(), Some(0), "{}", stdout(&o));
+    assert!(stderr(&o).contains("ur5.urdf"), "{}", stderr(&o));
+}
+
+/// `bytes` rewritten by the mcap crate without the attachment `name`.
+fn strip_attachment(bytes: &[u8], name: &str, to: &std::path::Path) {
+    let mut w =
+        mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(to).unwrap())).unwrap();
+    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+    for m in mcap::MessageStream::new(bytes).unwrap() {
+        w.write(&m.unwrap()).unwrap();
+    }
+    for a in &summary.attachment_indexes {
+        let att = mcap::read::attachment(bytes, a).unwrap();
+        if att.name != name {
+            w.attach(&att).unwrap();
+        }
+    }
+    for m in &summary.metadata_indexes {
+        w.write_metadata(&mcap::read::metadata(bytes, m).unwrap())
+            .unwrap();
+    }
+    w.finish().unwrap();
+}
+
 fn root() -> std::path::PathBuf {
     std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }

@@ -383,7 +383,7 @@ fn bits(v: &Value) -> Option<Vec<u64>> {
 /// tau of that step's /npd/torque; one per 10 ms of log time with a step
 /// that has both (a recovered log may end between a step's torque and its
 /// joint state: one fewer).
-fn check_joint_states(r: &Reading, recovered: bool, f: &mut Failures) {
+fn check_joint_states(r: &Reading, arm: &Arm, recovered: bool, f: &mut Failures) {
     let who = &r.reader;
     let mut states: HashMap<(Vec<u64>, Vec<u64>), VecDeque<u64>> = HashMap::new();
     for (i, s) in r.of("/npd/state").iter().enumerate() {
@@ -405,8 +405,8 @@ fn check_joint_states(r: &Reading, recovered: bool, f: &mut Failures) {
     let mut last_stamp = (i64::MIN, 0u64);
     for (i, m) in js.iter().enumerate() {
         let path = format!("{who} /joint_states[{i}]");
-        f.check(m["name"] == serde_json::json!(["joint1", "joint2"]), || {
-            format!("{path}.name: {}, not [\"joint1\",\"joint2\"]", m["name"])
+        f.check(m["name"] == serde_json::json!(arm.names), || {
+            format!("{path}.name: {}, not {:?}", m["name"], arm.names)
         });
         f.check(m["header"]["frame_id"] == "", || {
             format!(
@@ -476,7 +476,7 @@ fn check_joint_states(r: &Reading, recovered: bool, f: &mut Failures) {
 /// log (`torn`) the last /joint_states may have lost its /tf: the two are
 /// written one after the other, a chunk can close between them, and
 /// recovery keeps only complete chunks (seen once in CI: 97 and 98).
-fn check_tf(r: &Reading, torn: bool, f: &mut Failures) {
+fn check_tf(r: &Reading, arm: &Arm, torn: bool, f: &mut Failures) {
     let who = &r.reader;
     let (tf, js) = (r.of("/tf"), r.of("/joint_states"));
     let paired = tf.len() == js.len() || (torn && tf.len() + 1 == js.len());
@@ -490,18 +490,35 @@ fn check_tf(r: &Reading, torn: bool, f: &mut Failures) {
     for (i, (t, j)) in tf.iter().zip(js).enumerate() {
         let path = format!("{who} /tf[{i}]");
         let list = t["transforms"].as_array().cloned().unwrap_or_default();
-        let frames: Vec<(&str, &str)> = list
+        let frames: BTreeSet<(String, String)> = list
             .iter()
             .map(|x| {
-                (
-                    x["header"]["frame_id"].as_str().unwrap_or(""),
-                    x["child_frame_id"].as_str().unwrap_or(""),
-                )
+                let name = |v: &Value| v.as_str().unwrap_or("").to_owned();
+                (name(&x["header"]["frame_id"]), name(&x["child_frame_id"]))
             })
             .collect();
-        f.check(frames == [("world", "link1"), ("link1", "link2")], || {
-            format!("{path}: frames {frames:?}")
-        });
+        f.check(
+            frames == arm.frames && list.len() == arm.frames.len(),
+            || format!("{path}: frames {frames:?}, not {:?}", arm.frames),
+        );
+        if !arm.paper {
+            // A URDF arm's poses are checked against its forward kinematics
+            // in crates/robot/tests/frames.rs; here, each is a rotation.
+            for (k, x) in list.iter().enumerate() {
+                let r = &x["transform"]["rotation"];
+                let n: f64 = ["x", "y", "z", "w"]
+                    .iter()
+                    .map(|c| r[c].as_f64().unwrap_or(f64::NAN).powi(2))
+                    .sum();
+                f.check((n - 1.0).abs() < 1e-12, || {
+                    format!("{path}.transforms[{k}].rotation: {r}, not a unit quaternion")
+                });
+                f.check(x["header"]["stamp"] == j["header"]["stamp"], || {
+                    format!("{path}.transforms[{k}].header.stamp: not the /joint_states stamp")
+                });
+            }
+            continue;
+        }
         for (k, x) in list.iter().enumerate() {
             f.check(x["header"]["stamp"] == j["header"]["stamp"], || {
                 format!(
@@ -554,7 +571,7 @@ fn xml_joints(text: &str) -> Result<(String, Vec<String>), String> {
 
 /// /robot_description: one URDF with a <robot> root and joints joint1,
 /// joint2, logged first. /rosout: one line per event, at a ROS 2 level.
-fn check_description_and_rosout(r: &Reading, f: &mut Failures) {
+fn check_description_and_rosout(r: &Reading, arm: &Arm, f: &mut Failures) {
     let who = &r.reader;
     let d = r.of("/robot_description");
     f.check(d.len() == 1, || {
@@ -568,7 +585,7 @@ fn check_description_and_rosout(r: &Reading, f: &mut Failures) {
                 f.check(tag == "robot", || {
                     format!("{who} /robot_description[0].data: root <{tag}>, not <robot>")
                 });
-                for j in ["joint1", "joint2"] {
+                for j in &arm.names {
                     f.check(joints.iter().any(|n| n == j), || {
                         format!(
                             "{who} /robot_description[0].data: no joint {j} (joints {joints:?})"
@@ -686,8 +703,67 @@ fn check_info(r: &Reading, info: &Value, finished: bool, f: &mut Failures) {
     });
 }
 
-/// Every check of this file on one log.
+/// What a log of one arm must hold: its joint names in /joint_states
+/// order, and the (parent, child) frames of each /tf.
+struct Arm {
+    names: Vec<String>,
+    frames: BTreeSet<(String, String)>,
+    /// The paper's two links, whose turns about −y are checked here.
+    paper: bool,
+}
+
+impl Arm {
+    fn paper() -> Arm {
+        let pair = |a: &str, b: &str| (a.to_owned(), b.to_owned());
+        Arm {
+            names: vec!["joint1".into(), "joint2".into()],
+            frames: [pair("world", "link1"), pair("link1", "link2")].into(),
+            paper: true,
+        }
+    }
+
+    /// configs/panda-npd.toml: seven arm joints (a hand count of the
+    /// file; the fingers are fixed), and a frame for world → panda_link0
+    /// and for every <joint> of the URDF, as Python's XML parser reads it.
+    fn panda() -> Arm {
+        let urdf = std::fs::read_to_string(config("robots/panda.urdf")).unwrap();
+        let o = Command::new(python())
+            .args([
+                "-c",
+                "import sys, json, xml.etree.ElementTree as E\n\
+                 r = E.fromstring(sys.argv[1])\n\
+                 print(json.dumps([[j.find('parent').get('link'), j.find('child').get('link')] for j in r.iter('joint')]))",
+                &urdf,
+            ])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let pairs: Vec<(String, String)> = serde_json::from_slice(&o.stdout).unwrap();
+        let mut frames: BTreeSet<(String, String)> = pairs.into_iter().collect();
+        frames.insert(("world".into(), "panda_link0".into()));
+        Arm {
+            names: (1..=7).map(|i| format!("panda_joint{i}")).collect(),
+            frames,
+            paper: false,
+        }
+    }
+
+    fn of(config_name: &str) -> Arm {
+        if config_name.starts_with("panda") {
+            Arm::panda()
+        } else {
+            Arm::paper()
+        }
+    }
+}
+
+/// Every check of this file on one log (of the paper's arm).
 fn check_log(name: &str, log: &Path, finished: bool) -> Vec<(String, Value)> {
+    check_arm_log(name, log, &Arm::paper(), finished)
+}
+
+/// Every check of this file on one log of `arm`.
+fn check_arm_log(name: &str, log: &Path, arm: &Arm, finished: bool) -> Vec<(String, Value)> {
     let mut f = Failures::new(name);
     let readings = ros2_read(log);
     let exported = export(log);
@@ -695,9 +771,9 @@ fn check_log(name: &str, log: &Path, finished: bool) -> Vec<(String, Value)> {
     check_topics(&readings, &mut f);
     check_against_export(&readings, &exported, &mut f);
     for r in &readings {
-        check_joint_states(r, !finished, &mut f);
-        check_tf(r, !finished, &mut f);
-        check_description_and_rosout(r, &mut f);
+        check_joint_states(r, arm, !finished, &mut f);
+        check_tf(r, arm, !finished, &mut f);
+        check_description_and_rosout(r, arm, &mut f);
         check_info(r, &info, finished, &mut f);
     }
     f.assert_none();
@@ -763,12 +839,39 @@ fn a_realtime_log_reads_the_same_in_rosbags_mcap_ros2_and_npd() {
 }
 
 #[test]
-fn a_recovered_log_reads_the_same_in_rosbags_mcap_ros2_and_npd() {
+fn a_panda_lockstep_log_reads_the_same_in_rosbags_mcap_ros2_and_npd() {
+    // Seven joints named by the URDF, its /tf of every joint.
     let dir = tempfile::tempdir().unwrap();
-    let run_id = format!("ros2rec{}", std::process::id());
+    let run_id = format!("ros2panda{}", std::process::id());
+    let log = npd_run_log(
+        &config("panda-npd.toml"),
+        &run_id,
+        dir.path(),
+        &["--mode", "lockstep", "--duration", "0.3"],
+        &[],
+    );
+    let exported = check_arm_log("panda run.mcap", &log, &Arm::panda(), true);
+    assert!(exported.iter().filter(|(t, _)| t == "/npd/state").count() >= 250);
+}
+
+#[test]
+fn a_recovered_log_reads_the_same_in_rosbags_mcap_ros2_and_npd() {
+    recovered_log_reads_the_same("paper-npd.toml", "ros2rec");
+}
+
+#[test]
+fn a_recovered_panda_log_reads_the_same_in_rosbags_mcap_ros2_and_npd() {
+    recovered_log_reads_the_same("panda-npd.toml", "ros2recpanda");
+}
+
+/// A lockstep log of `config_name` torn before its last chunk, rebuilt by
+/// `npd recover`: both readers read it, and it is the start of the full log.
+fn recovered_log_reads_the_same(config_name: &str, prefix: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("{prefix}{}", std::process::id());
     // Small chunks, so that the torn file keeps several.
     let log = npd_run_log(
-        &config("paper-npd.toml"),
+        &config(config_name),
         &run_id,
         dir.path(),
         &["--mode", "lockstep", "--duration", "1.0"],
@@ -798,7 +901,7 @@ fn a_recovered_log_reads_the_same_in_rosbags_mcap_ros2_and_npd() {
             .is_some_and(|r| r.contains("rebuilt by npd recover")),
         "{info}"
     );
-    let exported = check_log("recovered.mcap", &recovered, false);
+    let exported = check_arm_log("recovered.mcap", &recovered, &Arm::of(config_name), false);
     // The recovered log is the start of the full one, in the same order.
     let full = export(&log);
     assert!(!exported.is_empty() && exported.len() < full.len());

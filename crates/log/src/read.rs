@@ -202,19 +202,14 @@ impl LogOverview {
 
     /// The config the run used (from the metadata).
     pub fn config(&self, path: &Path) -> Result<Config, LogError> {
-        config_of(&self.metadata, path)
+        Ok(recorded_run(&self.metadata, &self.attachments, path)?.0)
     }
 
-    /// The chain of the run's URDF arm (read again from the config file the
-    /// metadata names), `None` for the paper's arm.
+    /// The chain of the run's URDF arm, `None` for the paper's arm: read
+    /// from the log's copy of the URDF (attachment `robot.urdf`), or from
+    /// the file the config names in a log without one.
     pub fn chain(&self, path: &Path) -> Result<Option<npd_robot::Chain>, LogError> {
-        let Some(config) = self.metadata.get(meta::CONFIG_PATH) else {
-            return Ok(None);
-        };
-        npd_model::config::robot_chain(Path::new(config)).map_err(|e| LogError::Incomplete {
-            path: path.to_owned(),
-            message: format!("the arm of the config in the metadata does not load: {e}"),
-        })
+        Ok(recorded_run(&self.metadata, &self.attachments, path)?.1)
     }
 
     pub(crate) fn see(&mut self, m: &Message) {
@@ -256,10 +251,11 @@ pub(crate) fn require_loop_topics(
     Ok(())
 }
 
-pub(crate) fn config_of(
+pub(crate) fn recorded_run(
     metadata: &BTreeMap<String, String>,
+    attachments: &BTreeMap<String, Vec<u8>>,
     path: &Path,
-) -> Result<Config, LogError> {
+) -> Result<(Config, Option<npd_robot::Chain>), LogError> {
     let text = metadata
         .get(meta::CONFIG)
         .ok_or_else(|| LogError::Incomplete {
@@ -271,9 +267,15 @@ pub(crate) fn config_of(
     let config_path = metadata
         .get(meta::CONFIG_PATH)
         .map_or_else(|| path.to_owned(), std::path::PathBuf::from);
-    Config::from_toml_str(text, &config_path).map_err(|e| LogError::Incomplete {
-        path: path.to_owned(),
-        message: format!("config in the metadata does not load: {e}"),
+    // The URDF as the run read it, where the log holds it.
+    let urdf = attachments
+        .get(crate::format::ROBOT_URDF_ATTACHMENT)
+        .map(|b| String::from_utf8_lossy(b));
+    npd_model::config::from_recorded(text, urdf.as_deref(), &config_path).map_err(|e| {
+        LogError::Incomplete {
+            path: path.to_owned(),
+            message: format!("config in the metadata does not load: {e}"),
+        }
     })
 }
 

@@ -19,7 +19,7 @@ use npd_model::{Config, Trajectory};
 
 use crate::error::LogError;
 use crate::join::StepJoin;
-use crate::read::{LogOverview, LogReader, Message, TopicStats, config_of, require_loop_topics};
+use crate::read::{LogOverview, LogReader, Message, TopicStats, recorded_run, require_loop_topics};
 use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
 
 /// Everything read back from a log, held whole: for tests and tools on
@@ -71,7 +71,7 @@ impl RunLog {
 
     /// The config the run used (from the metadata).
     pub fn config(&self, path: &Path) -> Result<Config, LogError> {
-        config_of(&self.metadata, path)
+        Ok(recorded_run(&self.metadata, &self.attachments, path)?.0)
     }
 
     /// Rebuilds the step records from `/joint_state` and `/torque`, joined

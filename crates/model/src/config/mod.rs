@@ -322,6 +322,22 @@ pub fn robot_urdf(path: &Path) -> Result<Option<(PathBuf, npd_robot::ChainSpec)>
     read_raw(path)?.urdf(path)
 }
 
+/// A run's config from what its log recorded: the TOML `text` and, for a
+/// URDF arm, the URDF's own `urdf` text as the run read it, so that neither
+/// file need still exist where the run found it. Gives the config and its
+/// chain (`None` for the paper's arm); `path` is the config's recorded path.
+/// Without `urdf`, a URDF arm's file is read from disk as [`Config::load`]
+/// reads it.
+pub fn from_recorded(
+    text: &str,
+    urdf: Option<&str>,
+    path: &Path,
+) -> Result<(Config, Option<npd_robot::Chain>), ConfigError> {
+    let raw = RawConfig::from_toml_str(text, path)?;
+    let chain = raw.chain_of(path, urdf)?;
+    Ok((raw.validate_on(path, chain.clone())?, chain))
+}
+
 impl Config {
     /// Reads, parses and validates a TOML file.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {

@@ -16,7 +16,17 @@ impl RawConfig {
 
     /// Checks every value and produces the typed [`Config`].
     pub fn validate(&self, path: &Path) -> Result<Config, ConfigError> {
-        let (robot, dof) = self.robot(path)?;
+        self.validate_on(path, self.chain(path)?)
+    }
+
+    /// [`RawConfig::validate`] for the arm `chain` (the one `[robot] urdf`
+    /// gives, however it was read; `None` for the paper's arm).
+    pub(super) fn validate_on(
+        &self,
+        path: &Path,
+        chain: Option<npd_robot::Chain>,
+    ) -> Result<Config, ConfigError> {
+        let (robot, dof) = self.robot(path, chain)?;
         let v = Validator { path, dof };
         let initial_q = v.array("initial.q_rad", &self.initial.q_rad, Check::Finite)?;
         let initial_dq = v.array("initial.dq_radps", &self.initial.dq_radps, Check::Finite)?;
@@ -45,8 +55,12 @@ impl RawConfig {
     }
 
     /// `[robot]` and its number of joints: the paper's arm, or a URDF's.
-    fn robot(&self, path: &Path) -> Result<(Robot, usize), ConfigError> {
-        match self.chain(path)? {
+    fn robot(
+        &self,
+        path: &Path,
+        chain: Option<npd_robot::Chain>,
+    ) -> Result<(Robot, usize), ConfigError> {
+        match chain {
             None => Ok((self.paper_robot(&Validator { path, dof: JOINTS })?, JOINTS)),
             Some(chain) => {
                 let v = Validator {
@@ -61,12 +75,31 @@ impl RawConfig {
     /// The chain of `[robot] urdf` (relative to the config's folder), or
     /// `None` without one.
     pub(super) fn chain(&self, path: &Path) -> Result<Option<npd_robot::Chain>, ConfigError> {
+        self.chain_of(path, None)
+    }
+
+    /// The chain of `[robot] urdf`, read from `text` when given (a log's
+    /// copy of the file) instead of the file the config names.
+    pub(super) fn chain_of(
+        &self,
+        path: &Path,
+        text: Option<&str>,
+    ) -> Result<Option<npd_robot::Chain>, ConfigError> {
         let Some((urdf, spec)) = self.urdf(path)? else {
             return Ok(None);
         };
         let v = Validator { path, dof: 0 };
-        let chain = npd_robot::urdf::read_file(&urdf, &spec)
-            .map_err(|e| v.invalid("robot.urdf", e.to_string()))?;
+        let chain = match text {
+            None => npd_robot::urdf::read_file(&urdf, &spec).map_err(|e| e.to_string()),
+            Some(t) => npd_robot::urdf::chain_from_str(t, &spec).map_err(|e| {
+                format!(
+                    "{} (the copy of {} in the log): {e}",
+                    path.display(),
+                    urdf.display()
+                )
+            }),
+        }
+        .map_err(|e| v.invalid("robot.urdf", e))?;
         if chain.dof() > MAX_JOINTS {
             return Err(v.invalid(
                 "robot.urdf",
