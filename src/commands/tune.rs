@@ -556,13 +556,19 @@ fn verdict(rows: &[Row], robust: bool) -> String {
         tuned("pd").and_then(|r| later_settling(&r.evaluation.joints)),
     ) {
         (Some(n), Some(p)) => {
+            let dof = tuned("npd").map_or(2, |r| r.evaluation.joints.len());
+            let joints = if dof == 2 {
+                "both joints".to_owned()
+            } else {
+                format!("all {dof} joints")
+            };
             let (fast, slow, a, b) = if n <= p {
                 ("NPD", "PD", n, p)
             } else {
                 ("PD", "NPD", p, n)
             };
             format!(
-                "each tuned under the same constraints, {fast} settles both joints in {a:.3} s and {slow} in {b:.3} s: {fast} is faster by {:.0} %",
+                "each tuned under the same constraints, {fast} settles {joints} in {a:.3} s and {slow} in {b:.3} s: {fast} is faster by {:.0} %",
                 100.0 * (b - a) / b
             )
         }

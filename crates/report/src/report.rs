@@ -383,14 +383,18 @@ pub fn step_response_figure(title: &str, runs: &[Run<'_>]) -> Figure {
         y_label: "joint position q [rad]".into(),
         ..Figure::default()
     };
+    // A colour per curve while the palette lasts; beyond it (two laws on a
+    // six-joint arm), a colour per joint and each run after the first dashed.
+    let curves: usize = runs.iter().map(|r| r.curves.dof()).sum();
+    let by_joint = curves > PALETTE.len();
     let mut color = 0;
-    for run in runs {
+    for (r, run) in runs.iter().enumerate() {
         for j in 0..run.curves.dof() {
             fig.series.push(Series {
                 label: format!("{} q{}", run.name, j + 1),
                 points: run.curves.q[j].points(),
-                color: PALETTE[color % PALETTE.len()],
-                dashed: false,
+                color: PALETTE[if by_joint { j } else { color } % PALETTE.len()],
+                dashed: by_joint && r > 0,
             });
             color += 1;
         }
