@@ -84,19 +84,28 @@ fn a_controller_that_answers_the_previous_seq_is_at_fault() {
 #[test]
 #[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
 fn a_controller_that_floods_duplicates_and_future_seqs_is_at_fault() {
+    // 16 copies of each answer, then 16 future seqs, 32 torques a state
+    // into the plant's queue of LOOP_QUEUE (8): the queue keeps the first
+    // 8 (answer and duplicates) and the rest is lost at the full queue, so
+    // the future seqs reach the plant only when it drains mid-flood (0 to
+    // 32 of 900 in four runs here). The arm decides the exit: a rejected
+    // future seq put a step under the safe action (exit 3); a flood that
+    // never reached the plant cost the arm nothing (exit 0). Future seqs
+    // that do reach it are tested deterministically in faults.rs.
     let (code, v, err) = run_misbehaving("flood");
-    assert_eq!(code, 3, "{err}\n{v}");
-    // Its future seqs are rejected, as the controller's wrong seqs, and its
-    // duplicates are dropped and counted.
+    assert!(v["duplicate_answers"].as_u64().unwrap() > 0, "{v}");
     let rejected = v["torques_rejected"].as_u64().unwrap();
-    assert!(rejected > 0, "{v}");
     assert_eq!(
         v["rejection_causes"]["controller_wrong_seq"], rejected,
         "{v}"
     );
     assert_eq!(v["rejection_causes"]["controller_bad_value"], 0, "{v}");
-    assert!(v["duplicate_answers"].as_u64().unwrap() > 0, "{v}");
-    assert_eq!(v["outcome"], "controller_fault", "{v}");
+    if rejected > 0 {
+        assert_eq!(code, 3, "{err}\n{v}");
+        assert_eq!(v["outcome"], "controller_fault", "{v}");
+    } else {
+        assert_eq!(code, 0, "{err}\n{v}");
+    }
 }
 
 #[test]
