@@ -298,3 +298,51 @@ fn in_lockstep_future_seqs_and_nan_are_rejected_as_the_controllers() {
         run_rust_misbehaving_with("nan", LOCKSTEP),
     );
 }
+
+/// Two busy processes, one per CPU of a 2-core machine, at normal
+/// priority: what `stress-ng --cpu 2` does, without needing it. Killed
+/// when dropped.
+struct CpuLoad(Vec<std::process::Child>);
+
+impl CpuLoad {
+    fn start(n: usize) -> CpuLoad {
+        CpuLoad(
+            (0..n)
+                .map(|_| {
+                    std::process::Command::new("sh")
+                        .args(["-c", "while :; do :; done"])
+                        .spawn()
+                        .unwrap()
+                })
+                .collect(),
+        )
+    }
+}
+
+impl Drop for CpuLoad {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+#[test]
+fn a_healthy_controller_on_a_loaded_machine_is_not_blamed() {
+    // The correct Python controller with both CPUs kept busy: its misses
+    // (the machine runs it late) must go to the machine, and the run exits
+    // 0. Measured with stress-ng --cpu 2 instead: 218 misses in 3 s,
+    // preempted 211, state_late 7, exit 0 (docs/faults.md).
+    let _one = common::one_realtime_run_at_a_time();
+    let _load = CpuLoad::start(2);
+    let (code, v, err) = run_misbehaving_with("well", &[]);
+    assert_eq!(code, 0, "{err}\n{v}");
+    assert_eq!(v["outcome"], "ok", "{v}");
+    let misses = v["deadline_misses"].as_u64().unwrap();
+    assert!(
+        controllers_share(&v) <= 0.1,
+        "{misses} misses, {}",
+        v["miss_causes"]
+    );
+}
