@@ -6,12 +6,11 @@
 //!
 //! In lockstep the machine cannot make a step late (the plant waits for
 //! each answer), so a miss or a rejection there is the answer's own doing:
-//! those tests are deterministic and run in CI. The realtime ones are
-//! ignored by default: on the shared 2-core CI machine, with the debug
-//! build's slow plant, every one of them was seen to fail now and then
-//! (the plant falls behind and catches up, and a stale seq then looks like
-//! the machine's stall). `cargo test --test wrong_answers -- --ignored` on
-//! a quiet machine; docs/faults.md gives the figures of a release build.
+//! those tests are deterministic. The realtime ones also run in CI, each
+//! tried once more when its first run fails ([`on_a_second_try`]): on the
+//! shared 2-core machine, with the debug build's slow plant, a stall now
+//! and then moves a few misses to the machine. docs/faults.md gives the
+//! figures of a release build.
 
 mod common;
 
@@ -51,6 +50,19 @@ fn run_misbehaving_with(mode: &str, extra: &[&str]) -> (i32, serde_json::Value, 
     (o.status.code().unwrap_or(-1), v, stderr(&o))
 }
 
+/// A realtime claim, tried once more if the first run fails it: the shared
+/// 2-core machine stalls now and then for tens of ms, and a stall in the
+/// wrong place can turn a few of a second's misses into the machine's (or
+/// let a future seq slip by). Each claim was seen to hold in 27 of 27 runs
+/// here under two busy loops; a claim that fails twice in a row is broken.
+fn on_a_second_try(what: &str, check: impl Fn()) {
+    let once = std::panic::catch_unwind(std::panic::AssertUnwindSafe(&check));
+    if once.is_err() {
+        eprintln!("{what}: failed once, trying again");
+        check();
+    }
+}
+
 /// The share of the run's misses whose cause is one of the controller's.
 fn controllers_share(v: &serde_json::Value) -> f64 {
     let causes = v["miss_causes"].as_object().unwrap();
@@ -64,64 +76,76 @@ fn controllers_share(v: &serde_json::Value) -> f64 {
 }
 
 #[test]
-#[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
 fn a_controller_that_answers_the_previous_seq_is_at_fault() {
-    let (code, v, err) = run_misbehaving("stale");
-    assert_eq!(code, 3, "{err}\n{v}");
-    // From step 100 on no state gets its answer: every step misses, the
-    // watchdog holds the arm, and the misses are the controller's.
-    assert!(v["deadline_misses"].as_u64().unwrap() >= 850, "{v}");
-    assert!(v["safe_action_steps"].as_u64().unwrap() >= 850, "{v}");
-    assert!(
-        v["miss_causes"]["controller_wrong_seq"].as_u64().unwrap() > 0,
-        "{v}"
+    on_a_second_try(
+        "a_controller_that_answers_the_previous_seq_is_at_fault",
+        || {
+            let (code, v, err) = run_misbehaving("stale");
+            assert_eq!(code, 3, "{err}\n{v}");
+            // From step 100 on no state gets its answer: every step misses, the
+            // watchdog holds the arm, and the misses are the controller's.
+            assert!(v["deadline_misses"].as_u64().unwrap() >= 850, "{v}");
+            assert!(v["safe_action_steps"].as_u64().unwrap() >= 850, "{v}");
+            assert!(
+                v["miss_causes"]["controller_wrong_seq"].as_u64().unwrap() > 0,
+                "{v}"
+            );
+            assert!(controllers_share(&v) >= 0.9, "{}", v["miss_causes"]);
+            assert_eq!(v["outcome"], "controller_fault", "{v}");
+            assert_eq!(v["faults"].as_array().unwrap().len(), 1, "{v}");
+        },
     );
-    assert!(controllers_share(&v) >= 0.9, "{}", v["miss_causes"]);
-    assert_eq!(v["outcome"], "controller_fault", "{v}");
-    assert_eq!(v["faults"].as_array().unwrap().len(), 1, "{v}");
 }
 
 #[test]
-#[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
 fn a_controller_that_floods_duplicates_and_future_seqs_is_at_fault() {
-    // 16 copies of each answer, then 16 future seqs, 32 torques a state
-    // into the plant's queue of LOOP_QUEUE (8): the queue keeps the first
-    // 8 (answer and duplicates) and the rest is lost at the full queue, so
-    // the future seqs reach the plant only when it drains mid-flood (0 to
-    // 32 of 900 in four runs here). The arm decides the exit: a rejected
-    // future seq put a step under the safe action (exit 3); a flood that
-    // never reached the plant cost the arm nothing (exit 0). Future seqs
-    // that do reach it are tested deterministically in faults.rs.
-    let (code, v, err) = run_misbehaving("flood");
-    assert!(v["duplicate_answers"].as_u64().unwrap() > 0, "{v}");
-    let rejected = v["torques_rejected"].as_u64().unwrap();
-    assert_eq!(
-        v["rejection_causes"]["controller_wrong_seq"], rejected,
-        "{v}"
+    on_a_second_try(
+        "a_controller_that_floods_duplicates_and_future_seqs_is_at_fault",
+        || {
+            // 16 copies of each answer, then 16 future seqs, 32 torques a state
+            // into the plant's queue of LOOP_QUEUE (8): the queue keeps the first
+            // 8 (answer and duplicates) and the rest is lost at the full queue, so
+            // the future seqs reach the plant only when it drains mid-flood (0 to
+            // 32 of 900 in four runs here). The arm decides the exit: a rejected
+            // future seq put a step under the safe action (exit 3); a flood that
+            // never reached the plant cost the arm nothing (exit 0). Future seqs
+            // that do reach it are tested deterministically in faults.rs.
+            let (code, v, err) = run_misbehaving("flood");
+            assert!(v["duplicate_answers"].as_u64().unwrap() > 0, "{v}");
+            let rejected = v["torques_rejected"].as_u64().unwrap();
+            assert_eq!(
+                v["rejection_causes"]["controller_wrong_seq"], rejected,
+                "{v}"
+            );
+            assert_eq!(v["rejection_causes"]["controller_bad_value"], 0, "{v}");
+            if rejected > 0 {
+                assert_eq!(code, 3, "{err}\n{v}");
+                assert_eq!(v["outcome"], "controller_fault", "{v}");
+            } else {
+                assert_eq!(code, 0, "{err}\n{v}");
+            }
+        },
     );
-    assert_eq!(v["rejection_causes"]["controller_bad_value"], 0, "{v}");
-    if rejected > 0 {
-        assert_eq!(code, 3, "{err}\n{v}");
-        assert_eq!(v["outcome"], "controller_fault", "{v}");
-    } else {
-        assert_eq!(code, 0, "{err}\n{v}");
-    }
 }
 
 #[test]
-#[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
 fn nan_torques_are_rejected_as_the_controllers_bad_values() {
-    let (code, v, err) = run_misbehaving("nan");
-    assert_eq!(code, 3, "{err}\n{v}");
-    // Every NaN that reached the plant in time was rejected (how many did
-    // depends on the machine's load: a late one is a miss instead).
-    let rejected = v["torques_rejected"].as_u64().unwrap();
-    assert!(rejected > 0, "{v}");
-    assert_eq!(
-        v["rejection_causes"]["controller_bad_value"], rejected,
-        "{v}"
+    on_a_second_try(
+        "nan_torques_are_rejected_as_the_controllers_bad_values",
+        || {
+            let (code, v, err) = run_misbehaving("nan");
+            assert_eq!(code, 3, "{err}\n{v}");
+            // Every NaN that reached the plant in time was rejected (how many did
+            // depends on the machine's load: a late one is a miss instead).
+            let rejected = v["torques_rejected"].as_u64().unwrap();
+            assert!(rejected > 0, "{v}");
+            assert_eq!(
+                v["rejection_causes"]["controller_bad_value"], rejected,
+                "{v}"
+            );
+            assert_eq!(v["rejection_causes"]["controller_wrong_seq"], 0, "{v}");
+        },
     );
-    assert_eq!(v["rejection_causes"]["controller_wrong_seq"], 0, "{v}");
 }
 
 /// `npd run` of the PD paper config for 1 s of real time with npd's own
@@ -162,77 +186,95 @@ fn assert_controllers_fault(what: &str, (code, v, err): (i32, serde_json::Value,
 }
 
 #[test]
-#[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
 fn a_controller_that_sleeps_in_its_own_code_is_late_not_the_machine() {
-    assert_controllers_fault("python sleep", run_misbehaving("sleep"));
-    assert_controllers_fault("rust sleep", run_rust_misbehaving("sleep"));
+    on_a_second_try(
+        "a_controller_that_sleeps_in_its_own_code_is_late_not_the_machine",
+        || {
+            assert_controllers_fault("python sleep", run_misbehaving("sleep"));
+            assert_controllers_fault("rust sleep", run_rust_misbehaving("sleep"));
+        },
+    );
 }
 
 #[test]
-#[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
 fn a_controller_that_computes_too_long_is_late() {
-    assert_controllers_fault("rust busy", run_rust_misbehaving("busy"));
-    // A Python controller busy 3 ms a state, at SCHED_OTHER, also waits for
-    // its CPU when the machine has other work (run delay): those misses go
-    // to `preempted`, rightly, so on a loaded machine the run may not be
-    // the controller's fault. From the arm's point of view it still failed:
-    // most steps ran under the safe action, and that never exits 0.
-    let (code, v, err) = run_misbehaving("busy");
-    assert!(
-        v["safe_action_steps"].as_u64().unwrap() * 2 > 1000,
-        "{err}\n{v}"
-    );
-    assert!(
-        (code == 3 && v["outcome"] == "controller_fault")
-            || (code == 1 && v["outcome"] == "failed"),
-        "{code}: {v}"
-    );
-    assert!(!v["faults"].as_array().unwrap().is_empty(), "{v}");
+    on_a_second_try("a_controller_that_computes_too_long_is_late", || {
+        assert_controllers_fault("rust busy", run_rust_misbehaving("busy"));
+        // A Python controller busy 3 ms a state, at SCHED_OTHER, also waits for
+        // its CPU when the machine has other work (run delay): those misses go
+        // to `preempted`, rightly, so on a loaded machine the run may not be
+        // the controller's fault. From the arm's point of view it still failed:
+        // most steps ran under the safe action, and that never exits 0.
+        let (code, v, err) = run_misbehaving("busy");
+        assert!(
+            v["safe_action_steps"].as_u64().unwrap() * 2 > 1000,
+            "{err}\n{v}"
+        );
+        assert!(
+            (code == 3 && v["outcome"] == "controller_fault")
+                || (code == 1 && v["outcome"] == "failed"),
+            "{code}: {v}"
+        );
+        assert!(!v["faults"].as_array().unwrap().is_empty(), "{v}");
+    });
 }
 
 #[test]
-#[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
 fn a_controller_whose_timestamps_lie_is_still_at_fault() {
-    assert_controllers_fault("python lie", run_misbehaving("lie"));
-    assert_controllers_fault("rust lie", run_rust_misbehaving("lie"));
-}
-
-#[test]
-#[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
-fn a_rust_controller_that_answers_the_previous_seq_is_at_fault() {
-    let r = run_rust_misbehaving("stale_seq");
-    assert!(
-        r.1["miss_causes"]["controller_wrong_seq"].as_u64().unwrap() > 0,
-        "{}",
-        r.1
+    on_a_second_try(
+        "a_controller_whose_timestamps_lie_is_still_at_fault",
+        || {
+            assert_controllers_fault("python lie", run_misbehaving("lie"));
+            assert_controllers_fault("rust lie", run_rust_misbehaving("lie"));
+        },
     );
-    assert_controllers_fault("rust stale_seq", r);
 }
 
 #[test]
-#[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
+fn a_rust_controller_that_answers_the_previous_seq_is_at_fault() {
+    on_a_second_try(
+        "a_rust_controller_that_answers_the_previous_seq_is_at_fault",
+        || {
+            let r = run_rust_misbehaving("stale_seq");
+            assert!(
+                r.1["miss_causes"]["controller_wrong_seq"].as_u64().unwrap() > 0,
+                "{}",
+                r.1
+            );
+            assert_controllers_fault("rust stale_seq", r);
+        },
+    );
+}
+
+#[test]
 fn a_silent_controller_with_its_node_alive_is_silent() {
-    assert_controllers_fault("python hang", run_misbehaving("hang"));
-    assert_controllers_fault("rust silent", run_rust_misbehaving("silent"));
+    on_a_second_try("a_silent_controller_with_its_node_alive_is_silent", || {
+        assert_controllers_fault("python hang", run_misbehaving("hang"));
+        assert_controllers_fault("rust silent", run_rust_misbehaving("silent"));
+    });
 }
 
 #[test]
-#[ignore = "realtime cause shares flake on a loaded 2-core machine: run with --ignored on a quiet one (docs/faults.md)"]
 fn a_rust_controller_that_sends_duplicates_or_future_seqs_or_nan_is_at_fault() {
-    let (code, v, err) = run_rust_misbehaving("duplicate");
-    // Duplicates cost the arm nothing: dropped and counted, not a fault.
-    assert_eq!(code, 0, "{err}\n{v}");
-    assert!(v["duplicate_answers"].as_u64().unwrap() >= 900, "{v}");
-    for (kind, cause) in [
-        ("future_seq", "controller_wrong_seq"),
-        ("nan", "controller_bad_value"),
-    ] {
-        let (code, v, err) = run_rust_misbehaving(kind);
-        assert_eq!(code, 3, "{kind}: {err}\n{v}");
-        let rejected = v["torques_rejected"].as_u64().unwrap();
-        assert!(rejected > 0, "{kind}: {v}");
-        assert_eq!(v["rejection_causes"][cause], rejected, "{kind}: {v}");
-    }
+    on_a_second_try(
+        "a_rust_controller_that_sends_duplicates_or_future_seqs_or_nan_is_at_fault",
+        || {
+            let (code, v, err) = run_rust_misbehaving("duplicate");
+            // Duplicates cost the arm nothing: dropped and counted, not a fault.
+            assert_eq!(code, 0, "{err}\n{v}");
+            assert!(v["duplicate_answers"].as_u64().unwrap() >= 900, "{v}");
+            for (kind, cause) in [
+                ("future_seq", "controller_wrong_seq"),
+                ("nan", "controller_bad_value"),
+            ] {
+                let (code, v, err) = run_rust_misbehaving(kind);
+                assert_eq!(code, 3, "{kind}: {err}\n{v}");
+                let rejected = v["torques_rejected"].as_u64().unwrap();
+                assert!(rejected > 0, "{kind}: {v}");
+                assert_eq!(v["rejection_causes"][cause], rejected, "{kind}: {v}");
+            }
+        },
+    );
 }
 
 const LOCKSTEP: &[&str] = &["--mode", "lockstep"];
