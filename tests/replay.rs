@@ -224,12 +224,25 @@ fn resim_reproduces_a_lockstep_log() {
 
 #[test]
 fn publish_at_rate_zero_delivers_every_message_in_order() {
+    publish_delivers_every_message_in_order("paper-npd.toml", 2, "replaytest");
+}
+
+#[test]
+fn publish_of_a_panda_log_delivers_its_seven_joints_in_order() {
+    publish_delivers_every_message_in_order("panda-npd.toml", 7, "replaypanda");
+}
+
+/// `npd replay --publish --rate 0` of a 0.3 s lockstep log of `name`
+/// (`dof` joints) gives a subscriber every state and torque, in order, bit
+/// for bit.
+fn publish_delivers_every_message_in_order(name: &str, dof: usize, prefix: &str) {
     use npd_protocol::services::{self, LoopServices, RunId};
     let dir = tempfile::tempdir().unwrap();
-    let log_path = make_log(dir.path(), "paper-npd.toml", "0.3");
+    let log_path = make_log(dir.path(), name, "0.3");
     let log = npd_log::run_log::read_log(&log_path).unwrap();
+    assert_eq!(log.states[0].q.len(), dof, "{name}");
 
-    let run = RunId::new(&format!("replaytest{}", std::process::id())).unwrap();
+    let run = RunId::new(&format!("{prefix}{}", std::process::id())).unwrap();
     let node = services::create_node(&run, "viewer").unwrap();
     let s = LoopServices::open(&node, &run).unwrap();
     let states = services::subscriber(&s.state, services::RECORDER_QUEUE).unwrap();
@@ -267,6 +280,7 @@ fn publish_at_rate_zero_delivers_every_message_in_order() {
     assert_eq!(got_t.len(), 300);
     for (i, (m, r)) in got_s.iter().zip(&log.states).enumerate() {
         assert_eq!(m.seq, i as u64, "states in order");
+        assert_eq!(m.dof as usize, dof, "{name}");
         assert_eq!(bits(&m.q()), bits(&r.q));
         assert_eq!(bits(&m.dq()), bits(&r.dq));
     }
