@@ -544,8 +544,12 @@ fn search(
             break;
         }
         let random: Vec<f64> = (0..dims).map(|_| rng.gen_range(0.2..0.8)).collect();
-        let mean = start.take().unwrap_or(random);
-        let mut cma = CMAESOptions::new(mean, 0.25)
+        // A start at the config's gains searches near them first.
+        let (mean, sigma) = match start.take() {
+            Some(x) => (x, 0.1),
+            None => (random, 0.25),
+        };
+        let mut cma = CMAESOptions::new(mean, sigma)
             .population_size(population)
             .max_function_evals(settings.budget - spent)
             .seed(rng.r#gen())
