@@ -120,6 +120,30 @@ impl Law {
         )
     }
 
+    /// `gains` as this law: themselves, or the other law's twin with the
+    /// same k_p and k_d at e = 0 (PD's k_p = a_p, k_d = a_d / ε; NPD's
+    /// a_p = k_p, a_d = k_d ε and b_p at the bottom of its range, 1).
+    pub fn twin(self, gains: &ControlLawConfig, epsilon: f64) -> ControlLawConfig {
+        match (self, *gains) {
+            (
+                Law::Pd,
+                ControlLawConfig::Npd {
+                    ap, ad, epsilon, ..
+                },
+            ) => ControlLawConfig::Pd {
+                kp: ap,
+                kd: ad.map(|d| d / epsilon),
+            },
+            (Law::Npd, ControlLawConfig::Pd { kp, kd }) => ControlLawConfig::Npd {
+                ap: kp,
+                bp: kp.map(|_| 1.0),
+                ad: kd.map(|d| d * epsilon),
+                epsilon,
+            },
+            (_, g) => g,
+        }
+    }
+
     /// `"npd"` or `"pd"`.
     pub fn name(self) -> &'static str {
         match self {
@@ -535,9 +559,11 @@ fn search(
     let mut population = 4 + (3.0 * (dims as f64).ln()).floor() as usize;
     let mut best: Option<cmaes::Individual> = None;
     // A URDF arm has no Table 1 to start from: its first run starts at the
-    // config's own gains (in 3 × n dimensions a random start seldom finds a
-    // feasible corner). The paper's searches start at random, as always.
-    let mut start = chain.and_then(|_| law.point(&cfg.controller.law));
+    // config's own gains, or at their twin for the other law, the same
+    // k_p and k_d at e = 0, so that both laws start alike (in 3 × n
+    // dimensions a random start seldom finds a feasible corner). The
+    // paper's searches start at random, as always.
+    let mut start = chain.and_then(|_| law.point(&law.twin(&cfg.controller.law, epsilon)));
     loop {
         let spent = evals.load(Ordering::Relaxed) as usize;
         if spent + population > settings.budget {
@@ -776,5 +802,21 @@ mod tests {
             kd: JointVec::new([1e-9, 10.0]),
         };
         assert_eq!(Law::Pd.point(&pd).unwrap(), vec![1.0, 0.0, 0.0, 0.4]);
+        // The twins have the same k_p and k_d at e = 0 (eq. 3 and 4 at e = 0).
+        let ControlLawConfig::Pd { kp, kd } = Law::Pd.twin(&npd, 0.001) else {
+            panic!("a PD twin")
+        };
+        assert_eq!((kp[2], kd[2]), (200.0, 1.25 / 0.05));
+        let back = Law::Npd.twin(&pd, 0.01);
+        assert_eq!(
+            back,
+            ControlLawConfig::Npd {
+                ap: JointVec::new([1e9, 1.0]),
+                bp: JointVec::new([1.0, 1.0]),
+                ad: JointVec::new([1e-9 * 0.01, 10.0 * 0.01]),
+                epsilon: 0.01,
+            }
+        );
+        assert_eq!(Law::Npd.twin(&npd, 0.001), npd);
     }
 }
