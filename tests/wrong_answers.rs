@@ -277,6 +277,30 @@ fn a_rust_controller_that_sends_duplicates_or_future_seqs_or_nan_is_at_fault() {
     );
 }
 
+#[test]
+fn a_python_controller_that_sends_duplicates_or_future_seqs() {
+    on_a_second_try("python duplicate", || {
+        // Duplicates cost the arm nothing: dropped and counted, not a fault.
+        let (code, v, err) = run_misbehaving("duplicate");
+        assert_eq!(code, 0, "{err}\n{v}");
+        assert!(v["duplicate_answers"].as_u64().unwrap() >= 900, "{v}");
+        assert_eq!(v["torques_rejected"], 0, "{v}");
+    });
+    on_a_second_try("python future", || {
+        // Every answer names a state not yet published: each is rejected
+        // as the controller's wrong seq, and the arm is held.
+        let (code, v, err) = run_misbehaving("future");
+        assert_eq!(code, 3, "{err}\n{v}");
+        let rejected = v["torques_rejected"].as_u64().unwrap();
+        assert!(rejected >= 850, "{v}");
+        assert_eq!(
+            v["rejection_causes"]["controller_wrong_seq"], rejected,
+            "{v}"
+        );
+        assert_eq!(v["outcome"], "controller_fault", "{v}");
+    });
+}
+
 const LOCKSTEP: &[&str] = &["--mode", "lockstep"];
 
 /// A stale controller in lockstep: every step from 100 on misses, each

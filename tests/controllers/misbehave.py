@@ -10,6 +10,8 @@ gravity (tau = G(q)) and, from state N on, misbehaves: `die` exits 7,
 behind), `mute-warmup` never answers a warm-up state (docs/protocol.md,
 "Warm-up"), `stale` answers each state with the previous state's seq,
 `flood` sends each answer 16 times and then 16 torques with future seqs,
+`duplicate` sends each answer 16 times, `future` answers each state with
+the next state's seq (one not yet published),
 `sleep` sleeps 3 ms in its own code before answering, `busy` computes
 (spins) 3 ms before answering, `lie` sleeps 3 ms and then claims it has
 just received the state, `well` never misbehaves.
@@ -56,9 +58,14 @@ with Loop.from_env() as loop:
             until = time.monotonic_ns() + 3_000_000
             while time.monotonic_ns() < until:
                 pass
-        if s.seq >= n and mode in ("stale", "flood"):
+        if s.seq >= n and mode in ("stale", "flood", "duplicate", "future"):
             wrong = State(JointState.from_buffer_copy(s.raw))
-            seqs = [s.seq - 1] if mode == "stale" else [s.seq] * 16 + [s.seq + i for i in range(1, 17)]
+            seqs = {
+                "stale": [s.seq - 1],
+                "flood": [s.seq] * 16 + [s.seq + i for i in range(1, 17)],
+                "duplicate": [s.seq] * 16,
+                "future": [s.seq + 1],
+            }[mode]
             for q in seqs:
                 wrong.seq = q
                 loop._state = wrong
