@@ -137,6 +137,7 @@ fn python_names_are_the_rust_ones() {
     .map(|s| s.as_str())
     .collect();
     assert_eq!(py["services"], serde_json::json!(rust));
+    assert_eq!(py["node_controller"], npd_protocol::names::node::CONTROLLER);
 }
 
 #[test]

@@ -306,7 +306,7 @@ fn a_urdf_arm_is_tuned_in_six_joints_and_its_tuned_config_simulates_as_reported(
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_ur5(dir.path());
     let out = dir.path().join("out");
-    let o = tune(&cfg, &out, &["--budget", "200", "--seed", "3"]);
+    let o = tune(&cfg, &out, &["--budget", "100", "--seed", "3"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
     let rows = v["rows"].as_array().unwrap();

@@ -60,7 +60,7 @@ class Loop:
         wake="event",
         startup_timeout_s=10.0,
         liveness_timeout_s=1.0,
-        node_name="controller",
+        node_name=names.NODE_CONTROLLER,
     ):
         self.run_id = run_id
         self.config = config or {}
@@ -126,7 +126,7 @@ class Loop:
         )
 
     @staticmethod
-    def from_env(node_name="controller"):
+    def from_env(node_name=names.NODE_CONTROLLER):
         """The loop of the run that `npd run` started this program for."""
         return Loop(**settings_from_env(os.environ), node_name=node_name)
 

@@ -17,6 +17,10 @@ ENV_PROTOCOL_VERSION = "NPD_PROTOCOL_VERSION"
 #: NPD_RUNS_ROOT says otherwise.
 RUNS_ROOT = "/tmp/npd-rt"
 
+#: The controller's iceoryx2 node name: the plant and the recorder take a
+#: controller for alive while a node of this name is.
+NODE_CONTROLLER = "controller"
+
 #: The loop's services, by their last name component.
 TOPICS = ("state", "torque", "step", "events", "state_ready", "torque_ready")
 
@@ -38,4 +42,5 @@ def _names():
         "runs_root": RUNS_ROOT,
         "shm_prefix": shm_prefix("RUN"),
         "services": [service_name("RUN", t) for t in TOPICS],
+        "node_controller": NODE_CONTROLLER,
     }

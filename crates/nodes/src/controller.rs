@@ -17,7 +17,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use npd_model::Config;
 use npd_model::config::{FaultInjection, InjectedTorque, Mode};
-use npd_protocol::names::hist;
+use npd_protocol::names::{self, hist};
 use npd_protocol::run_dir::{Process, RunDir};
 use npd_protocol::services::{self, LOOP_QUEUE, LoopServices, RunId};
 use npd_protocol::wire::*;
@@ -299,7 +299,7 @@ fn run_loop<L: ControlLaw>(
     stop_signal: &StopSignal,
     law: L,
 ) -> Result<ControllerSummary> {
-    let node = services::create_node(run, "controller")?;
+    let node = services::create_node(run, names::node::CONTROLLER)?;
     let mut lp = ControllerLoop::with_law(&node, run, &cfg, law)?;
     if cfg.runtime.mode == Mode::Realtime {
         let grant = rt::setup_realtime(&RealtimeRequest {
@@ -343,7 +343,7 @@ fn run_loop<L: ControlLaw>(
             }
             // Silent but alive: slow (waiting on a slow recorder in
             // lockstep) or stopped, not gone.
-            Served::TimedOut if services::node_alive(run, "plant") => {}
+            Served::TimedOut if services::node_alive(run, names::node::PLANT) => {}
             Served::TimedOut => break "plant_silent",
         }
     };

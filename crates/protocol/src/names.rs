@@ -57,6 +57,17 @@ pub mod env {
     ];
 }
 
+/// The iceoryx2 node names of a run's processes: a peer is alive while its
+/// node is (`services::node_alive`), whichever program holds it.
+pub mod node {
+    /// The plant simulator's node.
+    pub const PLANT: &str = "plant";
+    /// The controller's node (npd's own or an external one).
+    pub const CONTROLLER: &str = "controller";
+    /// The recorder's node.
+    pub const RECORDER: &str = "recorder";
+}
+
 /// The latency histograms of a run (docs/loop.md): each is a file pair in
 /// the run directory and an attachment of the log.
 pub mod hist {

@@ -20,7 +20,7 @@ use iceoryx2::prelude::*;
 use npd_model::Config;
 use npd_model::config::{Mode, SafeActionKind};
 use npd_model::records::{LateWakeup, MissRecord};
-use npd_protocol::names::hist;
+use npd_protocol::names::{self, hist};
 use npd_protocol::run_dir::{Process, RunDir};
 use npd_protocol::services::{self, LOOP_QUEUE, LoopServices, RunId};
 use npd_protocol::wire::*;
@@ -323,10 +323,16 @@ impl PlantLoop {
     /// no one else (a hung controller's full queue must not hold it up).
     pub fn learn_recorder_ports(&self, run: &RunId) {
         let s = &self.services;
-        let mut ports = services::subscriber_ports_of_node(run, &s.state, "recorder");
-        ports.extend(services::subscriber_ports_of_node(run, &s.step, "recorder"));
+        let mut ports = services::subscriber_ports_of_node(run, &s.state, names::node::RECORDER);
         ports.extend(services::subscriber_ports_of_node(
-            run, &s.events, "recorder",
+            run,
+            &s.step,
+            names::node::RECORDER,
+        ));
+        ports.extend(services::subscriber_ports_of_node(
+            run,
+            &s.events,
+            names::node::RECORDER,
         ));
         let _ = self.recorder_ports.set(ports);
     }
@@ -416,7 +422,7 @@ fn run_loop(
     run: &RunId,
     stop_signal: &StopSignal,
 ) -> Result<PlantSummary> {
-    let node = services::create_node(run, "plant")?;
+    let node = services::create_node(run, names::node::PLANT)?;
     let chain = npd_model::config::robot_chain(&args.config)?;
     let mut lp = PlantLoop::new(&node, run, &cfg, chain)?;
 

@@ -136,7 +136,7 @@ fn run_loop(
     run: &RunId,
     stop_signal: &StopSignal,
 ) -> Result<RecorderSummary> {
-    let node = services::create_node(run, "recorder")?;
+    let node = services::create_node(run, names::node::RECORDER)?;
     let services = LoopServices::open(&node, run)?;
     let inputs = Inputs::subscribe(&services)?;
     let mut rec = Recorder::open(args, &cfg, run)?;
@@ -148,7 +148,7 @@ fn run_loop(
                 cfg.runtime.startup_timeout_ms
             );
         }
-        end => rec.close(args, end),
+        end => rec.close(args, run, end),
     }
 }
 
@@ -482,7 +482,7 @@ impl<'a> Recorder<'a> {
     /// The end of the run: the gaps at the very end, the histograms, the
     /// log finished and the summary written. Fails if the log misses
     /// messages.
-    fn close(mut self, args: &ProcessArgs, end: End) -> Result<RecorderSummary> {
+    fn close(mut self, args: &ProcessArgs, run: &RunId, end: End) -> Result<RecorderSummary> {
         self.summary.ended_by = end.name().into();
         // Messages lost at the very end show no later seq: compare with the
         // number of steps the plant says it ran.
@@ -497,10 +497,15 @@ impl<'a> Recorder<'a> {
         }
         let run_dir = RunDir::new(&args.out);
         // The plant and the controller write their histograms as they exit;
-        // attach what is there (waiting briefly for the controller's).
+        // attach what is there, waiting briefly for the controller's while
+        // its node lives (npd's controller writes them before its node goes;
+        // an external one may write none).
         if end == End::Complete {
             let deadline = mono_ns() + CONTROLLER_GRACE_NS;
-            while !run_dir.summary(Process::Controller).exists() && mono_ns() < deadline {
+            while !run_dir.summary(Process::Controller).exists()
+                && services::node_alive(run, names::node::CONTROLLER)
+                && mono_ns() < deadline
+            {
                 std::thread::sleep(Duration::from_millis(5));
             }
         }

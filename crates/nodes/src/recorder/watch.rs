@@ -3,6 +3,7 @@
 //! why a recording ended ([`End`]). No I/O but the look at the plant's node.
 
 use npd_model::Config;
+use npd_protocol::names;
 use npd_protocol::services::{self, RunId};
 use npd_realtime::StopSignal;
 
@@ -85,7 +86,7 @@ impl Watch {
         match self.last_message {
             // Silent but alive is slow or stopped, not gone: look again
             // after another liveness timeout.
-            Some(t) if now - t > liveness && services::node_alive(run, "plant") => {
+            Some(t) if now - t > liveness && services::node_alive(run, names::node::PLANT) => {
                 self.last_message = Some(now);
                 None
             }
