@@ -210,3 +210,28 @@ fn npd_robot_refuses_a_bad_urdf_in_one_line() {
         );
     }
 }
+
+/// `[robot] mass_scale`: a URDF arm's only, one positive factor per joint.
+#[test]
+fn a_bad_mass_scale_is_named() {
+    assert_bad(
+        &paper_npd_text().replace("[robot]", "[robot]\nmass_scale = [1.0, 1.0]"),
+        &["robot.mass_scale", "only with robot.urdf"],
+    );
+    let ur5 = std::fs::read_to_string(config("ur5-pd.toml"))
+        .unwrap()
+        .replace(
+            "\"robots/ur5.urdf\"",
+            &format!("{:?}", config("robots/ur5.urdf").to_str().unwrap()),
+        );
+    for (scale, needles) in [
+        ("[1.0, 1.0]", ["robot.mass_scale", "expected 6 values"]),
+        (
+            "[1.0, 1.0, 0.0, 1.0, 1.0, 1.0]",
+            ["robot.mass_scale[2]", "0"],
+        ),
+    ] {
+        let text = ur5.replace("[robot]", &format!("[robot]\nmass_scale = {scale}"));
+        assert_bad(&text, &needles);
+    }
+}

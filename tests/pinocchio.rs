@@ -18,6 +18,18 @@ fn root() -> &'static Path {
 
 /// Pinocchio's answers for `samples` random states of `robot`.
 fn pinocchio(robot: &str, locks: &[(&str, f64)], gravity: f64, seed: u64) -> Value {
+    pinocchio_scaled(robot, locks, &[], gravity, seed)
+}
+
+/// The same, with the bodies of the joints in `scales` made heavier in
+/// Pinocchio's own model (`--mass-scale`).
+fn pinocchio_scaled(
+    robot: &str,
+    locks: &[(&str, f64)],
+    scales: &[(&str, f64)],
+    gravity: f64,
+    seed: u64,
+) -> Value {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ref.json");
     let mut cmd = Command::new(common::python_venv_bin().join("python3"));
@@ -29,6 +41,9 @@ fn pinocchio(robot: &str, locks: &[(&str, f64)], gravity: f64, seed: u64) -> Val
         .arg(&out);
     for (j, v) in locks {
         cmd.arg("--lock").arg(format!("{j}={v}"));
+    }
+    for (j, s) in scales {
+        cmd.arg("--mass-scale").arg(format!("{j}={s}"));
     }
     let o = cmd.output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -63,13 +78,28 @@ fn assert_close(what: &str, k: usize, ours: &[f64], theirs: &[f64]) {
 }
 
 fn check(robot: &str, locks: &[(&str, f64)], gravity: f64, seed: u64) -> usize {
-    let reference = pinocchio(robot, locks, gravity, seed);
+    check_scaled(robot, locks, &[], gravity, seed)
+}
+
+/// [`check`] with the bodies of `scales` heavier, in Pinocchio's model and
+/// by [`npd_robot::Chain::with_mass_scale`] in ours.
+fn check_scaled(
+    robot: &str,
+    locks: &[(&str, f64)],
+    scales: &[(&str, f64)],
+    gravity: f64,
+    seed: u64,
+) -> usize {
+    let reference = pinocchio_scaled(robot, locks, scales, gravity, seed);
     let spec = ChainSpec {
         fixed_joints: locks.iter().map(|(j, v)| (j.to_string(), *v)).collect(),
         gravity_mps2: gravity,
         ..ChainSpec::default()
     };
     let chain = urdf::read_file(&urdf_path(robot), &spec).unwrap();
+    let factor = |name: &str| scales.iter().find(|(j, _)| *j == name).map_or(1.0, |s| s.1);
+    let scale: Vec<f64> = chain.joint_names().into_iter().map(factor).collect();
+    let chain = chain.with_mass_scale(&scale);
     let names: Vec<&str> = reference["joint_names"]
         .as_array()
         .unwrap()
@@ -125,6 +155,17 @@ fn ur5_matches_pinocchio() {
 fn panda_with_its_fingers_held_matches_pinocchio() {
     let fingers = [("panda_finger_joint1", 0.02), ("panda_finger_joint2", 0.03)];
     assert_eq!(check("panda", &fingers, 9.81, 2), 40);
+}
+
+#[test]
+fn a_ur5_with_heavier_bodies_matches_pinocchio_with_the_same() {
+    // What a perturbed plant of `npd tune --robust` is for a URDF arm.
+    let scales = [
+        ("shoulder_lift_joint", 1.3),
+        ("elbow_joint", 0.7),
+        ("wrist_3_joint", 2.0),
+    ];
+    assert_eq!(check_scaled("ur5", &[], &scales, 9.81, 6), 40);
 }
 
 #[test]

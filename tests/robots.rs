@@ -245,3 +245,61 @@ fn the_python_pd_example_runs_the_panda_with_pinocchios_gravity() {
     let last = traj.steps.last().unwrap();
     assert!((last.q[0] - cfg.initial_q[0]).abs() > 0.05);
 }
+
+/// `[robot] mass_scale` makes the plant's bodies heavier, not the
+/// controller's model: under PD with gravity compensation (eqs. (9)-(10))
+/// the arm comes to rest where K_p e = G_plant(q) − G_model(q), and with
+/// every body 1.25 times heavier G_plant = 1.25 G, so K_p e = 0.25 G(q)
+/// (the steady state worked out by hand; G(q) from `npd robot --at`, whose
+/// RNEA tests/pinocchio.rs checks against Pinocchio).
+#[test]
+fn heavier_bodies_leave_the_steady_error_that_the_gravity_mismatch_gives() {
+    let dir = tempfile::tempdir().unwrap();
+    let urdf = root().join("configs/robots/ur5.urdf");
+    let text = std::fs::read_to_string(config("ur5-pd.toml"))
+        .unwrap()
+        .replace(
+            "\"robots/ur5.urdf\"",
+            &format!("{:?}", urdf.to_str().unwrap()),
+        )
+        .replace("duration_s = 3.0", "duration_s = 6.0")
+        .replace(
+            "viscous_friction = [",
+            "mass_scale = [1.25, 1.25, 1.25, 1.25, 1.25, 1.25]\nviscous_friction = [",
+        );
+    let cfg = write_config(dir.path(), "ur5-heavier.toml", &text);
+    let o = npd()
+        .args(["sim", cfg.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sim: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let c = npd_model::Config::load(&cfg).unwrap();
+    let npd_model::config::ControlLawConfig::Pd { kp, .. } = c.controller.law else {
+        panic!("a PD config")
+    };
+    let e: Vec<f64> = (0..6)
+        .map(|j| sim["joints"][j]["final_error_rad"].as_f64().unwrap())
+        .collect();
+    let q: Vec<String> = (0..6)
+        .map(|j| format!("{:e}", c.target_q[j] - e[j]))
+        .collect();
+    let o = npd()
+        .arg("robot")
+        .arg(&urdf)
+        .args(["--json", "--at", &q.join(",")])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let view: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for j in 0..6 {
+        let g = view["joints"][j]["gravity_torque"].as_f64().unwrap();
+        let (lhs, rhs) = (kp[j] * e[j], 0.25 * g);
+        assert!(
+            (lhs - rhs).abs() <= 1e-6 * g.abs().max(1.0),
+            "joint {j}: K_p e = {lhs}, 0.25 G = {rhs} (e {e:?})"
+        );
+    }
+    // And the mismatch is real: the nominal plant's steady error is ~0.
+    assert!(e[1].abs() > 1e-3, "{e:?}");
+}

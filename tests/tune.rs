@@ -343,21 +343,114 @@ fn a_urdf_arm_is_tuned_in_six_joints_and_its_tuned_config_simulates_as_reported(
     }
 }
 
+/// `npd sim` of the written config `tuned` on the perturbed `plant`, its
+/// `[robot]` rewritten as a user would (mass_scale, friction, disturbance):
+/// the joints' metrics, from a file, not from the tuner's memory.
+fn sim_on_plant(tuned: &Path, plant: &npd_model::Config, dir: &Path) -> Vec<Value> {
+    let mut t: toml::Table = std::fs::read_to_string(tuned).unwrap().parse().unwrap();
+    let robot = t["robot"].as_table_mut().unwrap();
+    let r = &plant.robot;
+    for (key, v) in [
+        ("mass_scale", &r.mass_scale),
+        ("viscous_friction", &r.viscous_friction),
+        ("coulomb_friction_nm", &r.coulomb_friction_nm),
+        ("disturbance_amplitude_nm", &r.disturbance_amplitude_nm),
+    ] {
+        let values = v.iter().map(|x| toml::Value::Float(*x)).collect();
+        robot.insert(key.into(), toml::Value::Array(values));
+    }
+    let file = dir.join("plant.toml");
+    std::fs::write(&file, toml::to_string(&t).unwrap()).unwrap();
+    let sim = run(&["sim", file.to_str().unwrap(), "--json"]);
+    assert!(sim.status.success(), "{}", stderr(&sim));
+    let s: Value = serde_json::from_str(&stdout(&sim)).unwrap();
+    s["joints"].as_array().unwrap().clone()
+}
+
 #[test]
-fn perturbed_plants_and_campaigns_of_a_urdf_arm_are_refused_in_one_line() {
+fn a_urdf_arm_is_tuned_robustly_and_its_figures_are_npd_sims_on_the_perturbed_plants() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_ur5(dir.path());
+    // 0.8 s runs keep this debug-build test short.
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&cfg, text.replace("duration_s = 1.5", "duration_s = 0.8")).unwrap();
+    let out = dir.path().join("out");
+    let args = [
+        "--robust",
+        "--samples",
+        "3",
+        "--test-samples",
+        "2",
+        "--budget",
+        "40",
+        "--seed",
+        "3",
+    ];
+    let o = tune(&cfg, &out, &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    let from: Vec<&str> = rows
+        .iter()
+        .map(|r| r["gains_from"].as_str().unwrap())
+        .collect();
+    assert_eq!(from, ["config", "tuned", "robust"], "{v}");
+    let robust = &rows[2]["robustness"];
+    assert_eq!(robust["samples"], 3);
+    assert_eq!(robust["overshoot_worst_pct"].as_array().unwrap().len(), 6);
+    // Each sampled plant: its bodies, friction and disturbance within
+    // ±10 % of the nominal ones, and the controller's model unchanged.
+    let tuned = out.join("tuned-npd.toml");
+    let nominal = npd_model::Config::load(&tuned).unwrap();
+    let plants = npd_analysis::tune::sample_plants(&nominal, 10.0, 3, 3);
+    let (mut violating, mut worst, mut worst_error) = (0, [f64::NAN; 6], [f64::NAN; 6]);
+    for (i, plant) in plants.iter().enumerate() {
+        for j in 0..6 {
+            let s = plant.robot.mass_scale[j];
+            assert!(
+                (s - 1.0).abs() <= 0.1 && s != 1.0,
+                "plant {i} joint {j}: {s}"
+            );
+            let f = plant.robot.viscous_friction[j] / nominal.robot.viscous_friction[j];
+            assert!(
+                !(f.is_finite() && (f - 1.0).abs() > 0.1),
+                "plant {i} joint {j}"
+            );
+        }
+        assert_eq!(plant.controller, nominal.controller, "plant {i}");
+        let joints = sim_on_plant(&tuned, plant, dir.path());
+        violating += usize::from(joints.iter().any(|j| {
+            j["overshoot_pct"].as_f64().is_none_or(|o| o > 0.5)
+                || j["saturated_steps"].as_u64() != Some(0)
+        }));
+        for (j, m) in joints.iter().enumerate() {
+            worst[j] = worst[j].max(m["overshoot_pct"].as_f64().unwrap());
+            let e = m["final_error_rad"].as_f64().unwrap().abs();
+            worst_error[j] = worst_error[j].max(e);
+        }
+    }
+    // The figures are those of `npd sim` on the plants' files.
+    assert_eq!(robust["violating_plants"], violating, "{robust}");
+    assert_eq!(
+        robust["overshoot_worst_pct"],
+        serde_json::json!(worst),
+        "{robust}"
+    );
+    let e = &robust["final_error_worst_rad"];
+    assert_eq!(e, &serde_json::json!(worst_error), "{robust}");
+    // Heavier or lighter bodies than the controller's model leave other
+    // final errors than the nominal plant's.
+    let nominal_error = rows[2]["evaluation"]["joints"][1]["final_error_rad"].as_f64();
+    assert_ne!(e[1].as_f64(), nominal_error.map(f64::abs), "{robust}");
+    // The robust search keeps the constraints on every plant it tuned on.
+    assert_eq!(violating, 0, "{robust}");
+}
+
+#[test]
+fn campaigns_of_a_urdf_arm_are_refused_in_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_ur5(dir.path());
     let out = dir.path().join("out");
-    for (args, names) in [
-        (vec!["--robust"], "--robust"),
-        (vec!["--uncertainty", "5"], "--uncertainty"),
-    ] {
-        let o = tune(&cfg, &out, &args);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-        let err = stderr(&o);
-        assert!(err.contains(names) && err.contains("urdf"), "{err}");
-        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    }
     let o = run(&[
         "campaign",
         cfg.to_str().unwrap(),

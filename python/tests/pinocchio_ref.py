@@ -122,20 +122,20 @@ def sample_ranges(model):
     return np.array(lo), np.array(hi)
 
 
-def parse_locks(items):
+def parse_locks(items, flag="--lock"):
     locks = {}
     for item in items or []:
         name, sep, value = item.partition("=")
         if not sep or not name:
-            raise InputError(f"--lock {item!r}: expected NAME=VALUE")
+            raise InputError(f"{flag} {item!r}: expected NAME=VALUE")
         try:
             v = float(value)
         except ValueError:
-            raise InputError(f"--lock {item!r}: {value!r} is not a number")
+            raise InputError(f"{flag} {item!r}: {value!r} is not a number")
         if not math.isfinite(v):
-            raise InputError(f"--lock {item!r}: value is not finite")
+            raise InputError(f"{flag} {item!r}: value is not finite")
         if name in locks:
-            raise InputError(f"--lock: joint {name} given twice")
+            raise InputError(f"{flag}: joint {name} given twice")
         locks[name] = v
     return locks
 
@@ -147,6 +147,9 @@ def add_model_args(parser):
                         help="hold joint NAME at VALUE (rad or m); repeatable")
     parser.add_argument("--gravity", type=float, default=9.81, metavar="G",
                         help="gravity (0, 0, -G), m/s^2 (default 9.81)")
+    parser.add_argument("--mass-scale", action="append", metavar="NAME=S",
+                        help="scale the mass and rotational inertia of the "
+                             "body joint NAME moves by S; repeatable")
 
 
 def load_model(args):
@@ -199,6 +202,12 @@ def load_model(args):
     if model.nv == 0:
         raise InputError("no movable joint left")
     model.gravity.linear = np.array([0.0, 0.0, -args.gravity])
+    for name, s in parse_locks(getattr(args, "mass_scale", None), "--mass-scale").items():
+        if not model.existJointName(name):
+            raise InputError(f"--mass-scale {name}: no movable joint of that name")
+        j = model.getJointId(name)
+        body = model.inertias[j]
+        model.inertias[j] = pin.Inertia(s * body.mass, body.lever, s * body.inertia)
     return model, locks
 
 

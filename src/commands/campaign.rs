@@ -320,7 +320,7 @@ fn tune_per_task(
                 ..*settings
             };
             let task = t.apply(cfg);
-            tune_on(&task, &[task], Aggregate::Worst, &s, &|| b.inc(1))
+            tune_on(&task, None, &[task], Aggregate::Worst, &s, &|| b.inc(1))
                 .ok()
                 .map(|x| x.best.gains)
         })
@@ -345,7 +345,9 @@ fn tune_once(
         settings.budget,
         "candidates",
     );
-    let tuned = tune_on(cfg, &train_cfgs, Aggregate::Worst, settings, &|| b.inc(1));
+    let tuned = tune_on(cfg, None, &train_cfgs, Aggregate::Worst, settings, &|| {
+        b.inc(1)
+    });
     b.finish_and_clear();
     let tuned = tuned
         .with_context(|| format!("tuning {name} once for the {} training tasks", train.len()))?;

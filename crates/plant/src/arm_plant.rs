@@ -116,10 +116,12 @@ impl ArmPlant {
         ArmPlant::Paper(Plant::from_config(c))
     }
 
-    /// A serial arm: `chain` with the config's limits, friction and
-    /// disturbance (one per joint of the chain), at its initial state.
+    /// A serial arm: `chain` with the config's limits, friction,
+    /// disturbance and `mass_scale` (one per joint of the chain), at its
+    /// initial state.
     pub fn serial(c: &npd_model::Config, chain: npd_robot::Chain) -> ArmPlant {
         let r = &c.robot;
+        let chain = chain.with_mass_scale(&r.mass_scale);
         let model = crate::serial::SerialModel {
             viscous: r.viscous_friction.to_vec(),
             coulomb: r.coulomb_friction_nm.to_vec(),

@@ -160,6 +160,24 @@ impl Chain {
         self.joints.iter().map(|j| j.name.as_str()).collect()
     }
 
+    /// The chain with the body each joint moves (its link and the links
+    /// fixed to it) made `scale[j]` times heavier: its mass and its
+    /// rotational inertia about the centre of mass scaled alike, the centre
+    /// of mass kept, as a body of the same shape with a denser material
+    /// would be. M, C q̇ and G are linear in the bodies, so each body's share
+    /// of them scales by its factor.
+    ///
+    /// # Panics
+    /// If `scale` does not have one factor per joint.
+    pub fn with_mass_scale(mut self, scale: &[f64]) -> Chain {
+        assert_eq!(scale.len(), self.dof(), "one factor per joint");
+        for (j, &s) in self.joints.iter_mut().zip(scale) {
+            j.body.mass *= s;
+            j.body.rot *= s;
+        }
+        self
+    }
+
     /// Each joint's frame in the base frame at `q` (forward kinematics).
     pub fn link_poses(&self, q: &[f64]) -> Vec<Pose> {
         assert_eq!(q.len(), self.dof(), "q has one value per joint");

@@ -197,20 +197,31 @@ pub fn torque_for_state(controller: &mut Controller, q: &[f64], dq: &[f64]) -> J
 
 /// `cfg`'s plant with masses, lengths, friction and disturbance amplitudes
 /// scaled by independent uniform factors in [1 − p, 1 + p]; the controller
-/// keeps its own (nominal) model of G(q). The paper's arm only (a URDF
-/// arm's bodies are its file's): other arms come back unchanged.
+/// keeps its own (nominal) model of G(q). For a URDF arm, each joint's
+/// body (mass and rotational inertia, through `[robot] mass_scale`), its
+/// friction and its disturbance.
 pub fn perturbed(cfg: &Config, p: f64, rng: &mut impl Rng) -> Config {
     let mut c = *cfg;
     let mut f = |x: &mut f64| *x *= 1.0 + rng.gen_range(-p..=p);
-    let ArmModel::Paper(arm) = &mut c.robot.arm else {
-        return c;
-    };
-    for j in 0..JOINTS {
-        f(&mut arm.masses_kg[j]);
-        f(&mut arm.lengths_m[j]);
-        f(&mut c.robot.viscous_friction[j]);
-        f(&mut c.robot.coulomb_friction_nm[j]);
-        f(&mut c.robot.disturbance_amplitude_nm[j]);
+    let r = &mut c.robot;
+    match &mut r.arm {
+        ArmModel::Paper(arm) => {
+            for j in 0..JOINTS {
+                f(&mut arm.masses_kg[j]);
+                f(&mut arm.lengths_m[j]);
+                f(&mut r.viscous_friction[j]);
+                f(&mut r.coulomb_friction_nm[j]);
+                f(&mut r.disturbance_amplitude_nm[j]);
+            }
+        }
+        ArmModel::Urdf { dof, .. } => {
+            for j in 0..*dof {
+                f(&mut r.mass_scale[j]);
+                f(&mut r.viscous_friction[j]);
+                f(&mut r.coulomb_friction_nm[j]);
+                f(&mut r.disturbance_amplitude_nm[j]);
+            }
+        }
     }
     c
 }

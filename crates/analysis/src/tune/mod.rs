@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use cmaes::{CMAESOptions, DVector};
 use npd_model::config::ControlLawConfig;
 use npd_model::metrics::JointMetrics;
-use npd_model::{Config, JOINTS, JointVec};
+use npd_model::{Config, JointVec};
 use npd_robot::{Chain, Workspace};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -21,7 +21,7 @@ use serde::Serialize;
 use npd_sim::batch::{
     Exact, Fast, LANES, Outcome, simulate_chunk, simulate_lanes, simulate_lanes_with,
 };
-use npd_sim::{SimError, outcome, perturbed, simulate};
+use npd_sim::{SimError, outcome, perturbed, simulate_arm};
 
 use crate::stats;
 
@@ -438,7 +438,7 @@ pub struct Tuned {
 
 /// Fails early when the torque limits cannot hold the arm at the target
 /// (then no gains can avoid saturation): G(q_d) of eq. (1) and the
-/// disturbance, by the closed form or by RNEA on `chain`.
+/// disturbance, by the closed form or by RNEA on the plant's `chain`.
 pub fn check_holdable(cfg: &Config, chain: Option<&Chain>) -> Result<(), TuneError> {
     let q = cfg.target_q;
     let needed: Vec<f64> = match chain {
@@ -451,8 +451,10 @@ pub fn check_holdable(cfg: &Config, chain: Option<&Chain>) -> Result<(), TuneErr
                 .collect()
         }
         Some(chain) => {
-            let g = chain
-                .gravity_torques(&mut Workspace::new(chain), &q)
+            // The plant's bodies, heavier or lighter by `mass_scale`.
+            let plant = chain.clone().with_mass_scale(&cfg.robot.mass_scale);
+            let g = plant
+                .gravity_torques(&mut Workspace::new(&plant), &q)
                 .to_vec();
             let d = cfg.robot.disturbance_amplitude_nm;
             // The serial plant's disturbance: d_j cos q_j (npd_plant::serial).
@@ -503,15 +505,17 @@ pub fn tune(
 /// scored on.
 /// Candidates are simulated with the fast trigonometry of [`Fast`] (metrics
 /// within 1e-9 of `npd sim`); the reported `Tuned::best` is exact. The
-/// paper's arm only: its plants and tasks are drawn from section 4's model.
+/// paper's arm's candidates run on the batched simulator; a URDF arm's
+/// (`chain`, the config's arm) one by one on the scalar one.
 pub fn tune_on(
     cfg: &Config,
+    chain: Option<&Chain>,
     set: &[Config],
     aggregate: Aggregate,
     settings: &TuneSettings,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Tuned, TuneError> {
-    search(cfg, None, set, aggregate, settings, progress, false)
+    search(cfg, chain, set, aggregate, settings, progress, false)
 }
 
 fn search(
@@ -633,19 +637,19 @@ pub struct Robustness {
     pub samples: usize,
     /// Per joint: median (nearest rank, as every order statistic here) and
     /// worst settling time (`None` = not settled), s.
-    pub settling_median_s: [Option<f64>; JOINTS],
+    pub settling_median_s: Vec<Option<f64>>,
     /// Worst settling time per joint.
-    pub settling_worst_s: [Option<f64>; JOINTS],
+    pub settling_worst_s: Vec<Option<f64>>,
     /// Plants on which a joint did not settle.
-    pub not_settled: [usize; JOINTS],
+    pub not_settled: Vec<usize>,
     /// Median and worst overshoot, %.
-    pub overshoot_median_pct: [f64; JOINTS],
+    pub overshoot_median_pct: Vec<f64>,
     /// Worst overshoot.
-    pub overshoot_worst_pct: [f64; JOINTS],
+    pub overshoot_worst_pct: Vec<f64>,
     /// Median and worst |final error|, rad.
-    pub final_error_median_rad: [f64; JOINTS],
+    pub final_error_median_rad: Vec<f64>,
     /// Worst |final error|.
-    pub final_error_worst_rad: [f64; JOINTS],
+    pub final_error_worst_rad: Vec<f64>,
     /// Plants on which the state went non-finite.
     pub diverged: usize,
     /// Plants on which some joint did not settle within the run.
@@ -692,9 +696,11 @@ pub fn violates(m: &[JointMetrics], max_overshoot_pct: f64) -> bool {
 
 /// Evaluates `cfg`'s controller over `samples` perturbed plants (in
 /// parallel, seeded; the plants of [`sample_plants`]); overshoot beyond
-/// `max_overshoot_pct` counts as a violation.
+/// `max_overshoot_pct` counts as a violation. `chain` is the config's URDF
+/// arm (`None` for the paper's).
 pub fn robustness(
     cfg: &Config,
+    chain: Option<&Chain>,
     uncertainty_pct: f64,
     samples: usize,
     seed: u64,
@@ -703,21 +709,25 @@ pub fn robustness(
     use rayon::prelude::*;
     // The scalar simulator of `npd sim`, independent of the batched path the
     // tuner optimises with.
-    let runs: Vec<Option<[JointMetrics; JOINTS]>> =
-        sample_plants(cfg, uncertainty_pct, samples, seed)
-            .into_par_iter()
-            .map(|c| simulate(&c).ok().and_then(|t| t.metrics().try_into().ok()))
-            .collect();
-    let ok: Vec<&[JointMetrics; JOINTS]> = runs.iter().flatten().collect();
+    let runs: Vec<Option<Vec<JointMetrics>>> = sample_plants(cfg, uncertainty_pct, samples, seed)
+        .into_par_iter()
+        .map(|c| simulate_arm(&c, chain.cloned()).ok().map(|t| t.metrics()))
+        .collect();
+    let ok: Vec<&Vec<JointMetrics>> = runs.iter().flatten().collect();
+    let dof = cfg.target_q.len();
     // Every median, p90 and worst value is a nearest rank: a plant's own
     // figure, and defined when some plants do not settle (∞).
     let rank = |v: &[f64], q: f64| stats::nearest_rank(v, q);
-    let per = |f: &dyn Fn(&JointMetrics) -> f64| -> ([f64; JOINTS], [f64; JOINTS]) {
-        let med = std::array::from_fn(|j| {
-            let v = stats::sorted(&ok.iter().map(|m| f(&m[j])).collect::<Vec<_>>());
-            rank(&v, 0.5).unwrap_or(f64::NAN)
-        });
-        let worst = std::array::from_fn(|j| ok.iter().map(|m| f(&m[j])).fold(f64::NAN, f64::max));
+    let per = |f: &dyn Fn(&JointMetrics) -> f64| -> (Vec<f64>, Vec<f64>) {
+        let med = (0..dof)
+            .map(|j| {
+                let v = stats::sorted(&ok.iter().map(|m| f(&m[j])).collect::<Vec<_>>());
+                rank(&v, 0.5).unwrap_or(f64::NAN)
+            })
+            .collect();
+        let worst = (0..dof)
+            .map(|j| ok.iter().map(|m| f(&m[j])).fold(f64::NAN, f64::max))
+            .collect();
         (med, worst)
     };
     let (om, ow) = per(&|m| m.overshoot_pct);
@@ -733,10 +743,10 @@ pub fn robustness(
         );
         (fin(rank(&v, 0.5)), fin(rank(&v, 1.0)), ns)
     };
-    let s: [(Option<f64>, Option<f64>, usize); JOINTS] = std::array::from_fn(settle);
+    let s: Vec<(Option<f64>, Option<f64>, usize)> = (0..dof).map(settle).collect();
     let both = stats::sorted(
         &ok.iter()
-            .map(|m| later_settling(*m).unwrap_or(f64::INFINITY))
+            .map(|m| later_settling(m).unwrap_or(f64::INFINITY))
             .collect::<Vec<_>>(),
     );
     let violating = runs
@@ -751,9 +761,9 @@ pub fn robustness(
         settling_both_worst_s: fin(rank(&both, 1.0)),
         uncertainty_pct,
         samples,
-        settling_median_s: s.map(|x| x.0),
-        settling_worst_s: s.map(|x| x.1),
-        not_settled: s.map(|x| x.2),
+        settling_median_s: s.iter().map(|x| x.0).collect(),
+        settling_worst_s: s.iter().map(|x| x.1).collect(),
+        not_settled: s.iter().map(|x| x.2).collect(),
         overshoot_median_pct: om,
         overshoot_worst_pct: ow,
         final_error_median_rad: em,

@@ -104,6 +104,11 @@ pub struct Robot {
     pub coulomb_friction_nm: JointVec,
     /// Disturbance amplitudes, finite (sign allowed).
     pub disturbance_amplitude_nm: JointVec,
+    /// Per joint, a factor > 0 on the mass and rotational inertia of the
+    /// body it moves, in the plant only: the controller's model of G(q)
+    /// keeps the file's (a URDF arm; all 1 for the paper's arm, whose
+    /// masses are `masses_kg`).
+    pub mass_scale: JointVec,
 }
 
 /// Validated control law and gains.

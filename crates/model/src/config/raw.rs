@@ -42,6 +42,10 @@ pub struct RawRobot {
     /// Amplitudes of the disturbance T_d,j = A_j cos q_j, N·m (zero for a URDF arm when absent).
     #[serde(default)]
     pub disturbance_amplitude_nm: Option<Vec<f64>>,
+    /// With `urdf`: per joint, a factor on the mass and rotational inertia
+    /// of the body it moves, the plant's only (1 when absent).
+    #[serde(default)]
+    pub mass_scale: Option<Vec<f64>>,
 }
 
 /// `[initial]`: the state at t = 0.

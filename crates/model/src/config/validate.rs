@@ -125,6 +125,7 @@ impl RawConfig {
                 ("robot.base_link", r.base_link.is_some()),
                 ("robot.tip_link", r.tip_link.is_some()),
                 ("robot.fixed_joints", !r.fixed_joints.is_empty()),
+                ("robot.mass_scale", r.mass_scale.is_some()),
             ] {
                 if given {
                     return Err(v.invalid(field, "only with robot.urdf"));
@@ -206,6 +207,7 @@ impl RawConfig {
                 &r.disturbance_amplitude_nm,
                 Check::Finite,
             )?,
+            mass_scale: JointVec::splat(JOINTS, 1.0),
         })
     }
 
@@ -265,6 +267,12 @@ impl RawConfig {
                 &r.disturbance_amplitude_nm,
                 Check::Finite,
                 JointVec::zeros(chain.dof()),
+            )?,
+            mass_scale: per_joint(
+                "robot.mass_scale",
+                &r.mass_scale,
+                Check::Positive,
+                JointVec::splat(chain.dof(), 1.0),
             )?,
         })
     }

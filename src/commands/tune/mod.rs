@@ -12,17 +12,21 @@ use std::time::Instant;
 use anyhow::Result;
 use npd_model::config::ControlLawConfig;
 use npd_model::{Config, JointVec};
-use serde::Serialize;
 
 use npd_analysis::tune::{
     Aggregate, Constraints, Evaluation, Law, Objective, Robustness, TuneSettings, Tuned, evaluate,
-    later_settling, robustness, sample_plants, tune, tune_on,
+    robustness, sample_plants, tune, tune_on,
 };
-use npd_report::report::{Run, opt_s, step_response_figure};
+use npd_report::report::{Run, step_response_figure};
 use npd_robot::Chain;
 use npd_sim::simulate_arm;
 
 use super::bad_arg;
+
+mod render;
+mod report;
+use render::{render, verdict};
+use report::{RobustInfo, Row, TuneReport};
 
 /// `--controller`: which law to tune.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -86,8 +90,8 @@ pub struct TuneArgs {
     #[arg(long, value_enum, default_value_t = ObjectiveArg::Settling)]
     pub objective: ObjectiveArg,
     /// Candidate evaluations per controller (default 10000, 1500 for a URDF
-    /// arm; with --robust, 1500 per search, each candidate simulated on every
-    /// sampled plant).
+    /// arm; with --robust, 1500 per search, 300 for a URDF arm, each
+    /// candidate simulated on every sampled plant).
     #[arg(long, value_name = "N")]
     pub budget: Option<usize>,
     /// Seed of the search (same seed, same gains).
@@ -99,10 +103,10 @@ pub struct TuneArgs {
     /// Tune both controllers and print the verdict.
     #[arg(long)]
     pub compare: bool,
-    /// Evaluate over random plants with masses, lengths, friction and disturbance off by up to ±P % (default 10 with --robust).
+    /// Evaluate over random plants with masses, lengths (a URDF arm: each body's mass and inertia), friction and disturbance off by up to ±P % (default 10 with --robust).
     #[arg(long, value_name = "P")]
     pub uncertainty: Option<f64>,
-    /// Plants for --uncertainty (default 200); with --robust, the plants tuned on (default 16).
+    /// Plants for --uncertainty (default 200); with --robust, the plants tuned on (default 16, 8 for a URDF arm).
     #[arg(long, value_name = "N")]
     pub samples: Option<usize>,
     /// Also tune for the worst case (or --quantile) over --samples perturbed plants, the constraints required on each.
@@ -111,9 +115,9 @@ pub struct TuneArgs {
     /// With --robust: minimise this quantile (0.5-1) of the objective over the plants instead of the worst case.
     #[arg(long, value_name = "Q")]
     pub quantile: Option<f64>,
-    /// With --robust: fresh plants for the out-of-sample figures.
-    #[arg(long, default_value_t = 200, value_name = "N")]
-    pub test_samples: usize,
+    /// With --robust: fresh plants for the out-of-sample figures (default 200, 40 for a URDF arm).
+    #[arg(long, value_name = "N")]
+    pub test_samples: Option<usize>,
     /// With --robust: seed of the out-of-sample plants (default: --seed + 1000000).
     #[arg(long, value_name = "S")]
     pub test_seed: Option<u64>,
@@ -136,66 +140,6 @@ const TABLE_1_PD: ControlLawConfig = ControlLawConfig::Pd {
     kp: JointVec::new([460.0, 115.0]),
     kd: JointVec::new([160.0, 28.0]),
 };
-
-#[derive(Debug, Serialize)]
-struct Row {
-    controller: &'static str,
-    /// "config" or "Table 1", "tuned" (nominal plant), "robust".
-    gains_from: &'static str,
-    /// On the nominal plant.
-    evaluation: Evaluation,
-    /// Over the perturbed plants of --uncertainty; with --robust, the plants tuned on (in sample).
-    robustness: Option<Robustness>,
-    /// With --robust: over the fresh plants of --test-seed (out of sample).
-    out_of_sample: Option<Robustness>,
-}
-
-/// The robust search as run.
-#[derive(Debug, Clone, Copy, Serialize)]
-struct RobustInfo {
-    uncertainty_pct: f64,
-    samples: usize,
-    seed: u64,
-    aggregate: Aggregate,
-    test_samples: usize,
-    test_seed: u64,
-    budget: usize,
-}
-
-#[derive(Debug, Serialize)]
-struct TuneReport {
-    config: PathBuf,
-    objective: String,
-    budget: usize,
-    seed: u64,
-    max_overshoot_pct: f64,
-    robust: Option<RobustInfo>,
-    rows: Vec<Row>,
-    tuned_configs: Vec<PathBuf>,
-    candidates_per_second: f64,
-    verdict: Option<String>,
-}
-
-fn gains_text(g: &ControlLawConfig) -> String {
-    let f = |v: JointVec| {
-        let each: Vec<String> = v.iter().map(|&x| sig(x)).collect();
-        format!("[{}]", each.join(", "))
-    };
-    match g {
-        ControlLawConfig::Npd { ap, bp, ad, .. } => {
-            format!("ap={} bp={} ad={}", f(*ap), f(*bp), f(*ad))
-        }
-        ControlLawConfig::Pd { kp, kd } => format!("kp={} kd={}", f(*kp), f(*kd)),
-        ControlLawConfig::External => "external".into(),
-    }
-}
-
-fn sig(x: f64) -> String {
-    format!("{:.4}", x)
-        .trim_end_matches('0')
-        .trim_end_matches('.')
-        .to_owned()
-}
 
 fn write_tuned(
     args: &TuneArgs,
@@ -233,8 +177,28 @@ struct Plan {
 const BUDGET: usize = 10_000;
 const URDF_BUDGET: usize = 1_500;
 
+/// The defaults of `--robust`: each candidate runs on every sampled plant,
+/// so a URDF arm's (a scalar ABA run each) are smaller.
+#[derive(Clone, Copy)]
+struct RobustDefaults {
+    budget: usize,
+    samples: usize,
+    test_samples: usize,
+}
+const ROBUST: RobustDefaults = RobustDefaults {
+    budget: 1_500,
+    samples: 16,
+    test_samples: 200,
+};
+const URDF_ROBUST: RobustDefaults = RobustDefaults {
+    budget: 300,
+    samples: 8,
+    test_samples: 40,
+};
+
 impl Plan {
     fn new(args: &TuneArgs, cfg: &Config, chain: Option<Chain>) -> Plan {
+        let urdf = chain.is_some();
         let own = if cfg.controller.law.kind() == "npd" {
             Law::Npd
         } else {
@@ -256,33 +220,24 @@ impl Plan {
             own,
             laws,
             chain,
-            robust: args.robust.then(|| RobustInfo {
-                uncertainty_pct: args.uncertainty.unwrap_or(10.0),
-                samples: args.samples.unwrap_or(16),
-                seed: args.seed,
-                aggregate: args.quantile.map_or(Aggregate::Worst, Aggregate::Quantile),
-                test_samples: args.test_samples,
-                test_seed: args.test_seed.unwrap_or(args.seed.wrapping_add(1_000_000)),
-                budget: args.budget.unwrap_or(1_500),
+            robust: args.robust.then(|| {
+                let d = if urdf { URDF_ROBUST } else { ROBUST };
+                RobustInfo {
+                    uncertainty_pct: args.uncertainty.unwrap_or(10.0),
+                    samples: args.samples.unwrap_or(d.samples),
+                    seed: args.seed,
+                    aggregate: args.quantile.map_or(Aggregate::Worst, Aggregate::Quantile),
+                    test_samples: args.test_samples.unwrap_or(d.test_samples),
+                    test_seed: args.test_seed.unwrap_or(args.seed.wrapping_add(1_000_000)),
+                    budget: args.budget.unwrap_or(d.budget),
+                }
             }),
         }
     }
 }
 
-fn validate(args: &TuneArgs, urdf: bool) -> Result<()> {
+fn validate(args: &TuneArgs) -> Result<()> {
     super::check_max_overshoot(args.max_overshoot)?;
-    // Perturbed plants are section 4's masses and lengths.
-    for (flag, set) in [
-        ("--robust", args.robust),
-        ("--uncertainty", args.uncertainty.is_some()),
-    ] {
-        if urdf && set {
-            return Err(bad_arg(
-                flag,
-                "perturbs the paper's arm (section 4's masses and lengths); a [robot] urdf arm is tuned on its nominal plant only".into(),
-            ));
-        }
-    }
     if let Some(p) = args.uncertainty {
         super::check_uncertainty(p)?;
     }
@@ -300,7 +255,7 @@ fn validate(args: &TuneArgs, urdf: bool) -> Result<()> {
     super::check_counts(&[
         ("--budget", args.budget.unwrap_or(1)),
         ("--samples", args.samples.unwrap_or(1)),
-        ("--test-samples", args.test_samples),
+        ("--test-samples", args.test_samples.unwrap_or(1)),
     ])
 }
 
@@ -320,7 +275,7 @@ pub fn run(args: &TuneArgs) -> Result<()> {
     let cfg = super::load_config(&args.config)?;
     super::require_builtin_law(&cfg, &args.config, "npd tune")?;
     let chain = npd_model::config::robot_chain(&args.config)?;
-    validate(args, chain.is_some())?;
+    validate(args)?;
     let plan = Plan::new(args, &cfg, chain);
     super::create_dir(&args.out)?;
     let started = Instant::now();
@@ -411,7 +366,13 @@ fn tune_law(
     results.rows.push(row("tuned", tuned.best.clone()));
     let chosen = match plan.robust {
         Some(r) => {
-            let robust = tune_robust(cfg, &settings, r)?;
+            // A URDF arm's search starts at its config's gains: the robust
+            // one starts at the nominal tuned ones instead.
+            let from = match chain {
+                Some(_) => with_law(cfg, tuned.best.gains),
+                None => *cfg,
+            };
+            let robust = tune_robust(&from, chain, &settings, r)?;
             results.evaluations += robust.evaluations * r.samples as u64;
             results.rows.push(row("robust", robust.best.clone()));
             write_robust(args, plan.budget, law, r, &tuned, &robust, results)?;
@@ -474,7 +435,12 @@ fn write_robust(
 }
 
 /// `settings.law` tuned for the aggregate over the --robust plants.
-fn tune_robust(cfg: &Config, settings: &TuneSettings, r: RobustInfo) -> Result<Tuned> {
+fn tune_robust(
+    cfg: &Config,
+    chain: Option<&Chain>,
+    settings: &TuneSettings,
+    r: RobustInfo,
+) -> Result<Tuned> {
     let plants = sample_plants(cfg, r.uncertainty_pct, r.samples, r.seed);
     let settings = TuneSettings {
         budget: r.budget,
@@ -486,7 +452,7 @@ fn tune_robust(cfg: &Config, settings: &TuneSettings, r: RobustInfo) -> Result<T
         r.samples
     );
     Ok(with_bar(&label, r.budget, |p| {
-        tune_on(cfg, &plants, r.aggregate, &settings, p)
+        tune_on(cfg, chain, &plants, r.aggregate, &settings, p)
     })?)
 }
 
@@ -499,11 +465,20 @@ fn robustness_of(
     run: &Config,
 ) -> (Option<Robustness>, Option<Robustness>) {
     let tol = args.max_overshoot;
+    let chain = plan.chain.as_ref();
     match plan.robust {
         Some(r) => (
-            Some(robustness(run, r.uncertainty_pct, r.samples, r.seed, tol)),
             Some(robustness(
                 run,
+                chain,
+                r.uncertainty_pct,
+                r.samples,
+                r.seed,
+                tol,
+            )),
+            Some(robustness(
+                run,
+                chain,
                 r.uncertainty_pct,
                 r.test_samples,
                 r.test_seed,
@@ -511,8 +486,10 @@ fn robustness_of(
             )),
         ),
         None => (
-            args.uncertainty
-                .map(|p| robustness(run, p, args.samples.unwrap_or(200), args.seed, tol)),
+            args.uncertainty.map(|p| {
+                let n = args.samples.unwrap_or(200);
+                robustness(run, chain, p, n, args.seed, tol)
+            }),
             None,
         ),
     }
@@ -541,219 +518,4 @@ fn with_bar<T>(label: &str, len: usize, f: impl FnOnce(&(dyn Fn() + Sync)) -> T)
     let out = f(&progress);
     bar.finish_and_clear();
     out
-}
-
-fn verdict(rows: &[Row], robust: bool) -> String {
-    if robust {
-        return robust_verdict(rows);
-    }
-    let tuned = |c: &str| {
-        rows.iter()
-            .find(|r| r.controller == c && r.gains_from == "tuned")
-    };
-    match (
-        tuned("npd").and_then(|r| later_settling(&r.evaluation.joints)),
-        tuned("pd").and_then(|r| later_settling(&r.evaluation.joints)),
-    ) {
-        (Some(n), Some(p)) => {
-            let dof = tuned("npd").map_or(2, |r| r.evaluation.joints.len());
-            let joints = if dof == 2 {
-                "both joints".to_owned()
-            } else {
-                format!("all {dof} joints")
-            };
-            let (fast, slow, a, b) = if n <= p {
-                ("NPD", "PD", n, p)
-            } else {
-                ("PD", "NPD", p, n)
-            };
-            format!(
-                "each tuned under the same constraints, {fast} settles {joints} in {a:.3} s and {slow} in {b:.3} s: {fast} is faster by {:.0} %",
-                100.0 * (b - a) / b
-            )
-        }
-        _ => "one of the tuned controllers does not settle within the run".into(),
-    }
-}
-
-fn robust_verdict(rows: &[Row]) -> String {
-    let out = |c: &str| {
-        rows.iter()
-            .find(|r| r.controller == c && r.gains_from == "robust")
-            .and_then(|r| r.out_of_sample.as_ref())
-    };
-    let (Some(n), Some(p)) = (out("npd"), out("pd")) else {
-        return "no robust rows".into();
-    };
-    let one = |name: &str, b: &Robustness| {
-        format!(
-            "{name} settles both joints in a median {} s (p90 {} s), does not settle on {} and violates a constraint on {}",
-            opt_s(b.settling_both_median_s),
-            opt_s(b.settling_both_p90_s),
-            b.unsettled_plants,
-            b.violating_plants
-        )
-    };
-    format!(
-        "robust-tuned, on {} fresh plants (±{} %, out of sample): {}; {}",
-        n.samples,
-        n.uncertainty_pct,
-        one("NPD", n),
-        one("PD", p)
-    )
-}
-
-fn robustness_line(name: &str, from: &str, b: &Robustness) -> String {
-    format!(
-        "{:<5}{:<9} ±{}% x {}: both joints settled median {} / p90 {} / worst {} s; unsettled plants {}, violating {}; per joint: settling median {} / worst {} s, not settled {:?}; overshoot worst {:.2} / {:.2} %; |final error| worst {:.1e} / {:.1e} rad; diverged {}\n",
-        name,
-        from,
-        b.uncertainty_pct,
-        b.samples,
-        opt_s(b.settling_both_median_s),
-        opt_s(b.settling_both_p90_s),
-        opt_s(b.settling_both_worst_s),
-        b.unsettled_plants,
-        b.violating_plants,
-        b.settling_median_s.map(opt_s).join(", "),
-        b.settling_worst_s.map(opt_s).join(", "),
-        b.not_settled,
-        b.overshoot_worst_pct[0],
-        b.overshoot_worst_pct[1],
-        b.final_error_worst_rad[0],
-        b.final_error_worst_rad[1],
-        b.diverged
-    )
-}
-
-fn render(r: &TuneReport, out: &Path) -> String {
-    let mut o = format!(
-        "npd tune: objective {}, overshoot <= {} %, no saturation; {:.0} simulations/s\n\n",
-        r.objective, r.max_overshoot_pct, r.candidates_per_second
-    );
-    o += &gains_table(&r.rows);
-    if r.rows.iter().any(|x| x.robustness.is_some()) {
-        o += &match r.robust {
-            Some(x) => format!(
-                "\nin sample: the {} plants tuned on (seeds {}..), controller keeps its nominal model:\n",
-                x.samples, x.seed
-            ),
-            None => {
-                "\nrobustness over perturbed plants (controller keeps its nominal model):\n".into()
-            }
-        };
-        for row in &r.rows {
-            if let Some(b) = &row.robustness {
-                o += &robustness_line(&row.controller.to_uppercase(), row.gains_from, b);
-            }
-        }
-    }
-    if let Some(x) = r.robust {
-        o += &format!(
-            "\nout of sample: {} fresh plants (seeds {}..):\n",
-            x.test_samples, x.test_seed
-        );
-        for row in &r.rows {
-            if let Some(b) = &row.out_of_sample {
-                o += &robustness_line(&row.controller.to_uppercase(), row.gains_from, b);
-            }
-        }
-    }
-    if let Some(v) = &r.verdict {
-        o += &format!("\nverdict: {v}\n");
-    }
-    o += &format!(
-        "\nwrote {} (ready for `npd sim` and `npd run`){}\n",
-        r.tuned_configs
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
-        if r.verdict.is_some() {
-            format!(" and {}/tuned-position.png", out.display())
-        } else {
-            String::new()
-        }
-    );
-    o
-}
-
-/// Each row's gains and its figures on the nominal plant: one line per row
-/// for the paper's two joints, one line per joint under each row's gains
-/// for a longer arm.
-fn gains_table(rows: &[Row]) -> String {
-    if rows.iter().any(|r| r.evaluation.joints.len() > 2) {
-        return rows.iter().map(joint_table).collect();
-    }
-    let mut o = String::new();
-    o += &format!(
-        "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}\n",
-        "",
-        "gains",
-        "",
-        "settling [s]",
-        "overshoot [%]",
-        "|final error| [rad]",
-        "max |tau| [N m]",
-        "saturated"
-    );
-    for row in rows {
-        let e = &row.evaluation;
-        let j =
-            |f: &dyn Fn(usize) -> String| (0..e.joints.len()).map(f).collect::<Vec<_>>().join(", ");
-        o += &format!(
-            "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}{}\n",
-            row.controller.to_uppercase(),
-            row.gains_from,
-            gains_text(&e.gains),
-            j(&|i| opt_s(e.joints[i].settling_time_s)),
-            j(&|i| format!("{:.2}", e.joints[i].overshoot_pct)),
-            j(&|i| format!("{:.1e}", e.joints[i].final_error_rad.abs())),
-            j(&|i| format!("{:.0}", e.joints[i].max_abs_torque_cmd_nm)),
-            j(&|i| e.joints[i].saturated_steps.to_string()),
-            if e.feasible {
-                String::new()
-            } else {
-                format!("  infeasible: {}", e.violations.join(", "))
-            }
-        );
-    }
-    o
-}
-
-/// One row's gains, then its figures joint by joint.
-fn joint_table(row: &Row) -> String {
-    let e = &row.evaluation;
-    let mut o = format!(
-        "{:<5}{:<9}{}{}\n",
-        row.controller.to_uppercase(),
-        row.gains_from,
-        gains_text(&e.gains),
-        if e.feasible {
-            String::new()
-        } else {
-            format!("\n     infeasible: {}", e.violations.join(", "))
-        }
-    );
-    o += &format!(
-        "     {:>5}{:>14}{:>15}{:>21}{:>17}{:>11}\n",
-        "joint",
-        "settling [s]",
-        "overshoot [%]",
-        "|final error| [rad]",
-        "max |tau| [N m]",
-        "saturated"
-    );
-    for (j, m) in e.joints.iter().enumerate() {
-        o += &format!(
-            "     {:>5}{:>14}{:>15.2}{:>21.1e}{:>17.0}{:>11}\n",
-            j + 1,
-            opt_s(m.settling_time_s),
-            m.overshoot_pct,
-            m.final_error_rad.abs(),
-            m.max_abs_torque_cmd_nm,
-            m.saturated_steps
-        );
-    }
-    o + "\n"
 }
