@@ -292,3 +292,116 @@ fn bad_campaign_arguments_exit_2_with_one_line() {
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     }
 }
+
+/// `task`'s start and target and the `gains` of a campaign row (its JSON)
+/// put into the config `cfg`, as a user would write them.
+fn task_config(cfg: &Path, task: &Value, gains: &Value, dir: &Path) -> PathBuf {
+    let mut t: toml::Table = std::fs::read_to_string(cfg).unwrap().parse().unwrap();
+    let list = |v: &Value| -> toml::Value {
+        let xs = v.as_array().unwrap().iter();
+        toml::Value::Array(
+            xs.map(|x| toml::Value::Float(x.as_f64().unwrap()))
+                .collect(),
+        )
+    };
+    t["initial"].as_table_mut().unwrap()["q_rad"] = list(&task["start"]);
+    t["target"].as_table_mut().unwrap()["q_rad"] = list(&task["target"]);
+    let mut c = toml::Table::new();
+    let (kind, g) = gains.as_object().unwrap().iter().next().unwrap();
+    c.insert("kind".into(), toml::Value::String(kind.to_lowercase()));
+    for (k, v) in g.as_object().unwrap() {
+        let value = match v {
+            Value::Array(_) => list(v),
+            x => toml::Value::Float(x.as_f64().unwrap()),
+        };
+        c.insert(k.clone(), value);
+    }
+    t.insert("controller".into(), toml::Value::Table(c));
+    write_config(dir, "task.toml", &toml::to_string(&t).unwrap())
+}
+
+#[test]
+fn a_urdf_arm_campaign_draws_its_tasks_near_the_configs_pose_and_its_rows_are_npd_sims() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = ur5_config(dir.path(), 0.8);
+    let out = dir.path().join("out");
+    // NPD tuned on each task, PD's gains given (so that every task has a
+    // side with gains).
+    let pd = config("ur5-pd.toml");
+    let args = [
+        cfg.to_str().unwrap(),
+        "--pd-gains",
+        pd.to_str().unwrap(),
+        "--tasks",
+        "3",
+        "--budget",
+        "15",
+        "--samples",
+        "2",
+        "--resamples",
+        "200",
+        "--seed",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (v, _) = campaign(&args);
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    let nominal = npd_model::Config::load(&cfg).unwrap();
+    let chain = npd_model::config::robot_chain(&cfg).unwrap().unwrap();
+    assert_eq!(
+        rows[0]["task"]["start"],
+        serde_json::json!(*nominal.initial_q)
+    );
+    assert_eq!(
+        rows[0]["task"]["target"],
+        serde_json::json!(*nominal.target_q)
+    );
+    for r in &rows[1..] {
+        for (j, joint) in chain.joints.iter().enumerate() {
+            let (a, b) = (
+                r["task"]["start"][j].as_f64().unwrap(),
+                r["task"]["target"][j].as_f64().unwrap(),
+            );
+            let step = (b - a).abs();
+            assert!((0.1..=1.2).contains(&step), "joint {j}: {r}");
+            for q in [a, b] {
+                assert!((q - nominal.initial_q[j]).abs() <= 0.6, "joint {j}: {r}");
+                let l = &joint.limits;
+                assert!(
+                    l.lower >= l.upper || (l.lower..=l.upper).contains(&q),
+                    "{j}"
+                );
+            }
+        }
+    }
+    // Each row's nominal figures are `npd sim`'s on that task with its gains.
+    let mut checked = 0;
+    for r in rows {
+        for side in ["npd", "pd"] {
+            let Some(gains) = r[side]["gains"].as_object().map(|_| &r[side]["gains"]) else {
+                // No feasible gains found: the side counts as violating.
+                assert_eq!(r[side]["violates"], true, "{r}");
+                assert!(r[side]["settling_s"].is_null(), "{r}");
+                continue;
+            };
+            let file = task_config(&cfg, &r["task"], gains, dir.path());
+            let sim = run(&["sim", file.to_str().unwrap(), "--json"]);
+            assert!(sim.status.success(), "{}", stderr(&sim));
+            let mut s: Value = serde_json::from_str(&stdout(&sim)).unwrap();
+            // `npd sim` numbers its joints; the figures are the same.
+            for j in s["joints"].as_array_mut().unwrap() {
+                j.as_object_mut().unwrap().remove("joint");
+            }
+            assert_eq!(r[side]["joints"], s["joints"], "task {} {side}", r["index"]);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 3, "{checked} of 6 sides had gains");
+    let csv = std::fs::read_to_string(out.join("tasks.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("task,training,q1_start,"), "{header}");
+    assert!(header.contains(",q6_start,q1_target,") && header.contains(",q6_target,"));
+    assert_eq!(csv.lines().count(), 4);
+}

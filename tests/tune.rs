@@ -288,23 +288,10 @@ fn bad_robust_arguments_exit_2_with_one_line() {
     }
 }
 
-/// configs/ur5-npd.toml cut to 1.5 s, its URDF named by absolute path.
-fn short_ur5(dir: &Path) -> PathBuf {
-    let urdf = config("robots/ur5.urdf");
-    let text = std::fs::read_to_string(config("ur5-npd.toml"))
-        .unwrap()
-        .replace("duration_s = 3.0", "duration_s = 1.5")
-        .replace(
-            "\"robots/ur5.urdf\"",
-            &format!("{:?}", urdf.to_str().unwrap()),
-        );
-    write_config(dir, "ur5-npd.toml", &text)
-}
-
 #[test]
 fn a_urdf_arm_is_tuned_in_six_joints_and_its_tuned_config_simulates_as_reported() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = short_ur5(dir.path());
+    let cfg = ur5_config(dir.path(), 1.5);
     let out = dir.path().join("out");
     let o = tune(&cfg, &out, &["--budget", "100", "--seed", "3"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -370,10 +357,8 @@ fn sim_on_plant(tuned: &Path, plant: &npd_model::Config, dir: &Path) -> Vec<Valu
 #[test]
 fn a_urdf_arm_is_tuned_robustly_and_its_figures_are_npd_sims_on_the_perturbed_plants() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = short_ur5(dir.path());
     // 0.8 s runs keep this debug-build test short.
-    let text = std::fs::read_to_string(&cfg).unwrap();
-    std::fs::write(&cfg, text.replace("duration_s = 1.5", "duration_s = 0.8")).unwrap();
+    let cfg = ur5_config(dir.path(), 0.8);
     let out = dir.path().join("out");
     let args = [
         "--robust",
@@ -444,24 +429,4 @@ fn a_urdf_arm_is_tuned_robustly_and_its_figures_are_npd_sims_on_the_perturbed_pl
     assert_ne!(e[1].as_f64(), nominal_error.map(f64::abs), "{robust}");
     // The robust search keeps the constraints on every plant it tuned on.
     assert_eq!(violating, 0, "{robust}");
-}
-
-#[test]
-fn campaigns_of_a_urdf_arm_are_refused_in_one_line() {
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = short_ur5(dir.path());
-    let out = dir.path().join("out");
-    let o = run(&[
-        "campaign",
-        cfg.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    let err = stderr(&o);
-    assert!(
-        err.contains("robot.urdf") && err.contains("campaign"),
-        "{err}"
-    );
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
 }

@@ -12,13 +12,14 @@ use npd_model::Config;
 use npd_model::config::ControlLawConfig;
 use serde::Serialize;
 
-use npd_analysis::campaign::{Comparison, Side, Task, draw_tasks};
+use npd_analysis::campaign::{Comparison, Side, Task, draw_tasks, simulate_runs};
 use npd_analysis::tune::{
     Aggregate, Constraints, Law, Objective, TuneSettings, sample_plants, tune_on,
 };
 use npd_report::scatter::paired_scatter;
+use npd_robot::Chain;
 use npd_sim::SimError;
-use npd_sim::batch::{Exact, Outcome, simulate_many};
+use npd_sim::batch::Outcome;
 
 use super::{bad_arg, progress_bar};
 
@@ -48,9 +49,9 @@ impl Tuning {
 pub struct CampaignArgs {
     /// Experiment config (TOML): plant, limits, rate, duration; its step is task 0.
     pub config: PathBuf,
-    /// Step tasks, the config's own first.
-    #[arg(long, default_value_t = 20, value_name = "N")]
-    pub tasks: usize,
+    /// Step tasks, the config's own first (default 20, 6 for a URDF arm).
+    #[arg(long, value_name = "N")]
+    pub tasks: Option<usize>,
     /// Seed of the tasks, the searches, the plants and the bootstrap.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -61,13 +62,14 @@ pub struct CampaignArgs {
     /// With --tuning once: the first K tasks are the ones tuned on.
     #[arg(long, default_value_t = 8, value_name = "K")]
     pub train_tasks: usize,
-    /// Candidate evaluations per controller and search (default 400 per task, 1500 once).
+    /// Candidate evaluations per controller and search (default 400 per task, 1500 once;
+    /// for a URDF arm 100 and 300).
     #[arg(long, value_name = "N")]
     pub budget: Option<usize>,
-    /// Perturbed plants per task for the robustness figures.
-    #[arg(long, default_value_t = 20, value_name = "N")]
-    pub samples: usize,
-    /// Masses, lengths, friction and disturbance off by up to ±P %.
+    /// Perturbed plants per task for the robustness figures (default 20, 8 for a URDF arm).
+    #[arg(long, value_name = "N")]
+    pub samples: Option<usize>,
+    /// Masses, lengths (a URDF arm: each body's mass and inertia), friction and disturbance off by up to ±P %.
     #[arg(long, default_value_t = 10.0, value_name = "P")]
     pub uncertainty: f64,
     /// Largest overshoot allowed on the training tasks, % of the step.
@@ -132,45 +134,63 @@ struct CampaignReport {
 
 fn validate(args: &CampaignArgs) -> Result<()> {
     super::check_counts(&[
-        ("--tasks", args.tasks),
+        ("--tasks", args.tasks.unwrap_or(1)),
         ("--train-tasks", args.train_tasks),
         ("--budget", args.budget.unwrap_or(1)),
-        ("--samples", args.samples),
+        ("--samples", args.samples.unwrap_or(1)),
         ("--resamples", args.resamples),
     ])?;
     super::check_uncertainty(args.uncertainty)?;
     super::check_max_overshoot(args.max_overshoot)
 }
 
-/// Fails with exit status 2 for a `[robot] urdf` arm: the tasks are drawn
-/// over the paper's arm's workspace and simulated by its batched closed form.
-fn refuse_urdf_arm(config: &Path) -> Result<()> {
-    if npd_model::config::robot_urdf(config)?.is_some() {
-        return Err(npd_model::ConfigError::Invalid {
-            path: config.to_owned(),
-            field: "robot.urdf".into(),
-            message: "npd campaign draws its tasks over the paper's two-link arm and cannot run a URDF arm yet (npd tune and npd sim can)".into(),
+/// The campaign's size: tasks, perturbed plants per task and candidates
+/// per search, the command line's or the defaults (smaller for a URDF arm,
+/// each of whose runs is a scalar ABA simulation, not a batched lane).
+#[derive(Clone, Copy)]
+struct Sizes {
+    tasks: usize,
+    samples: usize,
+    budget: usize,
+}
+
+impl Sizes {
+    fn new(args: &CampaignArgs, urdf: bool) -> Sizes {
+        let budget = match (args.tuning, urdf) {
+            (Tuning::PerTask, false) => 400,
+            (Tuning::Once, false) => 1500,
+            (Tuning::PerTask, true) => 100,
+            (Tuning::Once, true) => 300,
+        };
+        Sizes {
+            tasks: args.tasks.unwrap_or(if urdf { 6 } else { 20 }),
+            samples: args.samples.unwrap_or(if urdf { 8 } else { 20 }),
+            budget: args.budget.unwrap_or(budget),
         }
-        .into());
     }
-    Ok(())
 }
 
 /// Runs `npd campaign`.
 pub fn run(args: &CampaignArgs) -> Result<()> {
     let cfg = super::load_config(&args.config)?;
-    refuse_urdf_arm(&args.config)?;
+    let chain = npd_model::config::robot_chain(&args.config)?;
     validate(args)?;
+    let size = Sizes::new(args, chain.is_some());
     let started = Instant::now();
     super::create_dir(&args.out)?;
-    let tasks = draw_tasks(&cfg, args.tasks, args.seed);
-    let budget = args.budget.unwrap_or(match args.tuning {
-        Tuning::PerTask => 400,
-        Tuning::Once => 1500,
-    });
-    let chosen = choose_gains(args, &cfg, &tasks, budget)?;
-    let outcomes = evaluate(args, &cfg, &tasks, &chosen.per_task);
-    let rows = task_rows(args, &tasks, &chosen.per_task, &outcomes);
+    let chain = chain.as_ref();
+    let tasks = draw_tasks(&cfg, chain, size.tasks, args.seed);
+    if tasks.len() < size.tasks {
+        anyhow::bail!(
+            "only {} of {} tasks could be drawn within the joints' limits around the config's start",
+            tasks.len(),
+            size.tasks
+        );
+    }
+    let budget = size.budget;
+    let chosen = choose_gains(args, &cfg, chain, &tasks, budget)?;
+    let outcomes = evaluate(args, size.samples, &cfg, chain, &tasks, &chosen.per_task);
+    let rows = task_rows(args, size.samples, &tasks, &chosen.per_task, &outcomes);
     let cens = cfg.loop_.duration_s;
     let figures = Figures::new(args, &rows, cens);
     let mut files = chosen.files;
@@ -188,7 +208,7 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
         train_tasks: args.train_tasks.min(tasks.len()),
         budget,
         uncertainty_pct: args.uncertainty,
-        samples: args.samples,
+        samples: size.samples,
         censored_at_s: cens,
         tuning: args.tuning,
         shared_gains: [0, 1].map(|l| {
@@ -230,6 +250,7 @@ struct Chosen {
 fn choose_gains(
     args: &CampaignArgs,
     cfg: &Config,
+    chain: Option<&Chain>,
     tasks: &[Task],
     budget: usize,
 ) -> Result<Chosen> {
@@ -258,7 +279,10 @@ fn choose_gains(
             }
             (None, Tuning::PerTask) => {
                 chosen.from.push("tuned on each task".into());
-                for (i, g) in tune_per_task(cfg, tasks, &settings).into_iter().enumerate() {
+                for (i, g) in tune_per_task(cfg, chain, tasks, &settings)
+                    .into_iter()
+                    .enumerate()
+                {
                     chosen.per_task[i][l] = g;
                 }
                 None
@@ -268,7 +292,7 @@ fn choose_gains(
                 chosen
                     .from
                     .push(format!("tuned once on tasks 0-{}", train.len() - 1));
-                let (g, file) = tune_once(args, cfg, train, &settings)?;
+                let (g, file) = tune_once(args, cfg, chain, train, &settings)?;
                 chosen.files.push(file);
                 Some(g)
             }
@@ -302,6 +326,7 @@ fn given_gains(path: &Path, law: Law) -> Result<ControlLawConfig> {
 /// for that controller (`None`).
 fn tune_per_task(
     cfg: &Config,
+    chain: Option<&Chain>,
     tasks: &[Task],
     settings: &TuneSettings,
 ) -> Vec<Option<ControlLawConfig>> {
@@ -320,7 +345,7 @@ fn tune_per_task(
                 ..*settings
             };
             let task = t.apply(cfg);
-            tune_on(&task, None, &[task], Aggregate::Worst, &s, &|| b.inc(1))
+            tune_on(&task, chain, &[task], Aggregate::Worst, &s, &|| b.inc(1))
                 .ok()
                 .map(|x| x.best.gains)
         })
@@ -334,6 +359,7 @@ fn tune_per_task(
 fn tune_once(
     args: &CampaignArgs,
     cfg: &Config,
+    chain: Option<&Chain>,
     train: &[Task],
     settings: &TuneSettings,
 ) -> Result<(ControlLawConfig, PathBuf)> {
@@ -345,7 +371,7 @@ fn tune_once(
         settings.budget,
         "candidates",
     );
-    let tuned = tune_on(cfg, None, &train_cfgs, Aggregate::Worst, settings, &|| {
+    let tuned = tune_on(cfg, chain, &train_cfgs, Aggregate::Worst, settings, &|| {
         b.inc(1)
     });
     b.finish_and_clear();
@@ -372,19 +398,21 @@ fn tune_once(
 /// controllers), in that order.
 fn evaluate(
     args: &CampaignArgs,
+    samples: usize,
     cfg: &Config,
+    chain: Option<&Chain>,
     tasks: &[Task],
     gains: &[[Option<ControlLawConfig>; 2]],
 ) -> Vec<Result<Outcome, SimError>> {
-    let per = 1 + args.samples;
+    let per = 1 + samples;
     let mut runs = Vec::with_capacity(tasks.len() * 2 * per);
     for (i, t) in tasks.iter().enumerate() {
         let base = t.apply(cfg);
         let seed = args
             .seed
             .wrapping_add(1_000_000)
-            .wrapping_add((i * args.samples) as u64);
-        let plants = sample_plants(&base, args.uncertainty, args.samples, seed);
+            .wrapping_add((i * samples) as u64);
+        let plants = sample_plants(&base, args.uncertainty, samples, seed);
         for g in gains[i] {
             for c in std::iter::once(&base).chain(&plants) {
                 let mut c = *c;
@@ -397,7 +425,7 @@ fn evaluate(
     let b = progress_bar("evaluating", tasks.len(), "tasks");
     let mut outcomes = Vec::with_capacity(runs.len());
     for chunk in runs.chunks(2 * per) {
-        outcomes.extend(simulate_many::<Exact>(chunk));
+        outcomes.extend(simulate_runs(chunk, chain));
         b.inc(1);
     }
     b.finish_and_clear();
@@ -407,11 +435,12 @@ fn evaluate(
 /// One row per task from the outcomes of [`evaluate`].
 fn task_rows(
     args: &CampaignArgs,
+    samples: usize,
     tasks: &[Task],
     gains: &[[Option<ControlLawConfig>; 2]],
     outcomes: &[Result<Outcome, SimError>],
 ) -> Vec<TaskRow> {
-    let per = 1 + args.samples;
+    let per = 1 + samples;
     let tol = args.max_overshoot;
     tasks
         .iter()
@@ -594,18 +623,21 @@ fn write_outputs(
 ) -> Result<Vec<PathBuf>> {
     let csv = args.out.join("tasks.csv");
     let opt = |x: Option<f64>| x.map_or_else(String::new, |v| v.to_string());
-    let mut text = String::from(
-        "task,training,q1_start,q2_start,q1_target,q2_target,npd_settling_s,pd_settling_s,npd_violates,pd_violates,npd_p90_settling_s,pd_p90_settling_s,npd_unsettled_plants,pd_unsettled_plants,npd_violating_plants,pd_violating_plants\n",
+    let dof = rows.first().map_or(0, |r| r.task.start.len());
+    let joints = |what: &str| -> String { (1..=dof).map(|j| format!("q{j}_{what},")).collect() };
+    let mut text = format!(
+        "task,training,{}{}npd_settling_s,pd_settling_s,npd_violates,pd_violates,npd_p90_settling_s,pd_p90_settling_s,npd_unsettled_plants,pd_unsettled_plants,npd_violating_plants,pd_violating_plants\n",
+        joints("start"),
+        joints("target")
     );
     for r in rows {
+        let values = |q: &[f64]| -> String { q.iter().map(|x| format!("{x},")).collect() };
         text += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{}{}{},{},{},{},{},{},{},{},{},{}\n",
             r.index,
             r.training,
-            r.task.start[0],
-            r.task.start[1],
-            r.task.target[0],
-            r.task.target[1],
+            values(&r.task.start),
+            values(&r.task.target),
             opt(r.npd.settling_s),
             opt(r.pd.settling_s),
             r.npd.violates,

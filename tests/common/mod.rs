@@ -42,6 +42,20 @@ pub fn write_config(dir: &Path, name: &str, text: &str) -> PathBuf {
     p
 }
 
+/// `configs/ur5-npd.toml` in `dir`, its URDF path made absolute and its
+/// run `duration_s` long (the debug-build tests keep them short).
+pub fn ur5_config(dir: &Path, duration_s: f64) -> PathBuf {
+    let urdf = config("robots/ur5.urdf");
+    let text = std::fs::read_to_string(config("ur5-npd.toml"))
+        .unwrap()
+        .replace("duration_s = 3.0", &format!("duration_s = {duration_s:?}"))
+        .replace(
+            "\"robots/ur5.urdf\"",
+            &format!("{:?}", urdf.to_str().unwrap()),
+        );
+    write_config(dir, "ur5-npd.toml", &text)
+}
+
 /// The paper's NPD config as text, for tests that alter one line.
 pub fn paper_npd_text() -> String {
     std::fs::read_to_string(config("paper-npd.toml")).unwrap()

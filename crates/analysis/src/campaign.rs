@@ -9,7 +9,8 @@
 
 use npd_model::config::ControlLawConfig;
 use npd_model::metrics::JointMetrics;
-use npd_model::{Config, JOINTS};
+use npd_model::{Config, JOINTS, JointVec};
+use npd_robot::Chain;
 use npd_sim::SimError;
 use npd_sim::batch::Outcome;
 use rand::{Rng, SeedableRng};
@@ -28,53 +29,116 @@ pub const WORKSPACE: [(f64, f64); JOINTS] = [(-0.5, 1.5), (-1.5, 2.0)];
 /// what a set-point controller is for.
 pub const STEP_RANGE: (f64, f64) = (0.2, 1.8);
 
+/// A URDF arm's tasks: each joint's start and target within this much of
+/// the config's start (and within the URDF's limits), rad, so that the
+/// moves stay near the pose the config was written for.
+pub const URDF_REACH: f64 = 0.6;
+
+/// A URDF arm's smallest and largest step per joint, rad.
+pub const URDF_STEP_RANGE: (f64, f64) = (0.1, 1.2);
+
+/// Draws of a pose pair per task wanted before [`draw_tasks`] gives up.
+const DRAWS_PER_TASK: usize = 10_000;
+
 /// One step task: from rest at `start` to `target`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Task {
     /// q(0), rad.
-    pub start: [f64; JOINTS],
+    pub start: JointVec,
     /// q_d, rad.
-    pub target: [f64; JOINTS],
+    pub target: JointVec,
 }
 
 impl Task {
     /// `cfg` with this task's start (at rest) and target.
     pub fn apply(&self, cfg: &Config) -> Config {
         let mut c = *cfg;
-        c.initial_q = self.start.into();
-        c.initial_dq = [0.0; JOINTS].into();
-        c.target_q = self.target.into();
+        c.initial_q = self.start;
+        c.initial_dq = JointVec::zeros(self.start.len());
+        c.target_q = self.target;
         c
     }
 }
 
+/// Where one arm's tasks are drawn: per joint, the range of start and
+/// target, and the range of the step.
+fn workspace(cfg: &Config, chain: Option<&Chain>) -> (Vec<(f64, f64)>, (f64, f64)) {
+    match chain {
+        None => (WORKSPACE.to_vec(), STEP_RANGE),
+        Some(chain) => {
+            let ranges = chain
+                .joints
+                .iter()
+                .zip(cfg.initial_q.iter())
+                .map(|(j, &q0)| {
+                    let (lo, hi) = (j.limits.lower, j.limits.upper);
+                    let limited = lo < hi;
+                    let lo = if limited {
+                        lo.max(q0 - URDF_REACH)
+                    } else {
+                        q0 - URDF_REACH
+                    };
+                    let hi = if limited {
+                        hi.min(q0 + URDF_REACH)
+                    } else {
+                        q0 + URDF_REACH
+                    };
+                    (lo, hi)
+                })
+                .collect();
+            (ranges, URDF_STEP_RANGE)
+        }
+    }
+}
+
 /// `n` tasks: the config's own step first, then start and target drawn
-/// uniformly over [`WORKSPACE`] with every joint's step within
-/// [`STEP_RANGE`] and the target holdable within the torque limits.
-pub fn draw_tasks(cfg: &Config, n: usize, seed: u64) -> Vec<Task> {
+/// uniformly over [`WORKSPACE`] (a URDF arm, `chain`: within
+/// [`URDF_REACH`] of the config's start, inside its limits) with every
+/// joint's step within [`STEP_RANGE`] ([`URDF_STEP_RANGE`]) and the target
+/// holdable within the torque limits. Fewer than `n` when the ranges hardly
+/// allow such steps.
+pub fn draw_tasks(cfg: &Config, chain: Option<&Chain>, n: usize, seed: u64) -> Vec<Task> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let (ranges, steps) = workspace(cfg, chain);
+    let dof = ranges.len();
     let mut tasks = vec![Task {
-        start: cfg.initial_q.pair(),
-        target: cfg.target_q.pair(),
+        start: cfg.initial_q,
+        target: cfg.target_q,
     }];
-    while tasks.len() < n {
-        let pose = |rng: &mut rand::rngs::StdRng| -> [f64; JOINTS] {
-            std::array::from_fn(|j| rng.gen_range(WORKSPACE[j].0..WORKSPACE[j].1))
+    let mut draws = 0;
+    while tasks.len() < n && draws < DRAWS_PER_TASK * n {
+        draws += 1;
+        let pose = |rng: &mut rand::rngs::StdRng| {
+            JointVec::from_fn(dof, |j| rng.gen_range(ranges[j].0..ranges[j].1))
         };
         let t = Task {
             start: pose(&mut rng),
             target: pose(&mut rng),
         };
-        let steps_ok = (0..JOINTS).all(|j| {
+        let steps_ok = (0..dof).all(|j| {
             let d = (t.target[j] - t.start[j]).abs();
-            (STEP_RANGE.0..=STEP_RANGE.1).contains(&d)
+            (steps.0..=steps.1).contains(&d)
         });
-        if steps_ok && check_holdable(&t.apply(cfg), None).is_ok() {
+        if steps_ok && check_holdable(&t.apply(cfg), chain).is_ok() {
             tasks.push(t);
         }
     }
     tasks.truncate(n);
     tasks
+}
+
+/// The outcomes of `runs`, in order: the paper's arm's on the batched
+/// simulator (exact trigonometry, `npd sim`'s bits), a URDF arm's
+/// (`chain`) on the scalar one, in parallel.
+pub fn simulate_runs(runs: &[Config], chain: Option<&Chain>) -> Vec<Result<Outcome, SimError>> {
+    use rayon::prelude::*;
+    match chain {
+        None => npd_sim::batch::simulate_many::<npd_sim::batch::Exact>(runs),
+        Some(chain) => runs
+            .par_iter()
+            .map(|c| npd_sim::outcome(c, Some(chain.clone())))
+            .collect(),
+    }
 }
 
 /// One controller on one task: its nominal run and its runs on perturbed plants.
@@ -208,10 +272,10 @@ mod tests {
             &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper-npd.toml"),
         )
         .unwrap();
-        let tasks = draw_tasks(&cfg, 30, 5);
+        let tasks = draw_tasks(&cfg, None, 30, 5);
         assert_eq!(tasks.len(), 30);
-        assert_eq!(tasks[0].start, [0.0, 0.0]);
-        assert_eq!(tasks[0].target, [1.0, 1.5]);
+        assert_eq!(*tasks[0].start, [0.0, 0.0]);
+        assert_eq!(*tasks[0].target, [1.0, 1.5]);
         for t in &tasks[1..] {
             for j in 0..JOINTS {
                 let d = (t.target[j] - t.start[j]).abs();
@@ -221,7 +285,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(draw_tasks(&cfg, 30, 5), tasks, "seeded");
-        assert_ne!(draw_tasks(&cfg, 30, 6), tasks);
+        assert_eq!(draw_tasks(&cfg, None, 30, 5), tasks, "seeded");
+        assert_ne!(draw_tasks(&cfg, None, 30, 6), tasks);
     }
 }
