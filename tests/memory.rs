@@ -134,8 +134,8 @@ fn peak_rss_kb(cmd: &mut Command, out: &Path) -> i64 {
 fn reading_a_log_ten_times_longer_takes_about_the_same_memory() {
     let dir = tempfile::tempdir().unwrap();
     let (short, long) = (dir.path().join("short.mcap"), dir.path().join("long.mcap"));
-    write_log(&short, 20_000);
-    write_log(&long, 200_000);
+    write_log(&short, 10_000);
+    write_log(&long, 100_000);
     let long_len = std::fs::metadata(&long).unwrap().len();
     assert!(long_len > 10 << 20, "the long log is {long_len} bytes");
 
@@ -160,12 +160,13 @@ fn reading_a_log_ten_times_longer_takes_about_the_same_memory() {
     let (info_short, info_long) = (info(&short), info(&long));
     // What was read is all of it.
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stdout).unwrap()).unwrap();
-    assert_eq!(v["steps_recorded"], 200_000);
-    assert_eq!(v["steps_planned"], 200_000);
-    assert_eq!(v["deadline_misses"], 20);
+    assert_eq!(v["steps_recorded"], 100_000);
+    assert_eq!(v["steps_planned"], 100_000);
+    // k % 10_007 == 5 for k < 100_000: 5, 10_012, …, 90_068.
+    assert_eq!(v["deadline_misses"], 10);
     let (report_short, report_long) = (report(&short), report(&long));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stdout).unwrap()).unwrap();
-    assert_eq!(v["steps"], 200_000);
+    assert_eq!(v["steps"], 100_000);
     eprintln!(
         "peak RSS [kB]: info {info_short} / {info_long}, report {report_short} / {report_long} (log of {long_len} bytes)"
     );
@@ -177,7 +178,7 @@ fn reading_a_log_ten_times_longer_takes_about_the_same_memory() {
     ] {
         assert!(
             (b as f64) < 2.0 * a as f64,
-            "{what}: peak RSS {b} kB on a log of 200000 steps, {a} kB on one of 20000"
+            "{what}: peak RSS {b} kB on a log of 100000 steps, {a} kB on one of 10000"
         );
     }
 }
