@@ -247,7 +247,12 @@ impl Comparison {
     /// Compares the (NPD, PD) `pairs`, the interval from `resamples`
     /// bootstrap resamples seeded `seed`.
     pub fn new(figure: &'static str, pairs: &[(f64, f64)], resamples: usize, seed: u64) -> Self {
-        let ratios: Vec<f64> = pairs.iter().map(|(n, p)| n / p).collect();
+        // Equal figures are a ratio of 1, also when both are ∞ (neither
+        // law found gains: an IAE of ∞ each) or 0, whose quotient is NaN.
+        let ratios: Vec<f64> = pairs
+            .iter()
+            .map(|(n, p)| if n == p { 1.0 } else { n / p })
+            .collect();
         let diffs: Vec<f64> = pairs.iter().map(|(n, p)| p - n).collect();
         Comparison {
             figure,
@@ -265,6 +270,25 @@ impl Comparison {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn equal_figures_are_a_ratio_of_one_even_when_both_are_infinite() {
+        let pairs = [
+            (f64::INFINITY, f64::INFINITY),
+            (1.0, 2.0),
+            (3.0, 3.0),
+            (4.0, 2.0),
+        ];
+        let c = Comparison::new("iae", &pairs, 500, 1);
+        assert_eq!((c.npd_faster, c.pd_faster, c.ties), (1, 1, 2));
+        // Ratios 1, 0.5, 1, 2: median of the middle two, 1.
+        assert_eq!(c.median_ratio, 1.0);
+        let (lo, hi) = c.ratio_ci95;
+        assert!(
+            lo.is_finite() && hi.is_finite() && lo <= 1.0 && 1.0 <= hi,
+            "{lo} {hi}"
+        );
+    }
 
     #[test]
     fn tasks_start_with_the_configs_step_and_respect_the_workspace() {

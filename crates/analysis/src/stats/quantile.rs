@@ -17,7 +17,7 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     let h = (sorted.len() - 1) as f64 * q.clamp(0.0, 1.0);
     let lo = h.floor() as usize;
     let hi = h.ceil() as usize;
-    if lo == hi {
+    if lo == hi || sorted[lo] == sorted[hi] {
         // Exact for infinite values too (no ∞ − ∞).
         return sorted[lo];
     }
@@ -52,6 +52,16 @@ pub fn nearest_rank(sorted: &[f64], q: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_quantile_between_two_infinities_is_infinite_not_nan() {
+        let v = [1.0, 2.0, f64::INFINITY, f64::INFINITY, f64::INFINITY];
+        // h = 4 · 0.6 = 2.4, between two ∞ (numpy 2.x gives NaN there, ∞ − ∞).
+        assert_eq!(quantile(&v, 0.6), f64::INFINITY);
+        // h = 4 · 0.3 = 1.2: 2 + 0.2 · (∞ − 2) = ∞.
+        assert_eq!(quantile(&v, 0.3), f64::INFINITY);
+        assert_eq!(quantile(&v, 0.25), 2.0);
+    }
 
     #[test]
     fn linear_quantile_by_hand() {
