@@ -18,6 +18,13 @@ fn short(dir: &Path, paper: &str, replace: &[(&str, &str)]) -> PathBuf {
     write_config(dir, paper, &text)
 }
 
+/// Where each row's gains come from ("config", "Table 1", "tuned", "robust").
+fn gains_from(rows: &[Value]) -> Vec<&str> {
+    rows.iter()
+        .map(|r| r["gains_from"].as_str().unwrap())
+        .collect()
+}
+
 fn tune(cfg: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     let mut args = vec![
         "tune",
@@ -203,11 +210,8 @@ fn robust_gains_meet_the_constraints_on_every_sampled_plant_and_the_figures_re_s
     assert!(oa.status.success(), "{}", stderr(&oa));
     let v: Value = serde_json::from_str(&stdout(&oa)).unwrap();
     let rows = v["rows"].as_array().unwrap();
-    let gains_from: Vec<&str> = rows
-        .iter()
-        .map(|r| r["gains_from"].as_str().unwrap())
-        .collect();
-    assert_eq!(gains_from, ["config", "tuned", "robust"]);
+    let from = gains_from(rows);
+    assert_eq!(from, ["config", "tuned", "robust"]);
     let robust = &rows[2];
     assert_eq!(v["robust"]["test_seed"], 1_000_003);
 
@@ -298,10 +302,7 @@ fn a_urdf_arm_is_tuned_in_six_joints_and_its_tuned_config_simulates_as_reported(
     let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
     let rows = v["rows"].as_array().unwrap();
     // No Table 1 for a UR5: the config's gains, then the tuned ones.
-    let from: Vec<&str> = rows
-        .iter()
-        .map(|r| r["gains_from"].as_str().unwrap())
-        .collect();
+    let from = gains_from(rows);
     assert_eq!(from, ["config", "tuned"], "{v}");
     // The config's gains overshoot; the search's do not.
     assert_eq!(rows[0]["evaluation"]["feasible"], false, "{}", rows[0]);
@@ -375,10 +376,7 @@ fn a_urdf_arm_is_tuned_robustly_and_its_figures_are_npd_sims_on_the_perturbed_pl
     assert!(o.status.success(), "{}", stderr(&o));
     let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
     let rows = v["rows"].as_array().unwrap();
-    let from: Vec<&str> = rows
-        .iter()
-        .map(|r| r["gains_from"].as_str().unwrap())
-        .collect();
+    let from = gains_from(rows);
     assert_eq!(from, ["config", "tuned", "robust"], "{v}");
     let robust = &rows[2]["robustness"];
     assert_eq!(robust["samples"], 3);
