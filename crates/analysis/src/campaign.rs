@@ -105,6 +105,13 @@ pub fn draw_tasks(cfg: &Config, chain: Option<&Chain>, n: usize, seed: u64) -> V
         start: cfg.initial_q,
         target: cfg.target_q,
     }];
+    // A start outside a joint's limits leaves it no range to draw from.
+    if ranges
+        .iter()
+        .any(|(lo, hi)| lo.partial_cmp(hi) != Some(std::cmp::Ordering::Less))
+    {
+        return tasks;
+    }
     let mut draws = 0;
     while tasks.len() < n && draws < DRAWS_PER_TASK * n {
         draws += 1;
@@ -270,6 +277,21 @@ impl Comparison {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_urdf_arm_whose_start_is_outside_a_joints_limits_gets_only_its_own_task() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/ur5-npd.toml");
+        let cfg = Config::load(&path).unwrap();
+        let mut chain = npd_model::config::robot_chain(&path).unwrap().unwrap();
+        let tasks = draw_tasks(&cfg, Some(&chain), 5, 1);
+        assert_eq!(tasks.len(), 5);
+        // Joint 2 limited to [1, 2] rad, its start -1.2 rad: no range left.
+        chain.joints[1].limits.lower = 1.0;
+        chain.joints[1].limits.upper = 2.0;
+        let tasks = draw_tasks(&cfg, Some(&chain), 5, 1);
+        assert_eq!(tasks.len(), 1, "{tasks:?}");
+    }
 
     #[test]
     fn equal_figures_are_a_ratio_of_one_even_when_both_are_infinite() {
