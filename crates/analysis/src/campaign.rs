@@ -71,19 +71,14 @@ fn workspace(cfg: &Config, chain: Option<&Chain>) -> (Vec<(f64, f64)>, (f64, f64
                 .iter()
                 .zip(cfg.initial_q.iter())
                 .map(|(j, &q0)| {
-                    let (lo, hi) = (j.limits.lower, j.limits.upper);
-                    let limited = lo < hi;
-                    let lo = if limited {
-                        lo.max(q0 - URDF_REACH)
+                    let l = &j.limits;
+                    // A joint without limits (lower ≥ upper) is bounded by the reach alone.
+                    let (lo, hi) = if l.lower < l.upper {
+                        (l.lower, l.upper)
                     } else {
-                        q0 - URDF_REACH
+                        (f64::NEG_INFINITY, f64::INFINITY)
                     };
-                    let hi = if limited {
-                        hi.min(q0 + URDF_REACH)
-                    } else {
-                        q0 + URDF_REACH
-                    };
-                    (lo, hi)
+                    (lo.max(q0 - URDF_REACH), hi.min(q0 + URDF_REACH))
                 })
                 .collect();
             (ranges, URDF_STEP_RANGE)
