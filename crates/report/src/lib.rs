@@ -8,5 +8,6 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod plot;
+mod png;
 pub mod report;
 pub mod scatter;

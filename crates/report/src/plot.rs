@@ -82,14 +82,10 @@ impl Figure {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let png = dir.join(format!("{stem}.png"));
         let svg = dir.join(format!("{stem}.svg"));
-        {
-            let root = BitMapBackend::new(&png, (1000, 600)).into_drawing_area();
-            self.draw(&root)
-                .with_context(|| format!("drawing {}", png.display()))?;
-            root.present()
-                .map_err(|e| anyhow::anyhow!("{e}"))
-                .with_context(|| format!("writing {}", png.display()))?;
-        }
+        crate::png::save_png(&png, (1000, 600), |root| {
+            self.draw(&root)?;
+            root.present().map_err(|e| anyhow::anyhow!("{e}"))
+        })?;
         {
             let root = SVGBackend::new(&svg, (1000, 600)).into_drawing_area();
             self.draw(&root)

@@ -28,16 +28,9 @@ pub fn paired_scatter(
     let hi = if hi > 0.0 { hi } else { 1.0 };
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
-    draw(
-        BitMapBackend::new(&png, (800, 760)).into_drawing_area(),
-        title,
-        x_label,
-        y_label,
-        pairs,
-        train,
-        hi,
-    )
-    .with_context(|| format!("drawing {}", png.display()))?;
+    crate::png::save_png(&png, (800, 760), |root| {
+        draw(root, title, x_label, y_label, pairs, train, hi)
+    })?;
     draw(
         SVGBackend::new(&svg, (800, 760)).into_drawing_area(),
         title,
