@@ -3,9 +3,10 @@
 #
 # The viewer is Foxglove Studio 1.48, the app bundle of the npm package
 # @foxglove/studio-base (the open-source Studio that Lichtblick forked), run
-# in headless Chromium with docs/foxglove-layout.json. Four logs are made:
-# a realtime NPD run, a lockstep PD run, a PD run whose recorder is killed
-# (npd run rebuilds its log), and a lockstep run of the Panda (a URDF arm). Each is opened from a local HTTP server,
+# in headless Chromium with the layout each run writes (docs/foxglove-layout.json
+# for the paper's arm). Four logs are made: a realtime NPD run, a lockstep PD
+# run, a PD run whose recorder is killed (npd run rebuilds its log), and a
+# lockstep run of the Panda (a URDF arm, seven joints plotted). Each is opened from a local HTTP server,
 # the way Studio opens a remote file, and checked against `npd info --json`
 # and the log's own messages (scripts/viewer-check/check.mjs says how). The
 # check is first run on broken copies of a log, each of which it must fail.
@@ -92,6 +93,9 @@ echo "== the check on broken copies of the lockstep log (each must fail)"
 "${check[@]}" --shots "$out/self-test" --self-test "$out/pd-lockstep/run.mcap"
 echo "== npd-rt's logs"
 "${check[@]}" --shots "$out/shots" \
-  "$out/npd-realtime/run.mcap" "$out/pd-lockstep/run.mcap" "$out/pd-recorder-killed/run.mcap" \
-  "$out/panda-lockstep/run.mcap"
+  "$out/npd-realtime/run.mcap" "$out/pd-lockstep/run.mcap" "$out/pd-recorder-killed/run.mcap"
+# The Panda with the layout its run wrote: every one of its seven joints plotted.
+# (The paper arm's runs write docs/foxglove-layout.json's twin; a test keeps them equal.)
+check[5]="$out/panda-lockstep/layout.json"
+"${check[@]}" --shots "$out/shots" "$out/panda-lockstep/run.mcap"
 echo "screenshots and report.json: $out/shots"

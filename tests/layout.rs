@@ -286,6 +286,7 @@ fn a_run_directorys_file_names_are_spelled_in_one_place() {
         "\"run.unfinished.mcap\"",
         "-summary.json",
         "\"misses.json\"",
+        "\"layout.json\"",
         "\"controller.log\"",
         ".hgrm\"",
         ".hlog\"",

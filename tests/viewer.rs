@@ -608,6 +608,56 @@ fn the_shipped_layout_shows_topics_and_fields_the_log_has() {
     assert_eq!(placed, ids);
 }
 
+/// The layout `npd run` writes beside a Panda's log plots each of its
+/// seven joints: every per-joint panel has a series for joint 1 to 7, and
+/// every plotted index is within the arrays of every message of its topic
+/// in the log, read as a viewer reads it.
+#[test]
+fn a_run_writes_the_layout_of_its_arms_joints() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cfg = config("panda-npd.toml");
+    let (code, v, err) = npd_run(&cfg, &out, &["--mode", "lockstep", "--duration", "0.05"]);
+    assert_eq!(code, 0, "{err}");
+    let layout: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("layout.json")).unwrap()).unwrap();
+    let (msgs, _) = read_like_a_viewer(&out.join("run.mcap"));
+    let mut per_field: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for p in layout["configById"]
+        .as_object()
+        .unwrap()
+        .values()
+        .flat_map(|panel| panel["paths"].as_array().into_iter().flatten())
+    {
+        let path = p["value"].as_str().unwrap();
+        let Some((field, index)) = path.strip_suffix(']').and_then(|f| f.split_once('[')) else {
+            continue;
+        };
+        let index: usize = index.parse().unwrap();
+        let (topic, name) = field.rsplit_once('.').unwrap();
+        let of_topic: Vec<&Msg> = msgs.iter().filter(|m| m.topic == topic).collect();
+        assert!(!of_topic.is_empty(), "{path}: no {topic} in the log");
+        for m in of_topic {
+            let len = m.body[name].as_array().map_or(0, Vec::len);
+            assert!(index < len, "{path}: {topic}.{name} has {len} values");
+        }
+        per_field.entry(field.to_owned()).or_default().push(index);
+    }
+    for field in [
+        "/npd/state.q",
+        "/npd/state.q_target",
+        "/npd/torque.e",
+        "/npd/torque.tau_cmd",
+        "/npd/torque.tau",
+        "/npd/torque.tau_max",
+        "/npd/torque.kp",
+        "/npd/torque.kd",
+    ] {
+        assert_eq!(per_field.get(field), Some(&(0..7).collect()), "{field}");
+    }
+    assert_run_left_nothing(v["run_id"].as_str().unwrap());
+}
+
 /// docs/logs.md lists every topic with its type, and holds the definition
 /// of each of npd-rt's own types as the log carries it.
 #[test]

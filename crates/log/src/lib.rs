@@ -40,6 +40,7 @@
 //!   - [`robot`]: the URDF of the arm (nothing else);
 //!   - [`format`](mod@format): topic names, channel indices, types and
 //!     definitions, metadata record names and keys (`ros2`, `npd_msgs`);
+//!   - [`layout`]: the Foxglove and Lichtblick layout for n joints (`format`);
 //! - [`error`]: the one error type (nothing else);
 //! - [`write`](mod@write): the writer, [`write::McapLog`], with its [`write::Timeline`]
 //!   and the [`write::MessageSink`] that feeds the live view (the format);
@@ -61,6 +62,7 @@
 pub mod error;
 pub mod format;
 pub mod join;
+pub mod layout;
 pub mod npd_msgs;
 pub mod read;
 pub mod records;

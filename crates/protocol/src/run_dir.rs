@@ -81,6 +81,11 @@ impl RunDir {
         self.root.join("misses.json")
     }
 
+    /// The Foxglove and Lichtblick layout for this run's arm (its joints).
+    pub fn layout(&self) -> PathBuf {
+        self.root.join("layout.json")
+    }
+
     /// An external controller's stdout and stderr.
     pub fn controller_log(&self) -> PathBuf {
         self.root.join("controller.log")
@@ -133,6 +138,7 @@ mod tests {
             d.summary(Process::Controller),
             d.summary(Process::Recorder),
             d.misses(),
+            d.layout(),
             d.controller_log(),
             d.hgrm("plant_physics"),
             d.hlog("plant_physics"),
@@ -147,6 +153,7 @@ mod tests {
                 "/o/controller-summary.json",
                 "/o/recorder-summary.json",
                 "/o/misses.json",
+                "/o/layout.json",
                 "/o/controller.log",
                 "/o/latency/plant_physics.hgrm",
                 "/o/latency/plant_physics.hlog",

@@ -364,6 +364,7 @@ pub fn clear_run_dir(out: &Path) {
         dir.summary(Process::Recorder),
         dir.controller_log(),
         dir.unfinished_log(),
+        dir.layout(),
     ] {
         let _ = std::fs::remove_file(f);
     }

@@ -205,6 +205,13 @@ fn urdf_description(
     Ok((urdf, names, frames))
 }
 
+/// The viewers' layout for the arm's `joints` joints, beside the log.
+fn write_layout(dir: &RunDir, joints: usize) -> Result<()> {
+    let path = dir.layout();
+    std::fs::write(&path, npd_log::layout::layout_file(joints))
+        .with_context(|| format!("writing {}", path.display()))
+}
+
 impl<'a> Recorder<'a> {
     /// Creates the log in `args.out` and writes its metadata.
     fn open(args: &ProcessArgs, cfg: &'a Config, run: &RunId) -> Result<Recorder<'a>> {
@@ -233,6 +240,7 @@ impl<'a> Recorder<'a> {
             log = log.with_live(live);
         }
         log.metadata(run_metadata(args, cfg, run, timeline)?)?;
+        write_layout(&RunDir::new(&args.out), cfg.target_q.len())?;
         Ok(Recorder {
             cfg,
             log,
