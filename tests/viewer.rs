@@ -658,6 +658,38 @@ fn a_run_writes_the_layout_of_its_arms_joints() {
     assert_run_left_nothing(v["run_id"].as_str().unwrap());
 }
 
+/// A run of the paper's arm writes docs/foxglove-layout.json as its
+/// `layout.json`, and its printed summary says where it is.
+#[test]
+fn a_paper_arm_run_writes_the_shipped_layout_and_says_where() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cfg = config("paper-npd.toml");
+    let args = [
+        "run",
+        cfg.to_str().unwrap(),
+        "--mode",
+        "lockstep",
+        "--duration",
+        "0.05",
+    ];
+    let o = run(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let layout = out.join("layout.json");
+    let line = format!("with the layout {}\n", layout.display());
+    assert!(stdout(&o).contains(&line), "{}", stdout(&o));
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/foxglove-layout.json");
+    assert!(
+        std::fs::read(&layout).unwrap() == std::fs::read(shipped).unwrap(),
+        "the paper arm's layout.json is not docs/foxglove-layout.json"
+    );
+    let printed = stdout(&o);
+    let run_id = printed
+        .strip_prefix("run ")
+        .and_then(|r| r.split(' ').next());
+    assert_run_left_nothing(run_id.expect("the summary starts with the run id"));
+}
+
 /// docs/logs.md lists every topic with its type, and holds the definition
 /// of each of npd-rt's own types as the log carries it.
 #[test]

@@ -1,5 +1,6 @@
 //! The summary of `npd run` as text.
 
+use npd_protocol::run_dir::RunDir;
 use npd_report::report::latency_table;
 
 use super::summary::RunSummary;
@@ -21,7 +22,7 @@ pub fn render(s: &RunSummary) -> String {
         }
     );
     o += &format!(
-        "log: {}   {:.0} steps/s   SCHED_FIFO plant/controller: {}/{}   peak RSS: {}\n\n",
+        "log: {}   {:.0} steps/s   SCHED_FIFO plant/controller: {}/{}   peak RSS: {}\n",
         s.mcap.display(),
         s.steps_per_second,
         s.fifo[0],
@@ -32,6 +33,13 @@ pub fn render(s: &RunSummary) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    if let Some(dir) = s.mcap.parent() {
+        o += &format!(
+            "view it in Foxglove or Lichtblick (File → Open local file) with the layout {}\n",
+            RunDir::new(dir).layout().display()
+        );
+    }
+    o += "\n";
     if s.deadline_misses > 0 {
         let causes: Vec<String> = s
             .miss_causes
