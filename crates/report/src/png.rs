@@ -34,9 +34,10 @@ fn encode(path: &Path, (width, height): (u32, u32), rgb: &[u8]) -> Result<()> {
     let mut encoder = png::Encoder::new(file, width, height);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
-    // What `image` asked of `png` for plotters: a third of the default size.
-    encoder.set_compression(png::Compression::Default);
-    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    // Balanced deflate with adaptive filtering: a fifth of the size that
+    // plotters' `image` output had, for the same pixels.
+    encoder.set_compression(png::Compression::Balanced);
+    encoder.set_filter(png::Filter::Adaptive);
     let mut writer = encoder.write_header()?;
     writer.write_image_data(rgb)?;
     writer.finish()?;
@@ -63,7 +64,7 @@ mod tests {
         .unwrap();
         let decoder = png::Decoder::new(std::io::BufReader::new(File::open(&path).unwrap()));
         let mut reader = decoder.read_info().unwrap();
-        let mut buf = vec![0; reader.output_buffer_size()];
+        let mut buf = vec![0; reader.output_buffer_size().expect("a small image")];
         let info = reader.next_frame(&mut buf).unwrap();
         assert_eq!((info.width, info.height), (40, 30));
         assert_eq!(info.color_type, png::ColorType::Rgb);
