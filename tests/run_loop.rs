@@ -449,65 +449,123 @@ fn a_peer_that_does_not_start_in_time_fails_the_run_with_status_1() {
     assert_run_left_nothing(v["run_id"].as_str().unwrap());
 }
 
-#[test]
-fn a_run_cleans_up_what_a_crashed_run_left_behind() {
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = config_with_runtime(dir.path(), "paper-npd.toml", "startup_timeout_ms = 5000");
-    let run_id = format!("crashed{}", std::process::id());
-    // A runs root of its own: other tests' runs cannot clean this crash up first.
-    let root = dir.path().join("runs");
+/// A plant of run `run_id` (under its own runs root `root`) killed with
+/// SIGKILL once its node and its first shared memory exist: a crashed run.
+fn crash_a_plant(dir: &Path, run_id: &str, root: &Path) {
+    let cfg = config_with_runtime(dir, "paper-npd.toml", "startup_timeout_ms = 5000");
     let mut plant = npd()
-        .env("NPD_RUNS_ROOT", &root)
-        .args(["plant", cfg.to_str().unwrap(), "--run-id", &run_id, "--out"])
-        .arg(dir.path().join("crashed"))
+        .env("NPD_RUNS_ROOT", root)
+        .args(["plant", cfg.to_str().unwrap(), "--run-id", run_id, "--out"])
+        .arg(dir.join("crashed"))
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let prefix = format!("npd_{run_id}_");
-    let shm_files = || {
-        std::fs::read_dir("/dev/shm")
-            .unwrap()
-            .flatten()
-            .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-            .count()
-    };
     let started = std::time::Instant::now();
     // Both the shared memory and the iceoryx2 root exist once the node is
     // made (the first shared-memory file comes before the root).
-    while (shm_files() == 0 || !root.join(&run_id).exists()) && started.elapsed().as_secs() < 5 {
+    while (shm_files(run_id).is_empty() || !root.join(run_id).exists())
+        && started.elapsed().as_secs() < 5
+    {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     plant.kill().unwrap(); // SIGKILL: no chance to clean up
     plant.wait().unwrap();
     assert!(
-        shm_files() > 0,
+        !shm_files(run_id).is_empty(),
         "the crashed plant left shared memory behind"
     );
+    assert!(root.join(run_id).exists());
+}
 
-    assert!(root.join(&run_id).exists());
-    let next_id = format!("aftercrash{}", std::process::id());
-    let o = npd()
-        .env("NPD_RUNS_ROOT", &root)
+/// The shared-memory files of run `run_id`.
+fn shm_files(run_id: &str) -> Vec<std::path::PathBuf> {
+    let prefix = format!("npd_{run_id}_");
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .map(|e| e.path())
+        .collect()
+}
+
+/// `npd run RUN_ID` of the paper's PD arm, lockstep, 0.1 s, under `root`;
+/// killed and failed if it has not ended after 60 s (a run that hangs).
+fn run_after_crash(dir: &Path, next_id: &str, root: &Path) -> std::process::Output {
+    let child = npd()
+        .env("NPD_RUNS_ROOT", root)
         .args([
             "run",
             config("paper-pd.toml").to_str().unwrap(),
             "--run-id",
-            &next_id,
-            "--mode",
-            "lockstep",
-            "--duration",
-            "0.1",
-            "--out",
+            next_id,
         ])
-        .arg(dir.path().join("out"))
-        .output()
+        .args(["--mode", "lockstep", "--duration", "0.1", "--out"])
+        .arg(dir.join("out"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
         .unwrap();
+    let pid = child.id();
+    let started = std::time::Instant::now();
+    let waiter = std::thread::spawn(move || child.wait_with_output().unwrap());
+    while !waiter.is_finished() {
+        if started.elapsed().as_secs() >= 60 {
+            // SAFETY: kill has no memory-safety preconditions.
+            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+            let _ = waiter.join();
+            panic!("npd run did not end within 60 s after a crashed run");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    waiter.join().unwrap()
+}
+
+#[test]
+fn a_run_cleans_up_what_a_crashed_run_left_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("crashed{}", std::process::id());
+    // A runs root of its own: other tests' runs cannot clean this crash up first.
+    let root = dir.path().join("runs");
+    crash_a_plant(dir.path(), &run_id, &root);
+    let next_id = format!("aftercrash{}", std::process::id());
+    let o = run_after_crash(dir.path(), &next_id, &root);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("crashed earlier run"), "{}", stderr(&o));
     assert!(
         !root.join(&run_id).exists(),
         "the crashed run's iceoryx2 root is gone"
     );
+    assert_run_left_nothing_in(&run_id, &root);
+    assert_run_left_nothing_in(&next_id, &root);
+}
+
+/// A process killed between making a shared-memory segment and sizing it
+/// leaves a zero-sized, write-only file, which iceoryx2 0.10 waits for
+/// forever when it opens it to clean up (seen once in this suite, when the
+/// test above killed its plant at that instant: every later `npd run`
+/// hung at its start). Made here on purpose: each of the crashed run's
+/// service segments truncated to nothing, as their creator left them.
+#[test]
+fn a_crashed_run_with_a_segment_made_but_never_sized_does_not_hang_the_next() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("unsized{}", std::process::id());
+    let root = dir.path().join("runs");
+    crash_a_plant(dir.path(), &run_id, &root);
+    let dynamic: Vec<_> = shm_files(&run_id)
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "dynamic"))
+        .collect();
+    assert!(!dynamic.is_empty(), "the plant made its services");
+    for path in &dynamic {
+        let file = std::fs::OpenOptions::new().write(true).open(path).unwrap();
+        file.set_len(0).unwrap();
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o200)).unwrap();
+    }
+    let next_id = format!("aftersized{}", std::process::id());
+    let o = run_after_crash(dir.path(), &next_id, &root);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("crashed earlier run"), "{}", stderr(&o));
     assert_run_left_nothing_in(&run_id, &root);
     assert_run_left_nothing_in(&next_id, &root);
 }

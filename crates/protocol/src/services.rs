@@ -169,8 +169,50 @@ fn owner_only(path: &std::path::Path) {
     }
 }
 
-/// Removes what dead nodes of a run left behind; returns how many were cleaned.
+/// How old a zero-sized shared-memory file of a run must be to count as
+/// abandoned: its creator sizes it right after creating it.
+const ABANDONED_SEGMENT_AGE: Duration = Duration::from_secs(1);
+
+/// The run's shared-memory files of size zero, each with its age.
+fn zero_sized_segments(run: &RunId) -> Vec<(std::path::PathBuf, Duration)> {
+    let prefix = shm_prefix(run);
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    dir.flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .filter_map(|e| {
+            let meta = e.metadata().ok().filter(|m| m.len() == 0)?;
+            let age = meta.modified().ok()?.elapsed().unwrap_or_default();
+            Some((e.path(), age))
+        })
+        .collect()
+}
+
+/// Removes the run's shared-memory files that were made but never sized,
+/// as a process killed between the two steps leaves them. iceoryx2 0.10
+/// waits with no timeout for such a segment to be sized when it opens it
+/// (the zero-size case of its POSIX dynamic storage's open), so cleaning up
+/// the dead node that made it would hang. One younger than
+/// [`ABANDONED_SEGMENT_AGE`] may be a live creator's: it is given that age
+/// first, and left if it was sized meanwhile.
+fn remove_abandoned_segments(run: &RunId) {
+    let found = zero_sized_segments(run);
+    if let Some(youngest) = found.iter().map(|(_, age)| *age).min() {
+        std::thread::sleep(ABANDONED_SEGMENT_AGE.saturating_sub(youngest));
+    }
+    for (path, age) in zero_sized_segments(run) {
+        if age >= ABANDONED_SEGMENT_AGE {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+}
+
+/// Removes what dead nodes of a run left behind; returns how many were
+/// cleaned. Segments their processes made but never sized go first
+/// ([`remove_abandoned_segments`]).
 pub fn remove_stale_nodes(run: &RunId) -> Result<u64, ServiceError> {
+    remove_abandoned_segments(run);
     let config = iox_config(run)?;
     let mut cleaned = 0;
     Node::<ipc::Service>::list(&config, |state| {
