@@ -450,8 +450,14 @@ fn a_peer_that_does_not_start_in_time_fails_the_run_with_status_1() {
 }
 
 /// A plant of run `run_id` (under its own runs root `root`) killed with
-/// SIGKILL once its node and its first shared memory exist: a crashed run.
-fn crash_a_plant(dir: &Path, run_id: &str, root: &Path) {
+/// SIGKILL once its iceoryx2 root exists and `made(its shared-memory
+/// files)` holds: a crashed run.
+fn crash_a_plant(
+    dir: &Path,
+    run_id: &str,
+    root: &Path,
+    made: impl Fn(&[std::path::PathBuf]) -> bool,
+) {
     let cfg = config_with_runtime(dir, "paper-npd.toml", "startup_timeout_ms = 5000");
     let mut plant = npd()
         .env("NPD_RUNS_ROOT", root)
@@ -461,9 +467,7 @@ fn crash_a_plant(dir: &Path, run_id: &str, root: &Path) {
         .spawn()
         .unwrap();
     let started = std::time::Instant::now();
-    // Both the shared memory and the iceoryx2 root exist once the node is
-    // made (the first shared-memory file comes before the root).
-    while (shm_files(run_id).is_empty() || !root.join(run_id).exists())
+    while (!made(&shm_files(run_id)) || !root.join(run_id).exists())
         && started.elapsed().as_secs() < 5
     {
         std::thread::sleep(std::time::Duration::from_millis(20));
@@ -475,17 +479,6 @@ fn crash_a_plant(dir: &Path, run_id: &str, root: &Path) {
         "the crashed plant left shared memory behind"
     );
     assert!(root.join(run_id).exists());
-}
-
-/// The shared-memory files of run `run_id`.
-fn shm_files(run_id: &str) -> Vec<std::path::PathBuf> {
-    let prefix = format!("npd_{run_id}_");
-    std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-        .map(|e| e.path())
-        .collect()
 }
 
 /// `npd run RUN_ID` of the paper's PD arm, lockstep, 0.1 s, under `root`;
@@ -526,7 +519,9 @@ fn a_run_cleans_up_what_a_crashed_run_left_behind() {
     let run_id = format!("crashed{}", std::process::id());
     // A runs root of its own: other tests' runs cannot clean this crash up first.
     let root = dir.path().join("runs");
-    crash_a_plant(dir.path(), &run_id, &root);
+    // Both the shared memory and the iceoryx2 root exist once the node is
+    // made (the first shared-memory file comes before the root).
+    crash_a_plant(dir.path(), &run_id, &root, |files| !files.is_empty());
     let next_id = format!("aftercrash{}", std::process::id());
     let o = run_after_crash(dir.path(), &next_id, &root);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -551,11 +546,14 @@ fn a_crashed_run_with_a_segment_made_but_never_sized_does_not_hang_the_next() {
     let dir = tempfile::tempdir().unwrap();
     let run_id = format!("unsized{}", std::process::id());
     let root = dir.path().join("runs");
-    crash_a_plant(dir.path(), &run_id, &root);
-    let dynamic: Vec<_> = shm_files(&run_id)
-        .into_iter()
-        .filter(|p| p.extension().is_some_and(|e| e == "dynamic"))
-        .collect();
+    let is_dynamic = |p: &std::path::PathBuf| p.extension().is_some_and(|e| e == "dynamic");
+    // Killed once a service's segment is made and sized.
+    crash_a_plant(dir.path(), &run_id, &root, |files| {
+        files
+            .iter()
+            .any(|p| is_dynamic(p) && std::fs::metadata(p).is_ok_and(|m| m.len() > 0))
+    });
+    let dynamic: Vec<_> = shm_files(&run_id).into_iter().filter(is_dynamic).collect();
     assert!(!dynamic.is_empty(), "the plant made its services");
     for path in &dynamic {
         let file = std::fs::OpenOptions::new().write(true).open(path).unwrap();

@@ -104,14 +104,19 @@ pub fn assert_run_left_nothing_in(run_id: &str, runs_root: &Path) {
     assert_left_nothing(run_id, runs_root);
 }
 
-fn assert_left_nothing(run_id: &str, runs_root: &Path) {
+/// The shared-memory files of run `run_id` (in /dev/shm).
+pub fn shm_files(run_id: &str) -> Vec<PathBuf> {
     let prefix = format!("npd_{run_id}_");
-    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+    std::fs::read_dir("/dev/shm")
         .unwrap()
         .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with(&prefix))
-        .collect();
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .map(|e| e.path())
+        .collect()
+}
+
+fn assert_left_nothing(run_id: &str, runs_root: &Path) {
+    let left = shm_files(run_id);
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
     assert!(
         !runs_root.join(run_id).exists(),

@@ -173,14 +173,20 @@ fn owner_only(path: &std::path::Path) {
 /// abandoned: its creator sizes it right after creating it.
 const ABANDONED_SEGMENT_AGE: Duration = Duration::from_secs(1);
 
+/// The run's files in /dev/shm (those with its [`shm_prefix`]).
+fn shm_files(run: &RunId) -> std::io::Result<Vec<std::fs::DirEntry>> {
+    let prefix = shm_prefix(run);
+    Ok(std::fs::read_dir("/dev/shm")?
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .collect())
+}
+
 /// The run's shared-memory files of size zero, each with its age.
 fn zero_sized_segments(run: &RunId) -> Vec<(std::path::PathBuf, Duration)> {
-    let prefix = shm_prefix(run);
-    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
-        return Vec::new();
-    };
-    dir.flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+    let files = shm_files(run).unwrap_or_default();
+    files
+        .into_iter()
         .filter_map(|e| {
             let meta = e.metadata().ok().filter(|m| m.len() == 0)?;
             let age = meta.modified().ok()?.elapsed().unwrap_or_default();
@@ -284,12 +290,8 @@ pub fn alive_nodes(run: &RunId) -> Result<usize, ServiceError> {
 /// (iceoryx2 keeps a global management segment by design), and the root.
 pub fn remove_run_files(run: &RunId) -> std::io::Result<()> {
     let _ = remove_stale_nodes(run);
-    let prefix = shm_prefix(run);
-    for entry in std::fs::read_dir("/dev/shm")? {
-        let entry = entry?;
-        if entry.file_name().to_string_lossy().starts_with(&prefix) {
-            let _ = std::fs::remove_file(entry.path());
-        }
+    for entry in shm_files(run)? {
+        let _ = std::fs::remove_file(entry.path());
     }
     match std::fs::remove_dir_all(root_dir(run)) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),

@@ -217,7 +217,8 @@ impl<'a> Recorder<'a> {
     fn open(args: &ProcessArgs, cfg: &'a Config, run: &RunId) -> Result<Recorder<'a>> {
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("creating output directory {}", args.out.display()))?;
-        let path = RunDir::new(&args.out).log();
+        let dir = RunDir::new(&args.out);
+        let path = dir.log();
         let timeline = Timeline::for_mode(cfg.runtime.mode);
         let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?;
         log = match ArmGeometry::of(cfg) {
@@ -240,7 +241,7 @@ impl<'a> Recorder<'a> {
             log = log.with_live(live);
         }
         log.metadata(run_metadata(args, cfg, run, timeline)?)?;
-        write_layout(&RunDir::new(&args.out), cfg.target_q.len())?;
+        write_layout(&dir, cfg.target_q.len())?;
         Ok(Recorder {
             cfg,
             log,
