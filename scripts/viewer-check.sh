@@ -89,13 +89,12 @@ if [ -n "$app" ]; then
   echo "== live: npd run --live watched in Lichtblick"
   "${check[@]}" --shots "$out/live" --live "$root/scripts/viewer-check/swing-pd.toml" "$out/live-run"
 fi
-echo "== the check on broken copies of the lockstep log (each must fail)"
-"${check[@]}" --shots "$out/self-test" --self-test "$out/pd-lockstep/run.mcap"
-echo "== npd-rt's logs"
-"${check[@]}" --shots "$out/shots" \
-  "$out/npd-realtime/run.mcap" "$out/pd-lockstep/run.mcap" "$out/pd-recorder-killed/run.mcap"
-# The Panda with the layout its run wrote: every one of its seven joints plotted.
-# (The paper arm's runs write docs/foxglove-layout.json's twin; a test keeps them equal.)
-check[5]="$out/panda-lockstep/layout.json"
-"${check[@]}" --shots "$out/shots" "$out/panda-lockstep/run.mcap"
+# The paper arm's logs with docs/foxglove-layout.json (each of their runs writes
+# its twin; a test keeps them equal), the check itself first run on broken
+# copies of the lockstep log (each must fail), and the Panda with the layout
+# its run wrote: every one of its seven joints plotted. Three at a time.
+echo "== npd-rt's logs, and the check on broken copies of the lockstep log (each must fail)"
+"${check[@]}" --shots "$out/shots" --self-test "$out/pd-lockstep/run.mcap" \
+  "$out/npd-realtime/run.mcap" "$out/pd-recorder-killed/run.mcap" \
+  --layout "$out/panda-lockstep/layout.json" "$out/panda-lockstep/run.mcap"
 echo "screenshots and report.json: $out/shots"

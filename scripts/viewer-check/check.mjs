@@ -29,9 +29,13 @@
 //              the panel's DEBUG/INFO/WARN/ERROR/FATAL), source and text;
 //              in Studio, the rows in view print lines of /rosout
 //
-// Usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] LOG...
-//        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] --self-test LOG
+// Usage: node check.mjs --npd NPD --shots DIR [--app DIR] [--jobs N] --layout LAYOUT.json
+//            [--self-test LOG] LOG... [--layout LAYOUT.json LOG...]...
 //        node check.mjs --npd NPD --layout LAYOUT.json --shots DIR --app DIR --live CONFIG [--live-rate HZ] OUT
+// Each LOG (and the --self-test LOG) is viewed with the --layout before it.
+// --jobs N views N logs at a time, each in a page of its own (default 3:
+// on the 2-core VM, 3 logs took 40 s together against 65 s one by one);
+// the results are printed in the order given, with report.json in DIR.
 // --live runs `npd run CONFIG --live` into OUT and watches it in Lichtblick
 // (Open connection, Foxglove WebSocket) while it runs: every topic listed,
 // the 3D arm moving, every Plot panel filling; after the run, every plotted
@@ -40,7 +44,8 @@
 // --self-test writes broken copies of LOG (variants.mjs: a schema missing a
 // nested type, a schema with an unknown type, a message at time 0,
 // wall-clock time squeezed 50x, an arm that never moves, a torn tail),
-// checks that each fails a check it breaks, and that LOG itself passes.
+// checks that each fails a check it breaks, and that LOG itself passes
+// (LOG is then checked like the others).
 // Exit status: 0 all passed, 1 a check failed, 2 bad usage.
 import { execFileSync } from "node:child_process";
 import { mkdirSync, readFileSync, writeFileSync } from "node:fs";
@@ -62,33 +67,41 @@ const CHROMIUM_ARGS = [
 function usage(msg) {
   console.error(`viewer check: ${msg}`);
   console.error(
-    "usage: node check.mjs --npd NPD --layout LAYOUT.json --shots DIR [--app DIR] [--self-test] LOG...",
+    "usage: node check.mjs --npd NPD --shots DIR [--app DIR] [--jobs N] --layout LAYOUT.json [--self-test LOG] LOG...",
   );
   process.exit(2);
 }
 
 function parseArgs(argv) {
-  const opts = { logs: [], selfTest: false };
+  const opts = { logs: [], selfTest: null, jobs: 3 };
+  const logAt = (path) => {
+    if (!opts.layout) usage(`no --layout before ${path}`);
+    return { log: resolve(path), layout: resolve(opts.layout) };
+  };
   for (let i = 0; i < argv.length; i++) {
     const a = argv[i];
     if (a === "--npd") opts.npd = argv[++i];
     else if (a === "--layout") opts.layout = argv[++i];
     else if (a === "--shots") opts.shots = argv[++i];
-    else if (a === "--self-test") opts.selfTest = true;
+    else if (a === "--self-test") opts.selfTest = logAt(argv[++i]);
+    else if (a === "--jobs") opts.jobs = Number(argv[++i]);
     else if (a === "--app") opts.app = resolve(argv[++i]);
     else if (a === "--live") opts.live = resolve(argv[++i]);
     else if (a === "--live-rate") opts.liveRate = argv[++i];
     else if (a.startsWith("--")) usage(`unknown option ${a}`);
-    else opts.logs.push(resolve(a));
+    else if (opts.live) opts.logs.push({ log: resolve(a) });
+    else opts.logs.push(logAt(a));
   }
   if (!opts.npd || !opts.layout || !opts.shots) usage("--npd, --layout and --shots are required");
+  if (!(Number.isInteger(opts.jobs) && opts.jobs > 0)) usage("--jobs takes a whole number above 0");
   if (opts.live) {
     if (!opts.app) usage("--live needs --app (Lichtblick's web build)");
     if (opts.logs.length !== 1) usage("--live takes one output directory");
     return opts;
   }
+  const self = opts.selfTest;
+  if (self && !opts.logs.some((l) => l.log === self.log)) opts.logs.unshift(self);
   if (opts.logs.length === 0) usage("no log given");
-  if (opts.selfTest && opts.logs.length !== 1) usage("--self-test takes one log");
   return opts;
 }
 
@@ -429,13 +442,13 @@ async function readPlots(page, viewer, titles) {
 }
 
 /// Opens one log in the viewer and reads what it shows.
-async function view(browser, opts, log, info, shot) {
+async function view(browser, opts, { log, layout: layoutFile }, info, shot) {
   const viewer = VIEWERS[opts.app ? "lichtblick" : "studio"];
-  const layout = JSON.parse(readFileSync(opts.layout, "utf8"));
+  const layout = JSON.parse(readFileSync(layoutFile, "utf8"));
   const plotTitles = plotTitlesOf(layout);
   const server = await serve({
     root: opts.app ?? dirname(new URL(import.meta.url).pathname),
-    layout: resolve(opts.layout),
+    layout: layoutFile,
     logs: dirname(log),
   });
   const port = server.address().port;
@@ -779,7 +792,7 @@ function notInLogOrder(got, values) {
 async function liveCheck(browser, opts, layout) {
   const { spawn } = await import("node:child_process");
   const { connect } = await import("node:net");
-  const out = opts.logs[0];
+  const out = opts.logs[0].log;
   const port = await freePort();
   const addr = `127.0.0.1:${port}`;
   const duration = 30;
@@ -917,61 +930,93 @@ async function liveCheck(browser, opts, layout) {
   return failed;
 }
 
+/// Runs the thunks at most `n` at a time; resolves to their results in order.
+async function limited(thunks, n) {
+  const results = new Array(thunks.length);
+  let next = 0;
+  const worker = async () => {
+    while (next < thunks.length) {
+      const i = next++;
+      results[i] = await thunks[i]();
+    }
+  };
+  await Promise.all(Array.from({ length: Math.min(n, thunks.length) }, worker));
+  return results;
+}
+
+/// The logs to view: each given log, then the self-test's broken copies
+/// (written into the shots directory), each with the variant it breaks.
+async function tasksOf(opts) {
+  const tasks = opts.logs.map((l) => ({ ...l, name: basename(dirname(l.log)) }));
+  if (opts.selfTest) {
+    for (const variant of VARIANTS) {
+      const path = join(opts.shots, `broken-${variant.name}.mcap`);
+      await writeVariant(opts.selfTest.log, path, variant);
+      tasks.push({ log: path, layout: opts.selfTest.layout, name: `broken-${variant.name}`, variant });
+    }
+  }
+  return tasks;
+}
+
+/// Views one log and judges what the viewer showed.
+async function checkOne(browser, opts, task) {
+  const info = npdInfo(opts.npd, task.log);
+  const seen = await view(browser, opts, task, info, join(opts.shots, `${task.name}.png`));
+  let expected;
+  try {
+    const layout = JSON.parse(readFileSync(task.layout, "utf8"));
+    expected = expectedView(layout, readLog(readFileSync(task.log)));
+  } catch (err) {
+    expected = { plots: { [`unreadable log: ${err.message ?? err}`]: {} }, logRecords: [], maxLateS: 0 };
+  }
+  console.error(`viewer check: viewed ${task.name}`);
+  return { checks: judge(seen, info, expected), seen };
+}
+
+/// Prints one result; returns whether it is as it must be (a log passes,
+/// a broken copy fails a check its variant breaks).
+function report1(task, { checks, seen }, report) {
+  const { plots, ...rest } = seen;
+  const points = Object.fromEntries(
+    Object.entries(plots ?? {}).map(([t, series]) => [
+      t,
+      Object.fromEntries(Object.entries(series).map(([l, p]) => [l, p.length])),
+    ]),
+  );
+  report.push({ name: task.name, log: task.log, checks, seen: { ...rest, plot_points: points } });
+  const failed = print(task.name, checks, seen.errors);
+  if (!task.variant) return failed === 0;
+  const caught = checks.filter(([c, ok]) => !ok && task.variant.breaks.includes(c));
+  const by = caught.length > 0 ? `caught by ${caught.map((c) => c[0]).join(", ")}` : "NOT CAUGHT";
+  console.log(`  self-test: ${task.variant.what}: ${by}`);
+  return caught.length > 0;
+}
+
 async function main() {
   const opts = parseArgs(process.argv.slice(2));
   mkdirSync(opts.shots, { recursive: true });
-  const layout = JSON.parse(readFileSync(opts.layout, "utf8"));
   const browser = await chromium.launch({ executablePath: "/usr/bin/chromium", args: CHROMIUM_ARGS });
-  const report = [];
-  let status = 0;
   if (opts.live) {
+    let status = 1;
     try {
+      const layout = JSON.parse(readFileSync(opts.layout, "utf8"));
       status = (await liveCheck(browser, opts, layout)) > 0 ? 1 : 0;
     } finally {
       await browser.close();
     }
     process.exit(status);
   }
+  const report = [];
+  let status = 0;
   try {
-    const one = async (name, log) => {
-      const info = npdInfo(opts.npd, log);
-      const seen = await view(browser, opts, log, info, join(opts.shots, `${name}.png`));
-      let expected;
-      try {
-        expected = expectedView(layout, readLog(readFileSync(log)));
-      } catch (err) {
-        expected = { plots: { [`unreadable log: ${err.message ?? err}`]: {} }, logRecords: [], maxLateS: 0 };
-      }
-      const checks = judge(seen, info, expected);
-      const { plots, ...rest } = seen;
-      const points = Object.fromEntries(
-        Object.entries(plots ?? {}).map(([t, series]) => [
-          t,
-          Object.fromEntries(Object.entries(series).map(([l, p]) => [l, p.length])),
-        ]),
-      );
-      report.push({ name, log, checks, seen: { ...rest, plot_points: points } });
-      return { checks, failed: print(name, checks, seen.errors) };
-    };
-    if (opts.selfTest) {
-      const good = await one("original", opts.logs[0]);
-      if (good.failed > 0) status = 1;
-      for (const variant of VARIANTS) {
-        const path = join(opts.shots, `broken-${variant.name}.mcap`);
-        await writeVariant(opts.logs[0], path, variant);
-        const r = await one(`broken-${variant.name}`, path);
-        const caught = r.checks.filter(([c, ok]) => !ok && variant.breaks.includes(c));
-        console.log(
-          `  self-test: ${variant.what}: ${caught.length > 0 ? `caught by ${caught.map((c) => c[0]).join(", ")}` : "NOT CAUGHT"}`,
-        );
-        if (caught.length === 0) status = 1;
-      }
-    } else {
-      for (const log of opts.logs) {
-        const name = basename(dirname(log));
-        if ((await one(name, log)).failed > 0) status = 1;
-      }
-    }
+    const tasks = await tasksOf(opts);
+    const results = await limited(
+      tasks.map((t) => () => checkOne(browser, opts, t)),
+      opts.jobs,
+    );
+    tasks.forEach((t, i) => {
+      if (!report1(t, results[i], report)) status = 1;
+    });
   } finally {
     await browser.close();
     writeFileSync(join(opts.shots, "report.json"), JSON.stringify(report, null, 2));
