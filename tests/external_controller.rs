@@ -440,8 +440,22 @@ fn an_external_controller_that_hangs_is_lost_then_killed() {
         "{v}"
     );
     assert_eq!(v["recorded_steps"], 500, "{v}");
-    // It never exits by itself: npd run kills it after the run.
+    // It never exits by itself: npd run kills it after the run, 1 s after
+    // the plant's end, not 5: the plant's watchdog held it for lost then.
     assert!(v["process_status"][1].is_null(), "killed by a signal: {v}");
+    let plant: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("plant-summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        plant["controller_lost_at_end"], true,
+        "lost at {}, resumed at {}",
+        plant["controller_lost_at"], plant["controller_resumed_at"]
+    );
+    let notes = v["notes"].to_string();
+    assert!(
+        notes.contains("did not end within 1 s of the plant's end and was killed"),
+        "{notes}"
+    );
     assert_nothing_left(&run_id);
 }
 

@@ -150,6 +150,15 @@ fn a_restarted_controller_resumes_closed_loop_control() {
         "{}",
         v["miss_causes"]
     );
+    // Resumed, so not lost at the end: the controller gets the whole grace.
+    let plant: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("plant-summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        plant["controller_lost_at_end"], false,
+        "lost at {}, resumed at {}",
+        plant["controller_lost_at"], plant["controller_resumed_at"]
+    );
     let (log, traj, _) = recorded(dir.path());
     assert!(log.events.iter().any(|e| e.kind == "controller_resumed"));
     // Closed-loop control brought the arm back to the target.

@@ -271,22 +271,23 @@ pub(super) fn end_group(pgid: u32) -> usize {
 
 /// Waits up to `timeout` for `c`, then kills it: its whole process group
 /// when `group` (an external controller and whatever its wrapper started).
+/// Returns its status, and whether it had to be killed.
 pub(super) fn wait_with_timeout(
     c: &mut Child,
     timeout: Duration,
     group: bool,
-) -> Result<ExitStatus> {
+) -> Result<(ExitStatus, bool)> {
     let end = Instant::now() + timeout;
     loop {
         if let Some(s) = c.try_wait()? {
-            return Ok(s);
+            return Ok((s, false));
         }
         if Instant::now() > end {
             if group {
                 signal_group(c, libc::SIGKILL);
             }
             let _ = c.kill();
-            return Ok(c.wait()?);
+            return Ok((c.wait()?, true));
         }
         std::thread::sleep(Duration::from_millis(5));
     }

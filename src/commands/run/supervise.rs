@@ -24,8 +24,14 @@ use super::children::{
     ExternalController, LiveView, end_group, signal_child, signal_group, spawn, spawn_controller,
     spawn_recorder, wait_with_timeout,
 };
-use super::summarise::describe;
+use super::summarise::{describe, read_json};
 use super::verdict::Findings;
+
+/// How long a controller gets to end by itself after the plant ended.
+const CONTROLLER_EXIT_GRACE: Duration = Duration::from_secs(5);
+
+/// The same for a controller the plant's watchdog held for lost at the end.
+const LOST_CONTROLLER_EXIT_GRACE: Duration = Duration::from_secs(1);
 
 /// The exit statuses of the three processes, in the order plant,
 /// controller, recorder.
@@ -270,6 +276,20 @@ impl<'a> Supervisor<'a> {
         Ok(())
     }
 
+    /// How long the controller gets, once the plant ended, to end by itself
+    /// before it is killed: [`CONTROLLER_EXIT_GRACE`], or
+    /// [`LOST_CONTROLLER_EXIT_GRACE`] when the plant's watchdog held it for
+    /// lost at the last step (a hung or stopped controller would only be
+    /// waited for in vain).
+    fn controller_exit_grace(&self) -> Duration {
+        let plant: Option<npd_nodes::plant::PlantSummary> =
+            read_json(&RunDir::new(&self.args.out).summary(Process::Plant));
+        match plant {
+            Some(p) if p.controller_lost_at_end => LOST_CONTROLLER_EXIT_GRACE,
+            _ => CONTROLLER_EXIT_GRACE,
+        }
+    }
+
     /// After the plant ended: waits for the controller and the recorder,
     /// ends what is left of an external controller's group, removes the
     /// run's shared memory (unless someone else still uses it), rebuilds a
@@ -278,7 +298,17 @@ impl<'a> Supervisor<'a> {
         let external = self.external.is_some();
         let controller_status = match self.controller_exit {
             Some(s) => s,
-            None => wait_with_timeout(&mut self.controller, Duration::from_secs(5), external)?,
+            None => {
+                let grace = self.controller_exit_grace();
+                let (status, killed) = wait_with_timeout(&mut self.controller, grace, external)?;
+                if killed {
+                    self.found.notes.push(format!(
+                        "the controller did not end within {} s of the plant's end and was killed",
+                        grace.as_secs_f64()
+                    ));
+                }
+                status
+            }
         };
         if external {
             // Before the run's files are removed: a process left of the
@@ -315,7 +345,7 @@ impl<'a> Supervisor<'a> {
         if let Some(s) = self.recorder_exit {
             return Ok(s);
         }
-        let s = wait_with_timeout(&mut self.recorder, Duration::from_secs(10), false)?;
+        let (s, _) = wait_with_timeout(&mut self.recorder, Duration::from_secs(10), false)?;
         if !s.success() {
             self.found
                 .recording

@@ -68,6 +68,10 @@ pub struct PlantSummary {
     pub controller_lost_at: Vec<u64>,
     /// Steps at which closed-loop control resumed after that.
     pub controller_resumed_at: Vec<u64>,
+    /// The watchdog held the controller for lost at the last step: it
+    /// never answered again (`npd run` then waits less for it to end).
+    #[serde(default)]
+    pub controller_lost_at_end: bool,
     /// Steps that applied the safe action.
     pub safe_action_steps: u64,
     /// Signal that stopped the run early, if any.
@@ -530,6 +534,7 @@ fn run_loop(
         }
     }
     lp.summary.interrupted_by = stop_signal.signal();
+    lp.summary.controller_lost_at_end = lp.controller_lost();
     if let Some(sig) = lp.summary.interrupted_by {
         lp.event(
             EventKind::Interrupted,
