@@ -439,6 +439,14 @@ fn a_peer_that_does_not_start_in_time_fails_the_run_with_status_1() {
     assert_eq!(v["steps_run"], 0, "{v}");
     assert!(err.contains("within 300 ms of start"), "{err}");
     assert!(err.contains("controller"), "{err}");
+    // It never opened its node: killed 1 s after the plant's end, not 5.
+    assert!(
+        v["notes"]
+            .to_string()
+            .contains("did not end within 1 s of the plant's end and was killed"),
+        "{}",
+        v["notes"]
+    );
     assert!(
         v["faults"]
             .to_string()

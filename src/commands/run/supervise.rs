@@ -30,8 +30,9 @@ use super::verdict::Findings;
 /// How long a controller gets to end by itself after the plant ended.
 const CONTROLLER_EXIT_GRACE: Duration = Duration::from_secs(5);
 
-/// The same for a controller the plant's watchdog held for lost at the end.
-const LOST_CONTROLLER_EXIT_GRACE: Duration = Duration::from_secs(1);
+/// The same for a controller not in the loop at the end (see
+/// [`Supervisor::controller_exit_grace`]).
+const ABSENT_CONTROLLER_EXIT_GRACE: Duration = Duration::from_secs(1);
 
 /// The exit statuses of the three processes, in the order plant,
 /// controller, recorder.
@@ -278,15 +279,20 @@ impl<'a> Supervisor<'a> {
 
     /// How long the controller gets, once the plant ended, to end by itself
     /// before it is killed: [`CONTROLLER_EXIT_GRACE`], or
-    /// [`LOST_CONTROLLER_EXIT_GRACE`] when the plant's watchdog held it for
-    /// lost at the last step (a hung or stopped controller would only be
-    /// waited for in vain).
+    /// [`ABSENT_CONTROLLER_EXIT_GRACE`] for a controller not in the loop at
+    /// the end (held for lost by the plant's watchdog at the last step, or
+    /// an external program that never opened its node): waiting for a hung,
+    /// stopped or never-started controller would be in vain.
     fn controller_exit_grace(&self) -> Duration {
         let plant: Option<npd_nodes::plant::PlantSummary> =
             read_json(&RunDir::new(&self.args.out).summary(Process::Plant));
-        match plant {
-            Some(p) if p.controller_lost_at_end => LOST_CONTROLLER_EXIT_GRACE,
-            _ => CONTROLLER_EXIT_GRACE,
+        let lost = plant.is_some_and(|p| p.controller_lost_at_end);
+        let never_joined =
+            !self.node_pid_found && services::node_pid(&self.run_id, "controller").is_none();
+        if lost || never_joined {
+            ABSENT_CONTROLLER_EXIT_GRACE
+        } else {
+            CONTROLLER_EXIT_GRACE
         }
     }
 
