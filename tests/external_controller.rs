@@ -443,9 +443,7 @@ fn an_external_controller_that_hangs_is_lost_then_killed() {
     // It never exits by itself: npd run kills it after the run, 1 s after
     // the plant's end, not 5: the plant's watchdog held it for lost then.
     assert!(v["process_status"][1].is_null(), "killed by a signal: {v}");
-    let plant: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("plant-summary.json")).unwrap())
-            .unwrap();
+    let plant = common::plant_summary(dir.path());
     assert_eq!(
         plant["controller_lost_at_end"], true,
         "lost at {}, resumed at {}",

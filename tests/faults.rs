@@ -151,9 +151,7 @@ fn a_restarted_controller_resumes_closed_loop_control() {
         v["miss_causes"]
     );
     // Resumed, so not lost at the end: the controller gets the whole grace.
-    let plant: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("plant-summary.json")).unwrap())
-            .unwrap();
+    let plant = common::plant_summary(dir.path());
     assert_eq!(
         plant["controller_lost_at_end"], false,
         "lost at {}, resumed at {}",
@@ -182,9 +180,7 @@ fn recorder_killed_the_loop_goes_on_and_the_partial_log_is_readable() {
         "{}",
         v["faults"]
     );
-    let plant: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("plant-summary.json")).unwrap())
-            .unwrap();
+    let plant = common::plant_summary(dir.path());
     assert!(
         plant["loop_seconds"].as_f64().unwrap() < 2.5,
         "the plant was not held up: {plant}"
@@ -673,8 +669,7 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     let (code, v, err) = finish_run(child);
     assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
     assert_eq!(v["steps_run"], 8000);
-    let plant: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("plant-summary.json")).unwrap()).unwrap();
+    let plant = common::plant_summary(&out);
     let drops = plant["recorder_drops"].as_u64().unwrap();
     assert!(drops > 0, "{plant}");
     assert!(
@@ -749,9 +744,7 @@ fn in_lockstep_a_dead_controller_is_lost_at_its_first_silence_not_one_timeout_pe
     // whole liveness timeout (1 s): thousands of those would take hours.
     let misses = v["deadline_misses"].as_u64().unwrap();
     assert!(misses > 500, "killed early enough: {misses} misses");
-    let plant: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("plant-summary.json")).unwrap())
-            .unwrap();
+    let plant = common::plant_summary(dir.path());
     assert!(
         plant["loop_seconds"].as_f64().unwrap() < 0.1 * misses as f64,
         "{plant}"

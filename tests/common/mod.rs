@@ -361,3 +361,10 @@ pub fn tear(bytes: &[u8], keep: usize) -> Vec<u8> {
     out.extend_from_slice(&[0u8; 40]);
     out
 }
+
+/// The plant's `plant-summary.json` of the run whose output directory is `out`.
+pub fn plant_summary(out: &Path) -> serde_json::Value {
+    use npd_protocol::run_dir::{Process, RunDir};
+    let path = RunDir::new(out).summary(Process::Plant);
+    serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap()
+}
