@@ -618,7 +618,17 @@ fn a_run_writes_the_layout_of_its_arms_joints() {
     let out = dir.path().join("out");
     let cfg = config("panda-npd.toml");
     let (code, v, err) = npd_run(&cfg, &out, &["--mode", "lockstep", "--duration", "0.05"]);
-    assert_eq!(code, 0, "{err}");
+    assert_eq!(
+        code,
+        0,
+        "{err}\nrecorded {} of {} steps, gaps {}, process status {}\nfaults: {}\nnotes: {}",
+        v["recorded_steps"],
+        v["steps_run"],
+        v["recorder_gaps"],
+        v["process_status"],
+        v["faults"],
+        v["notes"]
+    );
     let layout: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("layout.json")).unwrap()).unwrap();
     let (msgs, _) = read_like_a_viewer(&out.join("run.mcap"));
