@@ -17,7 +17,9 @@ mod step_records;
 use std::path::Path;
 use std::time::Instant;
 
+use npd_log::npd_msgs::StepParts;
 use npd_log::read::{LogReader, Message};
+use npd_log::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
 use npd_log::robot::ArmGeometry;
 use npd_log::write::{McapLog, Timeline};
 use npd_model::Config;
@@ -71,18 +73,59 @@ fn messages(cfg: &mut Config) -> Vec<(u64, Message)> {
     out
 }
 
-/// Writes every message with one setting; (seconds, bytes).
-fn write(msgs: &[(u64, Message)], cfg: &Config, level: u32, chunk: u64, path: &Path) -> (f64, u64) {
+/// What the writer is given: a step (its state, and its torque with its
+/// timing) or an event, with its wall time.
+enum Item {
+    Step(
+        u64,
+        Option<StateRecord>,
+        Option<(TorqueRecord, TimingRecord)>,
+    ),
+    Event(u64, EventRecord),
+}
+
+/// The messages as the recorder hands them to the writer: each state with
+/// the torque and timing of its step (they come in that order, per step).
+fn items(msgs: Vec<(u64, Message)>) -> Vec<Item> {
+    let mut out = Vec::new();
+    let mut state: Option<(u64, StateRecord)> = None;
+    let mut torque = None;
+    for (wall, m) in msgs {
+        match m {
+            Message::State { record, .. } => {
+                if let Some((w, s)) = state.replace((wall, record)) {
+                    out.push(Item::Step(w, Some(s), None));
+                }
+            }
+            Message::Torque(t) => torque = Some(t),
+            Message::Timing(timing) => {
+                let s = state.take_if(|(_, s)| s.seq == timing.seq);
+                let w = s.as_ref().map_or(wall, |(w, _)| *w);
+                let t = torque.take().expect("a torque before its timing");
+                out.push(Item::Step(w, s.map(|(_, s)| s), Some((t, timing))));
+            }
+            Message::Event(e) => out.push(Item::Event(wall, e)),
+        }
+    }
+    out
+}
+
+/// Writes every item with one setting; (seconds, bytes).
+fn write(items: &[Item], cfg: &Config, level: u32, chunk: u64, path: &Path) -> (f64, u64) {
     let start = Instant::now();
     let mut log = McapLog::create_with(path, Timeline::WallClock, chunk, level)
         .unwrap()
         .with_robot(ArmGeometry::of(cfg).expect("the paper's arm"));
-    for (wall, m) in msgs {
-        match m {
-            Message::State { record, .. } => log.state(*wall, record),
-            Message::Torque(t) => log.torque(*wall, t),
-            Message::Timing(t) => log.timing(*wall, t),
-            Message::Event(e) => log.event(*wall, e),
+    for item in items {
+        match item {
+            Item::Step(wall, state, report) => {
+                let parts = StepParts {
+                    state: state.as_ref(),
+                    report: report.as_ref().map(|(t, m)| (t, m)),
+                };
+                log.step(*wall, parts)
+            }
+            Item::Event(wall, e) => log.event(*wall, e),
         }
         .unwrap();
     }
@@ -95,10 +138,10 @@ fn main() {
     let mut cfg =
         Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper-npd.toml"))
             .unwrap();
-    let msgs = messages(&mut cfg);
+    let msgs = items(messages(&mut cfg));
     let steps = msgs
         .iter()
-        .filter(|(_, m)| matches!(m, Message::State { .. }))
+        .filter(|i| matches!(i, Item::Step(_, Some(_), _)))
         .count() as f64;
     let rounds: usize = std::env::var("NPD_BENCH_ROUNDS")
         .ok()

@@ -11,6 +11,7 @@ use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector2;
+use npd_log::npd_msgs::StepParts;
 use npd_log::write::{McapLog, Timeline};
 use npd_model::Config;
 use npd_plant::Plant;
@@ -75,8 +76,8 @@ fn mcap_write(c: &mut Criterion) {
     mcap_write_with(c, true);
 }
 
-/// One step into the log, as the recorder writes it: `/npd/state`,
-/// `/npd/torque`, `/npd/timing`, and the step's `/joint_states`; with the
+/// One step into the log, as the recorder writes it: `/npd/step`, and the
+/// step's `/joint_states` (every 10 ms); with the
 /// URDF on `/robot_description` (written once) or without. Target
 /// (issue 21): at most 2 µs per step for the paper's arm.
 fn mcap_write_with(c: &mut Criterion, robot: bool) {
@@ -103,9 +104,11 @@ fn mcap_write_with(c: &mut Criterion, robot: bool) {
             let (state, torque, timing) = step_records::of(s, &cfg, jitter >> 33);
             let t = 1_700_000_000_000_000_000 + n * 1_000_000;
             n += 1;
-            log.state(t, &state).unwrap();
-            log.torque(t, &torque).unwrap();
-            log.timing(t, &timing).unwrap();
+            let parts = StepParts {
+                state: Some(&state),
+                report: Some((&torque, &timing)),
+            };
+            log.step(t, parts).unwrap();
         })
     });
     g.finish();

@@ -13,6 +13,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
+use npd_log::npd_msgs::StepParts;
 use npd_log::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
 use npd_log::write::{McapLog, Timeline};
 
@@ -44,49 +45,42 @@ fn write_log(path: &Path, steps: u64) {
             cfg.target_q[0] * (1.0 - x) + spike,
             cfg.target_q[1] * (1.0 - x),
         ];
-        log.state(
-            wall,
-            &StateRecord {
-                seq: k,
-                t,
-                q: q.into(),
-                dq: [3.0 * x, 2.0 * x].into(),
-                q_target: cfg.target_q,
-            },
-        )
-        .unwrap();
+        let state = StateRecord {
+            seq: k,
+            t,
+            q: q.into(),
+            dq: [3.0 * x, 2.0 * x].into(),
+            q_target: cfg.target_q,
+        };
         let e = [cfg.target_q[0] - q[0], cfg.target_q[1] - q[1]];
-        log.torque(
-            wall,
-            &TorqueRecord {
-                seq: k,
-                t,
-                tau_cmd: [900.0 * e[0], 400.0 * e[1]].into(),
-                tau: [900.0 * e[0], 400.0 * e[1]].into(),
-                tau_max: cfg.robot.torque_limits_nm,
-                kp: Some([900.0, 400.0].into()),
-                kd: Some([50.0, 30.0].into()),
-                e: Some(e.into()),
-                command_seq: Some(k),
-            },
-        )
-        .unwrap();
-        log.timing(
-            wall,
-            &TimingRecord {
-                seq: k,
-                t,
-                wake_late_ns: (k % 13) as i64 * 1000,
-                round_trip_ns: 40_000 + k % 7,
-                compute_ns: 900,
-                physics_ns: 3000,
-                state_latency_ns: 20_000,
-                deadline_miss: k % 10_007 == 5,
-                torque_rejected: false,
-                safe_action: false,
-            },
-        )
-        .unwrap();
+        let torque = TorqueRecord {
+            seq: k,
+            t,
+            tau_cmd: [900.0 * e[0], 400.0 * e[1]].into(),
+            tau: [900.0 * e[0], 400.0 * e[1]].into(),
+            tau_max: cfg.robot.torque_limits_nm,
+            kp: Some([900.0, 400.0].into()),
+            kd: Some([50.0, 30.0].into()),
+            e: Some(e.into()),
+            command_seq: Some(k),
+        };
+        let timing = TimingRecord {
+            seq: k,
+            t,
+            wake_late_ns: (k % 13) as i64 * 1000,
+            round_trip_ns: 40_000 + k % 7,
+            compute_ns: 900,
+            physics_ns: 3000,
+            state_latency_ns: 20_000,
+            deadline_miss: k % 10_007 == 5,
+            torque_rejected: false,
+            safe_action: false,
+        };
+        let parts = StepParts {
+            state: Some(&state),
+            report: Some((&torque, &timing)),
+        };
+        log.step(wall, parts).unwrap();
         if k % 50_000 == 0 {
             log.event(
                 wall,

@@ -208,7 +208,8 @@ fn a_realtime_log_is_on_the_wall_clock_and_reads_like_a_viewer() {
 
 #[test]
 fn a_step_without_a_controller_message_has_empty_gains_and_no_command() {
-    use npd_log::records::TorqueRecord;
+    use npd_log::npd_msgs::StepParts;
+    use npd_log::records::{TimingRecord, TorqueRecord};
     use npd_log::write::{McapLog, Timeline};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("safe.mcap");
@@ -236,8 +237,28 @@ fn a_step_without_a_controller_message_has_empty_gains_and_no_command() {
         command_seq: Some(1),
         ..safe
     };
-    log.torque(1_700_000_000_000_000_000, &safe).unwrap();
-    log.torque(1_700_000_000_000_000_100, &closed).unwrap();
+    let timing = |seq: u64| TimingRecord {
+        seq,
+        t: seq as f64 * 0.001,
+        wake_late_ns: 0,
+        round_trip_ns: 0,
+        compute_ns: 0,
+        physics_ns: 0,
+        state_latency_ns: 0,
+        deadline_miss: false,
+        torque_rejected: false,
+        safe_action: seq == 0,
+    };
+    for (wall, r) in [
+        (1_700_000_000_000_000_000, &safe),
+        (1_700_000_000_000_000_100, &closed),
+    ] {
+        let parts = StepParts {
+            state: None,
+            report: Some((r, &timing(r.seq))),
+        };
+        log.step(wall, parts).unwrap();
+    }
     log.finish().unwrap();
     let (msgs, _) = read_like_a_viewer(&path);
     let empty: Vec<Value> = Vec::new();

@@ -1,18 +1,22 @@
 //! `npd export FILE.mcap`: every record of the loop's topics as JSON
-//! lines, for `jq`, pandas and scripts; logs of either format.
+//! lines, for `jq`, pandas and scripts; logs of any format. A step of
+//! format 3 (one `/npd/step` message) is its three records, each named by
+//! its topic of format 2 (`/npd/state`, `/npd/torque`, `/npd/timing`), so
+//! that a script reads every format alike.
 
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 
 use anyhow::Result;
-use npd_log::format::{TOPIC_EVENTS, TOPIC_STATE, TOPIC_TIMING, TOPIC_TORQUE};
+use npd_log::format::TOPIC_EVENTS;
+use npd_log::format::v2::{TOPIC_STATE, TOPIC_TIMING, TOPIC_TORQUE};
 use npd_log::read::{LogReader, Message};
 use serde::Serialize;
 
 /// Arguments of `npd export`.
 #[derive(Debug, clap::Args)]
 pub struct ExportArgs {
-    /// A log written by `npd run` (either format).
+    /// A log written by `npd run` (any format).
     pub log: PathBuf,
 }
 

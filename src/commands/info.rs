@@ -31,7 +31,8 @@ struct TopicInfo {
 struct Info {
     path: PathBuf,
     finished: bool,
-    /// The log format: 2 (ROS 2's CDR and ros2msg) or 1 (JSON, before 0.2).
+    /// The log format: 3 (ROS 2's CDR and ros2msg, a step one message), 2
+    /// (the same, a step on three topics) or 1 (JSON, before 0.2).
     format: u8,
     recovery: Option<String>,
     metadata: BTreeMap<String, String>,
@@ -137,7 +138,8 @@ pub fn run(args: &InfoArgs) -> Result<()> {
     println!(
         "format: {}; duration: {:.3} s of log time",
         match info.format {
-            2 => "2 (ROS 2: cdr messages, ros2msg schemas)",
+            3 => "3 (ROS 2: cdr messages, ros2msg schemas; a step one /npd/step message)",
+            2 => "2 (ROS 2: cdr, ros2msg; a step on /npd/state, /npd/torque, /npd/timing)",
             1 => "1 (JSON, written before npd-rt 0.2)",
             _ => "unknown",
         },

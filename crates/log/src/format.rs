@@ -2,13 +2,15 @@
 //! the channel index of each, the type and `.msg` definition of each topic,
 //! the names of its metadata records and the keys of their entries.
 //!
-//! Format 2 (the one written): ROS 2's conventions, as rosbag2 writes
+//! Format 3 (the one written): ROS 2's conventions, as rosbag2 writes
 //! MCAP ([`crate::ros2`]): `cdr` messages, `ros2msg` schemas, profile
-//! `ros2`. npd-rt's own records are `npd_msgs/msg/*` ([`crate::npd_msgs`]);
+//! `ros2`; each step of the loop is one `npd_msgs/msg/Step` message on
+//! [`TOPIC_STEP`]. npd-rt's own records are `npd_msgs/msg/*` ([`crate::npd_msgs`]);
 //! the viewers' topics are the standard `sensor_msgs/msg/JointState`,
 //! `std_msgs/msg/String` (the URDF, [`crate::robot`]) and
-//! `rcl_interfaces/msg/Log`. Format 1 (JSON messages with JSON schemas,
-//! before 0.2) is still read: its topic names are in [`v1`].
+//! `rcl_interfaces/msg/Log`. Formats 2 (the same, with a step's state,
+//! torque and timing on three topics: [`v2`]) and 1 (JSON messages with
+//! JSON schemas, before 0.2: [`v1`]) are still read.
 //!
 //! Depends on the message definitions only: never on the writer, the
 //! reader or recovery, which all depend on this.
@@ -16,14 +18,13 @@
 use crate::{npd_msgs, ros2};
 
 /// The format version written (metadata [`meta::LOG_FORMAT`]).
-pub const LOG_FORMAT: &str = "2";
+pub const LOG_FORMAT: &str = "3";
 
-/// Topic of the joint states ([`crate::records::StateRecord`], `npd_msgs/msg/State`).
-pub const TOPIC_STATE: &str = "/npd/state";
-/// Topic of the torques ([`crate::records::TorqueRecord`], `npd_msgs/msg/Torque`).
-pub const TOPIC_TORQUE: &str = "/npd/torque";
-/// Topic of the loop timing ([`crate::records::TimingRecord`], `npd_msgs/msg/StepTiming`).
-pub const TOPIC_TIMING: &str = "/npd/timing";
+/// Topic of the steps, one message a step (`npd_msgs/msg/Step`): the state
+/// the plant published ([`crate::records::StateRecord`]), the torque it
+/// applied ([`crate::records::TorqueRecord`]) and how the step went
+/// ([`crate::records::TimingRecord`]).
+pub const TOPIC_STEP: &str = "/npd/step";
 /// Topic of the events ([`crate::records::EventRecord`], `npd_msgs/msg/Event`).
 pub const TOPIC_EVENTS: &str = "/npd/events";
 /// Topic of a step's joint state with its applied torque, for viewers and
@@ -38,6 +39,17 @@ pub const TOPIC_ROSOUT: &str = "/rosout";
 /// Foxglove Studio's and Lichtblick's URDF layers move the links by `/tf`
 /// only, as ROS's robot_state_publisher would give it.
 pub const TOPIC_TF: &str = "/tf";
+
+/// The topic names of format 2 (a step on three topics), which the reader
+/// still takes, and the names `npd export` gives a step's three records.
+pub mod v2 {
+    /// `/npd/state` (`npd_msgs/msg/State`).
+    pub const TOPIC_STATE: &str = "/npd/state";
+    /// `/npd/torque` (`npd_msgs/msg/Torque`).
+    pub const TOPIC_TORQUE: &str = "/npd/torque";
+    /// `/npd/timing` (`npd_msgs/msg/StepTiming`).
+    pub const TOPIC_TIMING: &str = "/npd/timing";
+}
 
 /// The topic names of format 1 (JSON), which the reader still takes.
 pub mod v1 {
@@ -66,23 +78,11 @@ pub struct TopicDef {
 }
 
 /// Every topic of the log, in channel order ([`channel`]).
-pub const TOPICS: [TopicDef; 8] = [
+pub const TOPICS: [TopicDef; 6] = [
     TopicDef {
-        topic: TOPIC_STATE,
-        schema_name: "npd_msgs/msg/State",
-        schema: || npd_msgs::STATE_SCHEMA.to_owned(),
-        latched: false,
-    },
-    TopicDef {
-        topic: TOPIC_TORQUE,
-        schema_name: "npd_msgs/msg/Torque",
-        schema: || npd_msgs::TORQUE_SCHEMA.to_owned(),
-        latched: false,
-    },
-    TopicDef {
-        topic: TOPIC_TIMING,
-        schema_name: "npd_msgs/msg/StepTiming",
-        schema: || npd_msgs::TIMING_SCHEMA.to_owned(),
+        topic: TOPIC_STEP,
+        schema_name: "npd_msgs/msg/Step",
+        schema: || npd_msgs::STEP_SCHEMA.to_owned(),
         latched: false,
     },
     TopicDef {
@@ -184,7 +184,7 @@ pub mod meta {
         pub const SOURCE: &str = "source";
         /// Complete chunks read.
         pub const CHUNKS: &str = "chunks";
-        /// Steps (`/joint_state` messages) written.
+        /// Steps (states) written.
         pub const STEPS: &str = "steps";
         /// Whether the file ended inside a record.
         pub const TORN_END: &str = "torn_end";
@@ -200,22 +200,18 @@ pub mod meta {
 /// The index into [`TOPICS`] of each topic (the writer's channel, and the
 /// live view's).
 pub mod channel {
-    /// `/npd/state`.
-    pub const STATE: usize = 0;
-    /// `/npd/torque`.
-    pub const TORQUE: usize = 1;
-    /// `/npd/timing`.
-    pub const TIMING: usize = 2;
+    /// `/npd/step`.
+    pub const STEP: usize = 0;
     /// `/npd/events`.
-    pub const EVENTS: usize = 3;
+    pub const EVENTS: usize = 1;
     /// `/joint_states`.
-    pub const JOINT_STATES: usize = 4;
+    pub const JOINT_STATES: usize = 2;
     /// `/robot_description`.
-    pub const ROBOT_DESCRIPTION: usize = 5;
+    pub const ROBOT_DESCRIPTION: usize = 3;
     /// `/rosout`.
-    pub const ROSOUT: usize = 6;
+    pub const ROSOUT: usize = 4;
     /// `/tf`.
-    pub const TF: usize = 7;
+    pub const TF: usize = 5;
 }
 
 /// The topics of which the live view sends every record, whatever its rate:
@@ -235,9 +231,7 @@ mod tests {
         assert_eq!(
             topics,
             [
-                "/npd/state",
-                "/npd/torque",
-                "/npd/timing",
+                "/npd/step",
                 "/npd/events",
                 "/joint_states",
                 "/robot_description",
@@ -246,9 +240,7 @@ mod tests {
             ]
         );
         let channels = [
-            (channel::STATE, TOPIC_STATE),
-            (channel::TORQUE, TOPIC_TORQUE),
-            (channel::TIMING, TOPIC_TIMING),
+            (channel::STEP, TOPIC_STEP),
             (channel::EVENTS, TOPIC_EVENTS),
             (channel::JOINT_STATES, TOPIC_JOINT_STATES),
             (channel::ROBOT_DESCRIPTION, TOPIC_ROBOT_DESCRIPTION),
@@ -258,6 +250,10 @@ mod tests {
         for (c, topic) in channels {
             assert_eq!(TOPICS[c].topic, topic);
         }
+        assert_eq!(
+            [v2::TOPIC_STATE, v2::TOPIC_TORQUE, v2::TOPIC_TIMING],
+            ["/npd/state", "/npd/torque", "/npd/timing"]
+        );
         assert_eq!(
             [
                 v1::TOPIC_STATE,

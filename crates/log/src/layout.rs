@@ -12,9 +12,7 @@
 
 use serde_json::{Value, json};
 
-use crate::format::{
-    TOPIC_ROBOT_DESCRIPTION, TOPIC_ROSOUT, TOPIC_STATE, TOPIC_TIMING, TOPIC_TORQUE,
-};
+use crate::format::{TOPIC_ROBOT_DESCRIPTION, TOPIC_ROSOUT, TOPIC_STEP};
 
 /// One series of a Plot panel: `path` labelled `label`, on the log's time.
 fn series(path: String, label: String) -> Value {
@@ -85,27 +83,27 @@ fn three_d() -> Value {
 pub fn layout(joints: usize) -> Value {
     let q = per_joint(
         joints,
-        TOPIC_STATE,
+        TOPIC_STEP,
         &[("q", "q", ""), ("q_target", "q", " target")],
     );
-    let e = per_joint(joints, TOPIC_TORQUE, &[("e", "e", "")]);
+    let e = per_joint(joints, TOPIC_STEP, &[("e", "e", "")]);
     let tau = per_joint(
         joints,
-        TOPIC_TORQUE,
+        TOPIC_STEP,
         &[
             ("tau_cmd", "tau_cmd", ""),
             ("tau", "tau", " applied"),
             ("tau_max", "tau_max", ""),
         ],
     );
-    let kp = per_joint(joints, TOPIC_TORQUE, &[("kp", "kp", "")]);
-    let kd = per_joint(joints, TOPIC_TORQUE, &[("kd", "kd", "")]);
+    let kp = per_joint(joints, TOPIC_STEP, &[("kp", "kp", "")]);
+    let kd = per_joint(joints, TOPIC_STEP, &[("kd", "kd", "")]);
     let latency = [
         ("round_trip_ns", "round trip"),
         ("wake_late_ns", "wake-up lateness"),
         ("compute_ns", "controller compute"),
     ]
-    .map(|(field, label)| series(format!("{TOPIC_TIMING}.{field}"), label.into()))
+    .map(|(field, label)| series(format!("{TOPIC_STEP}.{field}"), label.into()))
     .to_vec();
     json!({
         "configById": {
@@ -183,14 +181,11 @@ mod tests {
         };
         let q = paths("Plot!q");
         assert_eq!(q.len(), 14);
-        assert_eq!(q[12], ("/npd/state.q[6]".into(), "q7".into()));
-        assert_eq!(q[13], ("/npd/state.q_target[6]".into(), "q7 target".into()));
+        assert_eq!(q[12], ("/npd/step.q[6]".into(), "q7".into()));
+        assert_eq!(q[13], ("/npd/step.q_target[6]".into(), "q7 target".into()));
         let tau = paths("Plot!tau");
         assert_eq!(tau.len(), 21);
-        assert_eq!(
-            tau[19],
-            ("/npd/torque.tau[6]".into(), "tau7 applied".into())
-        );
+        assert_eq!(tau[19], ("/npd/step.tau[6]".into(), "tau7 applied".into()));
         for panel in ["Plot!e", "Plot!kp", "Plot!kd"] {
             let p = paths(panel);
             assert_eq!(p.len(), 7, "{panel}");

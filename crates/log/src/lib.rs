@@ -16,7 +16,7 @@
 //!
 //! let mut log = McapLog::create(Path::new("run.mcap"), Timeline::Simulated)?;
 //! let s = StateRecord { seq: 0, t: 0.0, q: [0.0; 2].into(), dq: [0.0; 2].into(), q_target: [1.0, 1.5].into() };
-//! log.state(1_700_000_000_000_000_000, &s)?;
+//! log.step(1_700_000_000_000_000_000, npd_log::npd_msgs::StepParts { state: Some(&s), report: None })?;
 //! log.finish()?;
 //!
 //! let mut r = LogReader::open(Path::new("run.mcap"))?;

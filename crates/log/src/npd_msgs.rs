@@ -6,13 +6,47 @@
 //!
 //! Arrays are unbounded (`float64[]`), one element per joint, in the
 //! chain's order. Pure; depends on the records and [`crate::ros2`].
+//!
+//! Format 3 writes a step as one `npd_msgs/msg/Step` ([`StepOut`]); the
+//! three types of format 2 (`State`, `Torque`, `StepTiming`) are still read,
+//! and still written by the tests that make format-2 logs.
 
 use npd_model::JointVec;
 use serde::{Deserialize, Serialize};
 
 use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
 
-/// `npd_msgs/msg/State`'s definition.
+/// `npd_msgs/msg/Step`'s definition: one message a step (format 3). A
+/// part of the step the recorder did not get is left empty, not made up:
+/// `q`, `dq` and `q_target` without the state; `tau_cmd`, `tau`, `tau_max`
+/// (and zero timings) without the plant's report of the step.
+pub const STEP_SCHEMA: &str = "\
+# Step k of the loop, whole: the state the plant published (before its torque),
+# the torque it applied over the step, and how the step went.
+uint64 seq              # step k
+float64 t               # simulated time [s]
+float64[] q             # joint positions [rad]; empty: the state was not recorded
+float64[] dq            # joint velocities [rad/s]; empty likewise
+float64[] q_target      # target joint positions q_d [rad]; empty likewise
+float64[] tau_cmd       # commanded torque before saturation [N m]; empty: the step's report was not recorded
+float64[] tau           # applied torque [N m], in [-tau_max, tau_max]; empty likewise
+float64[] tau_max       # saturation limit [N m]; empty likewise
+float64[] kp            # proportional gain in force, eq. (3); empty without a controller message
+float64[] kd            # derivative gain in force, eq. (4); empty likewise
+float64[] e             # position error [rad]; empty likewise
+bool has_command        # a controller message was applied (false: none yet, or the safe action)
+uint64 command_seq      # seq of the controller message applied (0 when has_command is false)
+int64 wake_late_ns      # plant wake-up lateness
+uint64 round_trip_ns    # state -> torque round trip seen by the plant
+uint64 compute_ns       # controller compute time (its claim)
+uint64 physics_ns       # plant physics step
+uint64 state_latency_ns # one-way state latency seen by the controller
+bool deadline_miss      # the torque missed its deadline
+bool torque_rejected    # the plant rejected the torque
+bool safe_action        # the plant applied its safe action
+";
+
+/// `npd_msgs/msg/State`'s definition (format 2).
 pub const STATE_SCHEMA: &str = "\
 # A joint state the plant published: step k, before its torque.
 uint64 seq          # step k
@@ -22,7 +56,7 @@ float64[] dq        # joint velocities [rad/s]
 float64[] q_target  # target joint positions q_d [rad]
 ";
 
-/// `npd_msgs/msg/Torque`'s definition.
+/// `npd_msgs/msg/Torque`'s definition (format 2).
 pub const TORQUE_SCHEMA: &str = "\
 # The torque of step k: commanded, applied, and the controller's gains.
 uint64 seq          # step k
@@ -37,7 +71,7 @@ bool has_command    # a controller message was applied (false: none yet, or the 
 uint64 command_seq  # seq of the controller message applied (0 when has_command is false)
 ";
 
-/// `npd_msgs/msg/StepTiming`'s definition.
+/// `npd_msgs/msg/StepTiming`'s definition (format 2).
 pub const TIMING_SCHEMA: &str = "\
 # How step k went, as the plant measured it.
 uint64 seq              # step k
@@ -62,7 +96,163 @@ string source   # plant, controller or recorder
 string message  # human-readable
 ";
 
-/// `npd_msgs/msg/State` as written.
+/// The parts of a step the recorder has: its state, and its torque with
+/// its timing (the plant's report of the step). At least one is there, and
+/// all are of one step: the same `seq` and `t` (the message has one of each).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepParts<'a> {
+    /// The state the plant published at the step's start.
+    pub state: Option<&'a StateRecord>,
+    /// The torque applied over the step and how the step went.
+    pub report: Option<(&'a TorqueRecord, &'a TimingRecord)>,
+}
+
+/// `npd_msgs/msg/Step` as written.
+#[derive(Serialize)]
+pub struct StepOut<'a> {
+    seq: u64,
+    t: f64,
+    q: &'a [f64],
+    dq: &'a [f64],
+    q_target: &'a [f64],
+    tau_cmd: &'a [f64],
+    tau: &'a [f64],
+    tau_max: &'a [f64],
+    kp: &'a [f64],
+    kd: &'a [f64],
+    e: &'a [f64],
+    has_command: bool,
+    command_seq: u64,
+    timing: TimingFields,
+}
+
+/// The timing fields of `npd_msgs/msg/Step`, in its order (CDR has no
+/// nesting of its own: a struct's fields are written in line).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+struct TimingFields {
+    wake_late_ns: i64,
+    round_trip_ns: u64,
+    compute_ns: u64,
+    physics_ns: u64,
+    state_latency_ns: u64,
+    deadline_miss: bool,
+    torque_rejected: bool,
+    safe_action: bool,
+}
+
+impl From<&TimingRecord> for TimingFields {
+    fn from(r: &TimingRecord) -> TimingFields {
+        TimingFields {
+            wake_late_ns: r.wake_late_ns,
+            round_trip_ns: r.round_trip_ns,
+            compute_ns: r.compute_ns,
+            physics_ns: r.physics_ns,
+            state_latency_ns: r.state_latency_ns,
+            deadline_miss: r.deadline_miss,
+            torque_rejected: r.torque_rejected,
+            safe_action: r.safe_action,
+        }
+    }
+}
+
+impl<'a> From<StepParts<'a>> for StepOut<'a> {
+    fn from(p: StepParts<'a>) -> StepOut<'a> {
+        let (seq, t) = match (p.state, p.report) {
+            (Some(s), _) => (s.seq, s.t),
+            (None, Some((r, _))) => (r.seq, r.t),
+            (None, None) => (0, 0.0),
+        };
+        let torque = p.report.map(|(r, _)| r);
+        StepOut {
+            seq,
+            t,
+            q: p.state.map_or(&[], |s| &s.q),
+            dq: p.state.map_or(&[], |s| &s.dq),
+            q_target: p.state.map_or(&[], |s| &s.q_target),
+            tau_cmd: torque.map_or(&[], |r| &r.tau_cmd),
+            tau: torque.map_or(&[], |r| &r.tau),
+            tau_max: torque.map_or(&[], |r| &r.tau_max),
+            kp: torque.map_or(&[], |r| or_empty(&r.kp)),
+            kd: torque.map_or(&[], |r| or_empty(&r.kd)),
+            e: torque.map_or(&[], |r| or_empty(&r.e)),
+            has_command: torque.is_some_and(|r| r.command_seq.is_some()),
+            command_seq: torque.and_then(|r| r.command_seq).unwrap_or(0),
+            timing: p.report.map(|(_, m)| m.into()).unwrap_or_default(),
+        }
+    }
+}
+
+/// `npd_msgs/msg/Step` as read.
+#[derive(Deserialize)]
+pub struct StepIn {
+    seq: u64,
+    t: f64,
+    q: Vec<f64>,
+    dq: Vec<f64>,
+    q_target: Vec<f64>,
+    tau_cmd: Vec<f64>,
+    tau: Vec<f64>,
+    tau_max: Vec<f64>,
+    kp: Vec<f64>,
+    kd: Vec<f64>,
+    e: Vec<f64>,
+    has_command: bool,
+    command_seq: u64,
+    timing: TimingFields,
+}
+
+/// A step's records as read: its state and its torque with its timing,
+/// each when it was recorded.
+pub type StepRecords = (Option<StateRecord>, Option<(TorqueRecord, TimingRecord)>);
+
+impl TryFrom<StepIn> for StepRecords {
+    type Error = String;
+    fn try_from(m: StepIn) -> Result<StepRecords, String> {
+        let state = if m.q.is_empty() {
+            None
+        } else {
+            StateRecord::try_from(StateIn {
+                seq: m.seq,
+                t: m.t,
+                q: m.q,
+                dq: m.dq,
+                q_target: m.q_target,
+            })
+            .map(Some)?
+        };
+        if m.tau_cmd.is_empty() {
+            return Ok((state, None));
+        }
+        let torque = TorqueRecord::try_from(TorqueIn {
+            seq: m.seq,
+            t: m.t,
+            tau_cmd: m.tau_cmd,
+            tau: m.tau,
+            tau_max: m.tau_max,
+            kp: m.kp,
+            kd: m.kd,
+            e: m.e,
+            has_command: m.has_command,
+            command_seq: m.command_seq,
+        })?;
+        let f = m.timing;
+        let timing = TimingRecord {
+            seq: m.seq,
+            t: m.t,
+            wake_late_ns: f.wake_late_ns,
+            round_trip_ns: f.round_trip_ns,
+            compute_ns: f.compute_ns,
+            physics_ns: f.physics_ns,
+            state_latency_ns: f.state_latency_ns,
+            deadline_miss: f.deadline_miss,
+            torque_rejected: f.torque_rejected,
+            safe_action: f.safe_action,
+        };
+        Ok((state, Some((torque, timing))))
+    }
+}
+
+/// `npd_msgs/msg/State` as written (format 2).
 #[derive(Serialize)]
 pub struct StateOut<'a> {
     seq: u64,

@@ -25,7 +25,7 @@
 //! Depends on the format, the records, the error type and the record walk
 //! of `scan`; never on the writer or recovery.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -36,10 +36,9 @@ use serde::Serialize;
 
 use crate::error::LogError;
 use crate::format::{
-    METADATA_NAME, RECOVERY_METADATA_NAME, TOPIC_EVENTS, TOPIC_STATE, TOPIC_TIMING, TOPIC_TORQUE,
-    meta, v1,
+    METADATA_NAME, RECOVERY_METADATA_NAME, TOPIC_EVENTS, TOPIC_STEP, meta, v1, v2,
 };
-use crate::npd_msgs::{EventIn, StateIn, TimingMsg, TorqueIn};
+use crate::npd_msgs::{EventIn, StateIn, StepIn, StepRecords, TimingMsg, TorqueIn};
 use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
 use crate::ros2;
 use crate::scan::{self, Item, Walk};
@@ -70,6 +69,8 @@ pub enum Message {
 /// other topics (the viewers'), which the reader skips.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum LoopTopic {
+    /// `/npd/step` (format 3): a step's state, torque and timing.
+    Step,
     /// `/npd/state` (format 2) or `/joint_state` (format 1).
     State,
     /// `/npd/torque` or `/torque`.
@@ -84,23 +85,26 @@ pub(crate) enum LoopTopic {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct Decoding {
     topic: LoopTopic,
-    /// CDR (format 2); else JSON (format 1).
-    cdr: bool,
+    /// The format: 3 or 2 (CDR), 1 (JSON).
+    format: u8,
 }
 
 impl Decoding {
     /// The decoding of a channel, `None` when it is not a loop topic.
     pub(crate) fn of(topic: &str, message_encoding: &str) -> Option<Decoding> {
         let cdr = message_encoding == ros2::MESSAGE_ENCODING;
-        let names = if cdr {
-            [TOPIC_STATE, TOPIC_TORQUE, TOPIC_TIMING, TOPIC_EVENTS]
+        if cdr && topic == TOPIC_STEP {
+            return Some(Decoding {
+                topic: LoopTopic::Step,
+                format: 3,
+            });
+        }
+        let (names, format) = if cdr {
+            let names = [v2::TOPIC_STATE, v2::TOPIC_TORQUE, v2::TOPIC_TIMING];
+            ([names[0], names[1], names[2], TOPIC_EVENTS], 2)
         } else if message_encoding == "json" {
-            [
-                v1::TOPIC_STATE,
-                v1::TOPIC_TORQUE,
-                v1::TOPIC_TIMING,
-                v1::TOPIC_EVENTS,
-            ]
+            let names = [v1::TOPIC_STATE, v1::TOPIC_TORQUE, v1::TOPIC_TIMING];
+            ([names[0], names[1], names[2], v1::TOPIC_EVENTS], 1)
         } else {
             return None;
         };
@@ -113,7 +117,7 @@ impl Decoding {
         let i = names.iter().position(|n| *n == topic)?;
         Some(Decoding {
             topic: topics[i],
-            cdr,
+            format,
         })
     }
 
@@ -122,12 +126,39 @@ impl Decoding {
         self.topic
     }
 
-    /// Decodes a message of this channel logged at `log_time_ns`.
-    pub(crate) fn decode(self, log_time_ns: u64, data: &[u8]) -> Result<Message, String> {
+    /// The format's version.
+    pub(crate) fn format(self) -> u8 {
+        self.format
+    }
+
+    /// Decodes a message of this channel logged at `log_time_ns` into the
+    /// records it holds (a step of format 3 holds up to three), in order:
+    /// state, torque, timing.
+    pub(crate) fn decode(
+        self,
+        log_time_ns: u64,
+        data: &[u8],
+        out: &mut VecDeque<Message>,
+    ) -> Result<(), String> {
         fn json<T: for<'de> serde::Deserialize<'de>>(data: &[u8]) -> Result<T, String> {
             serde_json::from_slice(data).map_err(|e| e.to_string())
         }
-        Ok(match (self.topic, self.cdr) {
+        let cdr = self.format >= 2;
+        let m = match (self.topic, cdr) {
+            (LoopTopic::Step, _) => {
+                let (state, report) = StepRecords::try_from(ros2::decode::<StepIn>(data)?)?;
+                if let Some(record) = state {
+                    out.push_back(Message::State {
+                        log_time_ns,
+                        record,
+                    });
+                }
+                if let Some((torque, timing)) = report {
+                    out.push_back(Message::Torque(torque));
+                    out.push_back(Message::Timing(timing));
+                }
+                return Ok(());
+            }
             (LoopTopic::State, true) => Message::State {
                 log_time_ns,
                 record: ros2::decode::<StateIn>(data)?.try_into()?,
@@ -144,7 +175,9 @@ impl Decoding {
             (LoopTopic::Timing, false) => Message::Timing(json(data)?),
             (LoopTopic::Events, true) => Message::Event(ros2::decode::<EventIn>(data)?.into()),
             (LoopTopic::Events, false) => Message::Event(json(data)?),
-        })
+        };
+        out.push_back(m);
+        Ok(())
     }
 }
 
@@ -173,8 +206,9 @@ pub struct LogOverview {
     pub recovery: Option<BTreeMap<String, String>>,
     /// Per topic: message count and first and last log time (ns).
     pub topics: BTreeMap<String, TopicStats>,
-    /// The format's version: 2 (ROS 2's CDR) or 1 (JSON, before 0.2), from
-    /// the channels; 0 before the first loop channel.
+    /// The format's version: 3 (ROS 2's CDR, a step one message), 2 (CDR, a
+    /// step on three topics) or 1 (JSON, before 0.2), from the channels; 0
+    /// before the first loop channel.
     pub format: u8,
     /// `/joint_state` messages.
     pub states: u64,
@@ -237,14 +271,17 @@ pub(crate) fn require_loop_topics(
     topics: &BTreeMap<String, TopicStats>,
     path: &Path,
 ) -> Result<(), LogError> {
+    if topics.contains_key(TOPIC_STEP) {
+        return Ok(());
+    }
     for (topic, old) in [
-        (TOPIC_STATE, v1::TOPIC_STATE),
-        (TOPIC_TORQUE, v1::TOPIC_TORQUE),
+        (v2::TOPIC_STATE, v1::TOPIC_STATE),
+        (v2::TOPIC_TORQUE, v1::TOPIC_TORQUE),
     ] {
         if !topics.contains_key(topic) && !topics.contains_key(old) {
             return Err(LogError::Incomplete {
                 path: path.to_owned(),
-                message: format!("has no {topic} messages: not a log of npd run"),
+                message: format!("has no {TOPIC_STEP} messages: not a log of npd run"),
             });
         }
     }
@@ -294,6 +331,8 @@ pub struct LogReader<R> {
     /// Number of the chunk being read.
     chunk: u64,
     pending: std::vec::IntoIter<Record<'static>>,
+    /// Decoded messages not yet handed out (the rest of a step).
+    queued: VecDeque<Message>,
     /// Topic and decoding of each channel.
     channels: HashMap<u16, (String, Option<Decoding>)>,
     /// Index of the next message in the file.
@@ -343,6 +382,7 @@ impl<R: Read> LogReader<R> {
             complete,
             chunk: 0,
             pending: Vec::new().into_iter(),
+            queued: VecDeque::new(),
             channels: HashMap::new(),
             index: 0,
             overview: LogOverview {
@@ -378,6 +418,9 @@ impl<R: Read> LogReader<R> {
     /// The next message of the loop's topics, `None` at the end of the log.
     pub fn next_message(&mut self) -> Result<Option<Message>, LogError> {
         loop {
+            if let Some(m) = self.queued.pop_front() {
+                return Ok(Some(m));
+            }
             if let Some(r) = self.pending.next() {
                 if let Some(m) = self.record(r)? {
                     return Ok(Some(m));
@@ -429,7 +472,7 @@ impl<R: Read> LogReader<R> {
         if self.overview.states == 0 && self.overview.metadata.is_empty() {
             return Err(LogError::Incomplete {
                 path: self.path,
-                message: format!("no {TOPIC_STATE} messages and no metadata: not a log of npd run"),
+                message: format!("no {TOPIC_STEP} messages and no metadata: not a log of npd run"),
             });
         }
         Ok(self.overview)
@@ -441,7 +484,8 @@ impl<R: Read> LogReader<R> {
             Record::Channel(c) => {
                 let decoding = Decoding::of(&c.topic, &c.message_encoding);
                 if let Some(d) = decoding {
-                    o.format = if d.cdr { 2 } else { 1 };
+                    // `/npd/events` is the same in formats 2 and 3.
+                    o.format = o.format.max(d.format());
                 }
                 self.channels.insert(c.id, (c.topic, decoding));
             }
@@ -471,16 +515,17 @@ impl<R: Read> LogReader<R> {
                 let Some(decoding) = decoding else {
                     return Ok(None);
                 };
-                let m = decoding.decode(header.log_time, &data).map_err(|message| {
-                    LogError::Schema {
+                let queued = &mut self.queued;
+                decoding
+                    .decode(header.log_time, &data, queued)
+                    .map_err(|message| LogError::Schema {
                         path: self.path.clone(),
                         topic: topic.clone(),
                         index,
                         message,
-                    }
-                })?;
-                o.see(&m);
-                return Ok(Some(m));
+                    })?;
+                queued.iter().for_each(|m| o.see(m));
+                return Ok(queued.pop_front());
             }
             _ => {}
         }

@@ -31,7 +31,7 @@ use mcap::{Attachment, McapError};
 use serde::Serialize;
 
 use crate::error::LogError;
-use crate::format::{RECOVERY_METADATA_NAME, TOPIC_STATE, meta, v1};
+use crate::format::{RECOVERY_METADATA_NAME, TOPIC_STEP, meta, v1, v2};
 use crate::scan::{self, Item};
 use crate::write::{CHUNK_BYTES, ZSTD_LEVEL, write_options};
 
@@ -148,7 +148,7 @@ impl Rebuild {
             .map_err(e)?;
         r.messages += 1;
         let topic = &self.channels[&header.channel_id].topic;
-        if topic == TOPIC_STATE || topic == v1::TOPIC_STATE {
+        if topic == TOPIC_STEP || topic == v2::TOPIC_STATE || topic == v1::TOPIC_STATE {
             r.states += 1;
         }
         Ok(())

@@ -111,16 +111,25 @@ impl LogTail {
                 let Some(d) = self.topics.get(&header.channel_id) else {
                     return;
                 };
-                if !matches!(d.topic(), LoopTopic::State | LoopTopic::Timing) {
+                if !matches!(
+                    d.topic(),
+                    LoopTopic::Step | LoopTopic::State | LoopTopic::Timing
+                ) {
                     return;
                 }
-                match d.decode(header.log_time, &data) {
-                    Ok(Message::Timing(t)) => update.timings.push(t),
-                    Ok(Message::State { record: s, .. }) => {
-                        update.last_state_seq =
-                            Some(update.last_state_seq.map_or(s.seq, |m| m.max(s.seq)));
+                let mut decoded = std::collections::VecDeque::new();
+                if d.decode(header.log_time, &data, &mut decoded).is_err() {
+                    return;
+                }
+                for m in decoded {
+                    match m {
+                        Message::Timing(t) => update.timings.push(t),
+                        Message::State { record: s, .. } => {
+                            update.last_state_seq =
+                                Some(update.last_state_seq.map_or(s.seq, |m| m.max(s.seq)));
+                        }
+                        _ => {}
                     }
-                    _ => {}
                 }
             }
             _ => {}

@@ -1,19 +1,20 @@
 //! The writer the recorder uses: [`McapLog`] writes the records of
 //! [`crate::records`] on the topics of [`crate::format`] in CDR
-//! ([`crate::npd_msgs`], [`crate::ros2`]), chunked and zstd compressed, on
-//! the log's [`Timeline`]; with them a step's `sensor_msgs/JointState`
-//! every 10 ms,
+//! ([`crate::npd_msgs`], [`crate::ros2`]), a step as one message, chunked
+//! and zstd compressed, on the log's [`Timeline`]; with them a step's
+//! `sensor_msgs/JointState` every 10 ms,
 //! each event as a `/rosout` line and, when given, the robot's URDF; and
 //! hands every message as written to a [`MessageSink`] (the live view),
 //! serialised once for both.
 //!
 //! ```no_run
 //! # fn main() -> Result<(), npd_log::error::LogError> {
+//! use npd_log::npd_msgs::StepParts;
 //! use npd_log::records::StateRecord;
 //! use npd_log::write::{McapLog, Timeline};
 //! let mut log = McapLog::create(std::path::Path::new("run.mcap"), Timeline::Simulated)?;
 //! let s = StateRecord { seq: 0, t: 0.0, q: [0.0; 2].into(), dq: [0.0; 2].into(), q_target: [1.0, 1.5].into() };
-//! log.state(1_700_000_000_000_000_000, &s)?;
+//! log.step(1_700_000_000_000_000_000, StepParts { state: Some(&s), report: None })?;
 //! log.finish()?;
 //! # Ok(()) }
 //! ```
@@ -34,8 +35,8 @@ use serde::Serialize;
 
 use crate::error::LogError;
 use crate::format::{METADATA_NAME, TOPICS, channel, offered_qos_profiles};
-use crate::npd_msgs::{EventOut, StateOut, TimingMsg, TorqueOut};
-use crate::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
+use crate::npd_msgs::{EventOut, StepOut, StepParts};
+use crate::records::EventRecord;
 use crate::robot::{ArmGeometry, JOINT_NAMES, ROOT_LINK};
 use crate::ros2::{
     self, Header, JointState, Quaternion, TfMessage, Time, Transform, TransformStamped, Vector3,
@@ -104,9 +105,6 @@ pub struct McapLog {
     /// Bytes of messages written so far, while the URDF waits.
     written: u64,
     chunk_bytes: u64,
-    /// The last states and applied torques not yet paired, by seq modulo
-    /// their length, for `/joint_states`.
-    recent: Recent,
     /// The `JOINT_STATES_PERIOD_NS` slot of log time of the last
     /// `/joint_states` written.
     joint_states_slot: Option<u64>,
@@ -118,29 +116,13 @@ pub struct McapLog {
     buf: Vec<u8>,
 }
 
-/// How many of the last states, and of the last applied torques, are kept
-/// to pair each state with its step's torque in `/joint_states`: the
-/// recorder writes the two of a step within a few batches of each other,
-/// in either order. A state or torque that waits longer has no
-/// `/joint_states` (its `/npd/state` and `/npd/torque` have it all).
-const RECENT: usize = 4096;
-
-/// A state kept for its step's `/joint_states`.
+/// A step's state as `/joint_states` and `/tf` take it.
 #[derive(Debug, Clone, Copy)]
-struct RecentState {
-    seq: u64,
+struct ViewState<'a> {
     log_time: u64,
     wall_ns: u64,
-    q: JointVec,
-    dq: JointVec,
-}
-
-/// The halves of `/joint_states` messages waiting for each other.
-struct Recent {
-    /// [`RECENT`] slots, on the heap (about 1 MB for 16 joints).
-    states: Vec<Option<RecentState>>,
-    /// (seq, applied torque), [`RECENT`] slots.
-    torques: Vec<Option<(u64, JointVec)>>,
+    q: &'a JointVec,
+    dq: &'a JointVec,
 }
 
 /// A pose as a ROS transform (the rotation as a unit quaternion).
@@ -161,13 +143,9 @@ fn transform_of(p: &npd_robot::spatial::Pose) -> Transform {
     }
 }
 
-fn slot(seq: u64) -> usize {
-    (seq % RECENT as u64) as usize
-}
-
 /// `/joint_states` is for viewers (the 3D panel, ROS tools): it is
 /// written for the first step of each 10 ms of log time, 100 Hz; every
-/// step's state and torque are in `/npd/state` and `/npd/torque`.
+/// step's state and torque are in `/npd/step`.
 pub const JOINT_STATES_PERIOD_NS: u64 = 10_000_000;
 
 /// Bytes of uncompressed records after which a chunk is ended (besides the
@@ -234,10 +212,6 @@ impl McapLog {
             earliest: None,
             written: 0,
             chunk_bytes,
-            recent: Recent {
-                states: vec![None; RECENT],
-                torques: vec![None; RECENT],
-            },
             joint_states_slot: None,
             live: None,
             origin_ns: None,
@@ -402,47 +376,35 @@ impl McapLog {
         self.write_at(channel::ROBOT_DESCRIPTION, log_time, wall_ns, &description)
     }
 
-    /// Writes a `/npd/state` message published at wall time `wall_ns`
-    /// (the publish time; the log time follows the [`Timeline`]), and its
-    /// step's `/joint_states` once its torque is written too (at 100 Hz:
-    /// [`JOINT_STATES_PERIOD_NS`]).
-    pub fn state(&mut self, wall_ns: u64, r: &StateRecord) -> Result<(), LogError> {
-        let log_time = self.write(channel::STATE, wall_ns, r.t, &StateOut::from(r))?;
-        let s = RecentState {
-            seq: r.seq,
+    /// Writes step k as one `/npd/step` message, logged at the wall time
+    /// `wall_ns` of its state's publication (the publish time; the log time
+    /// follows the [`Timeline`]), and, once each [`JOINT_STATES_PERIOD_NS`]
+    /// of log time, its `/joint_states` (and `/tf`) when it has both its
+    /// state and its torque.
+    pub fn step(&mut self, wall_ns: u64, parts: StepParts<'_>) -> Result<(), LogError> {
+        let msg = StepOut::from(parts);
+        let t = parts
+            .state
+            .map(|s| s.t)
+            .or(parts.report.map(|(r, _)| r.t))
+            .unwrap_or(0.0);
+        let log_time = self.write(channel::STEP, wall_ns, t, &msg)?;
+        let (Some(s), Some((r, _))) = (parts.state, parts.report) else {
+            return Ok(());
+        };
+        let view = ViewState {
             log_time,
             wall_ns,
-            q: r.q,
-            dq: r.dq,
+            q: &s.q,
+            dq: &s.dq,
         };
-        let i = slot(r.seq);
-        match self.recent.torques[i].take() {
-            Some((seq, tau)) if seq == r.seq => self.joint_states(&s, &tau),
-            _ => {
-                self.recent.states[i] = Some(s);
-                Ok(())
-            }
-        }
-    }
-
-    /// Writes a `/npd/torque` message, and its step's `/joint_states` once
-    /// its state is written too.
-    pub fn torque(&mut self, wall_ns: u64, r: &TorqueRecord) -> Result<(), LogError> {
-        self.write(channel::TORQUE, wall_ns, r.t, &TorqueOut::from(r))?;
-        let i = slot(r.seq);
-        match self.recent.states[i].take() {
-            Some(s) if s.seq == r.seq => self.joint_states(&s, &r.tau),
-            _ => {
-                self.recent.torques[i] = Some((r.seq, r.tau));
-                Ok(())
-            }
-        }
+        self.joint_states(&view, &r.tau)
     }
 
     /// The `/joint_states` of a step: its state, at the state's time, with
     /// the torque applied in the step as the effort; only the first step of
     /// each [`JOINT_STATES_PERIOD_NS`] of log time.
-    fn joint_states(&mut self, s: &RecentState, tau: &[f64]) -> Result<(), LogError> {
+    fn joint_states(&mut self, s: &ViewState<'_>, tau: &[f64]) -> Result<(), LogError> {
         let slot = s.log_time / JOINT_STATES_PERIOD_NS;
         if self.joint_states_slot.is_some_and(|last| slot <= last) {
             return Ok(());
@@ -487,7 +449,7 @@ impl McapLog {
     /// The `/tf` of a URDF arm at state `s`: every joint of the file, parent
     /// link → child link (fixed joints too: a viewer's URDF layer places
     /// each link by its frame).
-    fn urdf_tf(&mut self, s: &RecentState) -> Result<(), LogError> {
+    fn urdf_tf(&mut self, s: &ViewState<'_>) -> Result<(), LogError> {
         let frames = self.frames.take().expect("called with frames");
         let stamp = Time::from_ns(s.log_time);
         // The viewers' fixed frame (the layout follows `world`, the paper
@@ -498,7 +460,7 @@ impl McapLog {
             npd_robot::spatial::Pose::identity(),
         );
         let transforms: Vec<TransformStamped> = std::iter::once(base)
-            .chain(frames.at(&s.q))
+            .chain(frames.at(s.q))
             .map(|(parent, child, pose)| TransformStamped {
                 header: Header {
                     stamp,
@@ -519,12 +481,6 @@ impl McapLog {
         drop(transforms);
         self.frames = Some(frames);
         written
-    }
-
-    /// Writes a `/npd/timing` message.
-    pub fn timing(&mut self, wall_ns: u64, r: &TimingRecord) -> Result<(), LogError> {
-        self.write(channel::TIMING, wall_ns, r.t, &TimingMsg::from(r))
-            .map(drop)
     }
 
     /// Writes an `/npd/events` message and the same as a `/rosout` line.

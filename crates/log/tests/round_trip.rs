@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use npd_log::error::LogError;
+use npd_log::npd_msgs::StepParts;
 use npd_log::records::{StateRecord, TimingRecord, TorqueRecord};
 use npd_log::run_log::{read_log, read_log_bytes};
 use npd_log::tail::{LogTail, TailUpdate};
@@ -23,7 +24,6 @@ fn write_then_read_round_trips_exactly() {
         dq: [1e-300, -0.0].into(),
         q_target: [1.0, 1.5].into(),
     };
-    log.state(1, &s).unwrap();
     let t = TorqueRecord {
         seq: 0,
         t: 0.0,
@@ -35,16 +35,43 @@ fn write_then_read_round_trips_exactly() {
         e: Some([0.7, 0.8].into()),
         command_seq: Some(0),
     };
-    log.torque(1, &t).unwrap();
+    let m = timing(0);
+    log.step(1, both(&s, &t, &m)).unwrap();
+    // A step whose report was lost, and one whose state was: each reads
+    // back as the part it has, nothing made up.
+    let t2 = TorqueRecord {
+        seq: 2,
+        t: 0.002,
+        kp: None,
+        ..t
+    };
+    let (s1, m2) = (state(1), timing(2));
+    log.step(
+        2,
+        StepParts {
+            state: Some(&s1),
+            report: None,
+        },
+    )
+    .unwrap();
+    log.step(
+        3,
+        StepParts {
+            state: None,
+            report: Some((&t2, &m2)),
+        },
+    )
+    .unwrap();
     log.metadata(BTreeMap::from([("mode".to_owned(), "lockstep".to_owned())]))
         .unwrap();
     log.attach("x.hgrm", "text/plain", b"hello", 1).unwrap();
     log.finish().unwrap();
     let back = read_log(&path).unwrap();
     assert!(back.finished);
-    assert_eq!(back.states, vec![s]);
+    assert_eq!(back.states, vec![s, s1]);
     assert_eq!(back.states[0].q[0].to_bits(), (0.1f64 + 0.2).to_bits());
-    assert_eq!(back.torques, vec![t]);
+    assert_eq!(back.torques, vec![t, t2]);
+    assert_eq!(back.timings, vec![m, m2]);
     assert_eq!(back.metadata["mode"], "lockstep");
     assert_eq!(back.attachments["x.hgrm"], b"hello");
 }
@@ -53,6 +80,50 @@ fn write_then_read_round_trips_exactly() {
 fn not_mcap_is_a_clear_error() {
     let e = read_log_bytes(b"hello, world, not mcap", Path::new("x.mcap")).unwrap_err();
     assert!(e.to_string().contains("not a readable MCAP log"), "{e}");
+}
+
+/// A step with its state and its report.
+fn both<'a>(s: &'a StateRecord, t: &'a TorqueRecord, m: &'a TimingRecord) -> StepParts<'a> {
+    StepParts {
+        state: Some(s),
+        report: Some((t, m)),
+    }
+}
+
+fn only_state(s: &StateRecord) -> StepParts<'_> {
+    StepParts {
+        state: Some(s),
+        report: None,
+    }
+}
+
+fn timing(seq: u64) -> TimingRecord {
+    TimingRecord {
+        seq,
+        t: seq as f64 * 1e-3,
+        wake_late_ns: seq as i64,
+        round_trip_ns: 2 * seq,
+        compute_ns: 0,
+        physics_ns: 0,
+        state_latency_ns: 0,
+        deadline_miss: seq % 7 == 0,
+        torque_rejected: false,
+        safe_action: false,
+    }
+}
+
+fn torque(seq: u64) -> TorqueRecord {
+    TorqueRecord {
+        seq,
+        t: seq as f64 * 1e-3,
+        tau_cmd: [1.0, -2.0].into(),
+        tau: [1.0, -2.0].into(),
+        tau_max: [600.0, 200.0].into(),
+        kp: None,
+        kd: None,
+        e: None,
+        command_seq: None,
+    }
 }
 
 fn state(seq: u64) -> StateRecord {
@@ -73,7 +144,8 @@ fn finished_log(n: u64, every: u64) -> Vec<u8> {
     log.metadata(BTreeMap::from([("mode".to_owned(), "lockstep".to_owned())]))
         .unwrap();
     for k in 0..n {
-        log.state(1_700_000_000_000_000_000 + k, &state(k)).unwrap();
+        log.step(1_700_000_000_000_000_000 + k, only_state(&state(k)))
+            .unwrap();
         if (k + 1) % every == 0 {
             log.flush().unwrap();
         }
@@ -151,7 +223,7 @@ fn no_chunk_without_messages_and_simulated_log_times() {
     let wall0 = 1_700_000_000_123_000_000;
     for k in 0..10 {
         // Lockstep: 10 steps of 1 ms within 10 µs of wall time.
-        log.state(wall0 + k * 1_000, &state(k)).unwrap();
+        log.step(wall0 + k * 1_000, only_state(&state(k))).unwrap();
     }
     log.flush().unwrap();
     log.flush().unwrap(); // nothing new: no chunk
@@ -176,23 +248,11 @@ fn a_tail_reads_each_completed_chunk_once_while_the_file_grows() {
     let mut tail = LogTail::new(&path);
     assert_eq!(tail.poll().unwrap(), TailUpdate::default(), "no file yet");
     let mut log = McapLog::create(&path, Timeline::WallClock).unwrap();
-    let timing = |seq| TimingRecord {
-        seq,
-        t: seq as f64 * 1e-3,
-        wake_late_ns: seq as i64,
-        round_trip_ns: 2 * seq,
-        compute_ns: 0,
-        physics_ns: 0,
-        state_latency_ns: 0,
-        deadline_miss: seq % 7 == 0,
-        torque_rejected: false,
-        safe_action: false,
-    };
     let mut seen = Vec::new();
     for round in 0..5u64 {
         for k in round * 10..round * 10 + 10 {
-            log.state(k, &state(k)).unwrap();
-            log.timing(k, &timing(k)).unwrap();
+            log.step(k, both(&state(k), &torque(k), &timing(k)))
+                .unwrap();
         }
         // Not yet flushed: the open chunk is not read.
         let before = tail.poll().unwrap();

@@ -41,10 +41,10 @@ use serde::{Deserialize, Serialize};
 
 use metadata::run_metadata;
 use seq::SeqCheck;
-use steps::StepJoiner;
+use steps::{Joined, StepJoiner};
 use watch::{End, Watch};
 
-use npd_log::format::{TOPIC_STATE, TOPIC_TIMING};
+use npd_log::npd_msgs::StepParts;
 use npd_log::records::{EventRecord, StateRecord, TimingRecord, TorqueRecord};
 use npd_log::robot::ArmGeometry;
 use npd_log::write::{CHUNK_BYTES, McapLog, Timeline};
@@ -75,6 +75,11 @@ fn chunk_bytes() -> Result<u64> {
 /// a backlog is caught up on in a few turns, topic by topic.
 const DRAIN_BATCH: usize = 256;
 
+/// The names of the plant's two streams a gap is reported in: its states
+/// and its step reports (each step of the log joins one of each).
+const STATE_STREAM: &str = "states";
+const REPORT_STREAM: &str = "step reports";
+
 /// After a complete run, how long the recorder waits for the controller's
 /// summary (its histograms) before it attaches what is there.
 const CONTROLLER_GRACE_NS: u64 = 2_000_000_000;
@@ -84,11 +89,12 @@ const CONTROLLER_GRACE_NS: u64 = 2_000_000_000;
 pub struct RecorderSummary {
     /// The log.
     pub path: PathBuf,
-    /// `/joint_state` messages written.
+    /// Steps written with their state (`/npd/step` messages with `q`).
     pub states: u64,
-    /// `/torque` messages written.
+    /// Steps written with their torque (with `tau`).
     pub torques: u64,
-    /// `/timing` messages written.
+    /// Steps written with their timing (with the plant's report: as many
+    /// as `torques`).
     pub timings: u64,
     /// `/events` messages written.
     pub events: u64,
@@ -108,7 +114,8 @@ pub struct RecorderSummary {
     pub peak_rss_bytes: Option<u64>,
     /// RSS after the first second of recording, bytes.
     pub start_rss_bytes: Option<u64>,
-    /// Lag from state publication to its write into the log, ns.
+    /// Lag from a state's publication to the write of its step into the
+    /// log (after the step's report came), ns.
     pub lag: Percentiles,
 }
 
@@ -250,8 +257,8 @@ impl<'a> Recorder<'a> {
                 ..RecorderSummary::default()
             },
             lag: Latency::new(hist::RECORDER_LAG),
-            state_seq: SeqCheck::new(TOPIC_STATE),
-            step_seq: SeqCheck::new(TOPIC_TIMING),
+            state_seq: SeqCheck::new(STATE_STREAM),
+            step_seq: SeqCheck::new(REPORT_STREAM),
             steps: StepJoiner::default(),
             stop_seen: false,
             steps_run: None,
@@ -274,7 +281,7 @@ impl<'a> Recorder<'a> {
             } else {
                 DRAIN_BATCH
             };
-            let got = self.turn(inputs, batch)?;
+            let got = self.turn(inputs, batch, stop_was_seen)?;
             let now = mono_ns();
             if got {
                 watch.last_message = Some(now);
@@ -295,19 +302,20 @@ impl<'a> Recorder<'a> {
     }
 
     /// One turn of the loop: takes what came on each topic and writes it;
-    /// whether anything came.
-    fn turn(&mut self, inputs: &Inputs, batch: usize) -> Result<bool> {
-        let mut got = self.write_states(&inputs.state, batch)?;
+    /// whether anything came. `end`: the plant's stop came before this
+    /// turn, so every report is in and a state still waiting has none.
+    fn turn(&mut self, inputs: &Inputs, batch: usize, end: bool) -> Result<bool> {
+        let mut got = self.take_states(&inputs.state, batch)?;
         got |= self.take_torques(&inputs.torque, batch);
         got |= self.take_reports(&inputs.step, batch);
-        self.write_ready_steps(&inputs.torque)?;
+        self.write_ready_steps(&inputs.torque, end)?;
         got |= self.write_events(&inputs.events)?;
         Ok(got)
     }
 
-    /// Writes up to `batch` states (warm-up states are counted, not
-    /// written); whether any came.
-    fn write_states(&mut self, sub: &Sub<JointState>, batch: usize) -> Result<bool> {
+    /// Takes up to `batch` states for their steps (warm-up states are
+    /// counted, not written); whether any came.
+    fn take_states(&mut self, sub: &Sub<JointState>, batch: usize) -> Result<bool> {
         let mut taken = 0;
         while taken < batch
             && let Ok(Some(m)) = sub.receive()
@@ -321,20 +329,22 @@ impl<'a> Recorder<'a> {
             if let Some(g) = self.state_seq.see(m.seq) {
                 self.report_gap(g)?;
             }
-            self.log.state(
-                m.publish_wall_ns,
-                &StateRecord {
-                    seq: m.seq,
-                    t: m.t,
-                    q: m.q(),
-                    dq: m.dq(),
-                    q_target: self.cfg.target_q,
-                },
-            )?;
-            self.summary.states += 1;
-            self.lag.record(mono_ns().saturating_sub(m.publish_mono_ns));
+            if let Some(old) = self.steps.keep_state(m) {
+                self.write_joined(Joined::State(old))?;
+            }
         }
         Ok(taken > 0)
+    }
+
+    /// A state as its step's record.
+    fn state_record(&self, m: &JointState) -> StateRecord {
+        StateRecord {
+            seq: m.seq,
+            t: m.t,
+            q: m.q(),
+            dq: m.dq(),
+            q_target: self.cfg.target_q,
+        }
     }
 
     /// Takes up to `batch` torques; whether any came.
@@ -361,61 +371,100 @@ impl<'a> Recorder<'a> {
         taken > 0
     }
 
-    /// Writes each step whose torque message is here, in order.
-    fn write_ready_steps(&mut self, torque_sub: &Sub<Torque>) -> Result<()> {
+    /// Writes each step whose torque message and state are here, in order
+    /// (with `end`, also every state left without a report).
+    fn write_ready_steps(&mut self, torque_sub: &Sub<Torque>, end: bool) -> Result<()> {
         let more = || torque_sub.receive().ok().flatten().map(|m| *m.payload());
-        while let Some((r, applied, torque)) = self.steps.next_ready(more, mono_ns) {
-            if let Some(g) = self.step_seq.see(r.seq) {
-                self.report_gap(g)?;
-            }
-            self.write_step(&r, applied, torque)?;
-            self.steps.retire(&r, applied);
+        while let Some(j) = self.steps.next_joined(more, mono_ns, end) {
+            self.write_joined(j)?;
         }
         Ok(())
     }
 
-    /// Writes a step's `/torque` and `/timing`.
+    /// Writes what is left at the end of the recording: every step, whether
+    /// or not its torque or state came, and every state.
+    fn write_the_rest(&mut self) -> Result<()> {
+        while let Some(j) = self.steps.next_joined(|| None, || u64::MAX, true) {
+            self.write_joined(j)?;
+        }
+        Ok(())
+    }
+
+    /// Writes a step, or a state alone.
+    fn write_joined(&mut self, j: Joined) -> Result<()> {
+        match j {
+            Joined::State(m) => self.write_step(None, Some(&m)),
+            Joined::Step((r, applied, torque, state)) => {
+                if let Some(g) = self.step_seq.see(r.seq) {
+                    self.report_gap(g)?;
+                }
+                self.write_step(Some((&r, applied, torque)), state.as_ref())?;
+                self.steps.retire(&r, applied);
+                Ok(())
+            }
+        }
+    }
+
+    /// Writes a step's `/npd/step` message: its state and the plant's
+    /// report of it (with the controller torque it applied), each if it came.
     fn write_step(
         &mut self,
+        report: Option<(&StepReport, Option<u64>, Option<Torque>)>,
+        state: Option<&JointState>,
+    ) -> Result<()> {
+        let s = state.map(|m| self.state_record(m));
+        let report = report.map(|(r, applied, t)| self.report_records(r, applied, t));
+        let wall = state.map_or_else(|| report.map_or(0, |r| r.2), |m| m.publish_wall_ns);
+        let parts = StepParts {
+            state: s.as_ref(),
+            report: report.as_ref().map(|(t, m, _)| (t, m)),
+        };
+        self.log.step(wall, parts)?;
+        if let Some(m) = state {
+            self.summary.states += 1;
+            self.lag.record(mono_ns().saturating_sub(m.publish_mono_ns));
+        }
+        if let Some((_, timing, _)) = &report {
+            self.summary.torques += 1;
+            self.summary.timings += 1;
+            self.summary.deadline_misses += u64::from(timing.deadline_miss);
+        }
+        Ok(())
+    }
+
+    /// A step report, and the controller torque it applied, as the step's
+    /// torque and timing records, with the step's wall time.
+    fn report_records(
+        &self,
         r: &StepReport,
         applied: Option<u64>,
         t: Option<Torque>,
-    ) -> Result<()> {
+    ) -> (TorqueRecord, TimingRecord, u64) {
         let time = self.cfg.loop_.time_of_step(r.seq);
-        self.log.torque(
-            r.step_wall_ns,
-            &TorqueRecord {
-                seq: r.seq,
-                t: time,
-                tau_cmd: r.tau_cmd(),
-                tau: r.tau(),
-                tau_max: self.cfg.robot.torque_limits_nm,
-                kp: t.map(|t| t.kp()),
-                kd: t.map(|t| t.kd()),
-                e: t.map(|t| t.e()),
-                command_seq: applied,
-            },
-        )?;
-        let miss = r.flags & STEP_DEADLINE_MISS != 0;
-        self.log.timing(
-            r.step_wall_ns,
-            &TimingRecord {
-                seq: r.seq,
-                t: time,
-                wake_late_ns: r.wake_late_ns,
-                round_trip_ns: r.round_trip_ns,
-                compute_ns: r.compute_ns,
-                physics_ns: r.physics_ns,
-                state_latency_ns: r.state_latency_ns,
-                deadline_miss: miss,
-                torque_rejected: r.flags & STEP_TORQUE_REJECTED != 0,
-                safe_action: r.flags & wire::STEP_SAFE_ACTION != 0,
-            },
-        )?;
-        self.summary.torques += 1;
-        self.summary.timings += 1;
-        self.summary.deadline_misses += u64::from(miss);
-        Ok(())
+        let torque = TorqueRecord {
+            seq: r.seq,
+            t: time,
+            tau_cmd: r.tau_cmd(),
+            tau: r.tau(),
+            tau_max: self.cfg.robot.torque_limits_nm,
+            kp: t.map(|t| t.kp()),
+            kd: t.map(|t| t.kd()),
+            e: t.map(|t| t.e()),
+            command_seq: applied,
+        };
+        let timing = TimingRecord {
+            seq: r.seq,
+            t: time,
+            wake_late_ns: r.wake_late_ns,
+            round_trip_ns: r.round_trip_ns,
+            compute_ns: r.compute_ns,
+            physics_ns: r.physics_ns,
+            state_latency_ns: r.state_latency_ns,
+            deadline_miss: r.flags & STEP_DEADLINE_MISS != 0,
+            torque_rejected: r.flags & STEP_TORQUE_REJECTED != 0,
+            safe_action: r.flags & wire::STEP_SAFE_ACTION != 0,
+        };
+        (torque, timing, r.step_wall_ns)
     }
 
     /// Writes every event that came (noting the plant's stop); whether any came.
@@ -493,6 +542,7 @@ impl<'a> Recorder<'a> {
     /// messages.
     fn close(mut self, args: &ProcessArgs, run: &RunId, end: End) -> Result<RecorderSummary> {
         self.summary.ended_by = end.name().into();
+        self.write_the_rest()?;
         // Messages lost at the very end show no later seq: compare with the
         // number of steps the plant says it ran.
         if let Some(n) = self.steps_run {
