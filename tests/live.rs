@@ -167,7 +167,7 @@ fn a_websocket_viewer_receives_the_joint_states_live_at_the_live_rate_and_every_
     let mut ids = std::collections::BTreeMap::new();
     let mut schemas = std::collections::BTreeMap::new();
     let topics = [
-        "/npd/state",
+        "/npd/step",
         "/joint_states",
         "/rosout",
         "/robot_description",
@@ -209,7 +209,7 @@ fn a_websocket_viewer_receives_the_joint_states_live_at_the_live_rate_and_every_
         let topic = topics[sub_id as usize - 1];
         let v = schemas[topic].decode(&b[13..]);
         match topic {
-            "/npd/state" => {
+            "/npd/step" => {
                 assert_eq!(v["q"].as_array().unwrap().len(), 2);
                 states.push((time, v["seq"].as_u64().unwrap()));
             }
@@ -240,14 +240,14 @@ fn a_websocket_viewer_receives_the_joint_states_live_at_the_live_rate_and_every_
 
     // What the log holds, read with the mcap crate: from the first state the
     // viewer received to the last, the viewer got exactly the first
-    // /npd/state of every 20 ms of log time; and every /rosout record from
+    // /npd/step of every 20 ms of log time; and every /rosout record from
     // the first it got (its subscription's start) to the end of the run.
     let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
     let (first, last) = (states[0].0, states.last().unwrap().0);
     let (mut want_states, mut want_logs, mut slot) = (Vec::new(), Vec::new(), None);
     for (topic, log_time, v) in common::cdr::messages(&bytes) {
         match topic.as_str() {
-            "/npd/state" => {
+            "/npd/step" => {
                 let s = log_time / 20_000_000;
                 if slot != Some(s) && (first..=last).contains(&log_time) {
                     want_states.push((log_time, v["seq"].as_u64().unwrap()));

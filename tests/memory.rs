@@ -131,7 +131,8 @@ fn reading_a_log_ten_times_longer_takes_about_the_same_memory() {
     write_log(&short, 10_000);
     write_log(&long, 100_000);
     let long_len = std::fs::metadata(&long).unwrap().len();
-    assert!(long_len > 10 << 20, "the long log is {long_len} bytes");
+    // Far more than a reader may grow by (its decoded records are larger still).
+    assert!(long_len > 5 << 20, "the long log is {long_len} bytes");
 
     let stdout = dir.path().join("stdout.json");
     let info = |p: &Path| {

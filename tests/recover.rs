@@ -10,7 +10,7 @@ use std::time::Duration;
 use common::*;
 use serde_json::Value;
 
-/// The `/npd/state` seqs of a finished log, read through its summary and
+/// The `/npd/step` seqs of a finished log, read through its summary and
 /// chunk indexes (the indexed reading a viewer does), per chunk.
 fn indexed_state_seqs(path: &Path) -> Vec<Vec<u64>> {
     let bytes = std::fs::read(path).unwrap();
@@ -25,7 +25,7 @@ fn indexed_state_seqs(path: &Path) -> Vec<Vec<u64>> {
                 .stream_chunk(&bytes, idx)
                 .unwrap()
                 .map(|m| m.unwrap())
-                .filter(|m| m.channel.topic == "/npd/state")
+                .filter(|m| m.channel.topic == "/npd/step")
                 .map(|m| {
                     // seq is the body's first field (after the 4-byte header).
                     u64::from_le_bytes(m.data[4..12].try_into().unwrap())

@@ -86,11 +86,10 @@ fn info_summarises_the_log() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v = json(&o);
     assert_eq!(v["finished"], true);
-    assert_eq!(v["format"], 2);
-    assert_eq!(v["metadata"]["log_format"], "2");
+    assert_eq!(v["format"], 3);
+    assert_eq!(v["metadata"]["log_format"], "3");
     assert_eq!(v["steps_recorded"], 500);
-    assert_eq!(v["topics"]["/npd/state"]["count"], 500);
-    assert_eq!(v["topics"]["/npd/torque"]["count"], 500);
+    assert_eq!(v["topics"]["/npd/step"]["count"], 500);
     // 100 Hz over 0.5 s of log time: 50, or 51 when the steps straddle.
     let js = v["topics"]["/joint_states"]["count"].as_u64().unwrap();
     assert!((50..=51).contains(&js), "{js}");
@@ -107,10 +106,10 @@ fn info_summarises_the_log() {
         "{names:?}"
     );
     let text = run(&["info", log.to_str().unwrap()]);
-    assert!(stdout(&text).contains("/npd/state") && stdout(&text).contains("latency [us]"));
+    assert!(stdout(&text).contains("/npd/step") && stdout(&text).contains("latency [us]"));
 }
 
-/// Copies a log, changing one `/npd/torque` message's `tau_cmd[0]` by one
+/// Copies a log, changing one `/npd/step` message's `tau_cmd[0]` by one
 /// ULP (in its CDR bytes, found and checked with the tests' own reader).
 fn alter_one_torque(src: &Path, dst: &Path, seq: u64) {
     let bytes = std::fs::read(src).unwrap();
@@ -136,14 +135,15 @@ fn alter_one_torque(src: &Path, dst: &Path, seq: u64) {
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let mut data = m.data.to_vec();
-        if m.channel.topic == "/npd/torque" {
+        if m.channel.topic == "/npd/step" {
             let schema = common::cdr::Schema::parse(
                 std::str::from_utf8(&m.channel.schema.as_ref().unwrap().data).unwrap(),
             );
             let v = schema.decode(&data);
             if v["seq"] == seq {
-                // 4 bytes of header; seq, t, the count of tau_cmd, padding.
-                let at = 4 + 24;
+                // 4 bytes of header; seq, t; q, dq and q_target (a count,
+                // padding, two f64 each); the count of tau_cmd, padding.
+                let at = 4 + 16 + 3 * 24 + 8;
                 let x = v["tau_cmd"][0].as_f64().unwrap();
                 let bumped = f64::from_bits(x.to_bits() + 1);
                 data[at..at + 8].copy_from_slice(&bumped.to_le_bytes());
@@ -529,6 +529,46 @@ fn a_format_1_json_log_still_reads_in_info_export_and_replay() {
     }
     let o = run(&["info", log]);
     assert!(stdout(&o).contains("format: 1 (JSON"), "{}", stdout(&o));
+}
+
+/// A log of format 2 (a step on `/npd/state`, `/npd/torque` and
+/// `/npd/timing`, written by the build of commit 7d22acf: `npd run
+/// configs/paper-npd.toml --mode lockstep --duration 0.2`), kept as it was
+/// written: every command still reads it, and exports it as format 3's.
+#[test]
+fn a_format_2_log_still_reads_in_info_export_and_replay() {
+    let log =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/format2-paper-npd-lockstep.mcap");
+    let log = log.to_str().unwrap();
+    let o = run(&["info", log, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(
+        (v["format"].clone(), v["steps_recorded"].clone()),
+        (2.into(), 200.into())
+    );
+    assert_eq!(v["topics"]["/npd/torque"]["count"], 200);
+    let o = run(&["export", log]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<Value> = stdout(&o)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let count = |topic: &str| lines.iter().filter(|l| l["topic"] == topic).count();
+    let counts = ["/npd/state", "/npd/torque", "/npd/timing", "/npd/events"].map(count);
+    assert_eq!(counts, [200, 200, 200, 2]);
+    for args in [["replay", log, "--resim"], ["replay", log, "--verify"]] {
+        let o = run(&args);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{args:?}: {}{}",
+            stdout(&o),
+            stderr(&o)
+        );
+    }
+    let o = run(&["info", log]);
+    assert!(stdout(&o).contains("format: 2 (ROS 2"), "{}", stdout(&o));
 }
 
 /// `npd export LOG | head -1`: the command ends when the pipe closes (by

@@ -1,7 +1,11 @@
-//! Logs of format 2 (ROS 2 conventions: `cdr` messages, `ros2msg`
-//! schemas, profile `ros2`) read by two ROS 2 readers that share no code
-//! with npd-rt: PyPI's `rosbags` and `mcap-ros2-support`
-//! (python/tests/ros2_read.py, in the environment of python/setup-venv.sh).
+//! Logs of format 3 (ROS 2 conventions: `cdr` messages, `ros2msg`
+//! schemas, profile `ros2`; a step one `/npd/step` message) read by two
+//! ROS 2 readers that share no code with npd-rt: PyPI's `rosbags` and
+//! `mcap-ros2-support` (python/tests/ros2_read.py, in the environment of
+//! python/setup-venv.sh). Each `/npd/step` they read is taken apart here
+//! into the records `npd export` prints (its state, torque and timing,
+//! each where its arrays are not empty), so that the checks below read
+//! formats 3 and 2 alike.
 //!
 //! For a lockstep run, a realtime run, a log rebuilt by `npd recover` and
 //! the format's example written by mcap-ros2-support's own writer
@@ -24,16 +28,49 @@ fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The topics of format 2 and their types (the spec's table).
-const TOPICS: [(&str, &str); 8] = [
-    ("/npd/state", "npd_msgs/msg/State"),
-    ("/npd/torque", "npd_msgs/msg/Torque"),
-    ("/npd/timing", "npd_msgs/msg/StepTiming"),
+/// The topics of format 3 and their types (the spec's table).
+const TOPICS: [(&str, &str); 6] = [
+    ("/npd/step", "npd_msgs/msg/Step"),
     ("/npd/events", "npd_msgs/msg/Event"),
     ("/joint_states", "sensor_msgs/msg/JointState"),
     ("/robot_description", "std_msgs/msg/String"),
     ("/rosout", "rcl_interfaces/msg/Log"),
     ("/tf", "tf2_msgs/msg/TFMessage"),
+];
+
+/// The topics of format 2 a step is taken apart into ([`split_steps`]), and
+/// the step's topics of a log of format 2.
+const STEP_TOPICS: [(&str, &str); 3] = [
+    ("/npd/state", "npd_msgs/msg/State"),
+    ("/npd/torque", "npd_msgs/msg/Torque"),
+    ("/npd/timing", "npd_msgs/msg/StepTiming"),
+];
+
+/// The fields of each record of a step, in `npd_msgs/msg/Step`.
+const STATE_FIELDS: [&str; 5] = ["seq", "t", "q", "dq", "q_target"];
+const TORQUE_FIELDS: [&str; 10] = [
+    "seq",
+    "t",
+    "tau_cmd",
+    "tau",
+    "tau_max",
+    "kp",
+    "kd",
+    "e",
+    "has_command",
+    "command_seq",
+];
+const TIMING_FIELDS: [&str; 10] = [
+    "seq",
+    "t",
+    "wake_late_ns",
+    "round_trip_ns",
+    "compute_ns",
+    "physics_ns",
+    "state_latency_ns",
+    "deadline_miss",
+    "torque_rejected",
+    "safe_action",
 ];
 
 /// The topics `npd export` prints.
@@ -97,6 +134,48 @@ impl Reading {
     }
 }
 
+/// Takes each `/npd/step` message apart into the records of format 2's
+/// topics, at the step's log time: its state where `q` is not empty, its
+/// torque and timing where `tau_cmd` is not. The fields are picked by
+/// name, as the readers decoded them from the file's schema.
+fn split_steps(r: &mut Reading) {
+    let steps = r.of("/npd/step").to_vec();
+    let times = r.times("/npd/step").to_vec();
+    let pick = |m: &Value, fields: &[&str]| -> Value {
+        Value::Object(
+            fields
+                .iter()
+                .map(|f| ((*f).to_owned(), m[*f].clone()))
+                .collect(),
+        )
+    };
+    let non_empty = |m: &Value, f: &str| m[f].as_array().is_some_and(|a| !a.is_empty());
+    for (m, t) in steps.iter().zip(times) {
+        let parts = [
+            (STEP_TOPICS[0].0, non_empty(m, "q"), &STATE_FIELDS[..]),
+            (
+                STEP_TOPICS[1].0,
+                non_empty(m, "tau_cmd"),
+                &TORQUE_FIELDS[..],
+            ),
+            (
+                STEP_TOPICS[2].0,
+                non_empty(m, "tau_cmd"),
+                &TIMING_FIELDS[..],
+            ),
+        ];
+        for (topic, present, fields) in parts {
+            if present {
+                r.messages
+                    .entry(topic.to_owned())
+                    .or_default()
+                    .push(pick(m, fields));
+                r.log_times.entry(topic.to_owned()).or_default().push(t);
+            }
+        }
+    }
+}
+
 /// `items` (in file order, logged at `times`) in log-time order, as
 /// rosbags reads them: a stable sort, ties in file order.
 fn in_log_time_order<T: Clone>(items: &[T], times: &[u64]) -> Vec<T> {
@@ -144,12 +223,14 @@ fn ros2_read(log: &Path) -> Vec<Reading> {
                     (k.clone(), t.map(|x| x.as_u64().unwrap()).collect())
                 })
                 .collect();
-            Reading {
+            let mut r = Reading {
                 reader: v["reader"].as_str().unwrap().to_owned(),
                 topics: v["topics"].as_object().unwrap().clone(),
                 messages,
                 log_times,
-            }
+            };
+            split_steps(&mut r);
+            r
         })
         .collect();
     let names: Vec<&str> = readings.iter().map(|r| r.reader.as_str()).collect();
@@ -262,13 +343,20 @@ fn torque_as_record(m: &Value, path: &str, f: &mut Failures) -> Value {
 /// Both readers give the spec's topics and types, with counts that match
 /// their messages, and the same messages on every topic.
 fn check_topics(readings: &[Reading], f: &mut Failures) {
+    // A log of format 2 has the step's three topics instead of /npd/step.
+    let format2 = !readings[0].topics.contains_key(TOPICS[0].0);
+    let topics: Vec<(&str, &str)> = if format2 {
+        STEP_TOPICS.iter().chain(&TOPICS[1..]).copied().collect()
+    } else {
+        TOPICS.to_vec()
+    };
     for r in readings {
         let have: BTreeSet<&str> = r.topics.keys().map(String::as_str).collect();
-        let want: BTreeSet<&str> = TOPICS.iter().map(|t| t.0).collect();
+        let want: BTreeSet<&str> = topics.iter().map(|t| t.0).collect();
         f.check(have == want, || {
             format!("{} topics {have:?}, not {want:?}", r.reader)
         });
-        for (topic, schema) in TOPICS {
+        for &(topic, schema) in &topics {
             let t = &r.topics.get(topic).cloned().unwrap_or_default();
             f.check(t["schema"] == schema, || {
                 format!("{} {topic}: schema {}, not {schema}", r.reader, t["schema"])
@@ -285,7 +373,7 @@ fn check_topics(readings: &[Reading], f: &mut Failures) {
     }
     // rosbags against mcap_ros2's reading put in log-time order.
     let (a, b) = (&readings[0], &readings[1]);
-    for (topic, _) in TOPICS {
+    for &(topic, _) in &topics {
         let (x, y) = (a.of(topic), in_log_time_order(b.of(topic), b.times(topic)));
         f.check(x.len() == y.len(), || {
             format!(
@@ -684,11 +772,11 @@ fn check_info(r: &Reading, info: &Value, finished: bool, f: &mut Failures) {
         });
     }
     let topics = info["topics"].as_object().cloned().unwrap_or_default();
-    for t in NPD_TOPICS {
-        f.check(topics.contains_key(t), || {
-            format!("npd info topics: no {t}")
-        });
-    }
+    let (have, want): (BTreeSet<&String>, BTreeSet<&String>) =
+        (topics.keys().collect(), r.topics.keys().collect());
+    f.check(have == want, || {
+        format!("npd info topics {have:?}, {who} read {want:?}")
+    });
     for (t, v) in &topics {
         f.check(v["count"] == r.of(t).len(), || {
             format!(
@@ -927,20 +1015,35 @@ fn recovered_log_reads_the_same(config_name: &str, prefix: &str) {
 #[test]
 fn the_formats_example_written_by_mcap_ros2_reads_in_npd_as_it_was_written() {
     // python/tests/make_ros2_fixture.py writes the spec's example with
-    // mcap-ros2-support's writer and prints what `npd export` must print.
-    let dir = tempfile::tempdir().unwrap();
-    let log = dir.path().join("fixture.mcap");
-    let o = Command::new(python())
-        .arg(root().join("python/tests/make_ros2_fixture.py"))
-        .arg(&log)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "make_ros2_fixture.py: {}", stderr(&o));
-    let want: Vec<Value> = stdout(&o)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    let exported = check_log("fixture.mcap", &log, true);
+    // mcap-ros2-support's writer, in format 3 (with a step missing its
+    // report and one missing its state) and 2, and prints what `npd export`
+    // must print.
+    for format in ["3", "2"] {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("fixture.mcap");
+        let o = Command::new(python())
+            .arg(root().join("python/tests/make_ros2_fixture.py"))
+            .arg(&log)
+            .args(["--format", format])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "make_ros2_fixture.py: {}", stderr(&o));
+        let want: Vec<Value> = stdout(&o)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        let exported = check_log("fixture.mcap", &log, true);
+        let out = export_differences(&exported, &want);
+        assert!(
+            out.is_empty(),
+            "fixture.mcap of format {format}:\n{}",
+            out.join("\n")
+        );
+    }
+}
+
+/// Where `npd export`'s lines differ from the fixture's.
+fn export_differences(exported: &[(String, Value)], want: &[Value]) -> Vec<String> {
     let mut out = Vec::new();
     if exported.len() != want.len() {
         out.push(format!(
@@ -949,7 +1052,7 @@ fn the_formats_example_written_by_mcap_ros2_reads_in_npd_as_it_was_written() {
             want.len()
         ));
     }
-    for (i, ((t, r), w)) in exported.iter().zip(&want).enumerate() {
+    for (i, ((t, r), w)) in exported.iter().zip(want).enumerate() {
         if w["topic"] != t.as_str() {
             out.push(format!(
                 "line {i}: topic {t}, the fixture wrote {}",
@@ -965,5 +1068,5 @@ fn the_formats_example_written_by_mcap_ros2_reads_in_npd_as_it_was_written() {
             &mut out,
         );
     }
-    assert!(out.is_empty(), "fixture.mcap:\n{}", out.join("\n"));
+    out
 }

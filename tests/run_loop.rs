@@ -291,7 +291,7 @@ fn every_message_decodes_by_its_ros2msg_schema_with_the_mcap_crates_own_reader()
     let mut per_topic = std::collections::BTreeMap::<String, usize>::new();
     let mut slots = std::collections::BTreeSet::new();
     for (topic, log_time, _) in common::cdr::messages(&bytes) {
-        if topic == "/npd/state" {
+        if topic == "/npd/step" {
             slots.insert(log_time / 10_000_000);
         }
         assert!(
@@ -300,9 +300,9 @@ fn every_message_decodes_by_its_ros2msg_schema_with_the_mcap_crates_own_reader()
         );
         *per_topic.entry(topic).or_default() += 1;
     }
-    assert_eq!(per_topic["/npd/state"], 200);
-    assert_eq!(per_topic["/npd/torque"], 200);
-    assert_eq!(per_topic["/npd/timing"], 200);
+    // One message a step (format 3), and no topic of format 2.
+    assert_eq!(per_topic["/npd/step"], 200);
+    assert!(!per_topic.contains_key("/npd/state"), "{per_topic:?}");
     // For viewers, at 100 Hz: one in each 10 ms of log time with a state.
     assert_eq!(per_topic["/joint_states"], slots.len());
     assert_eq!(per_topic["/robot_description"], 1);

@@ -108,7 +108,7 @@ fn read_like_a_viewer(path: &Path) -> (Vec<Msg>, BTreeMap<String, String>) {
 /// (the ROS topics carry header stamps instead).
 fn assert_seq_and_t(msgs: &[Msg], steps: u64) {
     let mut per_topic = BTreeMap::<&str, u64>::new();
-    let npd = ["/npd/state", "/npd/torque", "/npd/timing", "/npd/events"];
+    let npd = ["/npd/step", "/npd/events"];
     for m in msgs.iter().filter(|m| npd.contains(&m.topic.as_str())) {
         let seq = m.body["seq"].as_u64();
         let t = m.body["t"].as_f64();
@@ -120,9 +120,7 @@ fn assert_seq_and_t(msgs: &[Msg], steps: u64) {
         }
         *per_topic.entry(&m.topic).or_default() += 1;
     }
-    for topic in ["/npd/state", "/npd/torque", "/npd/timing"] {
-        assert_eq!(per_topic[topic], steps, "{topic}");
-    }
+    assert_eq!(per_topic["/npd/step"], steps, "one /npd/step a step");
     let joint_states = msgs.iter().filter(|m| m.topic == "/joint_states").count();
     assert_eq!(
         joint_states,
@@ -131,12 +129,12 @@ fn assert_seq_and_t(msgs: &[Msg], steps: u64) {
     );
 }
 
-/// The number of 10 ms slots of log time that hold a `/npd/state`: the
+/// The number of 10 ms slots of log time that hold a `/npd/step`: the
 /// `/joint_states` the viewers get, at 100 Hz.
 fn slots_of_10_ms(msgs: &[Msg]) -> usize {
     let slots: std::collections::BTreeSet<u64> = msgs
         .iter()
-        .filter(|m| m.topic == "/npd/state")
+        .filter(|m| m.topic == "/npd/step")
         .map(|m| m.log_time / 10_000_000)
         .collect();
     slots.len()
@@ -161,7 +159,7 @@ fn a_lockstep_log_plays_back_in_simulated_time() {
     let after = wall();
     let (msgs, meta) = read_like_a_viewer(&dir.path().join("run.mcap"));
     assert_seq_and_t(&msgs, 500);
-    let states: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/npd/state").collect();
+    let states: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/npd/step").collect();
     let t0 = states[0].log_time;
     for m in msgs
         .iter()
@@ -183,7 +181,7 @@ fn a_lockstep_log_plays_back_in_simulated_time() {
         );
     }
     // Closed-loop steps carry the controller's gains.
-    assert!(msgs.iter().any(|m| m.topic == "/npd/torque"
+    assert!(msgs.iter().any(|m| m.topic == "/npd/step"
         && m.body["has_command"] == true
         && m.body["kp"].as_array().unwrap().len() == 2));
     assert_eq!(meta["log_time"], "simulated");
@@ -438,12 +436,12 @@ fn the_arm_in_3d_follows_the_recorded_q_and_events_are_log_lines() {
     let robot = urdf_rs::read_from_string(descriptions[0].body["data"].as_str().unwrap()).unwrap();
     let states: BTreeMap<u64, &Msg> = msgs
         .iter()
-        .filter(|m| m.topic == "/npd/state")
+        .filter(|m| m.topic == "/npd/step")
         .map(|m| (m.log_time, m))
         .collect();
     let torques: BTreeMap<u64, &Msg> = msgs
         .iter()
-        .filter(|m| m.topic == "/npd/torque")
+        .filter(|m| m.topic == "/npd/step")
         .map(|m| (m.body["seq"].as_u64().unwrap(), m))
         .collect();
     let tfs: BTreeMap<u64, &Msg> = msgs
@@ -675,14 +673,14 @@ fn a_run_writes_the_layout_of_its_arms_joints() {
         per_field.entry(field.to_owned()).or_default().push(index);
     }
     for field in [
-        "/npd/state.q",
-        "/npd/state.q_target",
-        "/npd/torque.e",
-        "/npd/torque.tau_cmd",
-        "/npd/torque.tau",
-        "/npd/torque.tau_max",
-        "/npd/torque.kp",
-        "/npd/torque.kd",
+        "/npd/step.q",
+        "/npd/step.q_target",
+        "/npd/step.e",
+        "/npd/step.tau_cmd",
+        "/npd/step.tau",
+        "/npd/step.tau_max",
+        "/npd/step.kp",
+        "/npd/step.kd",
     ] {
         assert_eq!(per_field.get(field), Some(&(0..7).collect()), "{field}");
     }

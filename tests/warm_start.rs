@@ -17,7 +17,7 @@ fn root() -> &'static Path {
 struct Logged {
     /// (log time, message) of every `/npd/events` record.
     events: Vec<(u64, serde_json::Value)>,
-    /// (log time, message) of every `/npd/state` record.
+    /// (log time, message) of every `/npd/step` record.
     states: Vec<(u64, serde_json::Value)>,
 }
 
@@ -30,7 +30,7 @@ fn logged(out: &Path) -> Logged {
     for (topic, log_time, v) in common::cdr::messages(&bytes) {
         match topic.as_str() {
             "/npd/events" => l.events.push((log_time, v)),
-            "/npd/state" => l.states.push((log_time, v)),
+            "/npd/step" => l.states.push((log_time, v)),
             _ => {}
         }
     }

@@ -1,10 +1,16 @@
 #!/usr/bin/env python3
-"""Writes a small npd-rt log of format 2 (ROS 2 conventions), by the spec
-alone and with a writer that is not npd's: mcap-ros2-support's
+"""Writes a small npd-rt log of format 3 (or 2), ROS 2 conventions, by the
+spec alone and with a writer that is not npd's: mcap-ros2-support's
 ``mcap_ros2.writer.Writer``, which does the ``ros2msg`` parsing and the
 CDR encoding itself.
 
-    make_ros2_fixture.py OUT.mcap [--steps N]
+    make_ros2_fixture.py OUT.mcap [--steps N] [--format 3|2]
+
+Format 3 writes each step as one ``/npd/step`` message
+(``npd_msgs/msg/Step``: the state, torque and timing below in one), and
+two steps with a part missing, as the recorder writes a step it did not
+get whole: step 9 without its report (no torque, no timing), step 10
+without its state. Format 2, described below, writes them on three topics.
 
 It is the executable example of log format 2 (ROS 2 conventions):
 profile ``ros2``, zstd chunks (small ones, so that the file has several),
@@ -80,6 +86,30 @@ bool torque_rejected
 bool safe_action
 """
 
+STEP_MSG = """\
+uint64 seq
+float64 t
+float64[] q             # empty: the state was not recorded
+float64[] dq
+float64[] q_target
+float64[] tau_cmd       # empty: the step's report was not recorded
+float64[] tau
+float64[] tau_max
+float64[] kp            # empty without a controller message
+float64[] kd
+float64[] e
+bool has_command
+uint64 command_seq
+int64 wake_late_ns
+uint64 round_trip_ns
+uint64 compute_ns
+uint64 physics_ns
+uint64 state_latency_ns
+bool deadline_miss
+bool torque_rejected
+bool safe_action
+"""
+
 EVENT_MSG = """\
 uint64 seq
 float64 t
@@ -135,11 +165,17 @@ TF_MSG = with_nested(
 )
 LINK1_M = 0.45
 
-TOPICS = [
+STEP_TOPICS = {
+    2: [
+        ("/npd/state", "npd_msgs/msg/State", STATE_MSG, False),
+        ("/npd/torque", "npd_msgs/msg/Torque", TORQUE_MSG, False),
+        ("/npd/timing", "npd_msgs/msg/StepTiming", TIMING_MSG, False),
+    ],
+    3: [("/npd/step", "npd_msgs/msg/Step", STEP_MSG, False)],
+}
+
+OTHER_TOPICS = [
     # (topic, schema name, schema text, latched)
-    ("/npd/state", "npd_msgs/msg/State", STATE_MSG, False),
-    ("/npd/torque", "npd_msgs/msg/Torque", TORQUE_MSG, False),
-    ("/npd/timing", "npd_msgs/msg/StepTiming", TIMING_MSG, False),
     ("/npd/events", "npd_msgs/msg/Event", EVENT_MSG, False),
     ("/joint_states", "sensor_msgs/msg/JointState", JOINT_STATE_MSG, False),
     ("/robot_description", "std_msgs/msg/String", STRING_MSG, True),
@@ -221,11 +257,47 @@ def steps(n):
     return out
 
 
+def torque_msg(torque):
+    """The torque's fields as the .msg has them: the optional ones as
+    empty arrays, and has_command/command_seq."""
+    msg = dict(torque)
+    for key in ("kp", "kd", "e"):
+        msg.setdefault(key, [])
+    msg["has_command"] = "command_seq" in torque
+    msg.setdefault("command_seq", 0)
+    return msg
+
+
+def step_msg(state, torque, timing):
+    """A step of format 3 from its parts; a part that is None is left
+    empty (arrays) or zero."""
+    seq, t = (state or torque)["seq"], (state or torque)["t"]
+    msg = {"seq": seq, "t": t}
+    for key in ("q", "dq", "q_target"):
+        msg[key] = state[key] if state else []
+    if torque:
+        tm = torque_msg(torque)
+        for key in ("tau_cmd", "tau", "tau_max", "kp", "kd", "e", "has_command", "command_seq"):
+            msg[key] = tm[key]
+        for key, value in timing.items():
+            if key not in ("seq", "t"):
+                msg[key] = value
+    else:
+        for key in ("tau_cmd", "tau", "tau_max", "kp", "kd", "e"):
+            msg[key] = []
+        msg.update(has_command=False, command_seq=0, wake_late_ns=0, round_trip_ns=0)
+        msg.update(compute_ns=0, physics_ns=0, state_latency_ns=0)
+        msg.update(deadline_miss=False, torque_rejected=False, safe_action=False)
+    return msg
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("out", type=Path)
     ap.add_argument("--steps", type=int, default=12)
+    ap.add_argument("--format", type=int, choices=[2, 3], default=3)
     args = ap.parse_args()
+    topics = STEP_TOPICS[args.format] + OTHER_TOPICS
 
     base = 1_700_000_000_123_456_789  # log time of step 0's state [ns]
     period = 1_000_000
@@ -234,7 +306,7 @@ def main():
     with open(args.out, "wb") as f:
         w = Writer(f, chunk_size=2048)  # several chunks
         schemas = {}
-        for topic, name, text, latched in TOPICS:
+        for topic, name, text, latched in topics:
             schema = w.register_msgdef(name, text)
             schemas[topic] = schema
             # mcap_ros2's Writer makes a channel without metadata on first
@@ -262,7 +334,7 @@ def main():
                 "program": "make_ros2_fixture.py",
                 "version": "0",
                 "protocol_version": "1",
-                "log_format": "2",
+                "log_format": str(args.format),
             },
         )
 
@@ -299,17 +371,24 @@ def main():
             k = state["seq"]
             t_state = base + k * period
             t_step = t_state + 300_000
-            write("/npd/state", state, t_state)
-            # The torque message's fields, with the optional ones as the
-            # .msg has them (empty arrays, has_command/command_seq).
-            msg = dict(torque)
-            for key in ("kp", "kd", "e"):
-                msg.setdefault(key, [])
-            msg["has_command"] = "command_seq" in torque
-            msg.setdefault("command_seq", 0)
-            w.write_message("/npd/torque", schemas["/npd/torque"], msg, log_time=t_step)
-            expected.append({"topic": "/npd/torque", "record": torque})
-            write("/npd/timing", timing, t_step)
+            if args.format == 3:
+                # Step 9's report and step 10's state were not recorded.
+                parts = [None if k == 10 else state, None if k == 9 else torque]
+                w.write_message(
+                    "/npd/step", schemas["/npd/step"], step_msg(parts[0], parts[1], timing), log_time=t_state
+                )
+                if parts[0]:
+                    expected.append({"topic": "/npd/state", "record": state})
+                if parts[1]:
+                    expected.append({"topic": "/npd/torque", "record": torque})
+                    expected.append({"topic": "/npd/timing", "record": timing})
+                if None in parts:
+                    continue
+            else:
+                write("/npd/state", state, t_state)
+                w.write_message("/npd/torque", schemas["/npd/torque"], torque_msg(torque), log_time=t_step)
+                expected.append({"topic": "/npd/torque", "record": torque})
+                write("/npd/timing", timing, t_step)
             # For viewers at 100 Hz: the first step of each 10 ms of log
             # time, stamped at its state's time.
             slot = t_state // 10_000_000

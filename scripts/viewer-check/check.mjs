@@ -205,7 +205,7 @@ function sourceTimes(text) {
 /// Topic rows: Studio "/topic\nschema\ncount", Lichtblick
 /// "/topic\nschema\n1000.00 Hz\ncount"; live, Lichtblick lists
 /// "/topic\nschema" and maybe a rate. Schemas are ROS 2 type names
-/// (npd_msgs/msg/State).
+/// (npd_msgs/msg/Step).
 function topicRows(text, live = false) {
   const topics = {};
   const re = live
@@ -576,7 +576,7 @@ function expectedView(layout, log) {
         .filter(([, v]) => v !== undefined);
     }
   }
-  const lateness = messagesOf("/npd/timing").map(([, m]) => Number(m.wake_late_ns ?? 0));
+  const lateness = messagesOf("/npd/step").map(([, m]) => Number(m.wake_late_ns ?? 0));
   return {
     plots,
     paths,

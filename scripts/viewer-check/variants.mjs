@@ -28,11 +28,11 @@ export const VARIANTS = [
   },
   {
     name: "unknown-type",
-    what: "an unknown field type in /npd/torque's schema (float65[] kp)",
+    what: "an unknown field type in /npd/step's schema (float65[] kp)",
     breaks: ["problems", "topics", "plots"],
     schema: (topic, schema) => {
-      if (topic !== "/npd/torque") return schema;
-      if (!/^float64\[\] kp\b/m.test(schema)) throw new Error("/npd/torque's schema has no float64[] kp");
+      if (topic !== "/npd/step") return schema;
+      if (!/^float64\[\] kp\b/m.test(schema)) throw new Error("/npd/step's schema has no float64[] kp");
       return schema.replace(/^float64\[\] kp\b/m, "float65[] kp");
     },
   },
