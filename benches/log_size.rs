@@ -74,7 +74,8 @@ fn messages(cfg: &mut Config) -> Vec<(u64, Message)> {
 }
 
 /// What the writer is given: a step (its state, and its torque with its
-/// timing) or an event, with its wall time.
+/// timing) or an event, with its wall time (held in one Vec, unboxed).
+#[allow(clippy::large_enum_variant)]
 enum Item {
     Step(
         u64,

@@ -417,8 +417,8 @@ impl McapLog {
                 frame_id: "",
             },
             name: &names,
-            position: &s.q,
-            velocity: &s.dq,
+            position: s.q,
+            velocity: s.dq,
             effort: tau,
         };
         let written = self.write_at(channel::JOINT_STATES, s.log_time, s.wall_ns, &js);

@@ -106,7 +106,7 @@ fn timing(seq: u64) -> TimingRecord {
         compute_ns: 0,
         physics_ns: 0,
         state_latency_ns: 0,
-        deadline_miss: seq % 7 == 0,
+        deadline_miss: seq.is_multiple_of(7),
         torque_rejected: false,
         safe_action: false,
     }

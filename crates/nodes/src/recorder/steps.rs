@@ -36,7 +36,10 @@ pub(super) struct StepJoiner {
 pub(super) type ReadyStep = (StepReport, Option<u64>, Option<Torque>, Option<JointState>);
 
 /// A part of the log the joiner hands out: a whole step, or a state whose
-/// step report never comes (a later step's did, or the run ended).
+/// step report never comes (a later step's did, or the run ended). Not
+/// boxed: it lives on the stack until it is written, and a box would cost
+/// an allocation per step.
+#[allow(clippy::large_enum_variant)]
 pub(super) enum Joined {
     /// A step report with what it joins.
     Step(ReadyStep),
