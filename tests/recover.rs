@@ -153,12 +153,13 @@ fn the_timed_flush_ends_a_chunk_at_least_once_a_second() {
     assert_run_left_nothing(v["run_id"].as_str().unwrap());
 }
 
-/// A lockstep log of 2 s (several chunks) in `dir`.
+/// A lockstep log of 3 s in `dir`: at least 4 chunks by size alone (about
+/// 680 steps of 2 joints fill a 256 KiB chunk), whatever the timed flushes.
 fn make_log(dir: &Path) -> PathBuf {
     let (code, _, err) = npd_run(
         &config("paper-npd.toml"),
         dir,
-        &["--mode", "lockstep", "--duration", "2.0"],
+        &["--mode", "lockstep", "--duration", "3.0"],
     );
     assert_eq!(code, 0, "{err}");
     dir.join("run.mcap")
