@@ -485,69 +485,18 @@ fn a_bad_attachment_crc_is_a_one_line_error_and_recover_skips_that_attachment() 
     assert_eq!(fixed.states.len(), 300);
 }
 
-/// A log of format 1 (JSON messages, written by the build of commit
-/// 6caa4d7: `npd run configs/paper-npd.toml --mode lockstep --duration
-/// 0.2`), kept as it was written: every command still reads it.
-#[test]
-fn a_format_1_json_log_still_reads_in_info_export_and_replay() {
-    let log =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/format1-paper-npd-lockstep.mcap");
+/// A log kept as it was written in `tests/data/`, read by every command:
+/// `npd info --json` (its object returned), `npd export` (the records per
+/// topic counted, and the first state), `replay --resim` and `--verify`
+/// (both must pass), and `npd info` naming its format as `says`.
+fn an_old_log_reads(file: &str, says: &str) -> (Value, [usize; 4], Value) {
+    let log = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(file);
     let log = log.to_str().unwrap();
     let o = run(&["info", log, "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let v = json(&o);
-    assert_eq!(v["format"], 1);
-    assert_eq!(v["steps_recorded"], 200);
-    assert_eq!(v["topics"]["/joint_state"]["count"], 200);
-    assert_eq!(v["topics"]["/tf"]["count"], 200);
-    let o = run(&["export", log]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let lines: Vec<Value> = stdout(&o)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    let count = |topic: &str| lines.iter().filter(|l| l["topic"] == topic).count();
-    assert_eq!(
-        [
-            count("/npd/state"),
-            count("/npd/torque"),
-            count("/npd/timing"),
-            count("/npd/events")
-        ],
-        [200, 200, 200, 2]
-    );
-    assert_eq!(lines[0]["record"]["q"], serde_json::json!([0.0, 0.0]));
-    for args in [["replay", log, "--resim"], ["replay", log, "--verify"]] {
-        let o = run(&args);
-        assert_eq!(
-            o.status.code(),
-            Some(0),
-            "{args:?}: {}{}",
-            stdout(&o),
-            stderr(&o)
-        );
-    }
-    let o = run(&["info", log]);
-    assert!(stdout(&o).contains("format: 1 (JSON"), "{}", stdout(&o));
-}
-
-/// A log of format 2 (a step on `/npd/state`, `/npd/torque` and
-/// `/npd/timing`, written by the build of commit 7d22acf: `npd run
-/// configs/paper-npd.toml --mode lockstep --duration 0.2`), kept as it was
-/// written: every command still reads it, and exports it as format 3's.
-#[test]
-fn a_format_2_log_still_reads_in_info_export_and_replay() {
-    let log =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/format2-paper-npd-lockstep.mcap");
-    let log = log.to_str().unwrap();
-    let o = run(&["info", log, "--json"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v = json(&o);
-    assert_eq!(
-        (v["format"].clone(), v["steps_recorded"].clone()),
-        (2.into(), 200.into())
-    );
-    assert_eq!(v["topics"]["/npd/torque"]["count"], 200);
+    let info = json(&o);
     let o = run(&["export", log]);
     assert!(o.status.success(), "{}", stderr(&o));
     let lines: Vec<Value> = stdout(&o)
@@ -556,7 +505,6 @@ fn a_format_2_log_still_reads_in_info_export_and_replay() {
         .collect();
     let count = |topic: &str| lines.iter().filter(|l| l["topic"] == topic).count();
     let counts = ["/npd/state", "/npd/torque", "/npd/timing", "/npd/events"].map(count);
-    assert_eq!(counts, [200, 200, 200, 2]);
     for args in [["replay", log, "--resim"], ["replay", log, "--verify"]] {
         let o = run(&args);
         assert_eq!(
@@ -568,7 +516,37 @@ fn a_format_2_log_still_reads_in_info_export_and_replay() {
         );
     }
     let o = run(&["info", log]);
-    assert!(stdout(&o).contains("format: 2 (ROS 2"), "{}", stdout(&o));
+    assert!(stdout(&o).contains(says), "{}", stdout(&o));
+    (info, counts, lines[0]["record"].clone())
+}
+
+/// A log of format 1 (JSON messages, written by the build of commit
+/// 6caa4d7: `npd run configs/paper-npd.toml --mode lockstep --duration
+/// 0.2`), kept as it was written: every command still reads it.
+#[test]
+fn a_format_1_json_log_still_reads_in_info_export_and_replay() {
+    let (v, counts, first) = an_old_log_reads("format1-paper-npd-lockstep.mcap", "format: 1 (JSON");
+    assert_eq!(v["format"], 1);
+    assert_eq!(v["steps_recorded"], 200);
+    assert_eq!(v["topics"]["/joint_state"]["count"], 200);
+    assert_eq!(v["topics"]["/tf"]["count"], 200);
+    assert_eq!(counts, [200, 200, 200, 2]);
+    assert_eq!(first["q"], serde_json::json!([0.0, 0.0]));
+}
+
+/// A log of format 2 (a step on `/npd/state`, `/npd/torque` and
+/// `/npd/timing`, written by the build of commit 7d22acf: `npd run
+/// configs/paper-npd.toml --mode lockstep --duration 0.2`), kept as it was
+/// written: every command still reads it, and exports it as format 3's.
+#[test]
+fn a_format_2_log_still_reads_in_info_export_and_replay() {
+    let (v, counts, _) = an_old_log_reads("format2-paper-npd-lockstep.mcap", "format: 2 (ROS 2");
+    assert_eq!(
+        (v["format"].clone(), v["steps_recorded"].clone()),
+        (2.into(), 200.into())
+    );
+    assert_eq!(v["topics"]["/npd/torque"]["count"], 200);
+    assert_eq!(counts, [200, 200, 200, 2]);
 }
 
 /// `npd export LOG | head -1`: the command ends when the pipe closes (by

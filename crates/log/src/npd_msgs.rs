@@ -107,14 +107,32 @@ pub struct StepParts<'a> {
     pub report: Option<(&'a TorqueRecord, &'a TimingRecord)>,
 }
 
-/// `npd_msgs/msg/Step` as written.
-#[derive(Serialize)]
-pub struct StepOut<'a> {
-    seq: u64,
-    t: f64,
+/// A state's fields in `npd_msgs/msg/Step` and `npd_msgs/msg/State`
+/// (format 2), in their order: empty for a state not recorded. CDR has no
+/// nesting of its own (a struct's fields are written in line), so these
+/// parts give the messages their layouts, each written once.
+#[derive(Serialize, Default)]
+struct StateFields<'a> {
     q: &'a [f64],
     dq: &'a [f64],
     q_target: &'a [f64],
+}
+
+impl<'a> StateFields<'a> {
+    fn of(s: Option<&'a StateRecord>) -> StateFields<'a> {
+        s.map_or_else(StateFields::default, |s| StateFields {
+            q: &s.q,
+            dq: &s.dq,
+            q_target: &s.q_target,
+        })
+    }
+}
+
+/// A torque's fields in `npd_msgs/msg/Step` and `npd_msgs/msg/Torque`
+/// (format 2): empty arrays for a torque not recorded, and for the gains
+/// and error of a step that applied no controller message.
+#[derive(Serialize, Default)]
+struct TorqueFields<'a> {
     tau_cmd: &'a [f64],
     tau: &'a [f64],
     tau_max: &'a [f64],
@@ -123,11 +141,30 @@ pub struct StepOut<'a> {
     e: &'a [f64],
     has_command: bool,
     command_seq: u64,
-    timing: TimingFields,
 }
 
-/// The timing fields of `npd_msgs/msg/Step`, in its order (CDR has no
-/// nesting of its own: a struct's fields are written in line).
+fn or_empty(a: &Option<JointVec>) -> &[f64] {
+    a.as_ref().map_or(&[], |a| &a[..])
+}
+
+impl<'a> TorqueFields<'a> {
+    fn of(r: Option<&'a TorqueRecord>) -> TorqueFields<'a> {
+        r.map_or_else(TorqueFields::default, |r| TorqueFields {
+            tau_cmd: &r.tau_cmd,
+            tau: &r.tau,
+            tau_max: &r.tau_max,
+            kp: or_empty(&r.kp),
+            kd: or_empty(&r.kd),
+            e: or_empty(&r.e),
+            has_command: r.command_seq.is_some(),
+            command_seq: r.command_seq.unwrap_or(0),
+        })
+    }
+}
+
+/// The timing fields of `npd_msgs/msg/Step` and `npd_msgs/msg/StepTiming`
+/// (format 2), written and read (they hold no arrays); zero for a step
+/// whose report was not recorded.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 struct TimingFields {
     wake_late_ns: i64,
@@ -155,6 +192,34 @@ impl From<&TimingRecord> for TimingFields {
     }
 }
 
+impl TimingFields {
+    /// The record of step `seq` at time `t`.
+    fn record(self, seq: u64, t: f64) -> TimingRecord {
+        TimingRecord {
+            seq,
+            t,
+            wake_late_ns: self.wake_late_ns,
+            round_trip_ns: self.round_trip_ns,
+            compute_ns: self.compute_ns,
+            physics_ns: self.physics_ns,
+            state_latency_ns: self.state_latency_ns,
+            deadline_miss: self.deadline_miss,
+            torque_rejected: self.torque_rejected,
+            safe_action: self.safe_action,
+        }
+    }
+}
+
+/// `npd_msgs/msg/Step` as written.
+#[derive(Serialize)]
+pub struct StepOut<'a> {
+    pub(crate) seq: u64,
+    pub(crate) t: f64,
+    state: StateFields<'a>,
+    torque: TorqueFields<'a>,
+    timing: TimingFields,
+}
+
 impl<'a> From<StepParts<'a>> for StepOut<'a> {
     fn from(p: StepParts<'a>) -> StepOut<'a> {
         let (seq, t) = match (p.state, p.report) {
@@ -162,93 +227,13 @@ impl<'a> From<StepParts<'a>> for StepOut<'a> {
             (None, Some((r, _))) => (r.seq, r.t),
             (None, None) => (0, 0.0),
         };
-        let torque = p.report.map(|(r, _)| r);
         StepOut {
             seq,
             t,
-            q: p.state.map_or(&[], |s| &s.q),
-            dq: p.state.map_or(&[], |s| &s.dq),
-            q_target: p.state.map_or(&[], |s| &s.q_target),
-            tau_cmd: torque.map_or(&[], |r| &r.tau_cmd),
-            tau: torque.map_or(&[], |r| &r.tau),
-            tau_max: torque.map_or(&[], |r| &r.tau_max),
-            kp: torque.map_or(&[], |r| or_empty(&r.kp)),
-            kd: torque.map_or(&[], |r| or_empty(&r.kd)),
-            e: torque.map_or(&[], |r| or_empty(&r.e)),
-            has_command: torque.is_some_and(|r| r.command_seq.is_some()),
-            command_seq: torque.and_then(|r| r.command_seq).unwrap_or(0),
+            state: StateFields::of(p.state),
+            torque: TorqueFields::of(p.report.map(|(r, _)| r)),
             timing: p.report.map(|(_, m)| m.into()).unwrap_or_default(),
         }
-    }
-}
-
-/// `npd_msgs/msg/Step` as read.
-#[derive(Deserialize)]
-pub struct StepIn {
-    seq: u64,
-    t: f64,
-    q: Vec<f64>,
-    dq: Vec<f64>,
-    q_target: Vec<f64>,
-    tau_cmd: Vec<f64>,
-    tau: Vec<f64>,
-    tau_max: Vec<f64>,
-    kp: Vec<f64>,
-    kd: Vec<f64>,
-    e: Vec<f64>,
-    has_command: bool,
-    command_seq: u64,
-    timing: TimingFields,
-}
-
-/// A step's records as read: its state and its torque with its timing,
-/// each when it was recorded.
-pub type StepRecords = (Option<StateRecord>, Option<(TorqueRecord, TimingRecord)>);
-
-impl TryFrom<StepIn> for StepRecords {
-    type Error = String;
-    fn try_from(m: StepIn) -> Result<StepRecords, String> {
-        let state = if m.q.is_empty() {
-            None
-        } else {
-            StateRecord::try_from(StateIn {
-                seq: m.seq,
-                t: m.t,
-                q: m.q,
-                dq: m.dq,
-                q_target: m.q_target,
-            })
-            .map(Some)?
-        };
-        if m.tau_cmd.is_empty() {
-            return Ok((state, None));
-        }
-        let torque = TorqueRecord::try_from(TorqueIn {
-            seq: m.seq,
-            t: m.t,
-            tau_cmd: m.tau_cmd,
-            tau: m.tau,
-            tau_max: m.tau_max,
-            kp: m.kp,
-            kd: m.kd,
-            e: m.e,
-            has_command: m.has_command,
-            command_seq: m.command_seq,
-        })?;
-        let f = m.timing;
-        let timing = TimingRecord {
-            seq: m.seq,
-            t: m.t,
-            wake_late_ns: f.wake_late_ns,
-            round_trip_ns: f.round_trip_ns,
-            compute_ns: f.compute_ns,
-            physics_ns: f.physics_ns,
-            state_latency_ns: f.state_latency_ns,
-            deadline_miss: f.deadline_miss,
-            torque_rejected: f.torque_rejected,
-            safe_action: f.safe_action,
-        };
-        Ok((state, Some((torque, timing))))
     }
 }
 
@@ -257,9 +242,7 @@ impl TryFrom<StepIn> for StepRecords {
 pub struct StateOut<'a> {
     seq: u64,
     t: f64,
-    q: &'a [f64],
-    dq: &'a [f64],
-    q_target: &'a [f64],
+    state: StateFields<'a>,
 }
 
 impl<'a> From<&'a StateRecord> for StateOut<'a> {
@@ -267,30 +250,17 @@ impl<'a> From<&'a StateRecord> for StateOut<'a> {
         StateOut {
             seq: r.seq,
             t: r.t,
-            q: &r.q,
-            dq: &r.dq,
-            q_target: &r.q_target,
+            state: StateFields::of(Some(r)),
         }
     }
 }
 
-/// `npd_msgs/msg/Torque` as written.
+/// `npd_msgs/msg/Torque` as written (format 2).
 #[derive(Serialize)]
 pub struct TorqueOut<'a> {
     seq: u64,
     t: f64,
-    tau_cmd: &'a [f64],
-    tau: &'a [f64],
-    tau_max: &'a [f64],
-    kp: &'a [f64],
-    kd: &'a [f64],
-    e: &'a [f64],
-    has_command: bool,
-    command_seq: u64,
-}
-
-fn or_empty(a: &Option<JointVec>) -> &[f64] {
-    a.as_ref().map_or(&[], |a| &a[..])
+    torque: TorqueFields<'a>,
 }
 
 impl<'a> From<&'a TorqueRecord> for TorqueOut<'a> {
@@ -298,31 +268,17 @@ impl<'a> From<&'a TorqueRecord> for TorqueOut<'a> {
         TorqueOut {
             seq: r.seq,
             t: r.t,
-            tau_cmd: &r.tau_cmd,
-            tau: &r.tau,
-            tau_max: &r.tau_max,
-            kp: or_empty(&r.kp),
-            kd: or_empty(&r.kd),
-            e: or_empty(&r.e),
-            has_command: r.command_seq.is_some(),
-            command_seq: r.command_seq.unwrap_or(0),
+            torque: TorqueFields::of(Some(r)),
         }
     }
 }
 
-/// `npd_msgs/msg/StepTiming` (written and read: it has no arrays).
+/// `npd_msgs/msg/StepTiming` (format 2; written and read: it has no arrays).
 #[derive(Serialize, Deserialize)]
 pub struct TimingMsg {
     seq: u64,
     t: f64,
-    wake_late_ns: i64,
-    round_trip_ns: u64,
-    compute_ns: u64,
-    physics_ns: u64,
-    state_latency_ns: u64,
-    deadline_miss: bool,
-    torque_rejected: bool,
-    safe_action: bool,
+    timing: TimingFields,
 }
 
 impl From<&TimingRecord> for TimingMsg {
@@ -330,32 +286,14 @@ impl From<&TimingRecord> for TimingMsg {
         TimingMsg {
             seq: r.seq,
             t: r.t,
-            wake_late_ns: r.wake_late_ns,
-            round_trip_ns: r.round_trip_ns,
-            compute_ns: r.compute_ns,
-            physics_ns: r.physics_ns,
-            state_latency_ns: r.state_latency_ns,
-            deadline_miss: r.deadline_miss,
-            torque_rejected: r.torque_rejected,
-            safe_action: r.safe_action,
+            timing: r.into(),
         }
     }
 }
 
 impl From<TimingMsg> for TimingRecord {
     fn from(m: TimingMsg) -> TimingRecord {
-        TimingRecord {
-            seq: m.seq,
-            t: m.t,
-            wake_late_ns: m.wake_late_ns,
-            round_trip_ns: m.round_trip_ns,
-            compute_ns: m.compute_ns,
-            physics_ns: m.physics_ns,
-            state_latency_ns: m.state_latency_ns,
-            deadline_miss: m.deadline_miss,
-            torque_rejected: m.torque_rejected,
-            safe_action: m.safe_action,
-        }
+        m.timing.record(m.seq, m.t)
     }
 }
 
@@ -379,16 +317,6 @@ impl<'a> From<&'a EventRecord> for EventOut<'a> {
             message: &r.message,
         }
     }
-}
-
-/// `npd_msgs/msg/State` as read.
-#[derive(Deserialize)]
-pub struct StateIn {
-    seq: u64,
-    t: f64,
-    q: Vec<f64>,
-    dq: Vec<f64>,
-    q_target: Vec<f64>,
 }
 
 /// An array of the log as one of the records' (one value per joint).
@@ -417,25 +345,31 @@ fn maybe_joints(field: &str, v: Vec<f64>) -> Result<Option<JointVec>, String> {
     }
 }
 
-impl TryFrom<StateIn> for StateRecord {
-    type Error = String;
-    fn try_from(m: StateIn) -> Result<StateRecord, String> {
-        let q = joints("q", m.q)?;
+/// [`StateFields`] as read.
+#[derive(Deserialize)]
+struct StateFieldsIn {
+    q: Vec<f64>,
+    dq: Vec<f64>,
+    q_target: Vec<f64>,
+}
+
+impl StateFieldsIn {
+    /// The record of step `seq` at time `t`.
+    fn record(self, seq: u64, t: f64) -> Result<StateRecord, String> {
+        let q = joints("q", self.q)?;
         Ok(StateRecord {
-            seq: m.seq,
-            t: m.t,
-            dq: joints_like(&q, "dq", m.dq)?,
-            q_target: joints_like(&q, "q_target", m.q_target)?,
+            seq,
+            t,
+            dq: joints_like(&q, "dq", self.dq)?,
+            q_target: joints_like(&q, "q_target", self.q_target)?,
             q,
         })
     }
 }
 
-/// `npd_msgs/msg/Torque` as read.
+/// [`TorqueFields`] as read.
 #[derive(Deserialize)]
-pub struct TorqueIn {
-    seq: u64,
-    t: f64,
+struct TorqueFieldsIn {
     tau_cmd: Vec<f64>,
     tau: Vec<f64>,
     tau_max: Vec<f64>,
@@ -446,21 +380,82 @@ pub struct TorqueIn {
     command_seq: u64,
 }
 
+impl TorqueFieldsIn {
+    /// The record of step `seq` at time `t`.
+    fn record(self, seq: u64, t: f64) -> Result<TorqueRecord, String> {
+        let tau_cmd = joints("tau_cmd", self.tau_cmd)?;
+        Ok(TorqueRecord {
+            seq,
+            t,
+            tau: joints_like(&tau_cmd, "tau", self.tau)?,
+            tau_max: joints_like(&tau_cmd, "tau_max", self.tau_max)?,
+            tau_cmd,
+            kp: maybe_joints("kp", self.kp)?,
+            kd: maybe_joints("kd", self.kd)?,
+            e: maybe_joints("e", self.e)?,
+            command_seq: self.has_command.then_some(self.command_seq),
+        })
+    }
+}
+
+/// `npd_msgs/msg/Step` as read.
+#[derive(Deserialize)]
+pub struct StepIn {
+    seq: u64,
+    t: f64,
+    state: StateFieldsIn,
+    torque: TorqueFieldsIn,
+    timing: TimingFields,
+}
+
+/// A step's records as read: its state and its torque with its timing,
+/// each when it was recorded.
+pub type StepRecords = (Option<StateRecord>, Option<(TorqueRecord, TimingRecord)>);
+
+impl TryFrom<StepIn> for StepRecords {
+    type Error = String;
+    fn try_from(m: StepIn) -> Result<StepRecords, String> {
+        let (seq, t) = (m.seq, m.t);
+        let state = if m.state.q.is_empty() {
+            None
+        } else {
+            Some(m.state.record(seq, t)?)
+        };
+        if m.torque.tau_cmd.is_empty() {
+            return Ok((state, None));
+        }
+        let report = (m.torque.record(seq, t)?, m.timing.record(seq, t));
+        Ok((state, Some(report)))
+    }
+}
+
+/// `npd_msgs/msg/State` as read (format 2).
+#[derive(Deserialize)]
+pub struct StateIn {
+    seq: u64,
+    t: f64,
+    state: StateFieldsIn,
+}
+
+impl TryFrom<StateIn> for StateRecord {
+    type Error = String;
+    fn try_from(m: StateIn) -> Result<StateRecord, String> {
+        m.state.record(m.seq, m.t)
+    }
+}
+
+/// `npd_msgs/msg/Torque` as read (format 2).
+#[derive(Deserialize)]
+pub struct TorqueIn {
+    seq: u64,
+    t: f64,
+    torque: TorqueFieldsIn,
+}
+
 impl TryFrom<TorqueIn> for TorqueRecord {
     type Error = String;
     fn try_from(m: TorqueIn) -> Result<TorqueRecord, String> {
-        let tau_cmd = joints("tau_cmd", m.tau_cmd)?;
-        Ok(TorqueRecord {
-            seq: m.seq,
-            t: m.t,
-            tau: joints_like(&tau_cmd, "tau", m.tau)?,
-            tau_max: joints_like(&tau_cmd, "tau_max", m.tau_max)?,
-            tau_cmd,
-            kp: maybe_joints("kp", m.kp)?,
-            kd: maybe_joints("kd", m.kd)?,
-            e: maybe_joints("e", m.e)?,
-            command_seq: m.has_command.then_some(m.command_seq),
-        })
+        m.torque.record(m.seq, m.t)
     }
 }
 
@@ -539,29 +534,26 @@ mod tests {
     #[test]
     fn a_state_of_seven_joints_reads_and_a_torn_one_is_refused_with_the_field() {
         let mut buf = Vec::new();
-        let seven = StateOut {
+        let state = |q: &'static [f64], dq: &'static [f64]| StateOut {
             seq: 0,
             t: 0.0,
-            q: &[0.5; 7],
-            dq: &[0.0; 7],
-            q_target: &[1.0; 7],
+            state: StateFields {
+                q,
+                dq,
+                q_target: &[1.0; 7],
+            },
         };
+        let seven = state(&[0.5; 7], &[0.0; 7]);
         encode(&mut buf, &seven).unwrap();
         let s = StateRecord::try_from(decode::<StateIn>(&buf).unwrap()).unwrap();
         assert_eq!(&*s.q, &[0.5; 7]);
         buf.clear();
-        let torn = StateOut {
-            dq: &[0.0; 6],
-            ..seven
-        };
+        let torn = state(&[0.5; 7], &[0.0; 6]);
         encode(&mut buf, &torn).unwrap();
         let e = StateRecord::try_from(decode::<StateIn>(&buf).unwrap()).unwrap_err();
         assert_eq!(e, "dq has 6 elements, the message's first array 7");
         buf.clear();
-        let long = StateOut {
-            q: &[0.0; 17],
-            ..seven
-        };
+        let long = state(&[0.0; 17], &[0.0; 7]);
         encode(&mut buf, &long).unwrap();
         let e = StateRecord::try_from(decode::<StateIn>(&buf).unwrap()).unwrap_err();
         assert_eq!(e, "q: 17 joints, more than the 16 npd-rt takes");

@@ -4,7 +4,7 @@
 //! A reader: depends on the records, the error type, the record walk of
 //! `scan` and the decoding of [`crate::read`]; never on the writer.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -25,6 +25,8 @@ pub struct LogTail {
     path: PathBuf,
     offset: u64,
     topics: HashMap<u16, Decoding>,
+    /// The records of the message being read (kept: no allocation a message).
+    decoded: VecDeque<Message>,
 }
 
 /// What [`LogTail::poll`] found.
@@ -43,6 +45,7 @@ impl LogTail {
             path: path.to_owned(),
             offset: 0,
             topics: HashMap::new(),
+            decoded: VecDeque::new(),
         }
     }
 
@@ -117,11 +120,11 @@ impl LogTail {
                 ) {
                     return;
                 }
-                let mut decoded = std::collections::VecDeque::new();
-                if d.decode(header.log_time, &data, &mut decoded).is_err() {
+                self.decoded.clear();
+                if d.decode(header.log_time, &data, &mut self.decoded).is_err() {
                     return;
                 }
-                for m in decoded {
+                for m in self.decoded.drain(..) {
                     match m {
                         Message::Timing(t) => update.timings.push(t),
                         Message::State { record: s, .. } => {

@@ -383,12 +383,7 @@ impl McapLog {
     /// state and its torque.
     pub fn step(&mut self, wall_ns: u64, parts: StepParts<'_>) -> Result<(), LogError> {
         let msg = StepOut::from(parts);
-        let t = parts
-            .state
-            .map(|s| s.t)
-            .or(parts.report.map(|(r, _)| r.t))
-            .unwrap_or(0.0);
-        let log_time = self.write(channel::STEP, wall_ns, t, &msg)?;
+        let log_time = self.write(channel::STEP, wall_ns, msg.t, &msg)?;
         let (Some(s), Some((r, _))) = (parts.state, parts.report) else {
             return Ok(());
         };

@@ -22,8 +22,9 @@ const MAX_STATES_KEPT: usize = 16_384;
 pub(super) struct StepJoiner {
     /// Controller torques by the seq of the state they answer.
     torques: BTreeMap<u64, Torque>,
-    /// States not yet written, by seq.
-    states: BTreeMap<u64, JointState>,
+    /// States not yet written, in seq order (they come in order: a
+    /// VecDeque, with no allocation a step once it has grown).
+    states: VecDeque<JointState>,
     /// The highest state seq kept so far.
     newest_state: Option<u64>,
     /// Step reports not yet written, with the monotonic time each came.
@@ -60,23 +61,31 @@ impl StepJoiner {
     /// handed back when too many wait.
     pub(super) fn keep_state(&mut self, s: JointState) -> Option<JointState> {
         self.newest_state = Some(self.newest_state.map_or(s.seq, |n| n.max(s.seq)));
-        self.states.insert(s.seq, s);
+        match self.state_index(s.seq) {
+            Ok(i) => self.states[i] = s,
+            Err(i) => self.states.insert(i, s),
+        }
         if self.states.len() > MAX_STATES_KEPT {
-            return self.states.pop_first().map(|(_, s)| s);
+            return self.states.pop_front();
         }
         None
+    }
+
+    /// Where the state of `seq` is kept (`Err`: where it would go).
+    fn state_index(&self, seq: u64) -> Result<usize, usize> {
+        self.states.binary_search_by_key(&seq, |s| s.seq)
     }
 
     /// A state kept whose report can no longer come: older than the oldest
     /// waiting report, or any when `all` (the run ended) and none waits.
     pub(super) fn orphan_state(&mut self, all: bool) -> Option<JointState> {
-        let (&seq, _) = self.states.first_key_value()?;
+        let seq = self.states.front()?.seq;
         let orphan = match self.pending.front() {
             Some((r, _)) => seq < r.seq,
             None => all,
         };
         if orphan {
-            self.states.pop_first().map(|(_, s)| s)
+            self.states.pop_front()
         } else {
             None
         }
@@ -119,7 +128,7 @@ impl StepJoiner {
         let (r, seen) = self.pending.front().copied()?;
         // A state is published before its step's report: one not here yet
         // is still in its queue, unless a later one came (then it was lost).
-        let state_due = !self.states.contains_key(&r.seq)
+        let state_due = self.state_index(r.seq).is_err()
             && self.newest_state.is_none_or(|n| n < r.seq)
             && now_ns() < seen + TORQUE_PATIENCE_NS;
         if state_due {
@@ -142,7 +151,10 @@ impl StepJoiner {
             None => None,
         };
         self.pending.pop_front();
-        let state = self.states.remove(&r.seq);
+        let state = self
+            .state_index(r.seq)
+            .ok()
+            .and_then(|i| self.states.remove(i));
         Some((r, applied, torque, state))
     }
 
