@@ -74,6 +74,41 @@ fn ipc(c: &mut Criterion) {
 fn mcap_write(c: &mut Criterion) {
     mcap_write_with(c, false);
     mcap_write_with(c, true);
+    mcap_write_panda(c);
+}
+
+/// One step of the Franka Panda (7 joints, `configs/panda-npd.toml`) into
+/// the log as the recorder writes it: `/npd/step`, and every 10 ms
+/// `/joint_states` and the `/tf` of all its links, with its URDF. Target
+/// (issue 21): at most 4 µs per step for a 7-joint arm.
+fn mcap_write_panda(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/panda-npd.toml");
+    let cfg = Config::load(&path).unwrap();
+    let chain = npd_model::config::robot_chain(&path).unwrap();
+    let traj = npd_sim::simulate_arm(&cfg, chain).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
+    let mut log = npd_nodes::recorder::with_arm(log, &cfg, &path).unwrap();
+    let mut g = c.benchmark_group("mcap");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("write_one_step_panda_with_urdf", |b| {
+        let mut n = 0u64;
+        let mut jitter = 0x9e37_79b9_7f4a_7c15u64;
+        b.iter(|| {
+            let s = &traj.steps[(n % traj.steps.len() as u64) as usize];
+            jitter = jitter.wrapping_mul(6364136223846793005).wrapping_add(1);
+            let (state, torque, timing) = step_records::of(s, &cfg, jitter >> 33);
+            let t = 1_700_000_000_000_000_000 + n * 1_000_000;
+            n += 1;
+            let parts = StepParts {
+                state: Some(&state),
+                report: Some((&torque, &timing)),
+            };
+            log.step(t, parts).unwrap();
+        })
+    });
+    g.finish();
+    log.finish().unwrap();
 }
 
 /// One step into the log, as the recorder writes it: `/npd/step`, and the

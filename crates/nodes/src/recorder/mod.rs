@@ -212,6 +212,26 @@ fn urdf_description(
     Ok((urdf, names, frames))
 }
 
+/// The log with the arm of `cfg` (loaded from `config`) for viewers: the
+/// paper's arm drawn, or a URDF arm's file with primitives for
+/// `/robot_description`, its `/tf` and the file itself attached.
+pub fn with_arm(log: McapLog, cfg: &Config, config: &Path) -> Result<McapLog> {
+    if let Some(arm) = ArmGeometry::of(cfg) {
+        return Ok(log.with_robot(arm));
+    }
+    let (urdf, names, frames) = urdf_description(config)?;
+    let drawn = npd_robot::viewer::viewer_urdf(&urdf)
+        .context("the URDF with primitives for /robot_description")?;
+    let mut log = log.with_urdf(drawn, names, frames);
+    log.attach(
+        npd_log::format::ROBOT_URDF_ATTACHMENT,
+        "application/xml",
+        urdf.as_bytes(),
+        wall_ns(),
+    )?;
+    Ok(log)
+}
+
 /// The viewers' layout for the arm's `joints` joints, beside the log.
 fn write_layout(dir: &RunDir, joints: usize) -> Result<()> {
     let path = dir.layout();
@@ -228,22 +248,7 @@ impl<'a> Recorder<'a> {
         let path = dir.log();
         let timeline = Timeline::for_mode(cfg.runtime.mode);
         let mut log = McapLog::create_with_chunk_size(&path, timeline, chunk_bytes()?)?;
-        log = match ArmGeometry::of(cfg) {
-            Some(arm) => log.with_robot(arm),
-            None => {
-                let (urdf, names, frames) = urdf_description(&args.config)?;
-                let drawn = npd_robot::viewer::viewer_urdf(&urdf)
-                    .context("the URDF with primitives for /robot_description")?;
-                let mut log = log.with_urdf(drawn, names, frames);
-                log.attach(
-                    npd_log::format::ROBOT_URDF_ATTACHMENT,
-                    "application/xml",
-                    urdf.as_bytes(),
-                    wall_ns(),
-                )?;
-                log
-            }
-        };
+        log = with_arm(log, cfg, &args.config)?;
         if let Some(live) = live_view()? {
             log = log.with_live(live);
         }
