@@ -832,10 +832,15 @@ async function liveCheck(browser, opts, layout) {
       `http://127.0.0.1:${web}/?ds=foxglove-websocket&ds.url=${encodeURIComponent(`ws://${addr}`)}&layoutUrl=${encodeURIComponent(`http://127.0.0.1:${web}/layout.json`)}`,
     );
     await page.getByRole("tab", { name: /Topics/ }).click({ timeout: 60_000 });
+    // Until the listed topics stop changing (the server advertises them all
+    // at once; their number is the log format's, checked against the log below).
+    let listedBefore = -1;
     for (let i = 0; i < 60; i++) {
       seen.topicsText = await page.innerText("body");
       seen.topics = topicRows(seen.topicsText, true);
-      if (Object.keys(seen.topics).length >= 7) break;
+      const listed = Object.keys(seen.topics).length;
+      if (listed > 0 && listed === listedBefore) break;
+      listedBefore = listed;
       await page.waitForTimeout(500);
     }
     seen.connectedAfterS = (Date.now() - t0) / 1000;
