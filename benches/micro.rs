@@ -72,9 +72,29 @@ fn ipc(c: &mut Criterion) {
 }
 
 fn mcap_write(c: &mut Criterion) {
-    mcap_write_with(c, false);
-    mcap_write_with(c, true);
+    mcap_write_paper(c, false);
+    mcap_write_paper(c, true);
     mcap_write_panda(c);
+}
+
+/// One step of the paper's arm into the log, as the recorder writes it:
+/// `/npd/step`, and the step's `/joint_states` (every 10 ms); with the
+/// URDF on `/robot_description` (written once) or without. Target
+/// (issue 21): at most 2 µs per step for the paper's arm.
+fn mcap_write_paper(c: &mut Criterion, robot: bool) {
+    let cfg = config();
+    let traj = npd_sim::simulate(&cfg).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
+    if robot {
+        log = log.with_robot(npd_log::robot::ArmGeometry::of(&cfg).expect("the paper's arm"));
+    }
+    let name = if robot {
+        "write_one_step_with_joint_states_and_urdf"
+    } else {
+        "write_one_step_with_joint_states"
+    };
+    mcap_write_steps(c, name, &cfg, &traj, log);
 }
 
 /// One step of the Franka Panda (7 joints, `configs/panda-npd.toml`) into
@@ -88,55 +108,28 @@ fn mcap_write_panda(c: &mut Criterion) {
     let traj = npd_sim::simulate_arm(&cfg, chain).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
-    let mut log = npd_nodes::recorder::with_arm(log, &cfg, &path).unwrap();
-    let mut g = c.benchmark_group("mcap");
-    g.throughput(Throughput::Elements(1));
-    g.bench_function("write_one_step_panda_with_urdf", |b| {
-        let mut n = 0u64;
-        let mut jitter = 0x9e37_79b9_7f4a_7c15u64;
-        b.iter(|| {
-            let s = &traj.steps[(n % traj.steps.len() as u64) as usize];
-            jitter = jitter.wrapping_mul(6364136223846793005).wrapping_add(1);
-            let (state, torque, timing) = step_records::of(s, &cfg, jitter >> 33);
-            let t = 1_700_000_000_000_000_000 + n * 1_000_000;
-            n += 1;
-            let parts = StepParts {
-                state: Some(&state),
-                report: Some((&torque, &timing)),
-            };
-            log.step(t, parts).unwrap();
-        })
-    });
-    g.finish();
-    log.finish().unwrap();
+    let log = npd_nodes::recorder::with_arm(log, &cfg, &path).unwrap();
+    mcap_write_steps(c, "write_one_step_panda_with_urdf", &cfg, &traj, log);
 }
 
-/// One step into the log, as the recorder writes it: `/npd/step`, and the
-/// step's `/joint_states` (every 10 ms); with the
-/// URDF on `/robot_description` (written once) or without. Target
-/// (issue 21): at most 2 µs per step for the paper's arm.
-fn mcap_write_with(c: &mut Criterion, robot: bool) {
-    let cfg = config();
-    let traj = npd_sim::simulate(&cfg).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let mut log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
-    if robot {
-        log = log.with_robot(npd_log::robot::ArmGeometry::of(&cfg).expect("the paper's arm"));
-    }
+/// Criterion's `mcap/NAME`: the steps of `traj`, one per iteration, into
+/// `log` (then finished).
+fn mcap_write_steps(
+    c: &mut Criterion,
+    name: &str,
+    cfg: &Config,
+    traj: &npd_model::Trajectory,
+    mut log: McapLog,
+) {
     let mut g = c.benchmark_group("mcap");
     g.throughput(Throughput::Elements(1));
-    let name = if robot {
-        "write_one_step_with_joint_states_and_urdf"
-    } else {
-        "write_one_step_with_joint_states"
-    };
     g.bench_function(name, |b| {
         let mut n = 0u64;
         let mut jitter = 0x9e37_79b9_7f4a_7c15u64;
         b.iter(|| {
             let s = &traj.steps[(n % traj.steps.len() as u64) as usize];
             jitter = jitter.wrapping_mul(6364136223846793005).wrapping_add(1);
-            let (state, torque, timing) = step_records::of(s, &cfg, jitter >> 33);
+            let (state, torque, timing) = step_records::of(s, cfg, jitter >> 33);
             let t = 1_700_000_000_000_000_000 + n * 1_000_000;
             n += 1;
             let parts = StepParts {
