@@ -5,6 +5,10 @@
 //! it: the plant integrates it, controllers compensate gravity with it. A
 //! controller crate must never link the simulator (the plant may be a real
 //! robot). Pure: no IPC, no clock, no I/O, no allocation.
+//!
+//! M, C and G are `#[inline]`: the plant calls them from another crate at
+//! each of a period's 40 RK4 stages, and as calls they cost half the period
+//! (`cargo bench --bench micro -- physics/`: 3.4 µs a period, 1.8 inlined).
 
 use nalgebra::{Matrix2, Vector2};
 
@@ -44,6 +48,7 @@ impl Arm {
     }
 
     /// Inertia matrix M(q) of section 4.
+    #[inline]
     pub fn mass_matrix(&self, q: &Vector2<f64>) -> Matrix2<f64> {
         let Arm { m1, m2, l1, l2, .. } = *self;
         let c2 = q[1].cos();
@@ -55,6 +60,7 @@ impl Arm {
 
     /// Coriolis and centrifugal torques C(q, q̇) as printed in section 4 (a
     /// vector; eq. (1) writes it as C(q, q̇) without the q̇ factor).
+    #[inline]
     pub fn coriolis(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> Vector2<f64> {
         let h = self.m2 * self.l1 * self.l2 * q[1].sin();
         Vector2::new(
@@ -65,6 +71,7 @@ impl Arm {
 
     /// The Christoffel-symbol matrix C(q, q̇) with C(q, q̇) q̇ = [`Arm::coriolis`],
     /// for which eq. (2) (skew symmetry of ½Ṁ − C) holds.
+    #[inline]
     pub fn coriolis_matrix(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> Matrix2<f64> {
         let h = self.m2 * self.l1 * self.l2 * q[1].sin();
         Matrix2::new(-h * dq[1], -h * (dq[0] + dq[1]), h * dq[0], 0.0)
@@ -72,6 +79,7 @@ impl Arm {
 
     /// Gravity torques G(q) of section 4; with the paper's parameters
     /// 23.52 cos(q1+q2) + 140.14 cos q1 and 23.52 cos(q1+q2), eqs. (7)-(8).
+    #[inline]
     pub fn gravity(&self, q: &Vector2<f64>) -> Vector2<f64> {
         let Arm { m1, m2, l1, l2, g } = *self;
         let c1 = q[0].cos();

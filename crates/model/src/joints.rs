@@ -1,6 +1,10 @@
 //! [`JointVec`]: one number per joint of an arm with up to [`MAX_JOINTS`]
 //! joints, `Copy` and without allocation, so configs and per-step records
 //! stay plain values the real-time loop can copy.
+//!
+//! The small methods are `#[inline]`: every per-joint index in the loop's
+//! processes goes through `Deref` from another crate, which Rust does not
+//! inline across crates by itself.
 
 use std::fmt;
 use std::ops::{Deref, DerefMut};
@@ -34,6 +38,7 @@ impl JointVec {
     /// # Panics
     /// If `n > MAX_JOINTS` (a programming error: lengths come from a
     /// validated config or chain).
+    #[inline]
     pub fn zeros(n: usize) -> JointVec {
         JointVec::splat(n, 0.0)
     }
@@ -55,6 +60,7 @@ impl JointVec {
     }
 
     /// `n` copies of `x` (panics as [`JointVec::zeros`]).
+    #[inline]
     pub fn splat(n: usize, x: f64) -> JointVec {
         assert!(n <= MAX_JOINTS, "{n} joints > MAX_JOINTS");
         let mut values = [0.0; MAX_JOINTS];
@@ -67,6 +73,7 @@ impl JointVec {
 
     /// The values of `xs`, or an error when there are more than
     /// [`MAX_JOINTS`].
+    #[inline]
     pub fn try_from_slice(xs: &[f64]) -> Result<JointVec, TooManyJoints> {
         if xs.len() > MAX_JOINTS {
             return Err(TooManyJoints { len: xs.len() });
@@ -91,6 +98,7 @@ impl JointVec {
     }
 
     /// The first `n` values of a wire array (`n ≤ MAX_JOINTS`).
+    #[inline]
     pub fn from_padded(padded: &[f64; MAX_JOINTS], n: usize) -> JointVec {
         let mut v = JointVec::zeros(n);
         v.copy_from_slice(&padded[..n]);
@@ -98,6 +106,7 @@ impl JointVec {
     }
 
     /// The values followed by zeros: a wire array.
+    #[inline]
     pub fn padded(&self) -> [f64; MAX_JOINTS] {
         self.values
     }
@@ -106,6 +115,7 @@ impl JointVec {
     ///
     /// # Panics
     /// If the length is not 2.
+    #[inline]
     pub fn pair(&self) -> [f64; 2] {
         assert_eq!(self.len(), 2, "a two-joint vector was expected");
         [self.values[0], self.values[1]]
@@ -126,18 +136,21 @@ impl Default for JointVec {
 
 impl Deref for JointVec {
     type Target = [f64];
+    #[inline]
     fn deref(&self) -> &[f64] {
         &self.values[..self.len as usize]
     }
 }
 
 impl DerefMut for JointVec {
+    #[inline]
     fn deref_mut(&mut self) -> &mut [f64] {
         &mut self.values[..self.len as usize]
     }
 }
 
 impl AsRef<[f64]> for JointVec {
+    #[inline]
     fn as_ref(&self) -> &[f64] {
         self
     }
@@ -145,6 +158,7 @@ impl AsRef<[f64]> for JointVec {
 
 impl PartialEq for JointVec {
     /// Equal lengths and equal values (the padding is never compared).
+    #[inline]
     fn eq(&self, other: &JointVec) -> bool {
         **self == **other
     }
@@ -165,6 +179,7 @@ impl<const N: usize> From<[f64; N]> for JointVec {
 }
 
 impl From<nalgebra::Vector2<f64>> for JointVec {
+    #[inline]
     fn from(v: nalgebra::Vector2<f64>) -> JointVec {
         JointVec::from([v[0], v[1]])
     }
@@ -173,6 +188,7 @@ impl From<nalgebra::Vector2<f64>> for JointVec {
 impl From<JointVec> for nalgebra::Vector2<f64> {
     /// # Panics
     /// If the length is not 2.
+    #[inline]
     fn from(v: JointVec) -> nalgebra::Vector2<f64> {
         nalgebra::Vector2::from(v.pair())
     }

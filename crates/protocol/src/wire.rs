@@ -26,11 +26,13 @@ pub const MAX_JOINTS: usize = npd_model::MAX_JOINTS;
 pub type WireJoints = [f64; MAX_JOINTS];
 
 /// The first `dof` values of a wire array (all of them if `dof` is larger).
+#[inline]
 fn first(a: &WireJoints, dof: u32) -> JointVec {
     JointVec::from_padded(a, (dof as usize).min(MAX_JOINTS))
 }
 
 /// A wire array of `v`: its values, then zeros.
+#[inline]
 pub fn wire(v: &[f64]) -> WireJoints {
     let mut a = [0.0; MAX_JOINTS];
     a[..v.len()].copy_from_slice(v);
@@ -82,11 +84,13 @@ pub struct JointState {
 
 impl JointState {
     /// q(t_k), one value per joint.
+    #[inline]
     pub fn q(&self) -> JointVec {
         first(&self.q, self.dof)
     }
 
     /// q̇(t_k), one value per joint.
+    #[inline]
     pub fn dq(&self) -> JointVec {
         first(&self.dq, self.dof)
     }
@@ -123,21 +127,25 @@ pub struct Torque {
 
 impl Torque {
     /// The commanded torque, one value per joint of `dof`.
+    #[inline]
     pub fn tau_cmd(&self) -> JointVec {
         first(&self.tau_cmd, self.dof)
     }
 
     /// k_p, one value per joint.
+    #[inline]
     pub fn kp(&self) -> JointVec {
         first(&self.kp, self.dof)
     }
 
     /// k_d, one value per joint.
+    #[inline]
     pub fn kd(&self) -> JointVec {
         first(&self.kd, self.dof)
     }
 
     /// e, one value per joint.
+    #[inline]
     pub fn e(&self) -> JointVec {
         first(&self.e, self.dof)
     }
@@ -211,11 +219,13 @@ pub struct StepReport {
 
 impl StepReport {
     /// The command applied, one value per joint.
+    #[inline]
     pub fn tau_cmd(&self) -> JointVec {
         first(&self.tau_cmd, self.dof)
     }
 
     /// The torque applied after saturation, one value per joint.
+    #[inline]
     pub fn tau(&self) -> JointVec {
         first(&self.tau, self.dof)
     }
