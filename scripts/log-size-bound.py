@@ -10,11 +10,14 @@ has the readers):
 
     target/npd-py/bin/python3 scripts/log-size-bound.py out/run/run.mcap
 
-The figures are payload bytes per step only; MCAP adds its own framing (31 B
+It also packs the decoded fields in formats npd-rt does not write (single
+precision, without the fields the log could recompute) to show what each
+would save. The figures are payload bytes per step only; MCAP adds its own framing (31 B
 of record header a message, compressed with it, and a 16 B message index
 entry a message, not compressed). docs/logs.md gives the measured figures.
 """
 
+import struct
 import sys
 
 import numpy as np
@@ -75,6 +78,40 @@ def column_wise(decoded):
     return sizes
 
 
+ARRAYS = ["q", "dq", "q_target", "tau_cmd", "tau", "tau_max", "kp", "kd", "e"]
+INTEGERS = ["seq", "command_seq", "wake_late_ns", "round_trip_ns", "compute_ns", "physics_ns",
+            "state_latency_ns"]
+FLAGS = ["has_command", "deadline_miss", "torque_rejected", "safe_action"]
+# What a smaller format could drop: fields the log can recompute (tau =
+# clamp(tau_cmd, tau_max), e = q_target - q, k_p and k_d from e and the gains).
+DERIVABLE = ("tau", "e", "kp", "kd")
+
+
+def packed(step, drop, real):
+    """One step's fields back to back in their order, without CDR's
+    alignment; `real` is the struct code of every real number."""
+    out = bytearray(struct.pack("<q", step.seq) + struct.pack("<" + real, step.t))
+    for name in ARRAYS:
+        if name not in drop:
+            v = list(getattr(step, name))
+            out += struct.pack("<I", len(v)) + struct.pack(f"<{len(v)}{real}", *v)
+    out += struct.pack(f"<{len(INTEGERS)}q", *(getattr(step, i) for i in INTEGERS))
+    return bytes(out + bytes(int(getattr(step, f)) for f in FLAGS))
+
+
+def variants(decoded):
+    """Row-wise zstd 1 sizes of formats npd-rt does not write, for a decision."""
+    n = len(decoded)
+    for name, drop, real in [
+        ("every field, f64 (as written)", (), "d"),
+        ("without tau, e, kp, kd (recomputable)", DERIVABLE, "d"),
+        ("every field, f32", (), "f"),
+        ("f32, without tau, e, kp, kd", DERIVABLE, "f"),
+    ]:
+        rows = [packed(s, drop, real) for s in decoded]
+        print(f"  {name:40s} {row_wise(rows, 1) / n:6.1f} B/step")
+
+
 def main():
     if len(sys.argv) != 2:
         sys.exit("usage: log-size-bound.py RUN.mcap")
@@ -87,6 +124,8 @@ def main():
     for field, size in sizes.items():
         print(f"  {field:18s} {size / n:6.2f} B/step")
     print(f"column-wise, byte-shuffled, zstd 19: {sum(sizes.values()) / n:.1f} B/step")
+    print("other formats, packed without alignment, row-wise, zstd 1:")
+    variants(decoded)
 
 
 if __name__ == "__main__":
