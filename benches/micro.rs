@@ -14,7 +14,7 @@ use nalgebra::Vector2;
 use npd_log::npd_msgs::StepParts;
 use npd_log::write::{McapLog, Timeline};
 use npd_model::Config;
-use npd_plant::Plant;
+use npd_plant::{ArmPlant, Plant};
 use npd_protocol::services::{self, LoopServices, RunId};
 use npd_protocol::wire::JointState;
 
@@ -39,7 +39,34 @@ fn physics(c: &mut Criterion) {
             black_box(plant.step(black_box(&Vector2::new(50.0, 10.0))))
         })
     });
+    panda_period(&mut g);
     g.finish();
+}
+
+/// One control period of the Franka Panda (7 joints, `configs/panda-npd.toml`:
+/// 10 RK4 substeps, 40 ABA calls) as the plant process steps it, through
+/// [`ArmPlant`]. Issue 19's target for the loop: physics p99 at most 30 µs.
+fn panda_period(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/panda-npd.toml");
+    let cfg = Config::load(&path).unwrap();
+    let chain = npd_model::config::robot_chain(&path).unwrap();
+    let start = ArmPlant::of_config(&cfg, chain);
+    // A torque near gravity's at the start, so the arm moves but stays in range.
+    let tau: Vec<f64> = (0..start.dof())
+        .map(|j| if j == 1 { -5.0 } else { 0.5 })
+        .collect();
+    g.bench_function("panda_period_10_rk4_substeps", |b| {
+        let mut plant = start.clone();
+        let mut k = 0;
+        b.iter(|| {
+            k += 1;
+            if k == 500 {
+                plant = start.clone();
+                k = 0;
+            }
+            black_box(plant.step(black_box(&tau)))
+        })
+    });
 }
 
 fn ipc(c: &mut Criterion) {
