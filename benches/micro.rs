@@ -1,7 +1,8 @@
 //! Microbenchmarks of the pieces of one control step: the physics period
-//! alone, a message publish + receive over iceoryx2, and the MCAP write of
-//! one step (four messages, CDR, zstd). Target (issue 21): one step
-//! written in at most 2 µs for the paper's arm.
+//! alone (the paper's arm and the Panda), a message publish + receive over
+//! iceoryx2, and the MCAP write of one step (`/npd/step`, and every 10 ms
+//! `/joint_states`; CDR, zstd). Targets (issue 21): one step written in at
+//! most 2 µs for the paper's arm, 4 µs for a 7-joint arm.
 
 #[path = "step_records.rs"]
 mod step_records;
