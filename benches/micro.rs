@@ -24,50 +24,58 @@ fn config() -> Config {
 }
 
 fn physics(c: &mut Criterion) {
-    let cfg = config();
-    let start = Plant::from_config(&cfg);
     let mut g = c.benchmark_group("physics");
     g.throughput(Throughput::Elements(1));
-    g.bench_function("period_10_rk4_substeps", |b| {
-        let mut plant = start.clone();
-        let mut k = 0;
-        b.iter(|| {
-            k += 1;
-            if k == 2000 {
-                plant = start.clone();
-                k = 0;
-            }
-            black_box(plant.step(black_box(&Vector2::new(50.0, 10.0))))
-        })
+    let paper = Plant::from_config(&config());
+    let tau = Vector2::new(50.0, 10.0);
+    periods(&mut g, "period_10_rk4_substeps", &paper, 2000, |p| {
+        black_box(p.step(black_box(&tau)));
     });
-    panda_period(&mut g);
+    // One control period of the Franka Panda (7 joints: 10 RK4 substeps,
+    // 40 ABA calls) as the plant process steps it, through `ArmPlant`.
+    // Issue 19's target for the loop: physics p99 at most 30 µs.
+    let (_, cfg, chain) = panda();
+    let panda = ArmPlant::of_config(&cfg, chain);
+    // A constant torque well under the limits; the arm is set back to its
+    // start every 500 periods, so it stays in range.
+    let tau: Vec<f64> = (0..panda.dof())
+        .map(|j| if j == 1 { -5.0 } else { 0.5 })
+        .collect();
+    periods(&mut g, "panda_period_10_rk4_substeps", &panda, 500, |p| {
+        black_box(p.step(black_box(&tau)));
+    });
     g.finish();
 }
 
-/// One control period of the Franka Panda (7 joints, `configs/panda-npd.toml`:
-/// 10 RK4 substeps, 40 ABA calls) as the plant process steps it, through
-/// [`ArmPlant`]. Issue 19's target for the loop: physics p99 at most 30 µs.
-fn panda_period(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/panda-npd.toml");
-    let cfg = Config::load(&path).unwrap();
-    let chain = npd_model::config::robot_chain(&path).unwrap();
-    let start = ArmPlant::of_config(&cfg, chain);
-    // A torque near gravity's at the start, so the arm moves but stays in range.
-    let tau: Vec<f64> = (0..start.dof())
-        .map(|j| if j == 1 { -5.0 } else { 0.5 })
-        .collect();
-    g.bench_function("panda_period_10_rk4_substeps", |b| {
+/// Criterion's `physics/NAME`: one control period of a copy of `start` per
+/// iteration, set back to `start` every `reset` periods.
+fn periods<P: Clone>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    start: &P,
+    reset: u32,
+    mut step: impl FnMut(&mut P),
+) {
+    g.bench_function(name, |b| {
         let mut plant = start.clone();
         let mut k = 0;
         b.iter(|| {
             k += 1;
-            if k == 500 {
+            if k == reset {
                 plant = start.clone();
                 k = 0;
             }
-            black_box(plant.step(black_box(&tau)))
+            step(&mut plant)
         })
     });
+}
+
+/// `configs/panda-npd.toml`: its path, the config and its chain.
+fn panda() -> (std::path::PathBuf, Config, Option<npd_robot::Chain>) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/panda-npd.toml");
+    let cfg = Config::load(&path).unwrap();
+    let chain = npd_model::config::robot_chain(&path).unwrap();
+    (path, cfg, chain)
 }
 
 fn ipc(c: &mut Criterion) {
@@ -130,9 +138,7 @@ fn mcap_write_paper(c: &mut Criterion, robot: bool) {
 /// `/joint_states` and the `/tf` of all its links, with its URDF. Target
 /// (issue 21): at most 4 µs per step for a 7-joint arm.
 fn mcap_write_panda(c: &mut Criterion) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/panda-npd.toml");
-    let cfg = Config::load(&path).unwrap();
-    let chain = npd_model::config::robot_chain(&path).unwrap();
+    let (path, cfg, chain) = panda();
     let traj = npd_sim::simulate_arm(&cfg, chain).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let log = McapLog::create(&dir.path().join("bench.mcap"), Timeline::WallClock).unwrap();
