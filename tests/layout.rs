@@ -288,6 +288,7 @@ fn a_run_directorys_file_names_are_spelled_in_one_place() {
         "\"misses.json\"",
         "\"layout.json\"",
         "\"controller.log\"",
+        "\".npd-run.lock\"",
         ".hgrm\"",
         ".hlog\"",
     ] {
@@ -358,4 +359,151 @@ fn the_readmes_layout_table_lists_every_crate_and_dependencies_point_up_it() {
             );
         }
     }
+}
+
+/// Every file the README's layout table names in a crate's row (`law.rs`,
+/// `plant/`) is in that crate's `src/`, so the table cannot name a file that
+/// moved.
+#[test]
+fn every_file_the_readmes_layout_table_names_exists() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let table = readme.split("## Layout").nth(1).unwrap();
+    let mut missing = Vec::new();
+    for row in table.lines().take_while(|l| !l.starts_with("## ")) {
+        let Some(dir) = row
+            .strip_prefix("| `")
+            .and_then(|r| r.split('`').next())
+            .filter(|d| d.starts_with("crates/") || *d == "src/")
+        else {
+            continue;
+        };
+        let src = if dir == "src/" {
+            root().join("src")
+        } else {
+            root().join(dir).join("src")
+        };
+        let named = row.split('`').skip(3).step_by(2);
+        for name in named.filter(|n| n.ends_with(".rs") || n.ends_with('/')) {
+            if !src.join(name).exists() {
+                missing.push(format!("{dir}: {name}"));
+            }
+        }
+    }
+    assert!(missing.is_empty(), "the layout table names {missing:?}");
+}
+
+/// GitHub's anchor of a heading (github-slugger): lower case, every
+/// character but letters, digits, `-`, `_` and spaces dropped, spaces to
+/// `-`; a repeated anchor gets `-1`, `-2`, ….
+fn anchors(md: &str) -> BTreeSet<String> {
+    let mut seen = BTreeMap::<String, usize>::new();
+    let mut out = BTreeSet::new();
+    for line in prose_lines(md) {
+        let Some(text) = line.strip_prefix('#').map(|t| t.trim_start_matches('#')) else {
+            continue;
+        };
+        let slug: String = text
+            .trim()
+            .to_lowercase()
+            .chars()
+            .filter(|c| c.is_alphanumeric() || matches!(c, '-' | '_' | ' '))
+            .map(|c| if c == ' ' { '-' } else { c })
+            .collect();
+        let n = seen.entry(slug.clone()).or_insert(0);
+        out.insert(if *n == 0 {
+            slug.clone()
+        } else {
+            format!("{slug}-{n}")
+        });
+        *n += 1;
+    }
+    out
+}
+
+/// The lines of a Markdown file outside fenced code blocks.
+fn prose_lines(md: &str) -> impl Iterator<Item = &str> {
+    let mut fenced = false;
+    md.lines().filter(move |l| {
+        if l.trim_start().starts_with("```") {
+            fenced = !fenced;
+            return false;
+        }
+        !fenced
+    })
+}
+
+/// The targets of the inline links and images of a Markdown file, outside
+/// code.
+fn link_targets(md: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for line in prose_lines(md) {
+        // Inline code spans are not links.
+        let prose: String = line.split('`').step_by(2).collect::<Vec<_>>().join(" ");
+        for part in prose.split("](").skip(1) {
+            if let Some(target) = part.split(')').next() {
+                out.push(target.split_whitespace().next().unwrap_or("").to_owned());
+            }
+        }
+    }
+    out
+}
+
+fn markdown_files() -> Vec<PathBuf> {
+    let mut files = vec![root().join("README.md")];
+    for dir in ["docs", "configs/robots", "scripts/pinocchio-bench"] {
+        for e in std::fs::read_dir(root().join(dir)).unwrap().flatten() {
+            if e.path().extension().is_some_and(|x| x == "md") {
+                files.push(e.path());
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn the_anchor_of_a_heading_is_githubs() {
+    let md = "# Size and speed\n## Coming back to a log: `npd info`, `npd report`\n\
+              ```\n# not a heading\n```\n### Measured (2026-12-17)\n## Size and speed\n\
+              ## foo_bar × 2\n";
+    let expect = [
+        "size-and-speed",
+        "coming-back-to-a-log-npd-info-npd-report",
+        "measured-2026-12-17",
+        "size-and-speed-1",
+        "foo_bar--2",
+    ];
+    assert_eq!(anchors(md), expect.iter().map(|s| s.to_string()).collect());
+    let links = "[a](x.md#b) `[no](c.md)` ![img](p.png \"title\") [w](https://x.org/a)";
+    assert_eq!(link_targets(links), ["x.md#b", "p.png", "https://x.org/a"]);
+}
+
+/// Every relative link of the README and the docs names a file that exists,
+/// and an anchor, where it has one, that the file's headings give.
+#[test]
+fn every_link_in_the_docs_resolves() {
+    let mut broken = Vec::new();
+    for file in markdown_files() {
+        let md = std::fs::read_to_string(&file).unwrap();
+        let rel = file.strip_prefix(root()).unwrap().display().to_string();
+        for target in link_targets(&md) {
+            if target.contains("://") || target.starts_with("mailto:") {
+                continue;
+            }
+            let (path, anchor) = target.split_once('#').unwrap_or((&target, ""));
+            let dest = if path.is_empty() {
+                file.clone()
+            } else {
+                file.parent().unwrap().join(path)
+            };
+            if !dest.exists() {
+                broken.push(format!("{rel}: {target} (no such file)"));
+            } else if !anchor.is_empty()
+                && !anchors(&std::fs::read_to_string(&dest).unwrap_or_default()).contains(anchor)
+            {
+                broken.push(format!("{rel}: {target} (no such heading)"));
+            }
+        }
+    }
+    assert!(broken.is_empty(), "broken links:\n{}", broken.join("\n"));
 }

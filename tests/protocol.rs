@@ -100,6 +100,19 @@ fn documented_names_and_version_are_the_real_ones() {
         services::shm_prefix(&run).replace("RUN", "<run>")
     )));
     assert!(md.contains(&format!("`{}`", services::RUNS_ROOT)));
+    // The value `npd run` gives a controller in its environment, in both
+    // tables that list it.
+    let own = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/own-controller.md"),
+    )
+    .unwrap();
+    let row = format!(
+        "| `{}` | `{PROTOCOL_VERSION}` |",
+        npd_protocol::names::env::PROTOCOL_VERSION
+    );
+    for (doc, text) in [("protocol.md", &md), ("own-controller.md", &own)] {
+        assert!(text.contains(&row), "docs/{doc} lacks {row:?}");
+    }
     assert!(md.contains(&format!(
         "| subscriber max buffer size | {} |",
         services::RECORDER_QUEUE

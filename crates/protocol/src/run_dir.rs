@@ -91,6 +91,12 @@ impl RunDir {
         self.root.join("controller.log")
     }
 
+    /// `DIR/.npd-run.lock`: `npd run` holds a lock on it (flock) while it
+    /// writes into DIR. The file stays; the lock goes with the process.
+    pub fn lock(&self) -> PathBuf {
+        self.root.join(".npd-run.lock")
+    }
+
     /// The folder of the histograms.
     pub fn latency(&self) -> PathBuf {
         self.root.join(LATENCY)
@@ -140,6 +146,7 @@ mod tests {
             d.misses(),
             d.layout(),
             d.controller_log(),
+            d.lock(),
             d.hgrm("plant_physics"),
             d.hlog("plant_physics"),
         ];
@@ -155,6 +162,7 @@ mod tests {
                 "/o/misses.json",
                 "/o/layout.json",
                 "/o/controller.log",
+                "/o/.npd-run.lock",
                 "/o/latency/plant_physics.hgrm",
                 "/o/latency/plant_physics.hlog",
             ]

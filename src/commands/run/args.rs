@@ -47,7 +47,7 @@ pub struct RunArgs {
           default_missing_value = npd_nodes::live::DEFAULT_ADDR, value_parser = parse_live_addr)]
     pub live: Option<String>,
     /// With --live: send each topic at most HZ times a second of log time (the first message of
-    /// each 1/HZ); every /events and /log record is sent. The log holds every step whatever HZ.
+    /// each 1/HZ); every /npd/events and /rosout record is sent. The log holds every step whatever HZ.
     #[arg(long, value_name = "HZ", requires = "live",
           default_value_t = npd_nodes::live::DEFAULT_RATE_HZ, value_parser = parse_live_rate)]
     pub live_rate: f64,

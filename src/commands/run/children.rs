@@ -296,15 +296,13 @@ pub(super) fn wait_with_timeout(
 /// `DIR/.npd-run.lock`, locked (flock) for as long as a run writes into DIR:
 /// a second run given the same `--out` would remove and overwrite the
 /// first one's log, so it is refused (exit 2) instead. The lock goes with
-/// the process, so a crashed run leaves none behind.
+/// the process, so a crashed run leaves none behind (the empty file stays).
 pub(super) struct OutDirLock(#[allow(dead_code)] std::fs::File);
 
 impl OutDirLock {
-    const NAME: &'static str = ".npd-run.lock";
-
     pub(super) fn take(dir: &Path) -> Result<OutDirLock> {
         use std::io::{Read, Seek, Write};
-        let path = dir.join(Self::NAME);
+        let path = npd_protocol::run_dir::RunDir::new(dir).lock();
         let mut f = std::fs::OpenOptions::new()
             .create(true)
             .truncate(false)

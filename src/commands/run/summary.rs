@@ -150,3 +150,26 @@ pub struct FaultKinds {
     /// Most steps ran under the safe action, whoever's doing that was.
     pub mostly_safe_action: bool,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::FaultKinds;
+    use npd_analysis::causes::MissCause;
+    use npd_protocol::names::hist;
+
+    /// docs/loop.md names every field of `fault_kinds`, every miss cause
+    /// and every histogram a run writes, in backticks.
+    #[test]
+    fn loop_md_names_every_fault_kind_miss_cause_and_histogram() {
+        let md = include_str!("../../../docs/loop.md");
+        let kinds = serde_json::to_value(FaultKinds::default()).unwrap();
+        let kinds = kinds.as_object().unwrap().keys().map(String::as_str);
+        let causes = MissCause::ALL.iter().map(|c| c.name());
+        let missing: Vec<&str> = kinds
+            .chain(causes)
+            .chain(hist::ALL)
+            .filter(|name| !md.contains(&format!("`{name}`")))
+            .collect();
+        assert!(missing.is_empty(), "docs/loop.md lacks {missing:?}");
+    }
+}
