@@ -24,8 +24,14 @@ pub struct InfoArgs {
 #[derive(Debug, Serialize)]
 struct TopicInfo {
     count: u64,
-    rate_hz: f64,
+    /// Messages a second of log time; none for a topic of fewer than
+    /// [`MIN_MESSAGES_FOR_A_RATE`] messages (events, the URDF).
+    rate_hz: Option<f64>,
 }
+
+/// Fewer messages than this give no rate: two events 0.4 ms apart are not
+/// a 2 kHz topic.
+const MIN_MESSAGES_FOR_A_RATE: u64 = 10;
 
 #[derive(Debug, Serialize)]
 struct Info {
@@ -63,11 +69,8 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         .iter()
         .map(|(k, t)| {
             let span = t.last_ns.saturating_sub(t.first_ns) as f64 / 1e9;
-            let rate_hz = if span > 0.0 {
-                (t.count - 1) as f64 / span
-            } else {
-                0.0
-            };
+            let rate_hz = (t.count >= MIN_MESSAGES_FOR_A_RATE && span > 0.0)
+                .then(|| (t.count - 1) as f64 / span);
             (
                 k.clone(),
                 TopicInfo {
@@ -114,7 +117,12 @@ pub fn run(args: &InfoArgs) -> Result<()> {
     println!(
         "log: {}{}",
         info.path.display(),
-        if info.finished { "" } else { " (UNFINISHED)" }
+        match (info.finished, &info.recovery) {
+            (true, _) => "",
+            (false, Some(_)) => " (rebuilt by npd recover from an unfinished log)",
+            (false, None) =>
+                " (UNFINISHED: its recorder did not close it; read up to its last complete chunk)",
+        }
     );
     if let Some(r) = &info.recovery {
         println!("note: {r}");
@@ -147,7 +155,8 @@ pub fn run(args: &InfoArgs) -> Result<()> {
     );
     println!("{:<20}{:>10}{:>12}", "topic", "messages", "rate [Hz]");
     for (k, t) in &info.topics {
-        println!("{:<20}{:>10}{:>12.1}", k, t.count, t.rate_hz);
+        let rate = t.rate_hz.map_or("-".into(), |r| format!("{r:.1}"));
+        println!("{:<20}{:>10}{:>12}", k, t.count, rate);
     }
     let missing: u64 = info.missing.iter().map(|g| g.1).sum();
     println!(

@@ -354,7 +354,7 @@ fn run_loop<L: ControlLaw>(
         );
     }
     lp.summary.ended_by = ended_by.into();
-    lp.summary.peak_rss_bytes = rt::peak_rss_bytes();
+    lp.summary.peak_rss_bytes = rt::peak_rss_bytes(lp.summary.start_rss_bytes);
     lp.summary.cpu_seconds = rt::cpu_seconds();
     lp.summary.state_latency = lp.state_latency.percentiles();
     lp.summary.compute = lp.compute.percentiles();

@@ -255,9 +255,17 @@ pub fn affinity_of(pid: libc::pid_t) -> Vec<usize> {
     }
 }
 
-/// Peak resident set size of this process (VmHWM), bytes.
-pub fn peak_rss_bytes() -> Option<u64> {
-    status_kb("VmHWM:")
+/// Peak resident set size of this process, bytes: VmHWM, and at least
+/// `seen` (an earlier [`rss_bytes`]). Linux counts RSS per CPU and reads the
+/// sum approximately (up to a batch of pages per CPU), so a VmHWM read at
+/// the end can come out below a VmRSS read at the start (seen: 64 pages on
+/// 2 CPUs); the peak is never below what was seen.
+pub fn peak_rss_bytes(seen: Option<u64>) -> Option<u64> {
+    let hwm = status_kb("VmHWM:");
+    match (hwm, seen) {
+        (Some(h), Some(s)) => Some(h.max(s)),
+        (h, s) => h.or(s),
+    }
 }
 
 /// CPU time (user + system) this process has used, s.
@@ -295,6 +303,16 @@ fn status_kb(key: &str) -> Option<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_peak_rss_is_never_below_what_was_seen() {
+        // VmHWM grows as the other tests run: compare against bounds.
+        let vm_hwm = status_kb("VmHWM:").unwrap();
+        assert!(peak_rss_bytes(None).unwrap() >= vm_hwm);
+        let above = vm_hwm + (1 << 40);
+        assert_eq!(peak_rss_bytes(Some(above)), Some(above));
+        assert!(peak_rss_bytes(Some(1)).unwrap() >= vm_hwm);
+    }
 
     #[test]
     fn sleep_until_never_wakes_early() {

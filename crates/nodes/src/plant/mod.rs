@@ -544,7 +544,7 @@ fn run_loop(
         );
     }
     lp.summary.loop_seconds = (mono_ns().saturating_sub(t0)) as f64 / 1e9;
-    lp.summary.peak_rss_bytes = rt::peak_rss_bytes();
+    lp.summary.peak_rss_bytes = rt::peak_rss_bytes(lp.summary.start_rss_bytes);
     lp.summary.cpu_seconds = rt::cpu_seconds();
     lp.summary.wake_late = lp.wake_late.percentiles();
     lp.summary.start_late = lp.start_late.percentiles();

@@ -584,7 +584,7 @@ impl<'a> Recorder<'a> {
                 )
             })?;
         self.summary.attachments = attach_histograms(&mut self.log, &run_dir.latency())?;
-        self.summary.peak_rss_bytes = rt::peak_rss_bytes();
+        self.summary.peak_rss_bytes = rt::peak_rss_bytes(self.summary.start_rss_bytes);
         self.log.finish()?;
         let summary = self.summary;
         let spath = run_dir.summary(Process::Recorder);
