@@ -246,6 +246,49 @@ fn recover_refuses_to_overwrite_its_input_and_leaves_finished_logs_alone() {
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
     assert!(stderr(&o).contains("is the input itself"), "{}", stderr(&o));
+
+    // A torn log and another name of it (a hard link): refused as the input
+    // itself, and the library's recover, given the link as its output
+    // anyway, writes beside it and renames, so the input is whole.
+    let bytes = std::fs::read(&log).unwrap();
+    let torn = dir.path().join("torn.mcap");
+    let torn_bytes = tear(
+        &bytes,
+        mcap::Summary::read(&bytes)
+            .unwrap()
+            .unwrap()
+            .chunk_indexes
+            .len()
+            - 1,
+    );
+    std::fs::write(&torn, &torn_bytes).unwrap();
+    let link = dir.path().join("link.mcap");
+    std::fs::hard_link(&torn, &link).unwrap();
+    let o = run(&[
+        "recover",
+        torn.to_str().unwrap(),
+        "-o",
+        link.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is the input itself"), "{}", stderr(&o));
+    let r = npd_log::recover::recover(&torn, &link).unwrap();
+    assert!(r.states > 0);
+    assert_eq!(
+        std::fs::read(&torn).unwrap(),
+        torn_bytes,
+        "the input is untouched"
+    );
+    assert!(npd_log::recover::finished_file(&link).unwrap() == Some(true));
+    assert_eq!(
+        std::fs::read_dir(dir.path())
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".partial"))
+            .count(),
+        0
+    );
+
     let o = run(&["recover", log.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0));
     assert!(stdout(&o).contains("nothing to recover"), "{}", stdout(&o));

@@ -66,9 +66,12 @@ pub fn run(args: &RecoverArgs) -> Result<u8> {
     Ok(if r.skipped.is_empty() { 0 } else { 1 })
 }
 
+/// The same file by any name: a path, a symlink or a hard link (the same
+/// device and inode).
 fn same_file(a: &Path, b: &Path) -> bool {
-    match (a.canonicalize(), b.canonicalize()) {
-        (Ok(x), Ok(y)) => x == y,
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => (x.dev(), x.ino()) == (y.dev(), y.ino()),
         _ => a == b,
     }
 }

@@ -170,7 +170,35 @@ pub fn finished_file(path: &Path) -> Result<Option<bool>, LogError> {
 /// at `output` (which must be another file). Fails only when `input` is not
 /// MCAP at all or a file cannot be read or written; damage inside is
 /// skipped and listed in [`Recovery::skipped`].
+///
+/// The log is written beside `output` and renamed onto it when it is
+/// complete: a failed recovery leaves `output` as it was, and an `output`
+/// that is another name of `input` (a hard link) cannot truncate the input
+/// it is reading.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovery, LogError> {
+    let partial = partial_path(output);
+    match rebuild(input, output, &partial) {
+        Ok(r) => {
+            std::fs::rename(&partial, output).map_err(|source| LogError::Io {
+                path: output.to_owned(),
+                source,
+            })?;
+            Ok(r)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&partial);
+            Err(e)
+        }
+    }
+}
+
+/// `DIR/.NAME.partial`, where [`recover`] writes before the rename.
+fn partial_path(output: &Path) -> PathBuf {
+    let name = output.file_name().unwrap_or_default().to_string_lossy();
+    output.with_file_name(format!(".{name}.partial"))
+}
+
+fn rebuild(input: &Path, output: &Path, partial: &Path) -> Result<Recovery, LogError> {
     let iio = |source| LogError::Io {
         path: input.to_owned(),
         source,
@@ -182,7 +210,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, LogError> {
             source: McapError::BadMagic,
         });
     };
-    let mut rb = Rebuild::create(output)?;
+    let mut rb = Rebuild::create(output, partial)?;
     let mut r = Recovery {
         input: input.to_owned(),
         output: output.to_owned(),
@@ -196,8 +224,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, LogError> {
 }
 
 impl Rebuild {
-    fn create(output: &Path) -> Result<Rebuild, LogError> {
-        let file = File::create(output).map_err(|source| LogError::Io {
+    /// Writes into `file`, and names `output` in errors.
+    fn create(output: &Path, file: &Path) -> Result<Rebuild, LogError> {
+        let file = File::create(file).map_err(|source| LogError::Io {
             path: output.to_owned(),
             source,
         })?;
