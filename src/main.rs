@@ -120,7 +120,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", npd_nodes::shell::one_line(&e));
             ExitCode::from(npd_nodes::shell::failure_status(&e))
         }
     }

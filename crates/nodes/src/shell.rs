@@ -31,10 +31,29 @@ pub fn exit_code(name: &str, result: anyhow::Result<()>) -> std::process::ExitCo
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{name}: error: {e:#}");
+            eprintln!("{name}: error: {}", one_line(&e));
             std::process::ExitCode::from(failure_status(&e))
         }
     }
+}
+
+/// An error and its causes as one line, `outer: cause: cause`, without a
+/// cause that the message before it already spells (a library error whose
+/// message ends in its source's would print it twice, as in "failed to
+/// fill whole buffer: failed to fill whole buffer").
+pub fn one_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
 }
 
 /// The exit status of an error: bad input (a [`npd_model::ConfigError`] or
@@ -72,4 +91,27 @@ pub fn run_process<T>(
     let result = body(cfg, &run, &stop);
     services::leave_run(&run);
     result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::one_line;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("run.mcap: {source}")]
+    struct WithSource {
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn an_error_chain_is_one_line_and_says_each_cause_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::UnexpectedEof, "failed to fill");
+        let e = anyhow::Error::new(WithSource { source: io }).context("cannot read the log");
+        assert_eq!(
+            one_line(&e),
+            "cannot read the log: run.mcap: failed to fill"
+        );
+        let e = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(one_line(&e), "outer: inner");
+    }
 }
