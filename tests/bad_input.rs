@@ -235,3 +235,45 @@ fn a_bad_mass_scale_is_named() {
         assert_bad(&text, &needles);
     }
 }
+
+/// A controller or gains made for an arm with another number of joints:
+/// one line naming the file and both counts, exit 2 (they panicked, or ran
+/// joints 1-2 of 7).
+#[test]
+fn a_config_for_an_arm_with_other_joints_is_refused() {
+    let log = config("../tests/data/format2-paper-npd-lockstep.mcap");
+    let replay = vec![
+        "replay".to_owned(),
+        "--verify".into(),
+        "--controller".into(),
+        config("panda-npd.toml").display().to_string(),
+        log.display().to_string(),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let campaign = vec![
+        "campaign".to_owned(),
+        config("paper-npd.toml").display().to_string(),
+        "--tasks".into(),
+        "1".into(),
+        "--npd-gains".into(),
+        config("ur5-npd.toml").display().to_string(),
+        "--out".into(),
+        dir.path().display().to_string(),
+    ];
+    for (args, needle) in [
+        (
+            replay,
+            "panda-npd.toml: --controller: this config's arm has 7 joints, the log's arm 2",
+        ),
+        (
+            campaign,
+            "ur5-npd.toml: --npd-gains: this config's arm has 6 joints, the campaign's arm 2",
+        ),
+    ] {
+        let o = npd().args(&args).output().unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}

@@ -275,7 +275,7 @@ fn choose_gains(
         let shared = match (given, args.tuning) {
             (Some(path), _) => {
                 chosen.from.push(path.display().to_string());
-                Some(given_gains(path, law)?)
+                Some(given_gains(cfg, path, law)?)
             }
             (None, Tuning::PerTask) => {
                 chosen.from.push("tuned on each task".into());
@@ -304,9 +304,12 @@ fn choose_gains(
     Ok(chosen)
 }
 
-/// The gains of `path`'s config, which must be `law`'s.
-fn given_gains(path: &Path, law: Law) -> Result<ControlLawConfig> {
-    let g = super::load_config(path)?.controller.law;
+/// The gains of `path`'s config, which must be `law`'s, for `cfg`'s arm.
+fn given_gains(cfg: &Config, path: &Path, law: Law) -> Result<ControlLawConfig> {
+    let given = super::load_config(path)?;
+    let option = format!("--{}-gains", law.name());
+    super::require_same_joints((cfg, "the campaign's"), &given, path, &option)?;
+    let g = given.controller.law;
     if g.kind() != law.name() {
         return Err(bad_arg(
             &format!("--{}-gains", law.name()),

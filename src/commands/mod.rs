@@ -46,6 +46,27 @@ pub fn require_builtin_law(cfg: &Config, path: &Path, command: &str) -> Result<(
     Ok(())
 }
 
+/// Refuses `other` (at `path`, given to `option`) when its arm has another
+/// number of joints than `cfg`'s (`whose`, e.g. "the log's"): its gains or
+/// its controller cannot drive that arm.
+pub fn require_same_joints(
+    (cfg, whose): (&Config, &str),
+    other: &Config,
+    path: &Path,
+    option: &str,
+) -> Result<()> {
+    let (n, m) = (cfg.target_q.len(), other.target_q.len());
+    if n != m {
+        return Err(npd_model::ConfigError::Invalid {
+            path: path.to_owned(),
+            field: option.into(),
+            message: format!("this config's arm has {m} joints, {whose} arm {n}"),
+        }
+        .into());
+    }
+    Ok(())
+}
+
 /// Creates `dir` (and parents), naming it on failure.
 pub fn create_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir)

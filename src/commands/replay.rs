@@ -320,9 +320,10 @@ impl LogConsumer for Compare {
 }
 
 fn compare_controller(args: &ReplayArgs, other: &std::path::Path) -> Result<u8> {
-    let (log, _, c) = super::scan_log(&args.log, |_, _| {
+    let (log, _, c) = super::scan_log(&args.log, |_, cfg| {
         let ocfg = super::load_config(other)?;
         super::require_builtin_law(&ocfg, other, "npd replay --verify --controller")?;
+        super::require_same_joints((cfg, "the log's"), &ocfg, other, "--controller")?;
         Ok(Compare {
             controller: Controller::for_arm(&ocfg, npd_model::config::robot_chain(other)?)?,
             answered: Answered::default(),
