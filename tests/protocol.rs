@@ -384,3 +384,53 @@ fn documented_flags_event_kinds_and_codes_are_the_real_ones() {
         assert_eq!(a, std::mem::align_of::<JointState>());
     }
 }
+
+/// Processes of one run started by hand with configs of different arms:
+/// the controller and the recorder refuse the plant's states in one line
+/// naming both joint counts, exit 2 (they panicked), and the plant ends.
+#[test]
+fn processes_started_with_configs_of_different_arms_refuse_each_other() {
+    for (controller, recorder, who) in [
+        ("panda-npd.toml", "paper-npd.toml", "controller"),
+        ("paper-npd.toml", "panda-npd.toml", "recorder"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let run_id = format!("protoarm{who}{}", std::process::id());
+        let run = RunId::new(&run_id).unwrap();
+        let mut r = spawn_role("recorder", &common::config(recorder), &run_id, dir.path());
+        let mut c = spawn_role(
+            "controller",
+            &common::config(controller),
+            &run_id,
+            dir.path(),
+        );
+        let mut p = spawn_role(
+            "plant",
+            &common::config("paper-npd.toml"),
+            &run_id,
+            dir.path(),
+        );
+        let (c_status, r_status) = (c.wait().unwrap(), r.wait().unwrap());
+        let _ = p.wait();
+        services::leave_run(&run);
+        let (status, child) = if who == "controller" {
+            (c_status, &mut c)
+        } else {
+            (r_status, &mut r)
+        };
+        let mut err = String::new();
+        use std::io::Read;
+        child
+            .stderr
+            .take()
+            .unwrap()
+            .read_to_string(&mut err)
+            .unwrap();
+        assert_eq!(status.code(), Some(2), "{who}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{who}: {err}");
+        assert!(
+            err.contains("the plant publishes states of 2 joints; this config's arm has 7"),
+            "{who}: {err}"
+        );
+    }
+}

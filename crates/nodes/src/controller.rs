@@ -91,6 +91,9 @@ pub enum Served {
     TimedOut,
     /// Stopped by a signal or by the plant's stop event.
     Stopped,
+    /// A state of this many joints, not the config's arm's: another arm's
+    /// plant (processes started by hand with different configs).
+    WrongDof(u32),
 }
 
 impl ControllerLoop<Controller> {
@@ -182,6 +185,9 @@ impl<L: ControlLaw> ControllerLoop<L> {
             // A skipped warm-up state is not a skipped step of the run.
             skipped += u64::from(state.flags & STATE_WARMUP == 0);
             state = newer;
+        }
+        if state.dof as usize != self.cfg.target_q.len() {
+            return Served::WrongDof(state.dof);
         }
         let received = mono_ns();
         if state.flags & STATE_WARMUP != 0 {
@@ -345,6 +351,13 @@ fn run_loop<L: ControlLaw>(
             // lockstep) or stopped, not gone.
             Served::TimedOut if services::node_alive(run, names::node::PLANT) => {}
             Served::TimedOut => break "plant_silent",
+            Served::WrongDof(dof) => {
+                return Err(crate::shell::other_arm(
+                    &args.config,
+                    dof,
+                    cfg.target_q.len(),
+                ));
+            }
         }
     };
     if ended_by == "plant_silent" {

@@ -56,6 +56,19 @@ pub fn one_line(e: &anyhow::Error) -> String {
     line
 }
 
+/// The error of a state from another arm's plant, for the controller and
+/// the recorder: bad input (exit 2), the processes' configs disagree.
+pub fn other_arm(config: &std::path::Path, dof: u32, n: usize) -> anyhow::Error {
+    npd_model::ConfigError::Invalid {
+        path: config.to_owned(),
+        field: "robot".into(),
+        message: format!(
+            "the plant publishes states of {dof} joints; this config's arm has {n} (start every process of a run with the same config)"
+        ),
+    }
+    .into()
+}
+
 /// The exit status of an error: bad input (a [`npd_model::ConfigError`] or
 /// an [`args::ArgsError`] anywhere in its chain) or a failure at run time.
 pub fn failure_status(e: &anyhow::Error) -> u8 {

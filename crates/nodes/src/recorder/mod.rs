@@ -183,6 +183,8 @@ impl Inputs {
 /// The recorder's state: the log being written and what it has seen.
 struct Recorder<'a> {
     cfg: &'a Config,
+    /// The config's file, named when a state of another arm comes.
+    config_path: std::path::PathBuf,
     log: McapLog,
     summary: RecorderSummary,
     lag: Latency,
@@ -256,6 +258,7 @@ impl<'a> Recorder<'a> {
         write_layout(&dir, cfg.target_q.len())?;
         Ok(Recorder {
             cfg,
+            config_path: args.config.clone(),
             log,
             summary: RecorderSummary {
                 path,
@@ -327,6 +330,10 @@ impl<'a> Recorder<'a> {
         {
             taken += 1;
             let m = *m.payload();
+            if m.dof as usize != self.cfg.target_q.len() {
+                let n = self.cfg.target_q.len();
+                return Err(crate::shell::other_arm(&self.config_path, m.dof, n));
+            }
             if m.flags & wire::STATE_WARMUP != 0 {
                 self.summary.warm_up_states += 1;
                 continue;
