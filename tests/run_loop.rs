@@ -192,6 +192,9 @@ fn two_runs_in_parallel_do_not_interfere() {
     assert_run_left_nothing(vb["run_id"].as_str().unwrap());
 }
 
+/// A second run into the same directory, or with the same run id, is
+/// refused in one line, exit 2, and the first run's log is whole (with the
+/// same id the second recorded the first's steps into its own log).
 #[test]
 fn a_second_run_into_the_same_directory_is_refused_and_the_first_log_is_kept() {
     let dir = tempfile::tempdir().unwrap();
@@ -212,6 +215,18 @@ fn a_second_run_into_the_same_directory_is_refused_and_the_first_log_is_kept() {
         err.contains("another npd run") && err.contains(&first.id().to_string()),
         "{err}"
     );
+    let other = tempfile::tempdir().unwrap();
+    let o = npd()
+        .args(["run", cfg.to_str().unwrap(), "--duration", "1", "--out"])
+        .arg(other.path())
+        .args(["--run-id", &run_id])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains(&format!("run {run_id} is in use")), "{err}");
+    assert!(!other.path().join("run.mcap").exists());
     // The first run's log is whole: the second removed and wrote nothing.
     let (code, v, e) = finish_run(first);
     assert_eq!(code, 0, "{e}\n{v}");

@@ -44,6 +44,7 @@ pub fn run(args: &RunArgs) -> Result<u8> {
 /// nothing on stdout; returns the summary and the exit status.
 pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let (run_id, pargs) = process_args(args)?;
+    refuse_a_run_id_in_use(&run_id)?;
     // Bad input is reported here, before any process starts.
     let (cfg, _) = pargs.settings()?;
     super::create_dir(&args.out)?;
@@ -83,6 +84,23 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         status,
     );
     Ok((summary, code))
+}
+
+/// A run whose id has live nodes or processes is another run's: joining it
+/// would record that run's steps into this run's log (exit 2).
+fn refuse_a_run_id_in_use(run: &RunId) -> Result<()> {
+    let nodes = services::alive_nodes(run).unwrap_or(0);
+    if nodes > 0 || services::run_has_processes_besides_me(run) {
+        return Err(npd_model::ConfigError::Invalid {
+            path: "--run-id".into(),
+            field: run.to_string(),
+            message: format!(
+                "run {run} is in use ({nodes} live iceoryx2 nodes, or processes started with it): give another --run-id, or none for a unique one"
+            ),
+        }
+        .into());
+    }
+    Ok(())
 }
 
 /// The run's id and the arguments of its three processes.
