@@ -696,6 +696,10 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     let lost_reports = missing(log.timings.iter().map(|t| t.seq).collect());
     assert_eq!(lost_reports.len() as u64, drops, "{plant}");
     assert_eq!(lost_states.len() as u64, 8000 - recorded, "no seq twice");
+    // The summary's count of steps missing from the log is the log's own
+    // (it added the lost reports of the same steps to the lost states).
+    assert_eq!(v["recorder_gaps"], lost_states.len() as u64, "{v}");
+    assert_eq!(v["recorder_report_gaps"], lost_reports.len() as u64, "{v}");
     // Both queues overflowed: the recorder was stopped 2.6 s, its queues
     // hold 2.05 s, so each lost about 0.55 s of steps (1100); 500 leaves
     // 300 ms for stalls of the VM. The two losses are not equal, and which

@@ -85,9 +85,8 @@ pub fn summarise(
         .collect(),
         duplicate_answers: plant.duplicate_answers,
         recorded_steps: log.states,
-        recorder_gaps: recorder
-            .as_ref()
-            .map_or(0, |r| r.gaps.iter().map(|g| g.count).sum()),
+        recorder_gaps: gaps(recorder.as_ref(), true),
+        recorder_report_gaps: gaps(recorder.as_ref(), false),
         interrupted: plant.interrupted_by.is_some(),
         steps_per_second: if plant.loop_seconds > 0.0 {
             plant.steps_run as f64 / plant.loop_seconds
@@ -274,6 +273,18 @@ pub fn describe(s: ExitStatus) -> String {
 
 pub(super) fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
     serde_json::from_slice(&std::fs::read(path).ok()?).ok()
+}
+
+/// Seqs the recorder missed: of states (steps missing from the log) or of
+/// the other streams (step reports). A stall loses both for the same steps,
+/// so they are not added.
+fn gaps(recorder: Option<&npd_nodes::recorder::RecorderSummary>, states: bool) -> u64 {
+    let of_states = |g: &&npd_nodes::recorder::GapOwned| {
+        (g.topic == npd_nodes::recorder::STATE_STREAM) == states
+    };
+    recorder.map_or(0, |r| {
+        r.gaps.iter().filter(of_states).map(|g| g.count).sum()
+    })
 }
 
 #[cfg(test)]

@@ -45,8 +45,11 @@ pub struct RunSummary {
     pub duplicate_answers: u64,
     /// Steps in the log (`/joint_state` messages).
     pub recorded_steps: u64,
-    /// Missing seqs in the log.
+    /// Steps whose state the recorder missed: missing from the log.
     pub recorder_gaps: u64,
+    /// Step reports the recorder missed (a stall loses them with the states
+    /// of the same steps).
+    pub recorder_report_gaps: u64,
     /// Stopped by a signal.
     pub interrupted: bool,
     /// Lockstep steps per second (wall time of the plant's loop).

@@ -113,8 +113,8 @@ impl Findings {
                 )
             } else {
                 format!(
-                    "the recorder missed {} message(s) or step report(s)",
-                    s.recorder_gaps.max(1)
+                    "the recorder missed {} step report(s)",
+                    s.recorder_report_gaps.max(1)
                 )
             });
         }

@@ -77,7 +77,9 @@ const DRAIN_BATCH: usize = 256;
 
 /// The names of the plant's two streams a gap is reported in: its states
 /// and its step reports (each step of the log joins one of each).
-const STATE_STREAM: &str = "states";
+/// The stream of states in [`GapOwned::topic`]: a gap in it is steps
+/// missing from the log.
+pub const STATE_STREAM: &str = "states";
 const REPORT_STREAM: &str = "step reports";
 
 /// After a complete run, how long the recorder waits for the controller's
