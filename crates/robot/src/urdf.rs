@@ -62,6 +62,42 @@ pub enum UrdfError {
     /// No link, or several, without a parent joint.
     #[error("has {0} root links ({1}); a URDF is one tree")]
     Roots(usize, String),
+    /// Two joints or two links of one name.
+    #[error("two {what}s are named `{name}`")]
+    Duplicate {
+        /// `joint` or `link`.
+        what: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// A `fixed_joints` value that the joint cannot take.
+    #[error("fixed_joints `{joint}` = {value} {why}")]
+    BadFixedValue {
+        /// The joint.
+        joint: String,
+        /// The value given.
+        value: f64,
+        /// What is wrong.
+        why: String,
+    },
+    /// A joint whose inertia is nothing beside another joint's (a mass
+    /// millions of millions of times another).
+    #[error(
+        "joint `{joint}` moves no mass against the others: its M(q = 0) diagonal is {diagonal:.3e} of the largest {largest:.3e} (the mass matrix is singular)"
+    )]
+    LightAgainst {
+        /// The joint.
+        joint: String,
+        /// Its diagonal entry of M(0).
+        diagonal: f64,
+        /// The largest diagonal entry.
+        largest: f64,
+    },
+    /// M(q = 0) overflows: masses or inertias too large to compute with.
+    #[error(
+        "the mass matrix at q = 0 is not finite (a <mass> or <inertia> too large to compute with)"
+    )]
+    Overflow,
     /// A link is the child of two joints.
     #[error("link `{0}` is the child of more than one joint")]
     TwoParents(String),
@@ -197,6 +233,8 @@ struct Tree<'r> {
 
 impl<'r> Tree<'r> {
     fn new(robot: &'r urdf_rs::Robot, spec: &ChainSpec) -> Result<Tree<'r>, UrdfError> {
+        unique("link", robot.links.iter().map(|l| l.name.as_str()))?;
+        unique("joint", robot.joints.iter().map(|j| j.name.as_str()))?;
         let links: HashMap<_, _> = robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
         let mut parent = HashMap::new();
         let mut children: HashMap<&str, Vec<_>> = HashMap::new();
@@ -240,6 +278,7 @@ impl<'r> Tree<'r> {
                 .iter()
                 .find(|j| &j.name == name && moves(&j.joint_type))
                 .ok_or_else(|| UrdfError::UnknownFixedJoint(name.clone()))?;
+            check_held(j, *value)?;
             held.insert(j.name.as_str(), *value);
         }
         Ok(Tree {
@@ -424,6 +463,36 @@ struct Gathered {
 
 /// A joint that moves geometry must move mass: a mesh-only link whose
 /// `<inertial>` was forgotten would otherwise weigh nothing.
+/// No two of `names` alike.
+fn unique<'a>(what: &'static str, names: impl Iterator<Item = &'a str>) -> Result<(), UrdfError> {
+    let mut seen = std::collections::HashSet::new();
+    for name in names {
+        if !seen.insert(name) {
+            let name = name.to_owned();
+            return Err(UrdfError::Duplicate { what, name });
+        }
+    }
+    Ok(())
+}
+
+/// A held joint's value: finite, and within the limits of a revolute or
+/// prismatic joint.
+fn check_held(j: &urdf_rs::Joint, value: f64) -> Result<(), UrdfError> {
+    let bad = |why: String| UrdfError::BadFixedValue {
+        joint: j.name.clone(),
+        value,
+        why,
+    };
+    if !value.is_finite() {
+        return Err(bad("is not a position".into()));
+    }
+    let (lo, hi) = (j.limit.lower, j.limit.upper);
+    if j.joint_type != JointType::Continuous && !(lo..=hi).contains(&value) {
+        return Err(bad(format!("is outside its <limit> [{lo}, {hi}]")));
+    }
+    Ok(())
+}
+
 fn check_massless(g: &Gathered) -> Result<(), UrdfError> {
     match &g.drawn {
         Some(link) if g.inertia.mass == 0.0 => Err(UrdfError::Massless(link.clone())),
@@ -454,7 +523,20 @@ fn check_joint(j: &urdf_rs::Joint, moving: bool) -> Result<(), UrdfError> {
     if moving && j.mimic.is_some() {
         return Err(UrdfError::Mimic(j.name.clone()));
     }
+    if !finite_pose(&j.origin) {
+        return Err(UrdfError::BadJoint {
+            joint: j.name.clone(),
+            why: format!(
+                "<origin> is not finite (xyz {:?}, rpy {:?})",
+                j.origin.xyz.0, j.origin.rpy.0
+            ),
+        });
+    }
     Ok(())
+}
+
+fn finite_pose(p: &urdf_rs::Pose) -> bool {
+    p.xyz.0.iter().chain(p.rpy.0.iter()).all(|x| x.is_finite())
 }
 
 fn origin(j: &urdf_rs::Joint) -> Pose {
@@ -479,6 +561,11 @@ fn new_joint(j: &urdf_rs::Joint, origin: Pose) -> Result<Joint, UrdfError> {
         JointType::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
         _ => (l.lower, l.upper),
     };
+    for (what, v) in [("lower", lower), ("upper", upper)] {
+        if v.is_nan() {
+            return Err(bad(format!("<limit {what}> is NaN")));
+        }
+    }
     if lower > upper {
         return Err(bad(format!("<limit> lower {lower} is above upper {upper}")));
     }
@@ -556,6 +643,9 @@ fn link_inertia(l: &urdf_rs::Link) -> Result<Inertia, UrdfError> {
             moments[0], moments[1], moments[2]
         )));
     }
+    if !finite_pose(&i.origin) {
+        return Err(bad("<inertial> <origin> is not finite".into()));
+    }
     let frame = Pose::from_xyz_rpy(i.origin.xyz.0, i.origin.rpy.0);
     Ok(Inertia {
         mass: m,
@@ -568,10 +658,20 @@ fn link_inertia(l: &urdf_rs::Link) -> Result<Inertia, UrdfError> {
 fn check_mass(chain: &Chain) -> Result<(), UrdfError> {
     let mut w = crate::dynamics::Workspace::new(chain);
     let m = chain.mass_matrix(&mut w, &vec![0.0; chain.dof()]);
+    if !m.iter().all(|x| x.is_finite()) {
+        return Err(UrdfError::Overflow);
+    }
     let scale = m.diagonal().amax().max(f64::MIN_POSITIVE);
     for (i, j) in chain.joints.iter().enumerate() {
-        if m[(i, i)].is_nan() || m[(i, i)] <= 1e-12 * scale {
+        if m[(i, i)].is_nan() || m[(i, i)] <= 0.0 {
             return Err(UrdfError::Singular(j.name.clone()));
+        }
+        if m[(i, i)] <= 1e-12 * scale {
+            return Err(UrdfError::LightAgainst {
+                joint: j.name.clone(),
+                diagonal: m[(i, i)],
+                largest: scale,
+            });
         }
     }
     if m.clone().cholesky().is_none() {

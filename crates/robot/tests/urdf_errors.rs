@@ -102,6 +102,37 @@ fn each_refusal_names_its_element() {
             d.clone(),
             "joint `m` mimics another joint",
         ),
+        // Two joints of one name (a second `j2` drove its own branch and
+        // the first's link vanished), two links of one name.
+        (two_joints(&[link("c"), joint("j2", "continuous", "a", "c")]), d.clone(), "two joints are named `j2`"),
+        (two_joints(&[r#"<link name="b"/>"#.into()]), d.clone(), "two links are named `b`"),
+        (
+            robot(&[link("a"), joint("j1", "revolute", "base", "a").replace(r#"lower="-1""#, r#"lower="nan""#)]),
+            d.clone(),
+            "joint `j1`: <limit lower> is NaN",
+        ),
+        (
+            robot(&[link("a"), joint("j1", "revolute", "base", "a").replace(r#"<origin xyz="0.2 0 0"/>"#, r#"<origin xyz="nan 0 0"/>"#)]),
+            d.clone(),
+            "joint `j1`: <origin> is not finite",
+        ),
+        (
+            robot(&[link("a").replace(r#"<origin xyz="0.1 0 0"/>"#, r#"<origin xyz="0.1 0 0" rpy="0 inf 0"/>"#), joint("j1", "revolute", "base", "a")]),
+            d.clone(),
+            "link `a`: <inertial> <origin> is not finite",
+        ),
+        (
+            two_joints(&[]).replacen(r#"<mass value="1"/>"#, r#"<mass value="1e300"/>"#, 1),
+            d.clone(),
+            "joint `j2` moves no mass against the others: its M(q = 0) diagonal is 2.000e-2 of the largest 1.000e298",
+        ),
+        (
+            two_joints(&[]).replace(r#"<mass value="1"/><inertia ixx="0.01""#, r#"<mass value="1e308"/><inertia ixx="1e308""#).replace(r#"izz="0.01""#, r#"izz="1e308""#),
+            d.clone(),
+            "the mass matrix at q = 0 is not finite",
+        ),
+        (two_joints(&[]), ChainSpec { fixed_joints: vec![("j2".into(), f64::NAN)], ..d.clone() }, "fixed_joints `j2` = NaN"),
+        (two_joints(&[]), ChainSpec { fixed_joints: vec![("j1".into(), 5.0)], ..d.clone() }, "fixed_joints `j1` = 5 is outside its <limit> [-1, 1]"),
     ];
     for (text, spec, want) in cases {
         let e = err(&text, &spec).to_string();
