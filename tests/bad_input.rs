@@ -123,6 +123,22 @@ fn bad_command_lines_are_clap_errors_with_status_2() {
         assert_eq!(o.status.code(), Some(2), "{args:?}");
         assert!(stderr(&o).contains("error:"), "{args:?}");
     }
+    // npd replay --publish's numbers and run id (exit 1, or taken: a wait
+    // of 1e300 s returned at once), and a start after the log's end.
+    let log = config("../tests/data/format2-paper-npd-lockstep.mcap");
+    let log = log.to_str().unwrap();
+    for (bad, needle) in [
+        ("--rate=-1", "-1 is not a number ≥ 0"),
+        ("--rate=nan", "nan is not a number ≥ 0"),
+        ("--linger=nan", "not a number of seconds"),
+        ("--wait=1e300", "not a number of seconds"),
+        ("--run-id=../x", "invalid run id"),
+        ("--start=100", "100 s is after the log's last step"),
+    ] {
+        let o = run(&["replay", "--publish", log, bad, "--wait=0"]);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{bad}: {}", stderr(&o));
+    }
 }
 
 #[test]

@@ -51,13 +51,13 @@ pub struct ReplayArgs {
     #[arg(long, value_name = "CONFIG", requires = "verify")]
     pub controller: Option<PathBuf>,
     /// With --publish: recorded timing scaled by 1/X (2 = twice as fast; 0 = as fast as possible).
-    #[arg(long, default_value_t = 1.0, value_name = "X")]
+    #[arg(long, default_value_t = 1.0, value_name = "X", value_parser = non_negative)]
     pub rate: f64,
     /// With --publish: start again at the end, until Ctrl-C.
     #[arg(long = "loop")]
     pub repeat: bool,
     /// With --publish: skip the steps before this simulated time, s.
-    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    #[arg(long, default_value_t = 0.0, value_name = "S", value_parser = non_negative)]
     pub start: f64,
     /// With --publish: which topics (state, torque).
     #[arg(
@@ -68,15 +68,15 @@ pub struct ReplayArgs {
     )]
     pub topics: Vec<Topic>,
     /// With --publish: the run id whose services receive the messages.
-    #[arg(long, default_value = "replay")]
+    #[arg(long, default_value = "replay", value_parser = run_id)]
     pub run_id: String,
     /// With --publish: wait this long for a subscriber on each topic, s.
-    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    #[arg(long, default_value_t = 10.0, value_name = "S", value_parser = seconds)]
     pub wait: f64,
     /// With --publish: stay this long after the last message, s. The messages live in the
     /// publisher's shared memory: a consumer stalled when the replay ends reads them only while
     /// it is there.
-    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    #[arg(long, default_value_t = 1.0, value_name = "S", value_parser = seconds)]
     pub linger: f64,
     /// Print the result as one JSON object.
     #[arg(long)]
@@ -565,6 +565,29 @@ fn resim(args: &ReplayArgs) -> Result<u8> {
 
 /// Counts the states `--publish` sends: from the first at or after
 /// `--start` to the end.
+/// A number ≥ 0 (`--rate`, `--start`).
+fn non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("{s} is not a number ≥ 0")),
+    }
+}
+
+/// A wait of 0 to 86400 s (`--wait`, `--linger`).
+fn seconds(s: &str) -> Result<f64, String> {
+    match non_negative(s) {
+        Ok(v) if v <= 86_400.0 => Ok(v),
+        _ => Err(format!("{s} is not a number of seconds from 0 to 86400")),
+    }
+}
+
+/// A run id iceoryx2 can name services with.
+fn run_id(s: &str) -> Result<String, String> {
+    RunId::new(s)
+        .map(|_| s.to_owned())
+        .map_err(|e| e.to_string())
+}
+
 struct FromStart {
     start: f64,
     count: u64,
@@ -590,14 +613,14 @@ fn publish(args: &ReplayArgs) -> Result<u8> {
         })
     })?;
     note_recovery(&log);
-    if !(args.rate.is_finite() && args.rate >= 0.0) {
-        bail!("--rate must be 0 or a positive number, got {}", args.rate);
-    }
-    if !(args.linger.is_finite() && args.linger >= 0.0) {
-        bail!(
-            "--linger must be 0 or a positive number of s, got {}",
-            args.linger
-        );
+    if from.count == 0 {
+        return Err(super::bad_arg(
+            "--start",
+            format!(
+                "{} s is after the log's last step: nothing to publish",
+                args.start
+            ),
+        ));
     }
     let run = RunId::new(&args.run_id)?;
     npd_nodes::shell::quiet_iceoryx();
