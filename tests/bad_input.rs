@@ -90,6 +90,31 @@ fn rate_zero_and_duration_zero() {
         &paper_npd_text().replace("integrator_substeps = 10", "integrator_substeps = 0"),
         &["loop.integrator_substeps"],
     );
+    // A billion substeps ran for ever.
+    assert_bad(
+        &paper_npd_text().replace(
+            "integrator_substeps = 10",
+            "integrator_substeps = 1000000000",
+        ),
+        &["loop.integrator_substeps", "from 1 to 1000, got 1000000000"],
+    );
+    for args in [
+        &[
+            "campaign",
+            "configs/paper-npd.toml",
+            "--tasks",
+            "1000000000",
+        ][..],
+        &["bench", "--load", "100000"],
+    ] {
+        let o = npd().args(args).current_dir(config("..")).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("1000000000") || stderr(&o).contains("100000"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
 }
 
 #[test]

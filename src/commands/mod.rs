@@ -85,11 +85,18 @@ pub fn bad_arg(flag: &str, message: String) -> anyhow::Error {
 
 /// Fails with [`bad_arg`] for the first `(flag, count)` that is 0.
 pub fn check_counts(counts: &[(&str, usize)]) -> Result<()> {
-    match counts.iter().find(|(_, n)| *n == 0) {
-        Some((flag, _)) => Err(bad_arg(flag, "must be at least 1, got 0".into())),
+    match counts.iter().find(|(_, n)| !(1..=MAX_COUNT).contains(n)) {
+        Some((flag, n)) => Err(bad_arg(
+            flag,
+            format!("must be from 1 to {MAX_COUNT}, got {n}"),
+        )),
         None => Ok(()),
     }
 }
+
+/// The largest count of tasks, samples, candidates or resamples: a
+/// billion tasks filled the memory at 400 MB/s before the first result.
+pub const MAX_COUNT: usize = 1_000_000;
 
 /// `--uncertainty P` must lie in [0, 100) %.
 pub fn check_uncertainty(p: f64) -> Result<()> {

@@ -53,7 +53,8 @@ pub struct BenchArgs {
     )]
     pub wake: Vec<RawWake>,
     /// Run this many CPU-hog threads during every measurement.
-    #[arg(long, default_value_t = 0, value_name = "N")]
+    #[arg(long, default_value_t = 0, value_name = "N",
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=64))]
     pub load: usize,
     /// Directory for .hgrm files, the runs' logs and the plot.
     #[arg(long, default_value = "out/bench", value_name = "DIR")]

@@ -5,6 +5,10 @@ use std::path::Path;
 
 use super::*;
 
+/// The most RK4 substeps a period may take: 1000 already make the paper
+/// arm's period 160 µs and the Panda's 7 ms.
+pub const MAX_SUBSTEPS: u32 = 1000;
+
 impl RawConfig {
     /// Parses TOML text without validating values.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<RawConfig, ConfigError> {
@@ -358,8 +362,10 @@ impl RawConfig {
         let l = &self.loop_;
         let rate_hz = v.scalar("loop.rate_hz", l.rate_hz, Check::Positive)?;
         let duration_s = v.scalar("loop.duration_s", l.duration_s, Check::Positive)?;
-        if l.integrator_substeps == 0 {
-            return Err(v.invalid("loop.integrator_substeps", "must be at least 1, got 0"));
+        if !(1..=MAX_SUBSTEPS).contains(&l.integrator_substeps) {
+            let n = l.integrator_substeps;
+            let why = format!("must be from 1 to {MAX_SUBSTEPS}, got {n}");
+            return Err(v.invalid("loop.integrator_substeps", why));
         }
         if rate_hz > 100_000.0 {
             return Err(v.invalid(
