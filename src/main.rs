@@ -13,7 +13,7 @@ use npd_rt::commands;
 #[command(
     name = "npd",
     version,
-    about = "Nonlinear PD control of a two-link arm: simulate, run over iceoryx2, record, replay, benchmark"
+    about = "Nonlinear PD control of robot arms (the paper's two-link arm, or yours from a URDF): simulate, run over iceoryx2, record, replay, benchmark"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -30,7 +30,7 @@ enum Command {
     Run(commands::run::RunArgs),
     /// What is in a log: config, topics, steps, misses, gaps, latency.
     Info(commands::info::InfoArgs),
-    /// Every record of a log as JSON lines (for jq, pandas, scripts).
+    /// The loop's records of a log (states, torques, timings, events) as JSON lines (for jq, pandas, scripts).
     Export(commands::export::ExportArgs),
     /// Step metrics and plots from one or more logs (several overlay).
     Report(commands::report::ReportArgs),

@@ -178,6 +178,14 @@ fn recover_rebuilds_a_torn_log_and_names_a_damaged_chunk_it_skips() {
     let torn = dir.path().join("torn.mcap");
     std::fs::write(&torn, tear(&bytes, keep)).unwrap();
     let out = dir.path().join("torn.recovered.mcap");
+    // npd export reads what the torn file holds and says it is unfinished.
+    let o = run(&["export", torn.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("the log is unfinished"),
+        "{}",
+        stderr(&o)
+    );
     let o = run(&["recover", torn.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(

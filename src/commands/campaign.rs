@@ -84,7 +84,7 @@ pub struct CampaignArgs {
     /// Take PD's gains from this config instead of tuning them.
     #[arg(long, value_name = "FILE")]
     pub pd_gains: Option<PathBuf>,
-    /// Directory for tasks.csv, the tuned configs and the plots.
+    /// Directory for tasks.csv, the plots and, with --tuning once, the tuned configs.
     #[arg(long, default_value = "out/campaign", value_name = "DIR")]
     pub out: PathBuf,
     /// Print one JSON object.

@@ -72,6 +72,10 @@ pub fn run(args: &ExportArgs) -> Result<()> {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
         other => other?,
     }
-    r.finish()?;
+    let overview = r.finish()?;
+    // An unfinished or rebuilt log is said, as npd info says it.
+    if let Some(note) = super::recovery_note(&overview) {
+        eprintln!("npd export: note: {note}");
+    }
     Ok(())
 }
