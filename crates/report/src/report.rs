@@ -138,7 +138,7 @@ impl MetricsReport {
     /// A fixed-width table, one row per joint.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "{} controller, {} steps ({})\n{:<6}{:>14}{:>15}{:>13}{:>19}{:>14}{:>18}{:>11}\n",
+            "{} controller, {} steps ({})\n{:<6}{:>14}{:>15}{:>13}{:>19}{:>14}{:>22}{:>11}\n",
             self.controller.to_uppercase(),
             self.steps,
             self.source,
@@ -148,13 +148,13 @@ impl MetricsReport {
             "rise [s]",
             "final error [rad]",
             "IAE [rad s]",
-            "max |tau| [N m]",
+            "max |tau_cmd| [N m]",
             "saturated"
         );
         for j in &self.joints {
             let m = &j.metrics;
             s += &format!(
-                "{:<6}{:>14}{:>15.3}{:>13}{:>19.3e}{:>14.4}{:>18.1}{:>11}\n",
+                "{:<6}{:>14}{:>15.3}{:>13}{:>19.3e}{:>14.4}{:>22.1}{:>11}\n",
                 j.joint,
                 opt_s(m.settling_time_s),
                 m.overshoot_pct,

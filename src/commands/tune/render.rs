@@ -163,14 +163,14 @@ fn gains_table(rows: &[Row]) -> String {
     }
     let mut o = String::new();
     o += &format!(
-        "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}\n",
+        "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>22}{:>12}\n",
         "",
         "gains",
         "",
         "settling [s]",
         "overshoot [%]",
         "|final error| [rad]",
-        "max |tau| [N m]",
+        "max |tau_cmd| [N m]",
         "saturated"
     );
     for row in rows {
@@ -178,7 +178,7 @@ fn gains_table(rows: &[Row]) -> String {
         let j =
             |f: &dyn Fn(usize) -> String| (0..e.joints.len()).map(f).collect::<Vec<_>>().join(", ");
         o += &format!(
-            "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>18}{:>12}{}\n",
+            "{:<5}{:<9}{:<54}{:>26}{:>16}{:>22}{:>22}{:>12}{}\n",
             row.controller.to_uppercase(),
             row.gains_from,
             gains_text(&e.gains),
@@ -212,17 +212,17 @@ fn joint_table(row: &Row) -> String {
         }
     );
     o += &format!(
-        "     {:>5}{:>14}{:>15}{:>21}{:>17}{:>11}\n",
+        "     {:>5}{:>14}{:>15}{:>21}{:>21}{:>11}\n",
         "joint",
         "settling [s]",
         "overshoot [%]",
         "|final error| [rad]",
-        "max |tau| [N m]",
+        "max |tau_cmd| [N m]",
         "saturated"
     );
     for (j, m) in e.joints.iter().enumerate() {
         o += &format!(
-            "     {:>5}{:>14}{:>15.2}{:>21.1e}{:>17.0}{:>11}\n",
+            "     {:>5}{:>14}{:>15.2}{:>21.1e}{:>21.0}{:>11}\n",
             j + 1,
             opt_s(m.settling_time_s),
             m.overshoot_pct,
