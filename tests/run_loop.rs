@@ -371,6 +371,20 @@ fn sigint_stops_all_three_and_leaves_a_finished_log() {
         "every step that ran is recorded"
     );
     assert!(log.events.iter().any(|e| e.kind == "interrupted"));
+    // The wake-up the signal cut short is no sample: each histogram holds
+    // one value per step that ran, at most.
+    let plant = plant_summary(dir.path());
+    for h in ["wake_late", "start_late"] {
+        let n = plant[h]["count"].as_u64().unwrap();
+        assert!(n <= steps, "{h}: {n} values for {steps} steps");
+    }
+    assert!(
+        v["notes"].to_string().contains(&format!(
+            "interrupted by a signal after {steps} of the 30000 steps"
+        )),
+        "the summary says so: {}",
+        v["notes"]
+    );
     assert_run_left_nothing(v["run_id"].as_str().unwrap());
 }
 

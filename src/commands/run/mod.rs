@@ -130,9 +130,10 @@ fn conclude(
     interrupted: bool,
     [plant, controller, recorder]: supervise::Statuses,
 ) -> u8 {
+    summary.interrupted |= interrupted;
     found.judge(summary);
     let facts = RunFacts {
-        interrupted: interrupted || summary.interrupted,
+        interrupted: summary.interrupted,
         plant_ok: plant.success(),
         unstable: summary.non_finite_at.is_some(),
         recording_complete: summary.recording_complete && recorder.success(),

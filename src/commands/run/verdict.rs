@@ -69,6 +69,12 @@ impl Findings {
     /// controller's, or a plain line when the machine's), rejected torques,
     /// steps missing from the log.
     pub fn judge(&mut self, s: &RunSummary) {
+        if s.interrupted {
+            self.notes.push(format!(
+                "interrupted by a signal after {} of the {} steps planned",
+                s.steps_run, s.steps_planned
+            ));
+        }
         let trips = s.controller_lost_at.len() as u64;
         if s.watchdog_trips_controllers > 0 {
             self.controller.push(format!(

@@ -495,6 +495,10 @@ fn run_loop(
             // (cyclictest likewise skips the periods it slept through).
             let sleeps = mono_ns() < scheduled;
             rt::sleep_until(scheduled, stop);
+            if stop() {
+                // Woken by the signal, before its time: no wake-up to count.
+                break;
+            }
             let late = mono_ns().saturating_sub(scheduled);
             if sleeps {
                 lp.wake_late.record(late);
