@@ -93,7 +93,7 @@ fn limits(c: &Collected, sets: &Sets, w: &str, seed: u64) -> Limits {
         compute_us: compute.map(|m| [us(m.p50), us(m.p999)]),
         physics_us: physics.map(|m| [us(m.p50), us(m.p999)]),
         lockstep_us_per_step: rate.map(|r| 1e6 / r),
-        lockstep_floor_us_per_step: ipc.zip(physics).map(|(i, f)| us(i.p50) + us(f.p50)),
+        lockstep_reference_us_per_step: ipc.zip(physics).map(|(i, f)| us(i.p50) + us(f.p50)),
     }
 }
 

@@ -220,9 +220,9 @@ fn limits(r: &BenchReport) -> String {
             pair(l.compute_us),
             pair(l.physics_us),
         );
-        if let (Some(s), Some(f)) = (l.lockstep_us_per_step, l.lockstep_floor_us_per_step) {
+        if let (Some(s), Some(f)) = (l.lockstep_us_per_step, l.lockstep_reference_us_per_step) {
             o += &format!(
-                "  {:<17}lockstep {s:.1} us/step; IPC round trip + physics {f:.1} us\n",
+                "  {:<17}lockstep {s:.1} us/step; beside the paced loop's IPC round trip + physics {f:.1} us\n",
                 ""
             );
         }

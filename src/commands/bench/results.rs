@@ -93,10 +93,12 @@ pub struct Limits {
     pub physics_us: Option<[f64; 2]>,
     /// Lockstep wall time per step, µs.
     pub lockstep_us_per_step: Option<f64>,
-    /// The IPC baseline's round trip p50 plus the physics p50, µs: what a
-    /// lockstep step cannot go below with this transport (the recorder and
-    /// the loop's bookkeeping come on top).
-    pub lockstep_floor_us_per_step: Option<f64>,
+    /// The IPC baseline's round trip p50 plus the paced loop's physics p50,
+    /// µs, for comparison. Not a floor: lockstep runs its steps back to back,
+    /// with warm caches and both peers awake, and has come out below it
+    /// (23.7 against 59.0 µs with `event`).
+    #[serde(alias = "lockstep_floor_us_per_step")]
+    pub lockstep_reference_us_per_step: Option<f64>,
 }
 
 /// The result of `npd bench`.
