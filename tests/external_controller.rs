@@ -215,6 +215,13 @@ fn python_pd_in_lockstep_reproduces_npd_sim_and_the_log_knows_it_was_external() 
             .unwrap()
             .contains("external program")
     );
+    // Not compared is neither identical nor different.
+    assert_eq!(r["closed_loop_identical"], serde_json::Value::Null, "{r}");
+    assert_eq!(
+        r["max_abs_q_difference_rad"],
+        serde_json::Value::Null,
+        "{r}"
+    );
 }
 
 #[test]

@@ -374,11 +374,13 @@ struct ResimResult {
     deadline_misses_in_log: usize,
     plant_reproduces_log: bool,
     plant_first_difference: Option<u64>,
-    closed_loop_identical: bool,
+    /// `null` when the closed loop was not compared.
+    closed_loop_identical: Option<bool>,
     closed_loop_first_difference: Option<u64>,
     /// What the log says of the first differing step.
     closed_loop_first_difference_cause: Option<&'static str>,
-    max_abs_q_difference_rad: f64,
+    /// `null` when the closed loop was not compared.
+    max_abs_q_difference_rad: Option<f64>,
     /// Why the closed loop was not compared (an external controller ran).
     #[serde(skip_serializing_if = "Option::is_none")]
     closed_loop_not_compared: Option<String>,
@@ -522,10 +524,10 @@ fn resim(args: &ReplayArgs) -> Result<u8> {
         deadline_misses_in_log: log.deadline_misses as usize,
         plant_reproduces_log: plant_diff.is_none(),
         plant_first_difference: plant_diff,
-        closed_loop_identical: loop_diff.is_none() && external.is_none(),
+        closed_loop_identical: loop_compared.then_some(loop_diff.is_none()),
         closed_loop_first_difference: loop_diff,
         closed_loop_first_difference_cause: cause,
-        max_abs_q_difference_rad: max_dq,
+        max_abs_q_difference_rad: loop_compared.then_some(max_dq),
         closed_loop_not_compared: external,
     };
     if args.json {
@@ -548,14 +550,14 @@ fn resim(args: &ReplayArgs) -> Result<u8> {
             }
             Some(k) => println!(
                 "closed loop: npd sim differs from the log from step {k} on (max |q - q_sim| {:.3e} rad): step {k} {}; the log has {} deadline misses",
-                r.max_abs_q_difference_rad,
+                r.max_abs_q_difference_rad.unwrap_or(0.0),
                 r.closed_loop_first_difference_cause.unwrap_or("differs"),
                 r.deadline_misses_in_log
             ),
         }
     }
     Ok(
-        if r.plant_reproduces_log && (r.closed_loop_identical || !loop_compared) {
+        if r.plant_reproduces_log && r.closed_loop_identical != Some(false) {
             0
         } else {
             1

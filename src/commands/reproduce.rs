@@ -178,7 +178,8 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "The paper's section 5 against this simulation (configs/paper-*.toml, settling band 2 %)"
+        "The paper's section 5 against this simulation ({}, settling band 2 %)",
+        args.configs.join("paper-*.toml").display()
     );
     println!(
         "{:<11}{:<7}{:<22}{:>10}{:>14}{:>12}  agreement",
@@ -220,7 +221,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
     } else {
         println!(
             "{differs} of {} reported figures differ by more than 20 %. The paper does not give its integrator, step size, \
-             how T_d enters, or how it measured the final error; this simulation fixes those as the README says and does not tune them.",
+             how T_d enters, or how it measured the final error; this simulation fixes those as docs/paper.md says and does not tune them.",
             report.rows.len()
         );
     }

@@ -51,12 +51,17 @@ fn robust_verdict(rows: &[Row]) -> String {
         return "no robust rows".into();
     };
     let one = |name: &str, b: &Robustness| {
+        let settles = match (b.settling_both_median_s, b.settling_both_p90_s) {
+            (Some(m), p90) => format!(
+                "settles both joints in a median {} s (p90 {})",
+                opt_s(Some(m)),
+                p90.map_or("not settled".into(), |p| format!("{} s", opt_s(Some(p))))
+            ),
+            (None, _) => "does not settle both joints on half of the plants or more".into(),
+        };
         format!(
-            "{name} settles both joints in a median {} s (p90 {} s), does not settle on {} and violates a constraint on {}",
-            opt_s(b.settling_both_median_s),
-            opt_s(b.settling_both_p90_s),
-            b.unsettled_plants,
-            b.violating_plants
+            "{name} {settles}, does not settle on {} and violates a constraint on {}",
+            b.unsettled_plants, b.violating_plants
         )
     };
     format!(
