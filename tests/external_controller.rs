@@ -547,6 +547,48 @@ fn an_external_controller_that_never_connects_stops_the_plant_with_one_line() {
     assert_nothing_left(&run_id);
 }
 
+/// A controller program that exits at once (a Python script with an
+/// import error, say) stops the run then, not after the start-up timeout
+/// (10 s by default, 30 s here: the test fails on the wait), with exit 1,
+/// one FAULT line that names it, its output's file and no table of NaN.
+#[test]
+fn an_external_controller_that_exits_at_start_stops_the_run_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extexit{}", std::process::id());
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "startup_timeout_ms = 30000");
+    let started = std::time::Instant::now();
+    let o = npd()
+        .args(["run", cfg.to_str().unwrap(), "--run-id", &run_id, "--out"])
+        .arg(dir.path())
+        .args([
+            "--controller-cmd",
+            "sh -c 'echo no module named numpy >&2; exit 1'",
+        ])
+        .output()
+        .unwrap();
+    let waited = started.elapsed();
+    let text = stdout(&o);
+    assert_eq!(o.status.code(), Some(1), "{text}{}", stderr(&o));
+    assert!(
+        waited < std::time::Duration::from_secs(20),
+        "waited {waited:?}"
+    );
+    let faults: Vec<&str> = text.lines().filter(|l| l.starts_with("FAULT")).collect();
+    assert_eq!(faults.len(), 1, "{text}");
+    assert!(
+        faults[0].contains("ended before it joined the loop")
+            && faults[0].contains("controller.log"),
+        "{text}"
+    );
+    assert!(
+        !text.contains("NaN") && text.contains("no step was run"),
+        "{text}"
+    );
+    let log = std::fs::read_to_string(dir.path().join("controller.log")).unwrap();
+    assert!(log.contains("no module named numpy"), "{log}");
+    assert_nothing_left(&run_id);
+}
+
 /// The example's law itself, for `npd_sim::simulate_law` (its `main` is unused here).
 #[allow(dead_code)]
 #[path = "../examples/pid_gravity.rs"]

@@ -77,6 +77,10 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
         summary.watchdog_trips_controllers = summary.controller_lost_at.len() as u64;
     }
     let interrupted = sup.stop.raised();
+    if sup.stopped_at_start {
+        // The plant's and the recorder's signal was the supervisor's own.
+        summary.interrupted = false;
+    }
     let code = conclude(
         &mut summary,
         std::mem::take(&mut sup.found),

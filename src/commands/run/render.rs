@@ -27,11 +27,15 @@ pub fn render(s: &RunSummary) -> String {
         s.steps_per_second,
         s.fifo[0],
         s.fifo[1],
-        s.peak_rss_bytes
-            .iter()
-            .map(|(k, v)| format!("{k} {:.1} MB", *v as f64 / 1e6))
-            .collect::<Vec<_>>()
-            .join(", ")
+        if s.peak_rss_bytes.is_empty() {
+            "-".to_owned()
+        } else {
+            s.peak_rss_bytes
+                .iter()
+                .map(|(k, v)| format!("{k} {:.1} MB", *v as f64 / 1e6))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
     );
     if let Some(dir) = s.mcap.parent() {
         o += &format!(
@@ -98,6 +102,11 @@ pub fn render(s: &RunSummary) -> String {
     }
     if !s.faults.is_empty() || !s.notes.is_empty() {
         o += "\n";
+    }
+    if s.recorded_steps == 0 {
+        // No step: no metrics and no latency to show (they would be NaN).
+        o += "no step was run and recorded: no metrics, no latencies\n";
+        return o;
     }
     o += &s.metrics.table();
     o += "\n";

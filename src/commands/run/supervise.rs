@@ -72,6 +72,10 @@ pub struct Supervisor<'a> {
     /// When the controller's process was dead ([death seen, restart]), for
     /// the miss causes: the machine samples cannot tell a dead process.
     pub controller_dead: Vec<(u64, u64)>,
+    /// The external controller ended before it joined the loop, so the
+    /// supervisor stopped the plant and the recorder at once (they would
+    /// have waited out `startup_timeout_ms` for it).
+    pub stopped_at_start: bool,
 }
 
 impl<'a> Supervisor<'a> {
@@ -126,6 +130,7 @@ impl<'a> Supervisor<'a> {
             restarts: 0,
             controller_failed: false,
             controller_dead: Vec::new(),
+            stopped_at_start: false,
         })
     }
 
@@ -149,6 +154,7 @@ impl<'a> Supervisor<'a> {
             self.polls += 1;
             self.follow_controller_node();
             self.check_controller()?;
+            self.stop_if_the_controller_never_joined();
             self.check_recorder()?;
             std::thread::sleep(Duration::from_millis(10));
         };
@@ -159,7 +165,7 @@ impl<'a> Supervisor<'a> {
             .finish()
             .context("storing the machine sampler's samples")?;
         live.finish();
-        if !plant_status.success() {
+        if !plant_status.success() && !self.stopped_at_start {
             self.found
                 .plant
                 .push(format!("the plant {}", describe(plant_status)));
@@ -229,12 +235,55 @@ impl<'a> Supervisor<'a> {
         Ok(())
     }
 
+    /// An external controller that ended without ever opening its node
+    /// cannot have started the loop (the plant steps only once the
+    /// controller's torque publisher is there): the plant and the recorder
+    /// are stopped now, not after `startup_timeout_ms`.
+    fn stop_if_the_controller_never_joined(&mut self) {
+        let Some(status) = self.controller_exit else {
+            return;
+        };
+        if self.stopped_at_start
+            || self.external.is_none()
+            || self.node_pid_found
+            || services::node_pid(&self.run_id, "controller").is_some()
+        {
+            return;
+        }
+        self.stopped_at_start = true;
+        self.found.controller.push(format!(
+            "the external controller ended before it joined the loop (it never opened its iceoryx2 node `controller`), so the run was stopped{}",
+            if status.success() { " (status 0)" } else { "" }
+        ));
+        // The recorder is stopped once it has opened its log (see
+        // `recorder_status`): stopped before, it would leave none.
+        signal_child(&self.plant, libc::SIGTERM);
+    }
+
+    /// After [`Self::stop_if_the_controller_never_joined`]: the recorder,
+    /// which would wait `startup_timeout_ms` for the plant's first message,
+    /// is stopped as soon as its log exists (or within 5 s).
+    fn stop_the_recorder_at_start(&mut self) -> Result<()> {
+        let log = RunDir::new(&self.args.out).log();
+        let end = Instant::now() + Duration::from_secs(5);
+        while !log.exists() && Instant::now() < end && self.recorder.try_wait()?.is_none() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        signal_child(&self.recorder, libc::SIGTERM);
+        Ok(())
+    }
+
     fn controller_died(&mut self, s: ExitStatus) {
         self.controller_failed = true;
         self.controller_dead.push((mono_ns(), u64::MAX));
-        self.found
-            .controller
-            .push(format!("the controller {} during the run", describe(s)));
+        let joined = self.external.is_none()
+            || self.node_pid_found
+            || services::node_pid(&self.run_id, "controller").is_some();
+        if joined {
+            self.found
+                .controller
+                .push(format!("the controller {} during the run", describe(s)));
+        }
         // What its wrapper started goes with it (it may hold the node, and
         // a restarted controller must be the only one).
         if self.external.is_some() {
@@ -350,6 +399,9 @@ impl<'a> Supervisor<'a> {
     fn recorder_status(&mut self) -> Result<ExitStatus> {
         if let Some(s) = self.recorder_exit {
             return Ok(s);
+        }
+        if self.stopped_at_start {
+            self.stop_the_recorder_at_start()?;
         }
         let (s, _) = wait_with_timeout(&mut self.recorder, Duration::from_secs(10), false)?;
         if !s.success() {
