@@ -300,6 +300,38 @@ fn recover_refuses_to_overwrite_its_input_and_leaves_finished_logs_alone() {
     let o = run(&["recover", log.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0));
     assert!(stdout(&o).contains("nothing to recover"), "{}", stdout(&o));
+
+    // A finished log with a damaged chunk: every reader refuses it and
+    // points at npd recover, which rebuilds it from the other chunks (it
+    // said "nothing to recover").
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let c = &summary.chunk_indexes[1];
+    let mid = (c.chunk_start_offset + c.chunk_length / 2) as usize;
+    let mut damaged = bytes.clone();
+    for b in &mut damaged[mid..mid + 16] {
+        *b ^= 0x5a;
+    }
+    let bad = dir.path().join("damaged.mcap");
+    std::fs::write(&bad, &damaged).unwrap();
+    let o = run(&["info", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("`npd recover` rebuilds it"),
+        "{}",
+        stderr(&o)
+    );
+    let fixed = dir.path().join("damaged.recovered.mcap");
+    let o = run(&["recover", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
+    assert!(
+        stdout(&o).contains("DAMAGED, skipped: chunk 2"),
+        "{}",
+        stdout(&o)
+    );
+    let all = indexed_state_seqs(&log);
+    let mut kept = all.clone();
+    kept.remove(1);
+    assert_eq!(indexed_state_seqs(&fixed).concat(), kept.concat());
     assert!(!dir.path().join("run.recovered.mcap").exists());
     let not = dir.path().join("not.mcap");
     std::fs::write(&not, "not mcap at all").unwrap();

@@ -119,7 +119,7 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         info.path.display(),
         match (info.finished, &info.recovery) {
             (true, _) => "",
-            (false, Some(_)) => " (rebuilt by npd recover from an unfinished log)",
+            (false, Some(_)) => " (rebuilt by npd recover)",
             (false, None) =>
                 " (UNFINISHED: its recorder did not close it; read up to its last complete chunk)",
         }

@@ -320,8 +320,13 @@ pub fn recovery_note(log: &LogOverview) -> Option<String> {
         let get = |k: &str| r.get(k).map_or("?", String::as_str);
         let skipped = get(meta::recovery::SKIPPED);
         return Some(format!(
-            "rebuilt by npd recover from {} (its recorder stopped without closing it): {} steps in {} complete chunks{}",
+            "rebuilt by npd recover from {}{}: {} steps in {} complete chunks{}",
             get(meta::recovery::SOURCE),
+            if skipped.is_empty() {
+                " (its recorder stopped without closing it)"
+            } else {
+                ""
+            },
             log.states,
             get(meta::recovery::CHUNKS),
             if skipped.is_empty() {

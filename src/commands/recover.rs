@@ -43,7 +43,7 @@ pub fn run(args: &RecoverArgs) -> Result<u8> {
         );
         return Ok(2);
     }
-    if finished_file(&args.log)? == Some(true) {
+    if finished_file(&args.log)? == Some(true) && readable(&args.log)? {
         if args.json {
             println!(
                 "{}",
@@ -64,6 +64,20 @@ pub fn run(args: &RecoverArgs) -> Result<u8> {
         print!("{}", render(&r));
     }
     Ok(if r.skipped.is_empty() { 0 } else { 1 })
+}
+
+/// Whether a finished log reads to its end: a damaged one (a chunk whose
+/// CRC fails) is rebuilt from its readable chunks like an unfinished one.
+fn readable(log: &Path) -> Result<bool> {
+    let mut r = npd_log::read::LogReader::open(log)?;
+    loop {
+        match r.next_message() {
+            Ok(Some(_)) => {}
+            Ok(None) => return Ok(r.finish().is_ok()),
+            Err(npd_log::error::LogError::CorruptFinished { .. }) => return Ok(false),
+            Err(e) => return Err(e.into()),
+        }
+    }
 }
 
 /// The same file by any name: a path, a symlink or a hard link (the same

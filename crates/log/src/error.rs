@@ -39,6 +39,18 @@ pub enum LogError {
         /// mcap's error.
         source: mcap::McapError,
     },
+    /// A finished log damaged inside (a chunk whose CRC fails, say).
+    #[error(
+        "{path}: not a readable MCAP log: chunk {chunk}: {source} (a damaged log; `npd recover` rebuilds it from its readable chunks)"
+    )]
+    CorruptFinished {
+        /// The log.
+        path: PathBuf,
+        /// Number of the damaged chunk, from 1 (0: before the first).
+        chunk: u64,
+        /// mcap's error.
+        source: mcap::McapError,
+    },
     /// A message does not match the schema of its topic.
     #[error("{path}: message {index} on {topic} does not match its schema: {message}")]
     Schema {

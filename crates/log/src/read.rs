@@ -401,8 +401,9 @@ impl<R: Read> LogReader<R> {
 
     fn damaged(&self, e: mcap::McapError) -> LogError {
         if self.complete {
-            LogError::Mcap {
+            LogError::CorruptFinished {
                 path: self.path.clone(),
+                chunk: self.chunk,
                 source: e,
             }
         } else {
