@@ -90,6 +90,15 @@ fn rate_zero_and_duration_zero() {
         &paper_npd_text().replace("integrator_substeps = 10", "integrator_substeps = 0"),
         &["loop.integrator_substeps"],
     );
+    // 1e9 steps kept in memory (about 1.9 TB) ended in an abort.
+    assert_bad(
+        &paper_npd_text().replace("duration_s = 2.0", "duration_s = 1e6"),
+        &[
+            "loop.duration_s",
+            "1000000000 steps keep about",
+            "GB of trajectory in memory",
+        ],
+    );
     // A billion substeps ran for ever.
     assert_bad(
         &paper_npd_text().replace(

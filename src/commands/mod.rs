@@ -67,6 +67,28 @@ pub fn require_same_joints(
     Ok(())
 }
 
+/// `npd sim` keeps every step of its trajectory in memory (about 1 KB a
+/// step, twice that while the vector grows): a run that would need more
+/// than the machine has available is refused by its duration (1e7 steps
+/// reached 9.4 GB and 1e9 ended in an abort).
+pub fn require_memory_for_steps(cfg: &Config, path: &Path) -> Result<()> {
+    let steps = cfg.loop_.steps();
+    let need = steps.saturating_mul(2 * std::mem::size_of::<npd_model::StepRecord>() as u64);
+    match npd_realtime::rt::mem_available_bytes() {
+        Some(available) if need > available => Err(npd_model::ConfigError::Invalid {
+            path: path.to_owned(),
+            field: "loop.duration_s".into(),
+            message: format!(
+                "{steps} steps keep about {:.1} GB of trajectory in memory, more than the {:.1} GB available: shorten the run, or run it with `npd run`, which streams every step to its log",
+                need as f64 / 1e9,
+                available as f64 / 1e9
+            ),
+        }
+        .into()),
+        _ => Ok(()),
+    }
+}
+
 /// Creates `dir` (and parents), naming it on failure.
 pub fn create_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir)

@@ -25,6 +25,7 @@ pub struct SimArgs {
 pub fn run(args: &SimArgs) -> Result<()> {
     let cfg = super::load_config(&args.config)?;
     super::require_builtin_law(&cfg, &args.config, "npd sim")?;
+    super::require_memory_for_steps(&cfg, &args.config)?;
     let chain = npd_model::config::robot_chain(&args.config)?;
     let traj = simulate_arm(&cfg, chain)
         .with_context(|| format!("simulating {}", args.config.display()))?;

@@ -293,6 +293,15 @@ pub fn rss_bytes() -> Option<u64> {
     status_kb("VmRSS:")
 }
 
+/// Memory the kernel says is available for new allocations (MemAvailable
+/// of /proc/meminfo), bytes.
+pub fn mem_available_bytes() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
 fn status_kb(key: &str) -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with(key))?;
