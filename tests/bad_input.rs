@@ -286,6 +286,35 @@ fn a_bad_mass_scale_is_named() {
     }
 }
 
+/// A pose outside the URDF's joint limits, and a held joint outside them:
+/// one line naming the key, the joint and its limits (both were taken).
+#[test]
+fn a_pose_outside_the_urdfs_limits_is_refused() {
+    let panda = std::fs::read_to_string(config("panda-npd.toml"))
+        .unwrap()
+        .replace(
+            "\"robots/panda.urdf\"",
+            &format!("{:?}", config("robots/panda.urdf").to_str().unwrap()),
+        );
+    let target = panda
+        .lines()
+        .find(|l| l.starts_with("q_rad") && panda.find(l) > panda.find("[target]"))
+        .unwrap()
+        .to_owned();
+    let far = format!("q_rad = [10.0{}", &target[target.find(',').unwrap()..]);
+    assert_bad(
+        &panda.replace(&target, &far),
+        &[
+            "target.q_rad[0]",
+            "10 is outside joint `panda_joint1`'s <limit> [-2.8973, 2.8973]",
+        ],
+    );
+    assert_bad(
+        &panda.replace("panda_finger_joint1 = 0.0", "panda_finger_joint1 = 5.0"),
+        &["fixed_joints `panda_finger_joint1` = 5 is outside its <limit> [0, 0.04]"],
+    );
+}
+
 /// A controller or gains made for an arm with another number of joints:
 /// one line naming the file and both counts, exit 2 (they panicked, or ran
 /// joints 1-2 of 7).

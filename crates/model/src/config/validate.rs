@@ -30,11 +30,16 @@ impl RawConfig {
         path: &Path,
         chain: Option<npd_robot::Chain>,
     ) -> Result<Config, ConfigError> {
+        let limits = chain.as_ref().map(position_limits);
         let (robot, dof) = self.robot(path, chain)?;
         let v = Validator { path, dof };
         let initial_q = v.array("initial.q_rad", &self.initial.q_rad, Check::Finite)?;
         let initial_dq = v.array("initial.dq_radps", &self.initial.dq_radps, Check::Finite)?;
         let target_q = v.array("target.q_rad", &self.target.q_rad, Check::Finite)?;
+        if let Some(limits) = &limits {
+            v.within_limits("initial.q_rad", &initial_q, limits)?;
+            v.within_limits("target.q_rad", &target_q, limits)?;
+        }
         let controller = self.controller(&v, robot.arm)?;
         let loop_ = self.loop_config(&v)?;
         let runtime = self.runtime(&v, &robot)?;
@@ -510,6 +515,25 @@ struct Validator<'a> {
 }
 
 impl Validator<'_> {
+    /// Each of `q` within its joint's URDF `<limit>` (a continuous joint has
+    /// none): a pose the arm cannot take is no task for it.
+    fn within_limits(
+        &self,
+        field: &str,
+        q: &[f64],
+        limits: &[(String, f64, f64)],
+    ) -> Result<(), ConfigError> {
+        for (i, (x, (name, lo, hi))) in q.iter().zip(limits).enumerate() {
+            if !(lo..=hi).contains(&x) {
+                return Err(self.invalid(
+                    &format!("{field}[{i}]"),
+                    format!("{x} is outside joint `{name}`'s <limit> [{lo}, {hi}] in the URDF"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn invalid(&self, field: &str, message: impl Into<String>) -> ConfigError {
         ConfigError::Invalid {
             path: self.path.to_owned(),
@@ -557,6 +581,15 @@ impl Validator<'_> {
 /// toml's own messages span several lines with a source snippet; a user's
 /// terminal wants one line with the line number and, where the span points
 /// into a `key = value` line, the dotted field name.
+/// Each joint's name and URDF position limits, in the chain's order.
+fn position_limits(chain: &npd_robot::Chain) -> Vec<(String, f64, f64)> {
+    chain
+        .joints
+        .iter()
+        .map(|j| (j.name.clone(), j.limits.lower, j.limits.upper))
+        .collect()
+}
+
 fn one_line_toml_error(e: &toml::de::Error, text: &str) -> String {
     let msg = e.message().trim().replace('\n', " ");
     let Some(span) = e.span() else {
