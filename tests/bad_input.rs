@@ -248,6 +248,31 @@ fn npd_robot_refuses_a_bad_urdf_in_one_line() {
             "--at",
             "gives 2 positions for 6 joints",
         ),
+        (
+            vec![
+                config("robots/ur5.urdf").display().to_string(),
+                "--at=nan,0,0,0,0,0".into(),
+            ],
+            "--at",
+            "NaN is not a position",
+        ),
+        (
+            vec![
+                config("robots/ur5.urdf").display().to_string(),
+                "--gravity=-9.81".into(),
+            ],
+            "--gravity",
+            "must be finite and ≥ 0",
+        ),
+        (
+            vec![
+                panda.display().to_string(),
+                "--fix=panda_finger_joint1=0".into(),
+                "--fix=panda_finger_joint1=0.01".into(),
+            ],
+            "--fix",
+            "holds `panda_finger_joint1` twice",
+        ),
     ];
     for (args, file, needle) in cases {
         let o = npd().arg("robot").args(&args).output().unwrap();

@@ -74,11 +74,22 @@ struct ChainView<'a> {
 
 /// Runs `npd robot`.
 pub fn run(args: &RobotArgs) -> Result<()> {
-    if !args.gravity.is_finite() {
+    if !(args.gravity.is_finite() && args.gravity >= 0.0) {
         return Err(super::bad_arg(
             "--gravity",
-            format!("must be finite, got {}", args.gravity),
+            format!("must be finite and ≥ 0 (|g|), got {}", args.gravity),
         ));
+    }
+    if let Some((joint, _)) = args
+        .fixed
+        .iter()
+        .enumerate()
+        .find_map(|(i, f)| args.fixed[..i].iter().any(|e| e.0 == f.0).then_some(f))
+    {
+        return Err(super::bad_arg("--fix", format!("holds `{joint}` twice")));
+    }
+    if let Some(x) = args.at.iter().flatten().find(|x| !x.is_finite()) {
+        return Err(super::bad_arg("--at", format!("{x} is not a position")));
     }
     let spec = ChainSpec {
         base_link: args.base_link.clone(),
