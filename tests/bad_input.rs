@@ -47,6 +47,41 @@ fn wrong_type() {
         &paper_npd_text().replace("duration_s = 2.0", "duration_s = \"long\""),
         &["duration_s"],
     );
+    // In [controller], whose kind decides its keys, the error names the key
+    // and its line (it gave the table's line and no key).
+    let text = paper_npd_text();
+    let line = |key: &str| 1 + text.lines().position(|l| l.starts_with(key)).unwrap();
+    for (from, to, needles) in [
+        (
+            "epsilon = 0.001",
+            "epsilon = \"x\"",
+            vec![format!(
+                "line {}: controller.epsilon: invalid type",
+                line("epsilon")
+            )],
+        ),
+        (
+            "ap = [90.0, 20.0]",
+            "ap = 90.0",
+            vec![format!(
+                "line {}: controller.ap: invalid type",
+                line("ap =")
+            )],
+        ),
+        (
+            "kind = \"npd\"",
+            "kind = \"npd\"\nfoo = 1",
+            vec!["controller: unknown field `foo`".to_owned()],
+        ),
+        (
+            "kind = \"npd\"",
+            "kind = \"npid\"",
+            vec!["controller.kind: unknown variant `npid`".to_owned()],
+        ),
+    ] {
+        let needles: Vec<&str> = needles.iter().map(String::as_str).collect();
+        assert_bad(&text.replace(from, to), &needles);
+    }
 }
 
 #[test]

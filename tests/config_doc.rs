@@ -13,7 +13,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use npd_model::config::{
-    FaultInjection, InjectedTorque, RawConfig, RawController, RawGravityModel, RawRuntime,
+    FaultInjection, InjectedTorque, RawConfig, RawController, RawExternal, RawGravityModel, RawNpd,
+    RawPd, RawRuntime,
 };
 use serde_json::Value;
 
@@ -32,30 +33,30 @@ fn model() -> Option<RawGravityModel> {
 /// One controller of each kind, with every optional key given.
 fn every_kind() -> Vec<RawController> {
     let kinds = vec![
-        RawController::Npd {
+        RawController::Npd(RawNpd {
             ap: vec![90.0, 20.0],
             bp: vec![560.0, 950.0],
             ad: vec![14.0, 0.6],
             epsilon: 0.001,
             gravity_model: model(),
-        },
-        RawController::Pd {
+        }),
+        RawController::Pd(RawPd {
             kp: vec![460.0, 115.0],
             kd: vec![160.0, 28.0],
             gravity_model: model(),
-        },
-        RawController::External {
+        }),
+        RawController::External(RawExternal {
             command: vec!["python3".into(), "c.py".into()],
             gravity_model: model(),
-        },
+        }),
     ];
     // A new kind stops this match from compiling, so it cannot be missed.
     let covered: BTreeSet<usize> = kinds
         .iter()
         .map(|k| match k {
-            RawController::Npd { .. } => 0,
-            RawController::Pd { .. } => 1,
-            RawController::External { .. } => 2,
+            RawController::Npd(_) => 0,
+            RawController::Pd(_) => 1,
+            RawController::External(_) => 2,
         })
         .collect();
     assert_eq!(covered.len(), 3);

@@ -168,29 +168,25 @@ pub fn write_config_with(
     let text =
         std::fs::read_to_string(source).with_context(|| format!("reading {}", source.display()))?;
     let mut raw = RawConfig::from_toml_str(&text, source)?;
-    let model = match &raw.controller {
-        RawController::Npd { gravity_model, .. }
-        | RawController::Pd { gravity_model, .. }
-        | RawController::External { gravity_model, .. } => gravity_model.clone(),
-    };
+    let model = raw.controller.gravity_model().clone();
     raw.controller = match *gains {
         ControlLawConfig::Npd {
             ap,
             bp,
             ad,
             epsilon,
-        } => RawController::Npd {
+        } => RawController::Npd(npd_model::config::RawNpd {
             ap: ap.to_vec(),
             bp: bp.to_vec(),
             ad: ad.to_vec(),
             epsilon,
             gravity_model: model,
-        },
-        ControlLawConfig::Pd { kp, kd } => RawController::Pd {
+        }),
+        ControlLawConfig::Pd { kp, kd } => RawController::Pd(npd_model::config::RawPd {
             kp: kp.to_vec(),
             kd: kd.to_vec(),
             gravity_model: model,
-        },
+        }),
         ControlLawConfig::External => anyhow::bail!("npd tune tunes the built-in laws only"),
     };
     let body = toml::to_string(&raw).context("writing the tuned config")?;

@@ -159,7 +159,7 @@ pub fn external_command(path: &Path) -> Result<Option<Vec<String>>, ConfigError>
     let raw = read_raw(path)?;
     raw.validate(path)?;
     Ok(match raw.controller {
-        RawController::External { command, .. } => Some(command),
+        RawController::External(e) => Some(e.command),
         _ => None,
     })
 }

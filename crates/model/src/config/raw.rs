@@ -78,45 +78,111 @@ pub struct RawGravityModel {
     pub gravity_mps2: f64,
 }
 
-/// `[controller]`: which law and its gains.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+/// `[controller]`: which law (`kind`) and its gains.
+///
+/// Read by `kind` first and then as that kind's table, so that an error
+/// names its key (`controller.epsilon: invalid type …`): serde's internally
+/// tagged enums buffer the table and lose the key.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
 pub enum RawController {
     /// NPD, eq. (6).
-    Npd {
-        /// a_p of eq. (3).
-        ap: Vec<f64>,
-        /// b_p of eq. (3).
-        bp: Vec<f64>,
-        /// a_d of eq. (4).
-        ad: Vec<f64>,
-        /// The constant of eq. (4)'s denominator; the paper uses 0.001.
-        #[serde(default = "default_epsilon")]
-        epsilon: f64,
-        /// Optional model of G(q) used for compensation.
-        #[serde(default)]
-        gravity_model: Option<RawGravityModel>,
-    },
+    Npd(RawNpd),
     /// Conventional PD, eqs. (9)-(10).
-    Pd {
-        /// k_p.
-        kp: Vec<f64>,
-        /// k_d.
-        kd: Vec<f64>,
-        /// Optional model of G(q) used for compensation.
-        #[serde(default)]
-        gravity_model: Option<RawGravityModel>,
-    },
+    Pd(RawPd),
     /// A controller program of the user's, speaking protocol v2
     /// (docs/protocol.md); `npd run` starts it.
-    External {
-        /// Program and arguments, e.g. `["python3", "python/examples/pd_gravity.py"]`;
-        /// a relative program path is taken from the working directory.
-        command: Vec<String>,
-        /// Model of G(q) for the plant's `hold` safe action; defaults to the plant's.
-        #[serde(default)]
-        gravity_model: Option<RawGravityModel>,
-    },
+    External(RawExternal),
+}
+
+/// `[controller] kind = "npd"`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawNpd {
+    /// a_p of eq. (3).
+    pub ap: Vec<f64>,
+    /// b_p of eq. (3).
+    pub bp: Vec<f64>,
+    /// a_d of eq. (4).
+    pub ad: Vec<f64>,
+    /// The constant of eq. (4)'s denominator; the paper uses 0.001.
+    #[serde(default = "default_epsilon")]
+    pub epsilon: f64,
+    /// Optional model of G(q) used for compensation.
+    #[serde(default)]
+    pub gravity_model: Option<RawGravityModel>,
+}
+
+/// `[controller] kind = "pd"`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPd {
+    /// k_p.
+    pub kp: Vec<f64>,
+    /// k_d.
+    pub kd: Vec<f64>,
+    /// Optional model of G(q) used for compensation.
+    #[serde(default)]
+    pub gravity_model: Option<RawGravityModel>,
+}
+
+/// `[controller] kind = "external"`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawExternal {
+    /// Program and arguments, e.g. `["python3", "python/examples/pd_gravity.py"]`;
+    /// a relative program path is taken from the working directory.
+    pub command: Vec<String>,
+    /// Model of G(q) for the plant's `hold` safe action; defaults to the plant's.
+    #[serde(default)]
+    pub gravity_model: Option<RawGravityModel>,
+}
+
+impl RawController {
+    /// The controller's model of G(q), if the config gives one.
+    pub fn gravity_model(&self) -> &Option<RawGravityModel> {
+        match self {
+            RawController::Npd(c) => &c.gravity_model,
+            RawController::Pd(c) => &c.gravity_model,
+            RawController::External(c) => &c.gravity_model,
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for RawController {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut table = toml::Table::deserialize(d)?;
+        let kind = match table.remove("kind") {
+            Some(toml::Value::String(k)) => k,
+            Some(other) => {
+                return Err(D::Error::custom(format!(
+                    "controller.kind: expected \"npd\", \"pd\" or \"external\", got {other}"
+                )));
+            }
+            None => return Err(D::Error::custom("controller: missing field `kind`")),
+        };
+        let body = toml::Value::Table(table);
+        let keyed = |e: toml::de::Error| D::Error::custom(keyed("controller", &e.to_string()));
+        match kind.as_str() {
+            "npd" => body.try_into().map(RawController::Npd).map_err(keyed),
+            "pd" => body.try_into().map(RawController::Pd).map_err(keyed),
+            "external" => body.try_into().map(RawController::External).map_err(keyed),
+            other => Err(D::Error::custom(format!(
+                "controller.kind: unknown variant `{other}`, expected one of `npd`, `pd`, `external`"
+            ))),
+        }
+    }
+}
+
+/// toml's "invalid type: …\nin `gravity_model.masses_kg`\n" as
+/// "controller.gravity_model.masses_kg: invalid type: …".
+fn keyed(table: &str, message: &str) -> String {
+    let message = message.trim_end();
+    match message.rsplit_once("\nin `") {
+        Some((what, key)) => format!("{table}.{}: {what}", key.trim_end_matches('`')),
+        None => format!("{table}: {message}"),
+    }
 }
 
 fn default_epsilon() -> f64 {

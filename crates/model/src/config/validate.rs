@@ -291,13 +291,13 @@ impl RawConfig {
     fn controller(&self, v: &Validator, arm: ArmModel) -> Result<ControllerConfig, ConfigError> {
         let path = v.path;
         let (law, model) = match &self.controller {
-            RawController::Npd {
+            RawController::Npd(RawNpd {
                 ap,
                 bp,
                 ad,
                 epsilon,
                 gravity_model,
-            } => (
+            }) => (
                 ControlLawConfig::Npd {
                     ap: v.array("controller.ap", ap, Check::NonNegative)?,
                     bp: v.array("controller.bp", bp, Check::NonNegative)?,
@@ -306,21 +306,21 @@ impl RawConfig {
                 },
                 gravity_model,
             ),
-            RawController::Pd {
+            RawController::Pd(RawPd {
                 kp,
                 kd,
                 gravity_model,
-            } => (
+            }) => (
                 ControlLawConfig::Pd {
                     kp: v.array("controller.kp", kp, Check::NonNegative)?,
                     kd: v.array("controller.kd", kd, Check::NonNegative)?,
                 },
                 gravity_model,
             ),
-            RawController::External {
+            RawController::External(RawExternal {
                 command,
                 gravity_model,
-            } => {
+            }) => {
                 if command.first().is_none_or(|p| p.trim().is_empty()) {
                     return Err(ConfigError::Invalid {
                         path: path.to_owned(),
@@ -617,6 +617,25 @@ fn one_line_toml_error(e: &toml::de::Error, text: &str) -> String {
             let dotted = table.map_or_else(|| key.to_owned(), |t| format!("{t}.{key}"));
             format!("line {line_no}: {dotted}: {msg}")
         }
-        None => format!("line {line_no}: {msg}"),
+        // An error of a whole table that names its key (`controller.ap: …`,
+        // see `RawController`): the line of that key in the table.
+        None => {
+            let key_line = msg
+                .split_once(": ")
+                .and_then(|(dotted, _)| dotted.split('.').nth(1))
+                .and_then(|key| line_of_key(text, line_no, key));
+            format!("line {}: {msg}", key_line.unwrap_or(line_no))
+        }
     }
+}
+
+/// The line (from 1) of `key = …` in the table whose header is on line
+/// `header`, if it is there.
+fn line_of_key(text: &str, header: usize, key: &str) -> Option<usize> {
+    text.lines()
+        .enumerate()
+        .skip(header)
+        .take_while(|(_, l)| !l.trim_start().starts_with('['))
+        .find(|(_, l)| l.split_once('=').is_some_and(|(k, _)| k.trim() == key))
+        .map(|(i, _)| i + 1)
 }
