@@ -222,6 +222,35 @@ fn resim_reproduces_a_lockstep_log() {
     assert_eq!(v["steps"], 400);
 }
 
+/// A log that ends early (a torn copy: its recorder died) is compared over
+/// the steps it holds, which equal npd sim's; it was said to differ "from
+/// step N on" with a difference of 0.
+#[test]
+fn resim_of_a_log_that_ends_early_compares_the_steps_it_holds() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = make_log(dir.path(), "paper-pd.toml", "2.0");
+    let bytes = std::fs::read(&log).unwrap();
+    let torn = dir.path().join("torn.mcap");
+    std::fs::write(&torn, tear(&bytes, 1)).unwrap();
+    let held = npd_log::run_log::read_log(&torn).unwrap().states.len();
+    assert!(held > 0 && held < 2000, "{held}");
+    let o = run(&["replay", torn.to_str().unwrap(), "--resim", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["plant_reproduces_log"], true, "{v}");
+    assert_eq!(v["closed_loop_identical"], true, "{v}");
+    assert_eq!(v["steps_compared"], held, "{v}");
+    assert_eq!(v["not_compared_from"], held, "{v}");
+    // The whole log still must hold every step: compared in full.
+    let o = run(&["replay", log.to_str().unwrap(), "--resim", "--json"]);
+    let v = json(&o);
+    assert_eq!(
+        (v["steps_compared"].as_u64(), v.get("not_compared_from")),
+        (Some(2000), None),
+        "{v}"
+    );
+}
+
 #[test]
 fn publish_at_rate_zero_delivers_every_message_in_order() {
     publish_delivers_every_message_in_order("paper-npd.toml", 2, "replaytest");

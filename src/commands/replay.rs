@@ -381,6 +381,13 @@ struct ResimResult {
     closed_loop_first_difference_cause: Option<&'static str>,
     /// `null` when the closed loop was not compared.
     max_abs_q_difference_rad: Option<f64>,
+    /// Steps compared: every step of a whole log, or those before the log
+    /// ends early (unfinished) or misses a step.
+    steps_compared: usize,
+    /// The step from which the log holds nothing to compare, if it ends
+    /// early or misses one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    not_compared_from: Option<u64>,
     /// Why the closed loop was not compared (an external controller ran).
     #[serde(skip_serializing_if = "Option::is_none")]
     closed_loop_not_compared: Option<String>,
@@ -424,10 +431,20 @@ struct Resim {
     sim_error: Option<npd_sim::SimError>,
     loop_diff: Option<u64>,
     max_dq: f64,
+    /// The first step missing from the log: neither the plant nor the
+    /// closed loop can be followed past it, so the comparison stops there.
+    gap_at: Option<u64>,
 }
 
 impl Resim {
     fn take(&mut self, a: StepRecord) {
+        if self.gap_at.is_some() {
+            return;
+        }
+        if a.k != self.steps as u64 {
+            self.gap_at = Some(self.steps as u64);
+            return;
+        }
         self.steps += 1;
         // Open loop: the plant fed the recorded commands must give the recorded states.
         if self.plant_diff.is_none() {
@@ -499,6 +516,7 @@ fn resim(args: &ReplayArgs) -> Result<u8> {
             sim_error: None,
             loop_diff: None,
             max_dq: 0.0,
+            gap_at: None,
         })
     })?;
     note_recovery(&log);
@@ -509,9 +527,14 @@ fn resim(args: &ReplayArgs) -> Result<u8> {
     let external = external_controller(&log)
         .map(|c| format!("the controller was an external program ({c}), which npd cannot re-run"));
     let mut loop_diff = r.loop_diff;
-    if r.steps != r.sim_steps && loop_diff.is_none() && external.is_none() {
+    // A log that ends early (unfinished, rebuilt, or with a gap) is
+    // compared over the steps it holds; a finished one must hold them all.
+    let whole = log.finished && r.gap_at.is_none();
+    let ends_early = r.steps < r.sim_steps && !whole;
+    if r.steps != r.sim_steps && loop_diff.is_none() && external.is_none() && !ends_early {
         loop_diff = Some(r.steps.min(r.sim_steps) as u64);
     }
+    let compared_until = (ends_early || r.gap_at.is_some()).then_some(r.steps as u64);
     let (plant_diff, max_dq) = (r.plant_diff, r.max_dq);
     let cause = match loop_diff {
         Some(k) => Some(difference_cause(&args.log, k)?),
@@ -528,6 +551,8 @@ fn resim(args: &ReplayArgs) -> Result<u8> {
         closed_loop_first_difference: loop_diff,
         closed_loop_first_difference_cause: cause,
         max_abs_q_difference_rad: loop_compared.then_some(max_dq),
+        steps_compared: r.steps,
+        not_compared_from: compared_until,
         closed_loop_not_compared: external,
     };
     if args.json {
@@ -545,9 +570,12 @@ fn resim(args: &ReplayArgs) -> Result<u8> {
                 "closed loop: not compared: {}",
                 r.closed_loop_not_compared.as_deref().unwrap_or_default()
             ),
-            None => {
-                println!("closed loop: npd sim of the recorded config equals the log bit for bit")
-            }
+            None => println!(
+                "closed loop: npd sim of the recorded config equals the log bit for bit{}",
+                r.not_compared_from.map_or(String::new(), |k| format!(
+                    " over its first {k} steps (the log holds no step {k}: it ends early or misses steps)"
+                ))
+            ),
             Some(k) => println!(
                 "closed loop: npd sim differs from the log from step {k} on (max |q - q_sim| {:.3e} rad): step {k} {}; the log has {} deadline misses",
                 r.max_abs_q_difference_rad.unwrap_or(0.0),

@@ -84,7 +84,7 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     let code = conclude(
         &mut summary,
         std::mem::take(&mut sup.found),
-        interrupted,
+        (interrupted, sup.stopped_at_start),
         status,
     );
     Ok((summary, code))
@@ -131,14 +131,16 @@ fn process_args(args: &RunArgs) -> Result<(RunId, ProcessArgs)> {
 fn conclude(
     summary: &mut RunSummary,
     mut found: Findings,
-    interrupted: bool,
+    (interrupted, stopped_at_start): (bool, bool),
     [plant, controller, recorder]: supervise::Statuses,
 ) -> u8 {
     summary.interrupted |= interrupted;
     found.judge(summary);
     let facts = RunFacts {
         interrupted: summary.interrupted,
-        plant_ok: plant.success(),
+        // Stopped before the loop ran (its controller never joined): the
+        // plant's clean exit is no run.
+        plant_ok: plant.success() && !stopped_at_start,
         unstable: summary.non_finite_at.is_some(),
         recording_complete: summary.recording_complete && recorder.success(),
         controller_fault: summary.watchdog_trips_controllers > 0 || summary.torques_rejected > 0,
@@ -150,7 +152,7 @@ fn conclude(
         controller: !found.controller.is_empty(),
         recording_incomplete: !facts.recording_complete,
         unstable: facts.unstable,
-        plant_failed: !facts.plant_ok && !facts.unstable,
+        plant_failed: !plant.success() && !facts.unstable,
         mostly_safe_action: facts.mostly_safe_action,
     };
     (summary.faults, summary.notes) = found.lines(summary);
