@@ -242,6 +242,9 @@ fn plant_killed_controller_and_recorder_stop_within_a_second() {
     let (log, _, _) = recorded(dir.path());
     assert!(log.finished, "the recorder finished the log");
     assert!(log.states.len() > 300 && log.states.len() as u64 >= seen);
+    // The dead plant wrote no summary: the steps run are at least the
+    // log's, not 0.
+    assert_eq!(v["steps_run"], log.states.len() as u64, "{v}");
     assert_run_left_nothing(&run_id);
 }
 

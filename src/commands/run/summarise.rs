@@ -26,8 +26,10 @@ pub fn summarise(
     machine: &npd_analysis::machine::SampleFile,
     controller_dead: &[(u64, u64)],
 ) -> Result<RunSummary> {
-    let plant: PlantSummary =
-        read_json(&RunDir::new(&args.out).summary(Process::Plant)).unwrap_or_default();
+    let plant_summary: Option<PlantSummary> =
+        read_json(&RunDir::new(&args.out).summary(Process::Plant));
+    let plant_wrote_summary = plant_summary.is_some();
+    let plant = plant_summary.unwrap_or_default();
     let Explanation {
         miss_causes,
         wakeup_causes,
@@ -60,7 +62,13 @@ pub fn summarise(
         run_id: run_id.to_string(),
         mode: cfg.runtime.mode.name().into(),
         mcap,
-        steps_run: plant.steps_run,
+        // A plant that died wrote no summary: it ran at least the steps
+        // its log holds (it said 0 of 5000 steps beside 2408 recorded).
+        steps_run: if plant_wrote_summary {
+            plant.steps_run
+        } else {
+            log.states
+        },
         steps_planned: cfg.loop_.steps(),
         deadline_misses: plant.deadline_misses,
         miss_causes,
