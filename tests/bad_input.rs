@@ -416,3 +416,37 @@ fn a_config_for_an_arm_with_other_joints_is_refused() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+/// `npd reproduce --configs DIR` with a URDF arm's configs under the
+/// paper's names: one line saying so, exit 2 (it blamed `kind = "external"`).
+#[test]
+fn reproduce_refuses_a_urdf_arm_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("robots")).unwrap();
+    std::fs::copy(
+        config("robots/panda.urdf"),
+        dir.path().join("robots/panda.urdf"),
+    )
+    .unwrap();
+    for (from, to) in [
+        ("panda-npd.toml", "paper-npd.toml"),
+        ("panda-pd.toml", "paper-pd.toml"),
+    ] {
+        std::fs::copy(config(from), dir.path().join(to)).unwrap();
+    }
+    let out = dir.path().join("out");
+    let o = npd()
+        .args(["reproduce", "--configs"])
+        .arg(dir.path())
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("paper-npd.toml is a URDF arm's config"),
+        "{err}"
+    );
+}

@@ -112,6 +112,15 @@ fn faster(a: Option<f64>, b: Option<f64>) -> bool {
 fn load(dir: &Path, name: &str) -> Result<(npd_model::Config, Trajectory)> {
     let path = dir.join(name);
     let cfg = super::load_config(&path)?;
+    if !matches!(cfg.robot.arm, npd_model::config::ArmModel::Paper(_)) {
+        return Err(super::bad_arg(
+            "--configs",
+            format!(
+                "{} is a URDF arm's config: npd reproduce runs the paper's two-link arm (npd sim runs any config)",
+                path.display()
+            ),
+        ));
+    }
     let traj = simulate(&cfg).with_context(|| format!("simulating {}", path.display()))?;
     Ok((cfg, traj))
 }

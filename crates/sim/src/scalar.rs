@@ -31,6 +31,22 @@ pub enum SimError {
         "[controller] kind = \"external\" names a program of yours, not a built-in law: only `npd run` can run it"
     )]
     External,
+    /// A URDF arm's config simulated without its chain.
+    #[error(
+        "a URDF arm is simulated with its chain (npd_model::config::robot_chain), not as the paper's arm"
+    )]
+    NoChain,
+}
+
+/// The built-in controller of `cfg`, or why there is none.
+fn controller_of(cfg: &Config, chain: Option<Chain>) -> Result<Controller, SimError> {
+    Controller::for_arm(cfg, chain).map_err(|_| {
+        if cfg.controller.law.is_external() {
+            SimError::External
+        } else {
+            SimError::NoChain
+        }
+    })
 }
 
 /// One step of the closed loop: the law answers state x_k at simulated
@@ -67,7 +83,7 @@ pub fn simulate(cfg: &Config) -> Result<Trajectory, SimError> {
 /// config's URDF chain (`npd_model::config::robot_chain`), `None` for the
 /// paper's arm. The plant and the controller's G(q) both use it.
 pub fn simulate_arm(cfg: &Config, chain: Option<Chain>) -> Result<Trajectory, SimError> {
-    let controller = Controller::for_arm(cfg, chain.clone()).map_err(|_| SimError::External)?;
+    let controller = controller_of(cfg, chain.clone())?;
     simulate_with(cfg, controller, ArmPlant::of_config(cfg, chain))
 }
 
@@ -113,7 +129,7 @@ impl ClosedLoop {
     /// The experiment of `cfg` with its own (built-in) controller and
     /// plant; `chain` is its URDF arm's chain, `None` for the paper's arm.
     pub fn new(cfg: &Config, chain: Option<Chain>) -> Result<ClosedLoop, SimError> {
-        let controller = Controller::for_arm(cfg, chain.clone()).map_err(|_| SimError::External)?;
+        let controller = controller_of(cfg, chain.clone())?;
         Ok(ClosedLoop::with(
             cfg,
             controller,
