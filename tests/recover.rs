@@ -333,6 +333,14 @@ fn recover_refuses_to_overwrite_its_input_and_leaves_finished_logs_alone() {
     kept.remove(1);
     assert_eq!(indexed_state_seqs(&fixed).concat(), kept.concat());
     assert!(!dir.path().join("run.recovered.mcap").exists());
+    // Only the magic survived: nothing to recover, and no output left that
+    // no reader would open (it wrote one and said "recovered 0 steps").
+    let magic = dir.path().join("magic.mcap");
+    std::fs::write(&magic, mcap::MAGIC).unwrap();
+    let o = run(&["recover", magic.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
+    assert!(stderr(&o).contains("nothing to recover"), "{}", stderr(&o));
+    assert!(!dir.path().join("magic.recovered.mcap").exists());
     let not = dir.path().join("not.mcap");
     std::fs::write(&not, "not mcap at all").unwrap();
     let o = run(&["recover", not.to_str().unwrap()]);

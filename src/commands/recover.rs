@@ -58,6 +58,14 @@ pub fn run(args: &RecoverArgs) -> Result<u8> {
         return Ok(0);
     }
     let r = recover(&args.log, &out)?;
+    if r.states == 0 {
+        // A log of no step is no log: `npd info` would refuse it.
+        let _ = std::fs::remove_file(&out);
+        anyhow::bail!(
+            "{}: no complete chunk holds a step (only its header survived): nothing to recover",
+            args.log.display()
+        );
+    }
     if args.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
