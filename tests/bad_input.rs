@@ -208,6 +208,26 @@ fn bad_command_lines_are_clap_errors_with_status_2() {
         assert_eq!(o.status.code(), Some(2), "{bad}: {}", stderr(&o));
         assert!(stderr(&o).contains(needle), "{bad}: {}", stderr(&o));
     }
+    // An option of another action is refused, not ignored.
+    let pd = config("paper-pd.toml");
+    for args in [
+        vec!["replay", log, "--verify", "--rate=5"],
+        vec![
+            "replay",
+            log,
+            "--resim",
+            "--controller",
+            pd.to_str().unwrap(),
+        ],
+    ] {
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("cannot be used with"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
 }
 
 #[test]

@@ -281,6 +281,11 @@ fn bad_robust_arguments_exit_2_with_one_line() {
     for (args, needle) in [
         (vec!["--robust", "--quantile", "1.5"], "--quantile"),
         (vec!["--quantile", "0.9"], "needs --robust"),
+        (vec!["--test-seed", "3"], "--test-seed: needs --robust"),
+        (
+            vec!["--test-samples", "3"],
+            "--test-samples: needs --robust",
+        ),
         (vec!["--robust", "--samples", "0"], "--samples"),
         (vec!["--robust", "--uncertainty", "nan"], "--uncertainty"),
     ] {

@@ -29,35 +29,36 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub resim: bool,
     /// With --verify: re-run this config's controller instead and report how its torques differ.
-    #[arg(long, value_name = "CONFIG", requires = "verify")]
+    #[arg(long, value_name = "CONFIG", conflicts_with_all = ["publish", "resim"])]
     pub controller: Option<PathBuf>,
     /// With --publish: recorded timing scaled by 1/X (2 = twice as fast; 0 = as fast as possible).
-    #[arg(long, default_value_t = 1.0, value_name = "X", value_parser = non_negative)]
+    #[arg(long, default_value_t = 1.0, value_name = "X", value_parser = non_negative, conflicts_with_all = ["verify", "resim"])]
     pub rate: f64,
     /// With --publish: start again at the end, until Ctrl-C.
-    #[arg(long = "loop")]
+    #[arg(long = "loop", conflicts_with_all = ["verify", "resim"])]
     pub repeat: bool,
     /// With --publish: skip the steps before this simulated time, s.
-    #[arg(long, default_value_t = 0.0, value_name = "S", value_parser = non_negative)]
+    #[arg(long, default_value_t = 0.0, value_name = "S", value_parser = non_negative, conflicts_with_all = ["verify", "resim"])]
     pub start: f64,
     /// With --publish: which topics (state, torque).
     #[arg(
         long,
         value_enum,
         value_delimiter = ',',
-        default_value = "state,torque"
+        default_value = "state,torque",
+        conflicts_with_all = ["verify", "resim"]
     )]
     pub topics: Vec<Topic>,
     /// With --publish: the run id whose services receive the messages.
-    #[arg(long, default_value = "replay", value_parser = run_id)]
+    #[arg(long, default_value = "replay", value_parser = run_id, conflicts_with_all = ["verify", "resim"])]
     pub run_id: String,
     /// With --publish: wait this long for a subscriber on each topic, s.
-    #[arg(long, default_value_t = 10.0, value_name = "S", value_parser = seconds)]
+    #[arg(long, default_value_t = 10.0, value_name = "S", value_parser = seconds, conflicts_with_all = ["verify", "resim"])]
     pub wait: f64,
     /// With --publish: stay this long after the last message, s. The messages live in the
     /// publisher's shared memory: a consumer stalled when the replay ends reads them only while
     /// it is there.
-    #[arg(long, default_value_t = 1.0, value_name = "S", value_parser = seconds)]
+    #[arg(long, default_value_t = 1.0, value_name = "S", value_parser = seconds, conflicts_with_all = ["verify", "resim"])]
     pub linger: f64,
     /// Print the result as one JSON object.
     #[arg(long)]

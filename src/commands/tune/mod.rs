@@ -249,8 +249,14 @@ fn validate(args: &TuneArgs) -> Result<()> {
             format!("must be between 0.5 and 1, got {q}"),
         ));
     }
-    if args.quantile.is_some() && !args.robust {
-        return Err(bad_arg("--quantile", "needs --robust".into()));
+    for (flag, given) in [
+        ("--quantile", args.quantile.is_some()),
+        ("--test-samples", args.test_samples.is_some()),
+        ("--test-seed", args.test_seed.is_some()),
+    ] {
+        if given && !args.robust {
+            return Err(bad_arg(flag, "needs --robust".into()));
+        }
     }
     super::check_counts(&[
         ("--budget", args.budget.unwrap_or(1)),
