@@ -251,6 +251,27 @@ pub fn node_pid(run: &RunId, name: &str) -> Option<u32> {
         .and_then(|p| u32::try_from(p.value()).ok())
 }
 
+/// Whether the run has, or had, a node named `name`: a live one, or a dead
+/// one not yet cleaned up (a process that opened its node and died).
+pub fn node_seen(run: &RunId, name: &str) -> bool {
+    let Ok(config) = iox_config(run) else {
+        return false;
+    };
+    let mut seen = false;
+    let named = |d: &Option<iceoryx2::node::NodeDetails>| {
+        d.as_ref().is_some_and(|d| d.name().as_str() == name)
+    };
+    let _ = Node::<ipc::Service>::list(&config, |state| {
+        seen |= match &state {
+            NodeState::Alive(view) => named(view.details()),
+            NodeState::Dead(view) => named(view.details()),
+            _ => false,
+        };
+        CallbackProgression::Continue
+    });
+    seen
+}
+
 /// The ids of the live nodes of the run named `name`.
 fn live_nodes_named(run: &RunId, name: &str) -> Vec<iceoryx2::identifiers::UniqueNodeId> {
     let Ok(config) = iox_config(run) else {

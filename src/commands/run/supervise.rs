@@ -76,6 +76,9 @@ pub struct Supervisor<'a> {
     /// supervisor stopped the plant and the recorder at once (they would
     /// have waited out `startup_timeout_ms` for it).
     pub stopped_at_start: bool,
+    /// A controller of this run had opened its node when its process ended
+    /// (seen then, alive or dead, before the dead node is cleaned up).
+    controller_joined: bool,
 }
 
 impl<'a> Supervisor<'a> {
@@ -131,6 +134,7 @@ impl<'a> Supervisor<'a> {
             controller_failed: false,
             controller_dead: Vec::new(),
             stopped_at_start: false,
+            controller_joined: false,
         })
     }
 
@@ -194,10 +198,12 @@ impl<'a> Supervisor<'a> {
         self.forwarded = true;
     }
 
-    /// Every ~100 ms (listing the nodes reads the run's iceoryx2 root): a
-    /// program that never names a node `controller` is looked for all run.
+    /// Every poll for the first 2 s, then every ~100 ms (listing the nodes
+    /// reads the run's iceoryx2 root): a program that never names a node
+    /// `controller` is looked for all run. Early and often, so that a
+    /// controller that opens its node and soon dies is known to have joined.
     fn follow_controller_node(&mut self) {
-        if self.node_pid_found || self.polls % 10 != 1 {
+        if self.node_pid_found || (self.polls > 200 && self.polls % 10 != 1) {
             return;
         }
         if let Some(pid) = services::node_pid(&self.run_id, "controller") {
@@ -219,6 +225,11 @@ impl<'a> Supervisor<'a> {
         let Some(s) = self.controller.try_wait()? else {
             return Ok(());
         };
+        // Sticky: a restarted controller that dies before it joins does not
+        // make a loop that ran one that never started.
+        self.controller_joined |= self.external.is_none()
+            || self.node_pid_found
+            || services::node_seen(&self.run_id, "controller");
         if !s.success() {
             self.controller_died(s);
         }
@@ -243,11 +254,7 @@ impl<'a> Supervisor<'a> {
         let Some(status) = self.controller_exit else {
             return;
         };
-        if self.stopped_at_start
-            || self.external.is_none()
-            || self.node_pid_found
-            || services::node_pid(&self.run_id, "controller").is_some()
-        {
+        if self.stopped_at_start || self.controller_joined {
             return;
         }
         self.stopped_at_start = true;
@@ -276,10 +283,7 @@ impl<'a> Supervisor<'a> {
     fn controller_died(&mut self, s: ExitStatus) {
         self.controller_failed = true;
         self.controller_dead.push((mono_ns(), u64::MAX));
-        let joined = self.external.is_none()
-            || self.node_pid_found
-            || services::node_pid(&self.run_id, "controller").is_some();
-        if joined {
+        if self.controller_joined {
             self.found
                 .controller
                 .push(format!("the controller {} during the run", describe(s)));
