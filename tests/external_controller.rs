@@ -589,6 +589,40 @@ fn an_external_controller_that_exits_at_start_stops_the_run_at_once() {
     assert_nothing_left(&run_id);
 }
 
+/// A wrapper that starts the controller in the background and exits 0 at
+/// once is no controller that ended before joining: the run goes on with
+/// the controller it started, exit 0, every step recorded.
+#[test]
+fn a_wrapper_that_starts_the_controller_and_exits_is_not_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("extwrap{}", std::process::id());
+    let wrapper = dir.path().join("wrap.sh");
+    std::fs::write(
+        &wrapper,
+        format!(
+            "#!/bin/sh\n{} controller \"$NPD_CONFIG\" --run-id \"$NPD_RUN_ID\" --out \"$NPD_OUT/ctl\" --mode \"$NPD_MODE\" &\nexit 0\n",
+            env!("CARGO_BIN_EXE_npd")
+        ),
+    )
+    .unwrap();
+    let (code, v, err) = run_external(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &[
+            "--mode",
+            "lockstep",
+            "--duration",
+            "0.3",
+            "--controller-cmd",
+            &format!("sh {}", wrapper.display()),
+        ],
+    );
+    assert_eq!(code, 0, "{err}\n{v}");
+    assert_eq!(v["recorded_steps"], 300, "{v}");
+    assert_nothing_left(&run_id);
+}
+
 /// The example's law itself, for `npd_sim::simulate_law` (its `main` is unused here).
 #[allow(dead_code)]
 #[path = "../examples/pid_gravity.rs"]

@@ -289,6 +289,7 @@ fn a_run_directorys_file_names_are_spelled_in_one_place() {
         "\"layout.json\"",
         "\"controller.log\"",
         "\".npd-run.lock\"",
+        "\".peers-joined\"",
         ".hgrm\"",
         ".hlog\"",
     ] {

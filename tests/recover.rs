@@ -280,14 +280,20 @@ fn recover_refuses_to_overwrite_its_input_and_leaves_finished_logs_alone() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("is the input itself"), "{}", stderr(&o));
-    let r = npd_log::recover::recover(&torn, &link).unwrap();
-    assert!(r.states > 0);
+    let e = npd_log::recover::recover(&torn, &link).unwrap_err();
+    assert!(e.to_string().contains("is the input itself"), "{e}");
     assert_eq!(
         std::fs::read(&torn).unwrap(),
         torn_bytes,
         "the input is untouched"
     );
-    assert!(npd_log::recover::finished_file(&link).unwrap() == Some(true));
+    // A new output: written beside, renamed. An existing directory as the
+    // output: refused. Neither leaves a partial file.
+    let other = dir.path().join("other.mcap");
+    assert!(npd_log::recover::recover(&torn, &other).unwrap().states > 0);
+    assert!(npd_log::recover::finished_file(&other).unwrap() == Some(true));
+    let e = npd_log::recover::recover(&torn, dir.path()).unwrap_err();
+    assert!(e.to_string().contains("not a regular file"), "{e}");
     assert_eq!(
         std::fs::read_dir(dir.path())
             .unwrap()
@@ -341,6 +347,17 @@ fn recover_refuses_to_overwrite_its_input_and_leaves_finished_logs_alone() {
     assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
     assert!(stderr(&o).contains("nothing to recover"), "{}", stderr(&o));
     assert!(!dir.path().join("magic.recovered.mcap").exists());
+    // An existing OUT is left as it was (it was deleted).
+    let keep = dir.path().join("keep.mcap");
+    std::fs::write(&keep, b"kept").unwrap();
+    let o = run(&[
+        "recover",
+        magic.to_str().unwrap(),
+        "-o",
+        keep.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&keep).unwrap(), b"kept");
     let not = dir.path().join("not.mcap");
     std::fs::write(&not, "not mcap at all").unwrap();
     let o = run(&["recover", not.to_str().unwrap()]);

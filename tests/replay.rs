@@ -608,3 +608,31 @@ fn export_into_a_closed_pipe_ends_quietly() {
         o.status
     );
 }
+
+/// A lockstep run stopped by SIGINT leaves a finished log of fewer steps
+/// than planned: `--resim` compares the steps it holds (it said the log
+/// differed from npd sim where the log ended).
+#[test]
+fn resim_of_an_interrupted_run_compares_the_steps_it_ran() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_id = format!("resimint{}", std::process::id());
+    let child = spawn_run(
+        &config("paper-pd.toml"),
+        &run_id,
+        dir.path(),
+        &["--mode", "lockstep", "--duration", "600"],
+    );
+    wait_for_logged_steps(&run_id, dir.path());
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, 130, "{err}\n{v}");
+    let ran = v["steps_run"].as_u64().unwrap();
+    assert!(ran > 0 && ran < 600_000, "{v}");
+    let log = dir.path().join("run.mcap");
+    let o = run(&["replay", log.to_str().unwrap(), "--resim", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
+    let r = json(&o);
+    assert_eq!(r["closed_loop_identical"], true, "{r}");
+    assert_eq!(r["steps_compared"], ran, "{r}");
+    assert_eq!(r["not_compared_from"], ran, "{r}");
+}

@@ -36,7 +36,7 @@ pub fn run(args: &RecoverArgs) -> Result<u8> {
         .output
         .clone()
         .unwrap_or_else(|| default_output(&args.log));
-    if same_file(&args.log, &out) {
+    if npd_log::recover::same_file(&args.log, &out) {
         eprintln!(
             "error: -o {} is the input itself: give another file (the input is kept as evidence)",
             out.display()
@@ -57,15 +57,14 @@ pub fn run(args: &RecoverArgs) -> Result<u8> {
         }
         return Ok(0);
     }
-    let r = recover(&args.log, &out)?;
-    if r.states == 0 {
-        // A log of no step is no log: `npd info` would refuse it.
-        let _ = std::fs::remove_file(&out);
+    // A log of no step is no log (`npd info` would refuse it): none is
+    // written, and an existing OUT is left as it was.
+    let Some(r) = npd_log::recover::recover_if(&args.log, &out, |r| r.states > 0)? else {
         anyhow::bail!(
             "{}: no complete chunk holds a step (only its header survived): nothing to recover",
             args.log.display()
         );
-    }
+    };
     if args.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
@@ -85,16 +84,6 @@ fn readable(log: &Path) -> Result<bool> {
             Err(npd_log::error::LogError::CorruptFinished { .. }) => return Ok(false),
             Err(e) => return Err(e.into()),
         }
-    }
-}
-
-/// The same file by any name: a path, a symlink or a hard link (the same
-/// device and inode).
-fn same_file(a: &Path, b: &Path) -> bool {
-    use std::os::unix::fs::MetadataExt;
-    match (std::fs::metadata(a), std::fs::metadata(b)) {
-        (Ok(x), Ok(y)) => (x.dev(), x.ino()) == (y.dev(), y.ino()),
-        _ => a == b,
     }
 }
 

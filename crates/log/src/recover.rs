@@ -176,19 +176,65 @@ pub fn finished_file(path: &Path) -> Result<Option<bool>, LogError> {
 /// that is another name of `input` (a hard link) cannot truncate the input
 /// it is reading.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovery, LogError> {
-    let partial = partial_path(output);
-    match rebuild(input, output, &partial) {
-        Ok(r) => {
-            std::fs::rename(&partial, output).map_err(|source| LogError::Io {
+    recover_if(input, output, |_| true).map(|r| r.expect("kept whatever it holds"))
+}
+
+/// [`recover`], keeping the rebuilt log only when `keep` says so of what
+/// was recovered: otherwise `output` is left as it was and `None` comes
+/// back. An `output` that is a symlink is written through (its target is
+/// replaced); one that is not a regular file is refused.
+pub fn recover_if(
+    input: &Path,
+    output: &Path,
+    keep: impl FnOnce(&Recovery) -> bool,
+) -> Result<Option<Recovery>, LogError> {
+    let target = write_target(output)?;
+    if same_file(input, &target) {
+        return Err(LogError::Io {
+            path: output.to_owned(),
+            source: std::io::Error::other("is the input itself"),
+        });
+    }
+    let partial = partial_path(&target);
+    let result = rebuild(input, output, &partial).and_then(|r| {
+        if !keep(&r) {
+            return Ok(None);
+        }
+        std::fs::rename(&partial, &target)
+            .map(|()| Some(r))
+            .map_err(|source| LogError::Io {
                 path: output.to_owned(),
                 source,
-            })?;
-            Ok(r)
-        }
-        Err(e) => {
-            let _ = std::fs::remove_file(&partial);
-            Err(e)
-        }
+            })
+    });
+    if !matches!(result, Ok(Some(_))) {
+        let _ = std::fs::remove_file(&partial);
+    }
+    result
+}
+
+/// The same file by any name: a path, a symlink or a hard link (the same
+/// device and inode).
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => (x.dev(), x.ino()) == (y.dev(), y.ino()),
+        _ => false,
+    }
+}
+
+/// Where `output`'s bytes go: itself when new or a regular file, the file a
+/// symlink points at; an existing file that is not a regular one (a
+/// directory, a device) is refused.
+fn write_target(output: &Path) -> Result<PathBuf, LogError> {
+    let io = |source| LogError::Io {
+        path: output.to_owned(),
+        source,
+    };
+    match std::fs::metadata(output) {
+        Err(_) => Ok(output.to_owned()),
+        Ok(m) if m.is_file() => output.canonicalize().map_err(io),
+        Ok(_) => Err(io(std::io::Error::other("not a regular file"))),
     }
 }
 

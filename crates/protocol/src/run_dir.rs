@@ -97,6 +97,13 @@ impl RunDir {
         self.root.join(".npd-run.lock")
     }
 
+    /// `DIR/.peers-joined`: the plant writes it once every peer's ports are
+    /// there (before the warm-up), so `npd run` knows that a controller
+    /// which then ends had joined the loop.
+    pub fn peers_joined(&self) -> PathBuf {
+        self.root.join(".peers-joined")
+    }
+
     /// The folder of the histograms.
     pub fn latency(&self) -> PathBuf {
         self.root.join(LATENCY)
@@ -147,6 +154,7 @@ mod tests {
             d.layout(),
             d.controller_log(),
             d.lock(),
+            d.peers_joined(),
             d.hgrm("plant_physics"),
             d.hlog("plant_physics"),
         ];
@@ -163,6 +171,7 @@ mod tests {
                 "/o/layout.json",
                 "/o/controller.log",
                 "/o/.npd-run.lock",
+                "/o/.peers-joined",
                 "/o/latency/plant_physics.hgrm",
                 "/o/latency/plant_physics.hlog",
             ]

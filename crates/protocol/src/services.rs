@@ -346,9 +346,7 @@ pub fn leave_run(run: &RunId) {
     }
 }
 
-/// True while a process on this machine other than this one was started
-/// with `--run-id RUN`.
-pub fn run_has_processes_besides_me(run: &RunId) -> bool {
+fn run_has_processes_besides_me(run: &RunId) -> bool {
     let me = std::process::id().to_string();
     let Ok(procs) = std::fs::read_dir("/proc") else {
         return false;

@@ -486,8 +486,9 @@ fn check_held(j: &urdf_rs::Joint, value: f64) -> Result<(), UrdfError> {
     if !value.is_finite() {
         return Err(bad("is not a position".into()));
     }
+    // lower ≥ upper gives no range (a <limit> without them reads as 0, 0).
     let (lo, hi) = (j.limit.lower, j.limit.upper);
-    if j.joint_type != JointType::Continuous && !(lo..=hi).contains(&value) {
+    if j.joint_type != JointType::Continuous && lo < hi && !(lo..=hi).contains(&value) {
         return Err(bad(format!("is outside its <limit> [{lo}, {hi}]")));
     }
     Ok(())

@@ -142,8 +142,10 @@ impl LogConsumer for Resim {
         let mut join = std::mem::take(&mut self.join);
         join.finish(&mut |a| self.take(a));
         self.join = join;
-        // The simulation's steps beyond the log's: it must not diverge there either.
-        while self.next_sim().is_some() {}
+        // Whether the simulation has a step beyond the log's: one is enough
+        // to tell that the log is shorter (simulating the rest of an
+        // interrupted 600 s run took 48 s of a test).
+        let _ = self.next_sim();
     }
 }
 
@@ -176,9 +178,11 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
     let external = external_controller(&log)
         .map(|c| format!("the controller was an external program ({c}), which npd cannot re-run"));
     let mut loop_diff = r.loop_diff;
-    // A log that ends early (unfinished, rebuilt, or with a gap) is
-    // compared over the steps it holds; a finished one must hold them all.
-    let whole = log.finished && r.gap_at.is_none();
+    // A log that ends early (unfinished, rebuilt, interrupted by a signal,
+    // or with a gap) is compared over the steps it holds; any other must
+    // hold them all.
+    let interrupted = log.events.get("interrupted").is_some_and(|n| *n > 0);
+    let whole = log.finished && r.gap_at.is_none() && !interrupted;
     let ends_early = r.steps < r.sim_steps && !whole;
     if r.steps != r.sim_steps && loop_diff.is_none() && external.is_none() && !ends_early {
         loop_diff = Some(r.steps.min(r.sim_steps) as u64);

@@ -90,16 +90,18 @@ pub fn launch(args: &RunArgs) -> Result<(RunSummary, u8)> {
     Ok((summary, code))
 }
 
-/// A run whose id has live nodes or processes is another run's: joining it
-/// would record that run's steps into this run's log (exit 2).
+/// A run whose id has live nodes is another run's: joining it would record
+/// that run's steps into this run's log (exit 2). Processes are not looked
+/// at: `timeout`, `strace` or a script holding `--run-id ID` on its command
+/// line is no run.
 fn refuse_a_run_id_in_use(run: &RunId) -> Result<()> {
     let nodes = services::alive_nodes(run).unwrap_or(0);
-    if nodes > 0 || services::run_has_processes_besides_me(run) {
+    if nodes > 0 {
         return Err(npd_model::ConfigError::Invalid {
             path: "--run-id".into(),
             field: run.to_string(),
             message: format!(
-                "run {run} is in use ({nodes} live iceoryx2 nodes, or processes started with it): give another --run-id, or none for a unique one"
+                "run {run} is in use ({nodes} live iceoryx2 nodes): give another --run-id, or none for a unique one"
             ),
         }
         .into());

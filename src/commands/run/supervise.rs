@@ -21,8 +21,8 @@ use npd_realtime::rt::mono_ns;
 
 use super::args::{MAX_RESTARTS, RunArgs};
 use super::children::{
-    ExternalController, LiveView, end_group, signal_child, signal_group, spawn, spawn_controller,
-    spawn_recorder, wait_with_timeout,
+    ExternalController, LiveView, end_group, group_members, signal_child, signal_group, spawn,
+    spawn_controller, spawn_recorder, wait_with_timeout,
 };
 use super::summarise::{describe, read_json};
 use super::verdict::Findings;
@@ -254,7 +254,14 @@ impl<'a> Supervisor<'a> {
         let Some(status) = self.controller_exit else {
             return;
         };
-        if self.stopped_at_start || self.controller_joined {
+        // Joined: its node was seen, or the plant found every peer (a node
+        // of another name); or it may still: a process of its group lives
+        // on (a wrapper that started the controller and exited 0).
+        if self.stopped_at_start
+            || self.controller_joined
+            || RunDir::new(&self.args.out).peers_joined().exists()
+            || !group_members(self.controller.id()).is_empty()
+        {
             return;
         }
         self.stopped_at_start = true;
@@ -457,6 +464,7 @@ pub fn clear_run_dir(out: &Path) {
         dir.controller_log(),
         dir.unfinished_log(),
         dir.layout(),
+        dir.peers_joined(),
     ] {
         let _ = std::fs::remove_file(f);
     }

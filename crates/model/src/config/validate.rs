@@ -19,8 +19,19 @@ impl RawConfig {
     }
 
     /// Checks every value and produces the typed [`Config`].
+    ///
+    /// A config file's poses must also lie within the URDF's joint limits
+    /// (a log's recorded config, read by [`RawConfig::validate_on`] alone,
+    /// is not held to a rule newer than the log).
     pub fn validate(&self, path: &Path) -> Result<Config, ConfigError> {
-        self.validate_on(path, self.chain(path)?)
+        let chain = self.chain(path)?;
+        if let Some(c) = &chain {
+            let v = Validator { path, dof: c.dof() };
+            let limits = position_limits(c);
+            v.within_limits("initial.q_rad", &self.initial.q_rad, &limits)?;
+            v.within_limits("target.q_rad", &self.target.q_rad, &limits)?;
+        }
+        self.validate_on(path, chain)
     }
 
     /// [`RawConfig::validate`] for the arm `chain` (the one `[robot] urdf`
@@ -30,16 +41,11 @@ impl RawConfig {
         path: &Path,
         chain: Option<npd_robot::Chain>,
     ) -> Result<Config, ConfigError> {
-        let limits = chain.as_ref().map(position_limits);
         let (robot, dof) = self.robot(path, chain)?;
         let v = Validator { path, dof };
         let initial_q = v.array("initial.q_rad", &self.initial.q_rad, Check::Finite)?;
         let initial_dq = v.array("initial.dq_radps", &self.initial.dq_radps, Check::Finite)?;
         let target_q = v.array("target.q_rad", &self.target.q_rad, Check::Finite)?;
-        if let Some(limits) = &limits {
-            v.within_limits("initial.q_rad", &initial_q, limits)?;
-            v.within_limits("target.q_rad", &target_q, limits)?;
-        }
         let controller = self.controller(&v, robot.arm)?;
         let loop_ = self.loop_config(&v)?;
         let runtime = self.runtime(&v, &robot)?;
@@ -515,8 +521,11 @@ struct Validator<'a> {
 }
 
 impl Validator<'_> {
-    /// Each of `q` within its joint's URDF `<limit>` (a continuous joint has
-    /// none): a pose the arm cannot take is no task for it.
+    /// Each of `q` within its joint's URDF `<limit>`: a pose the arm cannot
+    /// take is no task for it. A continuous joint has none, and neither has
+    /// a joint whose `<limit>` gives no range (lower ≥ upper: urdf-rs reads
+    /// a missing lower and upper as 0 and 0). A wrong count of values is
+    /// left to [`Validator::array`].
     fn within_limits(
         &self,
         field: &str,
@@ -524,7 +533,7 @@ impl Validator<'_> {
         limits: &[(String, f64, f64)],
     ) -> Result<(), ConfigError> {
         for (i, (x, (name, lo, hi))) in q.iter().zip(limits).enumerate() {
-            if !(lo..=hi).contains(&x) {
+            if lo < hi && !(lo..=hi).contains(&x) {
                 return Err(self.invalid(
                     &format!("{field}[{i}]"),
                     format!("{x} is outside joint `{name}`'s <limit> [{lo}, {hi}] in the URDF"),

@@ -445,6 +445,8 @@ fn run_loop(
         std::thread::sleep(Duration::from_millis(1));
     }
     lp.learn_recorder_ports(run);
+    // For `npd run`: a controller that ends from now on had joined.
+    let _ = std::fs::write(RunDir::new(&args.out).peers_joined(), b"");
 
     let realtime = cfg.runtime.mode == Mode::Realtime;
     if realtime {
