@@ -595,7 +595,7 @@ fn an_external_controller_that_exits_at_start_stops_the_run_at_once() {
 #[test]
 fn a_wrapper_that_starts_the_controller_and_exits_is_not_stopped() {
     let dir = tempfile::tempdir().unwrap();
-    let run_id = format!("extwrap{}", std::process::id());
+    let run_id = format!("extbgwrap{}", std::process::id());
     let wrapper = dir.path().join("wrap.sh");
     std::fs::write(
         &wrapper,
