@@ -633,6 +633,10 @@ fn resim_of_an_interrupted_run_compares_the_steps_it_ran() {
     assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
     let r = json(&o);
     assert_eq!(r["closed_loop_identical"], true, "{r}");
-    assert_eq!(r["steps_compared"], ran, "{r}");
-    assert_eq!(r["not_compared_from"], ran, "{r}");
+    // The step the signal cut short is left out when its torque is not
+    // the controller's answer to it (whether it is depends on when the
+    // signal came).
+    let compared = r["steps_compared"].as_u64().unwrap();
+    assert!(compared == ran || compared + 1 == ran, "{ran} ran: {r}");
+    assert_eq!(r["not_compared_from"], compared, "{r}");
 }

@@ -187,7 +187,16 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
     if r.steps != r.sim_steps && loop_diff.is_none() && external.is_none() && !ends_early {
         loop_diff = Some(r.steps.min(r.sim_steps) as u64);
     }
-    let compared_until = (ends_early || r.gap_at.is_some()).then_some(r.steps as u64);
+    // The step a signal cut short may apply an older torque (the plant's
+    // wait for its answer ended): an interrupted log's last step is left
+    // out of the comparison.
+    let last = (r.steps as u64).saturating_sub(1);
+    let cut_short = interrupted && loop_diff == Some(last);
+    if cut_short {
+        loop_diff = None;
+    }
+    let steps_compared = if cut_short { last } else { r.steps as u64 };
+    let compared_until = (ends_early || cut_short || r.gap_at.is_some()).then_some(steps_compared);
     let (plant_diff, max_dq) = (r.plant_diff, r.max_dq);
     let cause = match loop_diff {
         Some(k) => Some(difference_cause(&args.log, k)?),
@@ -204,7 +213,7 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
         closed_loop_first_difference: loop_diff,
         closed_loop_first_difference_cause: cause,
         max_abs_q_difference_rad: loop_compared.then_some(max_dq),
-        steps_compared: r.steps,
+        steps_compared: steps_compared as usize,
         not_compared_from: compared_until,
         closed_loop_not_compared: external,
     };
