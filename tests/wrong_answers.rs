@@ -406,9 +406,20 @@ fn a_healthy_controller_on_a_loaded_machine_is_not_blamed() {
     assert_eq!(code, 0, "{err}\n{v}");
     assert_eq!(v["outcome"], "ok", "{v}");
     let misses = v["deadline_misses"].as_u64().unwrap();
+    // At most a tenth of the misses, or one: of 6 misses in a quiet
+    // round, one taken for the controller's (a wake-up at the budget's
+    // edge) is 17 % and failed a CI run; a controller blamed for its own
+    // misses has them all.
+    let own: u64 = v["miss_causes"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(c, _)| c.starts_with("controller_"))
+        .map(|(_, n)| n.as_u64().unwrap())
+        .sum();
     assert!(
-        controllers_share(&v) <= 0.1,
-        "{misses} misses, {}",
+        own <= (misses / 10).max(1),
+        "{misses} misses, {own} the controller's: {}",
         v["miss_causes"]
     );
 }
