@@ -366,6 +366,26 @@ fn a_bad_mass_scale_is_named() {
     }
 }
 
+/// `[robot] hold_off_chain` without a URDF, or without the tip whose chain
+/// it keeps: one line naming the key.
+#[test]
+fn a_hold_off_chain_without_a_urdf_or_a_tip_is_named() {
+    assert_bad(
+        &paper_npd_text().replace("[robot]", "[robot]\nhold_off_chain = true"),
+        &["robot.hold_off_chain", "only with robot.urdf"],
+    );
+    let panda = std::fs::read_to_string(config("panda-npd.toml"))
+        .unwrap()
+        .replace(
+            "\"robots/panda.urdf\"",
+            &format!("{:?}", config("robots/panda.urdf").to_str().unwrap()),
+        );
+    assert_bad(
+        &panda.replace("[robot]", "[robot]\nhold_off_chain = true"),
+        &["robot.hold_off_chain", "needs robot.tip_link"],
+    );
+}
+
 /// A pose outside the URDF's joint limits, and a held joint outside them:
 /// one line naming the key, the joint and its limits (both were taken).
 #[test]

@@ -50,8 +50,12 @@ fn pinocchio_scaled(
     serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap()
 }
 
+/// configs/robots/ROBOT.urdf, or the file `robot` names from the root.
 fn urdf_path(robot: &str) -> PathBuf {
-    root().join("configs/robots").join(format!("{robot}.urdf"))
+    match robot.ends_with(".urdf") {
+        true => root().join(robot),
+        false => root().join("configs/robots").join(format!("{robot}.urdf")),
+    }
 }
 
 fn vector(v: &Value) -> Vec<f64> {
@@ -90,13 +94,24 @@ fn check_scaled(
     gravity: f64,
     seed: u64,
 ) -> usize {
-    let reference = pinocchio_scaled(robot, locks, scales, gravity, seed);
     let spec = ChainSpec {
         fixed_joints: locks.iter().map(|(j, v)| (j.to_string(), *v)).collect(),
         gravity_mps2: gravity,
         ..ChainSpec::default()
     };
-    let chain = urdf::read_file(&urdf_path(robot), &spec).unwrap();
+    check_spec(robot, locks, scales, &spec, seed)
+}
+
+/// [`check_scaled`] with our chain read by `spec`, Pinocchio's with `locks`.
+fn check_spec(
+    robot: &str,
+    locks: &[(&str, f64)],
+    scales: &[(&str, f64)],
+    spec: &ChainSpec,
+    seed: u64,
+) -> usize {
+    let reference = pinocchio_scaled(robot, locks, scales, spec.gravity_mps2, seed);
+    let chain = urdf::read_file(&urdf_path(robot), spec).unwrap();
     let factor = |name: &str| scales.iter().find(|(j, _)| *j == name).map_or(1.0, |s| s.1);
     let scale: Vec<f64> = chain.joint_names().into_iter().map(factor).collect();
     let chain = chain.with_mass_scale(&scale);
@@ -166,6 +181,31 @@ fn a_ur5_with_heavier_bodies_matches_pinocchio_with_the_same() {
         ("wrist_3_joint", 2.0),
     ];
     assert_eq!(check_scaled("ur5", &[], &scales, 9.81, 6), 40);
+}
+
+#[test]
+fn a_mobile_arm_with_its_off_chain_joints_held_matches_pinocchio_with_them_locked() {
+    // tests/data/mobile-arm.urdf: wheels on the base, a camera panning on
+    // the arm's second link (limits [0.2, 1]), mimicking fingers past the
+    // tip. hold_off_chain holds them at 0, or at the limit nearest 0; the
+    // locks here are written by hand from the file.
+    let locks = [
+        ("wheel_left_joint", 0.0),
+        ("wheel_right_joint", 0.0),
+        ("camera_pan_joint", 0.2),
+        ("finger_left_joint", 0.0),
+        ("finger_right_joint", 0.0),
+    ];
+    let spec = ChainSpec {
+        tip_link: Some("tool".into()),
+        hold_off_chain: true,
+        ..ChainSpec::default()
+    };
+    let robot = "tests/data/mobile-arm.urdf";
+    assert_eq!(check_spec(robot, &locks, &[], &spec, 7), 40);
+    let chain = urdf::read_file(&urdf_path(robot), &spec).unwrap();
+    let held: Vec<(&str, f64)> = chain.held.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+    assert_eq!(held, locks, "the joints held, in the file's order");
 }
 
 #[test]

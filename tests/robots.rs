@@ -209,28 +209,76 @@ fn the_rust_pid_example_runs_the_panda_as_offline() {
     assert_eq!(traj.steps[0].q.len(), 7);
 }
 
+/// The Panda config `name` with its fingers held by `hold_off_chain` and a
+/// tip, not by name, written into `dir`.
+fn panda_held_off_chain(dir: &std::path::Path, name: &str) -> std::path::PathBuf {
+    let urdf = config("robots/panda.urdf");
+    let text = std::fs::read_to_string(config(name)).unwrap();
+    let held = "fixed_joints = { panda_finger_joint1 = 0.0, panda_finger_joint2 = 0.0 }";
+    assert!(text.contains(held), "{name} holds its fingers by name");
+    let text = text
+        .replace(held, "tip_link = \"panda_link8\"\nhold_off_chain = true")
+        .replace(
+            "\"robots/panda.urdf\"",
+            &format!("{:?}", urdf.to_str().unwrap()),
+        );
+    write_config(dir, name, &text)
+}
+
+/// `[robot] hold_off_chain` holds the Panda's fingers at 0 as
+/// `fixed_joints` does: the loop in lockstep equals `npd sim` of
+/// configs/panda-npd.toml bit for bit, its log draws the fingers, and
+/// `replay --resim` rebuilds the chain from the recorded config.
+#[test]
+fn the_panda_with_its_fingers_held_off_chain_runs_as_with_them_held_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let held = panda_held_off_chain(dir.path(), "panda-npd.toml");
+    let (code, summary, err) = npd_run(&held, &out, &["--mode", "lockstep", "--duration", "0.3"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(summary["steps_run"], 300, "{summary}");
+    let (_, traj, cfg) = recorded(&out);
+    let by_name = config("panda-npd.toml");
+    let chain = npd_model::config::robot_chain(&by_name).unwrap();
+    let sim = npd_sim::simulate_arm(&cfg.with_duration(0.3, "test").unwrap(), chain).unwrap();
+    assert_bitwise_equal(&traj, &sim);
+    check_viewer_topics(&out.join("run.mcap"));
+    check_replay(&out.join("run.mcap"));
+}
+
 /// A Python law on a URDF arm: python/examples/pd_gravity.py compensates
 /// the Panda's gravity with Pinocchio's RNEA on its URDF (an implementation
 /// other than npd-rt's), and in lockstep follows `npd sim` with npd's PD to
-/// 1e-9 rad.
+/// 1e-9 rad; the same with the fingers held by `hold_off_chain`, which the
+/// example works out with Pinocchio's own tree.
 #[test]
 fn the_python_pd_example_runs_the_panda_with_pinocchios_gravity() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out");
-    let config = config("panda-pd.toml");
+    for (k, config) in [
+        config("panda-pd.toml"),
+        panda_held_off_chain(dir.path(), "panda-pd.toml"),
+    ]
+    .iter()
+    .enumerate()
+    {
+        python_pd_on_the_panda(config, &dir.path().join(format!("out{k}")));
+    }
+}
+
+fn python_pd_on_the_panda(config: &std::path::Path, out: &std::path::Path) {
     let o = npd()
         .env("PATH", path_with_venv())
         .current_dir(root())
         .args(["run", config.to_str().unwrap(), "--json", "--out"])
-        .arg(&out)
+        .arg(out)
         .args(["--mode", "lockstep", "--duration", "0.3"])
         .args(["--controller-cmd", "python3 python/examples/pd_gravity.py"])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let (_, traj, cfg) = recorded(&out);
+    let (_, traj, cfg) = recorded(out);
     let cfg = cfg.with_duration(0.3, "test").unwrap();
-    let chain = npd_model::config::robot_chain(&config).unwrap();
+    let chain = npd_model::config::robot_chain(config).unwrap();
     let sim = npd_sim::simulate_arm(&cfg, chain).unwrap();
     assert_eq!(traj.steps.len(), 300);
     let mut worst = 0.0_f64;

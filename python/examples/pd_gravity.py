@@ -8,7 +8,8 @@ Gains, target and gravity model come from the run's config (NPD_CONFIG):
 `[controller] kp, kd` when it is a PD config, else `--kp/--kd`, else the
 paper's Table 1 PD gains. G(q) is the paper's closed form, or, for an arm
 given by `[robot] urdf`, Pinocchio's RNEA on that URDF (PyPI `pin`, in the
-tests' virtual environment), with `[robot] fixed_joints` held. Run it with
+tests' virtual environment), with `[robot] fixed_joints` (and, with
+`hold_off_chain`, every joint off the chain) held. Run it with
 
     npd run configs/paper-pd.toml --controller-cmd "python3 python/examples/pd_gravity.py"
     npd run configs/panda-pd.toml --controller-cmd "python3 python/examples/pd_gravity.py"
@@ -70,14 +71,34 @@ def urdf_gravity(robot, folder):
     import pinocchio as pin
 
     full = pin.buildModelFromUrdf(str(folder / robot["urdf"]))
-    held = robot.get("fixed_joints", {})
+    held = held_joints(full, robot)
     ref = pin.neutral(full)
     for name, value in held.items():
-        ref[full.joints[full.getJointId(name)].idx_q] = value
+        joint = full.joints[full.getJointId(name)]
+        if joint.nq == 1:  # a continuous joint's neutral (cos, sin) is its 0
+            ref[joint.idx_q] = value
     model = pin.buildReducedModel(full, [full.getJointId(n) for n in held], ref)
     model.gravity.linear = np.array([0.0, 0.0, -float(robot.get("gravity_mps2", 9.81))])
     data = model.createData()
     return lambda q: pin.computeGeneralizedGravity(model, data, np.array(q)).tolist()
+
+
+def held_joints(full, robot):
+    """The joints `[robot]` holds and where: `fixed_joints`, and with
+    `hold_off_chain` every other joint off the path to `tip_link`, at 0 or at
+    the end of its limits nearest 0 (docs/dynamics.md)."""
+    held = dict(robot.get("fixed_joints", {}))
+    if robot.get("hold_off_chain"):
+        tip = full.frames[full.getFrameId(robot["tip_link"])].parentJoint
+        path = set(full.supports[tip])
+        for jid in range(1, full.njoints):
+            name, joint = full.names[jid], full.joints[jid]
+            if jid in path or name in held:
+                continue
+            lo = full.lowerPositionLimit[joint.idx_q]
+            hi = full.upperPositionLimit[joint.idx_q]
+            held[name] = min(max(0.0, lo), hi) if joint.nq == 1 and lo < hi else 0.0
+    return held
 
 
 if __name__ == "__main__":

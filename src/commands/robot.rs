@@ -23,6 +23,10 @@ pub struct RobotArgs {
     /// finger: `--fix panda_finger_joint1=0`. Repeatable.
     #[arg(long = "fix", value_name = "JOINT=VALUE", value_parser = parse_fix)]
     pub fixed: Vec<(String, f64)>,
+    /// Hold every other moving joint off the base → tip path (a mobile
+    /// base's wheels, a head, fingers) at 0, or at its limit nearest 0.
+    #[arg(long, requires = "tip_link")]
+    pub hold_off_chain: bool,
     /// |g| along the base's −z, m/s².
     #[arg(long, default_value_t = 9.81)]
     pub gravity: f64,
@@ -70,6 +74,14 @@ struct ChainView<'a> {
     dof: usize,
     at_q: Vec<f64>,
     joints: Vec<JointView<'a>>,
+    /// The moving joints held still, and where.
+    held: Vec<HeldView<'a>>,
+}
+
+#[derive(Serialize)]
+struct HeldView<'a> {
+    name: &'a str,
+    at: f64,
 }
 
 /// Runs `npd robot`.
@@ -95,6 +107,7 @@ pub fn run(args: &RobotArgs) -> Result<()> {
         base_link: args.base_link.clone(),
         tip_link: args.tip_link.clone(),
         fixed_joints: args.fixed.clone(),
+        hold_off_chain: args.hold_off_chain,
         gravity_mps2: args.gravity,
     };
     let chain = npd_robot::urdf::read_file(&args.urdf, &spec)?;
@@ -154,6 +167,9 @@ fn view<'a>(chain: &'a Chain, args: &RobotArgs, q: Vec<f64>) -> ChainView<'a> {
         dof: chain.dof(),
         at_q: q,
         joints,
+        held: (chain.held.iter())
+            .map(|(name, at)| HeldView { name, at: *at })
+            .collect(),
     }
 }
 
@@ -198,4 +214,10 @@ fn print_table(v: &ChainView) {
         );
     }
     println!("  G(q) at q = {:?}", v.at_q);
+    if !v.held.is_empty() {
+        let held: Vec<String> = (v.held.iter())
+            .map(|h| format!("{} = {}", h.name, h.at))
+            .collect();
+        println!("  held: {}", held.join(", "));
+    }
 }

@@ -145,6 +145,10 @@ pub struct Chain {
     pub base_link: String,
     /// The joints, base first.
     pub joints: Vec<Joint>,
+    /// The moving joints of the URDF held still and folded into the bodies
+    /// (`fixed_joints`, and those `hold_off_chain` holds), with their
+    /// positions, in the file's order.
+    pub held: Vec<(String, f64)>,
     /// Gravity in the base frame, m/s².
     pub gravity: Vector3<f64>,
 }
@@ -220,6 +224,7 @@ impl Chain {
             name: "npd_paper_arm".into(),
             base_link: "world".into(),
             joints: vec![joint(0, 0.0), joint(1, lengths_m[0])],
+            held: Vec::new(),
             gravity: Vector3::new(0.0, 0.0, -gravity_mps2),
         }
     }

@@ -9,7 +9,7 @@ use urdf_rs::JointType;
 
 use crate::chain::{Chain, Joint, JointKind, JointLimits};
 use crate::spatial::Pose;
-use crate::urdf::{ChainSpec, UrdfError};
+use crate::urdf::UrdfError;
 
 /// One joint of the URDF: its parent and child links and how its pose
 /// follows q.
@@ -37,17 +37,17 @@ pub struct UrdfFrames {
 }
 
 impl UrdfFrames {
-    /// The frames of the URDF `text`, whose chain (read with `spec`) is
-    /// `chain`: a joint of the chain follows its q, a held joint its held
-    /// value, any other joint stays at zero.
-    pub fn from_str(text: &str, spec: &ChainSpec, chain: &Chain) -> Result<UrdfFrames, UrdfError> {
+    /// The frames of the URDF `text`, whose chain is `chain`: a joint of
+    /// the chain follows its q, a held joint its held value
+    /// ([`Chain::held`]), any other joint stays at zero.
+    pub fn from_str(text: &str, chain: &Chain) -> Result<UrdfFrames, UrdfError> {
         let robot = urdf_rs::read_from_string(text)
             .map_err(|e| UrdfError::Parse(e.to_string().lines().next().unwrap_or("").to_owned()))?;
         let frames = robot
             .joints
             .iter()
             .map(|j| {
-                let held = spec.fixed_joints.iter().find(|(n, _)| *n == j.name);
+                let held = chain.held.iter().find(|(n, _)| *n == j.name);
                 let at = match chain.joints.iter().position(|c| c.name == j.name) {
                     Some(i) => At::Chain(i),
                     None => At::Held(held.map_or(0.0, |(_, q)| *q)),
@@ -134,9 +134,8 @@ mod tests {
 
     #[test]
     fn each_joint_is_its_origin_then_its_turn_by_q_and_fixed_ones_stay() {
-        let spec = ChainSpec::default();
-        let chain = crate::urdf::chain_from_str(TWO, &spec).unwrap();
-        let frames = UrdfFrames::from_str(TWO, &spec, &chain).unwrap();
+        let chain = crate::urdf::chain_from_str(TWO, &crate::ChainSpec::default()).unwrap();
+        let frames = UrdfFrames::from_str(TWO, &chain).unwrap();
         assert_eq!(frames.len(), 3);
         let q = [std::f64::consts::FRAC_PI_2, 0.3];
         let got: Vec<_> = frames.at(&q).collect();

@@ -35,6 +35,10 @@ pub struct ChainSpec {
     pub tip_link: Option<String>,
     /// Moving joints held at a position, folded into the bodies.
     pub fixed_joints: Vec<(String, f64)>,
+    /// Hold every other moving joint off the base → `tip_link` path too
+    /// (a mobile base's wheels, a head, a gripper's fingers), at 0 or at
+    /// the end of its `<limit>` nearest 0 ([`rest_value`]). Needs `tip_link`.
+    pub hold_off_chain: bool,
     /// |g|, m/s², along the base frame's −z.
     pub gravity_mps2: f64,
 }
@@ -45,6 +49,7 @@ impl Default for ChainSpec {
             base_link: None,
             tip_link: None,
             fixed_joints: Vec::new(),
+            hold_off_chain: false,
             gravity_mps2: 9.81,
         }
     }
@@ -142,7 +147,7 @@ pub enum UrdfError {
     },
     /// A moving joint that mimics another.
     #[error(
-        "joint `{0}` mimics another joint, which npd-rt does not model; hold it with [robot] fixed_joints (npd robot --fix)"
+        "joint `{0}` mimics another joint, which npd-rt does not model; hold it with [robot] fixed_joints (npd robot --fix), or with every joint off the chain by [robot] hold_off_chain (--hold-off-chain)"
     )]
     Mimic(String),
     /// Two moving joints on different branches.
@@ -152,9 +157,14 @@ pub enum UrdfError {
     Branches(String, String),
     /// A moving joint off the base → tip path.
     #[error(
-        "joint `{0}` moves but is not between base_link and tip_link; hold it with [robot] fixed_joints (npd robot --fix)"
+        "joint `{0}` moves but is not between base_link and tip_link; hold it with [robot] fixed_joints (npd robot --fix), or every such joint with [robot] hold_off_chain (--hold-off-chain)"
     )]
     OffChain(String),
+    /// `hold_off_chain` without a `tip_link` to say which chain.
+    #[error(
+        "hold_off_chain holds the moving joints off the base → tip path, and needs tip_link to name the tip"
+    )]
+    HoldNeedsTip,
     /// No moving joint at all.
     #[error("has no revolute, continuous or prismatic joint below the base")]
     NoJoints,
@@ -281,14 +291,35 @@ impl<'r> Tree<'r> {
             check_held(j, *value)?;
             held.insert(j.name.as_str(), *value);
         }
-        Ok(Tree {
+        let mut tree = Tree {
             robot,
             links,
             parent,
             children,
             base,
             held,
-        })
+        };
+        if spec.hold_off_chain {
+            tree.hold_off_path(spec)?;
+        }
+        Ok(tree)
+    }
+
+    /// Holds, at its [`rest_value`], every moving joint below the base that
+    /// is neither on the path to `tip_link` nor held already.
+    fn hold_off_path(&mut self, spec: &ChainSpec) -> Result<(), UrdfError> {
+        let tip = spec.tip_link.as_deref().ok_or(UrdfError::HoldNeedsTip)?;
+        // A tip that is not a link, or not below the base, is `path`'s to report.
+        let Some(path) = self.joints_to(tip) else {
+            return Ok(());
+        };
+        for j in self.under_base() {
+            let on_path = path.iter().any(|p| p.name == j.name);
+            if moves(&j.joint_type) && !on_path && !self.held.contains_key(j.name.as_str()) {
+                self.held.insert(j.name.as_str(), rest_value(j));
+            }
+        }
+        Ok(())
     }
 
     /// True for a joint the chain turns or slides.
@@ -310,18 +341,26 @@ impl<'r> Tree<'r> {
         Some(out)
     }
 
-    /// Every joint below the base, checked for what a chain can hold.
-    fn below_base(&self) -> Result<Vec<&'r urdf_rs::Joint>, UrdfError> {
+    /// Every joint below the base, depth first.
+    fn under_base(&self) -> Vec<&'r urdf_rs::Joint> {
         let mut out = Vec::new();
         let mut stack = vec![self.base];
         while let Some(link) = stack.pop() {
             for j in self.children.get(link).into_iter().flatten() {
-                check_joint(j, self.is_moving(j))?;
                 out.push(*j);
                 stack.push(j.child.link.as_str());
             }
         }
-        Ok(out)
+        out
+    }
+
+    /// Every joint below the base, checked for what a chain can hold.
+    fn below_base(&self) -> Result<Vec<&'r urdf_rs::Joint>, UrdfError> {
+        let all = self.under_base();
+        for j in &all {
+            check_joint(j, self.is_moving(j))?;
+        }
+        Ok(all)
     }
 
     /// The joints from the base to the tip (given, or found).
@@ -373,13 +412,13 @@ impl<'r> Tree<'r> {
     /// The chain along `path`: moving joints kept, everything else folded.
     fn fold(&self, path: &[&'r urdf_rs::Joint], spec: &ChainSpec) -> Result<Chain, UrdfError> {
         let mut joints: Vec<Joint> = Vec::new();
-        // What each joint moves, after what is fixed to the world; `at` is
-        // the pose of the current link in the frame of the last moving joint
-        // (or of the base).
-        let mut bodies = vec![Gathered::default()];
+        // What each joint moves; `at` is the pose of the current link in the
+        // frame of the last moving joint (or of the base). What is fixed to
+        // the world is not gathered, nor checked: it does not enter the
+        // dynamics (a mobile base's sloppy <inertia> does not refuse its arm).
+        let mut bodies: Vec<Gathered> = Vec::new();
         let mut at = Pose::identity();
         let next = |k: usize| path.get(k).map(|j| j.name.as_str());
-        self.absorb(self.base, &at, &mut bodies[0], next(0))?;
         for (k, j) in path.iter().enumerate() {
             let placed = at.then(&origin(j));
             if self.is_moving(j) {
@@ -389,17 +428,22 @@ impl<'r> Tree<'r> {
             } else {
                 at = placed.then(&self.held_motion(j));
             }
-            let body = bodies.last_mut().expect("the world's is first");
-            self.absorb(&j.child.link, &at, body, next(k + 1))?;
+            if let Some(body) = bodies.last_mut() {
+                self.absorb(&j.child.link, &at, body, next(k + 1))?;
+            }
         }
-        for (joint, body) in joints.iter_mut().zip(&bodies[1..]) {
+        for (joint, body) in joints.iter_mut().zip(&bodies) {
             check_massless(body)?;
             joint.body = body.inertia;
         }
+        let held = (self.robot.joints.iter())
+            .filter_map(|j| Some((j.name.clone(), *self.held.get(j.name.as_str())?)))
+            .collect();
         Ok(Chain {
             name: self.robot.name.clone(),
             base_link: self.base.to_owned(),
             joints,
+            held,
             gravity: Vector3::new(0.0, 0.0, -spec.gravity_mps2),
         })
     }
@@ -473,6 +517,18 @@ fn unique<'a>(what: &'static str, names: impl Iterator<Item = &'a str>) -> Resul
         }
     }
     Ok(())
+}
+
+/// Where [`ChainSpec::hold_off_chain`] holds a joint: 0, or the end of its
+/// `<limit>` nearest 0 when 0 is outside it (a continuous joint, or a
+/// `<limit>` with lower ≥ upper, has none).
+pub fn rest_value(j: &urdf_rs::Joint) -> f64 {
+    let (lo, hi) = (j.limit.lower, j.limit.upper);
+    if j.joint_type == JointType::Continuous || lo >= hi {
+        0.0
+    } else {
+        0.0_f64.clamp(lo, hi)
+    }
 }
 
 /// A held joint's value: finite, and within the limits of a revolute or

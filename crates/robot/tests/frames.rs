@@ -46,7 +46,7 @@ fn world_poses<'a>(
 fn the_panda_frames_place_each_link_where_the_chain_does() {
     let (text, spec) = panda();
     let chain = urdf::chain_from_str(&text, &spec).unwrap();
-    let frames = UrdfFrames::from_str(&text, &spec, &chain).unwrap();
+    let frames = UrdfFrames::from_str(&text, &chain).unwrap();
     assert_eq!(frames.len(), 12, "every joint of the file, fixed ones too");
     for k in 0..20 {
         let q: Vec<f64> = (0..7)

@@ -133,6 +133,13 @@ fn each_refusal_names_its_element() {
         ),
         (two_joints(&[]), ChainSpec { fixed_joints: vec![("j2".into(), f64::NAN)], ..d.clone() }, "fixed_joints `j2` = NaN"),
         (two_joints(&[]), ChainSpec { fixed_joints: vec![("j1".into(), 5.0)], ..d.clone() }, "fixed_joints `j1` = 5 is outside its <limit> [-1, 1]"),
+        (two_joints(&[]), ChainSpec { hold_off_chain: true, ..d.clone() }, "hold_off_chain holds the moving joints off the base → tip path, and needs tip_link"),
+        // What it holds must still be a joint a chain can take.
+        (
+            two_joints(&[link("c"), joint("free", "floating", "a", "c")]),
+            ChainSpec { tip_link: Some("b".into()), hold_off_chain: true, ..d.clone() },
+            "joint `free` is floating",
+        ),
     ];
     for (text, spec, want) in cases {
         let e = err(&text, &spec).to_string();
@@ -157,4 +164,67 @@ fn a_joint_the_config_fixes_is_folded_at_its_value() {
         (com - nalgebra::Vector3::new(0.15, 0.05, 0.0)).norm() < 1e-15,
         "{com}"
     );
+}
+
+/// base → j1 → a → j2 → b, with a wheel on the base, a pan joint with
+/// limits [0.2, 1] on `a` and a mimicking finger on `b`.
+fn with_branches() -> String {
+    two_joints(&[
+        link("wheel"),
+        joint("wheel_j", "continuous", "base", "wheel"),
+        link("cam"),
+        joint("pan", "revolute", "a", "cam").replace(r#"lower="-1""#, r#"lower="0.2""#),
+        link("finger"),
+        joint("grip", "prismatic", "b", "finger")
+            .replace("</joint>", r#"<mimic joint="j2"/></joint>"#),
+    ])
+}
+
+#[test]
+fn hold_off_chain_holds_each_other_moving_joint_at_0_or_its_limit_nearest_0() {
+    let auto = ChainSpec {
+        tip_link: Some("b".into()),
+        hold_off_chain: true,
+        ..ChainSpec::default()
+    };
+    let c = chain_from_str(&with_branches(), &auto).unwrap();
+    assert_eq!(c.joint_names(), ["j1", "j2"]);
+    let held = [
+        ("wheel_j".to_owned(), 0.0),
+        ("pan".into(), 0.2),
+        ("grip".into(), 0.0),
+    ];
+    assert_eq!(c.held, held);
+    // The same joints held by hand give the same chain, bodies and all.
+    let by_hand = ChainSpec {
+        tip_link: Some("b".into()),
+        fixed_joints: held.to_vec(),
+        ..ChainSpec::default()
+    };
+    assert_eq!(chain_from_str(&with_branches(), &by_hand).unwrap(), c);
+    // The cam's 1 kg turns with j1: a's body is a's and the cam's.
+    assert_eq!(c.joints[0].body.mass, 2.0);
+    // A joint held by the config keeps its value.
+    let mut pinned = auto.clone();
+    pinned.fixed_joints = vec![("pan".into(), 0.7)];
+    let c = chain_from_str(&with_branches(), &pinned).unwrap();
+    assert!(c.held.contains(&("pan".into(), 0.7)), "{:?}", c.held);
+}
+
+#[test]
+fn what_is_fixed_to_the_world_is_not_checked_as_it_is_not_moved() {
+    // A base whose <inertia> breaks the triangle inequality (Izz > Ixx + Iyy,
+    // as a mobile base of example-robot-data's b1-z1 has), and the same
+    // inertia on a moving link.
+    let bad = r#"<inertial><mass value="1"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="3e-6"/></inertial>"#;
+    let world = two_joints(&[]).replace(
+        r#"<link name="base"/>"#,
+        &format!(r#"<link name="base">{bad}</link>"#),
+    );
+    assert!(chain_from_str(&world, &ChainSpec::default()).is_ok());
+    let moving = two_joints(&[]).replacen(BODY, bad, 1);
+    let e = chain_from_str(&moving, &ChainSpec::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("link `a`: <inertia> is not a body's"), "{e}");
 }

@@ -21,6 +21,10 @@ pub struct RawRobot {
     /// With `urdf`: moving joints held at a position (a gripper's fingers), rad or m.
     #[serde(default)]
     pub fixed_joints: std::collections::BTreeMap<String, f64>,
+    /// With `urdf` and `tip_link`: hold every other moving joint off the
+    /// chain (a mobile base's wheels, a head) at 0, or at its limit nearest 0.
+    #[serde(default)]
+    pub hold_off_chain: bool,
     /// m1, m2 in kg (the paper's arm).
     #[serde(default)]
     pub masses_kg: Option<Vec<f64>>,

@@ -140,6 +140,7 @@ impl RawConfig {
                 ("robot.base_link", r.base_link.is_some()),
                 ("robot.tip_link", r.tip_link.is_some()),
                 ("robot.fixed_joints", !r.fixed_joints.is_empty()),
+                ("robot.hold_off_chain", r.hold_off_chain),
                 ("robot.mass_scale", r.mass_scale.is_some()),
             ] {
                 if given {
@@ -156,6 +157,10 @@ impl RawConfig {
                 return Err(v.invalid(field, "not with robot.urdf (the URDF gives the bodies)"));
             }
         }
+        if r.hold_off_chain && r.tip_link.is_none() {
+            let why = "needs robot.tip_link, the end of the chain whose other joints it holds";
+            return Err(v.invalid("robot.hold_off_chain", why));
+        }
         let gravity = v.scalar(
             "robot.gravity_mps2",
             r.gravity_mps2.unwrap_or(9.81),
@@ -169,6 +174,7 @@ impl RawConfig {
                 .iter()
                 .map(|(k, q)| (k.clone(), *q))
                 .collect(),
+            hold_off_chain: r.hold_off_chain,
             gravity_mps2: gravity,
         };
         let urdf = path.parent().unwrap_or(Path::new(".")).join(file);

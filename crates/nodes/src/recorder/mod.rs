@@ -205,13 +205,12 @@ struct Recorder<'a> {
 fn urdf_description(
     config: &std::path::Path,
 ) -> Result<(String, Vec<String>, npd_robot::UrdfFrames)> {
-    let (file, spec) =
-        npd_model::config::robot_urdf(config)?.context("a URDF arm names its URDF")?;
+    let (file, _) = npd_model::config::robot_urdf(config)?.context("a URDF arm names its URDF")?;
     let urdf = std::fs::read_to_string(&file)
         .with_context(|| format!("reading {} for /robot_description", file.display()))?;
     let chain = npd_model::config::robot_chain(config)?.context("a URDF arm has a chain")?;
     let names = chain.joint_names().into_iter().map(String::from).collect();
-    let frames = npd_robot::UrdfFrames::from_str(&urdf, &spec, &chain)
+    let frames = npd_robot::UrdfFrames::from_str(&urdf, &chain)
         .with_context(|| format!("the frames of {}", file.display()))?;
     Ok((urdf, names, frames))
 }
