@@ -134,6 +134,19 @@ fn rate_zero_and_duration_zero() {
             "GB of trajectory in memory",
         ],
     );
+    // A huge or tiny value is shown in scientific notation, not in
+    // three hundred digits.
+    assert_bad(
+        &paper_npd_text().replace("duration_s = 2.0", "duration_s = 1e300"),
+        &["loop.duration_s", "1e300 s at 1000 Hz gives 1e303 steps"],
+    );
+    assert_bad(
+        &paper_npd_text().replace("duration_s = 2.0", "duration_s = -1e-300"),
+        &["loop.duration_s", "got -1e-300"],
+    );
+    let o = run(&["run", "configs/paper-npd.toml", "--duration", "1e300"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("got 1e300 s"), "{}", stderr(&o));
     // A billion substeps ran for ever.
     assert_bad(
         &paper_npd_text().replace(

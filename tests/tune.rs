@@ -373,7 +373,7 @@ fn a_urdf_arm_is_tuned_robustly_and_its_figures_are_npd_sims_on_the_perturbed_pl
         "--test-samples",
         "2",
         "--budget",
-        "40",
+        "48",
         "--seed",
         "3",
     ];

@@ -89,7 +89,10 @@ pub fn run(args: &RobotArgs) -> Result<()> {
     if !(args.gravity.is_finite() && args.gravity >= 0.0) {
         return Err(super::bad_arg(
             "--gravity",
-            format!("must be finite and ≥ 0 (|g|), got {}", args.gravity),
+            format!(
+                "must be finite and ≥ 0 (|g|), got {}",
+                npd_model::config::number(args.gravity)
+            ),
         ));
     }
     if let Some((joint, _)) = args

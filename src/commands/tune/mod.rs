@@ -265,6 +265,23 @@ fn validate(args: &TuneArgs) -> Result<()> {
     ])
 }
 
+/// A budget below one generation of a search would search nothing and
+/// report the centre of the range as tuned.
+fn check_budget(plan: &Plan, dof: usize) -> Result<()> {
+    let budget = plan.robust.as_ref().map_or(plan.budget, |r| r.budget);
+    for law in &plan.laws {
+        let least = law.first_population(dof);
+        if budget < least {
+            let why = format!(
+                "{budget} is below one generation of the {} search on {dof} joints ({least} candidates)",
+                law.name()
+            );
+            return Err(bad_arg("--budget", why));
+        }
+    }
+    Ok(())
+}
+
 /// Everything the searches produced.
 #[derive(Default)]
 struct Results {
@@ -283,6 +300,7 @@ pub fn run(args: &TuneArgs) -> Result<()> {
     let chain = npd_model::config::robot_chain(&args.config)?;
     validate(args)?;
     let plan = Plan::new(args, &cfg, chain);
+    check_budget(&plan, cfg.initial_q.len())?;
     super::create_dir(&args.out)?;
     let started = Instant::now();
     let mut results = Results::default();

@@ -77,6 +77,12 @@ impl Law {
         self.ranges().len() * dof
     }
 
+    /// The candidates of the search's first generation for an arm of `dof`
+    /// joints (IPOP-CMA-ES's 4 + ⌊3 ln d⌋): the least budget that searches.
+    pub fn first_population(self, dof: usize) -> usize {
+        4 + (3.0 * (self.dimensions(dof) as f64).ln()).floor() as usize
+    }
+
     /// Gains for an arm of `dof` joints from a point of the unit cube
     /// (clamped into it): parameter p of joint j is `x[p · dof + j]`.
     pub fn gains(self, x: &[f64], epsilon: f64, dof: usize) -> ControlLawConfig {
@@ -555,12 +561,14 @@ fn search(
         e.cost + 10.0 * outside
     };
     // IPOP-CMA-ES: restart from a fresh random mean with twice the
-    // population until the budget is spent. Each run gets the remaining
-    // budget, so the total is exact and the result depends on the seed only
-    // (candidates of a generation are evaluated in parallel, in any order).
+    // population until the budget is spent. Each run gets the whole
+    // generations that fit in the remaining budget (the crate stops after
+    // the generation that reaches its limit), so the total never exceeds it,
+    // and the result depends on the seed only (candidates of a generation
+    // are evaluated in parallel, in any order).
     let mut rng = rand::rngs::StdRng::seed_from_u64(settings.seed);
     let dims = law.dimensions(dof);
-    let mut population = 4 + (3.0 * (dims as f64).ln()).floor() as usize;
+    let mut population = law.first_population(dof);
     let mut best: Option<cmaes::Individual> = None;
     // A URDF arm has no Table 1 to start from: its first run starts at the
     // config's own gains, or at their twin for the other law, the same
@@ -581,7 +589,7 @@ fn search(
         };
         let mut cma = CMAESOptions::new(mean, sigma)
             .population_size(population)
-            .max_function_evals(settings.budget - spent)
+            .max_function_evals((settings.budget - spent) / population * population)
             .seed(rng.r#gen())
             .build(&objective)
             .expect("the options are valid for any dimension");

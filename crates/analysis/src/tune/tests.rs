@@ -55,3 +55,41 @@ fn a_point_of_the_cube_gives_back_the_gains_it_came_from() {
     );
     assert_eq!(Law::Npd.twin(&npd, 0.001), npd);
 }
+
+/// The search spends at most its budget: the crate's limit stops a run
+/// only after the generation that reaches it (a budget of 20 spent 27).
+#[test]
+fn the_search_never_spends_more_than_its_budget() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper-npd.toml");
+    let cfg = Config::load(&path)
+        .unwrap()
+        .with_duration(0.5, "test")
+        .unwrap();
+    for (law, budget) in [(Law::Npd, 20), (Law::Pd, 30), (Law::Npd, 45)] {
+        let settings = TuneSettings {
+            law,
+            objective: Objective::Settling,
+            constraints: Constraints {
+                max_overshoot_pct: 0.5,
+            },
+            budget,
+            seed: 3,
+        };
+        let spent = std::sync::atomic::AtomicUsize::new(0);
+        let count = || {
+            spent.fetch_add(1, Ordering::Relaxed);
+        };
+        let reported = match tune(&cfg, None, &settings, &count) {
+            Ok(t) => t.evaluations as usize,
+            Err(TuneError::Infeasible { evaluations, .. }) => evaluations,
+            Err(e) => panic!("{e}"),
+        };
+        let spent = spent.load(Ordering::Relaxed);
+        assert_eq!(reported, spent, "{law:?} {budget}");
+        assert!(
+            spent <= budget,
+            "{law:?}: {spent} evaluations for a budget of {budget}"
+        );
+    }
+}

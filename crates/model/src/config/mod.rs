@@ -382,10 +382,24 @@ impl Config {
             return Err(ConfigError::Invalid {
                 path: PathBuf::from(source),
                 field: "duration".into(),
-                message: format!("must be positive and give 1 to 1e9 steps, got {duration_s} s"),
+                message: format!(
+                    "must be positive and give 1 to 1e9 steps, got {} s",
+                    number(duration_s)
+                ),
             });
         }
         self.loop_.duration_s = duration_s;
         Ok(self)
+    }
+}
+
+/// `x` as an error message shows it: as Rust prints it, or in scientific
+/// notation where that would run past 20 characters (1e300, not three
+/// hundred digits).
+pub fn number(x: f64) -> String {
+    let plain = x.to_string();
+    match plain.len() > 20 {
+        true => format!("{x:e}"),
+        false => plain,
     }
 }

@@ -387,7 +387,10 @@ impl RawConfig {
         if rate_hz > 100_000.0 {
             return Err(v.invalid(
                 "loop.rate_hz",
-                format!("{rate_hz} is above the supported 100000 Hz"),
+                format!(
+                    "{} is above the supported 100000 Hz",
+                    super::number(rate_hz)
+                ),
             ));
         }
         let steps = duration_s * rate_hz;
@@ -395,7 +398,10 @@ impl RawConfig {
             return Err(v.invalid(
                 "loop.duration_s",
                 format!(
-                    "{duration_s} s at {rate_hz} Hz gives {steps} steps; must be between 1 and 1e9"
+                    "{} s at {} Hz gives {} steps; must be between 1 and 1e9",
+                    super::number(duration_s),
+                    super::number(rate_hz),
+                    super::number(steps)
                 ),
             ));
         }
@@ -542,7 +548,10 @@ impl Validator<'_> {
             if lo < hi && !(lo..=hi).contains(&x) {
                 return Err(self.invalid(
                     &format!("{field}[{i}]"),
-                    format!("{x} is outside joint `{name}`'s <limit> [{lo}, {hi}] in the URDF"),
+                    format!(
+                        "{} is outside joint `{name}`'s <limit> [{lo}, {hi}] in the URDF",
+                        super::number(*x)
+                    ),
                 ));
             }
         }
@@ -561,7 +570,8 @@ impl Validator<'_> {
         if check.holds(x) {
             Ok(x)
         } else {
-            Err(self.invalid(field, format!("{}, got {x}", check.requirement())))
+            let got = super::number(x);
+            Err(self.invalid(field, format!("{}, got {got}", check.requirement())))
         }
     }
 
