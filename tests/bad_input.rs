@@ -71,7 +71,19 @@ fn wrong_type() {
         (
             "kind = \"npd\"",
             "kind = \"npd\"\nfoo = 1",
-            vec!["controller: unknown field `foo`".to_owned()],
+            vec![format!(
+                "line {}: controller: unknown field `foo`",
+                line("kind =") + 1
+            )],
+        ),
+        // A sub-table's error gives its key's line (it gave [controller]'s).
+        (
+            "epsilon = 0.001",
+            "epsilon = 0.001\n[controller.gravity_model]\nmasses_kg = [10.0, 3.0]\nwobble = 2",
+            vec![format!(
+                "line {}: controller.gravity_model: unknown field `wobble`",
+                line("epsilon") + 3
+            )],
         ),
         (
             "kind = \"npd\"",
@@ -82,6 +94,26 @@ fn wrong_type() {
         let needles: Vec<&str> = needles.iter().map(String::as_str).collect();
         assert_bad(&text.replace(from, to), &needles);
     }
+}
+
+/// An inline `controller = {…}` is named once (it was "controller:
+/// controller: unknown field").
+#[test]
+fn an_inline_controller_is_named_once() {
+    let text = paper_npd_text();
+    let (start, end) = (
+        text.find("[controller]").unwrap(),
+        text.find("[loop]").unwrap(),
+    );
+    let inline = "controller = { kind = \"npd\", ap = [90.0, 20.0], bp = [560.0, 950.0], ad = [14.0, 0.6], epsilon = 0.001, bogus = 1 }\n";
+    let text = format!("{inline}{}{}", &text[..start], &text[end..]);
+    let (code, err) = sim_with(&text);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("line 1: controller: unknown field `bogus`"),
+        "{err}"
+    );
+    assert!(!err.contains("controller: controller"), "{err}");
 }
 
 #[test]

@@ -603,9 +603,6 @@ impl Validator<'_> {
     }
 }
 
-/// toml's own messages span several lines with a source snippet; a user's
-/// terminal wants one line with the line number and, where the span points
-/// into a `key = value` line, the dotted field name.
 /// Each joint's name and URDF position limits, in the chain's order.
 fn position_limits(chain: &npd_robot::Chain) -> Vec<(String, f64, f64)> {
     chain
@@ -615,6 +612,9 @@ fn position_limits(chain: &npd_robot::Chain) -> Vec<(String, f64, f64)> {
         .collect()
 }
 
+/// toml's own messages span several lines with a source snippet; a user's
+/// terminal wants one line with the line number and, where the span points
+/// into a `key = value` line, the dotted field name.
 fn one_line_toml_error(e: &toml::de::Error, text: &str) -> String {
     let msg = e.message().trim().replace('\n', " ");
     let Some(span) = e.span() else {
@@ -640,18 +640,42 @@ fn one_line_toml_error(e: &toml::de::Error, text: &str) -> String {
                 })
                 .last();
             let dotted = table.map_or_else(|| key.to_owned(), |t| format!("{t}.{key}"));
-            format!("line {line_no}: {dotted}: {msg}")
+            // An inline table's own error names it already (`controller = {…}`).
+            match msg.starts_with(&format!("{dotted}:")) || msg.starts_with(&format!("{dotted}.")) {
+                true => format!("line {line_no}: {msg}"),
+                false => format!("line {line_no}: {dotted}: {msg}"),
+            }
         }
         // An error of a whole table that names its key (`controller.ap: …`,
         // see `RawController`): the line of that key in the table.
-        None => {
-            let key_line = msg
-                .split_once(": ")
-                .and_then(|(dotted, _)| dotted.split('.').nth(1))
-                .and_then(|key| line_of_key(text, line_no, key));
-            format!("line {}: {msg}", key_line.unwrap_or(line_no))
-        }
+        None => format!("line {}: {msg}", line_named(text, line_no, &msg)),
     }
+}
+
+/// The line of what `msg` names, `table.key: …` or `table: unknown field
+/// `key`…`, for an error whose span is the table's header on `header`:
+/// the key's line, in a sub-table of its own (`[controller.gravity_model]`)
+/// where there is one; the header's line when the key is not found.
+fn line_named(text: &str, header: usize, msg: &str) -> usize {
+    let Some((dotted, rest)) = msg.split_once(": ") else {
+        return header;
+    };
+    let parts: Vec<&str> = dotted.split('.').collect();
+    let unknown = (rest.strip_prefix("unknown field `"))
+        .and_then(|r| r.split_once('`'))
+        .map(|(k, _)| k);
+    // The longest prefix of the dotted name that has a header of its own.
+    let (table, depth) = (1..=parts.len())
+        .rev()
+        .find_map(|k| {
+            let name = format!("[{}]", parts[..k].join("."));
+            let at = text.lines().position(|l| l.trim() == name)?;
+            Some((at + 1, k))
+        })
+        .unwrap_or((header, 1));
+    let key = parts.get(depth).copied().or(unknown);
+    key.and_then(|k| line_of_key(text, table, k))
+        .unwrap_or(table)
 }
 
 /// The line (from 1) of `key = …` in the table whose header is on line
