@@ -23,7 +23,7 @@ pub struct RawRobot {
     pub fixed_joints: std::collections::BTreeMap<String, f64>,
     /// With `urdf` and `tip_link`: hold every other moving joint off the
     /// chain (a mobile base's wheels, a head) at 0, or at its limit nearest 0.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub hold_off_chain: bool,
     /// m1, m2 in kg (the paper's arm).
     #[serde(default)]
