@@ -14,7 +14,7 @@ use std::path::Path;
 
 use npd_model::config::{
     FaultInjection, InjectedTorque, RawConfig, RawController, RawExternal, RawGravityModel, RawNpd,
-    RawPd, RawRuntime,
+    RawPd, RawRobot, RawRuntime,
 };
 use serde_json::Value;
 
@@ -73,7 +73,11 @@ fn full_configs() -> Vec<Value> {
         .map(|controller| {
             // Every field named, so that a new one does not compile here.
             let c = RawConfig {
-                robot: base.robot.clone(),
+                // A key written only when set (`skip_serializing_if`), set.
+                robot: RawRobot {
+                    hold_off_chain: true,
+                    ..base.robot.clone()
+                },
                 initial: base.initial.clone(),
                 target: base.target.clone(),
                 controller,
@@ -234,9 +238,15 @@ fn config_md_gives_the_parsers_defaults_and_required_keys() {
                     .remove("x")
                     .unwrap();
                 let got = serde_json::to_value(&parsed).unwrap();
+                // A flag is written only when set (`skip_serializing_if`):
+                // absent, it is false.
+                let got = match lookup(&got, &key) {
+                    Value::Null if literal == "false" => &Value::Bool(false),
+                    v => v,
+                };
                 assert_eq!(
                     &serde_json::to_value(doc_value).unwrap(),
-                    lookup(&got, &key),
+                    got,
                     "default of {key}: docs/config.md says {default}"
                 );
             }

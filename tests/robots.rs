@@ -351,3 +351,124 @@ fn heavier_bodies_leave_the_steady_error_that_the_gravity_mismatch_gives() {
     // And the mismatch is real: the nominal plant's steady error is ~0.
     assert!(e[1].abs() > 1e-3, "{e:?}");
 }
+
+/// `npd robot --write-config` writes a config that runs: for each URDF arm
+/// shipped and the mobile arm of tests/data, `npd sim` of it settles every
+/// joint within the run with no saturated step (its gains come from M(q0),
+/// which tests/pinocchio.rs checks; the gains' rule against a hand
+/// computation is in npd-analysis's `starter`), and its URDF path is
+/// relative to the config.
+#[test]
+fn a_config_written_for_an_arm_runs_it_and_settles() {
+    let dir = tempfile::tempdir().unwrap();
+    let robots = root().join("configs/robots");
+    let cases: Vec<(&str, PathBufArgs)> = vec![
+        ("ur5", (robots.join("ur5.urdf"), vec![])),
+        (
+            "ur5-npd",
+            (robots.join("ur5.urdf"), vec!["--controller", "npd"]),
+        ),
+        (
+            "panda",
+            (
+                robots.join("panda.urdf"),
+                vec![
+                    "--fix",
+                    "panda_finger_joint1=0",
+                    "--fix",
+                    "panda_finger_joint2=0",
+                ],
+            ),
+        ),
+        ("kinova", (robots.join("kinova.urdf"), vec![])),
+        (
+            "mobile",
+            (
+                root().join("tests/data/mobile-arm.urdf"),
+                vec!["--tip-link", "tool", "--hold-off-chain"],
+            ),
+        ),
+    ];
+    for (name, (urdf, extra)) in cases {
+        let out = dir.path().join(format!("{name}.toml"));
+        let o = npd()
+            .arg("robot")
+            .arg(&urdf)
+            .args(&extra)
+            .arg("--write-config")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let text = std::fs::read_to_string(&out).unwrap();
+        let o = npd()
+            .args(["sim", out.to_str().unwrap(), "--json"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{name}: {}\n{text}", stderr(&o));
+        let sim: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        for (j, joint) in sim["joints"].as_array().unwrap().iter().enumerate() {
+            assert!(
+                joint["settling_time_s"].is_number(),
+                "{name} joint {j}: {joint}\n{text}"
+            );
+            assert_eq!(joint["saturated_steps"], 0, "{name} joint {j}: {joint}");
+        }
+    }
+    // A config written into the folder of its URDF names it from there.
+    let beside = dir.path().join("arm");
+    std::fs::create_dir_all(beside.join("robots")).unwrap();
+    std::fs::copy(robots.join("ur5.urdf"), beside.join("robots/ur5.urdf")).unwrap();
+    let o = npd()
+        .current_dir(&beside)
+        .args(["robot", "robots/ur5.urdf", "--write-config", "ur5.toml"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(beside.join("ur5.toml")).unwrap();
+    assert!(text.contains("urdf = \"robots/ur5.urdf\""), "{text}");
+}
+
+type PathBufArgs = (std::path::PathBuf, Vec<&'static str>);
+
+/// What `--write-config` cannot take: one line, exit 2, the file untouched.
+#[test]
+fn a_config_is_not_written_over_a_file_or_from_a_pose_outside_the_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let ur5 = config("robots/ur5.urdf");
+    let kept = dir.path().join("kept.toml");
+    std::fs::write(&kept, "mine").unwrap();
+    let fresh = dir.path().join("fresh.toml");
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["--write-config".into(), kept.display().to_string()],
+            "exists; remove it or name another file",
+        ),
+        (
+            vec![
+                "--write-config".into(),
+                fresh.display().to_string(),
+                "--at".into(),
+                "0,0,4,0,0,0".into(),
+            ],
+            "--at: 4 is outside joint `elbow_joint`'s limits",
+        ),
+        (
+            vec![
+                "--write-config".into(),
+                fresh.display().to_string(),
+                "--frequency".into(),
+                "0".into(),
+            ],
+            "--frequency: must be above 0",
+        ),
+        (vec!["--controller".into(), "npd".into()], "--write-config"),
+    ];
+    for (args, says) in cases {
+        let o = npd().arg("robot").arg(&ur5).args(&args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
+    }
+    assert_eq!(std::fs::read_to_string(&kept).unwrap(), "mine");
+    assert!(!fresh.exists());
+}

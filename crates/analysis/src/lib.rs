@@ -1,7 +1,8 @@
 //! What the runs mean: the cause of every deadline miss ([`causes`]) and the
 //! machine sampler that gathers its evidence ([`machine`]), gain tuning
-//! ([`tune`]), the campaign of many moves ([`campaign`]), and the statistics
-//! all their verdicts use ([`stats`]).
+//! ([`tune`]) and the gains to start it from ([`starter`]), the campaign of
+//! many moves ([`campaign`]), and the statistics all their verdicts use
+//! ([`stats`]).
 //!
 //! Depends on `npd-model`, `npd-realtime` (the clock) and `npd-sim`; never on
 //! a process shell, the log or the command line.
@@ -12,5 +13,6 @@
 pub mod campaign;
 pub mod causes;
 pub mod machine;
+pub mod starter;
 pub mod stats;
 pub mod tune;

@@ -33,6 +33,12 @@ pub struct JointLimits {
 }
 
 impl JointLimits {
+    /// The joint's rest position: 0, or the limit nearest 0 when 0 is
+    /// outside [lower, upper].
+    pub fn rest(&self) -> f64 {
+        rest_position(self.lower, self.upper)
+    }
+
     /// No position, effort or speed limit, and no friction.
     pub fn unlimited() -> JointLimits {
         JointLimits {
@@ -133,6 +139,15 @@ impl Joint {
                 pos: self.origin.pos + self.origin.rot * self.axis * q,
             },
         }
+    }
+}
+
+/// 0, or the end of [lower, upper] nearest 0 when 0 is outside it (0 when
+/// lower ≥ upper gives no range).
+pub fn rest_position(lower: f64, upper: f64) -> f64 {
+    match lower < upper {
+        true => 0.0_f64.clamp(lower, upper),
+        false => 0.0,
     }
 }
 

@@ -523,11 +523,9 @@ fn unique<'a>(what: &'static str, names: impl Iterator<Item = &'a str>) -> Resul
 /// `<limit>` nearest 0 when 0 is outside it (a continuous joint, or a
 /// `<limit>` with lower ≥ upper, has none).
 pub fn rest_value(j: &urdf_rs::Joint) -> f64 {
-    let (lo, hi) = (j.limit.lower, j.limit.upper);
-    if j.joint_type == JointType::Continuous || lo >= hi {
-        0.0
-    } else {
-        0.0_f64.clamp(lo, hi)
+    match j.joint_type {
+        JointType::Continuous => 0.0,
+        _ => crate::chain::rest_position(j.limit.lower, j.limit.upper),
     }
 }
 

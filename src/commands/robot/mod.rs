@@ -2,6 +2,8 @@
 //! joints in order, their limits and friction, the mass each moves, G at
 //! a pose), or one line naming what in the file it cannot take (exit 2).
 
+mod config;
+
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -36,6 +38,29 @@ pub struct RobotArgs {
     /// JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Write a config that runs this chain: from the pose --at (default:
+    /// each joint's 0, or its limit nearest 0), a step of 0.2 rad (0.05 m)
+    /// on every joint, gains from the arm's inertia (docs/dynamics.md).
+    #[arg(long, value_name = "OUT.toml")]
+    pub write_config: Option<PathBuf>,
+    /// The law of the config --write-config writes.
+    #[arg(long, value_enum, default_value_t = config::StarterLaw::Pd, requires = "write_config")]
+    pub controller: config::StarterLaw,
+    /// The largest natural frequency of a joint under those gains, Hz.
+    #[arg(long, default_value_t = 1.0, requires = "write_config")]
+    pub frequency: f64,
+}
+
+/// `--at` as the pose a config starts from: within every joint's limits.
+fn within_limits(chain: &Chain, q: Vec<f64>) -> Result<Vec<f64>> {
+    for (j, &x) in chain.joints.iter().zip(&q) {
+        let (lo, hi) = (j.limits.lower, j.limits.upper);
+        if !(lo..=hi).contains(&x) {
+            let why = format!("{x} is outside joint `{}`'s limits [{lo}, {hi}]", j.name);
+            return Err(super::bad_arg("--at", why));
+        }
+    }
+    Ok(q)
 }
 
 fn parse_fix(s: &str) -> Result<(String, f64), String> {
@@ -127,6 +152,27 @@ pub fn run(args: &RobotArgs) -> Result<()> {
         Some(q) => q.clone(),
         None => vec![0.0; chain.dof()],
     };
+    if let Some(out) = &args.write_config {
+        let q = match &args.at {
+            Some(_) => within_limits(&chain, q.clone())?,
+            None => chain.joints.iter().map(|j| j.limits.rest()).collect(),
+        };
+        if !(args.frequency.is_finite() && args.frequency > 0.0 && args.frequency <= 100.0) {
+            let why = format!(
+                "must be above 0 and at most 100 Hz, got {}",
+                npd_model::config::number(args.frequency)
+            );
+            return Err(super::bad_arg("--frequency", why));
+        }
+        let omega = args.frequency * std::f64::consts::TAU;
+        let starter = npd_analysis::starter::starter(&chain, &q, omega)
+            .map_err(|e| super::bad_arg("--write-config", e.to_string()))?;
+        config::write(args, &chain, &starter, out)?;
+        eprintln!(
+            "wrote {}: try `npd sim {0}`, then `npd tune {0}`",
+            out.display()
+        );
+    }
     let view = view(&chain, args, q);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&view)?);
