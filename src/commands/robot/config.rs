@@ -10,7 +10,23 @@ use anyhow::{Context, Result};
 use npd_analysis::starter::{STEP_M, STEP_RAD, Starter};
 use npd_robot::Chain;
 
-use super::RobotArgs;
+/// What the config names of the chain, as `npd robot` was asked.
+pub struct Request<'a> {
+    /// The URDF file.
+    pub urdf: &'a Path,
+    /// `--base-link`, `--tip-link`.
+    pub base_link: Option<&'a str>,
+    /// The chain's last link.
+    pub tip_link: Option<&'a str>,
+    /// `--fix`.
+    pub fixed: &'a [(String, f64)],
+    /// `--hold-off-chain`.
+    pub hold_off_chain: bool,
+    /// |g|, m/s².
+    pub gravity: f64,
+    /// `--controller`.
+    pub law: StarterLaw,
+}
 
 /// `--controller` of `--write-config`: the law of the config written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -25,11 +41,11 @@ pub enum StarterLaw {
 /// at |e| = 0.22 rad, about the step.
 pub const STARTER_EPSILON: f64 = 0.05;
 
-/// Writes the config of `starter` for `chain` (read from `args`) to
+/// Writes the config of `starter` for `chain` (read as `args` asks) to
 /// `out`, which must not exist yet.
-pub fn write(args: &RobotArgs, chain: &Chain, starter: &Starter, out: &Path) -> Result<()> {
+pub fn write(args: &Request, chain: &Chain, starter: &Starter, out: &Path) -> Result<()> {
     if out.exists() {
-        return Err(super::super::bad_arg(
+        return Err(crate::commands::bad_arg(
             "--write-config",
             format!("{} exists; remove it or name another file", out.display()),
         ));
@@ -38,9 +54,9 @@ pub fn write(args: &RobotArgs, chain: &Chain, starter: &Starter, out: &Path) -> 
     std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))
 }
 
-fn render(args: &RobotArgs, chain: &Chain, s: &Starter, out: &Path) -> Result<String> {
+fn render(args: &Request, chain: &Chain, s: &Starter, out: &Path) -> Result<String> {
     let mut t = String::new();
-    let law = args.controller;
+    let law = args.law;
     let omega_hz: Vec<String> = s
         .omega
         .iter()
@@ -79,8 +95,8 @@ fn render(args: &RobotArgs, chain: &Chain, s: &Starter, out: &Path) -> Result<St
         chain.joint_names().join(", ")
     )?;
     writeln!(t, "\n[robot]")?;
-    writeln!(t, "urdf = {}", quoted(&urdf_from(out, &args.urdf)?))?;
-    for (key, value) in [("base_link", &args.base_link), ("tip_link", &args.tip_link)] {
+    writeln!(t, "urdf = {}", quoted(&urdf_from(out, args.urdf)?))?;
+    for (key, value) in [("base_link", args.base_link), ("tip_link", args.tip_link)] {
         if let Some(v) = value {
             writeln!(t, "{key} = {}", quoted(v))?;
         }

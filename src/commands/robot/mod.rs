@@ -167,7 +167,16 @@ pub fn run(args: &RobotArgs) -> Result<()> {
         let omega = args.frequency * std::f64::consts::TAU;
         let starter = npd_analysis::starter::starter(&chain, &q, omega)
             .map_err(|e| super::bad_arg("--write-config", e.to_string()))?;
-        config::write(args, &chain, &starter, out)?;
+        let request = config::Request {
+            urdf: &args.urdf,
+            base_link: args.base_link.as_deref(),
+            tip_link: args.tip_link.as_deref(),
+            fixed: &args.fixed,
+            hold_off_chain: args.hold_off_chain,
+            gravity: args.gravity,
+            law: args.controller,
+        };
+        config::write(&request, &chain, &starter, out)?;
         eprintln!(
             "wrote {}: try `npd sim {0}`, then `npd tune {0}`",
             out.display()
