@@ -63,6 +63,15 @@ impl ArmPlant {
         }
     }
 
+    /// Puts the arm at (q, q̇) (one value per joint): where a log that
+    /// misses steps takes up again. Integration depends on nothing else.
+    pub fn set_state(&mut self, q: &[f64], dq: &[f64]) {
+        match self {
+            ArmPlant::Paper(p) => p.set_state(Vector2::new(q[0], q[1]), Vector2::new(dq[0], dq[1])),
+            ArmPlant::Serial(p) => p.set_state(q, dq),
+        }
+    }
+
     /// True while q and q̇ are finite.
     pub fn state_is_finite(&self) -> bool {
         match self {

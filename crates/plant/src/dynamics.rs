@@ -155,6 +155,12 @@ impl Plant {
         }
     }
 
+    /// Puts the arm at (q, q̇), as a log recorded it.
+    pub fn set_state(&mut self, q: Vector2<f64>, dq: Vector2<f64>) {
+        self.q = q;
+        self.dq = dq;
+    }
+
     /// From a validated experiment config, at its initial state.
     pub fn from_config(c: &npd_model::Config) -> Plant {
         Plant::new(

@@ -124,6 +124,15 @@ impl SerialPlant {
         }
     }
 
+    /// Puts the arm at (q, q̇), as a log recorded it.
+    ///
+    /// # Panics
+    /// Unless there is one q and one q̇ per joint.
+    pub fn set_state(&mut self, q: &[f64], dq: &[f64]) {
+        self.q.copy_from_slice(q);
+        self.dq.copy_from_slice(dq);
+    }
+
     /// Joint positions q.
     pub fn q(&self) -> &[f64] {
         &self.q

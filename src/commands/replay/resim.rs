@@ -30,13 +30,19 @@ struct ResimResult {
     closed_loop_first_difference_cause: Option<&'static str>,
     /// `null` when the closed loop was not compared.
     max_abs_q_difference_rad: Option<f64>,
-    /// Steps compared: every step of a whole log, or those before the log
-    /// ends early (unfinished) or misses a step.
+    /// Steps compared: every step the log holds (all of a whole log),
+    /// but for the last step of an interrupted run.
     steps_compared: usize,
     /// The step from which the log holds nothing to compare, if it ends
-    /// early or misses one.
+    /// early.
     #[serde(skip_serializing_if = "Option::is_none")]
     not_compared_from: Option<u64>,
+    /// Steps missing within the log (a stalled recorder's gap): the plant
+    /// takes up again from the state after each gap, `npd sim` steps on.
+    steps_missing: u64,
+    /// The first of them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    first_missing_step: Option<u64>,
     /// Why the closed loop was not compared (an external controller ran).
     #[serde(skip_serializing_if = "Option::is_none")]
     closed_loop_not_compared: Option<String>,
@@ -71,7 +77,10 @@ fn difference_cause(path: &std::path::Path, k: u64) -> Result<&'static str> {
 /// commands, and `npd sim` of the recorded config stepping beside the log.
 struct Resim {
     join: StepJoin,
+    /// The step after the last one taken: steps taken and steps missing.
     steps: usize,
+    /// Steps taken from the log.
+    taken: usize,
     plant: ArmPlant,
     plant_diff: Option<u64>,
     /// `None` for an external controller (not re-run).
@@ -80,21 +89,21 @@ struct Resim {
     sim_error: Option<npd_sim::SimError>,
     loop_diff: Option<u64>,
     max_dq: f64,
-    /// The first step missing from the log: neither the plant nor the
-    /// closed loop can be followed past it, so the comparison stops there.
-    gap_at: Option<u64>,
+    /// Steps missing before the last one taken, and the first of them.
+    missing: u64,
+    first_missing: Option<u64>,
 }
 
 impl Resim {
     fn take(&mut self, a: StepRecord) {
-        if self.gap_at.is_some() {
+        if a.k < self.steps as u64 {
             return;
         }
-        if a.k != self.steps as u64 {
-            self.gap_at = Some(self.steps as u64);
-            return;
+        if a.k > self.steps as u64 {
+            self.skip_to(&a);
         }
         self.steps += 1;
+        self.taken += 1;
         // Open loop: the plant fed the recorded commands must give the recorded states.
         if self.plant_diff.is_none() {
             let p = &mut self.plant;
@@ -115,6 +124,24 @@ impl Resim {
                 self.max_dq = self.max_dq.max((a.q[j] - b.q[j]).abs());
             }
         }
+    }
+
+    /// Past a gap before `a`: the plant put where the log has it (the
+    /// state it had: the re-integration stays bit for bit), and `npd sim`
+    /// stepped through the missing steps.
+    fn skip_to(&mut self, a: &StepRecord) {
+        self.first_missing.get_or_insert(self.steps as u64);
+        self.missing += a.k - self.steps as u64;
+        if self.plant_diff.is_none() {
+            self.plant.set_state(&a.q, &a.dq);
+        }
+        while (self.steps as u64) < a.k {
+            self.steps += 1;
+            if self.next_sim().is_none() {
+                break;
+            }
+        }
+        self.steps = a.k as usize;
     }
 
     fn next_sim(&mut self) -> Option<StepRecord> {
@@ -155,6 +182,7 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
         Ok(Resim {
             join: StepJoin::default(),
             steps: 0,
+            taken: 0,
             plant: ArmPlant::of_config(cfg, chain.clone()),
             plant_diff: None,
             sim: match external_controller(o) {
@@ -167,7 +195,8 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
             sim_error: None,
             loop_diff: None,
             max_dq: 0.0,
-            gap_at: None,
+            missing: 0,
+            first_missing: None,
         })
     })?;
     note_recovery(&log);
@@ -178,11 +207,10 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
     let external = external_controller(&log)
         .map(|c| format!("the controller was an external program ({c}), which npd cannot re-run"));
     let mut loop_diff = r.loop_diff;
-    // A log that ends early (unfinished, rebuilt, interrupted by a signal,
-    // or with a gap) is compared over the steps it holds; any other must
-    // hold them all.
+    // A log that ends early (unfinished, rebuilt, interrupted by a signal)
+    // is compared over the steps it holds; any other must hold them all.
     let interrupted = log.events.get("interrupted").is_some_and(|n| *n > 0);
-    let whole = log.finished && r.gap_at.is_none() && !interrupted;
+    let whole = log.finished && !interrupted;
     let ends_early = r.steps < r.sim_steps && !whole;
     if r.steps != r.sim_steps && loop_diff.is_none() && external.is_none() && !ends_early {
         loop_diff = Some(r.steps.min(r.sim_steps) as u64);
@@ -195,8 +223,10 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
     if cut_short {
         loop_diff = None;
     }
-    let steps_compared = if cut_short { last } else { r.steps as u64 };
-    let compared_until = (ends_early || cut_short || r.gap_at.is_some()).then_some(steps_compared);
+    let steps_compared = r.taken - usize::from(cut_short);
+    let compared_until =
+        (ends_early || cut_short).then_some(if cut_short { last } else { r.steps as u64 });
+    let (missing, first_missing) = (r.missing, r.first_missing);
     let (plant_diff, max_dq) = (r.plant_diff, r.max_dq);
     let cause = match loop_diff {
         Some(k) => Some(difference_cause(&args.log, k)?),
@@ -205,7 +235,7 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
     let loop_compared = external.is_none();
     let r = ResimResult {
         log: args.log.clone(),
-        steps: r.steps,
+        steps: r.taken,
         deadline_misses_in_log: log.deadline_misses as usize,
         plant_reproduces_log: plant_diff.is_none(),
         plant_first_difference: plant_diff,
@@ -215,6 +245,8 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
         max_abs_q_difference_rad: loop_compared.then_some(max_dq),
         steps_compared: steps_compared as usize,
         not_compared_from: compared_until,
+        steps_missing: missing,
+        first_missing_step: first_missing,
         closed_loop_not_compared: external,
     };
     if args.json {
@@ -222,8 +254,9 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
     } else {
         match r.plant_first_difference {
             None => println!(
-                "plant: the recorded commands, re-integrated, give the recorded states bit for bit ({} steps)",
-                r.steps
+                "plant: the recorded commands, re-integrated, give the recorded states bit for bit ({} steps{})",
+                r.steps,
+                gaps(&r)
             ),
             Some(k) => println!("plant: the re-integrated state differs from the log at step {k}"),
         }
@@ -233,10 +266,11 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
                 r.closed_loop_not_compared.as_deref().unwrap_or_default()
             ),
             None => println!(
-                "closed loop: npd sim of the recorded config equals the log bit for bit{}",
+                "closed loop: npd sim of the recorded config equals the log bit for bit{}{}",
                 r.not_compared_from.map_or(String::new(), |k| format!(
-                    " over its first {k} steps (the log holds no step {k}: it ends early or misses steps)"
-                ))
+                    " up to step {k} (the log holds no step {k} or later: it ends early)"
+                )),
+                gaps(&r)
             ),
             Some(k) => println!(
                 "closed loop: npd sim differs from the log from step {k} on (max |q - q_sim| {:.3e} rad): step {k} {}; the log has {} deadline misses",
@@ -253,4 +287,15 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
             1
         },
     )
+}
+
+/// ", taking up again after 1408 steps missing from step 300 on", or nothing.
+fn gaps(r: &ResimResult) -> String {
+    match r.first_missing_step {
+        Some(k) => format!(
+            ", taking up again after the {} steps missing from step {k} on",
+            r.steps_missing
+        ),
+        None => String::new(),
+    }
 }
