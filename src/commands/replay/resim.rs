@@ -243,7 +243,7 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
         closed_loop_first_difference: loop_diff,
         closed_loop_first_difference_cause: cause,
         max_abs_q_difference_rad: loop_compared.then_some(max_dq),
-        steps_compared: steps_compared as usize,
+        steps_compared,
         not_compared_from: compared_until,
         steps_missing: missing,
         first_missing_step: first_missing,
