@@ -152,7 +152,7 @@ pub enum UrdfError {
     Mimic(String),
     /// Two moving joints on different branches.
     #[error(
-        "the tree branches: joints `{0}` and `{1}` both move and neither is above the other; set [robot] tip_link (--tip-link) or hold one with [robot] fixed_joints (--fix)"
+        "the tree branches: joints `{0}` and `{1}` both move and neither is above the other; set [robot] tip_link (--tip-link) and hold the other branches with [robot] hold_off_chain (--hold-off-chain), or hold one with [robot] fixed_joints (--fix)"
     )]
     Branches(String, String),
     /// A moving joint off the base → tip path.
