@@ -721,14 +721,22 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     // `replay --resim` takes up again after the gap: the plant, put where
     // the log has it after each gap, re-integrates every step the log
     // holds (a step needs its state and its torque) bit for bit.
-    let o = run(&["replay", out.join("run.mcap").to_str().unwrap(), "--resim", "--json"]);
+    let o = run(&[
+        "replay",
+        out.join("run.mcap").to_str().unwrap(),
+        "--resim",
+        "--json",
+    ]);
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["plant_reproduces_log"], true, "{r}");
     let compared = r["steps_compared"].as_u64().unwrap();
     assert_eq!(compared + r["steps_missing"].as_u64().unwrap(), 8000, "{r}");
     assert!(compared <= recorded && compared > 8000 - 4000, "{r}");
     // (A step is missing when its state is, or its torque.)
-    assert!(r["first_missing_step"].as_u64().unwrap() <= lost_states[0], "{r}");
+    assert!(
+        r["first_missing_step"].as_u64().unwrap() <= lost_states[0],
+        "{r}"
+    );
     // Nothing the log held before the stop was lost.
     assert!(
         lost_states[0] >= seen && lost_reports[0] >= seen,

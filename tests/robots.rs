@@ -362,8 +362,20 @@ fn heavier_bodies_leave_the_steady_error_that_the_gravity_mismatch_gives() {
 fn a_config_written_for_an_arm_runs_it_and_settles() {
     let dir = tempfile::tempdir().unwrap();
     let robots = root().join("configs/robots");
+    // The UR5 with friction on every joint: Coulomb friction that k_p must
+    // beat, and damping that takes its share of k_d (the config written
+    // when both were ignored left the wrist where it started). The
+    // substeps for damping over a light inertia are npd_analysis::starter's
+    // unit test.
+    let rough = dir.path().join("ur5-rough.urdf");
+    let text = std::fs::read_to_string(robots.join("ur5.urdf")).unwrap();
+    let plain = r#"<dynamics damping="0.0" friction="0.0"/>"#;
+    assert_eq!(text.matches(plain).count(), 6);
+    let text = text.replace(plain, r#"<dynamics damping="5.0" friction="0.2"/>"#);
+    std::fs::write(&rough, text).unwrap();
     let cases: Vec<(&str, PathBufArgs)> = vec![
         ("ur5", (robots.join("ur5.urdf"), vec![])),
+        ("ur5-rough", (rough.clone(), vec![])),
         (
             "ur5-npd",
             (robots.join("ur5.urdf"), vec!["--controller", "npd"]),

@@ -39,6 +39,13 @@ impl JointLimits {
         rest_position(self.lower, self.upper)
     }
 
+    /// [lower, upper] where it is a range; `None` for a continuous joint or
+    /// a `<limit>` with lower ≥ upper (one without them reads as 0, 0).
+    pub fn range(&self) -> Option<(f64, f64)> {
+        (self.lower < self.upper && (self.lower, self.upper) != (f64::NEG_INFINITY, f64::INFINITY))
+            .then_some((self.lower, self.upper))
+    }
+
     /// No position, effort or speed limit, and no friction.
     pub fn unlimited() -> JointLimits {
         JointLimits {

@@ -62,38 +62,34 @@ fn render(args: &Request, chain: &Chain, s: &Starter, out: &Path) -> Result<Stri
         .iter()
         .map(|w| short(w / std::f64::consts::TAU))
         .collect();
-    writeln!(
-        t,
-        "# A first task for `{}` ({}), written by `npd robot --write-config`:",
-        chain.name,
-        args.urdf.display()
-    )?;
-    writeln!(
-        t,
-        "# a step of {STEP_RAD} rad ({STEP_M} m on a prismatic joint) on every joint, under {}",
-        match law {
-            StarterLaw::Pd => "PD with gravity compensation (eqs. (9)-(10)),",
-            StarterLaw::Npd => "NPD (eq. (6)),",
-        }
-    )?;
-    writeln!(
-        t,
-        "# with gains that make each joint, alone, critically damped: k_p = M_jj w^2,"
-    )?;
-    writeln!(
-        t,
-        "# k_d = 2 M_jj w, M(q0) from the URDF, w/2pi = [{}] Hz.",
-        omega_hz.join(", ")
-    )?;
-    writeln!(
-        t,
-        "# Check it with `npd sim`, then tune it with `npd tune` (docs/tuning.md)."
-    )?;
-    writeln!(
-        t,
-        "# Joints, base to tip: {}.",
+    let law_name = match law {
+        StarterLaw::Pd => "PD with gravity compensation (eqs. (9)-(10))",
+        StarterLaw::Npd => "NPD (eq. (6))",
+    };
+    let mut header = vec![
+        format!(
+            "A first task for `{}` ({}), written by `npd robot --write-config`:",
+            chain.name,
+            args.urdf.display()
+        ),
+        format!(
+            "a step of {STEP_RAD} rad ({STEP_M} m on a prismatic joint) on every joint, under {law_name},"
+        ),
+        "with gains that make each joint, alone, critically damped with its own friction:".into(),
+        format!(
+            "k_p = M_jj w^2 (more against Coulomb friction), k_d = 2 sqrt(k_p M_jj) - b_j, w/2pi = [{}] Hz.",
+            omega_hz.join(", ")
+        ),
+    ];
+    header.extend(s.notes.iter().map(|n| format!("Note: {n}.")));
+    header.push("Check it with `npd sim`, then tune it with `npd tune` (docs/tuning.md).".into());
+    header.push(format!(
+        "Joints, base to tip: {}.",
         chain.joint_names().join(", ")
-    )?;
+    ));
+    for line in header {
+        writeln!(t, "# {}", comment(&line))?;
+    }
     writeln!(t, "\n[robot]")?;
     writeln!(t, "urdf = {}", quoted(&urdf_from(out, args.urdf)?))?;
     for (key, value) in [("base_link", args.base_link), ("tip_link", args.tip_link)] {
@@ -102,11 +98,11 @@ fn render(args: &Request, chain: &Chain, s: &Starter, out: &Path) -> Result<Stri
         }
     }
     if args.hold_off_chain {
-        writeln!(
-            t,
-            "# Every other moving joint below the base is held: {}.",
+        let held = format!(
+            "Every other moving joint below the base is held: {}.",
             held(chain)
-        )?;
+        );
+        writeln!(t, "# {}", comment(&held))?;
         writeln!(t, "hold_off_chain = true")?;
     }
     if !args.fixed.is_empty() {
@@ -148,7 +144,8 @@ fn render(args: &Request, chain: &Chain, s: &Starter, out: &Path) -> Result<Stri
     }
     writeln!(
         t,
-        "\n[loop]\nrate_hz = 1000.0\nduration_s = 3.0\nintegrator_substeps = 10"
+        "\n[loop]\nrate_hz = 1000.0\nduration_s = 3.0\nintegrator_substeps = {}",
+        s.substeps
     )?;
     Ok(t)
 }
@@ -193,6 +190,14 @@ fn held(chain: &Chain) -> String {
         true => "none".into(),
         false => held.join(", "),
     }
+}
+
+/// Text for a `#` comment: a name with a line break (or another control
+/// character) would end the comment and write its rest as TOML.
+fn comment(s: &str) -> String {
+    s.chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect()
 }
 
 /// A TOML basic string.

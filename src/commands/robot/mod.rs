@@ -54,8 +54,10 @@ pub struct RobotArgs {
 /// `--at` as the pose a config starts from: within every joint's limits.
 fn within_limits(chain: &Chain, q: Vec<f64>) -> Result<Vec<f64>> {
     for (j, &x) in chain.joints.iter().zip(&q) {
-        let (lo, hi) = (j.limits.lower, j.limits.upper);
-        if !(lo..=hi).contains(&x) {
+        if let Some((lo, hi)) = j.limits.range()
+            && !(lo..=hi).contains(&x)
+        {
+            let x = npd_model::config::number(x);
             let why = format!("{x} is outside joint `{}`'s limits [{lo}, {hi}]", j.name);
             return Err(super::bad_arg("--at", why));
         }
@@ -152,36 +154,11 @@ pub fn run(args: &RobotArgs) -> Result<()> {
         Some(q) => q.clone(),
         None => vec![0.0; chain.dof()],
     };
-    if let Some(out) = &args.write_config {
-        let q = match &args.at {
-            Some(_) => within_limits(&chain, q.clone())?,
-            None => chain.joints.iter().map(|j| j.limits.rest()).collect(),
-        };
-        if !(args.frequency.is_finite() && args.frequency > 0.0 && args.frequency <= 100.0) {
-            let why = format!(
-                "must be above 0 and at most 100 Hz, got {}",
-                npd_model::config::number(args.frequency)
-            );
-            return Err(super::bad_arg("--frequency", why));
-        }
-        let omega = args.frequency * std::f64::consts::TAU;
-        let starter = npd_analysis::starter::starter(&chain, &q, omega)
-            .map_err(|e| super::bad_arg("--write-config", e.to_string()))?;
-        let request = config::Request {
-            urdf: &args.urdf,
-            base_link: args.base_link.as_deref(),
-            tip_link: args.tip_link.as_deref(),
-            fixed: &args.fixed,
-            hold_off_chain: args.hold_off_chain,
-            gravity: args.gravity,
-            law: args.controller,
-        };
-        config::write(&request, &chain, &starter, out)?;
-        eprintln!(
-            "wrote {}: try `npd sim {0}`, then `npd tune {0}`",
-            out.display()
-        );
-    }
+    // With --write-config, G is shown where the config starts.
+    let q = match &args.write_config {
+        Some(out) => write_starter(args, &chain, q, out)?,
+        None => q,
+    };
     let view = view(&chain, args, q);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&view)?);
@@ -189,6 +166,49 @@ pub fn run(args: &RobotArgs) -> Result<()> {
         print_table(&view);
     }
     Ok(())
+}
+
+/// `--write-config OUT`: the starter config written, from `q` (`--at`) or
+/// the joints' rest; returns the pose it starts from.
+fn write_starter(
+    args: &RobotArgs,
+    chain: &Chain,
+    q: Vec<f64>,
+    out: &std::path::Path,
+) -> Result<Vec<f64>> {
+    let q = match &args.at {
+        Some(_) => within_limits(chain, q)?,
+        None => chain.joints.iter().map(|j| j.limits.rest()).collect(),
+    };
+    if !(args.frequency.is_finite() && args.frequency > 0.0 && args.frequency <= 100.0) {
+        let why = format!(
+            "must be above 0 and at most 100 Hz, got {}",
+            npd_model::config::number(args.frequency)
+        );
+        return Err(super::bad_arg("--frequency", why));
+    }
+    let omega = args.frequency * std::f64::consts::TAU;
+    // The written config's period: 1 kHz.
+    let starter = npd_analysis::starter::starter(chain, &q, omega, 1e-3)
+        .map_err(|e| super::bad_arg("--write-config", e.to_string()))?;
+    let request = config::Request {
+        urdf: &args.urdf,
+        base_link: args.base_link.as_deref(),
+        tip_link: args.tip_link.as_deref(),
+        fixed: &args.fixed,
+        hold_off_chain: args.hold_off_chain,
+        gravity: args.gravity,
+        law: args.controller,
+    };
+    config::write(&request, chain, &starter, out)?;
+    for note in &starter.notes {
+        eprintln!("note: {note}");
+    }
+    eprintln!(
+        "wrote {}: try `npd sim {0}`, then `npd tune {0}`",
+        out.display()
+    );
+    Ok(q)
 }
 
 fn view<'a>(chain: &'a Chain, args: &RobotArgs, q: Vec<f64>) -> ChainView<'a> {
