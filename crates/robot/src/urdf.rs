@@ -168,6 +168,11 @@ pub enum UrdfError {
     /// No moving joint at all.
     #[error("has no revolute, continuous or prismatic joint below the base")]
     NoJoints,
+    /// Every moving joint below the base is held.
+    #[error(
+        "all {0} of its moving joints below the base are held (fixed_joints, hold_off_chain): none is left to move; is tip_link beyond the first of them?"
+    )]
+    AllHeld(usize),
     /// A `<inertial>` that is not a body's.
     #[error("link `{link}`: {why}")]
     BadInertia {
@@ -309,10 +314,9 @@ impl<'r> Tree<'r> {
     /// is neither on the path to `tip_link` nor held already.
     fn hold_off_path(&mut self, spec: &ChainSpec) -> Result<(), UrdfError> {
         let tip = spec.tip_link.as_deref().ok_or(UrdfError::HoldNeedsTip)?;
-        // A tip that is not a link, or not below the base, is `path`'s to report.
-        let Some(path) = self.joints_to(tip) else {
-            return Ok(());
-        };
+        // A tip that is not a link, or not below the base, said before any
+        // joint it would have held (a mimic one) is refused for itself.
+        let path = self.tip_path(tip)?;
         for j in self.under_base() {
             let on_path = path.iter().any(|p| p.name == j.name);
             if moves(&j.joint_type) && !on_path && !self.held.contains_key(j.name.as_str()) {
@@ -363,29 +367,43 @@ impl<'r> Tree<'r> {
         Ok(all)
     }
 
+    /// The joints from the base to `tip`, which must be a link below it.
+    fn tip_path(&self, tip: &str) -> Result<Vec<&'r urdf_rs::Joint>, UrdfError> {
+        if !self.links.contains_key(tip) {
+            return Err(UrdfError::UnknownLink {
+                what: "tip_link",
+                name: tip.to_owned(),
+            });
+        }
+        self.joints_to(tip)
+            .ok_or_else(|| UrdfError::TipNotBelowBase {
+                tip: tip.to_owned(),
+                base: self.base.to_owned(),
+            })
+    }
+
     /// The joints from the base to the tip (given, or found).
     fn path(&self, spec: &ChainSpec) -> Result<Vec<&'r urdf_rs::Joint>, UrdfError> {
         let all = self.below_base()?;
         let moving: Vec<_> = all.iter().filter(|j| self.is_moving(j)).collect();
-        let path = match &spec.tip_link {
-            Some(tip) => {
-                if !self.links.contains_key(tip.as_str()) {
-                    return Err(UrdfError::UnknownLink {
-                        what: "tip_link",
-                        name: tip.clone(),
-                    });
-                }
-                self.joints_to(tip)
-                    .ok_or_else(|| UrdfError::TipNotBelowBase {
-                        tip: tip.clone(),
-                        base: self.base.to_owned(),
-                    })?
-            }
+        let to_tip = (spec.tip_link.as_deref())
+            .map(|tip| self.tip_path(tip))
+            .transpose()?;
+        if moving.is_empty() {
+            // Joints that would move, all held, are not "no joints".
+            let held = all.iter().filter(|j| moves(&j.joint_type)).count();
+            return Err(match held {
+                0 => UrdfError::NoJoints,
+                n => UrdfError::AllHeld(n),
+            });
+        }
+        let path = match to_tip {
+            Some(path) => path,
             None => {
                 let deepest = moving
                     .iter()
                     .max_by_key(|j| self.joints_to(&j.child.link).map_or(0, |p| p.len()))
-                    .ok_or(UrdfError::NoJoints)?;
+                    .expect("a moving joint, checked above");
                 self.joints_to(&deepest.child.link).unwrap_or_default()
             }
         };
@@ -402,9 +420,6 @@ impl<'r> Tree<'r> {
                     ),
                 });
             }
-        }
-        if moving.is_empty() {
-            return Err(UrdfError::NoJoints);
         }
         Ok(path)
     }

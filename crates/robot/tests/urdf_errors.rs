@@ -134,6 +134,18 @@ fn each_refusal_names_its_element() {
         (two_joints(&[]), ChainSpec { fixed_joints: vec![("j2".into(), f64::NAN)], ..d.clone() }, "fixed_joints `j2` = NaN"),
         (two_joints(&[]), ChainSpec { fixed_joints: vec![("j1".into(), 5.0)], ..d.clone() }, "fixed_joints `j1` = 5 is outside its <limit> [-1, 1]"),
         (two_joints(&[]), ChainSpec { hold_off_chain: true, ..d.clone() }, "hold_off_chain holds the moving joints off the base → tip path, and needs tip_link"),
+        // A wrong tip is said as such, not as a mimic joint it would have held.
+        (
+            two_joints(&[link("c"), joint("m", "revolute", "b", "c").replace("</joint>", r#"<mimic joint="j2"/></joint>"#)]),
+            ChainSpec { tip_link: Some("nowhere".into()), hold_off_chain: true, ..d.clone() },
+            "tip_link `nowhere` is not a link",
+        ),
+        // A tip at the base holds every joint: not "no joints".
+        (
+            two_joints(&[]),
+            ChainSpec { tip_link: Some("base".into()), hold_off_chain: true, ..d.clone() },
+            "all 2 of its moving joints below the base are held",
+        ),
         // What it holds must still be a joint a chain can take.
         (
             two_joints(&[link("c"), joint("free", "floating", "a", "c")]),
