@@ -535,3 +535,28 @@ fn reproduce_refuses_a_urdf_arm_by_name() {
         "{err}"
     );
 }
+
+/// A budget below one generation of the search, for `npd tune` and
+/// `npd campaign`: one line, exit 2, nothing written (tune reported the
+/// range's centre after 0 evaluations; campaign called 0 evaluations a tie).
+#[test]
+fn a_budget_below_one_generation_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    for (command, budget) in [("tune", "8"), ("campaign", "3")] {
+        let out = dir.path().join(command);
+        let o = run(&[
+            command,
+            config("paper-npd.toml").to_str().unwrap(),
+            "--budget",
+            budget,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{command}: {}", stderr(&o));
+        let says = format!(
+            "--budget: {budget} is below one generation of the npd search on 2 joints (9 candidates)"
+        );
+        assert!(stderr(&o).contains(&says), "{command}: {}", stderr(&o));
+        assert!(!out.exists(), "{command} wrote {}", out.display());
+    }
+}

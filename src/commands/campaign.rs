@@ -177,6 +177,8 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
     validate(args)?;
     let size = Sizes::new(args, chain.is_some());
     let started = Instant::now();
+    let laws = [npd_analysis::tune::Law::Npd, npd_analysis::tune::Law::Pd];
+    super::check_search_budget(size.budget, &laws, cfg.initial_q.len())?;
     super::create_dir(&args.out)?;
     let chain = chain.as_ref();
     let tasks = draw_tasks(&cfg, chain, size.tasks, args.seed);

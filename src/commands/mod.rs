@@ -361,3 +361,24 @@ pub fn recovery_note(log: &LogOverview) -> Option<String> {
         )
     })
 }
+
+/// `--budget` of `npd tune` and `npd campaign`: a budget below one
+/// generation of a search would search nothing and report the centre of
+/// the gains' range as tuned.
+pub fn check_search_budget(
+    budget: usize,
+    laws: &[npd_analysis::tune::Law],
+    dof: usize,
+) -> Result<()> {
+    for law in laws {
+        let least = law.first_population(dof);
+        if budget < least {
+            let why = format!(
+                "{budget} is below one generation of the {} search on {dof} joints ({least} candidates)",
+                law.name()
+            );
+            return Err(bad_arg("--budget", why));
+        }
+    }
+    Ok(())
+}

@@ -265,21 +265,10 @@ fn validate(args: &TuneArgs) -> Result<()> {
     ])
 }
 
-/// A budget below one generation of a search would search nothing and
-/// report the centre of the range as tuned.
+/// `--budget` against the searches the plan runs.
 fn check_budget(plan: &Plan, dof: usize) -> Result<()> {
     let budget = plan.robust.as_ref().map_or(plan.budget, |r| r.budget);
-    for law in &plan.laws {
-        let least = law.first_population(dof);
-        if budget < least {
-            let why = format!(
-                "{budget} is below one generation of the {} search on {dof} joints ({least} candidates)",
-                law.name()
-            );
-            return Err(bad_arg("--budget", why));
-        }
-    }
-    Ok(())
+    super::check_search_budget(budget, &plan.laws, dof)
 }
 
 /// Everything the searches produced.
