@@ -300,7 +300,17 @@ fn bad_robust_arguments_exit_2_with_one_line() {
 #[test]
 fn a_urdf_arm_is_tuned_in_six_joints_and_its_tuned_config_simulates_as_reported() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = ur5_config(dir.path(), 1.5);
+    // The config names its URDF from its own folder, as configs/ does, and
+    // the tuned configs go elsewhere: they name it from theirs (they named
+    // `robots/ur5.urdf` from out/, where it is not).
+    let arm = dir.path().join("arm");
+    std::fs::create_dir_all(arm.join("robots")).unwrap();
+    std::fs::copy(config("robots/ur5.urdf"), arm.join("robots/ur5.urdf")).unwrap();
+    let text = std::fs::read_to_string(config("ur5-npd.toml"))
+        .unwrap()
+        .replace("duration_s = 3.0", "duration_s = 1.5");
+    assert!(text.contains("urdf = \"robots/ur5.urdf\""));
+    let cfg = write_config(&arm, "ur5-npd.toml", &text);
     let out = dir.path().join("out");
     let o = tune(&cfg, &out, &["--budget", "100", "--seed", "3"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -168,6 +168,11 @@ pub fn write_config_with(
     let text =
         std::fs::read_to_string(source).with_context(|| format!("reading {}", source.display()))?;
     let mut raw = RawConfig::from_toml_str(&text, source)?;
+    // A URDF named from the source's folder, named from the new file's.
+    if let Some(urdf) = &raw.robot.urdf {
+        let file = source.parent().unwrap_or(Path::new(".")).join(urdf);
+        raw.robot.urdf = Some(path_from_config(path, &file)?);
+    }
     let model = raw.controller.gravity_model().clone();
     raw.controller = match *gains {
         ControlLawConfig::Npd {
@@ -381,4 +386,27 @@ pub fn check_search_budget(
         }
     }
     Ok(())
+}
+
+/// `file`'s path as the config at `config` names it (from the config's
+/// folder): relative where the two share a folder below the root, else
+/// absolute.
+pub fn path_from_config(config: &Path, file: &Path) -> Result<String> {
+    let file = std::fs::canonicalize(file).with_context(|| format!("{}", file.display()))?;
+    let parent = (config.parent())
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let folder = std::fs::canonicalize(parent)
+        .with_context(|| format!("the folder {} of {}", parent.display(), config.display()))?;
+    let shared = (file.components())
+        .zip(folder.components())
+        .take_while(|(a, b)| a == b)
+        .count();
+    let path = match shared > 1 {
+        true => pathdiff::diff_paths(&file, &folder).unwrap_or(file),
+        false => file,
+    };
+    path.to_str()
+        .map(str::to_owned)
+        .with_context(|| format!("{} is not UTF-8", path.display()))
 }

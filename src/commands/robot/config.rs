@@ -91,7 +91,11 @@ fn render(args: &Request, chain: &Chain, s: &Starter, out: &Path) -> Result<Stri
         writeln!(t, "# {}", comment(&line))?;
     }
     writeln!(t, "\n[robot]")?;
-    writeln!(t, "urdf = {}", quoted(&urdf_from(out, args.urdf)?))?;
+    writeln!(
+        t,
+        "urdf = {}",
+        quoted(&crate::commands::path_from_config(out, args.urdf)?)
+    )?;
     for (key, value) in [("base_link", args.base_link), ("tip_link", args.tip_link)] {
         if let Some(v) = value {
             writeln!(t, "{key} = {}", quoted(v))?;
@@ -148,36 +152,6 @@ fn render(args: &Request, chain: &Chain, s: &Starter, out: &Path) -> Result<Stri
         s.substeps
     )?;
     Ok(t)
-}
-
-/// The URDF's path from the folder of the config at `out`, as the config
-/// reads it: relative where the two share a folder below the root, else
-/// absolute.
-fn urdf_from(out: &Path, urdf: &Path) -> Result<String> {
-    let urdf = std::fs::canonicalize(urdf).with_context(|| format!("{}", urdf.display()))?;
-    let parent = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let folder = std::fs::canonicalize(parent).with_context(|| {
-        format!(
-            "--write-config: the folder {} of {}",
-            parent.display(),
-            out.display()
-        )
-    })?;
-    let shared = urdf
-        .components()
-        .zip(folder.components())
-        .take_while(|(a, b)| a == b)
-        .count();
-    let path = match shared > 1 {
-        true => pathdiff::diff_paths(&urdf, &folder).unwrap_or(urdf),
-        false => urdf,
-    };
-    path.to_str()
-        .map(str::to_owned)
-        .context("the URDF's path is not UTF-8")
 }
 
 fn held(chain: &Chain) -> String {
