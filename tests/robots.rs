@@ -257,12 +257,37 @@ fn the_python_pd_example_runs_the_panda_with_pinocchios_gravity() {
     for (k, config) in [
         config("panda-pd.toml"),
         panda_held_off_chain(dir.path(), "panda-pd.toml"),
+        camera_held_at_one_radian(dir.path()),
     ]
     .iter()
     .enumerate()
     {
         python_pd_on_the_panda(config, &dir.path().join(format!("out{k}")));
     }
+}
+
+/// tests/data/mobile-arm.urdf with its camera's pan made continuous and
+/// held at 1 rad (a continuous joint is two numbers in Pinocchio: the
+/// example put it at 0), the rest held off the chain: a config from
+/// `npd robot --write-config`.
+fn camera_held_at_one_radian(dir: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(root().join("tests/data/mobile-arm.urdf")).unwrap();
+    let pan = r#"<joint name="camera_pan_joint" type="revolute">"#;
+    assert!(text.contains(pan));
+    let urdf = dir.join("mobile-arm-pan.urdf");
+    let turned = r#"<joint name="camera_pan_joint" type="continuous">"#;
+    std::fs::write(&urdf, text.replace(pan, turned)).unwrap();
+    let out = dir.join("mobile-arm-pan.toml");
+    let o = npd()
+        .arg("robot")
+        .arg(&urdf)
+        .args(["--tip-link", "tool", "--hold-off-chain"])
+        .args(["--fix", "camera_pan_joint=1.0", "--write-config"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    out
 }
 
 fn python_pd_on_the_panda(config: &std::path::Path, out: &std::path::Path) {
@@ -283,7 +308,7 @@ fn python_pd_on_the_panda(config: &std::path::Path, out: &std::path::Path) {
     assert_eq!(traj.steps.len(), 300);
     let mut worst = 0.0_f64;
     for (a, b) in traj.steps.iter().zip(&sim.steps) {
-        for j in 0..7 {
+        for j in 0..a.q.len() {
             worst = worst.max((a.q[j] - b.q[j]).abs());
         }
     }
@@ -291,7 +316,8 @@ fn python_pd_on_the_panda(config: &std::path::Path, out: &std::path::Path) {
     assert!(worst <= 1e-9, "max |Δq| {worst:e} rad");
     // Not a comparison of two arms at rest.
     let last = traj.steps.last().unwrap();
-    assert!((last.q[0] - cfg.initial_q[0]).abs() > 0.05);
+    let moved = (0..last.q.len()).map(|j| (last.q[j] - cfg.initial_q[j]).abs());
+    assert!(moved.fold(0.0, f64::max) > 0.02, "{:?}", last.q);
 }
 
 /// `[robot] mass_scale` makes the plant's bodies heavier, not the

@@ -16,6 +16,7 @@ tests' virtual environment), with `[robot] fixed_joints` (and, with
 """
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -75,8 +76,10 @@ def urdf_gravity(robot, folder):
     ref = pin.neutral(full)
     for name, value in held.items():
         joint = full.joints[full.getJointId(name)]
-        if joint.nq == 1:  # a continuous joint's neutral (cos, sin) is its 0
+        if joint.nq == 1:
             ref[joint.idx_q] = value
+        else:  # a continuous joint: the cos and sin of its angle
+            ref[joint.idx_q:joint.idx_q + 2] = [math.cos(value), math.sin(value)]
     model = pin.buildReducedModel(full, [full.getJointId(n) for n in held], ref)
     model.gravity.linear = np.array([0.0, 0.0, -float(robot.get("gravity_mps2", 9.81))])
     data = model.createData()
@@ -87,9 +90,12 @@ def held_joints(full, robot):
     """The joints `[robot]` holds and where: `fixed_joints`, and with
     `hold_off_chain` every other joint off the path to `tip_link`, at 0 or at
     the end of its limits nearest 0 (docs/dynamics.md)."""
+    import pinocchio as pin
+
     held = dict(robot.get("fixed_joints", {}))
     if robot.get("hold_off_chain"):
-        tip = full.frames[full.getFrameId(robot["tip_link"])].parentJoint
+        # The link's frame: a joint's frame may have its name too.
+        tip = full.frames[full.getFrameId(robot["tip_link"], pin.BODY)].parentJoint
         path = set(full.supports[tip])
         for jid in range(1, full.njoints):
             name, joint = full.names[jid], full.joints[jid]
