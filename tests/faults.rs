@@ -649,6 +649,55 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
     assert_run_left_nothing(&run_id);
 }
 
+/// A recorder stalled past the end of the run loses the last steps: no
+/// later step shows that gap, the recorder's event does, and `replay
+/// --resim` counts those steps missing, not a log that ends early or
+/// differs from npd sim there (it said "differs from step N on").
+#[test]
+fn a_gap_at_the_end_of_the_log_is_missing_steps_for_resim() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("rate_hz = 1000.0", "rate_hz = 2000.0")
+        .replace("duration_s = 2.0", "duration_s = 3.0");
+    std::fs::write(&cfg, text).unwrap();
+    let out = dir.path().join("out");
+    let run_id = id("endgap");
+    let child = spawn_run(&cfg, &run_id, &out, &[]);
+    // Stopped at about 0.3 s for 3.5 s: its queues fill 2.05 s later, and
+    // the run's last 0.6 s or so are lost.
+    stop_role_for(
+        "recorder",
+        &run_id,
+        &out,
+        Duration::from_millis(300),
+        Duration::from_millis(3500),
+    );
+    let (code, v, err) = finish_run(child);
+    assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
+    assert_eq!(v["steps_run"], 6000, "{v}");
+    let (log, _, _) = recorded(&out);
+    let last = log.states.iter().map(|s| s.seq).max().unwrap();
+    assert!(last < 5900, "the last steps are lost: {last}");
+    let o = run(&[
+        "replay",
+        out.join("run.mcap").to_str().unwrap(),
+        "--resim",
+        "--json",
+    ]);
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["plant_reproduces_log"], true, "{r}");
+    let (compared, missing) = (
+        r["steps_compared"].as_u64().unwrap(),
+        r["steps_missing"].as_u64().unwrap(),
+    );
+    assert_eq!(compared + missing, 6000, "{r}");
+    assert!(missing >= 6000 - last - 1, "{r}");
+    assert_eq!(r.get("not_compared_from"), None, "{r}");
+    assert_run_left_nothing(&run_id);
+}
+
 #[test]
 fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_status_4() {
     // At 2 kHz the recorder's 4096-message queues hold 2 s; the recorder is

@@ -43,6 +43,8 @@ struct ResimResult {
     /// The first of them.
     #[serde(skip_serializing_if = "Option::is_none")]
     first_missing_step: Option<u64>,
+    /// The runs of steps they make.
+    gaps: u64,
     /// Why the closed loop was not compared (an external controller ran).
     #[serde(skip_serializing_if = "Option::is_none")]
     closed_loop_not_compared: Option<String>,
@@ -89,9 +91,15 @@ struct Resim {
     sim_error: Option<npd_sim::SimError>,
     loop_diff: Option<u64>,
     max_dq: f64,
-    /// Steps missing before the last one taken, and the first of them.
+    /// Steps missing before the last one taken, the first of them, and
+    /// the runs they make.
     missing: u64,
     first_missing: Option<u64>,
+    runs: u64,
+    /// Runs of steps missing: each `recorder_gap` event's first step.
+    gaps: Vec<u64>,
+    /// The steps the run was to have.
+    planned: u64,
 }
 
 impl Resim {
@@ -131,6 +139,7 @@ impl Resim {
     /// stepped through the missing steps.
     fn skip_to(&mut self, a: &StepRecord) {
         self.first_missing.get_or_insert(self.steps as u64);
+        self.runs += 1;
         self.missing += a.k - self.steps as u64;
         if self.plant_diff.is_none() {
             self.plant.set_state(&a.q, &a.dq);
@@ -160,6 +169,11 @@ impl Resim {
 
 impl LogConsumer for Resim {
     fn message(&mut self, m: &Message) {
+        if let Message::Event(e) = m
+            && e.kind == "recorder_gap"
+        {
+            self.gaps.push(e.seq);
+        }
         let mut join = std::mem::take(&mut self.join);
         join.push(m, &mut |a| self.take(a));
         self.join = join;
@@ -169,6 +183,19 @@ impl LogConsumer for Resim {
         let mut join = std::mem::take(&mut self.join);
         join.finish(&mut |a| self.take(a));
         self.join = join;
+        // Steps lost at the very end have no later step to show the gap:
+        // the recorder's event says where it began, the config how many
+        // steps the run was to have.
+        let at = self.steps as u64;
+        if self.gaps.contains(&at) && at < self.planned {
+            self.first_missing.get_or_insert(at);
+            self.runs += 1;
+            self.missing += self.planned - at;
+            while (self.steps as u64) < self.planned && self.next_sim().is_some() {
+                self.steps += 1;
+            }
+            self.steps = self.planned as usize;
+        }
         // Whether the simulation has a step beyond the log's: one is enough
         // to tell that the log is shorter (simulating the rest of an
         // interrupted 600 s run took 48 s of a test).
@@ -197,6 +224,9 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
             max_dq: 0.0,
             missing: 0,
             first_missing: None,
+            runs: 0,
+            gaps: Vec::new(),
+            planned: cfg.loop_.steps(),
         })
     })?;
     note_recovery(&log);
@@ -226,7 +256,7 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
     let steps_compared = r.taken - usize::from(cut_short);
     let compared_until =
         (ends_early || cut_short).then_some(if cut_short { last } else { r.steps as u64 });
-    let (missing, first_missing) = (r.missing, r.first_missing);
+    let (missing, first_missing, runs) = (r.missing, r.first_missing, r.runs);
     let (plant_diff, max_dq) = (r.plant_diff, r.max_dq);
     let cause = match loop_diff {
         Some(k) => Some(difference_cause(&args.log, k)?),
@@ -247,6 +277,7 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
         not_compared_from: compared_until,
         steps_missing: missing,
         first_missing_step: first_missing,
+        gaps: runs,
         closed_loop_not_compared: external,
     };
     if args.json {
@@ -289,13 +320,14 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
     )
 }
 
-/// ", taking up again after 1408 steps missing from step 300 on", or nothing.
+/// ", past the 1408 steps missing from step 300", or nothing.
 fn gaps(r: &ResimResult) -> String {
-    match r.first_missing_step {
-        Some(k) => format!(
-            ", taking up again after the {} steps missing from step {k} on",
+    match (r.first_missing_step, r.gaps) {
+        (None, _) => String::new(),
+        (Some(k), 1) => format!(", past the {} steps missing from step {k}", r.steps_missing),
+        (Some(k), n) => format!(
+            ", past {} steps missing in {n} gaps, the first at step {k}",
             r.steps_missing
         ),
-        None => String::new(),
     }
 }
