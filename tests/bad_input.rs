@@ -456,7 +456,7 @@ fn a_pose_outside_the_urdfs_limits_is_refused() {
     );
     assert_bad(
         &panda.replace("panda_finger_joint1 = 0.0", "panda_finger_joint1 = 5.0"),
-        &["fixed_joints `panda_finger_joint1` = 5 is outside its <limit> [0, 0.04]"],
+        &["fixed_joints `panda_finger_joint1` = 5.0 is outside its <limit> [0, 0.04]"],
     );
 }
 

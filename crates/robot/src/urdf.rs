@@ -76,7 +76,7 @@ pub enum UrdfError {
         name: String,
     },
     /// A `fixed_joints` value that the joint cannot take.
-    #[error("fixed_joints `{joint}` = {value} {why}")]
+    #[error("fixed_joints `{joint}` = {value:?} {why}")]
     BadFixedValue {
         /// The joint.
         joint: String,

@@ -132,7 +132,8 @@ fn each_refusal_names_its_element() {
             "the mass matrix at q = 0 is not finite",
         ),
         (two_joints(&[]), ChainSpec { fixed_joints: vec![("j2".into(), f64::NAN)], ..d.clone() }, "fixed_joints `j2` = NaN"),
-        (two_joints(&[]), ChainSpec { fixed_joints: vec![("j1".into(), 5.0)], ..d.clone() }, "fixed_joints `j1` = 5 is outside its <limit> [-1, 1]"),
+        (two_joints(&[]), ChainSpec { fixed_joints: vec![("j1".into(), 5.0)], ..d.clone() }, "fixed_joints `j1` = 5.0 is outside its <limit> [-1, 1]"),
+        (two_joints(&[]), ChainSpec { fixed_joints: vec![("j1".into(), 1e300)], ..d.clone() }, "fixed_joints `j1` = 1e300 is outside"),
         (two_joints(&[]), ChainSpec { hold_off_chain: true, ..d.clone() }, "hold_off_chain holds the moving joints off the base → tip path, and needs tip_link"),
         // A wrong tip is said as such, not as a mimic joint it would have held.
         (
