@@ -649,32 +649,43 @@ fn a_hung_controller_does_not_slow_the_plant_and_the_watchdog_trips_at_exactly_i
     assert_run_left_nothing(&run_id);
 }
 
+/// A run at 2 kHz of `duration` s whose recorder is stopped about 0.3 s in
+/// for `pause_ms`: its dir, out dir, run id, the steps logged before the
+/// stop, and its outcome.
+fn stalled_recorder(
+    name: &str,
+    duration: &str,
+    pause_ms: u64,
+) -> (
+    tempfile::TempDir,
+    std::path::PathBuf,
+    String,
+    u64,
+    (i32, serde_json::Value, String),
+) {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("rate_hz = 1000.0", "rate_hz = 2000.0");
+    std::fs::write(&cfg, text).unwrap();
+    let out = dir.path().join("out");
+    let run_id = id(name);
+    let child = spawn_run(&cfg, &run_id, &out, &["--duration", duration]);
+    let (after, pause) = (Duration::from_millis(300), Duration::from_millis(pause_ms));
+    let seen = stop_role_for("recorder", &run_id, &out, after, pause);
+    (dir, out, run_id, seen, finish_run(child))
+}
+
 /// A recorder stalled past the end of the run loses the last steps: no
 /// later step shows that gap, the recorder's event does, and `replay
 /// --resim` counts those steps missing, not a log that ends early or
 /// differs from npd sim there (it said "differs from step N on").
 #[test]
 fn a_gap_at_the_end_of_the_log_is_missing_steps_for_resim() {
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
-    let text = std::fs::read_to_string(&cfg)
-        .unwrap()
-        .replace("rate_hz = 1000.0", "rate_hz = 2000.0")
-        .replace("duration_s = 2.0", "duration_s = 3.0");
-    std::fs::write(&cfg, text).unwrap();
-    let out = dir.path().join("out");
-    let run_id = id("endgap");
-    let child = spawn_run(&cfg, &run_id, &out, &[]);
     // Stopped at about 0.3 s for 3.5 s: its queues fill 2.05 s later, and
     // the run's last 0.6 s or so are lost.
-    stop_role_for(
-        "recorder",
-        &run_id,
-        &out,
-        Duration::from_millis(300),
-        Duration::from_millis(3500),
-    );
-    let (code, v, err) = finish_run(child);
+    let (_dir, out, run_id, _, (code, v, err)) = stalled_recorder("endgap", "3", 3500);
     assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
     assert_eq!(v["steps_run"], 6000, "{v}");
     let (log, _, _) = recorded(&out);
@@ -702,23 +713,7 @@ fn a_gap_at_the_end_of_the_log_is_missing_steps_for_resim() {
 fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_status_4() {
     // At 2 kHz the recorder's 4096-message queues hold 2 s; the recorder is
     // stopped for 2.6 s, so the plant must drop messages for it (never wait).
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = config_with_runtime(dir.path(), "paper-pd.toml", "watchdog_periods = 1000000");
-    let text = std::fs::read_to_string(&cfg)
-        .unwrap()
-        .replace("rate_hz = 1000.0", "rate_hz = 2000.0");
-    std::fs::write(&cfg, text).unwrap();
-    let out = dir.path().join("out");
-    let run_id = id("gap");
-    let child = spawn_run(&cfg, &run_id, &out, &["--duration", "4"]);
-    let seen = stop_role_for(
-        "recorder",
-        &run_id,
-        &out,
-        Duration::from_millis(300),
-        Duration::from_millis(2600),
-    );
-    let (code, v, err) = finish_run(child);
+    let (_dir, out, run_id, seen, (code, v, err)) = stalled_recorder("gap", "4", 2600);
     assert_eq!(code, RECORDING_INCOMPLETE, "{err}\n{v}");
     assert_eq!(v["steps_run"], 8000);
     let plant = common::plant_summary(&out);

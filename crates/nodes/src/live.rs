@@ -46,6 +46,12 @@ pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 /// Default of `npd run --live-rate`: messages per second and topic.
 pub const DEFAULT_RATE_HZ: f64 = 100.0;
 
+/// How long a live view stays after its last message before it closes:
+/// the server's client tasks send what is queued, and on stopping send
+/// the close frame without draining the queue (foxglove 0.30's poller), so
+/// the run's last records (its `stop` on `/rosout`) were lost now and then.
+pub const LINGER: std::time::Duration = std::time::Duration::from_millis(300);
+
 /// Which message of a topic the live view sends: at most one in each
 /// `period_ns` of log time, the first of it (a pure rule, tested alone).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -101,6 +107,13 @@ pub struct LiveServer {
     _server: foxglove::WebSocketServerHandle,
     // The channels reach the server through the context: keep it.
     _context: Arc<Context>,
+}
+
+impl Drop for LiveServer {
+    /// Stays [`LINGER`] for the queued messages, then stops the server.
+    fn drop(&mut self) {
+        std::thread::sleep(LINGER);
+    }
 }
 
 impl std::fmt::Debug for LiveServer {
