@@ -389,8 +389,9 @@ pub fn check_search_budget(
 }
 
 /// `file`'s path as the config at `config` names it (from the config's
-/// folder): relative where the two share a folder below the root, else
-/// absolute.
+/// folder): relative where it lies in that folder or below it, else
+/// absolute (a config copied elsewhere, as a tuned one often is, still
+/// finds it).
 pub fn path_from_config(config: &Path, file: &Path) -> Result<String> {
     let file = std::fs::canonicalize(file).with_context(|| format!("{}", file.display()))?;
     let parent = (config.parent())
@@ -398,13 +399,9 @@ pub fn path_from_config(config: &Path, file: &Path) -> Result<String> {
         .unwrap_or(Path::new("."));
     let folder = std::fs::canonicalize(parent)
         .with_context(|| format!("the folder {} of {}", parent.display(), config.display()))?;
-    let shared = (file.components())
-        .zip(folder.components())
-        .take_while(|(a, b)| a == b)
-        .count();
-    let path = match shared > 1 {
-        true => pathdiff::diff_paths(&file, &folder).unwrap_or(file),
-        false => file,
+    let path = match file.strip_prefix(&folder) {
+        Ok(inside) => inside.to_owned(),
+        Err(_) => file,
     };
     path.to_str()
         .map(str::to_owned)
