@@ -70,6 +70,7 @@ pub fn summarise(
             log.states
         },
         steps_planned: cfg.loop_.steps(),
+        rate_hz: cfg.loop_.rate_hz,
         deadline_misses: plant.deadline_misses,
         miss_causes,
         late_wakeups: plant.late_wakeups.len() as u64 + plant.late_wakeups_not_kept,

@@ -20,6 +20,8 @@ pub struct RunSummary {
     pub steps_run: u64,
     /// Steps planned.
     pub steps_planned: u64,
+    /// The loop's rate, Hz.
+    pub rate_hz: f64,
     /// Deadline misses.
     pub deadline_misses: u64,
     /// One cause per deadline miss (see `npd_analysis::causes`), counted by

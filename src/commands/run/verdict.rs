@@ -111,6 +111,9 @@ impl Findings {
                 s.torques_rejected
             ));
         }
+        if let Some(note) = behind_schedule(s) {
+            self.notes.push(note);
+        }
         if !s.recording_complete {
             self.recording.push(if s.recorded_steps < s.steps_run {
                 format!(
@@ -156,6 +159,26 @@ impl Findings {
     }
 }
 
+/// A realtime run whose plant's own step, the physics, took longer than
+/// a period: every step then started later than the last, and the loop
+/// did not run at its rate, whoever answered in time.
+fn behind_schedule(s: &RunSummary) -> Option<String> {
+    let physics = s
+        .latency
+        .iter()
+        .find(|l| l.name == npd_protocol::names::hist::PLANT_PHYSICS)?;
+    let period_ns = 1e9 / s.rate_hz;
+    (s.mode == "realtime" && physics.p.p50 as f64 > period_ns).then(|| {
+        format!(
+            "the plant's physics took {:.0} µs a step (p50) against the {:.0} µs period: the loop ran at {:.0} steps/s, not {:.0}, each step starting later than the last; fewer [loop] integrator_substeps or a lower rate_hz would keep it",
+            physics.p.p50 as f64 / 1e3,
+            period_ns / 1e3,
+            s.steps_per_second,
+            s.rate_hz
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,6 +215,42 @@ mod tests {
         let mut f = Findings::default();
         f.judge(s);
         f.lines(s)
+    }
+
+    /// A realtime run at 1 kHz whose physics took `physics_us` (p50).
+    fn physics_of(physics_us: u64, mode: &str) -> RunSummary {
+        let p = npd_realtime::latency::Percentiles {
+            count: 100,
+            p50: physics_us * 1000,
+            ..Default::default()
+        };
+        RunSummary {
+            mode: mode.into(),
+            steps_run: 100,
+            recorded_steps: 100,
+            recording_complete: true,
+            rate_hz: 1000.0,
+            steps_per_second: 715.0,
+            latency: vec![npd_report::report::LatencyLine {
+                name: npd_protocol::names::hist::PLANT_PHYSICS.into(),
+                p,
+            }],
+            ..RunSummary::default()
+        }
+    }
+
+    #[test]
+    fn physics_slower_than_the_period_is_said_and_not_blamed_on_anyone() {
+        let (faults, notes) = judged(&physics_of(1355, "realtime"));
+        assert!(faults.is_empty(), "{faults:?}");
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(notes[0].starts_with("the plant's physics took 1355 µs a step (p50) against the 1000 µs period: the loop ran at 715 steps/s, not 1000"), "{notes:?}");
+        // Within the period, or in lockstep (no period to keep): nothing.
+        assert_eq!(judged(&physics_of(900, "realtime")).1, Vec::<String>::new());
+        assert_eq!(
+            judged(&physics_of(1355, "lockstep")).1,
+            Vec::<String>::new()
+        );
     }
 
     #[test]
