@@ -76,6 +76,15 @@ fn wrong_type() {
                 line("kind =") + 1
             )],
         ),
+        // A dotted key's error gives its line (it gave [controller]'s).
+        (
+            "epsilon = 0.001",
+            "epsilon = 0.001\ngravity_model.zz = 1",
+            vec![format!(
+                "line {}: controller.gravity_model: unknown field `zz`",
+                line("epsilon") + 1
+            )],
+        ),
         // A sub-table's error gives its key's line (it gave [controller]'s).
         (
             "epsilon = 0.001",

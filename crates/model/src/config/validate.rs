@@ -678,13 +678,14 @@ fn line_named(text: &str, header: usize, msg: &str) -> usize {
         .unwrap_or(table)
 }
 
-/// The line (from 1) of `key = …` in the table whose header is on line
-/// `header`, if it is there.
+/// The line (from 1) of `key = …` (or of a dotted `key.sub = …`) in the
+/// table whose header is on line `header`, if it is there.
 fn line_of_key(text: &str, header: usize, key: &str) -> Option<usize> {
+    let named = |k: &str| k == key || k.strip_prefix(key).is_some_and(|r| r.starts_with('.'));
     text.lines()
         .enumerate()
         .skip(header)
         .take_while(|(_, l)| !l.trim_start().starts_with('['))
-        .find(|(_, l)| l.split_once('=').is_some_and(|(k, _)| k.trim() == key))
+        .find(|(_, l)| l.split_once('=').is_some_and(|(k, _)| named(k.trim())))
         .map(|(i, _)| i + 1)
 }
