@@ -132,8 +132,19 @@ pub fn starter(
         s.kd.push((2.0 * (kp * inertia).sqrt() - l.damping).max(0.0));
         s.omega.push((kp / inertia).sqrt());
     }
+    if s.substeps > MANY_SUBSTEPS {
+        s.notes.push(format!(
+            "the arm's damping over its inertia needs {} RK4 substeps a period, and its physics may take longer than the period (npd run says so when it does)",
+            s.substeps
+        ));
+    }
     Ok(s)
 }
+
+/// Substeps above which a period's physics is likely to outlast 1 ms: 100
+/// RK4 substeps of the Panda take about 0.7 ms hot on this project's 2-core
+/// VM (10 take 68 µs, docs/dynamics.md), and the loop runs them colder.
+pub const MANY_SUBSTEPS: u32 = 100;
 
 /// RK4 substeps that resolve the arm's viscous decay: h λ ≤ 1.39, half of
 /// RK4's stability limit of 2.78 on the negative real axis, with λ bounded
@@ -254,9 +265,14 @@ mod tests {
         // λ = 3000 (0.1 + 22/30) = 2500/s; h = 1 ms: 2.5 / 1.39 → 2, so 10.
         let s = starter(&chain, &[0.0, 0.0], 10.0, 1e-3).unwrap();
         assert_eq!(s.substeps, MIN_SUBSTEPS);
-        // At 0.1 s a period: 250 / 1.39 = 179.9 → 180.
+        // At 0.1 s a period: 250 / 1.39 = 179.9 → 180, which is noted.
         let s = starter(&chain, &[0.0, 0.0], 10.0, 0.1).unwrap();
         assert_eq!(s.substeps, 180);
+        assert!(
+            s.notes.iter().any(|n| n.contains("needs 180 RK4 substeps")),
+            "{:?}",
+            s.notes
+        );
         // At 1 s: 1799 > 1000.
         let e = starter(&chain, &[0.0, 0.0], 10.0, 1.0).unwrap_err();
         assert!(matches!(e, StarterError::TooStiff { .. }), "{e}");
