@@ -98,8 +98,8 @@ struct Resim {
     runs: u64,
     /// Runs of steps missing: each `recorder_gap` event's first step.
     gaps: Vec<u64>,
-    /// The steps the run was to have.
-    planned: u64,
+    /// The steps the plant ran, from its `stop` event.
+    ran: Option<u64>,
 }
 
 impl Resim {
@@ -169,10 +169,14 @@ impl Resim {
 
 impl LogConsumer for Resim {
     fn message(&mut self, m: &Message) {
-        if let Message::Event(e) = m
-            && e.kind == "recorder_gap"
-        {
-            self.gaps.push(e.seq);
+        if let Message::Event(e) = m {
+            match (e.kind.as_str(), e.source.as_str()) {
+                ("recorder_gap", _) => self.gaps.push(e.seq),
+                ("stop", "plant") => {
+                    self.ran = npd_protocol::wire::steps_of_stop_message(&e.message)
+                }
+                _ => {}
+            }
         }
         let mut join = std::mem::take(&mut self.join);
         join.push(m, &mut |a| self.take(a));
@@ -184,17 +188,17 @@ impl LogConsumer for Resim {
         join.finish(&mut |a| self.take(a));
         self.join = join;
         // Steps lost at the very end have no later step to show the gap:
-        // the recorder's event says where it began, the config how many
-        // steps the run was to have.
+        // the recorder's event says where it began, the plant's `stop`
+        // how many steps ran.
         let at = self.steps as u64;
-        if self.gaps.contains(&at) && at < self.planned {
+        if let Some(ran) = self.ran.filter(|&n| n > at && self.gaps.contains(&at)) {
             self.first_missing.get_or_insert(at);
             self.runs += 1;
-            self.missing += self.planned - at;
-            while (self.steps as u64) < self.planned && self.next_sim().is_some() {
+            self.missing += ran - at;
+            while (self.steps as u64) < ran && self.next_sim().is_some() {
                 self.steps += 1;
             }
-            self.steps = self.planned as usize;
+            self.steps = ran as usize;
         }
         // Whether the simulation has a step beyond the log's: one is enough
         // to tell that the log is shorter (simulating the rest of an
@@ -226,7 +230,7 @@ pub(super) fn resim(args: &ReplayArgs) -> Result<u8> {
             first_missing: None,
             runs: 0,
             gaps: Vec::new(),
-            planned: cfg.loop_.steps(),
+            ran: None,
         })
     })?;
     note_recovery(&log);
