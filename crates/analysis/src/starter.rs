@@ -65,6 +65,17 @@ pub enum StarterError {
         /// Its effort limit.
         limit: f64,
     },
+    /// A joint the torque of whose actuator is not bounded: the config needs a limit.
+    #[error(
+        "joint `{0}` has no finite <limit effort>; give it one in the URDF (the plant saturates at it)"
+    )]
+    NoEffort(String),
+    /// A joint that cannot step from q₀ (no room within its limits, or a
+    /// position so large that q₀ + step is q₀).
+    #[error(
+        "joint `{0}` cannot take a step from {1} within its limits; start from another pose (--at)"
+    )]
+    NoStep(String, f64),
     /// The damping over the inertia decays faster than the most substeps
     /// can follow at this rate.
     #[error(
@@ -101,8 +112,14 @@ pub fn starter(
         substeps: substeps(chain, &m, period_s)?,
         notes: Vec::new(),
     };
+    // A controller held over a period h samples a joint of natural
+    // frequency ω well only while ω h is small: at most 0.5.
+    let fastest = 0.5 / period_s;
     for (j, joint) in chain.joints.iter().enumerate() {
         let l = &joint.limits;
+        if !l.effort.is_finite() {
+            return Err(StarterError::NoEffort(joint.name.clone()));
+        }
         let spare = l.effort - gravity[j].abs();
         if spare <= 0.0 {
             return Err(StarterError::CannotHold {
@@ -113,18 +130,22 @@ pub fn starter(
         }
         let target = stepped(q0[j], joint.kind, l.range());
         let inertia = m[(j, j)];
-        let step = (target - q0[j]).abs().max(f64::MIN_POSITIVE);
-        let most = 0.5 * spare / step;
+        let step = (target - q0[j]).abs();
+        if !(step > 0.0) {
+            return Err(StarterError::NoStep(joint.name.clone(), q0[j]));
+        }
+        let most = (0.5 * spare / step).min(inertia * fastest * fastest);
         let kp = (inertia * omega * omega)
             .max(l.friction / (0.01 * step))
             .min(most);
         if l.friction / kp > 0.02 * step {
             s.notes.push(format!(
-                "joint `{}`: its Coulomb friction of {} N m holds it up to {:.3e} of its {:.3e} step from the target (k_p is at its torque bound)",
+                "joint `{}`: its Coulomb friction of {} N m holds it up to {:.3e} of its {:.3e} step from the target (k_p is at its bound: the torque limit, or {:.0} Hz, the most the loop's period samples)",
                 joint.name,
                 l.friction,
                 l.friction / kp,
-                step
+                step,
+                fastest / std::f64::consts::TAU
             ));
         }
         s.target.push(target);
@@ -276,6 +297,29 @@ mod tests {
         // At 1 s: 1799 > 1000.
         let e = starter(&chain, &[0.0, 0.0], 10.0, 1.0).unwrap_err();
         assert!(matches!(e, StarterError::TooStiff { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_light_joint_with_friction_stays_slow_enough_for_the_period() {
+        // Joint 2 of 0.01 kg: c = 1 N m asks k_p = 1 / 0.002 = 500, ω = √(500
+        // / 0.01) = 224 rad/s; at 10 ms a period the bound is 0.5 / 0.01 =
+        // 50 rad/s: k_p = 0.01 × 50² = 25, and a note.
+        let mut chain = Chain::planar_two_link([10.0, 0.01], [1.0, 1.0], 9.8);
+        for j in &mut chain.joints {
+            j.limits.effort = 1000.0;
+        }
+        chain.joints[1].limits.friction = 1.0;
+        let s = starter(&chain, &[0.0, 0.0], 10.0, 0.01).unwrap();
+        assert!((s.kp[1] - 25.0).abs() < 1e-9, "{:?}", s.kp);
+        assert!((s.omega[1] - 50.0).abs() < 1e-9, "{:?}", s.omega);
+        assert_eq!(s.notes.len(), 1, "{:?}", s.notes);
+        // No finite effort, or no room to step: refused, naming the joint.
+        chain.joints[1].limits.effort = f64::INFINITY;
+        let e = starter(&chain, &[0.0, 0.0], 10.0, 1e-3).unwrap_err();
+        assert_eq!(e, StarterError::NoEffort("joint2".into()));
+        chain.joints[1].limits.effort = 1000.0;
+        let e = starter(&chain, &[0.0, 1e17], 10.0, 1e-3).unwrap_err();
+        assert_eq!(e, StarterError::NoStep("joint2".into(), 1e17));
     }
 
     #[test]

@@ -46,7 +46,8 @@ pub struct RobotArgs {
     /// The law of the config --write-config writes.
     #[arg(long, value_enum, default_value_t = config::StarterLaw::Pd, requires = "write_config")]
     pub controller: config::StarterLaw,
-    /// The largest natural frequency of a joint under those gains, Hz.
+    /// The natural frequency each joint gets under those gains, Hz: more
+    /// against its friction, less under its torque limit or above 80 Hz.
     #[arg(long, default_value_t = 1.0, requires = "write_config")]
     pub frequency: f64,
 }

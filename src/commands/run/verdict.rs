@@ -159,22 +159,29 @@ impl Findings {
     }
 }
 
-/// A realtime run whose plant's own step, the physics, took longer than
-/// a period: every step then started later than the last, and the loop
-/// did not run at its rate, whoever answered in time.
+/// A realtime run that fell behind its rate because its steps were slow:
+/// the plant's physics and the round trip take half a period or more at
+/// the median, and the loop ran 2 % or more below its rate. Every step then
+/// starts later than the last, no answer need be late, and no deadline is
+/// missed (a stall of the machine alone is told by its misses instead).
 fn behind_schedule(s: &RunSummary) -> Option<String> {
-    let physics = s
-        .latency
-        .iter()
-        .find(|l| l.name == npd_protocol::names::hist::PLANT_PHYSICS)?;
+    let p50 = |name: &str| {
+        let line = s.latency.iter().find(|l| l.name == name);
+        line.map_or(0.0, |l| l.p.p50 as f64)
+    };
+    let physics = p50(npd_protocol::names::hist::PLANT_PHYSICS);
+    let round_trip = p50(npd_protocol::names::hist::PLANT_ROUND_TRIP);
     let period_ns = 1e9 / s.rate_hz;
-    (s.mode == "realtime" && physics.p.p50 as f64 > period_ns).then(|| {
+    let slow = physics + round_trip >= 0.5 * period_ns;
+    let behind = s.steps_per_second < 0.98 * s.rate_hz;
+    (s.mode == "realtime" && s.steps_run > 0 && slow && behind).then(|| {
         format!(
-            "the plant's physics took {:.0} µs a step (p50) against the {:.0} µs period: the loop ran at {:.0} steps/s, not {:.0}, each step starting later than the last; fewer [loop] integrator_substeps or a lower rate_hz would keep it",
-            physics.p.p50 as f64 / 1e3,
-            period_ns / 1e3,
+            "the loop ran at {:.0} steps/s, not {:.0}: the plant's physics ({:.0} µs a step at the median) and the round trip ({:.0} µs) fill its {:.0} µs period, so each step started later than the last; a lower rate_hz, or fewer [loop] integrator_substeps where the arm's damping allows, would keep it",
             s.steps_per_second,
-            s.rate_hz
+            s.rate_hz,
+            physics / 1e3,
+            round_trip / 1e3,
+            period_ns / 1e3
         )
     })
 }
@@ -217,12 +224,16 @@ mod tests {
         f.lines(s)
     }
 
-    /// A realtime run at 1 kHz whose physics took `physics_us` (p50).
-    fn physics_of(physics_us: u64, mode: &str) -> RunSummary {
-        let p = npd_realtime::latency::Percentiles {
-            count: 100,
-            p50: physics_us * 1000,
-            ..Default::default()
+    /// A run at 1 kHz that reached `steps_per_second`, its physics and
+    /// round trip taking `physics_us` and 100 µs at the median.
+    fn physics_of(physics_us: u64, steps_per_second: f64, mode: &str) -> RunSummary {
+        let line = |name: &str, us: u64| npd_report::report::LatencyLine {
+            name: name.into(),
+            p: npd_realtime::latency::Percentiles {
+                count: 100,
+                p50: us * 1000,
+                ..Default::default()
+            },
         };
         RunSummary {
             mode: mode.into(),
@@ -230,27 +241,28 @@ mod tests {
             recorded_steps: 100,
             recording_complete: true,
             rate_hz: 1000.0,
-            steps_per_second: 715.0,
-            latency: vec![npd_report::report::LatencyLine {
-                name: npd_protocol::names::hist::PLANT_PHYSICS.into(),
-                p,
-            }],
+            steps_per_second,
+            latency: vec![
+                line(npd_protocol::names::hist::PLANT_PHYSICS, physics_us),
+                line(npd_protocol::names::hist::PLANT_ROUND_TRIP, 100),
+            ],
             ..RunSummary::default()
         }
     }
 
     #[test]
-    fn physics_slower_than_the_period_is_said_and_not_blamed_on_anyone() {
-        let (faults, notes) = judged(&physics_of(1355, "realtime"));
+    fn a_loop_its_slow_steps_kept_below_its_rate_is_said_and_not_blamed_on_anyone() {
+        // TIAGo's arm at 100 substeps: 793 µs of physics, 956 steps/s.
+        let (faults, notes) = judged(&physics_of(793, 956.0, "realtime"));
         assert!(faults.is_empty(), "{faults:?}");
         assert_eq!(notes.len(), 1, "{notes:?}");
-        assert!(notes[0].starts_with("the plant's physics took 1355 µs a step (p50) against the 1000 µs period: the loop ran at 715 steps/s, not 1000"), "{notes:?}");
-        // Within the period, or in lockstep (no period to keep): nothing.
-        assert_eq!(judged(&physics_of(900, "realtime")).1, Vec::<String>::new());
-        assert_eq!(
-            judged(&physics_of(1355, "lockstep")).1,
-            Vec::<String>::new()
-        );
+        let says = "the loop ran at 956 steps/s, not 1000: the plant's physics (793 µs a step at the median) and the round trip (100 µs) fill its 1000 µs period";
+        assert!(notes[0].starts_with(says), "{notes:?}");
+        // At its rate, fast steps (a stall cost the rate), or lockstep: nothing.
+        let none = Vec::<String>::new();
+        assert_eq!(judged(&physics_of(793, 995.0, "realtime")).1, none);
+        assert_eq!(judged(&physics_of(50, 900.0, "realtime")).1, none);
+        assert_eq!(judged(&physics_of(1355, 700.0, "lockstep")).1, none);
     }
 
     #[test]
