@@ -131,7 +131,7 @@ pub fn starter(
         let target = stepped(q0[j], joint.kind, l.range());
         let inertia = m[(j, j)];
         let step = (target - q0[j]).abs();
-        if !(step > 0.0) {
+        if step.is_nan() || step <= 0.0 {
             return Err(StarterError::NoStep(joint.name.clone(), q0[j]));
         }
         let most = (0.5 * spare / step).min(inertia * fastest * fastest);
