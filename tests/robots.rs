@@ -501,6 +501,13 @@ fn a_config_is_not_written_over_a_file_or_from_a_pose_outside_the_limits() {
             "--frequency: must be above 0",
         ),
         (vec!["--controller".into(), "npd".into()], "--write-config"),
+        (
+            vec![
+                "--write-config".into(),
+                dir.path().join("nowhere/c.toml").display().to_string(),
+            ],
+            "nowhere does not exist",
+        ),
     ];
     for (args, says) in cases {
         let o = npd().arg("robot").arg(&ur5).args(&args).output().unwrap();

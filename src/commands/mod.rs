@@ -393,11 +393,12 @@ pub fn check_search_budget(
 /// absolute (a config copied elsewhere, as a tuned one often is, still
 /// finds it).
 pub fn path_from_config(config: &Path, file: &Path) -> Result<String> {
-    let file = std::fs::canonicalize(file).with_context(|| format!("{}", file.display()))?;
+    // As named, not resolved: a link in the folder stays a link there.
+    let file = std::path::absolute(file).with_context(|| format!("{}", file.display()))?;
     let parent = (config.parent())
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let folder = std::fs::canonicalize(parent)
+    let folder = std::path::absolute(parent)
         .with_context(|| format!("the folder {} of {}", parent.display(), config.display()))?;
     let path = match file.strip_prefix(&folder) {
         Ok(inside) => inside.to_owned(),

@@ -170,7 +170,7 @@ pub enum UrdfError {
     NoJoints,
     /// Every moving joint below the base is held.
     #[error(
-        "all {0} of its moving joints below the base are held (fixed_joints, hold_off_chain): none is left to move; is tip_link beyond the first of them?"
+        "all {0} of its moving joints below the base are held (fixed_joints, hold_off_chain): none is left to move; is tip_link before the first of them?"
     )]
     AllHeld(usize),
     /// A `<inertial>` that is not a body's.
@@ -384,11 +384,12 @@ impl<'r> Tree<'r> {
 
     /// The joints from the base to the tip (given, or found).
     fn path(&self, spec: &ChainSpec) -> Result<Vec<&'r urdf_rs::Joint>, UrdfError> {
-        let all = self.below_base()?;
-        let moving: Vec<_> = all.iter().filter(|j| self.is_moving(j)).collect();
+        // A wrong tip first: the joints' own errors may ask to hold one.
         let to_tip = (spec.tip_link.as_deref())
             .map(|tip| self.tip_path(tip))
             .transpose()?;
+        let all = self.below_base()?;
+        let moving: Vec<_> = all.iter().filter(|j| self.is_moving(j)).collect();
         if moving.is_empty() {
             // Joints that would move, all held, are not "no joints".
             let held = all.iter().filter(|j| moves(&j.joint_type)).count();

@@ -141,6 +141,11 @@ fn each_refusal_names_its_element() {
             ChainSpec { tip_link: Some("nowhere".into()), hold_off_chain: true, ..d.clone() },
             "tip_link `nowhere` is not a link",
         ),
+        (
+            two_joints(&[link("c"), joint("m", "revolute", "b", "c").replace("</joint>", r#"<mimic joint="j2"/></joint>"#)]),
+            ChainSpec { tip_link: Some("nowhere".into()), ..d.clone() },
+            "tip_link `nowhere` is not a link",
+        ),
         // A tip at the base holds every joint: not "no joints".
         (
             two_joints(&[]),

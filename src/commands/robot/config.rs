@@ -50,6 +50,14 @@ pub fn write(args: &Request, chain: &Chain, starter: &Starter, out: &Path) -> Re
             format!("{} exists; remove it or name another file", out.display()),
         ));
     }
+    if let Some(folder) = out.parent().filter(|p| !p.as_os_str().is_empty())
+        && !folder.is_dir()
+    {
+        return Err(crate::commands::bad_arg(
+            "--write-config",
+            format!("the folder {} does not exist", folder.display()),
+        ));
+    }
     let text = render(args, chain, starter, out)?;
     std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))
 }
@@ -174,9 +182,11 @@ fn comment(s: &str) -> String {
         .collect()
 }
 
-/// A TOML basic string.
+/// A TOML basic string (JSON's escapes, and DEL, which JSON leaves bare
+/// and TOML does not take).
 fn quoted(s: &str) -> String {
-    serde_json::to_string(s).expect("a string serialises")
+    let json = serde_json::to_string(s).expect("a string serialises");
+    json.replace('\u{7f}', "\\u007F")
 }
 
 /// A TOML float (`1.0`, not `1`).
