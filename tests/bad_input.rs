@@ -76,13 +76,22 @@ fn wrong_type() {
                 line("kind =") + 1
             )],
         ),
-        // A dotted key's error gives its line (it gave [controller]'s).
+        // A dotted key's error gives its own line (it gave [controller]'s,
+        // then that of the first dotted line of the table).
         (
             "epsilon = 0.001",
-            "epsilon = 0.001\ngravity_model.zz = 1",
+            "epsilon = 0.001\ngravity_model.masses_kg = [10.0, 3.0]\ngravity_model . zz = 1",
             vec![format!(
                 "line {}: controller.gravity_model: unknown field `zz`",
-                line("epsilon") + 1
+                line("epsilon") + 2
+            )],
+        ),
+        (
+            "epsilon = 0.001",
+            "epsilon = 0.001\ngravity_model.masses_kg = [10.0, 3.0]\ngravity_model.lengths_m = \"x\"",
+            vec![format!(
+                "line {}: controller.gravity_model.lengths_m: invalid type",
+                line("epsilon") + 2
             )],
         ),
         // A sub-table's error gives its key's line (it gave [controller]'s).

@@ -673,15 +673,31 @@ fn line_named(text: &str, header: usize, msg: &str) -> usize {
             Some((at + 1, k))
         })
         .unwrap_or((header, 1));
-    let key = parts.get(depth).copied().or(unknown);
-    key.and_then(|k| line_of_key(text, table, k))
+    // The most precise name first: the dotted rest with the unknown field
+    // (`gravity_model.zz`), the dotted rest, then its first part.
+    let rest_of = parts[depth.min(parts.len())..].join(".");
+    let full = match (rest_of.is_empty(), unknown) {
+        (true, Some(u)) => u.to_owned(),
+        (false, Some(u)) => format!("{rest_of}.{u}"),
+        (_, None) => rest_of.clone(),
+    };
+    let first = parts.get(depth).copied().or(unknown).unwrap_or_default();
+    [full.as_str(), rest_of.as_str(), first]
+        .into_iter()
+        .filter(|k| !k.is_empty())
+        .find_map(|k| line_of_key(text, table, k))
         .unwrap_or(table)
 }
 
 /// The line (from 1) of `key = …` (or of a dotted `key.sub = …`) in the
 /// table whose header is on line `header`, if it is there.
 fn line_of_key(text: &str, header: usize, key: &str) -> Option<usize> {
-    let named = |k: &str| k == key || k.strip_prefix(key).is_some_and(|r| r.starts_with('.'));
+    // `a . b` is `a.b`.
+    let named = |k: &str| {
+        let k: Vec<&str> = k.split('.').map(str::trim).collect();
+        let k = k.join(".");
+        k == key || k.strip_prefix(key).is_some_and(|r| r.starts_with('.'))
+    };
     text.lines()
         .enumerate()
         .skip(header)
