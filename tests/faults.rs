@@ -677,6 +677,17 @@ fn stalled_recorder(
     (dir, out, run_id, seen, finish_run(child))
 }
 
+/// `npd replay OUT/run.mcap --resim --json`.
+fn resim(out: &std::path::Path) -> serde_json::Value {
+    let o = run(&[
+        "replay",
+        out.join("run.mcap").to_str().unwrap(),
+        "--resim",
+        "--json",
+    ]);
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", stderr(&o)))
+}
+
 /// A recorder stalled past the end of the run loses the last steps: no
 /// later step shows that gap, the recorder's event does, and `replay
 /// --resim` counts those steps missing, not a log that ends early or
@@ -691,13 +702,7 @@ fn a_gap_at_the_end_of_the_log_is_missing_steps_for_resim() {
     let (log, _, _) = recorded(&out);
     let last = log.states.iter().map(|s| s.seq).max().unwrap();
     assert!(last < 5900, "the last steps are lost: {last}");
-    let o = run(&[
-        "replay",
-        out.join("run.mcap").to_str().unwrap(),
-        "--resim",
-        "--json",
-    ]);
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = resim(&out);
     assert_eq!(r["plant_reproduces_log"], true, "{r}");
     let (compared, missing) = (
         r["steps_compared"].as_u64().unwrap(),
@@ -765,13 +770,7 @@ fn a_stalled_recorder_costs_the_plant_nothing_and_its_gap_is_reported_with_statu
     // `replay --resim` takes up again after the gap: the plant, put where
     // the log has it after each gap, re-integrates every step the log
     // holds (a step needs its state and its torque) bit for bit.
-    let o = run(&[
-        "replay",
-        out.join("run.mcap").to_str().unwrap(),
-        "--resim",
-        "--json",
-    ]);
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = resim(&out);
     assert_eq!(r["plant_reproduces_log"], true, "{r}");
     let compared = r["steps_compared"].as_u64().unwrap();
     assert_eq!(compared + r["steps_missing"].as_u64().unwrap(), 8000, "{r}");

@@ -237,7 +237,7 @@ impl StepReport {
 pub enum EventKind {
     /// The plant started stepping (a = number of steps, b = mode: 0 realtime, 1 lockstep).
     Start = 1,
-    /// The run ended (a = steps run, b = deadline misses).
+    /// The run ended (seq and a = steps run, b = deadline misses).
     Stop = 2,
     /// A torque missed its deadline (a = step).
     DeadlineMiss = 3,
@@ -325,14 +325,6 @@ pub struct Event {
     pub b: i64,
 }
 
-/// The steps a plant's `stop` event says the run ended after, from its
-/// message as logged (the inverse of [`Event::message`] for
-/// [`EventKind::Stop`]; the log keeps the message, not the numbers).
-pub fn steps_of_stop_message(message: &str) -> Option<u64> {
-    let rest = message.strip_prefix("run ended after ")?;
-    rest.split(' ').next()?.parse().ok()
-}
-
 impl Event {
     /// The human-readable `message` of the `/events` record.
     pub fn message(&self) -> String {
@@ -404,24 +396,5 @@ pub fn reject_reason(code: i64) -> &'static str {
         REJECT_FUTURE_SEQ => "sequence number of a state not yet published",
         REJECT_WRONG_DOF => "dof is not the arm's number of joints",
         _ => "unknown reason",
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_stop_message_gives_back_its_steps() {
-        let stop = Event {
-            kind: EventKind::Stop as u32,
-            source: SOURCE_PLANT,
-            seq: 9254,
-            wall_ns: 0,
-            a: 9254,
-            b: 3,
-        };
-        assert_eq!(steps_of_stop_message(&stop.message()), Some(9254));
-        assert_eq!(steps_of_stop_message("interrupted by signal 2"), None);
     }
 }

@@ -172,9 +172,8 @@ impl LogConsumer for Resim {
         if let Message::Event(e) = m {
             match (e.kind.as_str(), e.source.as_str()) {
                 ("recorder_gap", _) => self.gaps.push(e.seq),
-                ("stop", "plant") => {
-                    self.ran = npd_protocol::wire::steps_of_stop_message(&e.message)
-                }
+                // The plant's `stop` is logged at the step after its last.
+                ("stop", "plant") => self.ran = Some(e.seq),
                 _ => {}
             }
         }
